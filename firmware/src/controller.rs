@@ -1,0 +1,317 @@
+//! One control step of one robot: the whole chain of Section 2.
+//!
+//! ```text
+//! errors (5)(6) → APF (3)(4) → corrections (15) → control (16)
+//!   → freeze (Assumption 2) → minimum speed (Assumption 3) → wheels (41)–(43)
+//! ```
+//!
+//! The freeze is decided first in the code (it needs only the neighbour
+//! distances) because it chooses the reference the errors are taken against.
+
+use crate::apf::{self, Apf};
+use crate::freeze::Freeze;
+use crate::math;
+use crate::params::{ControlParams, ParamError, Platform};
+use crate::tracking::{self, ControlTerms, Errors, Gains};
+use crate::types::{Point, Reference, Sensors, Unicycle, Wheels};
+use crate::wheels;
+use core::fmt;
+use nalgebra::Vector2;
+use protocol::Instant;
+
+/// Why a step stopped the wheels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fault {
+    /// The robot's own pose had a NaN or infinite component.
+    NonFinitePose,
+    /// A sensed neighbour position had a NaN or infinite component.
+    NonFiniteNeighbour,
+    /// The leader reference or goal displacement was not finite.
+    NonFiniteReference,
+    /// The computed command was not finite (overflow); never sent to motors.
+    NonFiniteOutput,
+}
+
+impl fmt::Display for Fault {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Fault::NonFinitePose => "own pose is not finite",
+            Fault::NonFiniteNeighbour => "a neighbour position is not finite",
+            Fault::NonFiniteReference => "leader reference or goal displacement is not finite",
+            Fault::NonFiniteOutput => "computed wheel command is not finite",
+        })
+    }
+}
+
+/// Everything one step computed, term by term.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Output {
+    /// Set when the step stopped the wheels; every other field is then zero
+    /// except `frozen`.
+    pub fault: Option<Fault>,
+    /// Assumption 2: the reference is frozen (Fig. 5g).
+    pub frozen: bool,
+    /// The goal position tracked this step, eq. (2), frozen or live.
+    pub goal: Point,
+    /// Eqs. (5), (6).
+    pub errors: Errors,
+    /// Σ_j [∂V_ij/∂e_ix, ∂V_ij/∂e_iy], eqs. (12)–(15).
+    pub repulsion_e: Vector2<f32>,
+    /// Eq. (15): [E_ix, E_iy] = e + Σ∇_e V.
+    pub correction: Vector2<f32>,
+    /// Eq. (16), split into its tracking and repulsion parts.
+    pub terms: ControlTerms,
+    /// The unicycle command after Assumption 3.
+    pub command: Unicycle,
+    /// Wheel speeds for `command`, before eq. (41).
+    pub wheels_unscaled: Wheels,
+    /// s_i of eq. (42).
+    pub scale: f32,
+    /// Eq. (41): the wheel speeds sent to the motors.
+    pub wheels: Wheels,
+    /// The unicycle motion the scaled wheels produce.
+    pub applied: Unicycle,
+    /// Distance to the nearest sensed neighbour, metres (+∞ if none).
+    pub nearest_neighbour_m: f32,
+}
+
+/// The per-robot controller. Its only state is the freeze of Assumption 2.
+#[derive(Clone, Debug)]
+pub struct Controller {
+    params: ControlParams,
+    platform: Platform,
+    apf: Apf,
+    freeze: Freeze,
+}
+
+impl Controller {
+    /// A controller with validated parameters; the error names the bad one.
+    pub fn new(params: ControlParams, platform: Platform) -> Result<Self, ParamError> {
+        params.validate()?;
+        platform.validate()?;
+        Ok(Controller {
+            apf: Apf::new(params.collision_radius_m, params.avoidance_radius_m, params.apf_inner_margin_m),
+            params,
+            platform,
+            freeze: Freeze::Live,
+        })
+    }
+
+    /// The controller parameters.
+    pub fn params(&self) -> &ControlParams {
+        &self.params
+    }
+
+    /// The platform constants.
+    pub fn platform(&self) -> &Platform {
+        &self.platform
+    }
+
+    /// True while the reference is frozen (Assumption 2).
+    pub fn is_frozen(&self) -> bool {
+        self.freeze.is_frozen()
+    }
+
+    /// Forgets the freeze state, as after a reboot.
+    pub fn reset(&mut self) {
+        self.freeze = Freeze::Live;
+    }
+
+    /// One control period. `now` must not go backwards.
+    pub fn step(&mut self, now: Instant, sensors: &Sensors, reference: &Reference) -> Output {
+        if let Some(fault) = Self::check_inputs(sensors, reference) {
+            return self.stopped(fault);
+        }
+        let pose = &sensors.pose;
+        let (grad_xy, nearest2) = self.repulsion_xy(sensors);
+        let big_r = self.apf.avoidance_radius_m();
+        // Assumption 2: frozen while inside any neighbour's avoidance region.
+        let in_region = nearest2 < big_r * big_r;
+        let leader = self.freeze.update(now, in_region, &reference.leader, self.params.refresh_period);
+        let goal = Point { x_m: leader.x_m + reference.displacement.x_m, y_m: leader.y_m + reference.displacement.y_m };
+        let (sin_t, cos_t) = math::sin_cos(pose.theta_rad);
+        let errors = Errors::new(pose, goal, leader.theta_rad, sin_t, cos_t);
+        // Eq. (13), applied once to the sum (it is linear).
+        let repulsion_e = apf::gradient_robot_frame(grad_xy, sin_t, cos_t);
+        // Eq. (15).
+        let correction = errors.e + repulsion_e;
+        let gains = Gains { k1: self.params.k1, k2: self.params.k2, k3: self.params.k3 };
+        // Eq. (16).
+        let terms = tracking::control(&gains, &errors, repulsion_e, leader.v_mps, leader.omega_radps);
+        // Assumption 3.
+        let command = Unicycle { v_mps: tracking::min_speed(terms.total.v_mps, self.params.min_speed_mps), ..terms.total };
+        let wheels_unscaled = wheels::from_unicycle(command, &self.platform);
+        // Eqs. (42), (43), then (41).
+        let scale = wheels::scale_factor(wheels_unscaled, &self.platform);
+        let scaled = wheels::scale(wheels_unscaled, scale);
+        if !scaled.is_finite() || !scale.is_finite() {
+            return self.stopped(Fault::NonFiniteOutput);
+        }
+        Output {
+            fault: None,
+            frozen: self.freeze.is_frozen(),
+            goal,
+            errors,
+            repulsion_e,
+            correction,
+            terms,
+            command,
+            wheels_unscaled,
+            scale,
+            wheels: scaled,
+            applied: wheels::to_unicycle(scaled, &self.platform),
+            nearest_neighbour_m: math::sqrt(nearest2),
+        }
+    }
+
+    fn check_inputs(sensors: &Sensors, reference: &Reference) -> Option<Fault> {
+        if !sensors.pose.is_finite() {
+            Some(Fault::NonFinitePose)
+        } else if sensors.neighbours.saw_non_finite() {
+            Some(Fault::NonFiniteNeighbour)
+        } else if !reference.is_finite() {
+            Some(Fault::NonFiniteReference)
+        } else {
+            None
+        }
+    }
+
+    /// Σ_j ∇_{x_i,y_i} V_ij (the sums of eq. 8) and the squared distance to
+    /// the nearest neighbour.
+    fn repulsion_xy(&self, sensors: &Sensors) -> (Vector2<f32>, f32) {
+        let own = sensors.pose.position().vector();
+        let mut sum = Vector2::zeros();
+        let mut nearest2 = f32::INFINITY;
+        for n in sensors.neighbours.iter() {
+            let other = n.vector();
+            let d2 = (own - other).norm_squared();
+            if d2 < nearest2 {
+                nearest2 = d2;
+            }
+            sum += self.apf.gradient_xy(own, other, sensors.pose.theta_rad);
+        }
+        (sum, nearest2)
+    }
+
+    /// Motors at zero, fault raised; the freeze state is left as it was.
+    fn stopped(&self, fault: Fault) -> Output {
+        Output {
+            fault: Some(fault),
+            frozen: self.freeze.is_frozen(),
+            scale: 1.0,
+            nearest_neighbour_m: f32::INFINITY,
+            ..Output::default()
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::types::{LeaderState, Pose};
+
+    fn ctl(saturate: bool) -> Controller {
+        Controller::new(ControlParams::paper(), Platform::paper(saturate)).unwrap()
+    }
+
+    fn sensors_at(x: f32, y: f32, theta: f32, neighbours: &[(f32, f32)]) -> Sensors {
+        let mut s = Sensors::new(Pose { x_m: x, y_m: y, theta_rad: theta });
+        for &(nx, ny) in neighbours {
+            s.neighbours.insert(s.pose.position(), Point { x_m: nx, y_m: ny });
+        }
+        s
+    }
+
+    #[test]
+    fn test_bad_parameter_is_rejected_by_name() {
+        let mut p = ControlParams::paper();
+        p.k2 = f32::NAN;
+        assert_eq!(Controller::new(p, Platform::paper(true)).unwrap_err().param, "k2");
+        let mut plat = Platform::paper(true);
+        plat.wheel_base_m = -1.0;
+        assert_eq!(Controller::new(ControlParams::paper(), plat).unwrap_err().param, "wheel_base_m");
+    }
+
+    #[test]
+    fn test_non_finite_pose_stops_wheels() {
+        let mut c = ctl(true);
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let s = sensors_at(bad, 0.0, 0.0, &[]);
+            let out = c.step(Instant::ZERO, &s, &Reference::fixed_goal(1.0, 1.0));
+            assert_eq!(out.fault, Some(Fault::NonFinitePose));
+            assert_eq!(out.wheels, Wheels::default());
+            let s = sensors_at(0.0, 0.0, bad, &[]);
+            assert_eq!(c.step(Instant::ZERO, &s, &Reference::fixed_goal(1.0, 1.0)).fault, Some(Fault::NonFinitePose));
+        }
+    }
+
+    #[test]
+    fn test_non_finite_neighbour_stops_wheels() {
+        let mut c = ctl(true);
+        let s = sensors_at(0.0, 0.0, 0.0, &[(1.0, 0.0), (f32::NAN, 0.5)]);
+        let out = c.step(Instant::ZERO, &s, &Reference::fixed_goal(1.0, 1.0));
+        assert_eq!(out.fault, Some(Fault::NonFiniteNeighbour));
+        assert_eq!(out.wheels, Wheels::default());
+    }
+
+    #[test]
+    fn test_non_finite_reference_stops_wheels() {
+        let mut c = ctl(true);
+        let s = sensors_at(0.0, 0.0, 0.0, &[]);
+        let mut r = Reference::fixed_goal(1.0, 1.0);
+        r.leader.omega_radps = f32::NAN;
+        let out = c.step(Instant::ZERO, &s, &r);
+        assert_eq!(out.fault, Some(Fault::NonFiniteReference));
+        assert_eq!(out.wheels, Wheels::default());
+        let mut r = Reference::fixed_goal(1.0, 1.0);
+        r.displacement.x_m = f32::INFINITY;
+        assert_eq!(c.step(Instant::ZERO, &s, &r).fault, Some(Fault::NonFiniteReference));
+    }
+
+    #[test]
+    fn test_overflowing_command_is_a_fault_not_infinity() {
+        // A goal 1e38 m away overflows v = k1·e_x·(1/ρ) in the wheel conversion.
+        let mut c = ctl(false);
+        let s = sensors_at(0.0, 0.0, 0.0, &[]);
+        let out = c.step(Instant::ZERO, &s, &Reference::fixed_goal(3e38, 0.0));
+        assert_eq!(out.fault, Some(Fault::NonFiniteOutput));
+        assert_eq!(out.wheels, Wheels::default());
+    }
+
+    #[test]
+    fn test_output_terms_add_up() {
+        let mut c = ctl(true);
+        let s = sensors_at(0.0, 0.0, 0.3, &[(0.6, 0.2), (-0.3, -0.8), (5.0, 5.0)]);
+        let r = Reference {
+            leader: LeaderState { x_m: 1.0, y_m: 2.0, theta_rad: 0.1, v_mps: 0.1, omega_radps: 0.01 },
+            displacement: Point { x_m: 3.0, y_m: -1.0 },
+        };
+        let out = c.step(Instant::ZERO, &s, &r);
+        assert!(out.fault.is_none() && out.frozen);
+        assert!((out.correction - (out.errors.e + out.repulsion_e)).norm() < 1e-5);
+        assert!((out.terms.total.v_mps - out.terms.tracking.v_mps - out.terms.repulsion.v_mps).abs() < 1e-5);
+        assert!(out.scale < 1.0, "strong repulsion saturates");
+        assert!(out.wheels.max_abs_radps() <= 48.6 * (1.0 + 1e-6));
+        assert!((out.wheels.right_radps - out.scale * out.wheels_unscaled.right_radps).abs() < 1e-3);
+        let expected_nearest = (0.6f32 * 0.6 + 0.2 * 0.2).sqrt();
+        assert!((out.nearest_neighbour_m - expected_nearest).abs() < 1e-6);
+    }
+
+    #[test]
+    fn test_freeze_zeroes_leader_velocity_in_control() {
+        let mut c = ctl(false);
+        // Robot exactly on its goal, facing the leader heading; neighbour far.
+        let leader = LeaderState { x_m: 0.0, y_m: 0.0, theta_rad: 0.0, v_mps: 0.1, omega_radps: 0.01 };
+        let r = Reference { leader, displacement: Point::default() };
+        let out = c.step(Instant::ZERO, &sensors_at(0.0, 0.0, 0.0, &[(10.0, 0.0)]), &r);
+        assert!(!out.frozen);
+        assert!((out.command.v_mps - 0.1).abs() < 1e-6 && (out.command.omega_radps - 0.01).abs() < 1e-6);
+        // Neighbour at 1.19 m behind: frozen, leader velocities replaced by 0,
+        // only the (small) repulsion and Assumption 3 act.
+        let out = c.step(Instant::from_millis(10), &sensors_at(0.0, 0.0, 0.0, &[(-1.19, 0.0)]), &r);
+        assert!(out.frozen);
+        assert_eq!(out.terms.tracking.v_mps, 0.0);
+        assert_eq!(out.terms.tracking.omega_radps, 0.0);
+        assert!(out.command.v_mps >= 0.01, "Assumption 3 keeps a minimum speed");
+    }
+}

@@ -1,0 +1,172 @@
+//! Gains, radii and platform constants, validated once at construction so the
+//! control step never meets a bad parameter.
+
+use core::fmt;
+use protocol::Duration;
+
+/// Controller parameters (Sections 2 and 4).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControlParams {
+    /// k1 of eq. (16): gain on the longitudinal correction E_x.
+    pub k1: f32,
+    /// k2 of eq. (16): gain on the lateral correction E_y.
+    pub k2: f32,
+    /// k3 of eq. (16): gain on the orientation error e_θ.
+    pub k3: f32,
+    /// t_u of Assumption 2: refresh period of a frozen reference.
+    pub refresh_period: Duration,
+    /// r of eq. (3): collision radius, metres.
+    pub collision_radius_m: f32,
+    /// R of eq. (3): avoidance radius, metres; R > r.
+    pub avoidance_radius_m: f32,
+    /// v_t of Assumption 3: minimum linear speed, metres per second.
+    pub min_speed_mps: f32,
+    /// Where eq. (3) leaves the implementation a choice: for l < r + margin the
+    /// APF gradient is held at its value at l = r + margin. See [`crate::apf`].
+    pub apf_inner_margin_m: f32,
+}
+
+/// The differential-drive platform (Section 11).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Platform {
+    /// Wheel radius, metres. The paper gives a wheel *diameter* of 0.0245 m, so
+    /// the radius is 0.01225 m; reading 0.0245 m as the radius would double the
+    /// platform's top speed (v = r·ω).
+    pub wheel_radius_m: f32,
+    /// Distance between the wheels, metres.
+    pub wheel_base_m: f32,
+    /// ω_max of eq. (42): largest wheel angular speed, radians per second.
+    pub wheel_speed_max_radps: f32,
+    /// Apply the scaling of eqs. (41)–(43). Off in the paper's Simulations 1 and 2.
+    pub saturate: bool,
+}
+
+/// A parameter that cannot be used, named.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ParamError {
+    /// Name of the offending parameter, as in the struct field.
+    pub param: &'static str,
+    /// What is wrong with it.
+    pub reason: &'static str,
+}
+
+impl fmt::Display for ParamError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "parameter `{}` {}", self.param, self.reason)
+    }
+}
+
+impl core::error::Error for ParamError {}
+
+fn positive(param: &'static str, value: f32) -> Result<(), ParamError> {
+    if !value.is_finite() {
+        return Err(ParamError { param, reason: "is not a finite number" });
+    }
+    if value <= 0.0 {
+        return Err(ParamError { param, reason: "must be positive" });
+    }
+    Ok(())
+}
+
+impl ControlParams {
+    /// The settings of the paper's Section 4: k1 = 0.5, k2 = 0.5, k3 = 1.0,
+    /// t_u = 1 s, r = 0.3 m, R = 1.2 m; and v_t = 0.01 m/s, which the paper
+    /// does not give.
+    pub const fn paper() -> Self {
+        ControlParams {
+            k1: 0.5,
+            k2: 0.5,
+            k3: 1.0,
+            refresh_period: Duration::from_millis(1000),
+            collision_radius_m: 0.3,
+            avoidance_radius_m: 1.2,
+            min_speed_mps: 0.01,
+            apf_inner_margin_m: 0.01,
+        }
+    }
+
+    /// Checks every parameter; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        positive("k1", self.k1)?;
+        positive("k2", self.k2)?;
+        positive("k3", self.k3)?;
+        if self.refresh_period.micros == 0 {
+            return Err(ParamError { param: "refresh_period", reason: "must be positive" });
+        }
+        positive("collision_radius_m", self.collision_radius_m)?;
+        positive("avoidance_radius_m", self.avoidance_radius_m)?;
+        if self.avoidance_radius_m <= self.collision_radius_m {
+            return Err(ParamError {
+                param: "avoidance_radius_m",
+                reason: "must be greater than collision_radius_m (R > r, eq. 3)",
+            });
+        }
+        positive("min_speed_mps", self.min_speed_mps)?;
+        positive("apf_inner_margin_m", self.apf_inner_margin_m)?;
+        if self.collision_radius_m + self.apf_inner_margin_m >= self.avoidance_radius_m {
+            return Err(ParamError {
+                param: "apf_inner_margin_m",
+                reason: "must be smaller than avoidance_radius_m - collision_radius_m",
+            });
+        }
+        Ok(())
+    }
+}
+
+impl Platform {
+    /// The paper's platform (Section 11): wheel diameter 0.0245 m, wheel base
+    /// 0.148 m, ω_max = 48.6 rad/s.
+    pub const fn paper(saturate: bool) -> Self {
+        Platform {
+            wheel_radius_m: 0.0245 / 2.0,
+            wheel_base_m: 0.148,
+            wheel_speed_max_radps: 48.6,
+            saturate,
+        }
+    }
+
+    /// Checks every parameter; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        positive("wheel_radius_m", self.wheel_radius_m)?;
+        positive("wheel_base_m", self.wheel_base_m)?;
+        positive("wheel_speed_max_radps", self.wheel_speed_max_radps)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn test_paper_values_are_valid() {
+        assert_eq!(ControlParams::paper().validate(), Ok(()));
+        assert_eq!(Platform::paper(true).validate(), Ok(()));
+        assert!((Platform::paper(true).wheel_radius_m - 0.01225).abs() < 1e-7);
+    }
+
+    #[test]
+    fn test_each_bad_parameter_is_named() {
+        let cases: [(fn(&mut ControlParams), &str); 9] = [
+            (|p| p.k1 = f32::NAN, "k1"),
+            (|p| p.k2 = 0.0, "k2"),
+            (|p| p.k3 = -1.0, "k3"),
+            (|p| p.refresh_period = Duration::ZERO, "refresh_period"),
+            (|p| p.collision_radius_m = f32::INFINITY, "collision_radius_m"),
+            (|p| p.avoidance_radius_m = 0.3, "avoidance_radius_m"),
+            (|p| p.avoidance_radius_m = 0.2, "avoidance_radius_m"),
+            (|p| p.min_speed_mps = 0.0, "min_speed_mps"),
+            (|p| p.apf_inner_margin_m = 1.0, "apf_inner_margin_m"),
+        ];
+        for (break_it, name) in cases {
+            let mut p = ControlParams::paper();
+            break_it(&mut p);
+            assert_eq!(p.validate().map_err(|e| e.param), Err(name));
+        }
+        let mut plat = Platform::paper(true);
+        plat.wheel_radius_m = f32::NAN;
+        assert_eq!(plat.validate().map_err(|e| e.param), Err("wheel_radius_m"));
+        plat = Platform::paper(true);
+        plat.wheel_speed_max_radps = 0.0;
+        assert_eq!(plat.validate().map_err(|e| e.param), Err("wheel_speed_max_radps"));
+    }
+}

@@ -1,0 +1,42 @@
+//! Robot and goal identifiers.
+//!
+//! Newtypes rather than bare integers, so a goal index can never be passed
+//! where a robot id is expected.
+
+use core::fmt;
+use serde::{Deserialize, Serialize};
+
+/// Identifier of one robot in the swarm (its radio address).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct RobotId(pub u16);
+
+/// Index of one goal of the formation: the row of the paper's permutation matrix
+/// P (eq. 30). Goal `m` sits at the leader position plus displacement `d_m` (eq. 29).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct GoalId(pub u16);
+
+impl RobotId {
+    /// The id as an index into per-robot tables.
+    pub const fn index(self) -> usize {
+        self.0 as usize
+    }
+}
+
+impl GoalId {
+    /// The goal as an index into the displacement table.
+    pub const fn index(self) -> usize {
+        self.0 as usize
+    }
+}
+
+impl fmt::Display for RobotId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "robot {}", self.0)
+    }
+}
+
+impl fmt::Display for GoalId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "goal {}", self.0)
+    }
+}
