@@ -1,1 +1,18 @@
+//! The lockstep host harness: N instances of the real firmware controller, an
+//! exact f64 unicycle plant (eq. 1), a virtual leader, and the checkers and
+//! metrics that read the swarm from outside.
+//!
+//! One control tick, for every robot in id order (see the README):
+//! sense (pose + neighbours in range) → `firmware` step → integrate the plant
+//! over `dt` with the command held. Everything is driven by one seed; nothing
+//! depends on the wall clock, hash order or threads.
 
+pub mod leader;
+pub mod metrics;
+pub mod plant;
+pub mod report;
+pub mod scenario;
+pub mod world;
+
+pub use scenario::{Scenario, ScenarioError};
+pub use world::{RunResult, World};

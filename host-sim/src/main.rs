@@ -1,1 +1,138 @@
-fn main() {}
+//! `host-sim`: run scenarios of the swarm in lockstep.
+
+use clap::{Parser, Subcommand};
+use host_sim::report::Summary;
+use host_sim::{Scenario, World};
+use std::fs::{self, File};
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant as WallClock;
+
+#[derive(Parser)]
+#[command(name = "host-sim", version, about = "Lockstep simulator for the Kowalczyk (2019) swarm firmware")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run one scenario; write summary.json and trace.csv.
+    Run {
+        /// Scenario TOML file, e.g. scenarios/paper-sim1.toml.
+        scenario: PathBuf,
+        /// Override swarm.seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Output folder (default: a new folder under out/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print nothing but errors.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Time the simulation loop (no file output): median of repeated runs.
+    Bench {
+        /// Scenario TOML file.
+        scenario: PathBuf,
+        /// Override swarm.seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// How many runs.
+        #[arg(long, default_value_t = 5)]
+        repeat: u32,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run { scenario, seed, out, quiet } => run(&scenario, seed, out, quiet),
+        Command::Bench { scenario, seed, repeat } => bench(&scenario, seed, repeat),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+type AnyError = Box<dyn std::error::Error>;
+
+fn load(path: &Path, seed: Option<u64>) -> Result<Scenario, AnyError> {
+    let mut s = Scenario::load(path)?;
+    if let Some(seed) = seed {
+        s.seed = seed;
+    }
+    Ok(s)
+}
+
+/// A fresh folder under out/: out/<scenario>-seed<N>, then -2, -3, ...
+fn fresh_out_dir(s: &Scenario) -> PathBuf {
+    let base = PathBuf::from("out").join(format!("{}-seed{}", s.name, s.seed));
+    let mut dir = base.clone();
+    let mut k = 2;
+    while dir.exists() {
+        dir = PathBuf::from(format!("{}-{k}", base.display()));
+        k += 1;
+    }
+    dir
+}
+
+fn run(path: &Path, seed: Option<u64>, out: Option<PathBuf>, quiet: bool) -> Result<ExitCode, AnyError> {
+    let s = load(path, seed)?;
+    if !quiet {
+        for w in &s.warnings {
+            eprintln!("warning: {w}");
+        }
+    }
+    let dir = out.unwrap_or_else(|| fresh_out_dir(&s));
+    fs::create_dir_all(&dir).map_err(|e| format!("cannot create output folder {}: {e}", dir.display()))?;
+    let trace_path = dir.join("trace.csv");
+    let file = File::create(&trace_path).map_err(|e| format!("cannot write {}: {e}", trace_path.display()))?;
+    let mut trace = BufWriter::new(file);
+    let world = World::new(s.clone())?;
+    let start = WallClock::now();
+    let result = world.run(Some(&mut trace))?;
+    let wall = start.elapsed().as_secs_f64();
+    trace.flush()?;
+    let summary = Summary::new(&s, &result, wall);
+    let summary_path = dir.join("summary.json");
+    fs::write(&summary_path, serde_json::to_string_pretty(&summary)? + "\n")
+        .map_err(|e| format!("cannot write {}: {e}", summary_path.display()))?;
+    if !quiet {
+        print!("{}", summary.human());
+        println!("  wrote {} and {}", summary_path.display(), trace_path.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn bench(path: &Path, seed: Option<u64>, repeat: u32) -> Result<ExitCode, AnyError> {
+    let s = load(path, seed)?;
+    let mut times = Vec::new();
+    for _ in 0..repeat.max(1) {
+        let world = World::new(s.clone())?;
+        let start = WallClock::now();
+        let r = world.run(None)?;
+        times.push(start.elapsed().as_secs_f64());
+        std::hint::black_box(r);
+    }
+    times.sort_by(f64::total_cmp);
+    let median = times[times.len() / 2];
+    println!(
+        "{}: {} robots x {:.0} s at dt = {} s ({} steps): median {:.3} s wall over {} runs (min {:.3}, max {:.3})",
+        s.name,
+        s.robots,
+        s.duration_s,
+        s.dt.micros as f64 * 1e-6,
+        s.steps(),
+        median,
+        times.len(),
+        times[0],
+        times[times.len() - 1]
+    );
+    Ok(ExitCode::SUCCESS)
+}

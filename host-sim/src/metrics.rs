@@ -1,0 +1,196 @@
+//! What the harness measures from outside the robots: convergence, freezes,
+//! distances and collisions, wheel speeds. Nothing here reaches into a robot.
+
+/// Running measurements over one run.
+#[derive(Debug, Clone)]
+pub struct Metrics {
+    n: usize,
+    collision_radius_m: f64,
+    tolerance_m: f64,
+    coarse_tolerance_m: f64,
+    /// Last sample time at which some robot's error was ≥ the tolerance.
+    last_miss_s: Option<f64>,
+    last_coarse_miss_s: Option<f64>,
+    /// Sample time following each miss: candidate convergence times.
+    first_hit_after_miss_s: Option<f64>,
+    first_coarse_hit_after_miss_s: Option<f64>,
+    last_sample_s: f64,
+    was_frozen: Vec<bool>,
+    frozen_samples: Vec<u64>,
+    control_samples: u64,
+    last_freeze_end_s: Option<f64>,
+    min_pair_distance_m: f64,
+    collided: Vec<bool>,
+    collisions: usize,
+    max_wheel_speed_radps: f64,
+    last_max_error_m: f64,
+    faults: u64,
+}
+
+/// Final figures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Figures {
+    /// Earliest t after which every robot stays within the tolerance.
+    pub convergence_time_s: Option<f64>,
+    /// The same at the coarse tolerance.
+    pub coarse_convergence_time_s: Option<f64>,
+    /// When the last freeze ended (None: no robot ever froze).
+    pub last_freeze_end_s: Option<f64>,
+    /// Robots still frozen at the end.
+    pub robots_frozen_at_end: usize,
+    /// Mean over robots of the fraction of control steps spent frozen.
+    pub frozen_fraction: f64,
+    /// Smallest distance between any two robots at any sample.
+    pub min_pair_distance_m: f64,
+    /// Pairs that ever came within r.
+    pub collisions: usize,
+    /// Largest |ω_R|, |ω_L| sent to any motor.
+    pub max_wheel_speed_radps: f64,
+    /// Largest position error at the last sample.
+    pub final_max_error_m: f64,
+    /// Control steps that ended in a fault (motors stopped).
+    pub faults: u64,
+}
+
+impl Metrics {
+    /// Measurements for `n` robots.
+    pub fn new(n: usize, collision_radius_m: f64, tolerance_m: f64, coarse_tolerance_m: f64) -> Self {
+        Metrics {
+            n,
+            collision_radius_m,
+            tolerance_m,
+            coarse_tolerance_m,
+            last_miss_s: None,
+            last_coarse_miss_s: None,
+            first_hit_after_miss_s: Some(0.0),
+            first_coarse_hit_after_miss_s: Some(0.0),
+            last_sample_s: 0.0,
+            was_frozen: vec![false; n],
+            frozen_samples: vec![0; n],
+            control_samples: 0,
+            last_freeze_end_s: None,
+            min_pair_distance_m: f64::INFINITY,
+            collided: vec![false; n * n],
+            collisions: 0,
+            max_wheel_speed_radps: 0.0,
+            last_max_error_m: 0.0,
+            faults: 0,
+        }
+    }
+
+    /// One pair distance at a sample (i < j).
+    #[inline]
+    pub fn pair(&mut self, i: usize, j: usize, distance_m: f64) {
+        if distance_m < self.min_pair_distance_m {
+            self.min_pair_distance_m = distance_m;
+        }
+        if distance_m < self.collision_radius_m {
+            let k = i * self.n + j;
+            if let Some(c) = self.collided.get_mut(k)
+                && !*c
+            {
+                *c = true;
+                self.collisions += 1;
+            }
+        }
+    }
+
+    /// The largest position error over robots at sample time `t_s`.
+    pub fn errors(&mut self, t_s: f64, max_error_m: f64) {
+        self.last_sample_s = t_s;
+        self.last_max_error_m = max_error_m;
+        track(max_error_m, self.tolerance_m, t_s, &mut self.last_miss_s, &mut self.first_hit_after_miss_s);
+        track(max_error_m, self.coarse_tolerance_m, t_s, &mut self.last_coarse_miss_s, &mut self.first_coarse_hit_after_miss_s);
+    }
+
+    /// One robot's control step at `t_s`.
+    pub fn control(&mut self, robot: usize, t_s: f64, frozen: bool, wheel_abs_radps: f64, fault: bool) {
+        if robot == 0 {
+            self.control_samples += 1;
+        }
+        if let (Some(was), Some(count)) = (self.was_frozen.get_mut(robot), self.frozen_samples.get_mut(robot)) {
+            if *was && !frozen {
+                self.last_freeze_end_s = Some(t_s);
+            }
+            *was = frozen;
+            *count += frozen as u64;
+        }
+        if wheel_abs_radps > self.max_wheel_speed_radps {
+            self.max_wheel_speed_radps = wheel_abs_radps;
+        }
+        self.faults += fault as u64;
+    }
+
+    /// The figures, with `end_s` the end of the run.
+    pub fn figures(&self, end_s: f64) -> Figures {
+        let frozen_at_end = self.was_frozen.iter().filter(|f| **f).count();
+        let steps = self.control_samples.max(1) as f64;
+        Figures {
+            convergence_time_s: self.first_hit_after_miss_s,
+            coarse_convergence_time_s: self.first_coarse_hit_after_miss_s,
+            last_freeze_end_s: if frozen_at_end > 0 { Some(end_s) } else { self.last_freeze_end_s },
+            robots_frozen_at_end: frozen_at_end,
+            frozen_fraction: self.frozen_samples.iter().map(|&c| c as f64 / steps).sum::<f64>() / self.n.max(1) as f64,
+            min_pair_distance_m: self.min_pair_distance_m,
+            collisions: self.collisions,
+            max_wheel_speed_radps: self.max_wheel_speed_radps,
+            final_max_error_m: self.last_max_error_m,
+            faults: self.faults,
+        }
+    }
+}
+
+/// Convergence bookkeeping: after a miss at t, the candidate convergence time is
+/// unknown until the next sample within tolerance.
+fn track(err: f64, tol: f64, t_s: f64, last_miss: &mut Option<f64>, first_hit: &mut Option<f64>) {
+    if err >= tol {
+        *last_miss = Some(t_s);
+        *first_hit = None;
+    } else if first_hit.is_none() {
+        *first_hit = Some(t_s);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn test_convergence_is_first_time_after_last_miss() {
+        let mut m = Metrics::new(1, 0.3, 0.05, 0.5);
+        for (t, e) in [(0.0, 1.0), (1.0, 0.01), (2.0, 0.06), (3.0, 0.04), (4.0, 0.01)] {
+            m.errors(t, e);
+        }
+        let f = m.figures(4.0);
+        assert_eq!(f.convergence_time_s, Some(3.0));
+        assert_eq!(f.coarse_convergence_time_s, Some(1.0));
+        m.errors(5.0, 0.07);
+        assert_eq!(m.figures(5.0).convergence_time_s, None);
+    }
+
+    #[test]
+    fn test_collisions_count_pairs_once() {
+        let mut m = Metrics::new(3, 0.3, 0.05, 0.5);
+        m.pair(0, 1, 0.2);
+        m.pair(0, 1, 0.1);
+        m.pair(1, 2, 0.5);
+        let f = m.figures(1.0);
+        assert_eq!(f.collisions, 1);
+        assert_eq!(f.min_pair_distance_m, 0.1);
+    }
+
+    #[test]
+    fn test_last_freeze_end() {
+        let mut m = Metrics::new(2, 0.3, 0.05, 0.5);
+        m.control(0, 0.0, true, 0.0, false);
+        m.control(1, 0.0, false, 0.0, false);
+        m.control(0, 1.0, false, 0.0, false);
+        m.control(1, 1.0, true, 0.0, false);
+        m.control(0, 2.0, false, 0.0, false);
+        m.control(1, 2.0, false, 0.0, false);
+        let f = m.figures(2.0);
+        assert_eq!(f.last_freeze_end_s, Some(2.0));
+        assert_eq!(f.robots_frozen_at_end, 0);
+        assert!((f.frozen_fraction - (1.0 / 3.0)).abs() < 1e-12);
+    }
+}

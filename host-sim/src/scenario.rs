@@ -1,0 +1,592 @@
+//! Scenario files: TOML, every key checked.
+//!
+//! An unknown key is an error, and so is a value out of range; both name the
+//! key (`control.avoidance_radius_m`, ...). Goals that break Assumption 1 are
+//! accepted with a warning, since the paper's analysis then no longer holds but
+//! the run is still meaningful.
+//!
+//! Every key has a default: the paper's Section 4 settings with the leader,
+//! v_t and start area chosen in `scenarios/paper-sim1.toml`.
+
+use firmware::{ControlParams, Platform};
+use protocol::Duration;
+use serde::Deserialize;
+use std::fmt;
+use std::path::Path;
+
+use crate::leader::Leader;
+
+/// A scenario file that cannot be used, with the key at fault.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioError {
+    /// Dotted key, e.g. `control.k1`; empty for a file-level problem.
+    pub key: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.key.is_empty() { write!(f, "{}", self.message) } else { write!(f, "`{}`: {}", self.key, self.message) }
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+fn err(key: &str, message: impl Into<String>) -> ScenarioError {
+    ScenarioError { key: key.to_string(), message: message.into() }
+}
+
+/// How goals are assigned to robots at t = 0: the paper's permutation P(0).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum AssignmentSpec {
+    /// `"random"` (drawn from the seed) or `"identity"` (robot i gets goal i).
+    Named(String),
+    /// Explicit: entry i is the goal of robot i. Must be a permutation.
+    Explicit(Vec<i64>),
+}
+
+/// `[swarm]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SwarmSection {
+    /// Number of robots N.
+    pub robots: i64,
+    /// Seed of every random draw of the run.
+    pub seed: u64,
+    /// Goals on a circle of this radius around the leader (eq. 2), unless `goals` is given.
+    pub formation_radius_m: f64,
+    /// Explicit goal displacements [[d_x, d_y], ...], one per robot.
+    pub goals: Option<Vec<[f64; 2]>>,
+    /// Robots start uniformly in [−w, w]², this w.
+    pub start_half_width_m: f64,
+    /// No two robots start closer than this (rejection sampling). Default: R.
+    pub start_min_separation_m: Option<f64>,
+    /// Explicit start poses [[x, y, θ], ...], one per robot.
+    pub start: Option<Vec<[f64; 3]>>,
+    /// Initial goal assignment P(0).
+    pub assignment: AssignmentSpec,
+    /// Robots farther than this are not sensed (must be ≥ R).
+    pub sensing_range_m: f64,
+}
+
+/// `[leader]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LeaderSection {
+    /// x_l(0).
+    pub x_m: f64,
+    /// y_l(0).
+    pub y_m: f64,
+    /// θ_l(0).
+    pub theta_rad: f64,
+    /// v_l.
+    pub v_mps: f64,
+    /// ω_l.
+    pub omega_radps: f64,
+}
+
+/// `[control]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlSection {
+    /// k1 of eq. (16).
+    pub k1: f64,
+    /// k2 of eq. (16).
+    pub k2: f64,
+    /// k3 of eq. (16).
+    pub k3: f64,
+    /// t_u of Assumption 2, seconds.
+    pub t_u_s: f64,
+    /// r of eq. (3).
+    pub collision_radius_m: f64,
+    /// R of eq. (3).
+    pub avoidance_radius_m: f64,
+    /// v_t of Assumption 3.
+    pub min_speed_mps: f64,
+    /// APF gradient held below r + this (see firmware::apf).
+    pub apf_inner_margin_m: f64,
+}
+
+/// `[platform]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlatformSection {
+    /// Apply the wheel scaling of eqs. (41)–(43).
+    pub saturate: bool,
+    /// Wheel radius (half the paper's 0.0245 m diameter).
+    pub wheel_radius_m: f64,
+    /// Wheel base.
+    pub wheel_base_m: f64,
+    /// ω_max.
+    pub wheel_speed_max_radps: f64,
+}
+
+/// `[sim]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimSection {
+    /// Simulated time.
+    pub duration_s: f64,
+    /// Control period.
+    pub dt_s: f64,
+    /// Trace sample period (a multiple of dt_s).
+    pub trace_period_s: f64,
+    /// Position error under which a robot counts as converged.
+    pub convergence_tolerance_m: f64,
+    /// The same for `coarse_convergence_time_s`.
+    pub coarse_convergence_tolerance_m: f64,
+}
+
+/// `[exchange]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExchangeSection {
+    /// Distributed goal exchange (Sections 5–9).
+    pub enabled: bool,
+}
+
+/// The file as written.
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScenarioFile {
+    /// `[swarm]`.
+    pub swarm: SwarmSection,
+    /// `[leader]`.
+    pub leader: LeaderSection,
+    /// `[control]`.
+    pub control: ControlSection,
+    /// `[platform]`.
+    pub platform: PlatformSection,
+    /// `[sim]`.
+    pub sim: SimSection,
+    /// `[exchange]`.
+    pub exchange: ExchangeSection,
+}
+
+impl Default for SwarmSection {
+    fn default() -> Self {
+        SwarmSection {
+            robots: 48,
+            seed: 1,
+            formation_radius_m: 10.0,
+            goals: None,
+            start_half_width_m: 10.0,
+            start_min_separation_m: None,
+            start: None,
+            assignment: AssignmentSpec::Named("random".into()),
+            sensing_range_m: 3.0,
+        }
+    }
+}
+
+impl Default for LeaderSection {
+    fn default() -> Self {
+        LeaderSection { x_m: 0.0, y_m: 0.0, theta_rad: 0.0, v_mps: 0.1, omega_radps: 0.01 }
+    }
+}
+
+impl Default for ControlSection {
+    fn default() -> Self {
+        let p = ControlParams::paper();
+        ControlSection {
+            k1: p.k1 as f64,
+            k2: p.k2 as f64,
+            k3: p.k3 as f64,
+            t_u_s: 1.0,
+            collision_radius_m: p.collision_radius_m as f64,
+            avoidance_radius_m: p.avoidance_radius_m as f64,
+            min_speed_mps: p.min_speed_mps as f64,
+            apf_inner_margin_m: p.apf_inner_margin_m as f64,
+        }
+    }
+}
+
+impl Default for PlatformSection {
+    fn default() -> Self {
+        let p = Platform::paper(false);
+        PlatformSection {
+            saturate: false,
+            wheel_radius_m: p.wheel_radius_m as f64,
+            wheel_base_m: p.wheel_base_m as f64,
+            wheel_speed_max_radps: p.wheel_speed_max_radps as f64,
+        }
+    }
+}
+
+impl Default for SimSection {
+    fn default() -> Self {
+        SimSection {
+            duration_s: 200.0,
+            dt_s: 0.01,
+            trace_period_s: 0.1,
+            convergence_tolerance_m: 0.05,
+            coarse_convergence_tolerance_m: 0.5,
+        }
+    }
+}
+
+impl Default for ExchangeSection {
+    fn default() -> Self {
+        ExchangeSection { enabled: false }
+    }
+}
+
+/// How the initial assignment is chosen, after validation.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Assignment {
+    /// Drawn from the seed.
+    Random,
+    /// Robot i gets goal i.
+    Identity,
+    /// Robot i gets goal `p[i]`.
+    Explicit(Vec<usize>),
+}
+
+/// A validated scenario, ready to run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    /// Name, from the file stem.
+    pub name: String,
+    /// Number of robots.
+    pub robots: usize,
+    /// Seed.
+    pub seed: u64,
+    /// Goal displacements d_m, one per goal (eq. 29).
+    pub goals: Vec<[f64; 2]>,
+    /// Explicit start poses, or random.
+    pub start: Option<Vec<[f64; 3]>>,
+    /// Half width of the random start square.
+    pub start_half_width_m: f64,
+    /// Minimum start separation for random starts.
+    pub start_min_separation_m: f64,
+    /// P(0).
+    pub assignment: Assignment,
+    /// Sensing range.
+    pub sensing_range_m: f64,
+    /// The virtual leader.
+    pub leader: Leader,
+    /// Controller parameters (f32, as on the robot).
+    pub control: ControlParams,
+    /// Platform.
+    pub platform: Platform,
+    /// Simulated time.
+    pub duration_s: f64,
+    /// Control period, integer microseconds (exact lockstep).
+    pub dt: Duration,
+    /// Trace every this many control steps.
+    pub trace_every_steps: u64,
+    /// Fine convergence tolerance.
+    pub convergence_tolerance_m: f64,
+    /// Coarse convergence tolerance.
+    pub coarse_convergence_tolerance_m: f64,
+    /// Goal exchange on.
+    pub exchange_enabled: bool,
+    /// Warnings found while validating (e.g. Assumption 1).
+    pub warnings: Vec<String>,
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|e| err("", format!("cannot read {}: {e}", path.display())))?;
+        let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into());
+        Self::parse(&name, &text)
+    }
+
+    /// Parses and validates scenario text.
+    pub fn parse(name: &str, text: &str) -> Result<Self, ScenarioError> {
+        let file: ScenarioFile = toml::from_str(text).map_err(|e| err("", format!("{name}: {}", e.to_string().trim_end())))?;
+        Self::from_file(name, file)
+    }
+
+    /// Validates a parsed file.
+    pub fn from_file(name: &str, f: ScenarioFile) -> Result<Self, ScenarioError> {
+        let control = control_params(&f.control)?;
+        let platform = platform(&f.platform)?;
+        let robots = robots(&f.swarm)?;
+        let goals = goals(&f.swarm, robots)?;
+        let start = start(&f.swarm, robots)?;
+        let (dt, trace_every_steps) = timing(&f.sim)?;
+        let s = &f.swarm;
+        finite_positive("swarm.start_half_width_m", s.start_half_width_m)?;
+        let sep = s.start_min_separation_m.unwrap_or(f.control.avoidance_radius_m);
+        if !sep.is_finite() || sep < 0.0 {
+            return Err(err("swarm.start_min_separation_m", "must be a finite number ≥ 0"));
+        }
+        finite_positive("swarm.sensing_range_m", s.sensing_range_m)?;
+        if s.sensing_range_m < f.control.avoidance_radius_m {
+            return Err(err("swarm.sensing_range_m", "must be at least control.avoidance_radius_m (Section 3: sensors reach at least R)"));
+        }
+        let l = &f.leader;
+        for (k, v) in [("leader.x_m", l.x_m), ("leader.y_m", l.y_m), ("leader.theta_rad", l.theta_rad), ("leader.v_mps", l.v_mps), ("leader.omega_radps", l.omega_radps)] {
+            finite(k, v)?;
+        }
+        finite_positive("sim.convergence_tolerance_m", f.sim.convergence_tolerance_m)?;
+        finite_positive("sim.coarse_convergence_tolerance_m", f.sim.coarse_convergence_tolerance_m)?;
+        let warnings = assumption1_warnings(&goals, f.control.avoidance_radius_m);
+        Ok(Scenario {
+            name: name.to_string(),
+            robots,
+            seed: s.seed,
+            assignment: assignment(&s.assignment, robots)?,
+            goals,
+            start,
+            start_half_width_m: s.start_half_width_m,
+            start_min_separation_m: sep,
+            sensing_range_m: s.sensing_range_m,
+            leader: Leader { x_m: l.x_m, y_m: l.y_m, theta_rad: l.theta_rad, v_mps: l.v_mps, omega_radps: l.omega_radps },
+            control,
+            platform,
+            duration_s: f.sim.duration_s,
+            dt,
+            trace_every_steps,
+            convergence_tolerance_m: f.sim.convergence_tolerance_m,
+            coarse_convergence_tolerance_m: f.sim.coarse_convergence_tolerance_m,
+            exchange_enabled: f.exchange.enabled,
+            warnings,
+        })
+    }
+
+    /// Number of control steps in the run.
+    pub fn steps(&self) -> u64 {
+        (self.duration_s * 1e6 / self.dt.micros as f64).round() as u64
+    }
+}
+
+fn finite(key: &str, v: f64) -> Result<(), ScenarioError> {
+    if v.is_finite() { Ok(()) } else { Err(err(key, "must be a finite number")) }
+}
+
+fn finite_positive(key: &str, v: f64) -> Result<(), ScenarioError> {
+    finite(key, v)?;
+    if v > 0.0 { Ok(()) } else { Err(err(key, format!("must be positive, got {v}"))) }
+}
+
+fn f32_of(key: &str, v: f64) -> Result<f32, ScenarioError> {
+    let x = v as f32;
+    if v.is_finite() && !x.is_finite() { Err(err(key, "is too large for f32")) } else { Ok(x) }
+}
+
+fn control_params(c: &ControlSection) -> Result<ControlParams, ScenarioError> {
+    for (k, v) in [("control.k1", c.k1), ("control.k2", c.k2), ("control.k3", c.k3), ("control.t_u_s", c.t_u_s)] {
+        finite_positive(k, v)?;
+    }
+    let refresh_period = Duration::from_secs_f32(c.t_u_s as f32).ok_or_else(|| err("control.t_u_s", "is out of range"))?;
+    let p = ControlParams {
+        k1: f32_of("control.k1", c.k1)?,
+        k2: f32_of("control.k2", c.k2)?,
+        k3: f32_of("control.k3", c.k3)?,
+        refresh_period,
+        collision_radius_m: f32_of("control.collision_radius_m", c.collision_radius_m)?,
+        avoidance_radius_m: f32_of("control.avoidance_radius_m", c.avoidance_radius_m)?,
+        min_speed_mps: f32_of("control.min_speed_mps", c.min_speed_mps)?,
+        apf_inner_margin_m: f32_of("control.apf_inner_margin_m", c.apf_inner_margin_m)?,
+    };
+    p.validate().map_err(|e| {
+        let key = match e.param {
+            "refresh_period" => "control.t_u_s".to_string(),
+            other => format!("control.{other}"),
+        };
+        err(&key, e.reason)
+    })?;
+    Ok(p)
+}
+
+fn platform(p: &PlatformSection) -> Result<Platform, ScenarioError> {
+    let plat = Platform {
+        wheel_radius_m: f32_of("platform.wheel_radius_m", p.wheel_radius_m)?,
+        wheel_base_m: f32_of("platform.wheel_base_m", p.wheel_base_m)?,
+        wheel_speed_max_radps: f32_of("platform.wheel_speed_max_radps", p.wheel_speed_max_radps)?,
+        saturate: p.saturate,
+    };
+    plat.validate().map_err(|e| err(&format!("platform.{}", e.param), e.reason))?;
+    Ok(plat)
+}
+
+fn robots(s: &SwarmSection) -> Result<usize, ScenarioError> {
+    if s.robots < 1 {
+        return Err(err("swarm.robots", format!("must be at least 1, got {}", s.robots)));
+    }
+    // Robot ids are u16 on the radio.
+    if s.robots > u16::MAX as i64 {
+        return Err(err("swarm.robots", format!("must be at most {}, got {}", u16::MAX, s.robots)));
+    }
+    Ok(s.robots as usize)
+}
+
+fn goals(s: &SwarmSection, n: usize) -> Result<Vec<[f64; 2]>, ScenarioError> {
+    if let Some(g) = &s.goals {
+        if g.len() != n {
+            return Err(err("swarm.goals", format!("has {} entries but swarm.robots is {n}", g.len())));
+        }
+        if g.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(err("swarm.goals", "entries must be finite numbers"));
+        }
+        return Ok(g.clone());
+    }
+    finite_positive("swarm.formation_radius_m", s.formation_radius_m)?;
+    let r = s.formation_radius_m;
+    Ok((0..n)
+        .map(|i| {
+            let a = 2.0 * std::f64::consts::PI * i as f64 / n as f64;
+            [r * a.cos(), r * a.sin()]
+        })
+        .collect())
+}
+
+fn start(s: &SwarmSection, n: usize) -> Result<Option<Vec<[f64; 3]>>, ScenarioError> {
+    match &s.start {
+        None => Ok(None),
+        Some(v) if v.len() != n => Err(err("swarm.start", format!("has {} entries but swarm.robots is {n}", v.len()))),
+        Some(v) if v.iter().flatten().any(|x| !x.is_finite()) => Err(err("swarm.start", "entries must be finite numbers")),
+        Some(v) => Ok(Some(v.clone())),
+    }
+}
+
+fn assignment(a: &AssignmentSpec, n: usize) -> Result<Assignment, ScenarioError> {
+    match a {
+        AssignmentSpec::Named(s) if s == "random" => Ok(Assignment::Random),
+        AssignmentSpec::Named(s) if s == "identity" => Ok(Assignment::Identity),
+        AssignmentSpec::Named(s) => Err(err("swarm.assignment", format!("must be \"random\", \"identity\" or a list of goal indices, got \"{s}\""))),
+        AssignmentSpec::Explicit(p) => {
+            if p.len() != n {
+                return Err(err("swarm.assignment", format!("has {} entries but swarm.robots is {n}", p.len())));
+            }
+            let mut seen = vec![false; n];
+            for &g in p {
+                let ok = g >= 0 && (g as u64) < n as u64;
+                let idx = g as usize;
+                if !ok || seen[idx] {
+                    return Err(err("swarm.assignment", format!("is not a permutation of 0..{n}: goal {g} is out of range or repeated")));
+                }
+                seen[idx] = true;
+            }
+            Ok(Assignment::Explicit(p.iter().map(|&g| g as usize).collect()))
+        }
+    }
+}
+
+fn timing(s: &SimSection) -> Result<(Duration, u64), ScenarioError> {
+    finite_positive("sim.duration_s", s.duration_s)?;
+    finite_positive("sim.dt_s", s.dt_s)?;
+    finite_positive("sim.trace_period_s", s.trace_period_s)?;
+    let dt_us = (s.dt_s * 1e6).round();
+    if dt_us < 1.0 || (dt_us - s.dt_s * 1e6).abs() > 1e-3 {
+        return Err(err("sim.dt_s", "must be a whole number of microseconds, at least 1 µs"));
+    }
+    if s.dt_s > s.duration_s {
+        return Err(err("sim.dt_s", "must not exceed sim.duration_s"));
+    }
+    if s.duration_s / s.dt_s > 1e9 {
+        return Err(err("sim.duration_s", "needs more than 10⁹ steps"));
+    }
+    let every = s.trace_period_s / s.dt_s;
+    if every < 0.999 || (every - every.round()).abs() > 1e-6 {
+        return Err(err("sim.trace_period_s", "must be a whole multiple of sim.dt_s"));
+    }
+    Ok((Duration::from_micros(dt_us as u64), every.round() as u64))
+}
+
+fn assumption1_warnings(goals: &[[f64; 2]], big_r: f64) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut closest: Option<(usize, usize, f64)> = None;
+    let mut count = 0usize;
+    for i in 0..goals.len() {
+        for j in i + 1..goals.len() {
+            let d = ((goals[i][0] - goals[j][0]).powi(2) + (goals[i][1] - goals[j][1]).powi(2)).sqrt();
+            if d <= big_r {
+                count += 1;
+                if closest.is_none_or(|(_, _, c)| d < c) {
+                    closest = Some((i, j, d));
+                }
+            }
+        }
+    }
+    if let Some((i, j, d)) = closest {
+        out.push(format!(
+            "Assumption 1 does not hold: {count} goal pair(s) are within R = {big_r} m of each other (closest: goals {i} and {j}, {d:.3} m); robots there will stay in each other's avoidance region"
+        ));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Scenario, ScenarioError> {
+        Scenario::parse("t", text)
+    }
+
+    #[test]
+    fn test_defaults_are_the_paper() {
+        let s = parse("").unwrap();
+        assert_eq!(s.robots, 48);
+        assert_eq!(s.control, ControlParams::paper());
+        assert_eq!(s.dt, Duration::from_millis(10));
+        assert_eq!(s.steps(), 20_000);
+        assert!(s.warnings.is_empty());
+        // Neighbouring goals on the 10 m circle are 1.31 m apart.
+        let g = &s.goals;
+        let d = ((g[0][0] - g[1][0]).powi(2) + (g[0][1] - g[1][1]).powi(2)).sqrt();
+        assert!((d - 1.308).abs() < 1e-3, "{d}");
+    }
+
+    #[test]
+    fn test_unknown_key_is_named() {
+        let e = parse("[control]\nk4 = 1.0\n").unwrap_err();
+        assert!(e.to_string().contains("k4"), "{e}");
+        let e = parse("[swram]\nrobots = 3\n").unwrap_err();
+        assert!(e.to_string().contains("swram"), "{e}");
+    }
+
+    #[test]
+    fn test_out_of_range_values_are_named() {
+        let cases = [
+            ("[control]\navoidance_radius_m = 0.3\n", "control.avoidance_radius_m"),
+            ("[control]\navoidance_radius_m = 0.2\n", "control.avoidance_radius_m"),
+            ("[control]\nk1 = 0.0\n", "control.k1"),
+            ("[control]\nk2 = -0.5\n", "control.k2"),
+            ("[control]\nk3 = nan\n", "control.k3"),
+            ("[control]\nt_u_s = 0.0\n", "control.t_u_s"),
+            ("[swarm]\nrobots = 0\n", "swarm.robots"),
+            ("[swarm]\nrobots = 3\nassignment = [0, 0, 1]\n", "swarm.assignment"),
+            ("[swarm]\nrobots = 3\nassignment = [0, 1, 3]\n", "swarm.assignment"),
+            ("[swarm]\nrobots = 3\nassignment = [0, 1]\n", "swarm.assignment"),
+            ("[swarm]\nassignment = \"best\"\n", "swarm.assignment"),
+            ("[swarm]\nsensing_range_m = 1.0\n", "swarm.sensing_range_m"),
+            ("[swarm]\nrobots = 2\ngoals = [[0.0, 0.0]]\n", "swarm.goals"),
+            ("[sim]\ndt_s = 0.0\n", "sim.dt_s"),
+            ("[sim]\ntrace_period_s = 0.015\n", "sim.trace_period_s"),
+            ("[sim]\nduration_s = -1.0\n", "sim.duration_s"),
+            ("[platform]\nwheel_radius_m = 0.0\n", "platform.wheel_radius_m"),
+            ("[leader]\nv_mps = inf\n", "leader.v_mps"),
+        ];
+        for (text, key) in cases {
+            let e = parse(text).unwrap_err();
+            assert_eq!(e.key, key, "{text}: {e}");
+            assert!(e.to_string().contains(key));
+        }
+    }
+
+    #[test]
+    fn test_wrong_type_names_the_key() {
+        let e = parse("[platform]\nsaturate = 3\n").unwrap_err();
+        assert!(e.to_string().contains("saturate"), "{e}");
+    }
+
+    #[test]
+    fn test_assumption1_violation_warns() {
+        let s = parse("[swarm]\nrobots = 3\ngoals = [[0.0, 0.0], [1.0, 0.0], [5.0, 0.0]]\n").unwrap();
+        assert_eq!(s.warnings.len(), 1);
+        assert!(s.warnings[0].contains("Assumption 1"));
+    }
+
+    #[test]
+    fn test_explicit_assignment_accepted() {
+        let s = parse("[swarm]\nrobots = 3\nassignment = [2, 0, 1]\n").unwrap();
+        assert_eq!(s.assignment, Assignment::Explicit(vec![2, 0, 1]));
+    }
+}
