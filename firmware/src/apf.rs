@@ -32,7 +32,11 @@ impl Apf {
     /// `r + inner_margin_m`. Parameters are validated by
     /// [`crate::ControlParams::validate`].
     pub const fn new(r_m: f32, big_r_m: f32, inner_margin_m: f32) -> Self {
-        Apf { r_m, big_r_m, floor_m: r_m + inner_margin_m }
+        Apf {
+            r_m,
+            big_r_m,
+            floor_m: r_m + inner_margin_m,
+        }
     }
 
     /// R, the outer edge of the avoidance region.
@@ -182,7 +186,10 @@ mod tests {
             let fx = (pot(own + Vector2::new(h, 0.0)) - pot(own - Vector2::new(h, 0.0))) / (2.0 * h as f64);
             let fy = (pot(own + Vector2::new(0.0, h)) - pot(own - Vector2::new(0.0, h))) / (2.0 * h as f64);
             let tol = 2e-2 * (fx.abs() + fy.abs()).max(1e-2);
-            assert!((g.x as f64 - fx).abs() < tol && (g.y as f64 - fy).abs() < tol, "{g:?} vs ({fx}, {fy})");
+            assert!(
+                (g.x as f64 - fx).abs() < tol && (g.y as f64 - fy).abs() < tol,
+                "{g:?} vs ({fx}, {fy})"
+            );
         }
     }
 
@@ -209,7 +216,11 @@ mod tests {
 
     #[test]
     fn test_coincident_robots_push_backwards_along_heading() {
-        let g = apf().gradient_xy(Vector2::new(1.0, 1.0), Vector2::new(1.0, 1.0), core::f32::consts::FRAC_PI_2);
+        let g = apf().gradient_xy(
+            Vector2::new(1.0, 1.0),
+            Vector2::new(1.0, 1.0),
+            core::f32::consts::FRAC_PI_2,
+        );
         // −∇V points along −heading = −y.
         assert!(g.y > 0.0 && g.x.abs() < 1e-3 * g.y, "{g:?}");
     }

@@ -90,7 +90,11 @@ impl Controller {
         params.validate()?;
         platform.validate()?;
         Ok(Controller {
-            apf: Apf::new(params.collision_radius_m, params.avoidance_radius_m, params.apf_inner_margin_m),
+            apf: Apf::new(
+                params.collision_radius_m,
+                params.avoidance_radius_m,
+                params.apf_inner_margin_m,
+            ),
             params,
             platform,
             freeze: Freeze::Live,
@@ -127,19 +131,31 @@ impl Controller {
         let big_r = self.apf.avoidance_radius_m();
         // Assumption 2: frozen while inside any neighbour's avoidance region.
         let in_region = nearest2 < big_r * big_r;
-        let leader = self.freeze.update(now, in_region, &reference.leader, self.params.refresh_period);
-        let goal = Point { x_m: leader.x_m + reference.displacement.x_m, y_m: leader.y_m + reference.displacement.y_m };
+        let leader = self
+            .freeze
+            .update(now, in_region, &reference.leader, self.params.refresh_period);
+        let goal = Point {
+            x_m: leader.x_m + reference.displacement.x_m,
+            y_m: leader.y_m + reference.displacement.y_m,
+        };
         let (sin_t, cos_t) = math::sin_cos(pose.theta_rad);
         let errors = Errors::new(pose, goal, leader.theta_rad, sin_t, cos_t);
         // Eq. (13), applied once to the sum (it is linear).
         let repulsion_e = apf::gradient_robot_frame(grad_xy, sin_t, cos_t);
         // Eq. (15).
         let correction = errors.e + repulsion_e;
-        let gains = Gains { k1: self.params.k1, k2: self.params.k2, k3: self.params.k3 };
+        let gains = Gains {
+            k1: self.params.k1,
+            k2: self.params.k2,
+            k3: self.params.k3,
+        };
         // Eq. (16).
         let terms = tracking::control(&gains, &errors, repulsion_e, leader.v_mps, leader.omega_radps);
         // Assumption 3.
-        let command = Unicycle { v_mps: tracking::min_speed(terms.total.v_mps, self.params.min_speed_mps), ..terms.total };
+        let command = Unicycle {
+            v_mps: tracking::min_speed(terms.total.v_mps, self.params.min_speed_mps),
+            ..terms.total
+        };
         let wheels_unscaled = wheels::from_unicycle(command, &self.platform);
         // Eqs. (42), (43), then (41).
         let scale = wheels::scale_factor(wheels_unscaled, &self.platform);
@@ -215,7 +231,11 @@ mod tests {
     }
 
     fn sensors_at(x: f32, y: f32, theta: f32, neighbours: &[(f32, f32)]) -> Sensors {
-        let mut s = Sensors::new(Pose { x_m: x, y_m: y, theta_rad: theta });
+        let mut s = Sensors::new(Pose {
+            x_m: x,
+            y_m: y,
+            theta_rad: theta,
+        });
         for &(nx, ny) in neighbours {
             s.neighbours.insert(s.pose.position(), Point { x_m: nx, y_m: ny });
         }
@@ -229,7 +249,10 @@ mod tests {
         assert_eq!(Controller::new(p, Platform::paper(true)).unwrap_err().param, "k2");
         let mut plat = Platform::paper(true);
         plat.wheel_base_m = -1.0;
-        assert_eq!(Controller::new(ControlParams::paper(), plat).unwrap_err().param, "wheel_base_m");
+        assert_eq!(
+            Controller::new(ControlParams::paper(), plat).unwrap_err().param,
+            "wheel_base_m"
+        );
     }
 
     #[test]
@@ -241,7 +264,10 @@ mod tests {
             assert_eq!(out.fault, Some(Fault::NonFinitePose));
             assert_eq!(out.wheels, Wheels::default());
             let s = sensors_at(0.0, 0.0, bad, &[]);
-            assert_eq!(c.step(Instant::ZERO, &s, &Reference::fixed_goal(1.0, 1.0)).fault, Some(Fault::NonFinitePose));
+            assert_eq!(
+                c.step(Instant::ZERO, &s, &Reference::fixed_goal(1.0, 1.0)).fault,
+                Some(Fault::NonFinitePose)
+            );
         }
     }
 
@@ -283,7 +309,13 @@ mod tests {
         let mut c = ctl(true);
         let s = sensors_at(0.0, 0.0, 0.3, &[(0.6, 0.2), (-0.3, -0.8), (5.0, 5.0)]);
         let r = Reference {
-            leader: LeaderState { x_m: 1.0, y_m: 2.0, theta_rad: 0.1, v_mps: 0.1, omega_radps: 0.01 },
+            leader: LeaderState {
+                x_m: 1.0,
+                y_m: 2.0,
+                theta_rad: 0.1,
+                v_mps: 0.1,
+                omega_radps: 0.01,
+            },
             displacement: Point { x_m: 3.0, y_m: -1.0 },
         };
         let out = c.step(Instant::ZERO, &s, &r);
@@ -301,14 +333,27 @@ mod tests {
     fn test_freeze_zeroes_leader_velocity_in_control() {
         let mut c = ctl(false);
         // Robot exactly on its goal, facing the leader heading; neighbour far.
-        let leader = LeaderState { x_m: 0.0, y_m: 0.0, theta_rad: 0.0, v_mps: 0.1, omega_radps: 0.01 };
-        let r = Reference { leader, displacement: Point::default() };
+        let leader = LeaderState {
+            x_m: 0.0,
+            y_m: 0.0,
+            theta_rad: 0.0,
+            v_mps: 0.1,
+            omega_radps: 0.01,
+        };
+        let r = Reference {
+            leader,
+            displacement: Point::default(),
+        };
         let out = c.step(Instant::ZERO, &sensors_at(0.0, 0.0, 0.0, &[(10.0, 0.0)]), &r);
         assert!(!out.frozen);
         assert!((out.command.v_mps - 0.1).abs() < 1e-6 && (out.command.omega_radps - 0.01).abs() < 1e-6);
         // Neighbour at 1.19 m behind: frozen, leader velocities replaced by 0,
         // only the (small) repulsion and Assumption 3 act.
-        let out = c.step(Instant::from_millis(10), &sensors_at(0.0, 0.0, 0.0, &[(-1.19, 0.0)]), &r);
+        let out = c.step(
+            Instant::from_millis(10),
+            &sensors_at(0.0, 0.0, 0.0, &[(-1.19, 0.0)]),
+            &r,
+        );
         assert!(out.frozen);
         assert_eq!(out.terms.tracking.v_mps, 0.0);
         assert_eq!(out.terms.tracking.omega_radps, 0.0);

@@ -30,7 +30,13 @@ pub enum Freeze {
 impl Freeze {
     /// Advances the freeze by one control step and returns the leader the
     /// controller must track: the live one, or the held one with v_l = ω_l = 0.
-    pub fn update(&mut self, now: Instant, in_avoidance_region: bool, live: &LeaderState, t_u: Duration) -> LeaderState {
+    pub fn update(
+        &mut self,
+        now: Instant,
+        in_avoidance_region: bool,
+        live: &LeaderState,
+        t_u: Duration,
+    ) -> LeaderState {
         if !in_avoidance_region {
             // Assumption 2: "If the robot leaves the avoidance area its desired
             // coordinates are immediately updated."
@@ -46,15 +52,25 @@ impl Freeze {
                 if next <= now {
                     next = now + t_u;
                 }
-                *self = Freeze::Frozen { held: *live, refresh_at: next };
+                *self = Freeze::Frozen {
+                    held: *live,
+                    refresh_at: next,
+                };
                 *live
             }
             Freeze::Live => {
-                *self = Freeze::Frozen { held: *live, refresh_at: now + t_u };
+                *self = Freeze::Frozen {
+                    held: *live,
+                    refresh_at: now + t_u,
+                };
                 *live
             }
         };
-        LeaderState { v_mps: 0.0, omega_radps: 0.0, ..held }
+        LeaderState {
+            v_mps: 0.0,
+            omega_radps: 0.0,
+            ..held
+        }
     }
 
     /// True while the reference is frozen: the signal of the paper's Fig. 5g.
@@ -68,7 +84,13 @@ mod tests {
     use super::*;
 
     fn leader_at(t_s: f32) -> LeaderState {
-        LeaderState { x_m: 0.1 * t_s, y_m: 0.0, theta_rad: 0.0, v_mps: 0.1, omega_radps: 0.0 }
+        LeaderState {
+            x_m: 0.1 * t_s,
+            y_m: 0.0,
+            theta_rad: 0.0,
+            v_mps: 0.1,
+            omega_radps: 0.0,
+        }
     }
 
     const T_U: Duration = Duration::from_millis(1000);

@@ -51,6 +51,6 @@ pub mod types;
 pub mod wheels;
 
 pub use controller::{Controller, Fault, Output};
-pub use neighbours::{NeighbourSet, Neighbours, MAX_NEIGHBOURS};
+pub use neighbours::{MAX_NEIGHBOURS, NeighbourSet, Neighbours};
 pub use params::{ControlParams, ParamError, Platform};
 pub use types::{LeaderState, Point, Pose, Reference, Sensors, Unicycle, Wheels};

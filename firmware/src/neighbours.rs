@@ -42,7 +42,11 @@ pub enum Insert {
 impl<const CAP: usize> NeighbourSet<CAP> {
     /// An empty set.
     pub const fn new() -> Self {
-        NeighbourSet { entries: Vec::new(), dropped: 0, saw_non_finite: false }
+        NeighbourSet {
+            entries: Vec::new(),
+            dropped: 0,
+            saw_non_finite: false,
+        }
     }
 
     /// Forgets every neighbour and flag, ready for the next control period.
@@ -152,7 +156,10 @@ mod tests {
     fn test_non_finite_is_rejected_and_flagged() {
         let mut set = Neighbours::new();
         assert_eq!(set.insert(p(0.0, 0.0), p(f32::NAN, 0.0)), Insert::RejectedNonFinite);
-        assert_eq!(set.insert(p(0.0, 0.0), p(0.0, f32::INFINITY)), Insert::RejectedNonFinite);
+        assert_eq!(
+            set.insert(p(0.0, 0.0), p(0.0, f32::INFINITY)),
+            Insert::RejectedNonFinite
+        );
         assert!(set.is_empty());
         assert!(set.saw_non_finite());
         set.clear();

@@ -60,10 +60,16 @@ impl core::error::Error for ParamError {}
 
 fn positive(param: &'static str, value: f32) -> Result<(), ParamError> {
     if !value.is_finite() {
-        return Err(ParamError { param, reason: "is not a finite number" });
+        return Err(ParamError {
+            param,
+            reason: "is not a finite number",
+        });
     }
     if value <= 0.0 {
-        return Err(ParamError { param, reason: "must be positive" });
+        return Err(ParamError {
+            param,
+            reason: "must be positive",
+        });
     }
     Ok(())
 }
@@ -91,7 +97,10 @@ impl ControlParams {
         positive("k2", self.k2)?;
         positive("k3", self.k3)?;
         if self.refresh_period.micros == 0 {
-            return Err(ParamError { param: "refresh_period", reason: "must be positive" });
+            return Err(ParamError {
+                param: "refresh_period",
+                reason: "must be positive",
+            });
         }
         positive("collision_radius_m", self.collision_radius_m)?;
         positive("avoidance_radius_m", self.avoidance_radius_m)?;
@@ -146,7 +155,8 @@ mod tests {
 
     #[test]
     fn test_each_bad_parameter_is_named() {
-        let cases: [(fn(&mut ControlParams), &str); 9] = [
+        type Break = fn(&mut ControlParams);
+        let cases: [(Break, &str); 9] = [
             (|p| p.k1 = f32::NAN, "k1"),
             (|p| p.k2 = 0.0, "k2"),
             (|p| p.k3 = -1.0, "k3"),

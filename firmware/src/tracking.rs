@@ -65,19 +65,32 @@ pub struct Gains {
 
 /// Eq. (16) with the corrections of eq. (15), E = e + Σ∇_e V:
 /// v = v_l cos e_θ + k1 E_x, ω = ω_l + k2 sgn(v_l) E_y + k3 e_θ.
-pub fn control(gains: &Gains, err: &Errors, repulsion_e: Vector2<f32>, v_l_mps: f32, omega_l_radps: f32) -> ControlTerms {
+pub fn control(
+    gains: &Gains,
+    err: &Errors,
+    repulsion_e: Vector2<f32>,
+    v_l_mps: f32,
+    omega_l_radps: f32,
+) -> ControlTerms {
     let sgn = sgn_leader(v_l_mps);
     let (_, cos_e_theta) = math::sin_cos(err.e_theta_rad);
     let tracking = Unicycle {
         v_mps: v_l_mps * cos_e_theta + gains.k1 * err.e.x,
         omega_radps: omega_l_radps + gains.k2 * sgn * err.e.y + gains.k3 * err.e_theta_rad,
     };
-    let repulsion = Unicycle { v_mps: gains.k1 * repulsion_e.x, omega_radps: gains.k2 * sgn * repulsion_e.y };
+    let repulsion = Unicycle {
+        v_mps: gains.k1 * repulsion_e.x,
+        omega_radps: gains.k2 * sgn * repulsion_e.y,
+    };
     let total = Unicycle {
         v_mps: tracking.v_mps + repulsion.v_mps,
         omega_radps: tracking.omega_radps + repulsion.omega_radps,
     };
-    ControlTerms { tracking, repulsion, total }
+    ControlTerms {
+        tracking,
+        repulsion,
+        total,
+    }
 }
 
 /// Assumption 3 and eq. (17): if |v| < v_t, v becomes S(v)·v_t with
@@ -98,7 +111,11 @@ mod tests {
     #[test]
     fn test_eq5_eq6_by_hand() {
         // Robot at (1, 2) facing +y; goal at (1, 5): 3 m straight ahead.
-        let pose = Pose { x_m: 1.0, y_m: 2.0, theta_rad: FRAC_PI_2 };
+        let pose = Pose {
+            x_m: 1.0,
+            y_m: 2.0,
+            theta_rad: FRAC_PI_2,
+        };
         let (s, c) = math::sin_cos(pose.theta_rad);
         let err = Errors::new(&pose, Point { x_m: 1.0, y_m: 5.0 }, 0.0, s, c);
         assert!((err.p - Vector2::new(0.0, 3.0)).norm() < 1e-6);
@@ -111,7 +128,11 @@ mod tests {
 
     #[test]
     fn test_orientation_error_is_wrapped() {
-        let pose = Pose { x_m: 0.0, y_m: 0.0, theta_rad: -PI + 0.1 };
+        let pose = Pose {
+            x_m: 0.0,
+            y_m: 0.0,
+            theta_rad: -PI + 0.1,
+        };
         let (s, c) = math::sin_cos(pose.theta_rad);
         let err = Errors::new(&pose, Point::default(), PI - 0.1, s, c);
         assert!((err.e_theta_rad + 0.2).abs() < 1e-5, "{}", err.e_theta_rad);
@@ -119,11 +140,19 @@ mod tests {
 
     #[test]
     fn test_eq16_by_hand() {
-        let gains = Gains { k1: 0.5, k2: 0.5, k3: 1.0 };
-        let err = Errors { p: Vector2::zeros(), e: Vector2::new(2.0, -1.0), e_theta_rad: 0.5 };
+        let gains = Gains {
+            k1: 0.5,
+            k2: 0.5,
+            k3: 1.0,
+        };
+        let err = Errors {
+            p: Vector2::zeros(),
+            e: Vector2::new(2.0, -1.0),
+            e_theta_rad: 0.5,
+        };
         let terms = control(&gains, &err, Vector2::new(0.4, 0.2), 0.1, 0.01);
         let v_track = 0.1 * 0.5f32.cos() + 0.5 * 2.0;
-        let w_track = 0.01 + 0.5 * -1.0 + 1.0 * 0.5;
+        let w_track = 0.01 - 0.5 * 1.0 + 1.0 * 0.5;
         assert!((terms.tracking.v_mps - v_track).abs() < 1e-6);
         assert!((terms.tracking.omega_radps - w_track).abs() < 1e-6);
         assert!((terms.repulsion.v_mps - 0.2).abs() < 1e-6);
@@ -138,8 +167,16 @@ mod tests {
         assert_eq!(sgn_leader(0.1), 1.0);
         assert_eq!(sgn_leader(-0.1), -1.0);
         // With v_l = 0 the lateral correction is still there.
-        let gains = Gains { k1: 0.5, k2: 0.5, k3: 1.0 };
-        let err = Errors { p: Vector2::zeros(), e: Vector2::new(0.0, 1.0), e_theta_rad: 0.0 };
+        let gains = Gains {
+            k1: 0.5,
+            k2: 0.5,
+            k3: 1.0,
+        };
+        let err = Errors {
+            p: Vector2::zeros(),
+            e: Vector2::new(0.0, 1.0),
+            e_theta_rad: 0.0,
+        };
         assert!((control(&gains, &err, Vector2::zeros(), 0.0, 0.0).total.omega_radps - 0.5).abs() < 1e-6);
         // Reversing leader flips the lateral correction.
         assert!((control(&gains, &err, Vector2::zeros(), -0.1, 0.0).total.omega_radps + 0.5).abs() < 1e-6);

@@ -80,7 +80,10 @@ pub struct Wheels {
 impl Pose {
     /// The position part of the pose.
     pub fn position(&self) -> Point {
-        Point { x_m: self.x_m, y_m: self.y_m }
+        Point {
+            x_m: self.x_m,
+            y_m: self.y_m,
+        }
     }
 
     /// True when every component is a finite number.
@@ -116,7 +119,10 @@ impl Reference {
     /// A leader standing still at the origin with heading 0 and a goal at
     /// (x, y): point stabilisation, handy for tests and examples.
     pub fn fixed_goal(x_m: f32, y_m: f32) -> Self {
-        Reference { leader: LeaderState::default(), displacement: Point { x_m, y_m } }
+        Reference {
+            leader: LeaderState::default(),
+            displacement: Point { x_m, y_m },
+        }
     }
 
     /// Eq. (2): the goal position x_id = x_l + d_ix, y_id = y_l + d_iy.
@@ -136,7 +142,10 @@ impl Reference {
 impl Sensors {
     /// Sensors with the given pose and no neighbours.
     pub fn new(pose: Pose) -> Self {
-        Sensors { pose, neighbours: Neighbours::new() }
+        Sensors {
+            pose,
+            neighbours: Neighbours::new(),
+        }
     }
 }
 

@@ -35,7 +35,10 @@ pub fn scale_factor(w: Wheels, platform: &Platform) -> f32 {
 /// Eq. (41): u_iws = s_i·u_iw. Both wheels get the same factor, so the ratio
 /// ω_R/ω_L, and with it the path curvature ω/v, is kept.
 pub fn scale(w: Wheels, s: f32) -> Wheels {
-    Wheels { right_radps: s * w.right_radps, left_radps: s * w.left_radps }
+    Wheels {
+        right_radps: s * w.right_radps,
+        left_radps: s * w.left_radps,
+    }
 }
 
 #[cfg(test)]
@@ -46,35 +49,80 @@ mod tests {
     fn test_kinematics_round_trip_by_hand() {
         let p = Platform::paper(false);
         // Pure rotation at 1 rad/s: wheels ±(0.074/0.01225).
-        let w = from_unicycle(Unicycle { v_mps: 0.0, omega_radps: 1.0 }, &p);
+        let w = from_unicycle(
+            Unicycle {
+                v_mps: 0.0,
+                omega_radps: 1.0,
+            },
+            &p,
+        );
         assert!((w.right_radps - 0.074 / 0.01225).abs() < 1e-4);
         assert!((w.left_radps + 0.074 / 0.01225).abs() < 1e-4);
-        let u = to_unicycle(from_unicycle(Unicycle { v_mps: 0.3, omega_radps: -0.7 }, &p), &p);
+        let u = to_unicycle(
+            from_unicycle(
+                Unicycle {
+                    v_mps: 0.3,
+                    omega_radps: -0.7,
+                },
+                &p,
+            ),
+            &p,
+        );
         assert!((u.v_mps - 0.3).abs() < 1e-6 && (u.omega_radps + 0.7).abs() < 1e-5);
     }
 
     #[test]
     fn test_scaling_bounds_wheels_and_keeps_ratio() {
         let p = Platform::paper(true);
-        for (v, w) in [(5.0f32, 0.3f32), (-2.0, 40.0), (0.1, -100.0), (0.59, 0.0), (1000.0, 1000.0)] {
-            let raw = from_unicycle(Unicycle { v_mps: v, omega_radps: w }, &p);
+        for (v, w) in [
+            (5.0f32, 0.3f32),
+            (-2.0, 40.0),
+            (0.1, -100.0),
+            (0.59, 0.0),
+            (1000.0, 1000.0),
+        ] {
+            let raw = from_unicycle(
+                Unicycle {
+                    v_mps: v,
+                    omega_radps: w,
+                },
+                &p,
+            );
             let s = scale_factor(raw, &p);
             let out = scale(raw, s);
             assert!(out.max_abs_radps() <= 48.6 * (1.0 + 1e-6), "v={v} w={w}: {out:?}");
             assert!(s > 0.0 && s <= 1.0);
             // Same ratio, hence same curvature.
-            assert!((out.right_radps * raw.left_radps - out.left_radps * raw.right_radps).abs() <= 1e-3 * raw.max_abs_radps());
+            assert!(
+                (out.right_radps * raw.left_radps - out.left_radps * raw.right_radps).abs()
+                    <= 1e-3 * raw.max_abs_radps()
+            );
             let (u0, u1) = (to_unicycle(raw, &p), to_unicycle(out, &p));
-            assert!((u0.omega_radps * u1.v_mps - u1.omega_radps * u0.v_mps).abs() < 1e-3 * (u0.v_mps.abs() + u0.omega_radps.abs()));
+            assert!(
+                (u0.omega_radps * u1.v_mps - u1.omega_radps * u0.v_mps).abs()
+                    < 1e-3 * (u0.v_mps.abs() + u0.omega_radps.abs())
+            );
         }
     }
 
     #[test]
     fn test_no_scaling_below_limit_or_when_disabled() {
         let p = Platform::paper(true);
-        let raw = from_unicycle(Unicycle { v_mps: 0.1, omega_radps: 0.1 }, &p);
+        let raw = from_unicycle(
+            Unicycle {
+                v_mps: 0.1,
+                omega_radps: 0.1,
+            },
+            &p,
+        );
         assert_eq!(scale_factor(raw, &p), 1.0);
-        let fast = from_unicycle(Unicycle { v_mps: 5.0, omega_radps: 0.0 }, &p);
+        let fast = from_unicycle(
+            Unicycle {
+                v_mps: 5.0,
+                omega_radps: 0.0,
+            },
+            &p,
+        );
         assert_eq!(scale_factor(fast, &Platform::paper(false)), 1.0);
         // Top speed of the paper's platform: ω_max·ρ = 48.6 × 0.01225 ≈ 0.595 m/s.
         let top = to_unicycle(scale(fast, scale_factor(fast, &p)), &p);

@@ -26,7 +26,11 @@ impl Leader {
         let half = 0.5 * self.omega_radps * t_s;
         let chord = self.v_mps * t_s * sinc(half);
         let mid = self.theta_rad + half;
-        (self.x_m + chord * mid.cos(), self.y_m + chord * mid.sin(), self.theta_rad + self.omega_radps * t_s)
+        (
+            self.x_m + chord * mid.cos(),
+            self.y_m + chord * mid.sin(),
+            self.theta_rad + self.omega_radps * t_s,
+        )
     }
 
     /// The leader state the robots receive at `t_s`, in f32. The heading is
@@ -50,7 +54,13 @@ mod tests {
 
     #[test]
     fn test_paper_leader_circle() {
-        let l = Leader { x_m: 0.0, y_m: 0.0, theta_rad: 0.0, v_mps: 0.1, omega_radps: 0.01 };
+        let l = Leader {
+            x_m: 0.0,
+            y_m: 0.0,
+            theta_rad: 0.0,
+            v_mps: 0.1,
+            omega_radps: 0.01,
+        };
         let (x, y, th) = l.pose_at(std::f64::consts::PI / 0.01 / 2.0);
         assert!((x - 10.0).abs() < 1e-9 && (y - 10.0).abs() < 1e-9);
         assert!((th - std::f64::consts::FRAC_PI_2).abs() < 1e-12);

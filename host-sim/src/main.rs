@@ -10,7 +10,11 @@ use std::process::ExitCode;
 use std::time::Instant as WallClock;
 
 #[derive(Parser)]
-#[command(name = "host-sim", version, about = "Lockstep simulator for the Kowalczyk (2019) swarm firmware")]
+#[command(
+    name = "host-sim",
+    version,
+    about = "Lockstep simulator for the Kowalczyk (2019) swarm firmware"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -48,7 +52,12 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Run { scenario, seed, out, quiet } => run(&scenario, seed, out, quiet),
+        Command::Run {
+            scenario,
+            seed,
+            out,
+            quiet,
+        } => run(&scenario, seed, out, quiet),
         Command::Bench { scenario, seed, repeat } => bench(&scenario, seed, repeat),
     };
     match result {

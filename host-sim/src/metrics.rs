@@ -99,8 +99,20 @@ impl Metrics {
     pub fn errors(&mut self, t_s: f64, max_error_m: f64) {
         self.last_sample_s = t_s;
         self.last_max_error_m = max_error_m;
-        track(max_error_m, self.tolerance_m, t_s, &mut self.last_miss_s, &mut self.first_hit_after_miss_s);
-        track(max_error_m, self.coarse_tolerance_m, t_s, &mut self.last_coarse_miss_s, &mut self.first_coarse_hit_after_miss_s);
+        track(
+            max_error_m,
+            self.tolerance_m,
+            t_s,
+            &mut self.last_miss_s,
+            &mut self.first_hit_after_miss_s,
+        );
+        track(
+            max_error_m,
+            self.coarse_tolerance_m,
+            t_s,
+            &mut self.last_coarse_miss_s,
+            &mut self.first_coarse_hit_after_miss_s,
+        );
     }
 
     /// One robot's control step at `t_s`.
@@ -128,7 +140,11 @@ impl Metrics {
         Figures {
             convergence_time_s: self.first_hit_after_miss_s,
             coarse_convergence_time_s: self.first_coarse_hit_after_miss_s,
-            last_freeze_end_s: if frozen_at_end > 0 { Some(end_s) } else { self.last_freeze_end_s },
+            last_freeze_end_s: if frozen_at_end > 0 {
+                Some(end_s)
+            } else {
+                self.last_freeze_end_s
+            },
             robots_frozen_at_end: frozen_at_end,
             frozen_fraction: self.frozen_samples.iter().map(|&c| c as f64 / steps).sum::<f64>() / self.n.max(1) as f64,
             min_pair_distance_m: self.min_pair_distance_m,

@@ -41,7 +41,11 @@ mod tests {
 
     #[test]
     fn test_straight_line() {
-        let mut p = PlantState { x_m: 1.0, y_m: 2.0, theta_rad: std::f64::consts::FRAC_PI_2 };
+        let mut p = PlantState {
+            x_m: 1.0,
+            y_m: 2.0,
+            theta_rad: std::f64::consts::FRAC_PI_2,
+        };
         p.advance(0.5, 0.0, 2.0);
         assert!((p.x_m - 1.0).abs() < 1e-12 && (p.y_m - 3.0).abs() < 1e-12);
     }
@@ -51,9 +55,17 @@ mod tests {
         // v = 0.1, ω = 0.01: a circle of radius 10 m. After π/ω seconds, the
         // robot is on the far side: (0, 20).
         let t_half = std::f64::consts::PI / 0.01;
-        let mut one = PlantState { x_m: 0.0, y_m: 0.0, theta_rad: 0.0 };
+        let mut one = PlantState {
+            x_m: 0.0,
+            y_m: 0.0,
+            theta_rad: 0.0,
+        };
         one.advance(0.1, 0.01, t_half);
-        let mut many = PlantState { x_m: 0.0, y_m: 0.0, theta_rad: 0.0 };
+        let mut many = PlantState {
+            x_m: 0.0,
+            y_m: 0.0,
+            theta_rad: 0.0,
+        };
         let n = 31416;
         for _ in 0..n {
             many.advance(0.1, 0.01, t_half / n as f64);

@@ -109,7 +109,10 @@ impl Summary {
             "  closest approach: {:.3} m   collisions: {}   goal swaps: {}\n",
             self.min_pair_distance_m, self.collisions, self.goal_swaps
         );
-        out += &format!("  fastest wheel: {:.1} rad/s   faults: {}\n", self.max_wheel_speed_radps, self.faults);
+        out += &format!(
+            "  fastest wheel: {:.1} rad/s   faults: {}\n",
+            self.max_wheel_speed_radps, self.faults
+        );
         for w in &self.warnings {
             out += &format!("  warning: {w}\n");
         }

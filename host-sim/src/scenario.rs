@@ -27,14 +27,21 @@ pub struct ScenarioError {
 
 impl fmt::Display for ScenarioError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        if self.key.is_empty() { write!(f, "{}", self.message) } else { write!(f, "`{}`: {}", self.key, self.message) }
+        if self.key.is_empty() {
+            write!(f, "{}", self.message)
+        } else {
+            write!(f, "`{}`: {}", self.key, self.message)
+        }
     }
 }
 
 impl std::error::Error for ScenarioError {}
 
 fn err(key: &str, message: impl Into<String>) -> ScenarioError {
-    ScenarioError { key: key.to_string(), message: message.into() }
+    ScenarioError {
+        key: key.to_string(),
+        message: message.into(),
+    }
 }
 
 /// How goals are assigned to robots at t = 0: the paper's permutation P(0).
@@ -140,7 +147,7 @@ pub struct SimSection {
 }
 
 /// `[exchange]`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct ExchangeSection {
     /// Distributed goal exchange (Sections 5–9).
@@ -183,7 +190,13 @@ impl Default for SwarmSection {
 
 impl Default for LeaderSection {
     fn default() -> Self {
-        LeaderSection { x_m: 0.0, y_m: 0.0, theta_rad: 0.0, v_mps: 0.1, omega_radps: 0.01 }
+        LeaderSection {
+            x_m: 0.0,
+            y_m: 0.0,
+            theta_rad: 0.0,
+            v_mps: 0.1,
+            omega_radps: 0.01,
+        }
     }
 }
 
@@ -224,12 +237,6 @@ impl Default for SimSection {
             convergence_tolerance_m: 0.05,
             coarse_convergence_tolerance_m: 0.5,
         }
-    }
-}
-
-impl Default for ExchangeSection {
-    fn default() -> Self {
-        ExchangeSection { enabled: false }
     }
 }
 
@@ -290,14 +297,19 @@ pub struct Scenario {
 impl Scenario {
     /// Reads and validates a scenario file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|e| err("", format!("cannot read {}: {e}", path.display())))?;
-        let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into());
+        let text =
+            std::fs::read_to_string(path).map_err(|e| err("", format!("cannot read {}: {e}", path.display())))?;
+        let name = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "scenario".into());
         Self::parse(&name, &text)
     }
 
     /// Parses and validates scenario text.
     pub fn parse(name: &str, text: &str) -> Result<Self, ScenarioError> {
-        let file: ScenarioFile = toml::from_str(text).map_err(|e| err("", format!("{name}: {}", e.to_string().trim_end())))?;
+        let file: ScenarioFile =
+            toml::from_str(text).map_err(|e| err("", format!("{name}: {}", e.to_string().trim_end())))?;
         Self::from_file(name, file)
     }
 
@@ -317,14 +329,26 @@ impl Scenario {
         }
         finite_positive("swarm.sensing_range_m", s.sensing_range_m)?;
         if s.sensing_range_m < f.control.avoidance_radius_m {
-            return Err(err("swarm.sensing_range_m", "must be at least control.avoidance_radius_m (Section 3: sensors reach at least R)"));
+            return Err(err(
+                "swarm.sensing_range_m",
+                "must be at least control.avoidance_radius_m (Section 3: sensors reach at least R)",
+            ));
         }
         let l = &f.leader;
-        for (k, v) in [("leader.x_m", l.x_m), ("leader.y_m", l.y_m), ("leader.theta_rad", l.theta_rad), ("leader.v_mps", l.v_mps), ("leader.omega_radps", l.omega_radps)] {
+        for (k, v) in [
+            ("leader.x_m", l.x_m),
+            ("leader.y_m", l.y_m),
+            ("leader.theta_rad", l.theta_rad),
+            ("leader.v_mps", l.v_mps),
+            ("leader.omega_radps", l.omega_radps),
+        ] {
             finite(k, v)?;
         }
         finite_positive("sim.convergence_tolerance_m", f.sim.convergence_tolerance_m)?;
-        finite_positive("sim.coarse_convergence_tolerance_m", f.sim.coarse_convergence_tolerance_m)?;
+        finite_positive(
+            "sim.coarse_convergence_tolerance_m",
+            f.sim.coarse_convergence_tolerance_m,
+        )?;
         let warnings = assumption1_warnings(&goals, f.control.avoidance_radius_m);
         Ok(Scenario {
             name: name.to_string(),
@@ -336,7 +360,13 @@ impl Scenario {
             start_half_width_m: s.start_half_width_m,
             start_min_separation_m: sep,
             sensing_range_m: s.sensing_range_m,
-            leader: Leader { x_m: l.x_m, y_m: l.y_m, theta_rad: l.theta_rad, v_mps: l.v_mps, omega_radps: l.omega_radps },
+            leader: Leader {
+                x_m: l.x_m,
+                y_m: l.y_m,
+                theta_rad: l.theta_rad,
+                v_mps: l.v_mps,
+                omega_radps: l.omega_radps,
+            },
             control,
             platform,
             duration_s: f.sim.duration_s,
@@ -356,24 +386,42 @@ impl Scenario {
 }
 
 fn finite(key: &str, v: f64) -> Result<(), ScenarioError> {
-    if v.is_finite() { Ok(()) } else { Err(err(key, "must be a finite number")) }
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(err(key, "must be a finite number"))
+    }
 }
 
 fn finite_positive(key: &str, v: f64) -> Result<(), ScenarioError> {
     finite(key, v)?;
-    if v > 0.0 { Ok(()) } else { Err(err(key, format!("must be positive, got {v}"))) }
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(err(key, format!("must be positive, got {v}")))
+    }
 }
 
 fn f32_of(key: &str, v: f64) -> Result<f32, ScenarioError> {
     let x = v as f32;
-    if v.is_finite() && !x.is_finite() { Err(err(key, "is too large for f32")) } else { Ok(x) }
+    if v.is_finite() && !x.is_finite() {
+        Err(err(key, "is too large for f32"))
+    } else {
+        Ok(x)
+    }
 }
 
 fn control_params(c: &ControlSection) -> Result<ControlParams, ScenarioError> {
-    for (k, v) in [("control.k1", c.k1), ("control.k2", c.k2), ("control.k3", c.k3), ("control.t_u_s", c.t_u_s)] {
+    for (k, v) in [
+        ("control.k1", c.k1),
+        ("control.k2", c.k2),
+        ("control.k3", c.k3),
+        ("control.t_u_s", c.t_u_s),
+    ] {
         finite_positive(k, v)?;
     }
-    let refresh_period = Duration::from_secs_f32(c.t_u_s as f32).ok_or_else(|| err("control.t_u_s", "is out of range"))?;
+    let refresh_period =
+        Duration::from_secs_f32(c.t_u_s as f32).ok_or_else(|| err("control.t_u_s", "is out of range"))?;
     let p = ControlParams {
         k1: f32_of("control.k1", c.k1)?,
         k2: f32_of("control.k2", c.k2)?,
@@ -401,7 +449,8 @@ fn platform(p: &PlatformSection) -> Result<Platform, ScenarioError> {
         wheel_speed_max_radps: f32_of("platform.wheel_speed_max_radps", p.wheel_speed_max_radps)?,
         saturate: p.saturate,
     };
-    plat.validate().map_err(|e| err(&format!("platform.{}", e.param), e.reason))?;
+    plat.validate()
+        .map_err(|e| err(&format!("platform.{}", e.param), e.reason))?;
     Ok(plat)
 }
 
@@ -411,7 +460,10 @@ fn robots(s: &SwarmSection) -> Result<usize, ScenarioError> {
     }
     // Robot ids are u16 on the radio.
     if s.robots > u16::MAX as i64 {
-        return Err(err("swarm.robots", format!("must be at most {}, got {}", u16::MAX, s.robots)));
+        return Err(err(
+            "swarm.robots",
+            format!("must be at most {}, got {}", u16::MAX, s.robots),
+        ));
     }
     Ok(s.robots as usize)
 }
@@ -419,7 +471,10 @@ fn robots(s: &SwarmSection) -> Result<usize, ScenarioError> {
 fn goals(s: &SwarmSection, n: usize) -> Result<Vec<[f64; 2]>, ScenarioError> {
     if let Some(g) = &s.goals {
         if g.len() != n {
-            return Err(err("swarm.goals", format!("has {} entries but swarm.robots is {n}", g.len())));
+            return Err(err(
+                "swarm.goals",
+                format!("has {} entries but swarm.robots is {n}", g.len()),
+            ));
         }
         if g.iter().flatten().any(|v| !v.is_finite()) {
             return Err(err("swarm.goals", "entries must be finite numbers"));
@@ -439,8 +494,13 @@ fn goals(s: &SwarmSection, n: usize) -> Result<Vec<[f64; 2]>, ScenarioError> {
 fn start(s: &SwarmSection, n: usize) -> Result<Option<Vec<[f64; 3]>>, ScenarioError> {
     match &s.start {
         None => Ok(None),
-        Some(v) if v.len() != n => Err(err("swarm.start", format!("has {} entries but swarm.robots is {n}", v.len()))),
-        Some(v) if v.iter().flatten().any(|x| !x.is_finite()) => Err(err("swarm.start", "entries must be finite numbers")),
+        Some(v) if v.len() != n => Err(err(
+            "swarm.start",
+            format!("has {} entries but swarm.robots is {n}", v.len()),
+        )),
+        Some(v) if v.iter().flatten().any(|x| !x.is_finite()) => {
+            Err(err("swarm.start", "entries must be finite numbers"))
+        }
         Some(v) => Ok(Some(v.clone())),
     }
 }
@@ -449,17 +509,26 @@ fn assignment(a: &AssignmentSpec, n: usize) -> Result<Assignment, ScenarioError>
     match a {
         AssignmentSpec::Named(s) if s == "random" => Ok(Assignment::Random),
         AssignmentSpec::Named(s) if s == "identity" => Ok(Assignment::Identity),
-        AssignmentSpec::Named(s) => Err(err("swarm.assignment", format!("must be \"random\", \"identity\" or a list of goal indices, got \"{s}\""))),
+        AssignmentSpec::Named(s) => Err(err(
+            "swarm.assignment",
+            format!("must be \"random\", \"identity\" or a list of goal indices, got \"{s}\""),
+        )),
         AssignmentSpec::Explicit(p) => {
             if p.len() != n {
-                return Err(err("swarm.assignment", format!("has {} entries but swarm.robots is {n}", p.len())));
+                return Err(err(
+                    "swarm.assignment",
+                    format!("has {} entries but swarm.robots is {n}", p.len()),
+                ));
             }
             let mut seen = vec![false; n];
             for &g in p {
                 let ok = g >= 0 && (g as u64) < n as u64;
                 let idx = g as usize;
                 if !ok || seen[idx] {
-                    return Err(err("swarm.assignment", format!("is not a permutation of 0..{n}: goal {g} is out of range or repeated")));
+                    return Err(err(
+                        "swarm.assignment",
+                        format!("is not a permutation of 0..{n}: goal {g} is out of range or repeated"),
+                    ));
                 }
                 seen[idx] = true;
             }

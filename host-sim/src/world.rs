@@ -48,7 +48,14 @@ pub struct RunResult {
 pub fn initial_state(s: &Scenario) -> Result<(Vec<PlantState>, Vec<usize>), ScenarioError> {
     let mut rng = ChaCha8Rng::seed_from_u64(s.seed);
     let plants = match &s.start {
-        Some(v) => v.iter().map(|p| PlantState { x_m: p[0], y_m: p[1], theta_rad: p[2] }).collect(),
+        Some(v) => v
+            .iter()
+            .map(|p| PlantState {
+                x_m: p[0],
+                y_m: p[1],
+                theta_rad: p[2],
+            })
+            .collect(),
         None => random_starts(s, &mut rng)?,
     };
     let mut goal_of: Vec<usize> = (0..s.robots).collect();
@@ -79,20 +86,32 @@ fn random_starts(s: &Scenario, rng: &mut ChaCha8Rng) -> Result<Vec<PlantState>, 
             });
         }
         let p = [rng.random_range(-w..w), rng.random_range(-w..w)];
-        if pos.iter().all(|q| (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) >= sep2) {
+        if pos
+            .iter()
+            .all(|q| (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) >= sep2)
+        {
             pos.push(p);
         }
     }
     let pi = std::f64::consts::PI;
-    Ok(pos.into_iter().map(|p| PlantState { x_m: p[0], y_m: p[1], theta_rad: rng.random_range(-pi..pi) }).collect())
+    Ok(pos
+        .into_iter()
+        .map(|p| PlantState {
+            x_m: p[0],
+            y_m: p[1],
+            theta_rad: rng.random_range(-pi..pi),
+        })
+        .collect())
 }
 
 impl World {
     /// A world at t = 0 for the scenario.
     pub fn new(scenario: Scenario) -> Result<Self, ScenarioError> {
         let (plants, goal_of) = initial_state(&scenario)?;
-        let controller = Controller::new(scenario.control, scenario.platform)
-            .map_err(|e| ScenarioError { key: e.param.into(), message: e.reason.into() })?;
+        let controller = Controller::new(scenario.control, scenario.platform).map_err(|e| ScenarioError {
+            key: e.param.into(),
+            message: e.reason.into(),
+        })?;
         let n = scenario.robots;
         let metrics = Metrics::new(
             n,
@@ -145,7 +164,11 @@ impl World {
     fn sense(&mut self) {
         let range2 = self.scenario.sensing_range_m * self.scenario.sensing_range_m;
         for (s, p) in self.sensors.iter_mut().zip(&self.plants) {
-            s.pose = Pose { x_m: p.x_m as f32, y_m: p.y_m as f32, theta_rad: p.theta_rad as f32 };
+            s.pose = Pose {
+                x_m: p.x_m as f32,
+                y_m: p.y_m as f32,
+                theta_rad: p.theta_rad as f32,
+            };
             s.neighbours.clear();
         }
         let n = self.plants.len();
@@ -186,9 +209,21 @@ impl World {
         let leader = self.scenario.leader.state_at(t_s);
         for i in 0..self.plants.len() {
             let d = self.scenario.goals[self.goal_of[i]];
-            let reference = Reference { leader, displacement: Point { x_m: d[0] as f32, y_m: d[1] as f32 } };
+            let reference = Reference {
+                leader,
+                displacement: Point {
+                    x_m: d[0] as f32,
+                    y_m: d[1] as f32,
+                },
+            };
             let out = self.controllers[i].step(now, &self.sensors[i], &reference);
-            self.metrics.control(i, t_s, out.frozen, out.wheels.max_abs_radps() as f64, out.fault.is_some());
+            self.metrics.control(
+                i,
+                t_s,
+                out.frozen,
+                out.wheels.max_abs_radps() as f64,
+                out.fault.is_some(),
+            );
             self.outputs[i] = out;
         }
         let dt_s = self.scenario.dt.micros as f64 * 1e-6;
@@ -227,7 +262,7 @@ impl World {
         }
         let mut before = Vec::with_capacity(self.plants.len());
         while self.step < steps {
-            let sample = self.step % self.scenario.trace_every_steps == 0;
+            let sample = self.step.is_multiple_of(self.scenario.trace_every_steps);
             let t_s = self.t_s();
             if sample && trace.is_some() {
                 before.clone_from(&self.plants);
@@ -242,6 +277,10 @@ impl World {
         self.sense();
         let err = self.max_error_m(t_end);
         self.metrics.errors(t_end, err);
-        Ok(RunResult { steps, sim_time_s: t_end, figures: self.metrics.figures(t_end) })
+        Ok(RunResult {
+            steps,
+            sim_time_s: t_end,
+            figures: self.metrics.figures(t_end),
+        })
     }
 }

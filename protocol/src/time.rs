@@ -33,7 +33,9 @@ impl Instant {
 
     /// An instant from milliseconds.
     pub const fn from_millis(millis: u64) -> Self {
-        Instant { micros: millis.saturating_mul(1000) }
+        Instant {
+            micros: millis.saturating_mul(1000),
+        }
     }
 
     /// Seconds since the epoch, for control maths and reports.
@@ -43,7 +45,9 @@ impl Instant {
 
     /// Time elapsed since `earlier`; zero if `earlier` is later.
     pub const fn saturating_since(self, earlier: Instant) -> Duration {
-        Duration { micros: self.micros.saturating_sub(earlier.micros) }
+        Duration {
+            micros: self.micros.saturating_sub(earlier.micros),
+        }
     }
 }
 
@@ -58,16 +62,20 @@ impl Duration {
 
     /// A duration from milliseconds.
     pub const fn from_millis(millis: u64) -> Self {
-        Duration { micros: millis.saturating_mul(1000) }
+        Duration {
+            micros: millis.saturating_mul(1000),
+        }
     }
 
     /// A duration from seconds, rounded to the microsecond. Negative or
     /// non-finite input gives `None`.
     pub fn from_secs_f32(secs: f32) -> Option<Self> {
-        if !secs.is_finite() || secs < 0.0 || secs > 1.8e13 {
+        if !secs.is_finite() || !(0.0..=1.8e13).contains(&secs) {
             return None;
         }
-        Some(Duration { micros: (secs * 1e6 + 0.5) as u64 })
+        Some(Duration {
+            micros: (secs * 1e6 + 0.5) as u64,
+        })
     }
 
     /// Length in seconds.
@@ -79,7 +87,9 @@ impl Duration {
 impl Add<Duration> for Instant {
     type Output = Instant;
     fn add(self, rhs: Duration) -> Instant {
-        Instant { micros: self.micros.saturating_add(rhs.micros) }
+        Instant {
+            micros: self.micros.saturating_add(rhs.micros),
+        }
     }
 }
 
@@ -99,7 +109,9 @@ impl Sub<Instant> for Instant {
 impl Add for Duration {
     type Output = Duration;
     fn add(self, rhs: Duration) -> Duration {
-        Duration { micros: self.micros.saturating_add(rhs.micros) }
+        Duration {
+            micros: self.micros.saturating_add(rhs.micros),
+        }
     }
 }
 
@@ -131,6 +143,9 @@ mod tests {
         let t = Instant::from_millis(5);
         assert_eq!(Instant::ZERO - t, Duration::ZERO);
         assert_eq!(t - Instant::ZERO, Duration::from_millis(5));
-        assert_eq!(Instant::from_micros(u64::MAX) + Duration::from_micros(1), Instant::from_micros(u64::MAX));
+        assert_eq!(
+            Instant::from_micros(u64::MAX) + Duration::from_micros(1),
+            Instant::from_micros(u64::MAX)
+        );
     }
 }

@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Every test and check of the project. Installs what a fresh machine lacks.
+# Usage: ./tests/check.sh
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+step() { printf '\n==> %s\n' "$*"; }
+
+step "toolchain: thumbv7em-none-eabihf target, rustfmt, clippy"
+rustup target add thumbv7em-none-eabihf
+rustup component add rustfmt clippy
+
+step "format"
+cargo fmt --all -- --check
+
+step "lints (warnings are errors)"
+cargo clippy --workspace --all-targets -- -D warnings
+
+step "firmware and protocol cross-compile for the Cortex-M4F"
+cargo build -p firmware -p protocol --target thumbv7em-none-eabihf --release
+
+step "tests (release: the 48-robot scenarios run in them)"
+cargo test --workspace --release
