@@ -12,6 +12,7 @@ pub mod metrics;
 pub mod plant;
 pub mod report;
 pub mod scenario;
+pub mod sweep;
 pub mod world;
 
 pub use scenario::{Scenario, ScenarioError};

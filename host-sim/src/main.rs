@@ -36,6 +36,17 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Run one scenario over seeds 1..=N and print the spread of its figures.
+    Sweep {
+        /// Scenario TOML file.
+        scenario: PathBuf,
+        /// Number of seeds (1..=N).
+        #[arg(long, default_value_t = 20)]
+        seeds: u64,
+        /// Write sweep.json here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Time the simulation loop (no file output): median of repeated runs.
     Bench {
         /// Scenario TOML file.
@@ -58,6 +69,7 @@ fn main() -> ExitCode {
             out,
             quiet,
         } => run(&scenario, seed, out, quiet),
+        Command::Sweep { scenario, seeds, out } => sweep(&scenario, seeds, out),
         Command::Bench { scenario, seed, repeat } => bench(&scenario, seed, repeat),
     };
     match result {
@@ -143,5 +155,39 @@ fn bench(path: &Path, seed: Option<u64>, repeat: u32) -> Result<ExitCode, AnyErr
         times[0],
         times[times.len() - 1]
     );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+fn sweep(path: &Path, seeds: u64, out: Option<PathBuf>) -> Result<ExitCode, AnyError> {
+    let s = load(path, None)?;
+    if seeds == 0 {
+        return Err("--seeds must be at least 1".into());
+    }
+    let seed_list: Vec<u64> = (1..=seeds).collect();
+    let r = host_sim::sweep::sweep(&s, &seed_list, threads())?;
+    println!("{} over seeds 1..={seeds}: median (min–max)", r.scenario);
+    println!(
+        "  convergence time (0.05 m): {} s, converged {}/{}",
+        r.convergence_time_s.cell(1),
+        r.converged,
+        seeds
+    );
+    println!("  convergence time (0.5 m):  {} s", r.coarse_convergence_time_s.cell(1));
+    println!("  last freeze end:           {} s", r.last_freeze_end_s.cell(1));
+    println!("  frozen fraction:           {}", r.frozen_fraction.cell(3));
+    println!("  min pair distance:         {} m", r.min_pair_distance_m.cell(3));
+    println!("  goal swaps:                {}", r.goal_swaps.cell(0));
+    println!("  collisions (all seeds):    {}", r.collisions_total);
+    if let Some(dir) = out {
+        fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        let p = dir.join("sweep.json");
+        fs::write(&p, serde_json::to_string_pretty(&r)? + "\n")
+            .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+        println!("  wrote {}", p.display());
+    }
     Ok(ExitCode::SUCCESS)
 }
