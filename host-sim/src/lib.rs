@@ -7,8 +7,12 @@
 //! over `dt` with the command held. Everything is driven by one seed; nothing
 //! depends on the wall clock, hash order or threads.
 
+pub mod checker;
+pub mod compare;
+pub mod flash;
 pub mod leader;
 pub mod metrics;
+pub mod network;
 pub mod plant;
 pub mod report;
 pub mod scenario;

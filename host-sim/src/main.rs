@@ -47,6 +47,19 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Run the paper's three simulations over seeds 1..=N; print the table
+    /// beside the paper's values and write compare.json and compare.md.
+    Compare {
+        /// Number of seeds.
+        #[arg(long, default_value_t = 20)]
+        seeds: u64,
+        /// Output folder (default: out/compare).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Folder holding paper-sim1.toml, paper-sim2.toml and paper-sim3.toml.
+        #[arg(long, default_value = "scenarios")]
+        scenarios: PathBuf,
+    },
     /// Time the simulation loop (no file output): median of repeated runs.
     Bench {
         /// Scenario TOML file.
@@ -70,6 +83,7 @@ fn main() -> ExitCode {
             quiet,
         } => run(&scenario, seed, out, quiet),
         Command::Sweep { scenario, seeds, out } => sweep(&scenario, seeds, out),
+        Command::Compare { seeds, out, scenarios } => compare(seeds, out, &scenarios),
         Command::Bench { scenario, seed, repeat } => bench(&scenario, seed, repeat),
     };
     match result {
@@ -189,5 +203,21 @@ fn sweep(path: &Path, seeds: u64, out: Option<PathBuf>) -> Result<ExitCode, AnyE
             .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
         println!("  wrote {}", p.display());
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn compare(seeds: u64, out: Option<PathBuf>, scenarios: &Path) -> Result<ExitCode, AnyError> {
+    if seeds == 0 {
+        return Err("--seeds must be at least 1".into());
+    }
+    let c = host_sim::compare::compare(scenarios, seeds, threads())?;
+    let md = c.markdown();
+    print!("{md}");
+    let dir = out.unwrap_or_else(|| PathBuf::from("out").join("compare"));
+    fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    fs::write(dir.join("compare.md"), &md).map_err(|e| format!("cannot write compare.md: {e}"))?;
+    fs::write(dir.join("compare.json"), serde_json::to_string_pretty(&c)? + "\n")
+        .map_err(|e| format!("cannot write compare.json: {e}"))?;
+    println!("\nwrote {} and {}", dir.join("compare.md").display(), dir.join("compare.json").display());
     Ok(ExitCode::SUCCESS)
 }

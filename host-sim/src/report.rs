@@ -40,6 +40,26 @@ pub struct Summary {
     pub collisions: usize,
     /// Committed goal swaps.
     pub goal_swaps: u64,
+    /// Exchanges that ended without a swap.
+    pub swap_aborts: u64,
+    /// Frames handed to the radio.
+    pub frames_sent: u64,
+    /// Bytes handed to the radio.
+    pub bytes_sent: u64,
+    /// Durable writes after which ownership was not a permutation (must be 0).
+    pub assignment_violations: u64,
+    /// Committed swaps that did not lower the squared-error sum at the
+    /// decision instant (Propositions 2 and 3; must be 0).
+    pub proposition_violations: u64,
+    /// Committed swaps that raised the squared-error sum on the true positions
+    /// at commit (stale vote positions under delay; not a failure).
+    pub stale_position_increases: u64,
+    /// Longest time a robot's durable record said it was in doubt.
+    pub max_in_doubt_s: f64,
+    /// Frames the protocol rejected.
+    pub frames_rejected: u64,
+    /// The first violation, if any.
+    pub first_violation: Option<String>,
     /// Largest wheel speed sent to a motor.
     pub max_wheel_speed_radps: f64,
     /// Largest position error at the end.
@@ -71,7 +91,16 @@ impl Summary {
             frozen_fraction: f.frozen_fraction,
             min_pair_distance_m: f.min_pair_distance_m,
             collisions: f.collisions,
-            goal_swaps: 0,
+            goal_swaps: r.exchange.goal_swaps,
+            swap_aborts: r.exchange.swap_aborts,
+            frames_sent: r.net.frames_sent,
+            bytes_sent: r.net.bytes_sent,
+            assignment_violations: r.exchange.assignment_violations,
+            proposition_violations: r.exchange.proposition_violations,
+            stale_position_increases: r.exchange.stale_position_increases,
+            max_in_doubt_s: r.exchange.max_in_doubt_s,
+            frames_rejected: r.exchange.frames_rejected,
+            first_violation: r.exchange.first_violation.clone(),
             max_wheel_speed_radps: f.max_wheel_speed_radps,
             final_max_error_m: f.final_max_error_m,
             faults: f.faults,
@@ -113,6 +142,19 @@ impl Summary {
             "  fastest wheel: {:.1} rad/s   faults: {}\n",
             self.max_wheel_speed_radps, self.faults
         );
+        if self.frames_sent > 0 {
+            out += &format!(
+                "  exchange: {} swaps, {} aborts, {} frames ({} bytes), longest in doubt {:.3} s\n",
+                self.goal_swaps, self.swap_aborts, self.frames_sent, self.bytes_sent, self.max_in_doubt_s
+            );
+            out += &format!(
+                "  checkers: {} assignment violations, {} proposition violations\n",
+                self.assignment_violations, self.proposition_violations
+            );
+        }
+        if let Some(v) = &self.first_violation {
+            out += &format!("  FIRST VIOLATION: {v}\n");
+        }
         for w in &self.warnings {
             out += &format!("  warning: {w}\n");
         }

@@ -147,11 +147,62 @@ pub struct SimSection {
 }
 
 /// `[exchange]`.
-#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ExchangeSection {
     /// Distributed goal exchange (Sections 5–9).
     pub enabled: bool,
+    /// Each idle robot proposes one exchange per period.
+    pub period_s: f64,
+    /// Exponent n of criterion (40); 2 is eq. (32).
+    pub exponent_n: i64,
+    /// Propose (and unacknowledged Decision) retransmission interval.
+    pub retransmit_s: f64,
+    /// Propose copies before giving up.
+    pub propose_attempts: i64,
+    /// Interval between Queries of a robot in doubt.
+    pub query_interval_s: f64,
+    /// One-way radio latency (0: within the control tick, as in the paper).
+    pub latency_s: f64,
+    /// Extra uniform delay in [0, jitter_s]; reorders frames.
+    pub jitter_s: f64,
+    /// Frame loss probability.
+    pub loss: f64,
+    /// Frame duplication probability.
+    pub duplicate: f64,
+    /// Radio range; robots farther apart cannot exchange. Absent: unlimited.
+    pub range_m: Option<f64>,
+}
+
+impl Default for ExchangeSection {
+    fn default() -> Self {
+        ExchangeSection {
+            enabled: false,
+            period_s: 0.1,
+            exponent_n: 2,
+            retransmit_s: 0.05,
+            propose_attempts: 4,
+            query_interval_s: 0.2,
+            latency_s: 0.0,
+            jitter_s: 0.0,
+            loss: 0.0,
+            duplicate: 0.0,
+            range_m: None,
+        }
+    }
+}
+
+/// The validated `[exchange]` section.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Exchange {
+    /// On or off.
+    pub enabled: bool,
+    /// Attempt period.
+    pub period: Duration,
+    /// Protocol tuning.
+    pub swap: protocol::swap::SwapConfig,
+    /// The radio.
+    pub net: crate::network::NetConfig,
 }
 
 /// The file as written.
@@ -288,8 +339,8 @@ pub struct Scenario {
     pub convergence_tolerance_m: f64,
     /// Coarse convergence tolerance.
     pub coarse_convergence_tolerance_m: f64,
-    /// Goal exchange on.
-    pub exchange_enabled: bool,
+    /// Goal exchange and radio settings.
+    pub exchange: Exchange,
     /// Warnings found while validating (e.g. Assumption 1).
     pub warnings: Vec<String>,
 }
@@ -374,7 +425,7 @@ impl Scenario {
             trace_every_steps,
             convergence_tolerance_m: f.sim.convergence_tolerance_m,
             coarse_convergence_tolerance_m: f.sim.coarse_convergence_tolerance_m,
-            exchange_enabled: f.exchange.enabled,
+            exchange: exchange(&f.exchange)?,
             warnings,
         })
     }
@@ -537,6 +588,47 @@ fn assignment(a: &AssignmentSpec, n: usize) -> Result<Assignment, ScenarioError>
     }
 }
 
+fn duration_of(key: &str, secs: f64, allow_zero: bool) -> Result<Duration, ScenarioError> {
+    finite(key, secs)?;
+    if secs < 0.0 || (!allow_zero && secs == 0.0) {
+        return Err(err(key, if allow_zero { "must not be negative" } else { "must be positive" }));
+    }
+    Duration::from_secs_f32(secs as f32).ok_or_else(|| err(key, "is out of range"))
+}
+
+fn probability(key: &str, p: f64) -> Result<f64, ScenarioError> {
+    if p.is_finite() && (0.0..=1.0).contains(&p) { Ok(p) } else { Err(err(key, format!("must be in [0, 1], got {p}"))) }
+}
+
+fn exchange(e: &ExchangeSection) -> Result<Exchange, ScenarioError> {
+    if !(1..=8).contains(&e.exponent_n) {
+        return Err(err("exchange.exponent_n", format!("must be an integer from 1 to 8, got {}", e.exponent_n)));
+    }
+    if !(1..=100).contains(&e.propose_attempts) {
+        return Err(err("exchange.propose_attempts", format!("must be from 1 to 100, got {}", e.propose_attempts)));
+    }
+    if let Some(r) = e.range_m {
+        finite_positive("exchange.range_m", r)?;
+    }
+    Ok(Exchange {
+        enabled: e.enabled,
+        period: duration_of("exchange.period_s", e.period_s, false)?,
+        swap: protocol::swap::SwapConfig {
+            exponent_n: e.exponent_n as u8,
+            retransmit: duration_of("exchange.retransmit_s", e.retransmit_s, false)?,
+            propose_attempts: e.propose_attempts as u8,
+            query_interval: duration_of("exchange.query_interval_s", e.query_interval_s, false)?,
+        },
+        net: crate::network::NetConfig {
+            latency: duration_of("exchange.latency_s", e.latency_s, true)?,
+            jitter: duration_of("exchange.jitter_s", e.jitter_s, true)?,
+            loss: probability("exchange.loss", e.loss)?,
+            duplicate: probability("exchange.duplicate", e.duplicate)?,
+            range_m: e.range_m,
+        },
+    })
+}
+
 fn timing(s: &SimSection) -> Result<(Duration, u64), ScenarioError> {
     finite_positive("sim.duration_s", s.duration_s)?;
     finite_positive("sim.dt_s", s.dt_s)?;
@@ -632,6 +724,13 @@ mod tests {
             ("[sim]\nduration_s = -1.0\n", "sim.duration_s"),
             ("[platform]\nwheel_radius_m = 0.0\n", "platform.wheel_radius_m"),
             ("[leader]\nv_mps = inf\n", "leader.v_mps"),
+            ("[exchange]\nexponent_n = 0\n", "exchange.exponent_n"),
+            ("[exchange]\nloss = 1.5\n", "exchange.loss"),
+            ("[exchange]\nduplicate = -0.1\n", "exchange.duplicate"),
+            ("[exchange]\nperiod_s = 0.0\n", "exchange.period_s"),
+            ("[exchange]\nlatency_s = -1.0\n", "exchange.latency_s"),
+            ("[exchange]\nrange_m = 0.0\n", "exchange.range_m"),
+            ("[exchange]\npropose_attempts = 0\n", "exchange.propose_attempts"),
         ];
         for (text, key) in cases {
             let e = parse(text).unwrap_err();

@@ -9,27 +9,125 @@
 //! Sensing for all robots happens before any robot moves, so the id order
 //! cannot favour anyone.
 
+use crate::checker::{self, Violation};
+use crate::flash::Flash;
 use crate::metrics::{Figures, Metrics};
+use crate::network::{NetStats, Network};
 use crate::plant::PlantState;
 use crate::scenario::{Assignment, Scenario, ScenarioError};
-use firmware::{Controller, Output, Point, Pose, Reference, Sensors};
-use protocol::Instant;
+use firmware::agent::{Formation, Robot, Schedule};
+use firmware::{Output, Point, Pose, Sensors};
+use protocol::record::DurableRecord;
+use protocol::swap::{Event, Role};
+use protocol::wire::{self, MAX_FRAME, Message, TxnId, Vote};
+use protocol::{GoalId, Instant, RobotId};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use std::collections::BTreeMap;
 use std::io::{self, Write};
+
+/// Goal capacity of each simulated robot's formation table.
+pub const HOST_MAX_GOALS: usize = 1024;
+
+/// The agent type the host runs: the real firmware agent.
+pub type HostRobot = Robot<HOST_MAX_GOALS>;
+
+/// Delivery rounds within one tick before the world stops (a bound, so a
+/// livelocked protocol cannot hang the simulation; counted if ever hit).
+const MAX_ROUNDS_PER_TICK: usize = 64;
+
+/// What the exchange did, seen from outside the robots.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ExchangeStats {
+    /// Committed swaps (counted once, at the decider).
+    pub goal_swaps: u64,
+    /// Exchanges that ended without a swap (counted at the proposer).
+    pub swap_aborts: u64,
+    /// Ownership checks that found the durable assignment not a permutation.
+    pub assignment_violations: u64,
+    /// Committed swaps whose decision did not lower the squared-error sum on
+    /// the positions the decision used (the decider's own position at the
+    /// decision instant and the one the responder's vote carried).
+    pub proposition_violations: u64,
+    /// Committed swaps that raised the squared-error sum on the *true*
+    /// positions at the commit instant. Under delay the vote's position is
+    /// stale, so this can happen without any fault; counted, not failed.
+    pub stale_position_increases: u64,
+    /// Longest time any robot's flash said it was prepared (in doubt).
+    pub max_in_doubt_s: f64,
+    /// Frames the protocol rejected (malformed, misaddressed, ...).
+    pub frames_rejected: u64,
+    /// Ticks that hit the delivery-round bound.
+    pub round_limit_hits: u64,
+    /// Robot reboots performed.
+    pub reboots: u64,
+    /// The first violation seen, for the report.
+    pub first_violation: Option<String>,
+}
+
+/// One input to one robot's firmware, in the order the world made the calls:
+/// enough to replay that robot's agent elsewhere (for example on the MCU
+/// image) and compare its outputs.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TapEvent {
+    /// `Robot::begin_tick(now, pose, leader)`.
+    BeginTick {
+        /// Time.
+        now: Instant,
+        /// Own pose as sensed.
+        pose: Pose,
+        /// Leader state.
+        leader: firmware::LeaderState,
+    },
+    /// `Robot::handle_frame(now, from, bytes)`.
+    Frame {
+        /// Time.
+        now: Instant,
+        /// Link-layer sender.
+        from: RobotId,
+        /// The frame.
+        bytes: Vec<u8>,
+    },
+    /// Drain: every `poll_persist` (each persisted at once), then every
+    /// `poll_transmit`, then every `poll_event`.
+    Drain {
+        /// Time.
+        now: Instant,
+    },
+    /// `Robot::control(now, sensors)`; `neighbours` are in insertion order.
+    Control {
+        /// Time.
+        now: Instant,
+        /// Own pose.
+        pose: Pose,
+        /// Sensed neighbour positions.
+        neighbours: Vec<Point>,
+    },
+}
 
 /// The simulated swarm.
 pub struct World {
+    /// Robot whose inputs are being recorded, and the record.
+    tap: Option<(usize, Vec<TapEvent>)>,
     scenario: Scenario,
     plants: Vec<PlantState>,
-    controllers: Vec<Controller>,
-    /// Goal index of each robot: the host's copy of P (eq. 30).
-    goal_of: Vec<usize>,
+    robots: Vec<HostRobot>,
+    formation: Formation<HOST_MAX_GOALS>,
+    flash: Vec<Flash>,
+    /// What each robot's flash holds, decoded after every write.
+    records: Vec<Option<DurableRecord>>,
+    /// Since when each robot's durable record has said "prepared in T".
+    in_doubt_since: Vec<Option<(TxnId, Instant)>>,
+    network: Network,
+    /// Positions carried by Vote::Yes frames delivered, by transaction, read
+    /// off the wire by the checker (not from the robots).
+    votes: BTreeMap<(u16, u32), [f32; 2]>,
     sensors: Vec<Sensors>,
     outputs: Vec<Output>,
     step: u64,
     metrics: Metrics,
+    exchange: ExchangeStats,
 }
 
 /// The outcome of a run.
@@ -41,6 +139,10 @@ pub struct RunResult {
     pub sim_time_s: f64,
     /// Measured figures.
     pub figures: Figures,
+    /// What the exchange did.
+    pub exchange: ExchangeStats,
+    /// What the radio did.
+    pub net: NetStats,
 }
 
 /// Initial poses and assignment drawn from the seed, in this order: start
@@ -108,11 +210,20 @@ impl World {
     /// A world at t = 0 for the scenario.
     pub fn new(scenario: Scenario) -> Result<Self, ScenarioError> {
         let (plants, goal_of) = initial_state(&scenario)?;
-        let controller = Controller::new(scenario.control, scenario.platform).map_err(|e| ScenarioError {
-            key: e.param.into(),
-            message: e.reason.into(),
-        })?;
         let n = scenario.robots;
+        let bad = |message: String| ScenarioError { key: "swarm.robots".into(), message };
+        let displacements: Vec<Point> =
+            scenario.goals.iter().map(|d| Point { x_m: d[0] as f32, y_m: d[1] as f32 }).collect();
+        let formation = Formation::new(&displacements).map_err(|e| bad(format!("{e} (at most {HOST_MAX_GOALS})")))?;
+        let flash: Vec<Flash> = goal_of.iter().map(|&g| Flash::with(&DurableRecord::new(GoalId(g as u16)))).collect();
+        let records: Vec<Option<DurableRecord>> = flash.iter().map(Flash::read).collect();
+        let mut robots = Vec::with_capacity(n);
+        for (i, rec) in records.iter().enumerate() {
+            let rec = rec.ok_or_else(|| bad("initial record does not encode".into()))?;
+            let robot = Self::boot(&scenario, &formation, i, rec, Instant::ZERO)
+                .map_err(|e| ScenarioError { key: String::new(), message: e.to_string() })?;
+            robots.push(robot);
+        }
         let metrics = Metrics::new(
             n,
             scenario.control.collision_radius_m as f64,
@@ -120,15 +231,79 @@ impl World {
             scenario.coarse_convergence_tolerance_m,
         );
         Ok(World {
-            controllers: vec![controller; n],
             sensors: plants.iter().map(|_| Sensors::new(Pose::default())).collect(),
             outputs: vec![Output::default(); n],
             plants,
-            goal_of,
+            robots,
+            formation,
+            flash,
+            records,
+            in_doubt_since: vec![None; n],
+            network: Network::new(scenario.exchange.net, scenario.seed),
+            votes: BTreeMap::new(),
+            tap: None,
             step: 0,
             metrics,
+            exchange: ExchangeStats::default(),
             scenario,
         })
+    }
+
+    fn boot(
+        s: &Scenario,
+        formation: &Formation<HOST_MAX_GOALS>,
+        i: usize,
+        record: DurableRecord,
+        now: Instant,
+    ) -> Result<HostRobot, firmware::agent::AgentError> {
+        let schedule = Schedule {
+            enabled: s.exchange.enabled,
+            period: s.exchange.period,
+            roster: s.robots as u16,
+            seed: (s.seed as u32) ^ ((s.seed >> 32) as u32),
+        };
+        Robot::new(RobotId(i as u16), s.control, s.platform, formation.clone(), schedule, s.exchange.swap, record, now)
+    }
+
+    /// Reboots robot `i`: everything but its flash is lost. It boots from the
+    /// newest valid record (a robot whose flash holds none cannot boot and
+    /// keeps its old state; that cannot happen with two slots and whole writes).
+    pub fn reboot(&mut self, i: usize) {
+        let Some(record) = self.flash.get(i).and_then(Flash::read) else { return };
+        if let Ok(r) = Self::boot(&self.scenario, &self.formation, i, record, self.now()) {
+            self.robots[i] = r;
+            self.exchange.reboots += 1;
+        }
+    }
+
+    /// Starts recording every firmware call made for robot `i` (see [`TapEvent`]).
+    pub fn tap(&mut self, i: usize) {
+        self.tap = Some((i, Vec::new()));
+    }
+
+    /// The calls recorded so far by [`World::tap`].
+    pub fn tapped(&self) -> &[TapEvent] {
+        self.tap.as_ref().map_or(&[], |(_, log)| log.as_slice())
+    }
+
+    /// What the exchange did so far.
+    pub fn exchange_stats(&self) -> &ExchangeStats {
+        &self.exchange
+    }
+
+    /// What the radio did so far.
+    pub fn net_stats(&self) -> &NetStats {
+        self.network.stats()
+    }
+
+    /// The agents (read only).
+    pub fn robots(&self) -> &[HostRobot] {
+        &self.robots
+    }
+
+    /// The decoded content of every robot's flash.
+    pub fn records(&self) -> &[Option<DurableRecord>] {
+        &self.records
     }
 
     /// The scenario being run.
@@ -155,9 +330,16 @@ impl World {
         &self.outputs
     }
 
-    /// Goal index of each robot.
-    pub fn goal_of(&self) -> &[usize] {
-        &self.goal_of
+    /// Goal index each robot currently tracks (its durably owned goal).
+    pub fn goal_of(&self) -> Vec<usize> {
+        self.robots.iter().map(|r| r.owned_goal().index()).collect()
+    }
+
+    /// Live position of goal `g` at `t_s` (eq. 29), f64.
+    fn goal_position(&self, g: usize, t_s: f64) -> [f64; 2] {
+        let (lx, ly, _) = self.scenario.leader.pose_at(t_s);
+        let d = self.scenario.goals.get(g).copied().unwrap_or([f64::NAN; 2]);
+        [lx + d[0], ly + d[1]]
     }
 
     /// Senses every pair once: pair metrics, and the neighbour sets.
@@ -188,42 +370,44 @@ impl World {
 
     /// Largest distance from a robot to its live (unfrozen) goal at `t_s`.
     fn max_error_m(&self, t_s: f64) -> f64 {
-        let (lx, ly, _) = self.scenario.leader.pose_at(t_s);
         self.plants
             .iter()
-            .zip(&self.goal_of)
-            .map(|(p, &g)| {
-                let d = self.scenario.goals[g];
-                ((lx + d[0] - p.x_m).powi(2) + (ly + d[1] - p.y_m).powi(2)).sqrt()
+            .zip(&self.robots)
+            .map(|(p, r)| {
+                let g = self.goal_position(r.owned_goal().index(), t_s);
+                ((g[0] - p.x_m).powi(2) + (g[1] - p.y_m).powi(2)).sqrt()
             })
             .fold(0.0, f64::max)
     }
 
-    /// One lockstep tick: sense, control, integrate.
+    /// One lockstep tick: sense, exchange, control, integrate.
     pub fn step(&mut self) {
         let now = self.now();
         let t_s = self.t_s();
         self.sense();
+        let leader = self.scenario.leader.state_at(t_s);
+        for (r, s) in self.robots.iter_mut().zip(&self.sensors) {
+            r.begin_tick(now, &s.pose, &leader);
+        }
+        if let Some((k, log)) = &mut self.tap
+            && let Some(s) = self.sensors.get(*k)
+        {
+            log.push(TapEvent::BeginTick { now, pose: s.pose, leader });
+        }
+        if self.scenario.exchange.enabled {
+            self.exchange_rounds(now, t_s);
+        }
         let err = self.max_error_m(t_s);
         self.metrics.errors(t_s, err);
-        let leader = self.scenario.leader.state_at(t_s);
         for i in 0..self.plants.len() {
-            let d = self.scenario.goals[self.goal_of[i]];
-            let reference = Reference {
-                leader,
-                displacement: Point {
-                    x_m: d[0] as f32,
-                    y_m: d[1] as f32,
-                },
-            };
-            let out = self.controllers[i].step(now, &self.sensors[i], &reference);
-            self.metrics.control(
-                i,
-                t_s,
-                out.frozen,
-                out.wheels.max_abs_radps() as f64,
-                out.fault.is_some(),
-            );
+            if let Some((k, log)) = &mut self.tap
+                && *k == i
+            {
+                let s = &self.sensors[i];
+                log.push(TapEvent::Control { now, pose: s.pose, neighbours: s.neighbours.iter().collect() });
+            }
+            let out = self.robots[i].control(now, &self.sensors[i]);
+            self.metrics.control(i, t_s, out.frozen, out.wheels.max_abs_radps() as f64, out.fault.is_some());
             self.outputs[i] = out;
         }
         let dt_s = self.scenario.dt.micros as f64 * 1e-6;
@@ -231,6 +415,149 @@ impl World {
             p.advance(o.applied.v_mps as f64, o.applied.omega_radps as f64, dt_s);
         }
         self.step += 1;
+    }
+
+    /// Drains every robot's protocol outputs and delivers due frames, round
+    /// after round, until nothing is left for this instant. With zero latency a
+    /// whole exchange completes within the tick.
+    fn exchange_rounds(&mut self, now: Instant, t_s: f64) {
+        for round in 0..MAX_ROUNDS_PER_TICK {
+            let mut busy = false;
+            for i in 0..self.robots.len() {
+                busy |= self.drain(i, now, t_s);
+            }
+            let due = self.network.take_due(now);
+            if due.is_empty() && !busy {
+                return;
+            }
+            for p in due {
+                if let Ok((_, Message::Vote { txn, vote: Vote::Yes { position_m, .. } })) = wire::decode(&p.bytes) {
+                    self.votes.insert((txn.proposer.0, txn.seq), position_m);
+                }
+                if let Some((k, log)) = &mut self.tap
+                    && *k == p.to.index()
+                {
+                    log.push(TapEvent::Frame { now, from: p.from, bytes: p.bytes.clone() });
+                }
+                let Some(r) = self.robots.get_mut(p.to.index()) else { continue };
+                if r.handle_frame(now, p.from, &p.bytes).is_err() {
+                    self.exchange.frames_rejected += 1;
+                }
+            }
+            if round + 1 == MAX_ROUNDS_PER_TICK {
+                self.exchange.round_limit_hits += 1;
+            }
+        }
+    }
+
+    /// Persist, then send, then events, for robot `i`. True if it did anything.
+    fn drain(&mut self, i: usize, now: Instant, t_s: f64) -> bool {
+        if let Some((k, log)) = &mut self.tap
+            && *k == i
+        {
+            log.push(TapEvent::Drain { now });
+        }
+        let mut did = false;
+        while let Some((token, record)) = self.robots[i].poll_persist() {
+            self.flash[i].write(&record);
+            self.records[i] = self.flash[i].read();
+            self.robots[i].handle_persisted(token);
+            self.after_write(i, now);
+            did = true;
+        }
+        let mut buf = [0u8; MAX_FRAME];
+        while let Some((to, len)) = self.robots[i].poll_transmit(now, &mut buf) {
+            let d = self.plants.get(to.index()).map_or(f64::INFINITY, |q| {
+                let p = &self.plants[i];
+                ((p.x_m - q.x_m).powi(2) + (p.y_m - q.y_m).powi(2)).sqrt()
+            });
+            self.network.send(now, RobotId(i as u16), to, &buf[..len.min(MAX_FRAME)], d);
+            did = true;
+        }
+        while let Some(ev) = self.robots[i].poll_event() {
+            self.on_event(i, ev, t_s);
+            did = true;
+        }
+        did
+    }
+
+    /// The checker, after every durable write: ownership is a permutation,
+    /// and in-doubt time is tracked from the durable record.
+    fn after_write(&mut self, i: usize, now: Instant) {
+        let violations = checker::check_permutation(&self.records, self.scenario.goals.len());
+        if !violations.is_empty() {
+            self.exchange.assignment_violations += 1;
+            self.note_violation(format!("t = {now}: after robot {i} wrote {:?}: {violations:?}", self.records[i]));
+        }
+        let prepared = self.records[i].and_then(|r| r.prepared).map(|p| p.txn);
+        let since = &mut self.in_doubt_since[i];
+        match (*since, prepared) {
+            (Some((t, _)), Some(p)) if t == p => {}
+            (old, p) => {
+                if let Some((_, start)) = old {
+                    let d = (now - start).micros as f64 * 1e-6;
+                    self.exchange.max_in_doubt_s = self.exchange.max_in_doubt_s.max(d);
+                }
+                *since = p.map(|t| (t, now));
+            }
+        }
+    }
+
+    fn note_violation(&mut self, what: String) {
+        if self.exchange.first_violation.is_none() {
+            self.exchange.first_violation = Some(what);
+        }
+    }
+
+    /// Propositions 2 and 3, checked at the decider's commit: on the positions
+    /// the decision used, the swap must lower the sum of squared position
+    /// errors of the two robots (eq. 39). A tolerance of 1e-4 m² absorbs f32
+    /// rounding. The same sum on the true positions is also computed; if it
+    /// went up (possible with a stale vote), that is counted separately.
+    fn on_event(&mut self, i: usize, ev: Event, t_s: f64) {
+        match ev {
+            Event::Committed { txn, peer, old_goal, new_goal, role: Role::Decider } => {
+                self.exchange.goal_swaps += 1;
+                let (Some(&pk), Some(&pl)) = (self.plants.get(i), self.plants.get(peer.index())) else { return };
+                let (gm, gn) = (self.goal_position(old_goal.index(), t_s), self.goal_position(new_goal.index(), t_s));
+                let own = self.sensors[i].pose;
+                let used_k = [own.x_m as f64, own.y_m as f64];
+                let used_l = self.votes.remove(&(txn.proposer.0, txn.seq)).map_or([f64::NAN; 2], |p| [p[0] as f64, p[1] as f64]);
+                let before = checker::pair_cost(used_k, gm, used_l, gn);
+                let after = checker::pair_cost(used_k, gn, used_l, gm);
+                if after.is_nan() || after > before + 1e-4 {
+                    self.exchange.proposition_violations += 1;
+                    self.note_violation(format!(
+                        "t = {t_s:.2} s: swap robot {i} <-> {peer} raised the squared-error sum it decided on from {before:.4} to {after:.4}"
+                    ));
+                }
+                let true_before = checker::pair_cost([pk.x_m, pk.y_m], gm, [pl.x_m, pl.y_m], gn);
+                let true_after = checker::pair_cost([pk.x_m, pk.y_m], gn, [pl.x_m, pl.y_m], gm);
+                if true_after > true_before + 1e-4 {
+                    self.exchange.stale_position_increases += 1;
+                }
+            }
+            Event::Aborted { txn, .. } if txn.proposer.index() == i => {
+                self.exchange.swap_aborts += 1;
+                self.votes.remove(&(txn.proposer.0, txn.seq));
+            }
+            _ => {}
+        }
+    }
+
+    /// Final in-doubt accounting at the end of a run.
+    fn close_in_doubt(&mut self, now: Instant) {
+        for since in &self.in_doubt_since {
+            if let Some((_, start)) = since {
+                let d = (now - *start).micros as f64 * 1e-6;
+                self.exchange.max_in_doubt_s = self.exchange.max_in_doubt_s.max(d);
+            }
+        }
+    }
+
+    /// Violations of the ownership invariant right now.
+    pub fn check_ownership(&self) -> Vec<Violation> {
+        checker::check_permutation(&self.records, self.scenario.goals.len())
     }
 
     /// One trace row per robot for the current outputs, at the time they were computed.
@@ -277,10 +604,13 @@ impl World {
         self.sense();
         let err = self.max_error_m(t_end);
         self.metrics.errors(t_end, err);
+        self.close_in_doubt(self.now());
         Ok(RunResult {
             steps,
             sim_time_s: t_end,
             figures: self.metrics.figures(t_end),
+            exchange: self.exchange.clone(),
+            net: *self.network.stats(),
         })
     }
 }

@@ -8,7 +8,7 @@ use swarm_tests::shipped;
 fn paper_sim1_converges_without_collision() {
     let s = shipped("paper-sim1");
     assert_eq!(
-        (s.robots, s.seed, s.exchange_enabled, s.platform.saturate),
+        (s.robots, s.seed, s.exchange.enabled, s.platform.saturate),
         (48, 1, false, false)
     );
     let r = World::new(s.clone()).unwrap().run(None).unwrap();

@@ -1,0 +1,212 @@
+//! The simulated radio: postcard frames as bytes, delivered in lockstep.
+//!
+//! Every frame sent at t is either dropped (loss, out of range) or scheduled
+//! for delivery at t + latency (+ a uniform jitter, which also reorders), and
+//! may be duplicated. Latency 0 means "within the same control tick": the
+//! world then runs delivery rounds inside the tick until nothing is in flight,
+//! so an exchange can complete between two control steps, as in the paper's
+//! simulations (Section 10: "no communication delay").
+//!
+//! The network draws from its own seeded stream, so adding a fault knob does
+//! not change the robots' initial state.
+
+use protocol::{Duration, Instant, RobotId};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Knobs of the simulated radio.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NetConfig {
+    /// One-way latency.
+    pub latency: Duration,
+    /// Extra uniform delay in [0, jitter]; frames can overtake each other.
+    pub jitter: Duration,
+    /// Probability that a frame is lost.
+    pub loss: f64,
+    /// Probability that a delivered frame arrives twice.
+    pub duplicate: f64,
+    /// Robots farther apart than this cannot talk (None: no limit).
+    pub range_m: Option<f64>,
+}
+
+impl NetConfig {
+    /// No loss, no delay, no range limit: the paper's assumption.
+    pub const IDEAL: NetConfig =
+        NetConfig { latency: Duration::ZERO, jitter: Duration::ZERO, loss: 0.0, duplicate: 0.0, range_m: None };
+}
+
+/// One frame in flight.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Packet {
+    /// When it arrives.
+    pub deliver_at: Instant,
+    /// Tie-break: order of sending, so delivery order is deterministic.
+    pub seq: u64,
+    /// Sender.
+    pub from: RobotId,
+    /// Receiver.
+    pub to: RobotId,
+    /// The encoded frame.
+    pub bytes: Vec<u8>,
+}
+
+/// Counters of what the radio did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct NetStats {
+    /// Frames handed to the radio.
+    pub frames_sent: u64,
+    /// Bytes handed to the radio.
+    pub bytes_sent: u64,
+    /// Frames delivered (duplicates count twice).
+    pub frames_delivered: u64,
+    /// Frames lost to the loss probability.
+    pub frames_lost: u64,
+    /// Frames dropped because the robots were out of range.
+    pub frames_out_of_range: u64,
+    /// Extra copies delivered.
+    pub frames_duplicated: u64,
+}
+
+/// The simulated radio network.
+pub struct Network {
+    config: NetConfig,
+    rng: ChaCha8Rng,
+    in_flight: Vec<Packet>,
+    next_seq: u64,
+    stats: NetStats,
+}
+
+impl Network {
+    /// A network whose random draws come from `seed`.
+    pub fn new(config: NetConfig, seed: u64) -> Self {
+        // A stream distinct from the world's draws (which use `seed` directly).
+        let rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6e65_7477_6f72_6b21);
+        Network { config, rng, in_flight: Vec::new(), next_seq: 0, stats: NetStats::default() }
+    }
+
+    /// The knobs in force.
+    pub fn config(&self) -> &NetConfig {
+        &self.config
+    }
+
+    /// Replaces the knobs (e.g. when faults heal).
+    pub fn set_config(&mut self, config: NetConfig) {
+        self.config = config;
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> &NetStats {
+        &self.stats
+    }
+
+    /// Frames not yet delivered.
+    pub fn in_flight(&self) -> usize {
+        self.in_flight.len()
+    }
+
+    /// Hands a frame to the radio at `now`; `distance_m` is the distance between
+    /// sender and receiver at that instant.
+    pub fn send(&mut self, now: Instant, from: RobotId, to: RobotId, bytes: &[u8], distance_m: f64) {
+        self.stats.frames_sent += 1;
+        self.stats.bytes_sent += bytes.len() as u64;
+        if self.config.range_m.is_some_and(|r| distance_m > r) {
+            self.stats.frames_out_of_range += 1;
+            return;
+        }
+        if self.config.loss > 0.0 && self.rng.random_bool(self.config.loss.clamp(0.0, 1.0)) {
+            self.stats.frames_lost += 1;
+            return;
+        }
+        let copies = if self.config.duplicate > 0.0 && self.rng.random_bool(self.config.duplicate.clamp(0.0, 1.0)) {
+            self.stats.frames_duplicated += 1;
+            2
+        } else {
+            1
+        };
+        for _ in 0..copies {
+            let jitter = if self.config.jitter.micros > 0 { self.rng.random_range(0..=self.config.jitter.micros) } else { 0 };
+            let deliver_at = now + self.config.latency + Duration::from_micros(jitter);
+            self.in_flight.push(Packet { deliver_at, seq: self.next_seq, from, to, bytes: bytes.to_vec() });
+            self.next_seq += 1;
+        }
+    }
+
+    /// Removes and returns every frame due by `now`, in (delivery time, send
+    /// order) order.
+    pub fn take_due(&mut self, now: Instant) -> Vec<Packet> {
+        let mut due: Vec<Packet> = Vec::new();
+        let mut i = 0;
+        while i < self.in_flight.len() {
+            if self.in_flight[i].deliver_at <= now {
+                due.push(self.in_flight.swap_remove(i));
+            } else {
+                i += 1;
+            }
+        }
+        due.sort_by_key(|p| (p.deliver_at, p.seq));
+        self.stats.frames_delivered += due.len() as u64;
+        due
+    }
+
+    /// Drops every frame addressed to or sent by `robot` that is still in
+    /// flight (used when a robot dies for good).
+    pub fn forget(&mut self, robot: RobotId) {
+        self.in_flight.retain(|p| p.to != robot && p.from != robot);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn test_ideal_delivers_everything_now_in_order() {
+        let mut n = Network::new(NetConfig::IDEAL, 1);
+        let t = Instant::from_millis(10);
+        n.send(t, RobotId(0), RobotId(1), &[1], 100.0);
+        n.send(t, RobotId(1), RobotId(0), &[2], 100.0);
+        let due = n.take_due(t);
+        assert_eq!(due.iter().map(|p| p.bytes[0]).collect::<Vec<_>>(), [1, 2]);
+        assert_eq!(n.in_flight(), 0);
+    }
+
+    #[test]
+    fn test_latency_range_loss_duplication() {
+        let cfg = NetConfig {
+            latency: Duration::from_millis(50),
+            jitter: Duration::ZERO,
+            loss: 0.0,
+            duplicate: 0.0,
+            range_m: Some(5.0),
+        };
+        let mut n = Network::new(cfg, 1);
+        let t = Instant::ZERO;
+        n.send(t, RobotId(0), RobotId(1), &[1], 4.0);
+        n.send(t, RobotId(0), RobotId(2), &[2], 6.0);
+        assert!(n.take_due(Instant::from_millis(49)).is_empty());
+        assert_eq!(n.take_due(Instant::from_millis(50)).len(), 1);
+        assert_eq!(n.stats().frames_out_of_range, 1);
+
+        let mut lossy = Network::new(NetConfig { loss: 0.3, duplicate: 0.5, ..NetConfig::IDEAL }, 7);
+        for _ in 0..10_000 {
+            lossy.send(t, RobotId(0), RobotId(1), &[0; 10], 1.0);
+        }
+        let s = *lossy.stats();
+        assert!((2_700..3_300).contains(&s.frames_lost), "{s:?}");
+        assert!((3_200..3_800).contains(&s.frames_duplicated), "{s:?}");
+        assert_eq!(lossy.take_due(t).len() as u64, 10_000 - s.frames_lost + s.frames_duplicated);
+    }
+
+    #[test]
+    fn test_same_seed_same_fate() {
+        let run = |seed| {
+            let mut n = Network::new(NetConfig { loss: 0.5, jitter: Duration::from_millis(30), ..NetConfig::IDEAL }, seed);
+            for k in 0..100u8 {
+                n.send(Instant::ZERO, RobotId(0), RobotId(1), &[k], 1.0);
+            }
+            n.take_due(Instant::from_millis(100)).into_iter().map(|p| p.bytes[0]).collect::<Vec<_>>()
+        };
+        assert_eq!(run(3), run(3));
+        assert_ne!(run(3), run(4));
+    }
+}
