@@ -1,13 +1,24 @@
-//! Types shared by every crate of the swarm: robot and goal identifiers and time.
+//! Types shared by every crate of the swarm (identifiers, time) and the
+//! goal-exchange protocol of W. Kowalczyk 2019, Sections 5, 7, 8 and 9:
 //!
-//! `no_std`, no heap. Time is passed in by the caller (sans-IO): nothing here
-//! reads a clock.
-#![no_std]
+//! * [`criterion`]: the switching function σ, eq. (32) and eq. (40);
+//! * [`wire`]: postcard frames with a version byte and a CRC-32;
+//! * [`record`]: the durable record in flash and the goal-ownership rule;
+//! * [`swap`]: the sans-IO two-phase-commit state machine, [`swap::Swap`].
+//!
+//! `no_std` (std only for unit tests), no heap, no `unsafe`, f32 throughout.
+//! Time is passed in by the caller (sans-IO): nothing here reads a clock, a
+//! radio, a random source or flash.
+#![cfg_attr(not(test), no_std)]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 
+mod codec;
+pub mod criterion;
 pub mod ids;
+pub mod record;
 pub mod time;
+pub mod wire;
 
 pub use ids::{GoalId, RobotId};
 pub use time::{Duration, Instant};

@@ -1,0 +1,168 @@
+//! The record each robot keeps in flash: what it owns, and where it stands in
+//! the exchanges whose outcome must survive a reboot (Section 9: the exchange
+//! "must be atomic, consistent, isolated and durable").
+//!
+//! # Ownership rule
+//!
+//! Goal ownership is a function of the durable records alone, so a checker
+//! outside the robots can test it at every step (the host's checker
+//! implements it separately):
+//!
+//! * a robot owns [`DurableRecord::goal`], except that
+//! * a robot with `prepared = Some(p)` owns `p.take` if its decider's record
+//!   has `committed.txn == p.txn`, and `goal` otherwise.
+//!
+//! The decider's write of `committed` is the single commit point of an
+//! exchange: it switches the decider's goal and, through the rule above, the
+//! participant's at the same instant, so the assignment stays a permutation
+//! (the permutation matrix P of eq. 30, changed by eq. 33 in one step).
+//!
+//! # Encoding and torn writes
+//!
+//! [`DurableRecord::encode`] writes `[RECORD_VERSION] [postcard] [CRC-32 LE]`
+//! into at most [`RECORD_MAX`] bytes, so a torn or corrupted write is detected
+//! on [`DurableRecord::decode`]. To survive a write torn by power loss the
+//! host keeps two slots and writes them alternately, each slot prefixed with a
+//! slot sequence number (the persist token of `Swap::poll_persist` serves);
+//! on boot it decodes both and takes the valid one with the higher sequence
+//! number. The record itself needs no change for that.
+
+use crate::codec;
+use crate::ids::{GoalId, RobotId};
+use crate::wire::{DecodeError, EncodeError, TxnId};
+use postcard::experimental::max_size::MaxSize;
+use serde::{Deserialize, Serialize};
+
+/// First byte of an encoded record. Bump it on any incompatible change.
+pub const RECORD_VERSION: u8 = 1;
+
+/// Bytes needed to encode any record: version, body at its `MaxSize`, CRC.
+pub const RECORD_MAX: usize =
+    codec::VERSION_LEN + DurableRecord::POSTCARD_MAX_SIZE + codec::CHECKSUM_LEN;
+
+/// What one robot keeps in flash. All fields are public: the host's invariant
+/// checker reads them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+pub struct DurableRecord {
+    /// The goal this robot durably owns (its column of P, eq. 30).
+    pub goal: GoalId,
+    /// Next transaction sequence number. Persisted *before* a Propose with it
+    /// is sent, so transaction ids are never reused, not even across reboots.
+    pub next_seq: u32,
+    /// Participant: voted yes and in doubt until the decider's outcome arrives.
+    pub prepared: Option<Prepared>,
+    /// Decider: commit decided (the single commit point), kept until the
+    /// participant's Ack.
+    pub committed: Option<Committed>,
+    /// Participant: the last commit this robot applied, kept until its decider
+    /// is known to have forgotten it (it answers a Query with abort, or sends
+    /// a newer Propose). While set, a delayed copy of that exchange's Propose
+    /// cannot prepare it a second time, which the ownership rule would
+    /// otherwise resolve to the same goal the decider now owns. Not part of
+    /// the ownership rule.
+    pub applied: Option<TxnId>,
+}
+
+/// A participant's prepared exchange.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+pub struct Prepared {
+    /// The exchange.
+    pub txn: TxnId,
+    /// Who decides it (equal to `txn.proposer`).
+    pub decider: RobotId,
+    /// If the decider commits `txn`, this robot's goal becomes `take` (eq. 35);
+    /// until the outcome is known, `goal` stays.
+    pub take: GoalId,
+}
+
+/// A decider's committed exchange.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+pub struct Committed {
+    /// The exchange.
+    pub txn: TxnId,
+    /// The other robot of the exchange.
+    pub participant: RobotId,
+    /// The goal given to the participant; the decider's `goal` already holds
+    /// the participant's former goal.
+    pub gave: GoalId,
+}
+
+impl DurableRecord {
+    /// A fresh robot owning `goal`, in no exchange.
+    pub const fn new(goal: GoalId) -> Self {
+        DurableRecord { goal, next_seq: 0, prepared: None, committed: None, applied: None }
+    }
+
+    /// Encodes the record into `buf` (use a `[u8; RECORD_MAX]`); returns the length.
+    pub fn encode(&self, buf: &mut [u8]) -> Result<usize, EncodeError> {
+        codec::seal(RECORD_VERSION, self, buf)
+    }
+
+    /// Decodes a record written by [`DurableRecord::encode`]. Never panics.
+    pub fn decode(bytes: &[u8]) -> Result<Self, DecodeError> {
+        if bytes.len() > RECORD_MAX {
+            return Err(DecodeError::TooLong);
+        }
+        codec::open(RECORD_VERSION, bytes)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn full_record() -> DurableRecord {
+        let txn = TxnId { proposer: RobotId(u16::MAX), seq: u32::MAX };
+        DurableRecord {
+            goal: GoalId(u16::MAX),
+            next_seq: u32::MAX,
+            prepared: Some(Prepared { txn, decider: RobotId(u16::MAX), take: GoalId(u16::MAX) }),
+            committed: Some(Committed { txn, participant: RobotId(u16::MAX), gave: GoalId(u16::MAX) }),
+            applied: Some(txn),
+        }
+    }
+
+    #[test]
+    fn test_record_roundtrip_at_max_size() {
+        let record = full_record();
+        let mut buf = [0u8; RECORD_MAX];
+        let len = record.encode(&mut buf).unwrap();
+        assert_eq!(len, RECORD_MAX);
+        assert_eq!(DurableRecord::decode(&buf[..len]), Ok(record));
+    }
+
+    #[test]
+    fn test_record_golden_fresh() {
+        let mut buf = [0u8; RECORD_MAX];
+        let len = DurableRecord::new(GoalId(3)).encode(&mut buf).unwrap();
+        // version, goal 3, next_seq 0, three None tags, CRC-32 LE.
+        assert_eq!(buf[..len], [0x01, 0x03, 0x00, 0x00, 0x00, 0x00, 0xD6, 0x08, 0x3E, 0x3D]);
+    }
+
+    #[test]
+    fn test_record_decode_rejects_torn_write() {
+        let mut buf = [0u8; RECORD_MAX];
+        let len = full_record().encode(&mut buf).unwrap();
+        for cut in 0..len {
+            assert!(DurableRecord::decode(&buf[..cut]).is_err(), "torn at {cut}");
+        }
+        assert_eq!(DurableRecord::decode(&[0xFF; RECORD_MAX + 1]), Err(DecodeError::TooLong));
+    }
+
+    proptest! {
+        #[test]
+        fn prop_record_decode_never_panics(bytes in proptest::collection::vec(any::<u8>(), 0..80)) {
+            let _ = DurableRecord::decode(&bytes);
+        }
+
+        #[test]
+        fn prop_record_bit_flip_rejected(bit in any::<usize>()) {
+            let mut buf = [0u8; RECORD_MAX];
+            let len = full_record().encode(&mut buf).unwrap();
+            let bit = bit % (len * 8);
+            buf[bit / 8] ^= 1 << (bit % 8);
+            prop_assert!(DurableRecord::decode(&buf[..len]).is_err());
+        }
+    }
+}
