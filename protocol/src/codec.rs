@@ -30,9 +30,7 @@ pub(crate) fn seal<T: Serialize>(
     value: &T,
     buf: &mut [u8],
 ) -> Result<usize, EncodeError> {
-    let (head, rest) = buf
-        .split_first_mut()
-        .ok_or(EncodeError::BufferTooSmall)?;
+    let (head, rest) = buf.split_first_mut().ok_or(EncodeError::BufferTooSmall)?;
     *head = version;
     let body_len = postcard::to_slice(value, rest)
         .map_err(|_| EncodeError::BufferTooSmall)?
@@ -62,7 +60,8 @@ pub(crate) fn open<T: DeserializeOwned>(version: u8, bytes: &[u8]) -> Result<T, 
     if checksum(covered) != expected {
         return Err(DecodeError::BadChecksum);
     }
-    let (value, unused) = postcard::take_from_bytes::<T>(body).map_err(|_| DecodeError::Malformed)?;
+    let (value, unused) =
+        postcard::take_from_bytes::<T>(body).map_err(|_| DecodeError::Malformed)?;
     if !unused.is_empty() {
         return Err(DecodeError::TrailingBytes);
     }

@@ -141,7 +141,10 @@ mod tests {
     fn circle(centre: [f32; 2], radius_m: f32) -> impl Iterator<Item = [f32; 2]> {
         (0..16).map(move |i| {
             let angle = i as f32 * core::f32::consts::TAU / 16.0;
-            [centre[0] + radius_m * libm::cosf(angle), centre[1] + radius_m * libm::sinf(angle)]
+            [
+                centre[0] + radius_m * libm::cosf(angle),
+                centre[1] + radius_m * libm::sinf(angle),
+            ]
         })
     }
 
@@ -153,7 +156,10 @@ mod tests {
         let (g1, g2) = ([2.0, 0.0], [0.0, 0.0]);
         let r1 = g2;
         for r2 in circle([-1.5, 0.3], 1.0).chain([[-1.5, 0.3]]) {
-            assert!(swap_helps(2, r1, g2, r2, g1), "n = 2 swaps for R2 at {r2:?}");
+            assert!(
+                swap_helps(2, r1, g2, r2, g1),
+                "n = 2 swaps for R2 at {r2:?}"
+            );
             // n = 1 never swaps here (triangle inequality): R2 may then have to
             // pass R1, the collision interaction the paper points out.
             assert!(!swap_helps(1, r1, g2, r2, g1), "n = 1 keeps R2 at {r2:?}");
@@ -172,7 +178,10 @@ mod tests {
         let (g1, g2) = ([0.0, 0.0], [2.0, 0.0]);
         let r1 = g1;
         for r2 in circle([-1.5, 0.3], 1.0) {
-            assert!(swap_helps(1, r1, g2, r2, g1), "n = 1 swaps for R2 at {r2:?}");
+            assert!(
+                swap_helps(1, r1, g2, r2, g1),
+                "n = 1 swaps for R2 at {r2:?}"
+            );
             assert!(!swap_helps(2, r1, g2, r2, g1), "n = 2 keeps R2 at {r2:?}");
         }
     }

@@ -17,6 +17,7 @@ mod codec;
 pub mod criterion;
 pub mod ids;
 pub mod record;
+pub mod swap;
 pub mod time;
 pub mod wire;
 

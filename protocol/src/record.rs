@@ -22,10 +22,12 @@
 //! [`DurableRecord::encode`] writes `[RECORD_VERSION] [postcard] [CRC-32 LE]`
 //! into at most [`RECORD_MAX`] bytes, so a torn or corrupted write is detected
 //! on [`DurableRecord::decode`]. To survive a write torn by power loss the
-//! host keeps two slots and writes them alternately, each slot prefixed with a
-//! slot sequence number (the persist token of `Swap::poll_persist` serves);
-//! on boot it decodes both and takes the valid one with the higher sequence
-//! number. The record itself needs no change for that.
+//! host keeps two slots and writes them alternately, each slot holding a slot
+//! sequence number of its own (monotonic across reboots, unlike the persist
+//! token of `Swap::poll_persist`, which restarts at every boot) next to the
+//! encoded record, whose CRC already detects a torn write; on boot it decodes
+//! both and takes the valid one with the higher sequence number. The record
+//! itself needs no change for that.
 
 use crate::codec;
 use crate::ids::{GoalId, RobotId};
@@ -90,7 +92,13 @@ pub struct Committed {
 impl DurableRecord {
     /// A fresh robot owning `goal`, in no exchange.
     pub const fn new(goal: GoalId) -> Self {
-        DurableRecord { goal, next_seq: 0, prepared: None, committed: None, applied: None }
+        DurableRecord {
+            goal,
+            next_seq: 0,
+            prepared: None,
+            committed: None,
+            applied: None,
+        }
     }
 
     /// Encodes the record into `buf` (use a `[u8; RECORD_MAX]`); returns the length.
@@ -113,12 +121,23 @@ mod tests {
     use proptest::prelude::*;
 
     fn full_record() -> DurableRecord {
-        let txn = TxnId { proposer: RobotId(u16::MAX), seq: u32::MAX };
+        let txn = TxnId {
+            proposer: RobotId(u16::MAX),
+            seq: u32::MAX,
+        };
         DurableRecord {
             goal: GoalId(u16::MAX),
             next_seq: u32::MAX,
-            prepared: Some(Prepared { txn, decider: RobotId(u16::MAX), take: GoalId(u16::MAX) }),
-            committed: Some(Committed { txn, participant: RobotId(u16::MAX), gave: GoalId(u16::MAX) }),
+            prepared: Some(Prepared {
+                txn,
+                decider: RobotId(u16::MAX),
+                take: GoalId(u16::MAX),
+            }),
+            committed: Some(Committed {
+                txn,
+                participant: RobotId(u16::MAX),
+                gave: GoalId(u16::MAX),
+            }),
             applied: Some(txn),
         }
     }
@@ -137,7 +156,10 @@ mod tests {
         let mut buf = [0u8; RECORD_MAX];
         let len = DurableRecord::new(GoalId(3)).encode(&mut buf).unwrap();
         // version, goal 3, next_seq 0, three None tags, CRC-32 LE.
-        assert_eq!(buf[..len], [0x01, 0x03, 0x00, 0x00, 0x00, 0x00, 0xD6, 0x08, 0x3E, 0x3D]);
+        assert_eq!(
+            buf[..len],
+            [0x01, 0x03, 0x00, 0x00, 0x00, 0x00, 0xD6, 0x08, 0x3E, 0x3D]
+        );
     }
 
     #[test]
@@ -147,7 +169,10 @@ mod tests {
         for cut in 0..len {
             assert!(DurableRecord::decode(&buf[..cut]).is_err(), "torn at {cut}");
         }
-        assert_eq!(DurableRecord::decode(&[0xFF; RECORD_MAX + 1]), Err(DecodeError::TooLong));
+        assert_eq!(
+            DurableRecord::decode(&[0xFF; RECORD_MAX + 1]),
+            Err(DecodeError::TooLong)
+        );
     }
 
     proptest! {

@@ -9,14 +9,18 @@ use serde::{Deserialize, Serialize};
 
 /// A point in time, in microseconds since an arbitrary epoch (boot, or the
 /// start of a simulated run).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
+)]
 pub struct Instant {
     /// Microseconds since the epoch.
     pub micros: u64,
 }
 
 /// A span of time in microseconds.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
+)]
 pub struct Duration {
     /// Length in microseconds.
     pub micros: u64,
@@ -33,7 +37,9 @@ impl Instant {
 
     /// An instant from milliseconds.
     pub const fn from_millis(millis: u64) -> Self {
-        Instant { micros: millis.saturating_mul(1000) }
+        Instant {
+            micros: millis.saturating_mul(1000),
+        }
     }
 
     /// Seconds since the epoch, for control maths and reports.
@@ -43,7 +49,9 @@ impl Instant {
 
     /// Time elapsed since `earlier`; zero if `earlier` is later.
     pub const fn saturating_since(self, earlier: Instant) -> Duration {
-        Duration { micros: self.micros.saturating_sub(earlier.micros) }
+        Duration {
+            micros: self.micros.saturating_sub(earlier.micros),
+        }
     }
 }
 
@@ -58,16 +66,20 @@ impl Duration {
 
     /// A duration from milliseconds.
     pub const fn from_millis(millis: u64) -> Self {
-        Duration { micros: millis.saturating_mul(1000) }
+        Duration {
+            micros: millis.saturating_mul(1000),
+        }
     }
 
     /// A duration from seconds, rounded to the microsecond. Negative or
     /// non-finite input gives `None`.
     pub fn from_secs_f32(secs: f32) -> Option<Self> {
-        if !secs.is_finite() || secs < 0.0 || secs > 1.8e13 {
+        if !secs.is_finite() || !(0.0..=1.8e13).contains(&secs) {
             return None;
         }
-        Some(Duration { micros: (secs * 1e6 + 0.5) as u64 })
+        Some(Duration {
+            micros: (secs * 1e6 + 0.5) as u64,
+        })
     }
 
     /// Length in seconds.
@@ -79,7 +91,9 @@ impl Duration {
 impl Add<Duration> for Instant {
     type Output = Instant;
     fn add(self, rhs: Duration) -> Instant {
-        Instant { micros: self.micros.saturating_add(rhs.micros) }
+        Instant {
+            micros: self.micros.saturating_add(rhs.micros),
+        }
     }
 }
 
@@ -99,19 +113,31 @@ impl Sub<Instant> for Instant {
 impl Add for Duration {
     type Output = Duration;
     fn add(self, rhs: Duration) -> Duration {
-        Duration { micros: self.micros.saturating_add(rhs.micros) }
+        Duration {
+            micros: self.micros.saturating_add(rhs.micros),
+        }
     }
 }
 
 impl fmt::Display for Instant {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}.{:06}s", self.micros / 1_000_000, self.micros % 1_000_000)
+        write!(
+            f,
+            "{}.{:06}s",
+            self.micros / 1_000_000,
+            self.micros % 1_000_000
+        )
     }
 }
 
 impl fmt::Display for Duration {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}.{:06}s", self.micros / 1_000_000, self.micros % 1_000_000)
+        write!(
+            f,
+            "{}.{:06}s",
+            self.micros / 1_000_000,
+            self.micros % 1_000_000
+        )
     }
 }
 
@@ -123,7 +149,10 @@ mod tests {
     fn test_duration_from_secs_rejects_bad_values() {
         assert_eq!(Duration::from_secs_f32(f32::NAN), None);
         assert_eq!(Duration::from_secs_f32(-1.0), None);
-        assert_eq!(Duration::from_secs_f32(0.01), Some(Duration::from_micros(10_000)));
+        assert_eq!(
+            Duration::from_secs_f32(0.01),
+            Some(Duration::from_micros(10_000))
+        );
     }
 
     #[test]
@@ -131,6 +160,9 @@ mod tests {
         let t = Instant::from_millis(5);
         assert_eq!(Instant::ZERO - t, Duration::ZERO);
         assert_eq!(t - Instant::ZERO, Duration::from_millis(5));
-        assert_eq!(Instant::from_micros(u64::MAX) + Duration::from_micros(1), Instant::from_micros(u64::MAX));
+        assert_eq!(
+            Instant::from_micros(u64::MAX) + Duration::from_micros(1),
+            Instant::from_micros(u64::MAX)
+        );
     }
 }

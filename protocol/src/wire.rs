@@ -203,12 +203,18 @@ pub fn decode(bytes: &[u8]) -> Result<(Header, Message), DecodeError> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    const HEADER: Header = Header { from: RobotId(1), to: RobotId(300) };
-    const TXN: TxnId = TxnId { proposer: RobotId(1), seq: 200 };
+    const HEADER: Header = Header {
+        from: RobotId(1),
+        to: RobotId(300),
+    };
+    const TXN: TxnId = TxnId {
+        proposer: RobotId(1),
+        seq: 200,
+    };
 
     fn frame(msg: Message) -> ([u8; MAX_FRAME], usize) {
         let mut buf = [0u8; MAX_FRAME];
@@ -232,7 +238,11 @@ mod tests {
 
     #[test]
     fn test_golden_propose() {
-        let msg = Message::Propose { txn: TXN, position_m: [0.5, -1.0], goal: GoalId(5) };
+        let msg = Message::Propose {
+            txn: TXN,
+            position_m: [0.5, -1.0],
+            goal: GoalId(5),
+        };
         #[rustfmt::skip]
         let expected = [
             0x01, 0x01, 0xAC, 0x02, // version, header
@@ -246,7 +256,10 @@ mod tests {
 
     #[test]
     fn test_golden_vote_yes() {
-        let vote = Vote::Yes { position_m: [0.5, -1.0], goal: GoalId(130) };
+        let vote = Vote::Yes {
+            position_m: [0.5, -1.0],
+            goal: GoalId(130),
+        };
         #[rustfmt::skip]
         let expected = [
             0x01, 0x01, 0xAC, 0x02, 0x01, 0x01, 0xC8, 0x01, // .., Vote, txn
@@ -258,37 +271,73 @@ mod tests {
 
     #[test]
     fn test_golden_vote_no_gain() {
-        let expected = [0x01, 0x01, 0xAC, 0x02, 0x01, 0x01, 0xC8, 0x01, 0x01, 0x98, 0x90, 0x67, 0x84];
-        assert_golden(Message::Vote { txn: TXN, vote: Vote::NoGain }, &expected);
+        let expected = [
+            0x01, 0x01, 0xAC, 0x02, 0x01, 0x01, 0xC8, 0x01, 0x01, 0x98, 0x90, 0x67, 0x84,
+        ];
+        assert_golden(
+            Message::Vote {
+                txn: TXN,
+                vote: Vote::NoGain,
+            },
+            &expected,
+        );
     }
 
     #[test]
     fn test_golden_vote_busy() {
-        let expected = [0x01, 0x01, 0xAC, 0x02, 0x01, 0x01, 0xC8, 0x01, 0x02, 0x22, 0xC1, 0x6E, 0x1D];
-        assert_golden(Message::Vote { txn: TXN, vote: Vote::Busy }, &expected);
+        let expected = [
+            0x01, 0x01, 0xAC, 0x02, 0x01, 0x01, 0xC8, 0x01, 0x02, 0x22, 0xC1, 0x6E, 0x1D,
+        ];
+        assert_golden(
+            Message::Vote {
+                txn: TXN,
+                vote: Vote::Busy,
+            },
+            &expected,
+        );
     }
 
     #[test]
     fn test_golden_decision_commit() {
-        let expected = [0x01, 0x01, 0xAC, 0x02, 0x02, 0x01, 0xC8, 0x01, 0x01, 0x48, 0xEA, 0xC7, 0xC3];
-        assert_golden(Message::Decision { txn: TXN, commit: true }, &expected);
+        let expected = [
+            0x01, 0x01, 0xAC, 0x02, 0x02, 0x01, 0xC8, 0x01, 0x01, 0x48, 0xEA, 0xC7, 0xC3,
+        ];
+        assert_golden(
+            Message::Decision {
+                txn: TXN,
+                commit: true,
+            },
+            &expected,
+        );
     }
 
     #[test]
     fn test_golden_decision_abort() {
-        let expected = [0x01, 0x01, 0xAC, 0x02, 0x02, 0x01, 0xC8, 0x01, 0x00, 0xDE, 0xDA, 0xC0, 0xB4];
-        assert_golden(Message::Decision { txn: TXN, commit: false }, &expected);
+        let expected = [
+            0x01, 0x01, 0xAC, 0x02, 0x02, 0x01, 0xC8, 0x01, 0x00, 0xDE, 0xDA, 0xC0, 0xB4,
+        ];
+        assert_golden(
+            Message::Decision {
+                txn: TXN,
+                commit: false,
+            },
+            &expected,
+        );
     }
 
     #[test]
     fn test_golden_query() {
-        let expected = [0x01, 0x01, 0xAC, 0x02, 0x03, 0x01, 0xC8, 0x01, 0xBF, 0xFE, 0xB2, 0x7C];
+        let expected = [
+            0x01, 0x01, 0xAC, 0x02, 0x03, 0x01, 0xC8, 0x01, 0xBF, 0xFE, 0xB2, 0x7C,
+        ];
         assert_golden(Message::Query { txn: TXN }, &expected);
     }
 
     #[test]
     fn test_golden_ack() {
-        let expected = [0x01, 0x01, 0xAC, 0x02, 0x04, 0x01, 0xC8, 0x01, 0x06, 0xC6, 0x65, 0xE1];
+        let expected = [
+            0x01, 0x01, 0xAC, 0x02, 0x04, 0x01, 0xC8, 0x01, 0x06, 0xC6, 0x65, 0xE1,
+        ];
         assert_golden(Message::Ack { txn: TXN }, &expected);
     }
 
@@ -300,17 +349,30 @@ mod tests {
 
     #[test]
     fn test_largest_message_fits_frame() {
-        assert!(MAX_FRAME_USED <= MAX_FRAME);
-        assert!(MAX_FRAME <= 64);
+        const { assert!(MAX_FRAME_USED <= MAX_FRAME && MAX_FRAME <= 64) };
+        std::println!("largest frame: {MAX_FRAME_USED} bytes of {MAX_FRAME}");
         // The worst case actually encoded: every varint at its longest.
-        let header = Header { from: RobotId(u16::MAX), to: RobotId(u16::MAX) };
-        let txn = TxnId { proposer: RobotId(u16::MAX), seq: u32::MAX };
+        let header = Header {
+            from: RobotId(u16::MAX),
+            to: RobotId(u16::MAX),
+        };
+        let txn = TxnId {
+            proposer: RobotId(u16::MAX),
+            seq: u32::MAX,
+        };
         let position_m = [f32::MAX, f32::MIN];
-        let vote = Vote::Yes { position_m, goal: GoalId(u16::MAX) };
+        let vote = Vote::Yes {
+            position_m,
+            goal: GoalId(u16::MAX),
+        };
         let mut buf = [0u8; MAX_FRAME];
         let yes = encode(&header, &Message::Vote { txn, vote }, &mut buf).unwrap();
         assert_eq!(yes, MAX_FRAME_USED, "the Vote::Yes is the largest message");
-        let propose = Message::Propose { txn, position_m, goal: GoalId(u16::MAX) };
+        let propose = Message::Propose {
+            txn,
+            position_m,
+            goal: GoalId(u16::MAX),
+        };
         assert!(encode(&header, &propose, &mut buf).unwrap() <= yes);
     }
 
@@ -327,12 +389,18 @@ mod tests {
         flipped[5] ^= 0x10;
         assert_eq!(decode(&flipped[..len]), Err(DecodeError::BadChecksum));
         // A valid checksum over a body postcard cannot read: unknown variant 9.
-        assert_eq!(decode(&reseal(&[0x01, 0x01, 0x02, 0x09])), Err(DecodeError::Malformed));
+        assert_eq!(
+            decode(&reseal(&[0x01, 0x01, 0x02, 0x09])),
+            Err(DecodeError::Malformed)
+        );
         // A valid Ack body followed by one more byte.
         let mut body = buf[..len - 4].to_vec();
         body.push(0);
         assert_eq!(decode(&reseal(&body)), Err(DecodeError::TrailingBytes));
-        assert_eq!(encode(&HEADER, &Message::Ack { txn: TXN }, &mut [0u8; 8]), Err(EncodeError::BufferTooSmall));
+        assert_eq!(
+            encode(&HEADER, &Message::Ack { txn: TXN }, &mut [0u8; 8]),
+            Err(EncodeError::BufferTooSmall)
+        );
     }
 
     /// `covered` followed by its correct checksum.
@@ -352,19 +420,28 @@ mod tests {
 
     fn arb_position() -> impl Strategy<Value = [f32; 2]> {
         // Any bit pattern, NaN included: the wire carries what it is given.
-        [any::<u32>().prop_map(f32::from_bits), any::<u32>().prop_map(f32::from_bits)]
+        [
+            any::<u32>().prop_map(f32::from_bits),
+            any::<u32>().prop_map(f32::from_bits),
+        ]
     }
 
     pub(crate) fn arb_message() -> impl Strategy<Value = Message> {
         let vote = prop_oneof![
-            (arb_position(), any::<u16>())
-                .prop_map(|(position_m, g)| Vote::Yes { position_m, goal: GoalId(g) }),
+            (arb_position(), any::<u16>()).prop_map(|(position_m, g)| Vote::Yes {
+                position_m,
+                goal: GoalId(g)
+            }),
             Just(Vote::NoGain),
             Just(Vote::Busy),
         ];
         prop_oneof![
             (arb_txn(), arb_position(), any::<u16>()).prop_map(|(txn, position_m, g)| {
-                Message::Propose { txn, position_m, goal: GoalId(g) }
+                Message::Propose {
+                    txn,
+                    position_m,
+                    goal: GoalId(g),
+                }
             }),
             (arb_txn(), vote).prop_map(|(txn, vote)| Message::Vote { txn, vote }),
             (arb_txn(), any::<bool>()).prop_map(|(txn, commit)| Message::Decision { txn, commit }),

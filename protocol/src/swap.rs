@@ -1,0 +1,2362 @@
+//! The two-party goal exchange as a sans-IO state machine: Section 7's
+//! distributed exchange made atomic as Section 9 asks, by two-phase commit
+//! with presumed abort and the proposer as coordinator.
+//!
+//! # The exchange
+//!
+//! ```text
+//!  proposer k (decider)                          responder l (participant)
+//!  persist next_seq ──▶ Propose{pos_k, m} ─────▶ σ (eq. 32/40) with its own pos_l, n
+//!                                                 σ = 0: ◀── Vote::NoGain
+//!                                                 σ = 1: persist prepared{take m}
+//!  σ again at the decision instant  ◀──────────── Vote::Yes{pos_l, n}
+//!  σ = 1: persist goal = n, committed   (the single commit point, eq. 33)
+//!         Decision{commit} ───────────────────▶  persist goal = m, prepared = None
+//!  forget committed, persist ◀────────────────── Ack
+//! ```
+//!
+//! A participant in doubt asks again with `Query`; the decider answers from
+//! its record and, for an exchange it does not know, with abort (presumed
+//! abort: the decider only forgets a commit after the Ack). Every reply is
+//! matched on the full [`TxnId`] and the peer, so a stale frame of an older
+//! exchange never touches a newer one.
+//!
+//! # Departures from the paper
+//!
+//! Section 9 suggests TCP and an external coordinator process. Here the link
+//! is a lossy datagram radio, so retransmission, duplicate suppression and the
+//! coordinator are part of this state machine; the coordinator is the
+//! proposer itself. 2PC blocks a prepared participant while its decider is
+//! unreachable (Gray & Lamport: 2PC is Paxos Commit with zero faults); the
+//! participant then keeps its old goal, which is always safe, and keeps
+//! asking. A permanently dead decider would need a third party (a witness or
+//! a fencing epoch), which this crate does not provide.
+
+use crate::criterion::swap_helps;
+use crate::ids::{GoalId, RobotId};
+use crate::record::{Committed, DurableRecord, Prepared};
+use crate::time::{Duration, Instant};
+use crate::wire::{self, DecodeError, Header, Message, TxnId, Vote};
+use core::fmt;
+
+/// Tuning of the exchange. Every retry is bounded or periodic: nothing here
+/// can make a robot send faster than one frame per interval per exchange.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SwapConfig {
+    /// The exponent n of σ, eq. (40); 2 gives eq. (32), the one covered by
+    /// Propositions 2 and 3.
+    pub exponent_n: u8,
+    /// Interval between copies of a Propose, and of a Decision awaiting its Ack.
+    pub retransmit: Duration,
+    /// Propose copies sent before giving up (at least one is always sent).
+    pub propose_attempts: u8,
+    /// Interval between Queries of a participant in doubt.
+    pub query_interval: Duration,
+}
+
+impl SwapConfig {
+    /// n = 2 (eq. 32), 50 ms retransmission, 4 attempts, 200 ms queries.
+    pub const DEFAULT: SwapConfig = SwapConfig {
+        exponent_n: 2,
+        retransmit: Duration::from_millis(50),
+        propose_attempts: 4,
+        query_interval: Duration::from_millis(200),
+    };
+}
+
+impl Default for SwapConfig {
+    fn default() -> Self {
+        SwapConfig::DEFAULT
+    }
+}
+
+/// Goal geometry: where each goal is now, eq. (29) (x̄_id = x_l + d_ix), which
+/// the robot computes from the shared leader reference and the displacement
+/// table.
+pub trait GoalPositions {
+    /// Position of `goal` in metres, or `None` for a goal the robot does not know.
+    fn goal_position_m(&self, goal: GoalId) -> Option<[f32; 2]>;
+}
+
+/// A table of goal positions indexed by [`GoalId::index`].
+impl<const N: usize> GoalPositions for [[f32; 2]; N] {
+    fn goal_position_m(&self, goal: GoalId) -> Option<[f32; 2]> {
+        self.get(goal.index()).copied()
+    }
+}
+
+/// What σ needs from the robot at the instant of a call: its own position and
+/// the goal geometry.
+#[derive(Clone, Copy)]
+pub struct View<'a> {
+    /// This robot's position, metres, world frame.
+    pub position_m: [f32; 2],
+    /// Positions of the goals.
+    pub goals: &'a dyn GoalPositions,
+}
+
+/// Which side of an exchange this robot was on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Role {
+    /// Proposed and decided it.
+    Decider,
+    /// Voted on it and applied the decider's outcome.
+    Participant,
+}
+
+/// Why an exchange ended without a swap.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AbortReason {
+    /// The responder's σ was 0 (Section 7: "if it is negative the robots disconnect").
+    NoGain,
+    /// The responder was in another exchange (Section 9: "should be rejected").
+    PeerBusy,
+    /// No vote after `propose_attempts` Proposes.
+    NoAnswer,
+    /// Crossed proposals: the peer has the lower id, so its proposal won.
+    Crossed,
+    /// σ evaluated again by the decider at the decision instant was 0.
+    NoLongerHelps,
+    /// A goal of the exchange has no known position, so σ cannot be evaluated.
+    UnknownGoal,
+    /// Participant: the decider decided abort, or proved it never will commit.
+    DeciderAborted,
+}
+
+/// Something the application should know. Released by [`Swap::poll_event`]
+/// only once the record it follows from is durable.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Event {
+    /// The goals were exchanged (eq. 33): this robot now durably owns `new_goal`.
+    Committed {
+        /// The exchange.
+        txn: TxnId,
+        /// The other robot.
+        peer: RobotId,
+        /// Goal owned before.
+        old_goal: GoalId,
+        /// Goal owned now.
+        new_goal: GoalId,
+        /// Side of the exchange.
+        role: Role,
+    },
+    /// The exchange ended without a swap; the owned goal is unchanged.
+    Aborted {
+        /// The exchange.
+        txn: TxnId,
+        /// The other robot.
+        peer: RobotId,
+        /// Why.
+        reason: AbortReason,
+    },
+}
+
+/// Diagnostics. Every counter saturates.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Frames rejected: shorter than version and checksum, or longer than
+    /// [`wire::MAX_FRAME`].
+    pub bad_length: u32,
+    /// Frames rejected: unknown protocol version.
+    pub wrong_version: u32,
+    /// Frames rejected: checksum mismatch.
+    pub bad_checksum: u32,
+    /// Frames rejected: body not decodable, or bytes left over.
+    pub malformed: u32,
+    /// Frames rejected: addressed to another robot.
+    pub not_for_me: u32,
+    /// Frames rejected: header sender differs from the link-layer sender.
+    pub sender_mismatch: u32,
+    /// Frames rejected: the transaction cannot belong to sender and receiver.
+    pub foreign_txn: u32,
+    /// Copies of frames already acted on (answered again or ignored).
+    pub duplicates: u32,
+    /// Frames of an exchange no longer tracked (answered by presumed abort or ignored).
+    pub stale: u32,
+    /// Replies or events dropped because their queue was full (the peer retries).
+    pub dropped: u32,
+    /// `handle_persisted` tokens that were not the latest record's.
+    pub stale_persist_tokens: u32,
+}
+
+/// Why [`Swap::handle`] rejected a frame. A rejected frame changes nothing
+/// but a counter.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FrameError {
+    /// The bytes are not a frame.
+    Decode(DecodeError),
+    /// The header names another receiver.
+    NotForMe,
+    /// The header's sender is not the link-layer sender (or is this robot).
+    SenderMismatch,
+    /// A Propose or Decision whose transaction is not the sender's, or a
+    /// Vote, Query or Ack whose transaction is not this robot's.
+    ForeignTxn,
+}
+
+/// Why [`Swap::propose`] refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ProposeError {
+    /// In an exchange already (collecting votes, or prepared).
+    Busy,
+    /// A committed exchange still waits for its Ack; a decider never proposes
+    /// while it holds a commit record.
+    AwaitingAck,
+    /// The peer is this robot.
+    SelfPeer,
+    /// The sequence numbers are used up; transaction ids must never repeat.
+    SeqExhausted,
+    /// The robot's own position is not finite.
+    BadPosition,
+}
+
+impl fmt::Display for FrameError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            FrameError::Decode(e) => write!(f, "undecodable frame: {e}"),
+            FrameError::NotForMe => f.write_str("frame addressed to another robot"),
+            FrameError::SenderMismatch => f.write_str("header sender is not the link sender"),
+            FrameError::ForeignTxn => f.write_str("transaction belongs to neither end"),
+        }
+    }
+}
+
+impl fmt::Display for ProposeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            ProposeError::Busy => "already in an exchange",
+            ProposeError::AwaitingAck => "a committed exchange awaits its ack",
+            ProposeError::SelfPeer => "cannot exchange with oneself",
+            ProposeError::SeqExhausted => "transaction sequence numbers exhausted",
+            ProposeError::BadPosition => "own position is not finite",
+        })
+    }
+}
+
+impl core::error::Error for FrameError {}
+impl core::error::Error for ProposeError {}
+
+/// Replies waiting for the record to be durable. Three cover the worst case of
+/// one exchange as decider, one as participant and one refusal; beyond that a
+/// reply is dropped and counted, and the asker's retransmission recovers.
+const REPLY_CAPACITY: usize = 3;
+
+/// Events waiting for the application. One call produces at most two (a
+/// crossed proposal dropped, or an old exchange aborted, before a new one
+/// starts); a host that drains after every call, as documented, never loses
+/// one. An overflow is counted in `Counters::dropped`; the durable record and
+/// `Swap::owned_goal` remain the truth.
+const EVENT_CAPACITY: usize = 2;
+
+/// The coordinator's volatile phase. Lost on reboot, which is safe: nothing
+/// durable depends on it (presumed abort).
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Proposal {
+    /// Not proposing.
+    Idle,
+    /// Propose sent (or waiting to be), collecting the vote. `record.goal`
+    /// cannot change in this phase: the robot is neither prepared nor holding
+    /// a commit, and those are the only ways the goal changes.
+    /// The position sent in the Propose (Section 7: "sends its position") is
+    /// `Swap::reported_position_m`.
+    Collecting {
+        txn: TxnId,
+        peer: RobotId,
+        /// Copies sent so far.
+        sends: u8,
+    },
+}
+
+/// Kinds of timer. A timer's deadline is when its periodic message is next
+/// due; `poll_transmit` sends it and re-arms the timer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Timer {
+    /// The coordinator's: Propose copies while collecting, Decision copies
+    /// while holding a commit. Never both: a decider with a commit never
+    /// proposes.
+    Retransmit,
+    /// The participant's: Query while prepared, or while an applied commit
+    /// awaits confirmation that the decider forgot it.
+    Query,
+}
+
+/// An optional deadline in 8 bytes rather than the 16 of `Option<Instant>`
+/// (the whole state machine has 256): `u64::MAX` µs, an instant half a
+/// million years after boot, stands for "not armed".
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Deadline(u64);
+
+impl Deadline {
+    const NEVER: Deadline = Deadline(u64::MAX);
+
+    fn new(at: Option<Instant>) -> Self {
+        // An armed deadline saturates one µs short of NEVER.
+        at.map_or(Deadline::NEVER, |at| Deadline(at.micros.min(u64::MAX - 1)))
+    }
+
+    fn get(self) -> Option<Instant> {
+        (self != Deadline::NEVER).then_some(Instant::from_micros(self.0))
+    }
+}
+
+/// Timers as data: one optional deadline per [`Timer`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Timers {
+    retransmit: Deadline,
+    query: Deadline,
+}
+
+impl Timers {
+    const NONE: Timers = Timers {
+        retransmit: Deadline::NEVER,
+        query: Deadline::NEVER,
+    };
+
+    fn set(&mut self, timer: Timer, at: Option<Instant>) {
+        let slot = match timer {
+            Timer::Retransmit => &mut self.retransmit,
+            Timer::Query => &mut self.query,
+        };
+        *slot = Deadline::new(at);
+    }
+
+    fn get(&self, timer: Timer) -> Option<Instant> {
+        match timer {
+            Timer::Retransmit => self.retransmit.get(),
+            Timer::Query => self.query.get(),
+        }
+    }
+
+    fn is_due(&self, timer: Timer, now: Instant) -> bool {
+        self.get(timer).is_some_and(|at| at <= now)
+    }
+
+    fn earliest(&self) -> Option<Instant> {
+        [self.retransmit.get(), self.query.get()]
+            .into_iter()
+            .flatten()
+            .min()
+    }
+}
+
+/// A one-shot answer to a frame, built into a [`Message`] when it leaves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Reply {
+    to: RobotId,
+    txn: TxnId,
+    kind: ReplyKind,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum ReplyKind {
+    /// Vote::Yes with `Swap::reported_position_m` and the owned goal.
+    VoteYes,
+    VoteNoGain,
+    VoteBusy,
+    Commit,
+    Abort,
+    Ack,
+}
+
+/// A bounded FIFO kept compact at the front, so no index is ever needed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Fifo<T: Copy, const N: usize>([Option<T>; N]);
+
+impl<T: Copy + PartialEq, const N: usize> Fifo<T, N> {
+    const EMPTY: Self = Fifo([None; N]);
+
+    /// Appends `item` unless an equal one is queued; `false` if full.
+    fn push(&mut self, item: T) -> bool {
+        if self.0.iter().flatten().any(|queued| *queued == item) {
+            return true;
+        }
+        match self.0.iter_mut().find(|slot| slot.is_none()) {
+            Some(slot) => {
+                *slot = Some(item);
+                true
+            }
+            None => false,
+        }
+    }
+
+    fn front(&self) -> Option<T> {
+        self.0.first().copied().flatten()
+    }
+
+    fn pop(&mut self) -> Option<T> {
+        let item = self.0.first_mut()?.take();
+        self.0.rotate_left(1);
+        item
+    }
+
+    /// Drops every item for which `keep` is false, keeping the order.
+    fn retain(&mut self, keep: impl Fn(&T) -> bool) {
+        let mut kept = Self::EMPTY;
+        for item in self.0.iter().flatten().filter(|item| keep(item)) {
+            kept.push(*item);
+        }
+        *self = kept;
+    }
+}
+
+/// Which source a transmitted message came from, to update it once sent.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Source {
+    Decision,
+    Query,
+    Propose,
+    Reply,
+}
+
+/// One robot's side of the goal exchange (Sections 7 and 9), sans-IO: no
+/// clock, radio, random source or flash inside. The same code runs on the MCU,
+/// in unit tests and in the host simulator.
+///
+/// # Methods
+///
+/// * **Getters:** [`me`](Self::me), [`record`](Self::record),
+///   [`owned_goal`](Self::owned_goal), [`is_idle`](Self::is_idle),
+///   [`in_doubt`](Self::in_doubt), [`counters`](Self::counters).
+/// * **`handle_*`, input:** [`handle`](Self::handle) for a received frame,
+///   [`handle_timeout`](Self::handle_timeout) when [`poll_timeout`](Self::poll_timeout)
+///   has passed, [`handle_persisted`](Self::handle_persisted) when a record
+///   from [`poll_persist`](Self::poll_persist) is durable in flash.
+/// * **Commands:** [`propose`](Self::propose) an exchange to a peer.
+/// * **`poll_*`, output:** [`poll_persist`](Self::poll_persist),
+///   [`poll_transmit`](Self::poll_transmit), [`poll_event`](Self::poll_event),
+///   [`poll_timeout`](Self::poll_timeout).
+///
+/// # Call order
+///
+/// Boot with [`Swap::new`] from the record last read back from flash. Then,
+/// after every `handle_*` call or command:
+///
+/// 1. drain `poll_persist`, write each record to flash, and report it with
+///    `handle_persisted(token)`;
+/// 2. drain `poll_transmit` and send each frame;
+/// 3. drain `poll_event`;
+/// 4. call `handle_timeout` when `poll_timeout` has passed.
+///
+/// Time must be monotonic across calls. While a record handed out by
+/// `poll_persist` is not yet reported durable, `poll_transmit` and
+/// `poll_event` return `None`: no frame or event that depends on an
+/// unpersisted record can ever leave, whatever the host does ("persist, then
+/// send" is structural).
+#[derive(Clone, Debug)]
+pub struct Swap {
+    me: RobotId,
+    config: SwapConfig,
+    /// The latest record; durable once `persisted_version == version`.
+    record: DurableRecord,
+    /// Bumped on every change of `record`.
+    version: u32,
+    /// Latest version reported durable by `handle_persisted`.
+    persisted_version: u32,
+    /// Latest version handed out by `poll_persist`.
+    handed_out_version: u32,
+    /// `record.goal` as of the last durable record.
+    durable_goal: GoalId,
+    proposal: Proposal,
+    timers: Timers,
+    /// Position this robot reports: in its Propose while collecting, in its
+    /// Vote::Yes while prepared (the freshest, from the latest Propose of the
+    /// prepared exchange). One slot serves both because a robot is never
+    /// collecting and prepared at once.
+    reported_position_m: [f32; 2],
+    /// Last exchange resolved as participant since boot: older copies of its
+    /// Propose are ignored rather than prepared again (which would be safe
+    /// after an abort, see `DurableRecord::applied` for a commit, but wasteful).
+    last_resolved: Option<TxnId>,
+    replies: Fifo<Reply, REPLY_CAPACITY>,
+    events: Fifo<Event, EVENT_CAPACITY>,
+    counters: Counters,
+}
+
+impl Swap {
+    /// Boots from the durable `record` (a fresh robot: `DurableRecord::new(goal)`).
+    /// A proposal in progress before the reboot is gone (presumed abort; its
+    /// sequence number was persisted, so it is never reused). With `prepared`
+    /// the robot resumes querying its decider at once, with `committed` it
+    /// resumes sending the Decision at once.
+    pub fn new(me: RobotId, config: SwapConfig, record: DurableRecord, now: Instant) -> Self {
+        let mut timers = Timers::NONE;
+        if record.committed.is_some() {
+            timers.set(Timer::Retransmit, Some(now));
+        }
+        if record.prepared.is_some() || record.applied.is_some() {
+            timers.set(Timer::Query, Some(now));
+        }
+        Swap {
+            me,
+            config,
+            record,
+            version: 0,
+            persisted_version: 0,
+            handed_out_version: 0,
+            durable_goal: record.goal,
+            proposal: Proposal::Idle,
+            timers,
+            // Unknown until a Propose brings a view; a NaN position makes any
+            // σ false, so it could never cause a swap.
+            reported_position_m: [f32::NAN; 2],
+            last_resolved: None,
+            replies: Fifo::EMPTY,
+            events: Fifo::EMPTY,
+            counters: Counters::default(),
+        }
+    }
+
+    // ----- getters -----
+
+    /// This robot.
+    pub fn me(&self) -> RobotId {
+        self.me
+    }
+
+    /// The latest record: what is durable, or what `poll_persist` hands out
+    /// (or is about to) for the host to make durable.
+    pub fn record(&self) -> &DurableRecord {
+        &self.record
+    }
+
+    /// The goal of the last durable record. The controller tracks this one,
+    /// also while in doubt (a prepared robot keeps its goal until it learns
+    /// the outcome; Section 9: a failed exchange "is not critical").
+    pub fn owned_goal(&self) -> GoalId {
+        self.durable_goal
+    }
+
+    /// Not in any exchange and holding no commit: [`propose`](Self::propose) may succeed.
+    pub fn is_idle(&self) -> bool {
+        matches!(self.proposal, Proposal::Idle)
+            && self.record.prepared.is_none()
+            && self.record.committed.is_none()
+    }
+
+    /// The exchange this robot is prepared in and whose outcome it does not know.
+    pub fn in_doubt(&self) -> Option<TxnId> {
+        self.record.prepared.map(|p| p.txn)
+    }
+
+    /// Diagnostics.
+    pub fn counters(&self) -> &Counters {
+        &self.counters
+    }
+
+    // ----- handle_* -----
+
+    /// Handles one received frame. `from` is the link-layer sender. `view`
+    /// gives this robot's position and goal geometry for σ. A rejected frame
+    /// changes nothing but a counter; an accepted frame that belongs to no
+    /// tracked exchange is answered by presumed abort or ignored, and counted.
+    pub fn handle(
+        &mut self,
+        now: Instant,
+        from: RobotId,
+        frame: &[u8],
+        view: &View,
+    ) -> Result<(), FrameError> {
+        let (header, msg) = wire::decode(frame).map_err(|e| {
+            self.count_decode_error(e);
+            FrameError::Decode(e)
+        })?;
+        self.check_addressing(from, &header, &msg)?;
+        match msg {
+            Message::Propose {
+                txn,
+                position_m,
+                goal,
+            } => self.on_propose(now, from, txn, position_m, goal, view),
+            Message::Vote { txn, vote } => self.on_vote(now, from, txn, vote, view),
+            Message::Decision { txn, commit } => self.on_decision(now, txn, commit),
+            Message::Query { txn } => self.on_query(from, txn),
+            Message::Ack { txn } => self.on_ack(from, txn),
+        }
+        Ok(())
+    }
+
+    /// Handles expired timers: gives up a proposal once `propose_attempts`
+    /// copies went unanswered for `retransmit` each. Periodic messages whose
+    /// timer expired are due and leave through `poll_transmit`.
+    pub fn handle_timeout(&mut self, now: Instant) {
+        if let Proposal::Collecting {
+            txn, peer, sends, ..
+        } = self.proposal
+        {
+            let exhausted = sends >= self.max_propose_sends();
+            if exhausted && self.timers.is_due(Timer::Retransmit, now) {
+                // Presumed abort: nothing durable to undo.
+                self.end_proposal(txn, peer, AbortReason::NoAnswer);
+            }
+        }
+    }
+
+    /// The host reports that the record handed out with `token` by
+    /// [`poll_persist`](Self::poll_persist) is durable. A token of an older
+    /// record is counted and ignored: the newer one is still to be persisted.
+    pub fn handle_persisted(&mut self, token: u32) {
+        if token == self.version && token == self.handed_out_version {
+            self.persisted_version = token;
+            self.durable_goal = self.record.goal;
+        } else {
+            bump(&mut self.counters.stale_persist_tokens);
+        }
+    }
+
+    // ----- commands -----
+
+    /// Proposes a goal exchange to `peer` (Section 7: this robot is the i-th,
+    /// sending its position and goal). Allocates the transaction id from the
+    /// record and bumps `next_seq`; the Propose leaves only after that record
+    /// is durable, so an id is never reused, not even across a reboot.
+    pub fn propose(
+        &mut self,
+        now: Instant,
+        peer: RobotId,
+        view: &View,
+    ) -> Result<TxnId, ProposeError> {
+        if peer == self.me {
+            return Err(ProposeError::SelfPeer);
+        }
+        if self.record.committed.is_some() {
+            return Err(ProposeError::AwaitingAck);
+        }
+        if !self.is_idle() {
+            return Err(ProposeError::Busy);
+        }
+        if !view.position_m.iter().all(|c| c.is_finite()) {
+            return Err(ProposeError::BadPosition);
+        }
+        let seq = self.record.next_seq;
+        let next_seq = seq.checked_add(1).ok_or(ProposeError::SeqExhausted)?;
+        self.write_record(DurableRecord {
+            next_seq,
+            ..self.record
+        });
+        let txn = TxnId {
+            proposer: self.me,
+            seq,
+        };
+        self.proposal = Proposal::Collecting {
+            txn,
+            peer,
+            sends: 0,
+        };
+        self.reported_position_m = view.position_m;
+        // Due at once; it actually leaves when the new next_seq is durable.
+        self.timers.set(Timer::Retransmit, Some(now));
+        Ok(txn)
+    }
+
+    // ----- poll_* -----
+
+    /// The latest record, if it changed since the last call, with the token
+    /// to pass to [`handle_persisted`](Self::handle_persisted) once it is in
+    /// flash. Intermediate records are coalesced: persisting the latest is enough.
+    pub fn poll_persist(&mut self) -> Option<(u32, DurableRecord)> {
+        if self.handed_out_version == self.version {
+            return None;
+        }
+        self.handed_out_version = self.version;
+        Some((self.version, self.record))
+    }
+
+    /// The next frame to send, encoded into `buf` (use `[u8; wire::MAX_FRAME]`),
+    /// as (receiver, length). `None` while the latest record is not durable.
+    pub fn poll_transmit(&mut self, now: Instant, buf: &mut [u8]) -> Option<(RobotId, usize)> {
+        // Persist, then send: nothing leaves while a record waits for flash.
+        if !self.is_persisted() {
+            return None;
+        }
+        let (to, msg, source) = self.next_message(now)?;
+        let header = Header { from: self.me, to };
+        // A buffer too small keeps the message due; the host passed a bad buffer.
+        let len = wire::encode(&header, &msg, buf).ok()?;
+        self.mark_sent(now, source);
+        Some((to, len))
+    }
+
+    /// The next event. `None` while the latest record is not durable, so an
+    /// event never reports what flash does not hold yet.
+    pub fn poll_event(&mut self) -> Option<Event> {
+        if !self.is_persisted() {
+            return None;
+        }
+        self.events.pop()
+    }
+
+    /// When to call [`handle_timeout`](Self::handle_timeout) and
+    /// [`poll_transmit`](Self::poll_transmit) next. `None` while waiting for
+    /// `handle_persisted` (nothing can happen before it) or when no timer runs.
+    pub fn poll_timeout(&self) -> Option<Instant> {
+        if !self.is_persisted() {
+            return None;
+        }
+        self.timers.earliest()
+    }
+
+    // ----- responder (participant) -----
+
+    fn on_propose(
+        &mut self,
+        now: Instant,
+        from: RobotId,
+        txn: TxnId,
+        position_m: [f32; 2],
+        goal: GoalId,
+        view: &View,
+    ) {
+        if !self.participant_may_prepare(now, from, txn, view) {
+            return;
+        }
+        if let Proposal::Collecting {
+            txn: mine, peer, ..
+        } = self.proposal
+        {
+            // Crossed proposals: the lower id's proposal wins. The loser drops
+            // its own, still undecided, proposal and answers as responder.
+            if peer == from && from < self.me {
+                self.end_proposal(mine, peer, AbortReason::Crossed);
+            } else {
+                self.reply(from, txn, ReplyKind::VoteBusy);
+                return;
+            }
+        }
+        self.respond(now, from, txn, position_m, goal, view);
+    }
+
+    /// Settles what an earlier exchange implies for a new Propose; `false`
+    /// when the Propose has been fully answered (or ignored) here.
+    fn participant_may_prepare(
+        &mut self,
+        now: Instant,
+        from: RobotId,
+        txn: TxnId,
+        view: &View,
+    ) -> bool {
+        if let Some(p) = self.record.prepared {
+            if p.txn == txn {
+                // Our Vote::Yes was lost or is slow: vote again, freshest position.
+                bump(&mut self.counters.duplicates);
+                self.reported_position_m = view.position_m;
+                self.reply(from, txn, ReplyKind::VoteYes);
+                return false;
+            }
+            if !is_newer_from_same_proposer(txn, p.txn) {
+                self.refuse_or_ignore(from, txn, p.txn);
+                return false;
+            }
+            // A newer Propose from our decider proves it holds no commit of
+            // p.txn (it never proposes while holding one, and we never acked
+            // p.txn): p.txn is aborted for good.
+            self.resolve_prepared(now, p, false);
+        }
+        if let Some(applied) = self.record.applied {
+            if !is_newer_from_same_proposer(txn, applied) {
+                // Never prepare again while the decider may still hold the
+                // commit of `applied`: the ownership rule would then give us
+                // the goal the decider owns.
+                self.refuse_or_ignore(from, txn, applied);
+                return false;
+            }
+            // Same argument: the decider dropped its commit record of `applied`.
+            self.forget_applied();
+        }
+        if self
+            .last_resolved
+            .is_some_and(|r| r.proposer == txn.proposer && txn.seq <= r.seq)
+        {
+            bump(&mut self.counters.stale);
+            return false;
+        }
+        true
+    }
+
+    /// Busy for another proposer; a copy of an older Propose of the exchange
+    /// `current` belongs to is stale and ignored.
+    fn refuse_or_ignore(&mut self, from: RobotId, txn: TxnId, current: TxnId) {
+        if txn.proposer == current.proposer {
+            bump(&mut self.counters.stale);
+        } else {
+            self.reply(from, txn, ReplyKind::VoteBusy);
+        }
+    }
+
+    /// An idle responder's verdict (Section 7: "the second robot computes
+    /// switching function (32)").
+    fn respond(
+        &mut self,
+        now: Instant,
+        from: RobotId,
+        txn: TxnId,
+        position_m: [f32; 2],
+        goal: GoalId,
+        view: &View,
+    ) {
+        let own_goal = self.record.goal;
+        // The responder is robot k holding m; the proposer is robot l holding n.
+        let helps = goal != own_goal
+            && self.sigma(view.position_m, own_goal, position_m, goal, view) == Some(true);
+        if !helps {
+            self.reply(from, txn, ReplyKind::VoteNoGain);
+            return;
+        }
+        // Prepare before voting yes: the Yes leaves only once this is durable.
+        let prepared = Prepared {
+            txn,
+            decider: from,
+            take: goal,
+        };
+        self.write_record(DurableRecord {
+            prepared: Some(prepared),
+            ..self.record
+        });
+        self.reported_position_m = view.position_m;
+        self.reply(from, txn, ReplyKind::VoteYes);
+        self.timers.set(
+            Timer::Query,
+            Some(now + interval(self.config.query_interval)),
+        );
+    }
+
+    fn on_decision(&mut self, now: Instant, txn: TxnId, commit: bool) {
+        if let Some(p) = self.record.prepared.filter(|p| p.txn == txn) {
+            self.resolve_prepared(now, p, commit);
+            return;
+        }
+        if commit {
+            // Already applied (or never ours): acknowledge again, never apply.
+            bump(&mut self.counters.duplicates);
+            self.reply(txn.proposer, txn, ReplyKind::Ack);
+        } else if self.record.applied == Some(txn) {
+            // Presumed abort for an exchange we applied as committed: the
+            // decider has forgotten it, after our Ack. It never sends abort
+            // for an exchange while it may still commit it, and never holds
+            // that commit again, so the guard is no longer needed.
+            self.forget_applied();
+        } else {
+            bump(&mut self.counters.stale);
+        }
+    }
+
+    /// Applies the decider's outcome for the prepared exchange `p`.
+    fn resolve_prepared(&mut self, now: Instant, p: Prepared, commit: bool) {
+        let old_goal = self.record.goal;
+        let mut record = DurableRecord {
+            prepared: None,
+            ..self.record
+        };
+        let event = if commit {
+            // Eq. (33)/(35): this robot now tracks the decider's former goal.
+            record.goal = p.take;
+            record.applied = Some(p.txn);
+            let role = Role::Participant;
+            Event::Committed {
+                txn: p.txn,
+                peer: p.decider,
+                old_goal,
+                new_goal: p.take,
+                role,
+            }
+        } else {
+            Event::Aborted {
+                txn: p.txn,
+                peer: p.decider,
+                reason: AbortReason::DeciderAborted,
+            }
+        };
+        self.write_record(record);
+        self.last_resolved = Some(p.txn);
+        self.replies
+            .retain(|r| !(r.kind == ReplyKind::VoteYes && r.txn == p.txn));
+        self.reply(p.decider, p.txn, ReplyKind::Ack);
+        self.emit(event);
+        // After a commit, keep asking until the decider is known to have forgotten it.
+        let confirm_at = commit.then(|| now + interval(self.config.query_interval));
+        self.timers.set(Timer::Query, confirm_at);
+    }
+
+    fn forget_applied(&mut self) {
+        self.write_record(DurableRecord {
+            applied: None,
+            ..self.record
+        });
+        if self.record.prepared.is_none() {
+            self.timers.set(Timer::Query, None);
+        }
+    }
+
+    // ----- proposer (decider) -----
+
+    fn on_vote(&mut self, now: Instant, from: RobotId, txn: TxnId, vote: Vote, view: &View) {
+        match self.proposal {
+            Proposal::Collecting {
+                txn: mine, peer, ..
+            } if mine == txn && peer == from => match vote {
+                Vote::Yes { position_m, goal } => {
+                    self.decide(now, txn, peer, position_m, goal, view)
+                }
+                Vote::NoGain => self.end_proposal(txn, peer, AbortReason::NoGain),
+                Vote::Busy => self.end_proposal(txn, peer, AbortReason::PeerBusy),
+            },
+            _ => self.on_untracked_vote(from, txn, vote),
+        }
+    }
+
+    /// A vote for an exchange not being collected: a copy, or stale.
+    fn on_untracked_vote(&mut self, from: RobotId, txn: TxnId, vote: Vote) {
+        if !matches!(vote, Vote::Yes { .. }) {
+            bump(&mut self.counters.stale);
+            return;
+        }
+        if self.holds_commit(txn, from) {
+            bump(&mut self.counters.duplicates);
+            self.reply(from, txn, ReplyKind::Commit);
+        } else {
+            // Presumed abort: an exchange we do not track was never committed
+            // and never will be; release the prepared responder.
+            bump(&mut self.counters.stale);
+            self.reply(from, txn, ReplyKind::Abort);
+        }
+    }
+
+    /// The decision at instant t_s (Section 5): σ again with this robot's
+    /// current position, so the swap lowers V at the moment it happens
+    /// (Propositions 2 and 3), not at the moment it was proposed.
+    fn decide(
+        &mut self,
+        now: Instant,
+        txn: TxnId,
+        peer: RobotId,
+        peer_position_m: [f32; 2],
+        peer_goal: GoalId,
+        view: &View,
+    ) {
+        let own_goal = self.record.goal;
+        let verdict = if peer_goal == own_goal {
+            Some(false)
+        } else {
+            self.sigma(view.position_m, own_goal, peer_position_m, peer_goal, view)
+        };
+        match verdict {
+            Some(true) => self.commit(now, txn, peer, peer_goal),
+            Some(false) => self.abort_decided(txn, peer, AbortReason::NoLongerHelps),
+            None => self.abort_decided(txn, peer, AbortReason::UnknownGoal),
+        }
+    }
+
+    /// The single commit point: eq. (33) applied to this robot's record. The
+    /// participant's goal switches through the ownership rule at the same
+    /// instant this record becomes durable.
+    fn commit(&mut self, now: Instant, txn: TxnId, peer: RobotId, peer_goal: GoalId) {
+        let old_goal = self.record.goal;
+        let committed = Committed {
+            txn,
+            participant: peer,
+            gave: old_goal,
+        };
+        self.write_record(DurableRecord {
+            goal: peer_goal,
+            committed: Some(committed),
+            ..self.record
+        });
+        self.proposal = Proposal::Idle;
+        // Due at once; it leaves when the commit is durable, then every `retransmit`.
+        self.timers.set(Timer::Retransmit, Some(now));
+        let role = Role::Decider;
+        self.emit(Event::Committed {
+            txn,
+            peer,
+            old_goal,
+            new_goal: peer_goal,
+            role,
+        });
+    }
+
+    /// Abort after a Yes: tell the prepared participant now rather than on
+    /// its next Query. Nothing durable to write (presumed abort).
+    fn abort_decided(&mut self, txn: TxnId, peer: RobotId, reason: AbortReason) {
+        self.reply(peer, txn, ReplyKind::Abort);
+        self.end_proposal(txn, peer, reason);
+    }
+
+    fn end_proposal(&mut self, txn: TxnId, peer: RobotId, reason: AbortReason) {
+        self.proposal = Proposal::Idle;
+        self.timers.set(Timer::Retransmit, None);
+        self.emit(Event::Aborted { txn, peer, reason });
+    }
+
+    fn on_query(&mut self, from: RobotId, txn: TxnId) {
+        if self.holds_commit(txn, from) {
+            self.reply(from, txn, ReplyKind::Commit);
+        } else if self.record.committed.is_some_and(|c| c.txn == txn) {
+            // Our commit, asked by a robot that is not its participant.
+            bump(&mut self.counters.stale);
+        } else if matches!(self.proposal, Proposal::Collecting { txn: mine, .. } if mine == txn) {
+            // Still collecting: the outcome is not decided; a vote will come or time out.
+            bump(&mut self.counters.stale);
+        } else {
+            // Presumed abort: no commit record means never committed.
+            self.reply(from, txn, ReplyKind::Abort);
+        }
+    }
+
+    fn on_ack(&mut self, from: RobotId, txn: TxnId) {
+        if self.holds_commit(txn, from) {
+            // The participant applied the commit durably: forget it.
+            self.write_record(DurableRecord {
+                committed: None,
+                ..self.record
+            });
+            self.timers.set(Timer::Retransmit, None);
+        } else {
+            bump(&mut self.counters.duplicates);
+        }
+    }
+
+    fn holds_commit(&self, txn: TxnId, participant: RobotId) -> bool {
+        self.record
+            .committed
+            .is_some_and(|c| c.txn == txn && c.participant == participant)
+    }
+
+    // ----- output plumbing -----
+
+    /// The first due message: Decisions first (they finish exchanges), then
+    /// Queries, Proposes, and one-shot replies.
+    fn next_message(&self, now: Instant) -> Option<(RobotId, Message, Source)> {
+        self.due_decision(now)
+            .or_else(|| self.due_query(now))
+            .or_else(|| self.due_propose(now))
+            .or_else(|| self.front_reply())
+    }
+
+    fn due_decision(&self, now: Instant) -> Option<(RobotId, Message, Source)> {
+        let c = self.record.committed?;
+        self.timers.is_due(Timer::Retransmit, now).then_some((
+            c.participant,
+            Message::Decision {
+                txn: c.txn,
+                commit: true,
+            },
+            Source::Decision,
+        ))
+    }
+
+    fn due_query(&self, now: Instant) -> Option<(RobotId, Message, Source)> {
+        if !self.timers.is_due(Timer::Query, now) {
+            return None;
+        }
+        let txn = self
+            .record
+            .prepared
+            .map(|p| p.txn)
+            .or(self.record.applied)?;
+        Some((txn.proposer, Message::Query { txn }, Source::Query))
+    }
+
+    fn due_propose(&self, now: Instant) -> Option<(RobotId, Message, Source)> {
+        let Proposal::Collecting { txn, peer, sends } = self.proposal else {
+            return None;
+        };
+        let due = sends < self.max_propose_sends() && self.timers.is_due(Timer::Retransmit, now);
+        let position_m = self.reported_position_m;
+        let goal = self.record.goal;
+        due.then_some((
+            peer,
+            Message::Propose {
+                txn,
+                position_m,
+                goal,
+            },
+            Source::Propose,
+        ))
+    }
+
+    fn front_reply(&self) -> Option<(RobotId, Message, Source)> {
+        let Reply { to, txn, kind } = self.replies.front()?;
+        let msg = match kind {
+            ReplyKind::VoteYes => {
+                let vote = Vote::Yes {
+                    position_m: self.reported_position_m,
+                    goal: self.record.goal,
+                };
+                Message::Vote { txn, vote }
+            }
+            ReplyKind::VoteNoGain => Message::Vote {
+                txn,
+                vote: Vote::NoGain,
+            },
+            ReplyKind::VoteBusy => Message::Vote {
+                txn,
+                vote: Vote::Busy,
+            },
+            ReplyKind::Commit => Message::Decision { txn, commit: true },
+            ReplyKind::Abort => Message::Decision { txn, commit: false },
+            ReplyKind::Ack => Message::Ack { txn },
+        };
+        Some((to, msg, Source::Reply))
+    }
+
+    fn mark_sent(&mut self, now: Instant, source: Source) {
+        match source {
+            Source::Decision => self.rearm(Timer::Retransmit, now, self.config.retransmit),
+            Source::Query => self.rearm(Timer::Query, now, self.config.query_interval),
+            Source::Propose => {
+                if let Proposal::Collecting { sends, .. } = &mut self.proposal {
+                    *sends = sends.saturating_add(1);
+                }
+                self.rearm(Timer::Retransmit, now, self.config.retransmit);
+            }
+            Source::Reply => {
+                self.replies.pop();
+            }
+        }
+    }
+
+    fn rearm(&mut self, timer: Timer, now: Instant, period: Duration) {
+        self.timers.set(timer, Some(now + interval(period)));
+    }
+
+    fn reply(&mut self, to: RobotId, txn: TxnId, kind: ReplyKind) {
+        if !self.replies.push(Reply { to, txn, kind }) {
+            bump(&mut self.counters.dropped);
+        }
+    }
+
+    fn emit(&mut self, event: Event) {
+        if !self.events.push(event) {
+            bump(&mut self.counters.dropped);
+        }
+    }
+
+    // ----- record and helpers -----
+
+    fn write_record(&mut self, record: DurableRecord) {
+        if record != self.record {
+            self.record = record;
+            self.version = self.version.wrapping_add(1);
+        }
+    }
+
+    fn is_persisted(&self) -> bool {
+        self.persisted_version == self.version
+    }
+
+    /// At least one Propose is always sent.
+    fn max_propose_sends(&self) -> u8 {
+        self.config.propose_attempts.max(1)
+    }
+
+    /// Eq. (40) (eq. 32 for n = 2) with robot k at `pos_k` holding `goal_m`
+    /// and robot l at `pos_l` holding `goal_n`; `None` if a goal is unknown.
+    fn sigma(
+        &self,
+        pos_k: [f32; 2],
+        goal_m: GoalId,
+        pos_l: [f32; 2],
+        goal_n: GoalId,
+        view: &View,
+    ) -> Option<bool> {
+        let m = view.goals.goal_position_m(goal_m)?;
+        let n = view.goals.goal_position_m(goal_n)?;
+        Some(swap_helps(self.config.exponent_n, pos_k, m, pos_l, n))
+    }
+
+    fn check_addressing(
+        &mut self,
+        from: RobotId,
+        header: &Header,
+        msg: &Message,
+    ) -> Result<(), FrameError> {
+        if header.to != self.me {
+            bump(&mut self.counters.not_for_me);
+            return Err(FrameError::NotForMe);
+        }
+        if header.from != from || from == self.me {
+            bump(&mut self.counters.sender_mismatch);
+            return Err(FrameError::SenderMismatch);
+        }
+        // Propose and Decision come from the exchange's proposer; Vote, Query
+        // and Ack go to it.
+        let owner = match msg {
+            Message::Propose { .. } | Message::Decision { .. } => from,
+            Message::Vote { .. } | Message::Query { .. } | Message::Ack { .. } => self.me,
+        };
+        if msg.txn().proposer != owner {
+            bump(&mut self.counters.foreign_txn);
+            return Err(FrameError::ForeignTxn);
+        }
+        Ok(())
+    }
+
+    fn count_decode_error(&mut self, error: DecodeError) {
+        let counter = match error {
+            DecodeError::TooShort | DecodeError::TooLong => &mut self.counters.bad_length,
+            DecodeError::WrongVersion(_) => &mut self.counters.wrong_version,
+            DecodeError::BadChecksum => &mut self.counters.bad_checksum,
+            DecodeError::Malformed | DecodeError::TrailingBytes => &mut self.counters.malformed,
+        };
+        bump(counter);
+    }
+}
+
+/// `txn` is a later exchange of the proposer of `earlier`. Sequence numbers of
+/// one proposer only grow, so this orders its exchanges in time.
+fn is_newer_from_same_proposer(txn: TxnId, earlier: TxnId) -> bool {
+    txn.proposer == earlier.proposer && txn.seq > earlier.seq
+}
+
+/// A timer period of at least 1 µs, so a zero setting cannot make
+/// `poll_transmit` return the same message forever at one instant.
+fn interval(period: Duration) -> Duration {
+    period.max(Duration::from_micros(1))
+}
+
+fn bump(counter: &mut u32) {
+    *counter = counter.saturating_add(1);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::wire::MAX_FRAME;
+    use proptest::prelude::*;
+
+    const A: RobotId = RobotId(1);
+    const B: RobotId = RobotId(2);
+    const C: RobotId = RobotId(3);
+    const G0: GoalId = GoalId(0);
+    const G1: GoalId = GoalId(1);
+    const G2: GoalId = GoalId(2);
+
+    /// Fig. 7 geometry: A at (0, 0) holds G1 at (2, 2), B at (0, 2) holds G0
+    /// at (2, 0). The assignment crosses, so σ = 1 for both robots.
+    const GOALS: [[f32; 2]; 3] = [[2.0, 0.0], [2.0, 2.0], [5.0, 5.0]];
+    const POS_A: [f32; 2] = [0.0, 0.0];
+    const POS_B: [f32; 2] = [0.0, 2.0];
+    /// A position of A from which exchanging with B no longer helps.
+    const POS_A_NEAR_G1: [f32; 2] = [2.0, 2.5];
+
+    const CONFIG: SwapConfig = SwapConfig {
+        exponent_n: 2,
+        retransmit: Duration::from_millis(100),
+        propose_attempts: 3,
+        query_interval: Duration::from_millis(200),
+    };
+
+    const TXN_A: TxnId = TxnId {
+        proposer: A,
+        seq: 0,
+    };
+
+    fn t(ms: u64) -> Instant {
+        Instant::from_millis(ms)
+    }
+
+    fn view(position_m: [f32; 2]) -> View<'static> {
+        View {
+            position_m,
+            goals: &GOALS,
+        }
+    }
+
+    /// Drains `poll_persist` and reports the record durable, as flash would.
+    fn persist(swap: &mut Swap) -> Option<DurableRecord> {
+        let (token, record) = swap.poll_persist()?;
+        swap.handle_persisted(token);
+        Some(record)
+    }
+
+    /// Every frame `swap` sends at `now`, decoded.
+    fn sent(swap: &mut Swap, now: Instant) -> Vec<(RobotId, Message)> {
+        let mut out = Vec::new();
+        let mut buf = [0u8; MAX_FRAME];
+        while let Some((to, len)) = swap.poll_transmit(now, &mut buf) {
+            let (header, msg) = wire::decode(&buf[..len]).unwrap();
+            assert_eq!(
+                header,
+                Header {
+                    from: swap.me(),
+                    to
+                }
+            );
+            out.push((to, msg));
+            assert!(out.len() < 20, "poll_transmit must run dry");
+        }
+        out
+    }
+
+    fn events(swap: &mut Swap) -> Vec<Event> {
+        std::iter::from_fn(|| swap.poll_event()).collect()
+    }
+
+    fn frame(from: RobotId, to: RobotId, msg: Message) -> Vec<u8> {
+        let mut buf = [0u8; MAX_FRAME];
+        let len = wire::encode(&Header { from, to }, &msg, &mut buf).unwrap();
+        buf[..len].to_vec()
+    }
+
+    fn deliver(
+        swap: &mut Swap,
+        now: Instant,
+        from: RobotId,
+        msg: Message,
+        position_m: [f32; 2],
+    ) -> Result<(), FrameError> {
+        let bytes = frame(from, swap.me(), msg);
+        swap.handle(now, from, &bytes, &view(position_m))
+    }
+
+    fn propose_msg() -> Message {
+        Message::Propose {
+            txn: TXN_A,
+            position_m: POS_A,
+            goal: G1,
+        }
+    }
+
+    fn yes_msg() -> Message {
+        Message::Vote {
+            txn: TXN_A,
+            vote: Vote::Yes {
+                position_m: POS_B,
+                goal: G0,
+            },
+        }
+    }
+
+    fn decision(txn: TxnId, commit: bool) -> Message {
+        Message::Decision { txn, commit }
+    }
+
+    fn vote(txn: TxnId, vote: Vote) -> Message {
+        Message::Vote { txn, vote }
+    }
+
+    fn swap_a() -> Swap {
+        Swap::new(A, CONFIG, DurableRecord::new(G1), t(0))
+    }
+
+    fn swap_b() -> Swap {
+        Swap::new(B, CONFIG, DurableRecord::new(G0), t(0))
+    }
+
+    // ----- fixtures: one per state -----
+
+    /// A proposed TXN_A to B; the Propose left at t = 0.
+    fn swap_proposing() -> Swap {
+        let mut a = swap_a();
+        let txn = a.propose(t(0), B, &view(POS_A)).unwrap();
+        assert_eq!(txn, TXN_A);
+        assert_eq!(persist(&mut a).unwrap().next_seq, 1);
+        assert_eq!(sent(&mut a, t(0)), [(B, propose_msg())]);
+        assert!(!a.is_idle());
+        a
+    }
+
+    /// B prepared TXN_A; its Vote::Yes left at t = 10.
+    fn swap_prepared() -> Swap {
+        let mut b = swap_b();
+        deliver(&mut b, t(10), A, propose_msg(), POS_B).unwrap();
+        assert!(
+            sent(&mut b, t(10)).is_empty(),
+            "no Yes before prepared is durable"
+        );
+        let record = persist(&mut b).unwrap();
+        assert_eq!(
+            record.prepared,
+            Some(Prepared {
+                txn: TXN_A,
+                decider: A,
+                take: G1
+            })
+        );
+        assert_eq!(record.goal, G0);
+        assert_eq!(sent(&mut b, t(10)), [(A, yes_msg())]);
+        assert_eq!(b.in_doubt(), Some(TXN_A));
+        assert_eq!(b.owned_goal(), G0);
+        b
+    }
+
+    /// A committed TXN_A at t = 20; its Decision left, the Ack is awaited.
+    fn swap_committed_awaiting_ack() -> Swap {
+        let mut a = swap_proposing();
+        deliver(&mut a, t(20), B, yes_msg(), POS_A).unwrap();
+        assert!(
+            sent(&mut a, t(20)).is_empty(),
+            "no Decision before the commit is durable"
+        );
+        assert!(
+            events(&mut a).is_empty(),
+            "no event before the commit is durable"
+        );
+        assert_eq!(a.owned_goal(), G1);
+        let record = persist(&mut a).unwrap();
+        assert_eq!(record.goal, G0);
+        assert_eq!(
+            record.committed,
+            Some(Committed {
+                txn: TXN_A,
+                participant: B,
+                gave: G1
+            })
+        );
+        assert_eq!(a.owned_goal(), G0);
+        assert_eq!(sent(&mut a, t(20)), [(B, decision(TXN_A, true))]);
+        let role = Role::Decider;
+        let committed = Event::Committed {
+            txn: TXN_A,
+            peer: B,
+            old_goal: G1,
+            new_goal: G0,
+            role,
+        };
+        assert_eq!(events(&mut a), [committed]);
+        a
+    }
+
+    /// B applied the commit of TXN_A at t = 30; its Ack left.
+    fn swap_applied() -> Swap {
+        let mut b = swap_prepared();
+        deliver(&mut b, t(30), A, decision(TXN_A, true), POS_B).unwrap();
+        assert!(
+            sent(&mut b, t(30)).is_empty(),
+            "no Ack before the outcome is durable"
+        );
+        let record = persist(&mut b).unwrap();
+        assert_eq!(
+            (record.goal, record.prepared, record.applied),
+            (G1, None, Some(TXN_A))
+        );
+        assert_eq!(sent(&mut b, t(30)), [(A, Message::Ack { txn: TXN_A })]);
+        let role = Role::Participant;
+        let committed = Event::Committed {
+            txn: TXN_A,
+            peer: A,
+            old_goal: G0,
+            new_goal: G1,
+            role,
+        };
+        assert_eq!(events(&mut b), [committed]);
+        assert_eq!(b.in_doubt(), None);
+        b
+    }
+
+    fn aborted(txn: TxnId, peer: RobotId, reason: AbortReason) -> Event {
+        Event::Aborted { txn, peer, reason }
+    }
+
+    // ----- idle -----
+
+    #[test]
+    fn test_idle_fixtures_are_consistent() {
+        swap_applied();
+        swap_committed_awaiting_ack();
+    }
+
+    #[test]
+    fn test_idle_propose_sends_only_after_persist() {
+        let mut a = swap_a();
+        assert!(a.is_idle());
+        a.propose(t(0), B, &view(POS_A)).unwrap();
+        assert!(sent(&mut a, t(0)).is_empty());
+        assert_eq!(a.poll_timeout(), None, "waiting for flash, not for time");
+        let (token, record) = a.poll_persist().unwrap();
+        assert_eq!(a.poll_persist(), None, "handed out once");
+        assert!(sent(&mut a, t(5)).is_empty(), "handed out is not durable");
+        a.handle_persisted(token.wrapping_add(7));
+        assert!(
+            sent(&mut a, t(5)).is_empty(),
+            "a wrong token is not durable"
+        );
+        assert_eq!(a.counters().stale_persist_tokens, 1);
+        a.handle_persisted(token);
+        assert_eq!(record.next_seq, 1);
+        assert_eq!(sent(&mut a, t(5)), [(B, propose_msg())]);
+        assert_eq!(a.poll_timeout(), Some(t(105)));
+    }
+
+    #[test]
+    fn test_idle_propose_refusals() {
+        let mut a = swap_a();
+        assert_eq!(
+            a.propose(t(0), A, &view(POS_A)),
+            Err(ProposeError::SelfPeer)
+        );
+        assert_eq!(
+            a.propose(t(0), B, &view([f32::NAN, 0.0])),
+            Err(ProposeError::BadPosition)
+        );
+        let record = DurableRecord {
+            next_seq: u32::MAX,
+            ..DurableRecord::new(G1)
+        };
+        let mut full = Swap::new(A, CONFIG, record, t(0));
+        assert_eq!(
+            full.propose(t(0), B, &view(POS_A)),
+            Err(ProposeError::SeqExhausted)
+        );
+        assert_eq!(a.poll_persist(), None);
+        assert_eq!(full.poll_persist(), None);
+    }
+
+    #[test]
+    fn test_idle_propose_without_gain_gets_no_gain() {
+        let mut b = swap_b();
+        let msg = Message::Propose {
+            txn: TXN_A,
+            position_m: POS_A_NEAR_G1,
+            goal: G1,
+        };
+        deliver(&mut b, t(0), A, msg, POS_B).unwrap();
+        assert_eq!(b.poll_persist(), None, "a no vote needs no record");
+        assert_eq!(sent(&mut b, t(0)), [(A, vote(TXN_A, Vote::NoGain))]);
+        assert!(b.is_idle());
+    }
+
+    #[test]
+    fn test_idle_propose_of_same_or_unknown_goal_gets_no_gain() {
+        let mut b = swap_b();
+        let same = Message::Propose {
+            txn: TXN_A,
+            position_m: [9.0, 9.0],
+            goal: G0,
+        };
+        deliver(&mut b, t(0), A, same, POS_B).unwrap();
+        let txn = TxnId {
+            proposer: A,
+            seq: 1,
+        };
+        let unknown = Message::Propose {
+            txn,
+            position_m: POS_A,
+            goal: GoalId(9),
+        };
+        deliver(&mut b, t(0), A, unknown, POS_B).unwrap();
+        let nan = Message::Propose {
+            txn: TxnId {
+                proposer: C,
+                seq: 0,
+            },
+            position_m: [f32::NAN; 2],
+            goal: G1,
+        };
+        deliver(&mut b, t(0), C, nan, POS_B).unwrap();
+        assert_eq!(b.poll_persist(), None);
+        let no = Vote::NoGain;
+        let expected = [
+            (A, vote(TXN_A, no)),
+            (A, vote(txn, no)),
+            (
+                C,
+                vote(
+                    TxnId {
+                        proposer: C,
+                        seq: 0,
+                    },
+                    no,
+                ),
+            ),
+        ];
+        assert_eq!(sent(&mut b, t(0)), expected);
+    }
+
+    #[test]
+    fn test_idle_query_for_unknown_txn_answers_abort() {
+        let mut a = swap_a();
+        deliver(&mut a, t(0), B, Message::Query { txn: TXN_A }, POS_A).unwrap();
+        assert_eq!(sent(&mut a, t(0)), [(B, decision(TXN_A, false))]);
+        assert_eq!(a.poll_persist(), None);
+    }
+
+    #[test]
+    fn test_idle_commit_for_unknown_txn_is_acked_never_applied() {
+        let mut b = swap_b();
+        deliver(&mut b, t(0), A, decision(TXN_A, true), POS_B).unwrap();
+        assert_eq!(b.poll_persist(), None);
+        assert_eq!(b.record().goal, G0);
+        assert_eq!(sent(&mut b, t(0)), [(A, Message::Ack { txn: TXN_A })]);
+        deliver(&mut b, t(0), A, decision(TXN_A, false), POS_B).unwrap();
+        assert!(sent(&mut b, t(0)).is_empty());
+        assert!(events(&mut b).is_empty());
+    }
+
+    #[test]
+    fn test_idle_stale_vote_yes_answers_abort() {
+        let mut a = swap_a();
+        deliver(&mut a, t(0), B, yes_msg(), POS_A).unwrap();
+        assert_eq!(sent(&mut a, t(0)), [(B, decision(TXN_A, false))]);
+        deliver(&mut a, t(0), B, vote(TXN_A, Vote::NoGain), POS_A).unwrap();
+        assert!(sent(&mut a, t(0)).is_empty());
+        assert_eq!(a.poll_persist(), None);
+        assert_eq!(a.counters().stale, 2);
+    }
+
+    #[test]
+    fn test_idle_rejects_bad_frames_without_change() {
+        let mut b = swap_b();
+        let before = *b.record();
+        let v = view(POS_B);
+        let good = frame(A, B, propose_msg());
+        let mut flipped = good.clone();
+        flipped[6] ^= 1;
+        assert_eq!(
+            b.handle(t(0), A, &flipped, &v),
+            Err(FrameError::Decode(DecodeError::BadChecksum))
+        );
+        assert_eq!(
+            b.handle(t(0), A, &good[..3], &v),
+            Err(FrameError::Decode(DecodeError::TooShort))
+        );
+        let to_c = frame(A, C, propose_msg());
+        assert_eq!(b.handle(t(0), A, &to_c, &v), Err(FrameError::NotForMe));
+        assert_eq!(
+            b.handle(t(0), C, &good, &v),
+            Err(FrameError::SenderMismatch)
+        );
+        let from_me = frame(B, B, propose_msg());
+        assert_eq!(
+            b.handle(t(0), B, &from_me, &v),
+            Err(FrameError::SenderMismatch)
+        );
+        // C relays a Propose of A's exchange: not C's transaction.
+        let relayed = frame(C, B, propose_msg());
+        assert_eq!(b.handle(t(0), C, &relayed, &v), Err(FrameError::ForeignTxn));
+        // A Query about C's transaction sent to B: B does not decide it.
+        let query = frame(
+            A,
+            B,
+            Message::Query {
+                txn: TxnId {
+                    proposer: C,
+                    seq: 0,
+                },
+            },
+        );
+        assert_eq!(b.handle(t(0), A, &query, &v), Err(FrameError::ForeignTxn));
+        assert_eq!(b.record(), &before);
+        assert_eq!(b.poll_persist(), None);
+        assert!(sent(&mut b, t(0)).is_empty());
+        let c = b.counters();
+        let counts = (
+            c.bad_checksum,
+            c.bad_length,
+            c.not_for_me,
+            c.sender_mismatch,
+            c.foreign_txn,
+        );
+        assert_eq!(counts, (1, 1, 1, 2, 2));
+    }
+
+    // ----- proposing -----
+
+    #[test]
+    fn test_proposing_vote_lost_retransmits_then_aborts() {
+        let mut a = swap_proposing();
+        assert_eq!(a.poll_timeout(), Some(t(100)));
+        a.handle_timeout(t(99));
+        assert!(sent(&mut a, t(99)).is_empty());
+        a.handle_timeout(t(100));
+        assert_eq!(sent(&mut a, t(100)), [(B, propose_msg())]);
+        a.handle_timeout(t(200));
+        assert_eq!(sent(&mut a, t(200)), [(B, propose_msg())]);
+        // Three copies sent: the next deadline gives up.
+        assert_eq!(a.poll_timeout(), Some(t(300)));
+        a.handle_timeout(t(300));
+        assert!(sent(&mut a, t(300)).is_empty());
+        assert_eq!(events(&mut a), [aborted(TXN_A, B, AbortReason::NoAnswer)]);
+        assert!(a.is_idle());
+        assert_eq!(a.poll_timeout(), None);
+        assert_eq!(
+            a.poll_persist(),
+            None,
+            "presumed abort: nothing durable to undo"
+        );
+    }
+
+    #[test]
+    fn test_proposing_vote_no_gain_or_busy_aborts() {
+        for (v, reason) in [
+            (Vote::NoGain, AbortReason::NoGain),
+            (Vote::Busy, AbortReason::PeerBusy),
+        ] {
+            let mut a = swap_proposing();
+            deliver(&mut a, t(20), B, vote(TXN_A, v), POS_A).unwrap();
+            assert_eq!(events(&mut a), [aborted(TXN_A, B, reason)]);
+            assert!(a.is_idle());
+            assert!(sent(&mut a, t(500)).is_empty());
+            // Duplicate of the vote: stale now.
+            deliver(&mut a, t(30), B, vote(TXN_A, v), POS_A).unwrap();
+            assert!(events(&mut a).is_empty());
+        }
+    }
+
+    #[test]
+    fn test_proposing_vote_yes_no_longer_helps_aborts() {
+        let mut a = swap_proposing();
+        // A moved towards G1 while the vote was in flight: σ is 0 at t_s.
+        deliver(&mut a, t(20), B, yes_msg(), POS_A_NEAR_G1).unwrap();
+        assert_eq!(a.poll_persist(), None);
+        assert_eq!(sent(&mut a, t(20)), [(B, decision(TXN_A, false))]);
+        assert_eq!(
+            events(&mut a),
+            [aborted(TXN_A, B, AbortReason::NoLongerHelps)]
+        );
+        assert_eq!(a.record().goal, G1);
+    }
+
+    #[test]
+    fn test_proposing_vote_yes_with_unknown_or_same_goal_aborts() {
+        let mut a = swap_proposing();
+        let bogus = vote(
+            TXN_A,
+            Vote::Yes {
+                position_m: POS_B,
+                goal: GoalId(40),
+            },
+        );
+        deliver(&mut a, t(20), B, bogus, POS_A).unwrap();
+        assert_eq!(
+            events(&mut a),
+            [aborted(TXN_A, B, AbortReason::UnknownGoal)]
+        );
+        let mut a = swap_proposing();
+        let same = vote(
+            TXN_A,
+            Vote::Yes {
+                position_m: POS_B,
+                goal: G1,
+            },
+        );
+        deliver(&mut a, t(20), B, same, POS_A).unwrap();
+        assert_eq!(
+            events(&mut a),
+            [aborted(TXN_A, B, AbortReason::NoLongerHelps)]
+        );
+        assert_eq!(a.poll_persist(), None);
+    }
+
+    #[test]
+    fn test_proposing_is_busy_for_others() {
+        let mut a = swap_proposing();
+        let txn_c = TxnId {
+            proposer: C,
+            seq: 4,
+        };
+        let msg = Message::Propose {
+            txn: txn_c,
+            position_m: [1.0, 1.0],
+            goal: G2,
+        };
+        deliver(&mut a, t(10), C, msg, POS_A).unwrap();
+        assert_eq!(sent(&mut a, t(10)), [(C, vote(txn_c, Vote::Busy))]);
+        assert_eq!(a.propose(t(10), C, &view(POS_A)), Err(ProposeError::Busy));
+        assert_eq!(a.poll_persist(), None);
+    }
+
+    #[test]
+    fn test_proposing_query_is_ignored_while_collecting() {
+        let mut a = swap_proposing();
+        deliver(&mut a, t(10), B, Message::Query { txn: TXN_A }, POS_A).unwrap();
+        assert!(sent(&mut a, t(10)).is_empty());
+    }
+
+    #[test]
+    fn test_proposing_yes_from_wrong_peer_does_not_decide() {
+        let mut a = swap_proposing();
+        let yes_c = vote(
+            TXN_A,
+            Vote::Yes {
+                position_m: [1.0, 1.0],
+                goal: G2,
+            },
+        );
+        deliver(&mut a, t(10), C, yes_c, POS_A).unwrap();
+        assert_eq!(sent(&mut a, t(10)), [(C, decision(TXN_A, false))]);
+        assert_eq!(a.poll_persist(), None);
+        // Still collecting from B.
+        deliver(&mut a, t(20), B, yes_msg(), POS_A).unwrap();
+        assert_eq!(persist(&mut a).unwrap().goal, G0);
+    }
+
+    #[test]
+    fn test_proposing_stale_frame_from_older_txn_changes_nothing() {
+        let mut a = swap_proposing();
+        deliver(&mut a, t(20), B, vote(TXN_A, Vote::Busy), POS_A).unwrap();
+        events(&mut a);
+        let txn1 = a.propose(t(50), B, &view(POS_A)).unwrap();
+        assert_eq!(
+            txn1,
+            TxnId {
+                proposer: A,
+                seq: 1
+            }
+        );
+        persist(&mut a);
+        sent(&mut a, t(50));
+        // A delayed Yes for the older exchange: presumed abort, no effect on txn1.
+        deliver(&mut a, t(60), B, yes_msg(), POS_A).unwrap();
+        assert_eq!(a.poll_persist(), None);
+        assert_eq!(sent(&mut a, t(60)), [(B, decision(TXN_A, false))]);
+        assert!(events(&mut a).is_empty());
+        let yes1 = vote(
+            txn1,
+            Vote::Yes {
+                position_m: POS_B,
+                goal: G0,
+            },
+        );
+        deliver(&mut a, t(70), B, yes1, POS_A).unwrap();
+        assert_eq!(
+            persist(&mut a).unwrap().committed.map(|c| c.txn),
+            Some(txn1)
+        );
+    }
+
+    #[test]
+    fn test_proposing_crossed_proposals_lower_id_wins() {
+        let mut a = swap_proposing();
+        let mut b = swap_b();
+        let txn_b = b.propose(t(0), A, &view(POS_B)).unwrap();
+        persist(&mut b);
+        let propose_b = Message::Propose {
+            txn: txn_b,
+            position_m: POS_B,
+            goal: G0,
+        };
+        assert_eq!(sent(&mut b, t(0)), [(A, propose_b)]);
+        // A has the lower id: it keeps its own proposal and refuses B's.
+        deliver(&mut a, t(5), B, propose_b, POS_A).unwrap();
+        assert_eq!(sent(&mut a, t(5)), [(B, vote(txn_b, Vote::Busy))]);
+        // B drops its proposal and answers A's as responder.
+        deliver(&mut b, t(6), A, propose_msg(), POS_B).unwrap();
+        persist(&mut b);
+        assert_eq!(sent(&mut b, t(6)), [(A, yes_msg())]);
+        assert_eq!(events(&mut b), [aborted(txn_b, A, AbortReason::Crossed)]);
+        // The Busy for B's dropped proposal is stale at B.
+        deliver(&mut b, t(7), A, vote(txn_b, Vote::Busy), POS_B).unwrap();
+        assert_eq!(b.in_doubt(), Some(TXN_A));
+        assert!(events(&mut b).is_empty());
+    }
+
+    // ----- prepared -----
+
+    #[test]
+    fn test_prepared_duplicate_propose_resends_yes() {
+        let mut b = swap_prepared();
+        let moved = [0.1, 2.0];
+        deliver(&mut b, t(100), A, propose_msg(), moved).unwrap();
+        assert_eq!(b.poll_persist(), None);
+        let yes = vote(
+            TXN_A,
+            Vote::Yes {
+                position_m: moved,
+                goal: G0,
+            },
+        );
+        assert_eq!(sent(&mut b, t(100)), [(A, yes)]);
+        assert_eq!(b.counters().duplicates, 1);
+    }
+
+    #[test]
+    fn test_prepared_is_busy_for_others_and_cannot_propose() {
+        let mut b = swap_prepared();
+        let txn_c = TxnId {
+            proposer: C,
+            seq: 0,
+        };
+        let msg = Message::Propose {
+            txn: txn_c,
+            position_m: [1.0, 1.0],
+            goal: G2,
+        };
+        deliver(&mut b, t(20), C, msg, POS_B).unwrap();
+        assert_eq!(sent(&mut b, t(20)), [(C, vote(txn_c, Vote::Busy))]);
+        assert_eq!(b.propose(t(20), C, &view(POS_B)), Err(ProposeError::Busy));
+        assert!(!b.is_idle());
+    }
+
+    #[test]
+    fn test_prepared_decision_lost_queries_until_outcome() {
+        let mut b = swap_prepared();
+        assert_eq!(b.poll_timeout(), Some(t(210)));
+        b.handle_timeout(t(210));
+        assert_eq!(sent(&mut b, t(210)), [(A, Message::Query { txn: TXN_A })]);
+        b.handle_timeout(t(410));
+        assert_eq!(sent(&mut b, t(410)), [(A, Message::Query { txn: TXN_A })]);
+        // The answer, at last: abort.
+        deliver(&mut b, t(420), A, decision(TXN_A, false), POS_B).unwrap();
+        assert!(sent(&mut b, t(420)).is_empty());
+        let record = persist(&mut b).unwrap();
+        assert_eq!(
+            (record.goal, record.prepared, record.applied),
+            (G0, None, None)
+        );
+        assert_eq!(sent(&mut b, t(420)), [(A, Message::Ack { txn: TXN_A })]);
+        assert_eq!(
+            events(&mut b),
+            [aborted(TXN_A, A, AbortReason::DeciderAborted)]
+        );
+        assert_eq!(b.poll_timeout(), None, "no more queries");
+        assert!(b.is_idle());
+    }
+
+    #[test]
+    fn test_prepared_decision_for_other_txn_is_never_applied() {
+        let mut b = swap_prepared();
+        let other = TxnId {
+            proposer: A,
+            seq: 7,
+        };
+        // A commit we are not prepared in: acknowledged (idempotent), never applied.
+        deliver(&mut b, t(20), A, decision(other, true), POS_B).unwrap();
+        deliver(&mut b, t(20), A, decision(other, false), POS_B).unwrap();
+        let txn_c = TxnId {
+            proposer: C,
+            seq: 0,
+        };
+        deliver(&mut b, t(20), C, decision(txn_c, true), POS_B).unwrap();
+        assert_eq!(b.poll_persist(), None);
+        let expected = [
+            (A, Message::Ack { txn: other }),
+            (C, Message::Ack { txn: txn_c }),
+        ];
+        assert_eq!(sent(&mut b, t(20)), expected);
+        assert_eq!(b.in_doubt(), Some(TXN_A));
+        assert_eq!(b.record().goal, G0);
+    }
+
+    #[test]
+    fn test_prepared_older_propose_from_decider_is_stale() {
+        let record = DurableRecord {
+            prepared: Some(Prepared {
+                txn: TxnId {
+                    proposer: A,
+                    seq: 3,
+                },
+                decider: A,
+                take: G1,
+            }),
+            ..DurableRecord::new(G0)
+        };
+        let mut b = Swap::new(B, CONFIG, record, t(0));
+        sent(&mut b, t(0));
+        deliver(&mut b, t(1), A, propose_msg(), POS_B).unwrap();
+        assert!(sent(&mut b, t(1)).is_empty());
+        assert_eq!(b.counters().stale, 1);
+    }
+
+    #[test]
+    fn test_prepared_newer_propose_from_decider_aborts_old_exchange() {
+        let mut b = swap_prepared();
+        let txn1 = TxnId {
+            proposer: A,
+            seq: 1,
+        };
+        let msg = Message::Propose {
+            txn: txn1,
+            position_m: POS_A,
+            goal: G1,
+        };
+        deliver(&mut b, t(50), A, msg, POS_B).unwrap();
+        let record = persist(&mut b).unwrap();
+        assert_eq!(record.prepared.map(|p| p.txn), Some(txn1));
+        let yes1 = vote(
+            txn1,
+            Vote::Yes {
+                position_m: POS_B,
+                goal: G0,
+            },
+        );
+        assert_eq!(
+            sent(&mut b, t(50)),
+            [(A, Message::Ack { txn: TXN_A }), (A, yes1)]
+        );
+        assert_eq!(
+            events(&mut b),
+            [aborted(TXN_A, A, AbortReason::DeciderAborted)]
+        );
+    }
+
+    // ----- committed, awaiting the Ack -----
+
+    #[test]
+    fn test_committed_ack_lost_resends_decision_until_ack() {
+        let mut a = swap_committed_awaiting_ack();
+        assert_eq!(a.poll_timeout(), Some(t(120)));
+        a.handle_timeout(t(120));
+        assert_eq!(sent(&mut a, t(120)), [(B, decision(TXN_A, true))]);
+        a.handle_timeout(t(220));
+        assert_eq!(sent(&mut a, t(220)), [(B, decision(TXN_A, true))]);
+        deliver(&mut a, t(230), B, Message::Ack { txn: TXN_A }, POS_A).unwrap();
+        let record = persist(&mut a).unwrap();
+        assert_eq!((record.goal, record.committed), (G0, None));
+        assert!(sent(&mut a, t(1000)).is_empty());
+        assert_eq!(a.poll_timeout(), None);
+        assert!(a.is_idle());
+        // Duplicate Ack: nothing.
+        deliver(&mut a, t(240), B, Message::Ack { txn: TXN_A }, POS_A).unwrap();
+        assert_eq!(a.poll_persist(), None);
+        assert_eq!(a.counters().duplicates, 1);
+    }
+
+    #[test]
+    fn test_committed_ack_from_wrong_peer_or_txn_is_ignored() {
+        let mut a = swap_committed_awaiting_ack();
+        deliver(&mut a, t(30), C, Message::Ack { txn: TXN_A }, POS_A).unwrap();
+        let other = TxnId {
+            proposer: A,
+            seq: 9,
+        };
+        deliver(&mut a, t(30), B, Message::Ack { txn: other }, POS_A).unwrap();
+        assert_eq!(a.poll_persist(), None);
+        assert!(a.record().committed.is_some());
+    }
+
+    #[test]
+    fn test_committed_query_and_duplicate_yes_answer_commit() {
+        let mut a = swap_committed_awaiting_ack();
+        deliver(&mut a, t(30), B, Message::Query { txn: TXN_A }, POS_A).unwrap();
+        assert_eq!(sent(&mut a, t(30)), [(B, decision(TXN_A, true))]);
+        deliver(&mut a, t(40), B, yes_msg(), POS_A).unwrap();
+        assert_eq!(sent(&mut a, t(40)), [(B, decision(TXN_A, true))]);
+        // Someone else asking about our commit learns nothing.
+        deliver(&mut a, t(50), C, Message::Query { txn: TXN_A }, POS_A).unwrap();
+        assert!(sent(&mut a, t(50)).is_empty());
+        assert_eq!(a.poll_persist(), None);
+    }
+
+    #[test]
+    fn test_committed_cannot_propose() {
+        let mut a = swap_committed_awaiting_ack();
+        assert!(!a.is_idle());
+        assert_eq!(
+            a.propose(t(30), C, &view(POS_A)),
+            Err(ProposeError::AwaitingAck)
+        );
+    }
+
+    #[test]
+    fn test_committed_still_responds_to_others() {
+        let mut a = swap_committed_awaiting_ack();
+        // A has moved near G2 while C sits on A's goal G0 holding G2.
+        let a_now = [5.0, 4.0];
+        let txn_c = TxnId {
+            proposer: C,
+            seq: 0,
+        };
+        let msg = Message::Propose {
+            txn: txn_c,
+            position_m: [2.0, 1.0],
+            goal: G2,
+        };
+        deliver(&mut a, t(30), C, msg, a_now).unwrap();
+        let record = persist(&mut a).unwrap();
+        assert_eq!(
+            record.prepared,
+            Some(Prepared {
+                txn: txn_c,
+                decider: C,
+                take: G2
+            })
+        );
+        assert_eq!(record.committed.map(|c| c.txn), Some(TXN_A), "both coexist");
+        let yes = vote(
+            txn_c,
+            Vote::Yes {
+                position_m: a_now,
+                goal: G0,
+            },
+        );
+        assert_eq!(sent(&mut a, t(30)), [(C, yes)]);
+    }
+
+    #[test]
+    fn test_committed_stale_yes_after_ack_answers_abort() {
+        let mut a = swap_committed_awaiting_ack();
+        deliver(&mut a, t(30), B, Message::Ack { txn: TXN_A }, POS_A).unwrap();
+        persist(&mut a);
+        deliver(&mut a, t(40), B, yes_msg(), POS_A).unwrap();
+        assert_eq!(sent(&mut a, t(40)), [(B, decision(TXN_A, false))]);
+    }
+
+    // ----- applied, awaiting confirmation that the decider forgot -----
+
+    #[test]
+    fn test_applied_duplicate_decision_reacks_never_reapplies() {
+        let mut b = swap_applied();
+        deliver(&mut b, t(40), A, decision(TXN_A, true), POS_B).unwrap();
+        assert_eq!(b.poll_persist(), None);
+        assert_eq!(sent(&mut b, t(40)), [(A, Message::Ack { txn: TXN_A })]);
+        assert!(events(&mut b).is_empty());
+        assert_eq!(b.record().goal, G1);
+    }
+
+    #[test]
+    fn test_applied_stale_propose_never_prepares_again() {
+        // The hazard this guard exists for: A still holds the commit of TXN_A
+        // (B's Acks lost) and a delayed copy of A's Propose reaches B after B
+        // went back to a goal other than G1. Preparing TXN_A again would make
+        // the ownership rule give B the goal A holds.
+        let record = DurableRecord {
+            applied: Some(TXN_A),
+            ..DurableRecord::new(G2)
+        };
+        let mut b = Swap::new(B, CONFIG, record, t(0));
+        sent(&mut b, t(0));
+        deliver(&mut b, t(10), A, propose_msg(), [2.0, 2.0]).unwrap();
+        assert_eq!(b.poll_persist(), None);
+        assert!(sent(&mut b, t(10)).is_empty());
+        assert_eq!(b.record().prepared, None);
+        assert_eq!(b.counters().stale, 1);
+    }
+
+    #[test]
+    fn test_applied_is_busy_for_others_until_confirmed() {
+        let mut b = swap_applied();
+        let txn_c = TxnId {
+            proposer: C,
+            seq: 0,
+        };
+        let msg = Message::Propose {
+            txn: txn_c,
+            position_m: [1.0, 1.0],
+            goal: G2,
+        };
+        deliver(&mut b, t(40), C, msg, POS_B).unwrap();
+        assert_eq!(sent(&mut b, t(40)), [(C, vote(txn_c, Vote::Busy))]);
+        // Proposing is allowed: it never prepares.
+        assert!(b.is_idle());
+    }
+
+    #[test]
+    fn test_applied_confirmation_query_then_abort_clears_guard() {
+        let mut b = swap_applied();
+        assert_eq!(b.poll_timeout(), Some(t(230)));
+        b.handle_timeout(t(230));
+        assert_eq!(sent(&mut b, t(230)), [(A, Message::Query { txn: TXN_A })]);
+        // A still holds the commit (the Ack was lost): commit again, B acks again.
+        deliver(&mut b, t(240), A, decision(TXN_A, true), POS_B).unwrap();
+        assert_eq!(sent(&mut b, t(240)), [(A, Message::Ack { txn: TXN_A })]);
+        b.handle_timeout(t(430));
+        assert_eq!(sent(&mut b, t(430)), [(A, Message::Query { txn: TXN_A })]);
+        // A forgot it: presumed abort.
+        deliver(&mut b, t(440), A, decision(TXN_A, false), POS_B).unwrap();
+        assert_eq!(persist(&mut b).unwrap().applied, None);
+        assert!(sent(&mut b, t(1000)).is_empty());
+        assert_eq!(b.poll_timeout(), None);
+        assert_eq!(b.record().goal, G1);
+        assert!(events(&mut b).is_empty());
+    }
+
+    #[test]
+    fn test_applied_newer_propose_from_decider_clears_guard() {
+        let mut b = swap_applied();
+        let txn1 = TxnId {
+            proposer: A,
+            seq: 1,
+        };
+        // A (now on G0, at B's old side) proposes again; σ favours swapping back.
+        let msg = Message::Propose {
+            txn: txn1,
+            position_m: [0.0, 2.0],
+            goal: G0,
+        };
+        deliver(&mut b, t(50), A, msg, POS_A).unwrap();
+        let record = persist(&mut b).unwrap();
+        assert_eq!(record.applied, None);
+        assert_eq!(record.prepared.map(|p| p.txn), Some(txn1));
+    }
+
+    // ----- reboots at each step: rebuilt from the last persisted record -----
+
+    fn reboot(me: RobotId, durable: DurableRecord, now: Instant) -> Swap {
+        Swap::new(me, CONFIG, durable, now)
+    }
+
+    #[test]
+    fn test_reboot_before_propose_persisted_sends_nothing() {
+        let mut a = swap_a();
+        a.propose(t(0), B, &view(POS_A)).unwrap();
+        assert!(sent(&mut a, t(0)).is_empty());
+        // Power lost before flash: the old record, and nothing ever left.
+        let mut a = reboot(A, DurableRecord::new(G1), t(5));
+        assert!(a.is_idle());
+        assert!(sent(&mut a, t(5)).is_empty());
+        // Seq 0 is used again, which is safe: no frame ever carried it.
+        assert_eq!(a.propose(t(6), B, &view(POS_A)), Ok(TXN_A));
+    }
+
+    #[test]
+    fn test_reboot_while_proposing_presumes_abort() {
+        let a = swap_proposing();
+        let mut a = reboot(A, *a.record(), t(50));
+        assert!(a.is_idle());
+        assert!(sent(&mut a, t(50)).is_empty());
+        // B's late Yes meets presumed abort; the next id is fresh.
+        deliver(&mut a, t(60), B, yes_msg(), POS_A).unwrap();
+        assert_eq!(sent(&mut a, t(60)), [(B, decision(TXN_A, false))]);
+        assert_eq!(
+            a.propose(t(70), B, &view(POS_A)),
+            Ok(TxnId {
+                proposer: A,
+                seq: 1
+            })
+        );
+    }
+
+    #[test]
+    fn test_reboot_before_prepared_persisted_never_voted() {
+        let mut b = swap_b();
+        deliver(&mut b, t(10), A, propose_msg(), POS_B).unwrap();
+        assert!(sent(&mut b, t(10)).is_empty());
+        let mut b = reboot(B, DurableRecord::new(G0), t(20));
+        assert!(b.is_idle());
+        assert!(sent(&mut b, t(20)).is_empty());
+        // A retransmits; B prepares afresh.
+        deliver(&mut b, t(100), A, propose_msg(), POS_B).unwrap();
+        persist(&mut b);
+        assert_eq!(sent(&mut b, t(100)), [(A, yes_msg())]);
+    }
+
+    #[test]
+    fn test_reboot_prepared_resumes_querying_at_once() {
+        let b = swap_prepared();
+        let mut b = reboot(B, *b.record(), t(50));
+        assert_eq!(b.in_doubt(), Some(TXN_A));
+        assert_eq!(sent(&mut b, t(50)), [(A, Message::Query { txn: TXN_A })]);
+        assert_eq!(b.poll_timeout(), Some(t(250)));
+        // Duplicate Propose after the reboot: vote again with the current position.
+        deliver(&mut b, t(60), A, propose_msg(), POS_B).unwrap();
+        assert_eq!(sent(&mut b, t(60)), [(A, yes_msg())]);
+    }
+
+    #[test]
+    fn test_reboot_before_commit_persisted_presumes_abort() {
+        let mut a = swap_proposing();
+        let durable = *a.record();
+        deliver(&mut a, t(20), B, yes_msg(), POS_A).unwrap();
+        assert!(sent(&mut a, t(20)).is_empty());
+        let mut a = reboot(A, durable, t(30));
+        assert_eq!(a.owned_goal(), G1);
+        deliver(&mut a, t(40), B, Message::Query { txn: TXN_A }, POS_A).unwrap();
+        assert_eq!(sent(&mut a, t(40)), [(B, decision(TXN_A, false))]);
+    }
+
+    #[test]
+    fn test_reboot_committed_resends_decision_at_once() {
+        let a = swap_committed_awaiting_ack();
+        let mut a = reboot(A, *a.record(), t(50));
+        assert_eq!(a.owned_goal(), G0);
+        assert_eq!(sent(&mut a, t(50)), [(B, decision(TXN_A, true))]);
+        assert_eq!(a.poll_timeout(), Some(t(150)));
+        assert_eq!(
+            a.propose(t(50), C, &view(POS_A)),
+            Err(ProposeError::AwaitingAck)
+        );
+    }
+
+    #[test]
+    fn test_reboot_before_outcome_persisted_stays_in_doubt() {
+        let mut b = swap_prepared();
+        let durable = *b.record();
+        deliver(&mut b, t(30), A, decision(TXN_A, true), POS_B).unwrap();
+        assert!(sent(&mut b, t(30)).is_empty(), "no Ack before durable");
+        let mut b = reboot(B, durable, t(40));
+        assert_eq!(b.owned_goal(), G0);
+        assert_eq!(sent(&mut b, t(40)), [(A, Message::Query { txn: TXN_A })]);
+        deliver(&mut b, t(50), A, decision(TXN_A, true), POS_B).unwrap();
+        assert_eq!(persist(&mut b).unwrap().goal, G1);
+    }
+
+    #[test]
+    fn test_reboot_applied_resumes_confirmation() {
+        let b = swap_applied();
+        let mut b = reboot(B, *b.record(), t(50));
+        assert_eq!(sent(&mut b, t(50)), [(A, Message::Query { txn: TXN_A })]);
+    }
+
+    #[test]
+    fn test_reboot_before_ack_persisted_resends_decision() {
+        let mut a = swap_committed_awaiting_ack();
+        let durable = *a.record();
+        deliver(&mut a, t(30), B, Message::Ack { txn: TXN_A }, POS_A).unwrap();
+        let mut a = reboot(A, durable, t(40));
+        assert_eq!(sent(&mut a, t(40)), [(B, decision(TXN_A, true))]);
+    }
+
+    // ----- resources and robustness -----
+
+    #[test]
+    fn test_size_of_swap_fits_budget() {
+        let size = core::mem::size_of::<Swap>();
+        std::println!("size_of::<Swap>() = {size} bytes");
+        assert!(size <= 256, "Swap is {size} bytes");
+    }
+
+    #[test]
+    fn test_zero_intervals_do_not_spin() {
+        let config = SwapConfig {
+            retransmit: Duration::ZERO,
+            query_interval: Duration::ZERO,
+            ..CONFIG
+        };
+        let mut a = Swap::new(A, config, DurableRecord::new(G1), t(0));
+        a.propose(t(0), B, &view(POS_A)).unwrap();
+        persist(&mut a);
+        assert_eq!(sent(&mut a, t(0)).len(), 1);
+    }
+
+    #[test]
+    fn test_reply_queue_overflow_is_counted() {
+        let mut a = swap_a();
+        for seq in 0..5 {
+            let txn = TxnId { proposer: A, seq };
+            deliver(&mut a, t(0), B, Message::Query { txn }, POS_A).unwrap();
+        }
+        assert_eq!(sent(&mut a, t(0)).len(), REPLY_CAPACITY);
+        assert_eq!(a.counters().dropped, 5 - REPLY_CAPACITY as u32);
+    }
+
+    fn all_fixtures() -> Vec<Swap> {
+        vec![
+            swap_a(),
+            swap_b(),
+            swap_proposing(),
+            swap_prepared(),
+            swap_committed_awaiting_ack(),
+            swap_applied(),
+        ]
+    }
+
+    proptest! {
+        #[test]
+        fn prop_arbitrary_bytes_never_panic_and_change_nothing(
+            bytes in proptest::collection::vec(any::<u8>(), 0..80),
+            from in 0u16..5,
+        ) {
+            for mut swap in all_fixtures() {
+                let before = *swap.record();
+                let _ = swap.handle(t(1000), RobotId(from), &bytes, &view(POS_A));
+                prop_assert_eq!(swap.record(), &before);
+                prop_assert_eq!(swap.poll_persist(), None);
+            }
+        }
+
+        #[test]
+        fn prop_arbitrary_valid_frames_never_panic(
+            msg in crate::wire::tests::arb_message(),
+            from in 0u16..5,
+            position in [-10.0f32..10.0, -10.0f32..10.0],
+        ) {
+            for mut swap in all_fixtures() {
+                let bytes = frame(RobotId(from), swap.me(), msg);
+                let _ = swap.handle(t(1000), RobotId(from), &bytes, &view(position));
+                persist(&mut swap);
+                sent(&mut swap, t(1000));
+                events(&mut swap);
+            }
+        }
+    }
+}
