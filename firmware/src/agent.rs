@@ -162,7 +162,11 @@ impl<const GOALS: usize> Robot<GOALS> {
             return Err(AgentError::BadRoster);
         }
         let mut rng = (schedule.seed ^ (id.0 as u32).wrapping_mul(0x9E37_79B9)) | 1;
-        let offset_us = if schedule.period.micros > 0 { xorshift(&mut rng) as u64 % schedule.period.micros } else { 0 };
+        let offset_us = if schedule.period.micros > 0 {
+            xorshift(&mut rng) as u64 % schedule.period.micros
+        } else {
+            0
+        };
         Ok(Robot {
             id,
             controller,
@@ -214,8 +218,14 @@ impl<const GOALS: usize> Robot<GOALS> {
         let others = self.schedule.roster as u32 - 1;
         let k = xorshift(&mut self.rng) % others;
         let peer = RobotId(((self.id.0 as u32 + 1 + k) % self.schedule.roster as u32) as u16);
-        let goals = GoalsAt { formation: &self.formation, leader: self.leader };
-        let view = View { position_m: self.position_m, goals: &goals };
+        let goals = GoalsAt {
+            formation: &self.formation,
+            leader: self.leader,
+        };
+        let view = View {
+            position_m: self.position_m,
+            goals: &goals,
+        };
         // Busy is the only failure and is checked above; an error costs one period.
         let _ = self.swap.propose(now, peer, &view);
     }
@@ -223,8 +233,14 @@ impl<const GOALS: usize> Robot<GOALS> {
     /// Step 2: one received frame. A rejected frame changes nothing but a
     /// counter in the protocol.
     pub fn handle_frame(&mut self, now: Instant, from: RobotId, frame: &[u8]) -> Result<(), FrameError> {
-        let goals = GoalsAt { formation: &self.formation, leader: self.leader };
-        let view = View { position_m: self.position_m, goals: &goals };
+        let goals = GoalsAt {
+            formation: &self.formation,
+            leader: self.leader,
+        };
+        let view = View {
+            position_m: self.position_m,
+            goals: &goals,
+        };
         self.swap.handle(now, from, frame, &view)
     }
 
@@ -253,9 +269,14 @@ impl<const GOALS: usize> Robot<GOALS> {
         // The record's goal was range-checked at boot and every goal the
         // protocol hands out comes from a peer's record; an unknown one stops
         // the wheels through a non-finite reference rather than panicking.
-        let displacement =
-            self.formation.displacement(self.owned_goal()).unwrap_or(Point { x_m: f32::NAN, y_m: f32::NAN });
-        let reference = Reference { leader: self.leader, displacement };
+        let displacement = self.formation.displacement(self.owned_goal()).unwrap_or(Point {
+            x_m: f32::NAN,
+            y_m: f32::NAN,
+        });
+        let reference = Reference {
+            leader: self.leader,
+            displacement,
+        };
         self.controller.step(now, sensors, &reference)
     }
 }

@@ -43,7 +43,9 @@ pub fn resolve(records: &[Option<DurableRecord>]) -> Vec<Option<usize>> {
         .iter()
         .map(|rec| {
             let rec = rec.as_ref()?;
-            let Some(p) = rec.prepared else { return Some(rec.goal.index()) };
+            let Some(p) = rec.prepared else {
+                return Some(rec.goal.index());
+            };
             let decider = records.get(p.decider.index()).and_then(|d| d.as_ref());
             let committed = decider.and_then(|d| d.committed).is_some_and(|c| c.txn == p.txn);
             Some(if committed { p.take.index() } else { rec.goal.index() })
@@ -61,7 +63,11 @@ pub fn check_permutation(records: &[Option<DurableRecord>], goals: usize) -> Vec
         let Some(g) = *g else { continue };
         match holder.get_mut(g) {
             None => out.push(Violation::GoalOutOfRange { robot, goal: g }),
-            Some(Some(first)) => out.push(Violation::GoalHeldTwice { goal: g, first: *first, second: robot }),
+            Some(Some(first)) => out.push(Violation::GoalHeldTwice {
+                goal: g,
+                first: *first,
+                second: robot,
+            }),
             Some(slot) => *slot = Some(robot),
         }
     }
@@ -95,27 +101,46 @@ mod tests {
     fn test_plain_records_form_a_permutation() {
         assert!(check_permutation(&[rec(1), rec(0), rec(2)], 3).is_empty());
         let v = check_permutation(&[rec(1), rec(1), rec(2)], 3);
-        assert!(v.contains(&Violation::GoalHeldTwice { goal: 1, first: 0, second: 1 }));
+        assert!(v.contains(&Violation::GoalHeldTwice {
+            goal: 1,
+            first: 0,
+            second: 1
+        }));
         assert!(v.contains(&Violation::GoalLost { goal: 0 }));
         assert_eq!(check_permutation(&[rec(5)], 1).len(), 2);
     }
 
     #[test]
     fn test_prepared_robot_resolves_through_its_decider() {
-        let txn = TxnId { proposer: RobotId(0), seq: 4 };
+        let txn = TxnId {
+            proposer: RobotId(0),
+            seq: 4,
+        };
         // Robot 1 prepared to take goal 0 from robot 0, giving goal 1.
         let mut participant = DurableRecord::new(GoalId(1));
-        participant.prepared = Some(Prepared { txn, decider: RobotId(0), take: GoalId(0) });
+        participant.prepared = Some(Prepared {
+            txn,
+            decider: RobotId(0),
+            take: GoalId(0),
+        });
         // Before the decision: decider still owns 0, participant 1.
         assert!(check_permutation(&[rec(0), Some(participant)], 2).is_empty());
         // At the commit point: the decider's record switches, and with it the
         // participant's resolved goal.
         let mut decider = DurableRecord::new(GoalId(1));
-        decider.committed = Some(Committed { txn, participant: RobotId(1), gave: GoalId(0) });
+        decider.committed = Some(Committed {
+            txn,
+            participant: RobotId(1),
+            gave: GoalId(0),
+        });
         assert_eq!(resolve(&[Some(decider), Some(participant)]), [Some(1), Some(0)]);
         assert!(check_permutation(&[Some(decider), Some(participant)], 2).is_empty());
         // A commit record for a different transaction does not count.
-        decider.committed = Some(Committed { txn: TxnId { seq: 5, ..txn }, participant: RobotId(1), gave: GoalId(0) });
+        decider.committed = Some(Committed {
+            txn: TxnId { seq: 5, ..txn },
+            participant: RobotId(1),
+            gave: GoalId(0),
+        });
         assert!(!check_permutation(&[Some(decider), Some(participant)], 2).is_empty());
     }
 }

@@ -9,13 +9,19 @@ use std::path::Path;
 /// The paper's values for one row, as text (they are read off the paper, not measured).
 const PAPER: [(&str, [&str; 3]); 8] = [
     ("convergence time, 0.05 m (s)", ["115", "< 20", "not given"]),
-    ("convergence time, 0.5 m (s)", ["115 (read off Fig. 5)", "< 20 (Fig. 12)", "not given"]),
+    (
+        "convergence time, 0.5 m (s)",
+        ["115 (read off Fig. 5)", "< 20 (Fig. 12)", "not given"],
+    ),
     ("last freeze end (s)", ["108", "13", "not given"]),
     ("goal switches", ["0", "238", "not given"]),
     ("time frozen (fraction)", ["not given", "not given", "not given"]),
     ("min pair distance (m)", ["> 0.3", "> 0.3", "> 0.3"]),
     ("collisions (all seeds)", ["0", "0", "0"]),
-    ("max wheel speed (rad/s)", ["exceeds platform", "exceeds platform", "48.6"]),
+    (
+        "max wheel speed (rad/s)",
+        ["exceeds platform", "exceeds platform", "48.6"],
+    ),
 ];
 
 /// The comparison table.
@@ -64,7 +70,12 @@ pub fn compare(dir: &Path, seeds: u64, threads: usize) -> Result<Comparison, Sce
 fn cells(r: &SweepResult) -> [String; 8] {
     let max_wheel = r.runs.iter().map(|s| s.max_wheel_speed_radps).fold(0.0, f64::max);
     [
-        format!("{} [{}/{} converged]", r.convergence_time_s.cell(1), r.converged, r.runs.len()),
+        format!(
+            "{} [{}/{} converged]",
+            r.convergence_time_s.cell(1),
+            r.converged,
+            r.runs.len()
+        ),
         r.coarse_convergence_time_s.cell(1),
         r.last_freeze_end_s.cell(1),
         r.goal_swaps.cell(0),

@@ -39,7 +39,10 @@ impl Flash {
         let len = record.encode(&mut buf).unwrap_or(0);
         let seq = self.slots.iter().map(|s| s.seq).max().unwrap_or(0).wrapping_add(1);
         let older = if self.slots[0].seq <= self.slots[1].seq { 0 } else { 1 };
-        self.slots[older] = Slot { seq, bytes: buf[..len.min(keep)].to_vec() };
+        self.slots[older] = Slot {
+            seq,
+            bytes: buf[..len.min(keep)].to_vec(),
+        };
         self.writes += 1;
     }
 

@@ -218,6 +218,10 @@ fn compare(seeds: u64, out: Option<PathBuf>, scenarios: &Path) -> Result<ExitCod
     fs::write(dir.join("compare.md"), &md).map_err(|e| format!("cannot write compare.md: {e}"))?;
     fs::write(dir.join("compare.json"), serde_json::to_string_pretty(&c)? + "\n")
         .map_err(|e| format!("cannot write compare.json: {e}"))?;
-    println!("\nwrote {} and {}", dir.join("compare.md").display(), dir.join("compare.json").display());
+    println!(
+        "\nwrote {} and {}",
+        dir.join("compare.md").display(),
+        dir.join("compare.json").display()
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -31,8 +31,13 @@ pub struct NetConfig {
 
 impl NetConfig {
     /// No loss, no delay, no range limit: the paper's assumption.
-    pub const IDEAL: NetConfig =
-        NetConfig { latency: Duration::ZERO, jitter: Duration::ZERO, loss: 0.0, duplicate: 0.0, range_m: None };
+    pub const IDEAL: NetConfig = NetConfig {
+        latency: Duration::ZERO,
+        jitter: Duration::ZERO,
+        loss: 0.0,
+        duplicate: 0.0,
+        range_m: None,
+    };
 }
 
 /// One frame in flight.
@@ -81,7 +86,13 @@ impl Network {
     pub fn new(config: NetConfig, seed: u64) -> Self {
         // A stream distinct from the world's draws (which use `seed` directly).
         let rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6e65_7477_6f72_6b21);
-        Network { config, rng, in_flight: Vec::new(), next_seq: 0, stats: NetStats::default() }
+        Network {
+            config,
+            rng,
+            in_flight: Vec::new(),
+            next_seq: 0,
+            stats: NetStats::default(),
+        }
     }
 
     /// The knobs in force.
@@ -124,9 +135,19 @@ impl Network {
             1
         };
         for _ in 0..copies {
-            let jitter = if self.config.jitter.micros > 0 { self.rng.random_range(0..=self.config.jitter.micros) } else { 0 };
+            let jitter = if self.config.jitter.micros > 0 {
+                self.rng.random_range(0..=self.config.jitter.micros)
+            } else {
+                0
+            };
             let deliver_at = now + self.config.latency + Duration::from_micros(jitter);
-            self.in_flight.push(Packet { deliver_at, seq: self.next_seq, from, to, bytes: bytes.to_vec() });
+            self.in_flight.push(Packet {
+                deliver_at,
+                seq: self.next_seq,
+                from,
+                to,
+                bytes: bytes.to_vec(),
+            });
             self.next_seq += 1;
         }
     }
@@ -187,24 +208,44 @@ mod tests {
         assert_eq!(n.take_due(Instant::from_millis(50)).len(), 1);
         assert_eq!(n.stats().frames_out_of_range, 1);
 
-        let mut lossy = Network::new(NetConfig { loss: 0.3, duplicate: 0.5, ..NetConfig::IDEAL }, 7);
+        let mut lossy = Network::new(
+            NetConfig {
+                loss: 0.3,
+                duplicate: 0.5,
+                ..NetConfig::IDEAL
+            },
+            7,
+        );
         for _ in 0..10_000 {
             lossy.send(t, RobotId(0), RobotId(1), &[0; 10], 1.0);
         }
         let s = *lossy.stats();
         assert!((2_700..3_300).contains(&s.frames_lost), "{s:?}");
         assert!((3_200..3_800).contains(&s.frames_duplicated), "{s:?}");
-        assert_eq!(lossy.take_due(t).len() as u64, 10_000 - s.frames_lost + s.frames_duplicated);
+        assert_eq!(
+            lossy.take_due(t).len() as u64,
+            10_000 - s.frames_lost + s.frames_duplicated
+        );
     }
 
     #[test]
     fn test_same_seed_same_fate() {
         let run = |seed| {
-            let mut n = Network::new(NetConfig { loss: 0.5, jitter: Duration::from_millis(30), ..NetConfig::IDEAL }, seed);
+            let mut n = Network::new(
+                NetConfig {
+                    loss: 0.5,
+                    jitter: Duration::from_millis(30),
+                    ..NetConfig::IDEAL
+                },
+                seed,
+            );
             for k in 0..100u8 {
                 n.send(Instant::ZERO, RobotId(0), RobotId(1), &[k], 1.0);
             }
-            n.take_due(Instant::from_millis(100)).into_iter().map(|p| p.bytes[0]).collect::<Vec<_>>()
+            n.take_due(Instant::from_millis(100))
+                .into_iter()
+                .map(|p| p.bytes[0])
+                .collect::<Vec<_>>()
         };
         assert_eq!(run(3), run(3));
         assert_ne!(run(3), run(4));

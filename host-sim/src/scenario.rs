@@ -591,21 +591,38 @@ fn assignment(a: &AssignmentSpec, n: usize) -> Result<Assignment, ScenarioError>
 fn duration_of(key: &str, secs: f64, allow_zero: bool) -> Result<Duration, ScenarioError> {
     finite(key, secs)?;
     if secs < 0.0 || (!allow_zero && secs == 0.0) {
-        return Err(err(key, if allow_zero { "must not be negative" } else { "must be positive" }));
+        return Err(err(
+            key,
+            if allow_zero {
+                "must not be negative"
+            } else {
+                "must be positive"
+            },
+        ));
     }
     Duration::from_secs_f32(secs as f32).ok_or_else(|| err(key, "is out of range"))
 }
 
 fn probability(key: &str, p: f64) -> Result<f64, ScenarioError> {
-    if p.is_finite() && (0.0..=1.0).contains(&p) { Ok(p) } else { Err(err(key, format!("must be in [0, 1], got {p}"))) }
+    if p.is_finite() && (0.0..=1.0).contains(&p) {
+        Ok(p)
+    } else {
+        Err(err(key, format!("must be in [0, 1], got {p}")))
+    }
 }
 
 fn exchange(e: &ExchangeSection) -> Result<Exchange, ScenarioError> {
     if !(1..=8).contains(&e.exponent_n) {
-        return Err(err("exchange.exponent_n", format!("must be an integer from 1 to 8, got {}", e.exponent_n)));
+        return Err(err(
+            "exchange.exponent_n",
+            format!("must be an integer from 1 to 8, got {}", e.exponent_n),
+        ));
     }
     if !(1..=100).contains(&e.propose_attempts) {
-        return Err(err("exchange.propose_attempts", format!("must be from 1 to 100, got {}", e.propose_attempts)));
+        return Err(err(
+            "exchange.propose_attempts",
+            format!("must be from 1 to 100, got {}", e.propose_attempts),
+        ));
     }
     if let Some(r) = e.range_m {
         finite_positive("exchange.range_m", r)?;

@@ -211,17 +211,31 @@ impl World {
     pub fn new(scenario: Scenario) -> Result<Self, ScenarioError> {
         let (plants, goal_of) = initial_state(&scenario)?;
         let n = scenario.robots;
-        let bad = |message: String| ScenarioError { key: "swarm.robots".into(), message };
-        let displacements: Vec<Point> =
-            scenario.goals.iter().map(|d| Point { x_m: d[0] as f32, y_m: d[1] as f32 }).collect();
+        let bad = |message: String| ScenarioError {
+            key: "swarm.robots".into(),
+            message,
+        };
+        let displacements: Vec<Point> = scenario
+            .goals
+            .iter()
+            .map(|d| Point {
+                x_m: d[0] as f32,
+                y_m: d[1] as f32,
+            })
+            .collect();
         let formation = Formation::new(&displacements).map_err(|e| bad(format!("{e} (at most {HOST_MAX_GOALS})")))?;
-        let flash: Vec<Flash> = goal_of.iter().map(|&g| Flash::with(&DurableRecord::new(GoalId(g as u16)))).collect();
+        let flash: Vec<Flash> = goal_of
+            .iter()
+            .map(|&g| Flash::with(&DurableRecord::new(GoalId(g as u16))))
+            .collect();
         let records: Vec<Option<DurableRecord>> = flash.iter().map(Flash::read).collect();
         let mut robots = Vec::with_capacity(n);
         for (i, rec) in records.iter().enumerate() {
             let rec = rec.ok_or_else(|| bad("initial record does not encode".into()))?;
-            let robot = Self::boot(&scenario, &formation, i, rec, Instant::ZERO)
-                .map_err(|e| ScenarioError { key: String::new(), message: e.to_string() })?;
+            let robot = Self::boot(&scenario, &formation, i, rec, Instant::ZERO).map_err(|e| ScenarioError {
+                key: String::new(),
+                message: e.to_string(),
+            })?;
             robots.push(robot);
         }
         let metrics = Metrics::new(
@@ -262,14 +276,25 @@ impl World {
             roster: s.robots as u16,
             seed: (s.seed as u32) ^ ((s.seed >> 32) as u32),
         };
-        Robot::new(RobotId(i as u16), s.control, s.platform, formation.clone(), schedule, s.exchange.swap, record, now)
+        Robot::new(
+            RobotId(i as u16),
+            s.control,
+            s.platform,
+            formation.clone(),
+            schedule,
+            s.exchange.swap,
+            record,
+            now,
+        )
     }
 
     /// Reboots robot `i`: everything but its flash is lost. It boots from the
     /// newest valid record (a robot whose flash holds none cannot boot and
     /// keeps its old state; that cannot happen with two slots and whole writes).
     pub fn reboot(&mut self, i: usize) {
-        let Some(record) = self.flash.get(i).and_then(Flash::read) else { return };
+        let Some(record) = self.flash.get(i).and_then(Flash::read) else {
+            return;
+        };
         if let Ok(r) = Self::boot(&self.scenario, &self.formation, i, record, self.now()) {
             self.robots[i] = r;
             self.exchange.reboots += 1;
@@ -392,7 +417,11 @@ impl World {
         if let Some((k, log)) = &mut self.tap
             && let Some(s) = self.sensors.get(*k)
         {
-            log.push(TapEvent::BeginTick { now, pose: s.pose, leader });
+            log.push(TapEvent::BeginTick {
+                now,
+                pose: s.pose,
+                leader,
+            });
         }
         if self.scenario.exchange.enabled {
             self.exchange_rounds(now, t_s);
@@ -404,10 +433,20 @@ impl World {
                 && *k == i
             {
                 let s = &self.sensors[i];
-                log.push(TapEvent::Control { now, pose: s.pose, neighbours: s.neighbours.iter().collect() });
+                log.push(TapEvent::Control {
+                    now,
+                    pose: s.pose,
+                    neighbours: s.neighbours.iter().collect(),
+                });
             }
             let out = self.robots[i].control(now, &self.sensors[i]);
-            self.metrics.control(i, t_s, out.frozen, out.wheels.max_abs_radps() as f64, out.fault.is_some());
+            self.metrics.control(
+                i,
+                t_s,
+                out.frozen,
+                out.wheels.max_abs_radps() as f64,
+                out.fault.is_some(),
+            );
             self.outputs[i] = out;
         }
         let dt_s = self.scenario.dt.micros as f64 * 1e-6;
@@ -431,15 +470,28 @@ impl World {
                 return;
             }
             for p in due {
-                if let Ok((_, Message::Vote { txn, vote: Vote::Yes { position_m, .. } })) = wire::decode(&p.bytes) {
+                if let Ok((
+                    _,
+                    Message::Vote {
+                        txn,
+                        vote: Vote::Yes { position_m, .. },
+                    },
+                )) = wire::decode(&p.bytes)
+                {
                     self.votes.insert((txn.proposer.0, txn.seq), position_m);
                 }
                 if let Some((k, log)) = &mut self.tap
                     && *k == p.to.index()
                 {
-                    log.push(TapEvent::Frame { now, from: p.from, bytes: p.bytes.clone() });
+                    log.push(TapEvent::Frame {
+                        now,
+                        from: p.from,
+                        bytes: p.bytes.clone(),
+                    });
                 }
-                let Some(r) = self.robots.get_mut(p.to.index()) else { continue };
+                let Some(r) = self.robots.get_mut(p.to.index()) else {
+                    continue;
+                };
                 if r.handle_frame(now, p.from, &p.bytes).is_err() {
                     self.exchange.frames_rejected += 1;
                 }
@@ -471,7 +523,8 @@ impl World {
                 let p = &self.plants[i];
                 ((p.x_m - q.x_m).powi(2) + (p.y_m - q.y_m).powi(2)).sqrt()
             });
-            self.network.send(now, RobotId(i as u16), to, &buf[..len.min(MAX_FRAME)], d);
+            self.network
+                .send(now, RobotId(i as u16), to, &buf[..len.min(MAX_FRAME)], d);
             did = true;
         }
         while let Some(ev) = self.robots[i].poll_event() {
@@ -487,7 +540,10 @@ impl World {
         let violations = checker::check_permutation(&self.records, self.scenario.goals.len());
         if !violations.is_empty() {
             self.exchange.assignment_violations += 1;
-            self.note_violation(format!("t = {now}: after robot {i} wrote {:?}: {violations:?}", self.records[i]));
+            self.note_violation(format!(
+                "t = {now}: after robot {i} wrote {:?}: {violations:?}",
+                self.records[i]
+            ));
         }
         let prepared = self.records[i].and_then(|r| r.prepared).map(|p| p.txn);
         let since = &mut self.in_doubt_since[i];
@@ -516,13 +572,27 @@ impl World {
     /// went up (possible with a stale vote), that is counted separately.
     fn on_event(&mut self, i: usize, ev: Event, t_s: f64) {
         match ev {
-            Event::Committed { txn, peer, old_goal, new_goal, role: Role::Decider } => {
+            Event::Committed {
+                txn,
+                peer,
+                old_goal,
+                new_goal,
+                role: Role::Decider,
+            } => {
                 self.exchange.goal_swaps += 1;
-                let (Some(&pk), Some(&pl)) = (self.plants.get(i), self.plants.get(peer.index())) else { return };
-                let (gm, gn) = (self.goal_position(old_goal.index(), t_s), self.goal_position(new_goal.index(), t_s));
+                let (Some(&pk), Some(&pl)) = (self.plants.get(i), self.plants.get(peer.index())) else {
+                    return;
+                };
+                let (gm, gn) = (
+                    self.goal_position(old_goal.index(), t_s),
+                    self.goal_position(new_goal.index(), t_s),
+                );
                 let own = self.sensors[i].pose;
                 let used_k = [own.x_m as f64, own.y_m as f64];
-                let used_l = self.votes.remove(&(txn.proposer.0, txn.seq)).map_or([f64::NAN; 2], |p| [p[0] as f64, p[1] as f64]);
+                let used_l = self
+                    .votes
+                    .remove(&(txn.proposer.0, txn.seq))
+                    .map_or([f64::NAN; 2], |p| [p[0] as f64, p[1] as f64]);
                 let before = checker::pair_cost(used_k, gm, used_l, gn);
                 let after = checker::pair_cost(used_k, gn, used_l, gm);
                 if after.is_nan() || after > before + 1e-4 {
@@ -547,11 +617,9 @@ impl World {
 
     /// Final in-doubt accounting at the end of a run.
     fn close_in_doubt(&mut self, now: Instant) {
-        for since in &self.in_doubt_since {
-            if let Some((_, start)) = since {
-                let d = (now - *start).micros as f64 * 1e-6;
-                self.exchange.max_in_doubt_s = self.exchange.max_in_doubt_s.max(d);
-            }
+        for (_, start) in self.in_doubt_since.iter().flatten() {
+            let d = (now - *start).micros as f64 * 1e-6;
+            self.exchange.max_in_doubt_s = self.exchange.max_in_doubt_s.max(d);
         }
     }
 

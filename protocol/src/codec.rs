@@ -25,11 +25,7 @@ pub(crate) fn checksum(bytes: &[u8]) -> u32 {
 }
 
 /// Writes `[version] [postcard(value)] [crc]` into `buf`; returns the length.
-pub(crate) fn seal<T: Serialize>(
-    version: u8,
-    value: &T,
-    buf: &mut [u8],
-) -> Result<usize, EncodeError> {
+pub(crate) fn seal<T: Serialize>(version: u8, value: &T, buf: &mut [u8]) -> Result<usize, EncodeError> {
     let (head, rest) = buf.split_first_mut().ok_or(EncodeError::BufferTooSmall)?;
     *head = version;
     let body_len = postcard::to_slice(value, rest)
@@ -37,9 +33,7 @@ pub(crate) fn seal<T: Serialize>(
         .len();
     let sealed_len = VERSION_LEN + body_len;
     let (covered, tail) = buf.split_at_mut(sealed_len.min(buf.len()));
-    let crc_slot = tail
-        .get_mut(..CHECKSUM_LEN)
-        .ok_or(EncodeError::BufferTooSmall)?;
+    let crc_slot = tail.get_mut(..CHECKSUM_LEN).ok_or(EncodeError::BufferTooSmall)?;
     crc_slot.copy_from_slice(&checksum(covered).to_le_bytes());
     Ok(sealed_len + CHECKSUM_LEN)
 }
@@ -60,8 +54,7 @@ pub(crate) fn open<T: DeserializeOwned>(version: u8, bytes: &[u8]) -> Result<T, 
     if checksum(covered) != expected {
         return Err(DecodeError::BadChecksum);
     }
-    let (value, unused) =
-        postcard::take_from_bytes::<T>(body).map_err(|_| DecodeError::Malformed)?;
+    let (value, unused) = postcard::take_from_bytes::<T>(body).map_err(|_| DecodeError::Malformed)?;
     if !unused.is_empty() {
         return Err(DecodeError::TrailingBytes);
     }

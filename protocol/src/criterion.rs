@@ -24,13 +24,7 @@
 /// Any non-finite coordinate gives `false`: a goal exchange is never made on
 /// bad data. If a power overflows to infinity on both sides the comparison is
 /// also `false`, which is the safe answer (no exchange).
-pub fn sigma(
-    exponent_n: u8,
-    p_mk: [f32; 2],
-    p_nl: [f32; 2],
-    p_nk: [f32; 2],
-    p_ml: [f32; 2],
-) -> bool {
+pub fn sigma(exponent_n: u8, p_mk: [f32; 2], p_nl: [f32; 2], p_nk: [f32; 2], p_ml: [f32; 2]) -> bool {
     if ![p_mk, p_nl, p_nk, p_ml].iter().all(|p| is_finite(*p)) {
         return false;
     }
@@ -44,13 +38,7 @@ pub fn sigma(
 /// σ of eq. (40) from positions: robot `k` at `pos_k` holds goal `m` at
 /// `goal_m`, robot `l` at `pos_l` holds goal `n` at `goal_n`. `true` when
 /// exchanging the goals lowers the criterion.
-pub fn swap_helps(
-    exponent_n: u8,
-    pos_k: [f32; 2],
-    goal_m: [f32; 2],
-    pos_l: [f32; 2],
-    goal_n: [f32; 2],
-) -> bool {
+pub fn swap_helps(exponent_n: u8, pos_k: [f32; 2], goal_m: [f32; 2], pos_l: [f32; 2], goal_n: [f32; 2]) -> bool {
     // Eq. (32): p_ij = [x̄_id − x_j, ȳ_id − y_j]ᵀ, goal i minus position of robot j.
     let p_mk = difference(goal_m, pos_k);
     let p_nl = difference(goal_n, pos_l);
@@ -156,10 +144,7 @@ mod tests {
         let (g1, g2) = ([2.0, 0.0], [0.0, 0.0]);
         let r1 = g2;
         for r2 in circle([-1.5, 0.3], 1.0).chain([[-1.5, 0.3]]) {
-            assert!(
-                swap_helps(2, r1, g2, r2, g1),
-                "n = 2 swaps for R2 at {r2:?}"
-            );
+            assert!(swap_helps(2, r1, g2, r2, g1), "n = 2 swaps for R2 at {r2:?}");
             // n = 1 never swaps here (triangle inequality): R2 may then have to
             // pass R1, the collision interaction the paper points out.
             assert!(!swap_helps(1, r1, g2, r2, g1), "n = 1 keeps R2 at {r2:?}");
@@ -178,10 +163,7 @@ mod tests {
         let (g1, g2) = ([0.0, 0.0], [2.0, 0.0]);
         let r1 = g1;
         for r2 in circle([-1.5, 0.3], 1.0) {
-            assert!(
-                swap_helps(1, r1, g2, r2, g1),
-                "n = 1 swaps for R2 at {r2:?}"
-            );
+            assert!(swap_helps(1, r1, g2, r2, g1), "n = 1 swaps for R2 at {r2:?}");
             assert!(!swap_helps(2, r1, g2, r2, g1), "n = 2 keeps R2 at {r2:?}");
         }
     }

@@ -8,16 +8,12 @@ use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
 /// Identifier of one robot in the swarm (its radio address).
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, MaxSize,
-)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, MaxSize)]
 pub struct RobotId(pub u16);
 
 /// Index of one goal of the formation: the row of the paper's permutation matrix
 /// P (eq. 30). Goal `m` sits at the leader position plus displacement `d_m` (eq. 29).
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, MaxSize,
-)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, MaxSize)]
 pub struct GoalId(pub u16);
 
 impl RobotId {

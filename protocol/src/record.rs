@@ -39,8 +39,7 @@ use serde::{Deserialize, Serialize};
 pub const RECORD_VERSION: u8 = 1;
 
 /// Bytes needed to encode any record: version, body at its `MaxSize`, CRC.
-pub const RECORD_MAX: usize =
-    codec::VERSION_LEN + DurableRecord::POSTCARD_MAX_SIZE + codec::CHECKSUM_LEN;
+pub const RECORD_MAX: usize = codec::VERSION_LEN + DurableRecord::POSTCARD_MAX_SIZE + codec::CHECKSUM_LEN;
 
 /// What one robot keeps in flash. All fields are public: the host's invariant
 /// checker reads them.
@@ -156,10 +155,7 @@ mod tests {
         let mut buf = [0u8; RECORD_MAX];
         let len = DurableRecord::new(GoalId(3)).encode(&mut buf).unwrap();
         // version, goal 3, next_seq 0, three None tags, CRC-32 LE.
-        assert_eq!(
-            buf[..len],
-            [0x01, 0x03, 0x00, 0x00, 0x00, 0x00, 0xD6, 0x08, 0x3E, 0x3D]
-        );
+        assert_eq!(buf[..len], [0x01, 0x03, 0x00, 0x00, 0x00, 0x00, 0xD6, 0x08, 0x3E, 0x3D]);
     }
 
     #[test]

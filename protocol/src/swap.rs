@@ -332,10 +332,7 @@ impl Timers {
     }
 
     fn earliest(&self) -> Option<Instant> {
-        [self.retransmit.get(), self.query.get()]
-            .into_iter()
-            .flatten()
-            .min()
+        [self.retransmit.get(), self.query.get()].into_iter().flatten().min()
     }
 }
 
@@ -528,9 +525,7 @@ impl Swap {
 
     /// Not in any exchange and holding no commit: [`propose`](Self::propose) may succeed.
     pub fn is_idle(&self) -> bool {
-        matches!(self.proposal, Proposal::Idle)
-            && self.record.prepared.is_none()
-            && self.record.committed.is_none()
+        matches!(self.proposal, Proposal::Idle) && self.record.prepared.is_none() && self.record.committed.is_none()
     }
 
     /// The exchange this robot is prepared in and whose outcome it does not know.
@@ -549,24 +544,14 @@ impl Swap {
     /// gives this robot's position and goal geometry for σ. A rejected frame
     /// changes nothing but a counter; an accepted frame that belongs to no
     /// tracked exchange is answered by presumed abort or ignored, and counted.
-    pub fn handle(
-        &mut self,
-        now: Instant,
-        from: RobotId,
-        frame: &[u8],
-        view: &View,
-    ) -> Result<(), FrameError> {
+    pub fn handle(&mut self, now: Instant, from: RobotId, frame: &[u8], view: &View) -> Result<(), FrameError> {
         let (header, msg) = wire::decode(frame).map_err(|e| {
             self.count_decode_error(e);
             FrameError::Decode(e)
         })?;
         self.check_addressing(from, &header, &msg)?;
         match msg {
-            Message::Propose {
-                txn,
-                position_m,
-                goal,
-            } => self.on_propose(now, from, txn, position_m, goal, view),
+            Message::Propose { txn, position_m, goal } => self.on_propose(now, from, txn, position_m, goal, view),
             Message::Vote { txn, vote } => self.on_vote(now, from, txn, vote, view),
             Message::Decision { txn, commit } => self.on_decision(now, txn, commit),
             Message::Query { txn } => self.on_query(from, txn),
@@ -579,10 +564,7 @@ impl Swap {
     /// copies went unanswered for `retransmit` each. Periodic messages whose
     /// timer expired are due and leave through `poll_transmit`.
     pub fn handle_timeout(&mut self, now: Instant) {
-        if let Proposal::Collecting {
-            txn, peer, sends, ..
-        } = self.proposal
-        {
+        if let Proposal::Collecting { txn, peer, sends, .. } = self.proposal {
             let exhausted = sends >= self.max_propose_sends();
             if exhausted && self.timers.is_due(Timer::Retransmit, now) {
                 // Presumed abort: nothing durable to undo.
@@ -609,12 +591,7 @@ impl Swap {
     /// sending its position and goal). Allocates the transaction id from the
     /// record and bumps `next_seq`; the Propose leaves only after that record
     /// is durable, so an id is never reused, not even across a reboot.
-    pub fn propose(
-        &mut self,
-        now: Instant,
-        peer: RobotId,
-        view: &View,
-    ) -> Result<TxnId, ProposeError> {
+    pub fn propose(&mut self, now: Instant, peer: RobotId, view: &View) -> Result<TxnId, ProposeError> {
         if peer == self.me {
             return Err(ProposeError::SelfPeer);
         }
@@ -633,15 +610,8 @@ impl Swap {
             next_seq,
             ..self.record
         });
-        let txn = TxnId {
-            proposer: self.me,
-            seq,
-        };
-        self.proposal = Proposal::Collecting {
-            txn,
-            peer,
-            sends: 0,
-        };
+        let txn = TxnId { proposer: self.me, seq };
+        self.proposal = Proposal::Collecting { txn, peer, sends: 0 };
         self.reported_position_m = view.position_m;
         // Due at once; it actually leaves when the new next_seq is durable.
         self.timers.set(Timer::Retransmit, Some(now));
@@ -697,22 +667,11 @@ impl Swap {
 
     // ----- responder (participant) -----
 
-    fn on_propose(
-        &mut self,
-        now: Instant,
-        from: RobotId,
-        txn: TxnId,
-        position_m: [f32; 2],
-        goal: GoalId,
-        view: &View,
-    ) {
+    fn on_propose(&mut self, now: Instant, from: RobotId, txn: TxnId, position_m: [f32; 2], goal: GoalId, view: &View) {
         if !self.participant_may_prepare(now, from, txn, view) {
             return;
         }
-        if let Proposal::Collecting {
-            txn: mine, peer, ..
-        } = self.proposal
-        {
+        if let Proposal::Collecting { txn: mine, peer, .. } = self.proposal {
             // Crossed proposals: the lower id's proposal wins. The loser drops
             // its own, still undecided, proposal and answers as responder.
             if peer == from && from < self.me {
@@ -727,13 +686,7 @@ impl Swap {
 
     /// Settles what an earlier exchange implies for a new Propose; `false`
     /// when the Propose has been fully answered (or ignored) here.
-    fn participant_may_prepare(
-        &mut self,
-        now: Instant,
-        from: RobotId,
-        txn: TxnId,
-        view: &View,
-    ) -> bool {
+    fn participant_may_prepare(&mut self, now: Instant, from: RobotId, txn: TxnId, view: &View) -> bool {
         if let Some(p) = self.record.prepared {
             if p.txn == txn {
                 // Our Vote::Yes was lost or is slow: vote again, freshest position.
@@ -784,19 +737,10 @@ impl Swap {
 
     /// An idle responder's verdict (Section 7: "the second robot computes
     /// switching function (32)").
-    fn respond(
-        &mut self,
-        now: Instant,
-        from: RobotId,
-        txn: TxnId,
-        position_m: [f32; 2],
-        goal: GoalId,
-        view: &View,
-    ) {
+    fn respond(&mut self, now: Instant, from: RobotId, txn: TxnId, position_m: [f32; 2], goal: GoalId, view: &View) {
         let own_goal = self.record.goal;
         // The responder is robot k holding m; the proposer is robot l holding n.
-        let helps = goal != own_goal
-            && self.sigma(view.position_m, own_goal, position_m, goal, view) == Some(true);
+        let helps = goal != own_goal && self.sigma(view.position_m, own_goal, position_m, goal, view) == Some(true);
         if !helps {
             self.reply(from, txn, ReplyKind::VoteNoGain);
             return;
@@ -813,10 +757,8 @@ impl Swap {
         });
         self.reported_position_m = view.position_m;
         self.reply(from, txn, ReplyKind::VoteYes);
-        self.timers.set(
-            Timer::Query,
-            Some(now + interval(self.config.query_interval)),
-        );
+        self.timers
+            .set(Timer::Query, Some(now + interval(self.config.query_interval)));
     }
 
     fn on_decision(&mut self, now: Instant, txn: TxnId, commit: bool) {
@@ -890,12 +832,8 @@ impl Swap {
 
     fn on_vote(&mut self, now: Instant, from: RobotId, txn: TxnId, vote: Vote, view: &View) {
         match self.proposal {
-            Proposal::Collecting {
-                txn: mine, peer, ..
-            } if mine == txn && peer == from => match vote {
-                Vote::Yes { position_m, goal } => {
-                    self.decide(now, txn, peer, position_m, goal, view)
-                }
+            Proposal::Collecting { txn: mine, peer, .. } if mine == txn && peer == from => match vote {
+                Vote::Yes { position_m, goal } => self.decide(now, txn, peer, position_m, goal, view),
                 Vote::NoGain => self.end_proposal(txn, peer, AbortReason::NoGain),
                 Vote::Busy => self.end_proposal(txn, peer, AbortReason::PeerBusy),
             },
@@ -1047,11 +985,7 @@ impl Swap {
         if !self.timers.is_due(Timer::Query, now) {
             return None;
         }
-        let txn = self
-            .record
-            .prepared
-            .map(|p| p.txn)
-            .or(self.record.applied)?;
+        let txn = self.record.prepared.map(|p| p.txn).or(self.record.applied)?;
         Some((txn.proposer, Message::Query { txn }, Source::Query))
     }
 
@@ -1062,15 +996,7 @@ impl Swap {
         let due = sends < self.max_propose_sends() && self.timers.is_due(Timer::Retransmit, now);
         let position_m = self.reported_position_m;
         let goal = self.record.goal;
-        due.then_some((
-            peer,
-            Message::Propose {
-                txn,
-                position_m,
-                goal,
-            },
-            Source::Propose,
-        ))
+        due.then_some((peer, Message::Propose { txn, position_m, goal }, Source::Propose))
     }
 
     fn front_reply(&self) -> Option<(RobotId, Message, Source)> {
@@ -1087,10 +1013,7 @@ impl Swap {
                 txn,
                 vote: Vote::NoGain,
             },
-            ReplyKind::VoteBusy => Message::Vote {
-                txn,
-                vote: Vote::Busy,
-            },
+            ReplyKind::VoteBusy => Message::Vote { txn, vote: Vote::Busy },
             ReplyKind::Commit => Message::Decision { txn, commit: true },
             ReplyKind::Abort => Message::Decision { txn, commit: false },
             ReplyKind::Ack => Message::Ack { txn },
@@ -1150,25 +1073,13 @@ impl Swap {
 
     /// Eq. (40) (eq. 32 for n = 2) with robot k at `pos_k` holding `goal_m`
     /// and robot l at `pos_l` holding `goal_n`; `None` if a goal is unknown.
-    fn sigma(
-        &self,
-        pos_k: [f32; 2],
-        goal_m: GoalId,
-        pos_l: [f32; 2],
-        goal_n: GoalId,
-        view: &View,
-    ) -> Option<bool> {
+    fn sigma(&self, pos_k: [f32; 2], goal_m: GoalId, pos_l: [f32; 2], goal_n: GoalId, view: &View) -> Option<bool> {
         let m = view.goals.goal_position_m(goal_m)?;
         let n = view.goals.goal_position_m(goal_n)?;
         Some(swap_helps(self.config.exponent_n, pos_k, m, pos_l, n))
     }
 
-    fn check_addressing(
-        &mut self,
-        from: RobotId,
-        header: &Header,
-        msg: &Message,
-    ) -> Result<(), FrameError> {
+    fn check_addressing(&mut self, from: RobotId, header: &Header, msg: &Message) -> Result<(), FrameError> {
         if header.to != self.me {
             bump(&mut self.counters.not_for_me);
             return Err(FrameError::NotForMe);
@@ -1245,10 +1156,7 @@ mod tests {
         query_interval: Duration::from_millis(200),
     };
 
-    const TXN_A: TxnId = TxnId {
-        proposer: A,
-        seq: 0,
-    };
+    const TXN_A: TxnId = TxnId { proposer: A, seq: 0 };
 
     fn t(ms: u64) -> Instant {
         Instant::from_millis(ms)
@@ -1274,13 +1182,7 @@ mod tests {
         let mut buf = [0u8; MAX_FRAME];
         while let Some((to, len)) = swap.poll_transmit(now, &mut buf) {
             let (header, msg) = wire::decode(&buf[..len]).unwrap();
-            assert_eq!(
-                header,
-                Header {
-                    from: swap.me(),
-                    to
-                }
-            );
+            assert_eq!(header, Header { from: swap.me(), to });
             out.push((to, msg));
             assert!(out.len() < 20, "poll_transmit must run dry");
         }
@@ -1359,10 +1261,7 @@ mod tests {
     fn swap_prepared() -> Swap {
         let mut b = swap_b();
         deliver(&mut b, t(10), A, propose_msg(), POS_B).unwrap();
-        assert!(
-            sent(&mut b, t(10)).is_empty(),
-            "no Yes before prepared is durable"
-        );
+        assert!(sent(&mut b, t(10)).is_empty(), "no Yes before prepared is durable");
         let record = persist(&mut b).unwrap();
         assert_eq!(
             record.prepared,
@@ -1387,10 +1286,7 @@ mod tests {
             sent(&mut a, t(20)).is_empty(),
             "no Decision before the commit is durable"
         );
-        assert!(
-            events(&mut a).is_empty(),
-            "no event before the commit is durable"
-        );
+        assert!(events(&mut a).is_empty(), "no event before the commit is durable");
         assert_eq!(a.owned_goal(), G1);
         let record = persist(&mut a).unwrap();
         assert_eq!(record.goal, G0);
@@ -1420,15 +1316,9 @@ mod tests {
     fn swap_applied() -> Swap {
         let mut b = swap_prepared();
         deliver(&mut b, t(30), A, decision(TXN_A, true), POS_B).unwrap();
-        assert!(
-            sent(&mut b, t(30)).is_empty(),
-            "no Ack before the outcome is durable"
-        );
+        assert!(sent(&mut b, t(30)).is_empty(), "no Ack before the outcome is durable");
         let record = persist(&mut b).unwrap();
-        assert_eq!(
-            (record.goal, record.prepared, record.applied),
-            (G1, None, Some(TXN_A))
-        );
+        assert_eq!((record.goal, record.prepared, record.applied), (G1, None, Some(TXN_A)));
         assert_eq!(sent(&mut b, t(30)), [(A, Message::Ack { txn: TXN_A })]);
         let role = Role::Participant;
         let committed = Event::Committed {
@@ -1466,10 +1356,7 @@ mod tests {
         assert_eq!(a.poll_persist(), None, "handed out once");
         assert!(sent(&mut a, t(5)).is_empty(), "handed out is not durable");
         a.handle_persisted(token.wrapping_add(7));
-        assert!(
-            sent(&mut a, t(5)).is_empty(),
-            "a wrong token is not durable"
-        );
+        assert!(sent(&mut a, t(5)).is_empty(), "a wrong token is not durable");
         assert_eq!(a.counters().stale_persist_tokens, 1);
         a.handle_persisted(token);
         assert_eq!(record.next_seq, 1);
@@ -1480,10 +1367,7 @@ mod tests {
     #[test]
     fn test_idle_propose_refusals() {
         let mut a = swap_a();
-        assert_eq!(
-            a.propose(t(0), A, &view(POS_A)),
-            Err(ProposeError::SelfPeer)
-        );
+        assert_eq!(a.propose(t(0), A, &view(POS_A)), Err(ProposeError::SelfPeer));
         assert_eq!(
             a.propose(t(0), B, &view([f32::NAN, 0.0])),
             Err(ProposeError::BadPosition)
@@ -1493,10 +1377,7 @@ mod tests {
             ..DurableRecord::new(G1)
         };
         let mut full = Swap::new(A, CONFIG, record, t(0));
-        assert_eq!(
-            full.propose(t(0), B, &view(POS_A)),
-            Err(ProposeError::SeqExhausted)
-        );
+        assert_eq!(full.propose(t(0), B, &view(POS_A)), Err(ProposeError::SeqExhausted));
         assert_eq!(a.poll_persist(), None);
         assert_eq!(full.poll_persist(), None);
     }
@@ -1524,10 +1405,7 @@ mod tests {
             goal: G0,
         };
         deliver(&mut b, t(0), A, same, POS_B).unwrap();
-        let txn = TxnId {
-            proposer: A,
-            seq: 1,
-        };
+        let txn = TxnId { proposer: A, seq: 1 };
         let unknown = Message::Propose {
             txn,
             position_m: POS_A,
@@ -1535,10 +1413,7 @@ mod tests {
         };
         deliver(&mut b, t(0), A, unknown, POS_B).unwrap();
         let nan = Message::Propose {
-            txn: TxnId {
-                proposer: C,
-                seq: 0,
-            },
+            txn: TxnId { proposer: C, seq: 0 },
             position_m: [f32::NAN; 2],
             goal: G1,
         };
@@ -1548,16 +1423,7 @@ mod tests {
         let expected = [
             (A, vote(TXN_A, no)),
             (A, vote(txn, no)),
-            (
-                C,
-                vote(
-                    TxnId {
-                        proposer: C,
-                        seq: 0,
-                    },
-                    no,
-                ),
-            ),
+            (C, vote(TxnId { proposer: C, seq: 0 }, no)),
         ];
         assert_eq!(sent(&mut b, t(0)), expected);
     }
@@ -1611,15 +1477,9 @@ mod tests {
         );
         let to_c = frame(A, C, propose_msg());
         assert_eq!(b.handle(t(0), A, &to_c, &v), Err(FrameError::NotForMe));
-        assert_eq!(
-            b.handle(t(0), C, &good, &v),
-            Err(FrameError::SenderMismatch)
-        );
+        assert_eq!(b.handle(t(0), C, &good, &v), Err(FrameError::SenderMismatch));
         let from_me = frame(B, B, propose_msg());
-        assert_eq!(
-            b.handle(t(0), B, &from_me, &v),
-            Err(FrameError::SenderMismatch)
-        );
+        assert_eq!(b.handle(t(0), B, &from_me, &v), Err(FrameError::SenderMismatch));
         // C relays a Propose of A's exchange: not C's transaction.
         let relayed = frame(C, B, propose_msg());
         assert_eq!(b.handle(t(0), C, &relayed, &v), Err(FrameError::ForeignTxn));
@@ -1628,10 +1488,7 @@ mod tests {
             A,
             B,
             Message::Query {
-                txn: TxnId {
-                    proposer: C,
-                    seq: 0,
-                },
+                txn: TxnId { proposer: C, seq: 0 },
             },
         );
         assert_eq!(b.handle(t(0), A, &query, &v), Err(FrameError::ForeignTxn));
@@ -1668,19 +1525,12 @@ mod tests {
         assert_eq!(events(&mut a), [aborted(TXN_A, B, AbortReason::NoAnswer)]);
         assert!(a.is_idle());
         assert_eq!(a.poll_timeout(), None);
-        assert_eq!(
-            a.poll_persist(),
-            None,
-            "presumed abort: nothing durable to undo"
-        );
+        assert_eq!(a.poll_persist(), None, "presumed abort: nothing durable to undo");
     }
 
     #[test]
     fn test_proposing_vote_no_gain_or_busy_aborts() {
-        for (v, reason) in [
-            (Vote::NoGain, AbortReason::NoGain),
-            (Vote::Busy, AbortReason::PeerBusy),
-        ] {
+        for (v, reason) in [(Vote::NoGain, AbortReason::NoGain), (Vote::Busy, AbortReason::PeerBusy)] {
             let mut a = swap_proposing();
             deliver(&mut a, t(20), B, vote(TXN_A, v), POS_A).unwrap();
             assert_eq!(events(&mut a), [aborted(TXN_A, B, reason)]);
@@ -1699,10 +1549,7 @@ mod tests {
         deliver(&mut a, t(20), B, yes_msg(), POS_A_NEAR_G1).unwrap();
         assert_eq!(a.poll_persist(), None);
         assert_eq!(sent(&mut a, t(20)), [(B, decision(TXN_A, false))]);
-        assert_eq!(
-            events(&mut a),
-            [aborted(TXN_A, B, AbortReason::NoLongerHelps)]
-        );
+        assert_eq!(events(&mut a), [aborted(TXN_A, B, AbortReason::NoLongerHelps)]);
         assert_eq!(a.record().goal, G1);
     }
 
@@ -1717,10 +1564,7 @@ mod tests {
             },
         );
         deliver(&mut a, t(20), B, bogus, POS_A).unwrap();
-        assert_eq!(
-            events(&mut a),
-            [aborted(TXN_A, B, AbortReason::UnknownGoal)]
-        );
+        assert_eq!(events(&mut a), [aborted(TXN_A, B, AbortReason::UnknownGoal)]);
         let mut a = swap_proposing();
         let same = vote(
             TXN_A,
@@ -1730,20 +1574,14 @@ mod tests {
             },
         );
         deliver(&mut a, t(20), B, same, POS_A).unwrap();
-        assert_eq!(
-            events(&mut a),
-            [aborted(TXN_A, B, AbortReason::NoLongerHelps)]
-        );
+        assert_eq!(events(&mut a), [aborted(TXN_A, B, AbortReason::NoLongerHelps)]);
         assert_eq!(a.poll_persist(), None);
     }
 
     #[test]
     fn test_proposing_is_busy_for_others() {
         let mut a = swap_proposing();
-        let txn_c = TxnId {
-            proposer: C,
-            seq: 4,
-        };
+        let txn_c = TxnId { proposer: C, seq: 4 };
         let msg = Message::Propose {
             txn: txn_c,
             position_m: [1.0, 1.0],
@@ -1786,13 +1624,7 @@ mod tests {
         deliver(&mut a, t(20), B, vote(TXN_A, Vote::Busy), POS_A).unwrap();
         events(&mut a);
         let txn1 = a.propose(t(50), B, &view(POS_A)).unwrap();
-        assert_eq!(
-            txn1,
-            TxnId {
-                proposer: A,
-                seq: 1
-            }
-        );
+        assert_eq!(txn1, TxnId { proposer: A, seq: 1 });
         persist(&mut a);
         sent(&mut a, t(50));
         // A delayed Yes for the older exchange: presumed abort, no effect on txn1.
@@ -1808,10 +1640,7 @@ mod tests {
             },
         );
         deliver(&mut a, t(70), B, yes1, POS_A).unwrap();
-        assert_eq!(
-            persist(&mut a).unwrap().committed.map(|c| c.txn),
-            Some(txn1)
-        );
+        assert_eq!(persist(&mut a).unwrap().committed.map(|c| c.txn), Some(txn1));
     }
 
     #[test]
@@ -1862,10 +1691,7 @@ mod tests {
     #[test]
     fn test_prepared_is_busy_for_others_and_cannot_propose() {
         let mut b = swap_prepared();
-        let txn_c = TxnId {
-            proposer: C,
-            seq: 0,
-        };
+        let txn_c = TxnId { proposer: C, seq: 0 };
         let msg = Message::Propose {
             txn: txn_c,
             position_m: [1.0, 1.0],
@@ -1889,15 +1715,9 @@ mod tests {
         deliver(&mut b, t(420), A, decision(TXN_A, false), POS_B).unwrap();
         assert!(sent(&mut b, t(420)).is_empty());
         let record = persist(&mut b).unwrap();
-        assert_eq!(
-            (record.goal, record.prepared, record.applied),
-            (G0, None, None)
-        );
+        assert_eq!((record.goal, record.prepared, record.applied), (G0, None, None));
         assert_eq!(sent(&mut b, t(420)), [(A, Message::Ack { txn: TXN_A })]);
-        assert_eq!(
-            events(&mut b),
-            [aborted(TXN_A, A, AbortReason::DeciderAborted)]
-        );
+        assert_eq!(events(&mut b), [aborted(TXN_A, A, AbortReason::DeciderAborted)]);
         assert_eq!(b.poll_timeout(), None, "no more queries");
         assert!(b.is_idle());
     }
@@ -1905,23 +1725,14 @@ mod tests {
     #[test]
     fn test_prepared_decision_for_other_txn_is_never_applied() {
         let mut b = swap_prepared();
-        let other = TxnId {
-            proposer: A,
-            seq: 7,
-        };
+        let other = TxnId { proposer: A, seq: 7 };
         // A commit we are not prepared in: acknowledged (idempotent), never applied.
         deliver(&mut b, t(20), A, decision(other, true), POS_B).unwrap();
         deliver(&mut b, t(20), A, decision(other, false), POS_B).unwrap();
-        let txn_c = TxnId {
-            proposer: C,
-            seq: 0,
-        };
+        let txn_c = TxnId { proposer: C, seq: 0 };
         deliver(&mut b, t(20), C, decision(txn_c, true), POS_B).unwrap();
         assert_eq!(b.poll_persist(), None);
-        let expected = [
-            (A, Message::Ack { txn: other }),
-            (C, Message::Ack { txn: txn_c }),
-        ];
+        let expected = [(A, Message::Ack { txn: other }), (C, Message::Ack { txn: txn_c })];
         assert_eq!(sent(&mut b, t(20)), expected);
         assert_eq!(b.in_doubt(), Some(TXN_A));
         assert_eq!(b.record().goal, G0);
@@ -1931,10 +1742,7 @@ mod tests {
     fn test_prepared_older_propose_from_decider_is_stale() {
         let record = DurableRecord {
             prepared: Some(Prepared {
-                txn: TxnId {
-                    proposer: A,
-                    seq: 3,
-                },
+                txn: TxnId { proposer: A, seq: 3 },
                 decider: A,
                 take: G1,
             }),
@@ -1950,10 +1758,7 @@ mod tests {
     #[test]
     fn test_prepared_newer_propose_from_decider_aborts_old_exchange() {
         let mut b = swap_prepared();
-        let txn1 = TxnId {
-            proposer: A,
-            seq: 1,
-        };
+        let txn1 = TxnId { proposer: A, seq: 1 };
         let msg = Message::Propose {
             txn: txn1,
             position_m: POS_A,
@@ -1969,14 +1774,8 @@ mod tests {
                 goal: G0,
             },
         );
-        assert_eq!(
-            sent(&mut b, t(50)),
-            [(A, Message::Ack { txn: TXN_A }), (A, yes1)]
-        );
-        assert_eq!(
-            events(&mut b),
-            [aborted(TXN_A, A, AbortReason::DeciderAborted)]
-        );
+        assert_eq!(sent(&mut b, t(50)), [(A, Message::Ack { txn: TXN_A }), (A, yes1)]);
+        assert_eq!(events(&mut b), [aborted(TXN_A, A, AbortReason::DeciderAborted)]);
     }
 
     // ----- committed, awaiting the Ack -----
@@ -2005,10 +1804,7 @@ mod tests {
     fn test_committed_ack_from_wrong_peer_or_txn_is_ignored() {
         let mut a = swap_committed_awaiting_ack();
         deliver(&mut a, t(30), C, Message::Ack { txn: TXN_A }, POS_A).unwrap();
-        let other = TxnId {
-            proposer: A,
-            seq: 9,
-        };
+        let other = TxnId { proposer: A, seq: 9 };
         deliver(&mut a, t(30), B, Message::Ack { txn: other }, POS_A).unwrap();
         assert_eq!(a.poll_persist(), None);
         assert!(a.record().committed.is_some());
@@ -2031,10 +1827,7 @@ mod tests {
     fn test_committed_cannot_propose() {
         let mut a = swap_committed_awaiting_ack();
         assert!(!a.is_idle());
-        assert_eq!(
-            a.propose(t(30), C, &view(POS_A)),
-            Err(ProposeError::AwaitingAck)
-        );
+        assert_eq!(a.propose(t(30), C, &view(POS_A)), Err(ProposeError::AwaitingAck));
     }
 
     #[test]
@@ -2042,10 +1835,7 @@ mod tests {
         let mut a = swap_committed_awaiting_ack();
         // A has moved near G2 while C sits on A's goal G0 holding G2.
         let a_now = [5.0, 4.0];
-        let txn_c = TxnId {
-            proposer: C,
-            seq: 0,
-        };
+        let txn_c = TxnId { proposer: C, seq: 0 };
         let msg = Message::Propose {
             txn: txn_c,
             position_m: [2.0, 1.0],
@@ -2115,10 +1905,7 @@ mod tests {
     #[test]
     fn test_applied_is_busy_for_others_until_confirmed() {
         let mut b = swap_applied();
-        let txn_c = TxnId {
-            proposer: C,
-            seq: 0,
-        };
+        let txn_c = TxnId { proposer: C, seq: 0 };
         let msg = Message::Propose {
             txn: txn_c,
             position_m: [1.0, 1.0],
@@ -2153,10 +1940,7 @@ mod tests {
     #[test]
     fn test_applied_newer_propose_from_decider_clears_guard() {
         let mut b = swap_applied();
-        let txn1 = TxnId {
-            proposer: A,
-            seq: 1,
-        };
+        let txn1 = TxnId { proposer: A, seq: 1 };
         // A (now on G0, at B's old side) proposes again; σ favours swapping back.
         let msg = Message::Propose {
             txn: txn1,
@@ -2197,13 +1981,7 @@ mod tests {
         // B's late Yes meets presumed abort; the next id is fresh.
         deliver(&mut a, t(60), B, yes_msg(), POS_A).unwrap();
         assert_eq!(sent(&mut a, t(60)), [(B, decision(TXN_A, false))]);
-        assert_eq!(
-            a.propose(t(70), B, &view(POS_A)),
-            Ok(TxnId {
-                proposer: A,
-                seq: 1
-            })
-        );
+        assert_eq!(a.propose(t(70), B, &view(POS_A)), Ok(TxnId { proposer: A, seq: 1 }));
     }
 
     #[test]
@@ -2251,10 +2029,7 @@ mod tests {
         assert_eq!(a.owned_goal(), G0);
         assert_eq!(sent(&mut a, t(50)), [(B, decision(TXN_A, true))]);
         assert_eq!(a.poll_timeout(), Some(t(150)));
-        assert_eq!(
-            a.propose(t(50), C, &view(POS_A)),
-            Err(ProposeError::AwaitingAck)
-        );
+        assert_eq!(a.propose(t(50), C, &view(POS_A)), Err(ProposeError::AwaitingAck));
     }
 
     #[test]

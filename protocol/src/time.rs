@@ -9,18 +9,14 @@ use serde::{Deserialize, Serialize};
 
 /// A point in time, in microseconds since an arbitrary epoch (boot, or the
 /// start of a simulated run).
-#[derive(
-    Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
-)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub struct Instant {
     /// Microseconds since the epoch.
     pub micros: u64,
 }
 
 /// A span of time in microseconds.
-#[derive(
-    Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
-)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub struct Duration {
     /// Length in microseconds.
     pub micros: u64,
@@ -121,23 +117,13 @@ impl Add for Duration {
 
 impl fmt::Display for Instant {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "{}.{:06}s",
-            self.micros / 1_000_000,
-            self.micros % 1_000_000
-        )
+        write!(f, "{}.{:06}s", self.micros / 1_000_000, self.micros % 1_000_000)
     }
 }
 
 impl fmt::Display for Duration {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "{}.{:06}s",
-            self.micros / 1_000_000,
-            self.micros % 1_000_000
-        )
+        write!(f, "{}.{:06}s", self.micros / 1_000_000, self.micros % 1_000_000)
     }
 }
 
@@ -149,10 +135,7 @@ mod tests {
     fn test_duration_from_secs_rejects_bad_values() {
         assert_eq!(Duration::from_secs_f32(f32::NAN), None);
         assert_eq!(Duration::from_secs_f32(-1.0), None);
-        assert_eq!(
-            Duration::from_secs_f32(0.01),
-            Some(Duration::from_micros(10_000))
-        );
+        assert_eq!(Duration::from_secs_f32(0.01), Some(Duration::from_micros(10_000)));
     }
 
     #[test]

@@ -39,10 +39,8 @@ pub const MAX_FRAME: usize = 64;
 
 /// Largest frame the current message set can produce: version, header,
 /// message and checksum at their `MaxSize` bounds.
-pub const MAX_FRAME_USED: usize = codec::VERSION_LEN
-    + Header::POSTCARD_MAX_SIZE
-    + Message::POSTCARD_MAX_SIZE
-    + codec::CHECKSUM_LEN;
+pub const MAX_FRAME_USED: usize =
+    codec::VERSION_LEN + Header::POSTCARD_MAX_SIZE + Message::POSTCARD_MAX_SIZE + codec::CHECKSUM_LEN;
 
 // The largest message must always fit the frame, and the frame one radio packet.
 const _: () = assert!(MAX_FRAME_USED <= MAX_FRAME && MAX_FRAME <= 64);
@@ -302,13 +300,7 @@ pub(crate) mod tests {
         let expected = [
             0x01, 0x01, 0xAC, 0x02, 0x02, 0x01, 0xC8, 0x01, 0x01, 0x48, 0xEA, 0xC7, 0xC3,
         ];
-        assert_golden(
-            Message::Decision {
-                txn: TXN,
-                commit: true,
-            },
-            &expected,
-        );
+        assert_golden(Message::Decision { txn: TXN, commit: true }, &expected);
     }
 
     #[test]
@@ -327,17 +319,13 @@ pub(crate) mod tests {
 
     #[test]
     fn test_golden_query() {
-        let expected = [
-            0x01, 0x01, 0xAC, 0x02, 0x03, 0x01, 0xC8, 0x01, 0xBF, 0xFE, 0xB2, 0x7C,
-        ];
+        let expected = [0x01, 0x01, 0xAC, 0x02, 0x03, 0x01, 0xC8, 0x01, 0xBF, 0xFE, 0xB2, 0x7C];
         assert_golden(Message::Query { txn: TXN }, &expected);
     }
 
     #[test]
     fn test_golden_ack() {
-        let expected = [
-            0x01, 0x01, 0xAC, 0x02, 0x04, 0x01, 0xC8, 0x01, 0x06, 0xC6, 0x65, 0xE1,
-        ];
+        let expected = [0x01, 0x01, 0xAC, 0x02, 0x04, 0x01, 0xC8, 0x01, 0x06, 0xC6, 0x65, 0xE1];
         assert_golden(Message::Ack { txn: TXN }, &expected);
     }
 
@@ -389,10 +377,7 @@ pub(crate) mod tests {
         flipped[5] ^= 0x10;
         assert_eq!(decode(&flipped[..len]), Err(DecodeError::BadChecksum));
         // A valid checksum over a body postcard cannot read: unknown variant 9.
-        assert_eq!(
-            decode(&reseal(&[0x01, 0x01, 0x02, 0x09])),
-            Err(DecodeError::Malformed)
-        );
+        assert_eq!(decode(&reseal(&[0x01, 0x01, 0x02, 0x09])), Err(DecodeError::Malformed));
         // A valid Ack body followed by one more byte.
         let mut body = buf[..len - 4].to_vec();
         body.push(0);

@@ -32,7 +32,11 @@ fn paper_sim3_keeps_wheels_within_limits() {
     assert!(s.exchange.enabled && s.platform.saturate);
     let r = World::new(s).unwrap().run(None).unwrap();
     assert_clean(&r, "paper-sim3 seed 1");
-    assert!(r.figures.max_wheel_speed_radps <= 48.6 * (1.0 + 1e-6), "{}", r.figures.max_wheel_speed_radps);
+    assert!(
+        r.figures.max_wheel_speed_radps <= 48.6 * (1.0 + 1e-6),
+        "{}",
+        r.figures.max_wheel_speed_radps
+    );
     assert!(r.figures.convergence_time_s.is_some());
 }
 
@@ -43,10 +47,21 @@ fn exchange_beats_no_exchange_over_twenty_seeds() {
     let one = sweep(&shipped("paper-sim1"), &seeds, threads).unwrap();
     let two = sweep(&shipped("paper-sim2"), &seeds, threads).unwrap();
     for r in &two.runs {
-        assert_eq!((r.assignment_violations, r.proposition_violations, r.collisions), (0, 0, 0), "seed {}", r.seed);
+        assert_eq!(
+            (r.assignment_violations, r.proposition_violations, r.collisions),
+            (0, 0, 0),
+            "seed {}",
+            r.seed
+        );
     }
-    let (c1, c2) = (one.convergence_time_s.median.unwrap(), two.convergence_time_s.median.unwrap());
-    let (f1, f2) = (one.last_freeze_end_s.median.unwrap(), two.last_freeze_end_s.median.unwrap());
+    let (c1, c2) = (
+        one.convergence_time_s.median.unwrap(),
+        two.convergence_time_s.median.unwrap(),
+    );
+    let (f1, f2) = (
+        one.last_freeze_end_s.median.unwrap(),
+        two.last_freeze_end_s.median.unwrap(),
+    );
     assert!(c2 <= 0.9 * c1, "median convergence: sim2 {c2} vs sim1 {c1}");
     assert!(f2 <= 0.8 * f1, "median last freeze end: sim2 {f2} vs sim1 {f1}");
 }
@@ -65,7 +80,11 @@ fn lossy_duplicating_reordering_radio_keeps_ownership_a_permutation() {
     let r = World::new(s).unwrap().run(None).unwrap();
     assert_clean(&r, "lossy radio");
     assert!(r.net.frames_lost > 100 && r.net.frames_duplicated > 100, "{:?}", r.net);
-    assert!(r.exchange.goal_swaps > 0, "exchange still works: {}", r.exchange.goal_swaps);
+    assert!(
+        r.exchange.goal_swaps > 0,
+        "exchange still works: {}",
+        r.exchange.goal_swaps
+    );
     assert!(r.figures.coarse_convergence_time_s.is_some());
 }
 
@@ -88,7 +107,7 @@ fn reboots_keep_only_flash_and_break_nothing() {
     for _ in 0..3000 {
         w.step();
         rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        if (rng >> 33) % 20 == 0 {
+        if (rng >> 33).is_multiple_of(20) {
             w.reboot(((rng >> 40) % 48) as usize);
             reboots += 1;
         }
