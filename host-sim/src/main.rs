@@ -22,7 +22,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run one scenario; write summary.json and trace.csv.
+    /// Run one scenario; write summary.json, trace.csv and events.csv.
     Run {
         /// Scenario TOML file, e.g. scenarios/paper-sim1.toml.
         scenario: PathBuf,
@@ -134,13 +134,27 @@ fn run(path: &Path, seed: Option<u64>, out: Option<PathBuf>, quiet: bool) -> Res
     let result = world.run(Some(&mut trace))?;
     let wall = start.elapsed().as_secs_f64();
     trace.flush()?;
+    let events_path = dir.join("events.csv");
+    let mut events = String::from("t,kind,robot,peer,old_goal,new_goal\n");
+    for e in &result.exchange.swaps {
+        events += &format!(
+            "{:.2},swap,{},{},{},{}\n",
+            e.t_s, e.robot, e.peer, e.old_goal, e.new_goal
+        );
+    }
+    fs::write(&events_path, events).map_err(|e| format!("cannot write {}: {e}", events_path.display()))?;
     let summary = Summary::new(&s, &result, wall);
     let summary_path = dir.join("summary.json");
     fs::write(&summary_path, serde_json::to_string_pretty(&summary)? + "\n")
         .map_err(|e| format!("cannot write {}: {e}", summary_path.display()))?;
     if !quiet {
         print!("{}", summary.human());
-        println!("  wrote {} and {}", summary_path.display(), trace_path.display());
+        println!(
+            "  wrote {}, {} and {}",
+            summary_path.display(),
+            trace_path.display(),
+            events_path.display()
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -37,6 +37,21 @@ pub type HostRobot = Robot<HOST_MAX_GOALS>;
 /// livelocked protocol cannot hang the simulation; counted if ever hit).
 const MAX_ROUNDS_PER_TICK: usize = 64;
 
+/// One committed swap, as seen at its decider (for events.csv and viewers).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct SwapRecord {
+    /// Decision time.
+    pub t_s: f64,
+    /// The decider.
+    pub robot: usize,
+    /// The participant.
+    pub peer: usize,
+    /// The decider's goal before (the participant's after).
+    pub old_goal: usize,
+    /// The decider's goal after (the participant's before).
+    pub new_goal: usize,
+}
+
 /// What the exchange did, seen from outside the robots.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ExchangeStats {
@@ -64,6 +79,8 @@ pub struct ExchangeStats {
     pub reboots: u64,
     /// The first violation seen, for the report.
     pub first_violation: Option<String>,
+    /// Every committed swap, in order.
+    pub swaps: Vec<SwapRecord>,
 }
 
 /// One input to one robot's firmware, in the order the world made the calls:
@@ -580,6 +597,13 @@ impl World {
                 role: Role::Decider,
             } => {
                 self.exchange.goal_swaps += 1;
+                self.exchange.swaps.push(SwapRecord {
+                    t_s,
+                    robot: i,
+                    peer: peer.index(),
+                    old_goal: old_goal.index(),
+                    new_goal: new_goal.index(),
+                });
                 let (Some(&pk), Some(&pl)) = (self.plants.get(i), self.plants.get(peer.index())) else {
                     return;
                 };
