@@ -8,6 +8,7 @@
 //! depends on the wall clock, hash order or threads.
 
 pub mod checker;
+pub mod dst;
 pub mod compare;
 pub mod flash;
 pub mod leader;

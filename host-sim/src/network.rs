@@ -68,6 +68,8 @@ pub struct NetStats {
     pub frames_lost: u64,
     /// Frames dropped because the robots were out of range.
     pub frames_out_of_range: u64,
+    /// Frames dropped by a partition.
+    pub frames_partitioned: u64,
     /// Extra copies delivered.
     pub frames_duplicated: u64,
 }
@@ -75,6 +77,8 @@ pub struct NetStats {
 /// The simulated radio network.
 pub struct Network {
     config: NetConfig,
+    /// Directed links cut by a partition: (from, to).
+    blocked: std::collections::BTreeSet<(u16, u16)>,
     rng: ChaCha8Rng,
     in_flight: Vec<Packet>,
     next_seq: u64,
@@ -88,6 +92,7 @@ impl Network {
         let rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6e65_7477_6f72_6b21);
         Network {
             config,
+            blocked: Default::default(),
             rng,
             in_flight: Vec::new(),
             next_seq: 0,
@@ -122,6 +127,10 @@ impl Network {
         self.stats.bytes_sent += bytes.len() as u64;
         if self.config.range_m.is_some_and(|r| distance_m > r) {
             self.stats.frames_out_of_range += 1;
+            return;
+        }
+        if !self.blocked.is_empty() && self.blocked.contains(&(from.0, to.0)) {
+            self.stats.frames_partitioned += 1;
             return;
         }
         if self.config.loss > 0.0 && self.rng.random_bool(self.config.loss.clamp(0.0, 1.0)) {
@@ -167,6 +176,20 @@ impl Network {
         due.sort_by_key(|p| (p.deliver_at, p.seq));
         self.stats.frames_delivered += due.len() as u64;
         due
+    }
+
+    /// Cuts (true) or heals (false) the directed link from → to.
+    pub fn set_blocked(&mut self, from: RobotId, to: RobotId, blocked: bool) {
+        if blocked {
+            self.blocked.insert((from.0, to.0));
+        } else {
+            self.blocked.remove(&(from.0, to.0));
+        }
+    }
+
+    /// Heals every partition.
+    pub fn heal_partitions(&mut self) {
+        self.blocked.clear();
     }
 
     /// Drops every frame addressed to or sent by `robot` that is still in

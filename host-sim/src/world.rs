@@ -37,6 +37,24 @@ pub type HostRobot = Robot<HOST_MAX_GOALS>;
 /// livelocked protocol cannot hang the simulation; counted if ever hit).
 const MAX_ROUNDS_PER_TICK: usize = 64;
 
+impl PersistFaults {
+    /// Decides the fate of one write: `Some(bytes kept)` for a crash (all
+    /// bytes kept: crash after the write), `None` for a normal write.
+    fn draw(&mut self, record: &DurableRecord) -> Option<usize> {
+        if self.torn_write > 0.0 && self.rng.random_bool(self.torn_write.clamp(0.0, 1.0)) {
+            self.torn_writes += 1;
+            let mut buf = [0u8; protocol::record::RECORD_MAX];
+            let len = record.encode(&mut buf).unwrap_or(0);
+            return Some(self.rng.random_range(0..len.max(1)));
+        }
+        if self.crash_after_write > 0.0 && self.rng.random_bool(self.crash_after_write.clamp(0.0, 1.0)) {
+            self.crashes_after_write += 1;
+            return Some(usize::MAX);
+        }
+        None
+    }
+}
+
 /// One committed swap, as seen at its decider (for events.csv and viewers).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct SwapRecord {
@@ -123,8 +141,30 @@ pub enum TapEvent {
     },
 }
 
+/// Crashes injected at durable writes (the deterministic-simulation faults
+/// that separate "persist" from "send").
+#[derive(Debug, Clone)]
+pub struct PersistFaults {
+    /// Draws for the faults, from the run's seed.
+    pub rng: ChaCha8Rng,
+    /// Per write: power fails mid-write (a torn slot), and the robot reboots.
+    pub torn_write: f64,
+    /// Per write: the write completes, then the robot reboots before it
+    /// learns so (nothing that depends on the record has been sent).
+    pub crash_after_write: f64,
+    /// Torn writes injected.
+    pub torn_writes: u64,
+    /// Crashes after a write injected.
+    pub crashes_after_write: u64,
+}
+
 /// The simulated swarm.
 pub struct World {
+    /// False for robots that failed for good: they no longer step, send or
+    /// receive, but their body and their flash remain.
+    alive: Vec<bool>,
+    /// Crash injection at durable writes, if enabled.
+    persist_faults: Option<PersistFaults>,
     /// Robot whose inputs are being recorded, and the record.
     tap: Option<(usize, Vec<TapEvent>)>,
     scenario: Scenario,
@@ -273,6 +313,8 @@ impl World {
             network: Network::new(scenario.exchange.net, scenario.seed),
             votes: BTreeMap::new(),
             tap: None,
+            alive: vec![true; n],
+            persist_faults: None,
             step: 0,
             metrics,
             exchange: ExchangeStats::default(),
@@ -316,6 +358,54 @@ impl World {
             self.robots[i] = r;
             self.exchange.reboots += 1;
         }
+    }
+
+    /// Marks robot `i` as failed for good (see the `alive` field).
+    pub fn kill(&mut self, i: usize) {
+        if let Some(a) = self.alive.get_mut(i) {
+            *a = false;
+            self.network.forget(RobotId(i as u16));
+        }
+    }
+
+    /// Which robots are alive.
+    pub fn alive(&self) -> &[bool] {
+        &self.alive
+    }
+
+    /// Enables crash injection at durable writes.
+    pub fn set_persist_faults(&mut self, faults: Option<PersistFaults>) {
+        self.persist_faults = faults;
+    }
+
+    /// The crash injector, with its counters.
+    pub fn persist_faults(&self) -> Option<&PersistFaults> {
+        self.persist_faults.as_ref()
+    }
+
+    /// The radio, to change its knobs or cut links.
+    pub fn network_mut(&mut self) -> &mut Network {
+        &mut self.network
+    }
+
+    /// Sum over live robots of their distance to their goal, and the largest
+    /// such distance, at the current instant; robots for which `skip` is true
+    /// are left out.
+    pub fn live_errors(&self, skip: &dyn Fn(usize) -> bool) -> f64 {
+        let t_s = self.t_s();
+        (0..self.plants.len())
+            .filter(|&i| self.alive[i] && !skip(i))
+            .map(|i| {
+                let g = self.goal_position(self.robots[i].owned_goal().index(), t_s);
+                let p = &self.plants[i];
+                ((g[0] - p.x_m).powi(2) + (g[1] - p.y_m).powi(2)).sqrt()
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// Live position of goal `g` now.
+    pub fn goal_position_now(&self, g: usize) -> [f64; 2] {
+        self.goal_position(g, self.t_s())
     }
 
     /// Starts recording every firmware call made for robot `i` (see [`TapEvent`]).
@@ -428,7 +518,7 @@ impl World {
         let t_s = self.t_s();
         self.sense();
         let leader = self.scenario.leader.state_at(t_s);
-        for (r, s) in self.robots.iter_mut().zip(&self.sensors) {
+        for ((r, s), _) in self.robots.iter_mut().zip(&self.sensors).zip(&self.alive).filter(|(_, a)| **a) {
             r.begin_tick(now, &s.pose, &leader);
         }
         if let Some((k, log)) = &mut self.tap
@@ -456,6 +546,11 @@ impl World {
                     neighbours: s.neighbours.iter().collect(),
                 });
             }
+            if !self.alive[i] {
+                // A dead robot's motors are off; it stays where it stopped.
+                self.outputs[i] = Output { scale: 1.0, ..Output::default() };
+                continue;
+            }
             let out = self.robots[i].control(now, &self.sensors[i]);
             self.metrics.control(
                 i,
@@ -480,7 +575,9 @@ impl World {
         for round in 0..MAX_ROUNDS_PER_TICK {
             let mut busy = false;
             for i in 0..self.robots.len() {
-                busy |= self.drain(i, now, t_s);
+                if self.alive[i] {
+                    busy |= self.drain(i, now, t_s);
+                }
             }
             let due = self.network.take_due(now);
             if due.is_empty() && !busy {
@@ -528,10 +625,20 @@ impl World {
         }
         let mut did = false;
         while let Some((token, record)) = self.robots[i].poll_persist() {
-            self.flash[i].write(&record);
+            let crash = self.persist_faults.as_mut().and_then(|f| f.draw(&record));
+            match crash {
+                Some(keep) => self.flash[i].write_torn(&record, keep),
+                None => self.flash[i].write(&record),
+            }
             self.records[i] = self.flash[i].read();
-            self.robots[i].handle_persisted(token);
             self.after_write(i, now);
+            if crash.is_some() {
+                // Power lost before the robot learned the write finished:
+                // nothing that depended on it has been sent.
+                self.reboot(i);
+                return true;
+            }
+            self.robots[i].handle_persisted(token);
             did = true;
         }
         let mut buf = [0u8; MAX_FRAME];

@@ -1,0 +1,527 @@
+//! Deterministic simulation testing of the goal exchange, after FoundationDB
+//! and TigerBeetle's VOPR: one seed draws the whole run, *including its fault
+//! rates*; a safety phase with faults, then a liveness phase in which they
+//! heal (dead robots stay dead); checkers outside the robots; one command to
+//! reproduce any failure.
+//!
+//! Per seed, drawn in this order from the seed:
+//! - loss 0–30 %, duplication 0–50 %, one-way delay uniform in [0, 2·mean]
+//!   with mean 0–300 ms (so frames reorder);
+//! - link partitions, one- or two-way, around random groups of robots, that
+//!   open at a random rate and heal after 0.5–10 s;
+//! - reboots (all state but flash lost) at a random per-robot rate;
+//! - crashes at durable writes: torn writes (power lost mid-write: the slot
+//!   holds a prefix) and crashes just after a write, before the robot learns it
+//!   finished (so "persist" and "send" are separated);
+//! - 0–2 permanent robot failures during the safety phase.
+//!
+//! # A partner that died for good while we were in doubt
+//!
+//! Two-party commit cannot settle this alone: the participant cannot tell
+//! "the decider committed, then died" from "it never decided". Our design
+//! takes the blocking but safe choice: the participant keeps the goal it last
+//! owned durably, keeps tracking it, keeps asking the dead decider every
+//! `query_interval` (a bounded rate), and turns away every other proposal, so
+//! it takes no further part in exchanges. Ownership stays a permutation; no
+//! two live robots ever track the same goal (the decider that may own the
+//! other goal is dead). A witness or fencing epoch would let it rejoin, at the
+//! cost of a third party in every exchange; not done here.
+
+use crate::scenario::Scenario;
+use crate::world::{PersistFaults, RunResult, World};
+use protocol::{Duration, RobotId};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::hash::{DefaultHasher, Hash, Hasher};
+
+/// The bound we state for the liveness phase: an exchange in doubt whose
+/// decider is alive resolves within this time after the faults heal (query
+/// interval 0.2 s, plus retransmissions and one round trip).
+pub const IN_DOUBT_BOUND_S: f64 = 2.0;
+
+/// Fault rates of one seed, drawn from the seed.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct FaultPlan {
+    /// Frame loss probability.
+    pub loss: f64,
+    /// Frame duplication probability.
+    pub duplicate: f64,
+    /// Mean one-way delay, s.
+    pub delay_mean_s: f64,
+    /// Partitions opened per second.
+    pub partition_rate_hz: f64,
+    /// Reboots per robot per second.
+    pub reboot_rate_hz: f64,
+    /// Torn-write probability per durable write.
+    pub torn_write: f64,
+    /// Crash-after-write probability per durable write.
+    pub crash_after_write: f64,
+    /// Robots that fail for good, with the time they fail.
+    pub deaths: Vec<(usize, f64)>,
+}
+
+/// Faults injected in one run, by kind.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct FaultCounts {
+    /// Frames lost.
+    pub lost: u64,
+    /// Frames duplicated.
+    pub duplicated: u64,
+    /// Frames delayed (sent while delay was on).
+    pub delayed: u64,
+    /// Frames dropped by partitions.
+    pub partitioned: u64,
+    /// Partitions opened.
+    pub partitions: u64,
+    /// Reboots (including those at crashed writes).
+    pub reboots: u64,
+    /// Torn writes.
+    pub torn_writes: u64,
+    /// Crashes after a write.
+    pub crashes_after_write: u64,
+    /// Permanent failures.
+    pub permanent_failures: u64,
+}
+
+impl FaultCounts {
+    fn add(&mut self, o: &FaultCounts) {
+        self.lost += o.lost;
+        self.duplicated += o.duplicated;
+        self.delayed += o.delayed;
+        self.partitioned += o.partitioned;
+        self.partitions += o.partitions;
+        self.reboots += o.reboots;
+        self.torn_writes += o.torn_writes;
+        self.crashes_after_write += o.crashes_after_write;
+        self.permanent_failures += o.permanent_failures;
+    }
+}
+
+/// What went wrong in a seed. Each kind has its own exit code.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
+pub enum Failure {
+    /// Durable ownership was not a permutation.
+    Assignment,
+    /// A committed swap raised the squared-error sum it decided on.
+    Proposition,
+    /// Two robots came within r.
+    Collision,
+    /// An exchange in doubt (decider alive) outlived the stated bound after healing.
+    InDoubt,
+    /// Two live robots tracked the same goal after the liveness phase settled.
+    SharedGoal,
+    /// Live robots did not converge.
+    Convergence,
+}
+
+impl Failure {
+    /// Process exit code for this kind of failure.
+    pub fn exit_code(self) -> u8 {
+        match self {
+            Failure::Assignment => 10,
+            Failure::Proposition => 11,
+            Failure::Collision => 12,
+            Failure::InDoubt => 13,
+            Failure::SharedGoal => 14,
+            Failure::Convergence => 15,
+        }
+    }
+}
+
+/// The outcome of one seed.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SeedReport {
+    /// The seed.
+    pub seed: u64,
+    /// Its fault plan.
+    pub plan: FaultPlan,
+    /// Faults injected.
+    pub faults: FaultCounts,
+    /// Failures found (empty: the seed passed).
+    pub failures: Vec<(Failure, String)>,
+    /// Longest time in doubt during the whole run.
+    pub max_in_doubt_s: f64,
+    /// Longest time in doubt, counted from the heal, of exchanges whose decider is alive.
+    pub max_in_doubt_after_heal_s: f64,
+    /// Robots left in doubt because their decider died for good.
+    pub blocked_by_dead_decider: usize,
+    /// Committed swaps.
+    pub goal_swaps: u64,
+    /// Swaps that raised the squared-error sum on the *true* positions (stale votes).
+    pub stale_position_increases: u64,
+    /// Largest distance of a live robot to its goal at the end.
+    pub final_max_error_m: f64,
+    /// Hash of the whole trajectory (every pose of every robot at every step).
+    pub trace_hash: u64,
+    /// Simulated seconds.
+    pub sim_time_s: f64,
+}
+
+/// Draws the fault plan of a seed.
+pub fn plan(seed: u64, robots: usize, duration_s: f64) -> FaultPlan {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6473_745f_706c_616e);
+    let loss = rng.random_range(0.0..0.3);
+    let duplicate = rng.random_range(0.0..0.5);
+    let delay_mean_s = rng.random_range(0.0..0.3);
+    let partition_rate_hz = rng.random_range(0.0..0.3);
+    let reboot_rate_hz = rng.random_range(0.0..0.01);
+    let torn_write = rng.random_range(0.0..0.02);
+    let crash_after_write = rng.random_range(0.0..0.02);
+    let dead = if robots > 2 { [0, 0, 1, 2][rng.random_range(0..4)] } else { 0 };
+    let mut deaths = Vec::new();
+    while deaths.len() < dead {
+        let r = rng.random_range(0..robots);
+        if deaths.iter().all(|(d, _)| *d != r) {
+            deaths.push((r, rng.random_range(0.0..duration_s * 0.5)));
+        }
+    }
+    FaultPlan { loss, duplicate, delay_mean_s, partition_rate_hz, reboot_rate_hz, torn_write, crash_after_write, deaths }
+}
+
+/// An open partition: the links it cut, and when it heals.
+struct Partition {
+    links: Vec<(RobotId, RobotId)>,
+    heal_at_s: f64,
+}
+
+/// Runs one seed: `duration_s` of simulation, faults in the first half.
+pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
+    let mut s = base.clone();
+    s.seed = seed;
+    s.duration_s = duration_s;
+    let n = s.robots;
+    let plan = plan(seed, n, duration_s);
+    let heal_s = 0.5 * duration_s;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6473_745f_7275_6e21);
+    let mut net = s.exchange.net;
+    net.loss = plan.loss;
+    net.duplicate = plan.duplicate;
+    net.jitter = Duration::from_secs_f32((2.0 * plan.delay_mean_s) as f32).unwrap_or(Duration::ZERO);
+    s.exchange.net = net;
+    let mut failures: Vec<(Failure, String)> = Vec::new();
+    let mut world = match World::new(s.clone()) {
+        Ok(w) => w,
+        Err(e) => {
+            failures.push((Failure::Convergence, format!("scenario: {e}")));
+            return empty_report(seed, plan, failures);
+        }
+    };
+    world.set_persist_faults(Some(PersistFaults {
+        rng: ChaCha8Rng::seed_from_u64(seed ^ 0x6473_745f_6673_796e),
+        torn_write: plan.torn_write,
+        crash_after_write: plan.crash_after_write,
+        torn_writes: 0,
+        crashes_after_write: 0,
+    }));
+    let dt_s = s.dt.micros as f64 * 1e-6;
+    let steps = s.steps();
+    let mut faults = FaultCounts::default();
+    let mut partitions: Vec<Partition> = Vec::new();
+    let mut hasher = DefaultHasher::new();
+    let mut healed = false;
+    let mut in_doubt_at_heal: Vec<bool> = vec![false; n];
+    let mut max_after_heal = 0.0f64;
+    let mut doubt_start: Vec<Option<f64>> = vec![None; n];
+    let settle_from_s = heal_s + 0.8 * (duration_s - heal_s);
+    for k in 0..steps {
+        let t = k as f64 * dt_s;
+        if !healed && t >= heal_s {
+            healed = true;
+            let mut ideal = s.exchange.net;
+            ideal.loss = 0.0;
+            ideal.duplicate = 0.0;
+            ideal.jitter = Duration::ZERO;
+            world.network_mut().set_config(ideal);
+            world.network_mut().heal_partitions();
+            partitions.clear();
+            if let Some(f) = world.persist_faults() {
+                faults.torn_writes = f.torn_writes;
+                faults.crashes_after_write = f.crashes_after_write;
+            }
+            world.set_persist_faults(None);
+            for (i, d) in in_doubt_at_heal.iter_mut().enumerate() {
+                *d = world.records()[i].is_some_and(|r| r.prepared.is_some());
+            }
+        }
+        if !healed {
+            inject(&mut world, &plan, &mut rng, &mut partitions, &mut faults, t, dt_s, n);
+        }
+        world.step();
+        hash_step(&world, &mut hasher);
+        if healed {
+            track_doubt(&world, t, heal_s, &mut doubt_start, &mut max_after_heal);
+            if t >= settle_from_s
+                && let Some(msg) = shared_goal(&world)
+            {
+                if !failures.iter().any(|(f, _)| *f == Failure::SharedGoal) {
+                    failures.push((Failure::SharedGoal, format!("t = {t:.2} s: {msg}")));
+                }
+            }
+        }
+    }
+    let blocked = blocked_by_dead(&world);
+    let dead_positions: Vec<[f64; 2]> =
+        (0..n).filter(|&i| !world.alive()[i]).map(|i| [world.plants()[i].x_m, world.plants()[i].y_m]).collect();
+    let big_r = s.control.avoidance_radius_m as f64;
+    let blocked_ids: Vec<usize> = blocked.clone();
+    let skip = |i: usize| {
+        // A live robot whose goal lies within R of a dead robot's body cannot
+        // reach it; one blocked by a dead decider tracks a goal it may not own.
+        let g = world.goal_position_now(world.robots()[i].owned_goal().index());
+        blocked_ids.contains(&i) || dead_positions.iter().any(|d| ((g[0] - d[0]).powi(2) + (g[1] - d[1]).powi(2)).sqrt() < big_r + 0.3)
+    };
+    let final_err = world.live_errors(&skip);
+    let x = world.exchange_stats().clone();
+    faults.reboots = x.reboots;
+    let result: RunResult = match world.run(None) {
+        Ok(r) => r,
+        Err(e) => {
+            failures.push((Failure::Convergence, format!("run: {e}")));
+            return empty_report(seed, plan, failures);
+        }
+    };
+    faults.lost = result.net.frames_lost;
+    faults.duplicated = result.net.frames_duplicated;
+    faults.partitioned = result.net.frames_partitioned;
+    faults.delayed = if plan.delay_mean_s > 0.0 { result.net.frames_sent } else { 0 };
+    faults.permanent_failures = plan.deaths.len() as u64;
+    if x.assignment_violations > 0 {
+        failures.push((Failure::Assignment, x.first_violation.clone().unwrap_or_default()));
+    }
+    if x.proposition_violations > 0 {
+        failures.push((Failure::Proposition, x.first_violation.clone().unwrap_or_default()));
+    }
+    if result.figures.collisions > 0 {
+        failures.push((
+            Failure::Collision,
+            format!("{} pairs within r (closest {:.3} m)", result.figures.collisions, result.figures.min_pair_distance_m),
+        ));
+    }
+    if max_after_heal > IN_DOUBT_BOUND_S {
+        failures.push((Failure::InDoubt, format!("in doubt {max_after_heal:.2} s after the heal (bound {IN_DOUBT_BOUND_S} s)")));
+    }
+    if final_err > 0.5 {
+        failures.push((Failure::Convergence, format!("a live robot ends {final_err:.2} m from its goal (bound 0.5 m)")));
+    }
+    failures.sort_by_key(|(f, _)| *f);
+    SeedReport {
+        seed,
+        plan,
+        faults,
+        failures,
+        max_in_doubt_s: x.max_in_doubt_s.max(result.exchange.max_in_doubt_s),
+        max_in_doubt_after_heal_s: max_after_heal,
+        blocked_by_dead_decider: blocked.len(),
+        goal_swaps: result.exchange.goal_swaps,
+        stale_position_increases: result.exchange.stale_position_increases,
+        final_max_error_m: final_err,
+        trace_hash: hasher.finish(),
+        sim_time_s: result.sim_time_s,
+    }
+}
+
+fn empty_report(seed: u64, plan: FaultPlan, failures: Vec<(Failure, String)>) -> SeedReport {
+    SeedReport {
+        seed,
+        plan,
+        faults: FaultCounts::default(),
+        failures,
+        max_in_doubt_s: 0.0,
+        max_in_doubt_after_heal_s: 0.0,
+        blocked_by_dead_decider: 0,
+        goal_swaps: 0,
+        stale_position_increases: 0,
+        final_max_error_m: f64::NAN,
+        trace_hash: 0,
+        sim_time_s: 0.0,
+    }
+}
+
+/// Faults of one tick of the safety phase.
+#[allow(clippy::too_many_arguments)]
+fn inject(
+    world: &mut World,
+    plan: &FaultPlan,
+    rng: &mut ChaCha8Rng,
+    partitions: &mut Vec<Partition>,
+    faults: &mut FaultCounts,
+    t: f64,
+    dt_s: f64,
+    n: usize,
+) {
+    for &(r, at) in &plan.deaths {
+        if at <= t && world.alive()[r] {
+            world.kill(r);
+        }
+    }
+    partitions.retain(|p| {
+        if p.heal_at_s > t {
+            return true;
+        }
+        for &(a, b) in &p.links {
+            world.network_mut().set_blocked(a, b, false);
+        }
+        false
+    });
+    if rng.random_bool((plan.partition_rate_hz * dt_s).clamp(0.0, 1.0)) {
+        let size = rng.random_range(1..=(n / 2).max(1));
+        let mut group = vec![false; n];
+        for _ in 0..size {
+            group[rng.random_range(0..n)] = true;
+        }
+        let one_way = rng.random_bool(0.5);
+        let mut links = Vec::new();
+        for a in 0..n {
+            for b in 0..n {
+                if group[a] && !group[b] {
+                    links.push((RobotId(a as u16), RobotId(b as u16)));
+                    if !one_way {
+                        links.push((RobotId(b as u16), RobotId(a as u16)));
+                    }
+                }
+            }
+        }
+        for &(a, b) in &links {
+            world.network_mut().set_blocked(a, b, true);
+        }
+        partitions.push(Partition { links, heal_at_s: t + rng.random_range(0.5..10.0) });
+        faults.partitions += 1;
+    }
+    let p_reboot = (plan.reboot_rate_hz * dt_s * n as f64).clamp(0.0, 1.0);
+    if rng.random_bool(p_reboot) {
+        let r = rng.random_range(0..n);
+        if world.alive()[r] {
+            world.reboot(r);
+        }
+    }
+}
+
+fn hash_step(world: &World, h: &mut DefaultHasher) {
+    for p in world.plants() {
+        p.x_m.to_bits().hash(h);
+        p.y_m.to_bits().hash(h);
+        p.theta_rad.to_bits().hash(h);
+    }
+}
+
+/// In-doubt episodes after the heal, for robots whose decider is alive,
+/// timed from the later of their start and the heal.
+fn track_doubt(world: &World, t: f64, heal_s: f64, start: &mut [Option<f64>], max: &mut f64) {
+    for (i, rec) in world.records().iter().enumerate() {
+        let doubt = rec.and_then(|r| r.prepared).filter(|p| world.alive().get(p.decider.index()).copied().unwrap_or(false));
+        let live = world.alive()[i];
+        match (start[i], doubt.is_some() && live) {
+            (None, true) => start[i] = Some(t.max(heal_s)),
+            (Some(s0), true) => *max = max.max(t - s0),
+            (Some(s0), false) => {
+                *max = max.max(t - s0);
+                start[i] = None;
+            }
+            (None, false) => {}
+        }
+    }
+}
+
+/// Two live robots tracking the same goal.
+fn shared_goal(world: &World) -> Option<String> {
+    let mut holder = std::collections::BTreeMap::new();
+    for (i, r) in world.robots().iter().enumerate() {
+        if !world.alive()[i] {
+            continue;
+        }
+        if let Some(j) = holder.insert(r.owned_goal().index(), i) {
+            return Some(format!("robots {j} and {i} both track goal {}", r.owned_goal().index()));
+        }
+    }
+    None
+}
+
+/// Live robots prepared in an exchange whose decider is dead.
+fn blocked_by_dead(world: &World) -> Vec<usize> {
+    world
+        .records()
+        .iter()
+        .enumerate()
+        .filter(|(i, r)| {
+            world.alive()[*i]
+                && r.and_then(|r| r.prepared).is_some_and(|p| !world.alive().get(p.decider.index()).copied().unwrap_or(true))
+        })
+        .map(|(i, _)| i)
+        .collect()
+}
+
+/// Totals over many seeds.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct DstTotals {
+    /// Seeds run.
+    pub seeds: u64,
+    /// Simulated seconds over all seeds.
+    pub sim_time_s: f64,
+    /// Faults injected, by kind.
+    pub faults: FaultCounts,
+    /// Seeds that failed.
+    pub failed_seeds: Vec<u64>,
+    /// Failures by kind.
+    pub failures: Vec<(Failure, u64)>,
+    /// Longest in doubt over all seeds.
+    pub max_in_doubt_s: f64,
+    /// Longest in doubt after the heal (decider alive).
+    pub max_in_doubt_after_heal_s: f64,
+    /// Robots left blocked by a dead decider.
+    pub blocked_by_dead_decider: u64,
+    /// Committed swaps.
+    pub goal_swaps: u64,
+    /// Swaps that raised the true squared-error sum (stale votes; not failures).
+    pub stale_position_increases: u64,
+}
+
+impl DstTotals {
+    /// Adds one seed.
+    pub fn add(&mut self, r: &SeedReport) {
+        self.seeds += 1;
+        self.sim_time_s += r.sim_time_s;
+        self.faults.add(&r.faults);
+        if !r.failures.is_empty() {
+            self.failed_seeds.push(r.seed);
+        }
+        for (f, _) in &r.failures {
+            match self.failures.iter_mut().find(|(k, _)| k == f) {
+                Some((_, c)) => *c += 1,
+                None => self.failures.push((*f, 1)),
+            }
+        }
+        self.max_in_doubt_s = self.max_in_doubt_s.max(r.max_in_doubt_s);
+        self.max_in_doubt_after_heal_s = self.max_in_doubt_after_heal_s.max(r.max_in_doubt_after_heal_s);
+        self.blocked_by_dead_decider += r.blocked_by_dead_decider as u64;
+        self.goal_swaps += r.goal_swaps;
+        self.stale_position_increases += r.stale_position_increases;
+    }
+
+    /// The one-line summary printed last.
+    pub fn line(&self) -> String {
+        let f = &self.faults;
+        let violations: u64 = self.failures.iter().map(|(_, c)| c).sum();
+        format!(
+            "dst: {} seeds, {:.0} s simulated; faults: lost {}, duplicated {}, delayed {}, partitions {} ({} frames cut), reboots {}, torn writes {}, crashes after write {}, permanent failures {}; violations: {} in {} seeds; max in doubt {:.2} s ({:.2} s after heal, bound {} s), {} blocked by a dead decider; {} swaps, {} raised the true error sum",
+            self.seeds,
+            self.sim_time_s,
+            f.lost,
+            f.duplicated,
+            f.delayed,
+            f.partitions,
+            f.partitioned,
+            f.reboots,
+            f.torn_writes,
+            f.crashes_after_write,
+            f.permanent_failures,
+            violations,
+            self.failed_seeds.len(),
+            self.max_in_doubt_s,
+            self.max_in_doubt_after_heal_s,
+            IN_DOUBT_BOUND_S,
+            self.blocked_by_dead_decider,
+            self.goal_swaps,
+            self.stale_position_increases
+        )
+    }
+}
