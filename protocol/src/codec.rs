@@ -36,7 +36,9 @@ pub(crate) fn seal<T: Serialize>(
         .map_err(|_| EncodeError::BufferTooSmall)?
         .len();
     let sealed_len = VERSION_LEN + body_len;
-    let (covered, tail) = buf.split_at_mut(sealed_len.min(buf.len()));
+    let (covered, tail) = buf
+        .split_at_mut_checked(sealed_len)
+        .ok_or(EncodeError::BufferTooSmall)?;
     let crc_slot = tail
         .get_mut(..CHECKSUM_LEN)
         .ok_or(EncodeError::BufferTooSmall)?;
@@ -50,7 +52,10 @@ pub(crate) fn open<T: DeserializeOwned>(version: u8, bytes: &[u8]) -> Result<T, 
     if bytes.len() < VERSION_LEN + CHECKSUM_LEN {
         return Err(DecodeError::TooShort);
     }
-    let (covered, crc_bytes) = bytes.split_at(bytes.len() - CHECKSUM_LEN);
+    let crc_at = bytes.len().saturating_sub(CHECKSUM_LEN);
+    let (covered, crc_bytes) = bytes
+        .split_at_checked(crc_at)
+        .ok_or(DecodeError::TooShort)?;
     let (&found_version, body) = covered.split_first().ok_or(DecodeError::TooShort)?;
     // Version first: a future version may change the checksum or the layout.
     if found_version != version {

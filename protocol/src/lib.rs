@@ -11,6 +11,18 @@
 //! radio, a random source or flash.
 #![cfg_attr(not(test), no_std)]
 #![deny(unsafe_code)]
+// Firmware must not panic on any input: these are errors outside unit tests.
+#![cfg_attr(
+    not(test),
+    deny(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::unreachable,
+        clippy::todo,
+        clippy::indexing_slicing
+    )
+)]
 #![warn(missing_docs)]
 
 mod codec;

@@ -871,8 +871,11 @@ impl Swap {
             .retain(|r| !(r.kind == ReplyKind::VoteYes && r.txn == p.txn));
         self.reply(p.decider, p.txn, ReplyKind::Ack);
         self.emit(event);
-        // After a commit, keep asking until the decider is known to have forgotten it.
-        let confirm_at = commit.then(|| now + interval(self.config.query_interval));
+        // After a commit, keep asking until the decider is known to have
+        // forgotten it. (`applied` is tested rather than `commit` so the timer
+        // runs whenever there is something to confirm.)
+        let confirm = self.record.applied.is_some();
+        let confirm_at = confirm.then(|| now + interval(self.config.query_interval));
         self.timers.set(Timer::Query, confirm_at);
     }
 
