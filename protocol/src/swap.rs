@@ -472,6 +472,9 @@ pub struct Swap {
     counters: Counters,
 }
 
+// The state machine fits its memory budget on every target, checked at compile time.
+const _: () = assert!(core::mem::size_of::<Swap>() <= 256);
+
 impl Swap {
     /// Boots from the durable `record` (a fresh robot: `DurableRecord::new(goal)`).
     /// A proposal in progress before the reboot is gone (presumed abort; its
