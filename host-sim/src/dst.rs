@@ -167,7 +167,11 @@ pub fn plan(seed: u64, robots: usize, duration_s: f64) -> FaultPlan {
     let reboot_rate_hz = rng.random_range(0.0..0.01);
     let torn_write = rng.random_range(0.0..0.02);
     let crash_after_write = rng.random_range(0.0..0.02);
-    let dead = if robots > 2 { [0, 0, 1, 2][rng.random_range(0..4)] } else { 0 };
+    let dead = if robots > 2 {
+        [0, 0, 1, 2][rng.random_range(0..4)]
+    } else {
+        0
+    };
     let mut deaths = Vec::new();
     while deaths.len() < dead {
         let r = rng.random_range(0..robots);
@@ -175,7 +179,16 @@ pub fn plan(seed: u64, robots: usize, duration_s: f64) -> FaultPlan {
             deaths.push((r, rng.random_range(0.0..duration_s * 0.5)));
         }
     }
-    FaultPlan { loss, duplicate, delay_mean_s, partition_rate_hz, reboot_rate_hz, torn_write, crash_after_write, deaths }
+    FaultPlan {
+        loss,
+        duplicate,
+        delay_mean_s,
+        partition_rate_hz,
+        reboot_rate_hz,
+        torn_write,
+        crash_after_write,
+        deaths,
+    }
 }
 
 /// An open partition: the links it cut, and when it heals.
@@ -260,15 +273,20 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
         }
     }
     let blocked = blocked_by_dead(&world);
-    let dead_positions: Vec<[f64; 2]> =
-        (0..n).filter(|&i| !world.alive()[i]).map(|i| [world.plants()[i].x_m, world.plants()[i].y_m]).collect();
+    let dead_positions: Vec<[f64; 2]> = (0..n)
+        .filter(|&i| !world.alive()[i])
+        .map(|i| [world.plants()[i].x_m, world.plants()[i].y_m])
+        .collect();
     let big_r = s.control.avoidance_radius_m as f64;
     let blocked_ids: Vec<usize> = blocked.clone();
     let skip = |i: usize| {
         // A live robot whose goal lies within R of a dead robot's body cannot
         // reach it; one blocked by a dead decider tracks a goal it may not own.
         let g = world.goal_position_now(world.robots()[i].owned_goal().index());
-        blocked_ids.contains(&i) || dead_positions.iter().any(|d| ((g[0] - d[0]).powi(2) + (g[1] - d[1]).powi(2)).sqrt() < big_r + 0.3)
+        blocked_ids.contains(&i)
+            || dead_positions
+                .iter()
+                .any(|d| ((g[0] - d[0]).powi(2) + (g[1] - d[1]).powi(2)).sqrt() < big_r + 0.3)
     };
     let final_err = world.live_errors(&skip);
     let x = world.exchange_stats().clone();
@@ -283,7 +301,11 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
     faults.lost = result.net.frames_lost;
     faults.duplicated = result.net.frames_duplicated;
     faults.partitioned = result.net.frames_partitioned;
-    faults.delayed = if plan.delay_mean_s > 0.0 { result.net.frames_sent } else { 0 };
+    faults.delayed = if plan.delay_mean_s > 0.0 {
+        result.net.frames_sent
+    } else {
+        0
+    };
     faults.permanent_failures = plan.deaths.len() as u64;
     if x.assignment_violations > 0 {
         failures.push((Failure::Assignment, x.first_violation.clone().unwrap_or_default()));
@@ -294,14 +316,23 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
     if result.figures.collisions > 0 {
         failures.push((
             Failure::Collision,
-            format!("{} pairs within r (closest {:.3} m)", result.figures.collisions, result.figures.min_pair_distance_m),
+            format!(
+                "{} pairs within r (closest {:.3} m)",
+                result.figures.collisions, result.figures.min_pair_distance_m
+            ),
         ));
     }
     if max_after_heal > IN_DOUBT_BOUND_S {
-        failures.push((Failure::InDoubt, format!("in doubt {max_after_heal:.2} s after the heal (bound {IN_DOUBT_BOUND_S} s)")));
+        failures.push((
+            Failure::InDoubt,
+            format!("in doubt {max_after_heal:.2} s after the heal (bound {IN_DOUBT_BOUND_S} s)"),
+        ));
     }
     if final_err > 0.5 {
-        failures.push((Failure::Convergence, format!("a live robot ends {final_err:.2} m from its goal (bound 0.5 m)")));
+        failures.push((
+            Failure::Convergence,
+            format!("a live robot ends {final_err:.2} m from its goal (bound 0.5 m)"),
+        ));
     }
     failures.sort_by_key(|(f, _)| *f);
     SeedReport {
@@ -384,7 +415,10 @@ fn inject(
         for &(a, b) in &links {
             world.network_mut().set_blocked(a, b, true);
         }
-        partitions.push(Partition { links, heal_at_s: t + rng.random_range(0.5..10.0) });
+        partitions.push(Partition {
+            links,
+            heal_at_s: t + rng.random_range(0.5..10.0),
+        });
         faults.partitions += 1;
     }
     let p_reboot = (plan.reboot_rate_hz * dt_s * n as f64).clamp(0.0, 1.0);
@@ -408,7 +442,9 @@ fn hash_step(world: &World, h: &mut DefaultHasher) {
 /// timed from the later of their start and the heal.
 fn track_doubt(world: &World, t: f64, heal_s: f64, start: &mut [Option<f64>], max: &mut f64) {
     for (i, rec) in world.records().iter().enumerate() {
-        let doubt = rec.and_then(|r| r.prepared).filter(|p| world.alive().get(p.decider.index()).copied().unwrap_or(false));
+        let doubt = rec
+            .and_then(|r| r.prepared)
+            .filter(|p| world.alive().get(p.decider.index()).copied().unwrap_or(false));
         let live = world.alive()[i];
         match (start[i], doubt.is_some() && live) {
             (None, true) => start[i] = Some(t.max(heal_s)),
@@ -444,7 +480,8 @@ fn blocked_by_dead(world: &World) -> Vec<usize> {
         .enumerate()
         .filter(|(i, r)| {
             world.alive()[*i]
-                && r.and_then(|r| r.prepared).is_some_and(|p| !world.alive().get(p.decider.index()).copied().unwrap_or(true))
+                && r.and_then(|r| r.prepared)
+                    .is_some_and(|p| !world.alive().get(p.decider.index()).copied().unwrap_or(true))
         })
         .map(|(i, _)| i)
         .collect()

@@ -8,8 +8,8 @@
 //! depends on the wall clock, hash order or threads.
 
 pub mod checker;
-pub mod dst;
 pub mod compare;
+pub mod dst;
 pub mod flash;
 pub mod leader;
 pub mod metrics;

@@ -518,7 +518,13 @@ impl World {
         let t_s = self.t_s();
         self.sense();
         let leader = self.scenario.leader.state_at(t_s);
-        for ((r, s), _) in self.robots.iter_mut().zip(&self.sensors).zip(&self.alive).filter(|(_, a)| **a) {
+        for ((r, s), _) in self
+            .robots
+            .iter_mut()
+            .zip(&self.sensors)
+            .zip(&self.alive)
+            .filter(|(_, a)| **a)
+        {
             r.begin_tick(now, &s.pose, &leader);
         }
         if let Some((k, log)) = &mut self.tap
@@ -548,7 +554,10 @@ impl World {
             }
             if !self.alive[i] {
                 // A dead robot's motors are off; it stays where it stopped.
-                self.outputs[i] = Output { scale: 1.0, ..Output::default() };
+                self.outputs[i] = Output {
+                    scale: 1.0,
+                    ..Output::default()
+                };
                 continue;
             }
             let out = self.robots[i].control(now, &self.sensors[i]);

@@ -469,6 +469,9 @@ pub struct Swap {
     counters: Counters,
 }
 
+// The state machine fits its memory budget on every target, checked at compile time.
+const _: () = assert!(core::mem::size_of::<Swap>() <= 256);
+
 impl Swap {
     /// Boots from the durable `record` (a fresh robot: `DurableRecord::new(goal)`).
     /// A proposal in progress before the reboot is gone (presumed abort; its
@@ -813,8 +816,11 @@ impl Swap {
             .retain(|r| !(r.kind == ReplyKind::VoteYes && r.txn == p.txn));
         self.reply(p.decider, p.txn, ReplyKind::Ack);
         self.emit(event);
-        // After a commit, keep asking until the decider is known to have forgotten it.
-        let confirm_at = commit.then(|| now + interval(self.config.query_interval));
+        // After a commit, keep asking until the decider is known to have
+        // forgotten it. (`applied` is tested rather than `commit` so the timer
+        // runs whenever there is something to confirm.)
+        let confirm = self.record.applied.is_some();
+        let confirm_at = confirm.then(|| now + interval(self.config.query_interval));
         self.timers.set(Timer::Query, confirm_at);
     }
 
