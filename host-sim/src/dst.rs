@@ -264,11 +264,10 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
         if healed {
             track_doubt(&world, t, heal_s, &mut doubt_start, &mut max_after_heal);
             if t >= settle_from_s
+                && !failures.iter().any(|(f, _)| *f == Failure::SharedGoal)
                 && let Some(msg) = shared_goal(&world)
             {
-                if !failures.iter().any(|(f, _)| *f == Failure::SharedGoal) {
-                    failures.push((Failure::SharedGoal, format!("t = {t:.2} s: {msg}")));
-                }
+                failures.push((Failure::SharedGoal, format!("t = {t:.2} s: {msg}")));
             }
         }
     }

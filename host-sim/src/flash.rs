@@ -37,9 +37,13 @@ impl Flash {
     pub fn write_torn(&mut self, record: &DurableRecord, keep: usize) {
         let mut buf = [0u8; RECORD_MAX];
         let len = record.encode(&mut buf).unwrap_or(0);
-        let seq = self.slots.iter().map(|s| s.seq).max().unwrap_or(0).wrapping_add(1);
-        let older = if self.slots[0].seq <= self.slots[1].seq { 0 } else { 1 };
-        self.slots[older] = Slot {
+        // Never overwrite the newest record that is valid: after a torn write
+        // the torn slot is the one to reuse, whatever its sequence number.
+        let (target, seq) = match self.newest_valid() {
+            Some((k, seq, _)) => (1 - k, seq.wrapping_add(1)),
+            None => (0, self.slots.iter().map(|s| s.seq).max().unwrap_or(0).wrapping_add(1)),
+        };
+        self.slots[target] = Slot {
             seq,
             bytes: buf[..len.min(keep)].to_vec(),
         };
@@ -48,15 +52,20 @@ impl Flash {
 
     /// The newest record that decodes, as a rebooting robot reads it.
     pub fn read(&self) -> Option<DurableRecord> {
-        let mut best: Option<(u32, DurableRecord)> = None;
-        for s in &self.slots {
+        self.newest_valid().map(|(_, _, r)| r)
+    }
+
+    /// Slot index, sequence number and record of the newest valid slot.
+    fn newest_valid(&self) -> Option<(usize, u32, DurableRecord)> {
+        let mut best: Option<(usize, u32, DurableRecord)> = None;
+        for (k, s) in self.slots.iter().enumerate() {
             if let Ok(r) = DurableRecord::decode(&s.bytes)
-                && best.is_none_or(|(seq, _)| s.seq > seq)
+                && best.is_none_or(|(_, seq, _)| s.seq > seq)
             {
-                best = Some((s.seq, r));
+                best = Some((k, s.seq, r));
             }
         }
-        best.map(|(_, r)| r)
+        best
     }
 
     /// Records written so far.
@@ -76,6 +85,17 @@ mod tests {
         f.write(&DurableRecord::new(GoalId(2)));
         f.write(&DurableRecord::new(GoalId(3)));
         assert_eq!(f.read().map(|r| r.goal), Some(GoalId(3)));
+    }
+
+    #[test]
+    fn test_repeated_torn_writes_never_lose_the_last_good_record() {
+        let mut f = Flash::with(&DurableRecord::new(GoalId(1)));
+        for k in 0..10 {
+            f.write_torn(&DurableRecord::new(GoalId(9)), k);
+            assert_eq!(f.read().map(|r| r.goal), Some(GoalId(1)), "after {} torn writes", k + 1);
+        }
+        f.write(&DurableRecord::new(GoalId(4)));
+        assert_eq!(f.read().map(|r| r.goal), Some(GoalId(4)));
     }
 
     #[test]

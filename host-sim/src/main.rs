@@ -60,6 +60,26 @@ enum Command {
         #[arg(long, default_value = "scenarios")]
         scenarios: PathBuf,
     },
+    /// Deterministic fault simulation of the goal exchange: many seeds, each
+    /// with its own fault rates; a safety phase with faults, then a liveness
+    /// phase in which they heal. Exits 0 only if every seed held every invariant.
+    Dst {
+        /// Number of seeds (1..=N).
+        #[arg(long, default_value_t = 200)]
+        seeds: u64,
+        /// Simulated seconds per seed (faults in the first half).
+        #[arg(long, default_value_t = 120.0)]
+        duration_s: f64,
+        /// Run only this seed, and print its fault plan and report.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Base scenario (the swarm, controller and protocol settings).
+        #[arg(long, default_value = "scenarios/paper-sim2.toml")]
+        scenario: PathBuf,
+        /// Write dst.json (every seed's report) into this folder.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Time the simulation loop (no file output): median of repeated runs.
     Bench {
         /// Scenario TOML file.
@@ -84,6 +104,13 @@ fn main() -> ExitCode {
         } => run(&scenario, seed, out, quiet),
         Command::Sweep { scenario, seeds, out } => sweep(&scenario, seeds, out),
         Command::Compare { seeds, out, scenarios } => compare(seeds, out, &scenarios),
+        Command::Dst {
+            seeds,
+            duration_s,
+            seed,
+            scenario,
+            out,
+        } => dst(&scenario, seeds, duration_s, seed, out),
         Command::Bench { scenario, seed, repeat } => bench(&scenario, seed, repeat),
     };
     match result {
@@ -238,4 +265,80 @@ fn compare(seeds: u64, out: Option<PathBuf>, scenarios: &Path) -> Result<ExitCod
         dir.join("compare.json").display()
     );
     Ok(ExitCode::SUCCESS)
+}
+
+fn dst(path: &Path, seeds: u64, duration_s: f64, one: Option<u64>, out: Option<PathBuf>) -> Result<ExitCode, AnyError> {
+    use host_sim::dst::{DstTotals, run_seed};
+    use std::sync::Mutex;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    if !duration_s.is_finite() || duration_s < 1.0 {
+        return Err("--duration-s must be at least 1".into());
+    }
+    if seeds == 0 && one.is_none() {
+        return Err("--seeds must be at least 1".into());
+    }
+    let base = load(path, None)?;
+    let seed_list: Vec<u64> = match one {
+        Some(k) => vec![k],
+        None => (1..=seeds).collect(),
+    };
+    let next = AtomicU64::new(0);
+    let done = AtomicU64::new(0);
+    let slots: Vec<Mutex<Option<host_sim::dst::SeedReport>>> = seed_list.iter().map(|_| Mutex::new(None)).collect();
+    let started = WallClock::now();
+    std::thread::scope(|scope| {
+        for _ in 0..threads().min(seed_list.len()) {
+            scope.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, Ordering::Relaxed) as usize;
+                    let Some(&seed) = seed_list.get(k) else { break };
+                    let r = run_seed(&base, seed, duration_s);
+                    if !r.failures.is_empty() {
+                        eprintln!("seed {seed} FAILED: {:?}", r.failures);
+                        eprintln!(
+                            "  reproduce: host-sim dst --seed {seed} --duration-s {duration_s} --scenario {}",
+                            path.display()
+                        );
+                    }
+                    *slots[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
+                    let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+                    if seed_list.len() >= 50 && d.is_multiple_of((seed_list.len() as u64 / 20).max(1)) {
+                        let el = started.elapsed().as_secs_f64();
+                        let eta = el / d as f64 * (seed_list.len() as u64 - d) as f64;
+                        eprintln!(
+                            "dst: {d}/{} seeds, {el:.0} s elapsed, about {eta:.0} s left",
+                            seed_list.len()
+                        );
+                    }
+                }
+            });
+        }
+    });
+    let reports: Vec<host_sim::dst::SeedReport> = slots
+        .into_iter()
+        .filter_map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner()))
+        .collect();
+    let mut totals = DstTotals::default();
+    for r in &reports {
+        totals.add(r);
+    }
+    if let Some(k) = one
+        && let Some(r) = reports.first()
+    {
+        println!("seed {k}: plan {:?}", r.plan);
+        println!(
+            "  faults {:?}\n  swaps {}, max in doubt {:.3} s ({:.3} s after heal), final max error {:.3} m, trace hash {:016x}",
+            r.faults, r.goal_swaps, r.max_in_doubt_s, r.max_in_doubt_after_heal_s, r.final_max_error_m, r.trace_hash
+        );
+    }
+    if let Some(dir) = out {
+        fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        let p = dir.join("dst.json");
+        let body = serde_json::json!({ "totals": totals, "seeds": reports });
+        fs::write(&p, serde_json::to_string_pretty(&body)? + "\n")
+            .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+    }
+    println!("{} ({:.1} s wall)", totals.line(), started.elapsed().as_secs_f64());
+    let worst = reports.iter().flat_map(|r| r.failures.iter().map(|(f, _)| *f)).min();
+    Ok(worst.map_or(ExitCode::SUCCESS, |f| ExitCode::from(f.exit_code())))
 }
