@@ -21,3 +21,6 @@ cargo build -p firmware -p protocol --target thumbv7em-none-eabihf --release
 
 step "tests (release: the 48-robot scenarios run in them)"
 cargo test --workspace --release
+
+step "deterministic fault simulation: 200 seeds x 120 s x 48 robots (release)"
+cargo run --release -q -p host-sim -- dst --seeds 200 --duration-s 120

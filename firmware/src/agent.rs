@@ -290,3 +290,181 @@ fn xorshift(state: &mut u32) -> u32 {
     *state = x;
     x
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::swap::SwapConfig;
+
+    fn formation() -> Formation<8> {
+        Formation::new(&[Point { x_m: 0.0, y_m: 0.0 }, Point { x_m: 3.0, y_m: 0.0 }]).unwrap()
+    }
+
+    fn robot(id: u16, goal: u16, enabled: bool) -> Robot<8> {
+        let schedule = Schedule {
+            enabled,
+            period: Duration::from_millis(100),
+            roster: 2,
+            seed: 7,
+        };
+        Robot::new(
+            RobotId(id),
+            ControlParams::paper(),
+            Platform::paper(true),
+            formation(),
+            schedule,
+            SwapConfig::DEFAULT,
+            DurableRecord::new(GoalId(goal)),
+            Instant::ZERO,
+        )
+        .unwrap()
+    }
+
+    fn pose(x: f32) -> Pose {
+        Pose {
+            x_m: x,
+            y_m: 0.0,
+            theta_rad: 0.0,
+        }
+    }
+
+    /// One robot's outputs: persists everything, then delivers its frames to `other`.
+    fn pump(me: &mut Robot<8>, other: &mut Robot<8>, now: Instant) -> usize {
+        let mut frames = 0;
+        while let Some((token, _)) = me.poll_persist() {
+            me.handle_persisted(token);
+            frames += 1;
+        }
+        let mut buf = [0u8; 64];
+        while let Some((_, len)) = me.poll_transmit(now, &mut buf) {
+            let _ = other.handle_frame(now, me.id(), &buf[..len]);
+            frames += 1;
+        }
+        while me.poll_event().is_some() {}
+        frames
+    }
+
+    /// Runs two robots with an ideal link until quiet; returns frames and persists.
+    fn settle(a: &mut Robot<8>, b: &mut Robot<8>, now: Instant) -> usize {
+        let mut total = 0;
+        for _ in 0..20 {
+            let moved = pump(a, b, now) + pump(b, a, now);
+            total += moved;
+            if moved == 0 {
+                break;
+            }
+        }
+        total
+    }
+
+    #[test]
+    fn test_formation_rejects_bad_input() {
+        assert_eq!(
+            Formation::<1>::new(&[Point::default(), Point::default()]).unwrap_err(),
+            AgentError::TooManyGoals
+        );
+        assert_eq!(
+            Formation::<4>::new(&[Point {
+                x_m: f32::NAN,
+                y_m: 0.0
+            }])
+            .unwrap_err(),
+            AgentError::NonFiniteGoal
+        );
+    }
+
+    #[test]
+    fn test_record_naming_unknown_goal_is_rejected() {
+        let schedule = Schedule {
+            enabled: true,
+            period: Duration::from_millis(100),
+            roster: 2,
+            seed: 1,
+        };
+        let r = Robot::new(
+            RobotId(0),
+            ControlParams::paper(),
+            Platform::paper(true),
+            formation(),
+            schedule,
+            SwapConfig::DEFAULT,
+            DurableRecord::new(GoalId(5)),
+            Instant::ZERO,
+        );
+        assert_eq!(r.unwrap_err(), AgentError::GoalOutOfRange);
+    }
+
+    #[test]
+    fn test_disabled_schedule_never_sends() {
+        let (mut a, mut b) = (robot(0, 0, false), robot(1, 1, false));
+        let leader = LeaderState::default();
+        for k in 0..100u64 {
+            let now = Instant::from_millis(10 * k);
+            a.begin_tick(now, &pose(3.0), &leader);
+            b.begin_tick(now, &pose(0.0), &leader);
+            assert_eq!(settle(&mut a, &mut b, now), 0);
+        }
+        assert_eq!((a.owned_goal(), b.owned_goal()), (GoalId(0), GoalId(1)));
+    }
+
+    #[test]
+    fn test_swap_happens_when_it_helps_and_controller_follows() {
+        // Robot 0 stands on goal 1 and robot 1 on goal 0: criterion (32) says swap.
+        let (mut a, mut b) = (robot(0, 0, true), robot(1, 1, true));
+        let leader = LeaderState::default();
+        let mut swapped_at = None;
+        for k in 0..100u64 {
+            let now = Instant::from_millis(10 * k);
+            a.begin_tick(now, &pose(3.0), &leader);
+            b.begin_tick(now, &pose(0.0), &leader);
+            settle(&mut a, &mut b, now);
+            if a.owned_goal() == GoalId(1) && swapped_at.is_none() {
+                swapped_at = Some(k);
+            }
+        }
+        assert!(
+            swapped_at.is_some_and(|k| k < 20),
+            "one attempt per 0.1 s: {swapped_at:?}"
+        );
+        assert_eq!((a.owned_goal(), b.owned_goal()), (GoalId(1), GoalId(0)));
+        // The controller now tracks the new goal: robot 0 is on it, so v is small.
+        let out = a.control(Instant::from_millis(1000), &Sensors::new(pose(3.0)));
+        assert!(out.errors.p.norm() < 1e-6, "{:?}", out.errors.p);
+    }
+
+    #[test]
+    fn test_no_swap_when_it_does_not_help() {
+        let (mut a, mut b) = (robot(0, 0, true), robot(1, 1, true));
+        let leader = LeaderState::default();
+        for k in 0..100u64 {
+            let now = Instant::from_millis(10 * k);
+            a.begin_tick(now, &pose(0.1), &leader);
+            b.begin_tick(now, &pose(2.9), &leader);
+            settle(&mut a, &mut b, now);
+        }
+        assert_eq!((a.owned_goal(), b.owned_goal()), (GoalId(0), GoalId(1)));
+    }
+
+    #[test]
+    fn test_non_finite_pose_does_not_propose() {
+        let (mut a, mut b) = (robot(0, 0, true), robot(1, 1, true));
+        let leader = LeaderState::default();
+        for k in 0..50u64 {
+            let now = Instant::from_millis(10 * k);
+            a.begin_tick(
+                now,
+                &Pose {
+                    x_m: f32::NAN,
+                    y_m: 0.0,
+                    theta_rad: 0.0,
+                },
+                &leader,
+            );
+            let mut buf = [0u8; 64];
+            assert!(a.poll_transmit(now, &mut buf).is_none());
+            b.begin_tick(now, &pose(0.0), &leader);
+        }
+        let _ = settle(&mut a, &mut b, Instant::from_millis(500));
+        assert_eq!(a.owned_goal(), GoalId(0));
+    }
+}

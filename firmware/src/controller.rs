@@ -272,6 +272,32 @@ mod tests {
     }
 
     #[test]
+    fn test_fault_leaves_freeze_state_unchanged() {
+        let mut c = ctl(true);
+        let r = Reference::fixed_goal(3.0, 0.0);
+        // Freeze: a neighbour 1 m away.
+        assert!(
+            c.step(Instant::ZERO, &sensors_at(0.0, 0.0, 0.0, &[(1.0, 0.0)]), &r)
+                .frozen
+        );
+        let before = c.clone();
+        let bad = c.step(Instant::from_millis(10), &sensors_at(f32::NAN, 0.0, 0.0, &[]), &r);
+        assert!(bad.fault.is_some() && bad.frozen);
+        assert_eq!(
+            format!("{before:?}"),
+            format!("{c:?}"),
+            "a rejected input changes nothing"
+        );
+        let bad = c.step(
+            Instant::from_millis(20),
+            &sensors_at(0.0, 0.0, 0.0, &[(f32::NAN, 1.0)]),
+            &r,
+        );
+        assert_eq!(bad.fault, Some(Fault::NonFiniteNeighbour));
+        assert_eq!(format!("{before:?}"), format!("{c:?}"));
+    }
+
+    #[test]
     fn test_non_finite_neighbour_stops_wheels() {
         let mut c = ctl(true);
         let s = sensors_at(0.0, 0.0, 0.0, &[(1.0, 0.0), (f32::NAN, 0.5)]);
