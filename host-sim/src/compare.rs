@@ -2,7 +2,7 @@
 //! the values the paper reports.
 
 use crate::scenario::{Scenario, ScenarioError};
-use crate::sweep::{SweepResult, sweep};
+use crate::sweep::{SweepResult, sweep_with_progress};
 use serde::Serialize;
 use std::path::Path;
 
@@ -48,11 +48,21 @@ pub struct Row {
 
 /// Runs `paper-sim1`, `-sim2`, `-sim3` from `dir` over seeds 1..=`seeds`.
 pub fn compare(dir: &Path, seeds: u64, threads: usize) -> Result<Comparison, ScenarioError> {
+    compare_with_progress(dir, seeds, threads, &|| {})
+}
+
+/// As [`compare`], calling `tick` after each run.
+pub fn compare_with_progress(
+    dir: &Path,
+    seeds: u64,
+    threads: usize,
+    tick: &(dyn Fn() + Sync),
+) -> Result<Comparison, ScenarioError> {
     let seed_list: Vec<u64> = (1..=seeds).collect();
     let mut sweeps = Vec::new();
     for name in ["paper-sim1", "paper-sim2", "paper-sim3"] {
         let s = Scenario::load(&dir.join(format!("{name}.toml")))?;
-        sweeps.push(sweep(&s, &seed_list, threads)?);
+        sweeps.push(sweep_with_progress(&s, &seed_list, threads, tick)?);
     }
     let measured: Vec<[String; 8]> = sweeps.iter().map(cells).collect();
     let rows = PAPER

@@ -43,7 +43,23 @@ enum Command {
         /// Number of seeds (1..=N).
         #[arg(long, default_value_t = 20)]
         seeds: u64,
-        /// Write sweep.json here.
+        /// Write sweep.json here (sweep-shard-K-of-N.json with --shard).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Run only shard K of N of the seeds (seeds s with (s-1) mod N = K-1),
+        /// for job arrays; combine the shards' JSON with `host-sim merge`.
+        #[arg(long)]
+        shard: Option<String>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Combine sweep JSON files from shards into the table one machine prints.
+    Merge {
+        /// sweep.json / sweep-shard-*.json files of one scenario.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// Write the merged sweep.json here.
         #[arg(long)]
         out: Option<PathBuf>,
     },
@@ -102,7 +118,14 @@ fn main() -> ExitCode {
             out,
             quiet,
         } => run(&scenario, seed, out, quiet),
-        Command::Sweep { scenario, seeds, out } => sweep(&scenario, seeds, out),
+        Command::Sweep {
+            scenario,
+            seeds,
+            out,
+            shard,
+            quiet,
+        } => sweep(&scenario, seeds, out, shard, quiet),
+        Command::Merge { files, out } => merge(&files, out),
         Command::Compare { seeds, out, scenarios } => compare(seeds, out, &scenarios),
         Command::Dst {
             seeds,
@@ -158,7 +181,20 @@ fn run(path: &Path, seed: Option<u64>, out: Option<PathBuf>, quiet: bool) -> Res
     let mut trace = BufWriter::new(file);
     let world = World::new(s.clone())?;
     let start = WallClock::now();
-    let result = world.run(Some(&mut trace))?;
+    let mut pb: Option<indicatif::ProgressBar> = None;
+    let mut progress = |step: u64, steps: u64| {
+        // A bar only for runs that last more than about a second.
+        if pb.is_none() && start.elapsed().as_secs_f64() > 1.0 {
+            pb = Some(progress_bar(steps, quiet, &s.name));
+        }
+        if let Some(b) = &pb {
+            b.set_position(step);
+        }
+    };
+    let result = world.run_with_progress(Some(&mut trace), &mut progress)?;
+    if let Some(b) = &pb {
+        b.finish_and_clear();
+    }
     let wall = start.elapsed().as_secs_f64();
     trace.flush()?;
     let events_path = dir.join("events.csv");
@@ -217,26 +253,69 @@ fn threads() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-fn sweep(path: &Path, seeds: u64, out: Option<PathBuf>) -> Result<ExitCode, AnyError> {
+/// A progress bar on stderr, or a hidden one when stderr is not a terminal
+/// or the user asked for quiet.
+fn progress_bar(len: u64, quiet: bool, what: &str) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if quiet || !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let pb = indicatif::ProgressBar::new(len);
+    if let Ok(style) = indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({eta} left)") {
+        pb.set_style(style.progress_chars("=> "));
+    }
+    pb.set_message(what.to_string());
+    pb
+}
+
+fn sweep(
+    path: &Path,
+    seeds: u64,
+    out: Option<PathBuf>,
+    shard: Option<String>,
+    quiet: bool,
+) -> Result<ExitCode, AnyError> {
     let s = load(path, None)?;
     if seeds == 0 {
         return Err("--seeds must be at least 1".into());
     }
-    let seed_list: Vec<u64> = (1..=seeds).collect();
-    let r = host_sim::sweep::sweep(&s, &seed_list, threads())?;
-    println!("{} over seeds 1..={seeds}: median (min–max)", r.scenario);
-    println!(
-        "  convergence time (0.05 m): {} s, converged {}/{}",
-        r.convergence_time_s.cell(1),
-        r.converged,
-        seeds
-    );
-    println!("  convergence time (0.5 m):  {} s", r.coarse_convergence_time_s.cell(1));
-    println!("  last freeze end:           {} s", r.last_freeze_end_s.cell(1));
-    println!("  frozen fraction:           {}", r.frozen_fraction.cell(3));
-    println!("  min pair distance:         {} m", r.min_pair_distance_m.cell(3));
-    println!("  goal swaps:                {}", r.goal_swaps.cell(0));
-    println!("  collisions (all seeds):    {}", r.collisions_total);
+    let (seed_list, file) = match &shard {
+        None => ((1..=seeds).collect::<Vec<u64>>(), "sweep.json".to_string()),
+        Some(text) => {
+            let (k, n) = host_sim::sweep::parse_shard(text)?;
+            (
+                host_sim::sweep::shard_seeds(seeds, k, n),
+                format!("sweep-shard-{k}-of-{n}.json"),
+            )
+        }
+    };
+    if seed_list.is_empty() {
+        return Err("this shard has no seeds".into());
+    }
+    let pb = progress_bar(seed_list.len() as u64, quiet, &s.name);
+    let r = host_sim::sweep::sweep_with_progress(&s, &seed_list, threads(), &|| pb.inc(1))?;
+    pb.finish_and_clear();
+    print!("{}", host_sim::sweep::table(&r));
+    if let Some(dir) = out {
+        fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        let p = dir.join(file);
+        fs::write(&p, serde_json::to_string_pretty(&r)? + "\n")
+            .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+        println!("  wrote {}", p.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn merge(files: &[PathBuf], out: Option<PathBuf>) -> Result<ExitCode, AnyError> {
+    let mut parts = Vec::new();
+    for f in files {
+        let text = fs::read_to_string(f).map_err(|e| format!("cannot read {}: {e}", f.display()))?;
+        let part: host_sim::sweep::SweepResult =
+            serde_json::from_str(&text).map_err(|e| format!("{}: not a sweep result: {e}", f.display()))?;
+        parts.push(part);
+    }
+    let r = host_sim::sweep::merge(parts)?;
+    print!("{}", host_sim::sweep::table(&r));
     if let Some(dir) = out {
         fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
         let p = dir.join("sweep.json");
@@ -251,7 +330,9 @@ fn compare(seeds: u64, out: Option<PathBuf>, scenarios: &Path) -> Result<ExitCod
     if seeds == 0 {
         return Err("--seeds must be at least 1".into());
     }
-    let c = host_sim::compare::compare(scenarios, seeds, threads())?;
+    let pb = progress_bar(3 * seeds, false, "compare");
+    let c = host_sim::compare::compare_with_progress(scenarios, seeds, threads(), &|| pb.inc(1))?;
+    pb.finish_and_clear();
     let md = c.markdown();
     print!("{md}");
     let dir = out.unwrap_or_else(|| PathBuf::from("out").join("compare"));

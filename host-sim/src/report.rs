@@ -5,7 +5,7 @@ use crate::world::RunResult;
 use serde::Serialize;
 
 /// The keys of `summary.json`. Names are fixed: other tooling reads them.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
 pub struct Summary {
     /// Scenario name (file stem).
     pub scenario: String,

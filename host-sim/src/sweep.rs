@@ -6,14 +6,14 @@
 use crate::report::Summary;
 use crate::scenario::{Scenario, ScenarioError};
 use crate::world::World;
+use rayon::prelude::*;
 use serde::Serialize;
-use std::sync::Mutex;
 use std::time::Instant as WallClock;
 
 /// Median, minimum and maximum of one figure across seeds. A run that never
 /// reached the figure (e.g. did not converge) counts as +∞, so the median is
 /// conservative; `missing` says how many.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
 pub struct Spread {
     /// Median (null if more than half the runs are missing).
     pub median: Option<f64>,
@@ -54,7 +54,7 @@ impl Spread {
 }
 
 /// A scenario over seeds `first..first + count`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct SweepResult {
     /// Scenario name.
     pub scenario: String,
@@ -82,41 +82,108 @@ pub struct SweepResult {
 
 /// Runs `scenario` for each seed in `seeds` on up to `threads` threads.
 pub fn sweep(scenario: &Scenario, seeds: &[u64], threads: usize) -> Result<SweepResult, ScenarioError> {
-    let slots: Vec<Mutex<Option<Result<Summary, ScenarioError>>>> = seeds.iter().map(|_| Mutex::new(None)).collect();
-    let next = Mutex::new(0usize);
-    std::thread::scope(|scope| {
-        for _ in 0..threads.max(1).min(seeds.len().max(1)) {
-            scope.spawn(|| {
-                loop {
-                    let k = {
-                        let mut n = next.lock().unwrap_or_else(|e| e.into_inner());
-                        let k = *n;
-                        *n += 1;
-                        k
-                    };
-                    let Some(&seed) = seeds.get(k) else { break };
-                    let mut s = scenario.clone();
-                    s.seed = seed;
-                    let r = run_one(&s);
-                    *slots[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
-                }
-            });
-        }
+    sweep_with_progress(scenario, seeds, threads, &|| {})
+}
+
+/// As [`sweep`], calling `tick` after each seed (from worker threads).
+pub fn sweep_with_progress(
+    scenario: &Scenario,
+    seeds: &[u64],
+    threads: usize,
+    tick: &(dyn Fn() + Sync),
+) -> Result<SweepResult, ScenarioError> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .build()
+        .map_err(|e| ScenarioError {
+            key: String::new(),
+            message: format!("cannot start worker threads: {e}"),
+        })?;
+    // `collect` keeps seed order whatever the scheduling, so results do not
+    // depend on the number of threads.
+    let runs: Result<Vec<Summary>, ScenarioError> = pool.install(|| {
+        seeds
+            .par_iter()
+            .map(|&seed| {
+                let mut s = scenario.clone();
+                s.seed = seed;
+                let r = run_one(&s);
+                tick();
+                r
+            })
+            .collect()
     });
-    let mut runs = Vec::with_capacity(seeds.len());
-    for slot in slots {
-        match slot.into_inner().unwrap_or_else(|e| e.into_inner()) {
-            Some(Ok(s)) => runs.push(s),
-            Some(Err(e)) => return Err(e),
-            None => {
-                return Err(ScenarioError {
-                    key: String::new(),
-                    message: "a sweep worker did not finish".into(),
-                });
-            }
-        }
+    Ok(summarise(&scenario.name, seeds, runs?))
+}
+
+/// The seeds of shard `k` of `n` (1-based) among seeds 1..=`count`:
+/// seeds s with (s − 1) mod n = k − 1. The shards partition the seeds.
+pub fn shard_seeds(count: u64, k: u64, n: u64) -> Vec<u64> {
+    (1..=count)
+        .filter(|s| n > 0 && (s - 1) % n == k.wrapping_sub(1))
+        .collect()
+}
+
+/// Parses `K/N` with 1 ≤ K ≤ N.
+pub fn parse_shard(text: &str) -> Result<(u64, u64), String> {
+    let (k, n) = text
+        .split_once('/')
+        .ok_or_else(|| format!("--shard must look like K/N, got `{text}`"))?;
+    let k: u64 = k
+        .trim()
+        .parse()
+        .map_err(|_| format!("--shard: `{k}` is not a whole number"))?;
+    let n: u64 = n
+        .trim()
+        .parse()
+        .map_err(|_| format!("--shard: `{n}` is not a whole number"))?;
+    if n == 0 || k == 0 || k > n {
+        return Err(format!("--shard needs 1 <= K <= N, got {k}/{n}"));
     }
-    Ok(summarise(scenario, seeds, runs))
+    Ok((k, n))
+}
+
+/// Combines shard results of one scenario into the result a single machine
+/// would have produced.
+pub fn merge(parts: Vec<SweepResult>) -> Result<SweepResult, String> {
+    let Some(first) = parts.first() else {
+        return Err("nothing to merge".into());
+    };
+    let name = first.scenario.clone();
+    let mut runs: Vec<Summary> = Vec::new();
+    for p in parts {
+        if p.scenario != name {
+            return Err(format!("cannot merge scenario `{}` with `{name}`", p.scenario));
+        }
+        runs.extend(p.runs);
+    }
+    runs.sort_by_key(|r| r.seed);
+    if let Some(w) = runs.windows(2).find(|w| w[0].seed == w[1].seed) {
+        return Err(format!("seed {} appears in two shards", w[0].seed));
+    }
+    let seeds: Vec<u64> = runs.iter().map(|r| r.seed).collect();
+    Ok(summarise(&name, &seeds, runs))
+}
+
+/// The table `host-sim sweep` and `host-sim merge` print.
+pub fn table(r: &SweepResult) -> String {
+    let mut out = format!("{} over {} seeds: median (min–max)\n", r.scenario, r.seeds.len());
+    out += &format!(
+        "  convergence time (0.05 m): {} s, converged {}/{}\n",
+        r.convergence_time_s.cell(1),
+        r.converged,
+        r.seeds.len()
+    );
+    out += &format!(
+        "  convergence time (0.5 m):  {} s\n",
+        r.coarse_convergence_time_s.cell(1)
+    );
+    out += &format!("  last freeze end:           {} s\n", r.last_freeze_end_s.cell(1));
+    out += &format!("  frozen fraction:           {}\n", r.frozen_fraction.cell(3));
+    out += &format!("  min pair distance:         {} m\n", r.min_pair_distance_m.cell(3));
+    out += &format!("  goal swaps:                {}\n", r.goal_swaps.cell(0));
+    out += &format!("  collisions (all seeds):    {}\n", r.collisions_total);
+    out
 }
 
 fn run_one(s: &Scenario) -> Result<Summary, ScenarioError> {
@@ -129,10 +196,10 @@ fn run_one(s: &Scenario) -> Result<Summary, ScenarioError> {
     Ok(Summary::new(s, &r, start.elapsed().as_secs_f64()))
 }
 
-fn summarise(scenario: &Scenario, seeds: &[u64], runs: Vec<Summary>) -> SweepResult {
+fn summarise(scenario: &str, seeds: &[u64], runs: Vec<Summary>) -> SweepResult {
     let col = |f: fn(&Summary) -> Option<f64>| Spread::of(&runs.iter().map(f).collect::<Vec<_>>());
     SweepResult {
-        scenario: scenario.name.clone(),
+        scenario: scenario.to_string(),
         seeds: seeds.to_vec(),
         convergence_time_s: col(|s| s.convergence_time_s),
         coarse_convergence_time_s: col(|s| s.coarse_convergence_time_s),
@@ -166,5 +233,40 @@ mod tests {
         let one = strip(sweep(&s, &[1, 2, 3, 4], 1).unwrap());
         let three = strip(sweep(&s, &[1, 2, 3, 4], 3).unwrap());
         assert_eq!(one, three);
+    }
+
+    #[test]
+    fn test_shards_partition_the_seeds_and_merge_to_the_whole() {
+        let mut all: Vec<u64> = (1..=3).flat_map(|k| shard_seeds(10, k, 3)).collect();
+        all.sort();
+        assert_eq!(all, (1..=10).collect::<Vec<_>>());
+        assert_eq!(shard_seeds(10, 2, 3), [2, 5, 8]);
+        let s = Scenario::parse("t", "[swarm]\nrobots = 5\n[sim]\nduration_s = 2.0\n").unwrap();
+        let whole = sweep(&s, &(1..=7).collect::<Vec<_>>(), 2).unwrap();
+        let parts: Vec<SweepResult> = (1..=3).map(|k| sweep(&s, &shard_seeds(7, k, 3), 1).unwrap()).collect();
+        // Through JSON, as the shards travel between machines.
+        let parts: Vec<SweepResult> = parts
+            .iter()
+            .map(|p| serde_json::from_str(&serde_json::to_string(p).unwrap()).unwrap())
+            .collect();
+        let merged = merge(parts).unwrap();
+        let strip = |r: &SweepResult| {
+            let mut r = r.clone();
+            for run in &mut r.runs {
+                run.wall_time_s = 0.0;
+            }
+            serde_json::to_string(&r).unwrap()
+        };
+        assert_eq!(strip(&merged), strip(&whole));
+        assert_eq!(table(&merged), table(&whole));
+    }
+
+    #[test]
+    fn test_bad_shard_and_merge_inputs_are_named() {
+        assert!(parse_shard("3/2").unwrap_err().contains("1 <= K <= N"));
+        assert!(parse_shard("x/2").unwrap_err().contains("`x`"));
+        assert!(parse_shard("2").unwrap_err().contains("K/N"));
+        assert_eq!(parse_shard("2/5"), Ok((2, 5)));
+        assert!(merge(vec![]).is_err());
     }
 }

@@ -790,7 +790,16 @@ impl World {
     }
 
     /// Runs to the end of the scenario, writing the trace if asked.
-    pub fn run(mut self, mut trace: Option<&mut dyn Write>) -> io::Result<RunResult> {
+    pub fn run(self, trace: Option<&mut dyn Write>) -> io::Result<RunResult> {
+        self.run_with_progress(trace, &mut |_, _| {})
+    }
+
+    /// As [`World::run`], calling `progress(step, steps)` every 100 steps.
+    pub fn run_with_progress(
+        mut self,
+        mut trace: Option<&mut dyn Write>,
+        progress: &mut dyn FnMut(u64, u64),
+    ) -> io::Result<RunResult> {
         let steps = self.scenario.steps();
         if let Some(t) = trace.as_deref_mut() {
             writeln!(t, "t,id,x,y,theta,x_d,y_d,v,omega,omega_r,omega_l,freeze")?;
@@ -803,6 +812,9 @@ impl World {
                 before.clone_from(&self.plants);
             }
             self.step();
+            if self.step.is_multiple_of(100) {
+                progress(self.step, steps);
+            }
             if let (true, Some(t)) = (sample, trace.as_deref_mut()) {
                 self.write_trace(t_s, &before, t)?;
             }

@@ -118,3 +118,59 @@ fn missing_file_and_bad_flag_are_clear_errors() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--seed"));
 }
+
+#[test]
+fn sharded_sweep_merges_to_the_single_machine_table() {
+    let dir = scratch("shard");
+    let sc = write_scenario(&dir, "[swarm]\nrobots = 4\n[sim]\nduration_s = 2.0\n");
+    let table = |o: std::process::Output| {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .filter(|l| !l.contains("wrote"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    let whole = table(
+        bin()
+            .args(["sweep", sc.to_str().unwrap(), "--seeds", "5", "--quiet"])
+            .output()
+            .unwrap(),
+    );
+    let out = dir.join("shards");
+    for k in ["1/2", "2/2"] {
+        let o = bin()
+            .args([
+                "sweep",
+                sc.to_str().unwrap(),
+                "--seeds",
+                "5",
+                "--shard",
+                k,
+                "--quiet",
+                "--out",
+                out.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap();
+        assert!(o.status.success());
+    }
+    let merged = table(
+        bin()
+            .args([
+                "merge",
+                out.join("sweep-shard-1-of-2.json").to_str().unwrap(),
+                out.join("sweep-shard-2-of-2.json").to_str().unwrap(),
+            ])
+            .output()
+            .unwrap(),
+    );
+    assert_eq!(whole, merged);
+    assert!(whole.contains("over 5 seeds"), "{whole}");
+    let o = bin()
+        .args(["sweep", sc.to_str().unwrap(), "--shard", "3/2"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--shard"));
+}
