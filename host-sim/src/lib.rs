@@ -12,6 +12,7 @@ pub mod compare;
 pub mod dst;
 pub mod flash;
 pub mod leader;
+pub mod mcap_export;
 pub mod metrics;
 pub mod network;
 pub mod plant;

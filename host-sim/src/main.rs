@@ -206,6 +206,8 @@ fn run(path: &Path, seed: Option<u64>, out: Option<PathBuf>, quiet: bool) -> Res
         );
     }
     fs::write(&events_path, events).map_err(|e| format!("cannot write {}: {e}", events_path.display()))?;
+    let mcap_path = dir.join("run.mcap");
+    host_sim::mcap_export::write_mcap(&dir, &mcap_path)?;
     let summary = Summary::new(&s, &result, wall);
     let summary_path = dir.join("summary.json");
     fs::write(&summary_path, serde_json::to_string_pretty(&summary)? + "\n")
@@ -213,10 +215,11 @@ fn run(path: &Path, seed: Option<u64>, out: Option<PathBuf>, quiet: bool) -> Res
     if !quiet {
         print!("{}", summary.human());
         println!(
-            "  wrote {}, {} and {}",
+            "  wrote {}, {}, {} and {}",
             summary_path.display(),
             trace_path.display(),
-            events_path.display()
+            events_path.display(),
+            mcap_path.display()
         );
     }
     Ok(ExitCode::SUCCESS)
