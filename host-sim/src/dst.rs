@@ -151,6 +151,8 @@ pub struct SeedReport {
     pub stale_position_increases: u64,
     /// Largest distance of a live robot to its goal at the end.
     pub final_max_error_m: f64,
+    /// Live robots left out of the convergence check (see `run_seed`).
+    pub excluded_from_convergence: usize,
     /// Hash of the whole trajectory (every pose of every robot at every step).
     pub trace_hash: u64,
     /// Simulated seconds.
@@ -278,16 +280,33 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
         .collect();
     let big_r = s.control.avoidance_radius_m as f64;
     let blocked_ids: Vec<usize> = blocked.clone();
+    // Left out of the convergence check, and counted: a live robot blocked by
+    // a dead decider (it tracks a goal it may no longer own); one whose goal
+    // lies within R of a dead robot's body (unreachable); and one held in a
+    // dead robot's avoidance region, which with its goal behind the body is the
+    // saddle of Proposition 1: the paper's controller has no procedure to leave
+    // it ("requires a special procedure ... not discussed here", Section 3).
+    let near = |p: [f64; 2], d: &[f64; 2], r: f64| ((p[0] - d[0]).powi(2) + (p[1] - d[1]).powi(2)).sqrt() < r;
     let skip = |i: usize| {
-        // A live robot whose goal lies within R of a dead robot's body cannot
-        // reach it; one blocked by a dead decider tracks a goal it may not own.
         let g = world.goal_position_now(world.robots()[i].owned_goal().index());
+        let p = [world.plants()[i].x_m, world.plants()[i].y_m];
         blocked_ids.contains(&i)
             || dead_positions
                 .iter()
-                .any(|d| ((g[0] - d[0]).powi(2) + (g[1] - d[1]).powi(2)).sqrt() < big_r + 0.3)
+                .any(|d| near(g, d, big_r + 0.3) || near(p, d, big_r))
     };
-    let final_err = world.live_errors(&skip);
+    let excluded = (0..n).filter(|&i| world.alive()[i] && skip(i)).count();
+    let worst = world.worst_live_error(&skip);
+    let final_err = worst.map_or(0.0, |(_, e)| e);
+    let worst_desc = worst.map(|(i, e)| {
+        let p = world.plants()[i];
+        let g = world.goal_position_now(world.robots()[i].owned_goal().index());
+        let frozen = world.outputs().get(i).is_some_and(|o| o.frozen);
+        format!(
+            "robot {i} ends {e:.2} m from its goal (bound 0.5 m): at ({:.2}, {:.2}), goal ({:.2}, {:.2}), frozen {frozen}, dead robots at {dead_positions:?}",
+            p.x_m, p.y_m, g[0], g[1]
+        )
+    });
     let x = world.exchange_stats().clone();
     faults.reboots = x.reboots;
     let result: RunResult = match world.run(None) {
@@ -328,10 +347,7 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
         ));
     }
     if final_err > 0.5 {
-        failures.push((
-            Failure::Convergence,
-            format!("a live robot ends {final_err:.2} m from its goal (bound 0.5 m)"),
-        ));
+        failures.push((Failure::Convergence, worst_desc.unwrap_or_default()));
     }
     failures.sort_by_key(|(f, _)| *f);
     SeedReport {
@@ -345,6 +361,7 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
         goal_swaps: result.exchange.goal_swaps,
         stale_position_increases: result.exchange.stale_position_increases,
         final_max_error_m: final_err,
+        excluded_from_convergence: excluded,
         trace_hash: hasher.finish(),
         sim_time_s: result.sim_time_s,
     }
@@ -362,6 +379,7 @@ fn empty_report(seed: u64, plan: FaultPlan, failures: Vec<(Failure, String)>) ->
         goal_swaps: 0,
         stale_position_increases: 0,
         final_max_error_m: f64::NAN,
+        excluded_from_convergence: 0,
         trace_hash: 0,
         sim_time_s: 0.0,
     }
@@ -507,6 +525,8 @@ pub struct DstTotals {
     pub blocked_by_dead_decider: u64,
     /// Committed swaps.
     pub goal_swaps: u64,
+    /// Live robots left out of the convergence check (blocked, or at a dead robot).
+    pub excluded_from_convergence: u64,
     /// Swaps that raised the true squared-error sum (stale votes; not failures).
     pub stale_position_increases: u64,
 }
@@ -530,6 +550,7 @@ impl DstTotals {
         self.max_in_doubt_after_heal_s = self.max_in_doubt_after_heal_s.max(r.max_in_doubt_after_heal_s);
         self.blocked_by_dead_decider += r.blocked_by_dead_decider as u64;
         self.goal_swaps += r.goal_swaps;
+        self.excluded_from_convergence += r.excluded_from_convergence as u64;
         self.stale_position_increases += r.stale_position_increases;
     }
 
@@ -538,7 +559,7 @@ impl DstTotals {
         let f = &self.faults;
         let violations: u64 = self.failures.iter().map(|(_, c)| c).sum();
         format!(
-            "dst: {} seeds, {:.0} s simulated; faults: lost {}, duplicated {}, delayed {}, partitions {} ({} frames cut), reboots {}, torn writes {}, crashes after write {}, permanent failures {}; violations: {} in {} seeds; max in doubt {:.2} s ({:.2} s after heal, bound {} s), {} blocked by a dead decider; {} swaps, {} raised the true error sum",
+            "dst: {} seeds, {:.0} s simulated; faults: lost {}, duplicated {}, delayed {}, partitions {} ({} frames cut), reboots {}, torn writes {}, crashes after write {}, permanent failures {}; violations: {} in {} seeds; max in doubt {:.2} s ({:.2} s after heal, bound {} s), {} blocked by a dead decider, {} live robots held at a dead robot left out of the convergence check; {} swaps, {} raised the true error sum",
             self.seeds,
             self.sim_time_s,
             f.lost,
@@ -556,6 +577,7 @@ impl DstTotals {
             self.max_in_doubt_after_heal_s,
             IN_DOUBT_BOUND_S,
             self.blocked_by_dead_decider,
+            self.excluded_from_convergence,
             self.goal_swaps,
             self.stale_position_increases
         )

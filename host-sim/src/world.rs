@@ -388,19 +388,18 @@ impl World {
         &mut self.network
     }
 
-    /// Sum over live robots of their distance to their goal, and the largest
-    /// such distance, at the current instant; robots for which `skip` is true
-    /// are left out.
-    pub fn live_errors(&self, skip: &dyn Fn(usize) -> bool) -> f64 {
+    /// The live robot farthest from its goal at the current instant, and that
+    /// distance; robots for which `skip` is true are left out.
+    pub fn worst_live_error(&self, skip: &dyn Fn(usize) -> bool) -> Option<(usize, f64)> {
         let t_s = self.t_s();
         (0..self.plants.len())
             .filter(|&i| self.alive[i] && !skip(i))
             .map(|i| {
                 let g = self.goal_position(self.robots[i].owned_goal().index(), t_s);
                 let p = &self.plants[i];
-                ((g[0] - p.x_m).powi(2) + (g[1] - p.y_m).powi(2)).sqrt()
+                (i, ((g[0] - p.x_m).powi(2) + (g[1] - p.y_m).powi(2)).sqrt())
             })
-            .fold(0.0, f64::max)
+            .max_by(|a, b| a.1.total_cmp(&b.1))
     }
 
     /// Live position of goal `g` now.
@@ -601,7 +600,9 @@ impl World {
                     },
                 )) = wire::decode(&p.bytes)
                 {
-                    self.votes.insert((txn.proposer.0, txn.seq), position_m);
+                    // The decider decides on the first Yes it receives; later
+                    // copies (re-sent with a newer position) are duplicates to it.
+                    self.votes.entry((txn.proposer.0, txn.seq)).or_insert(position_m);
                 }
                 if let Some((k, log)) = &mut self.tap
                     && *k == p.to.index()
