@@ -9,6 +9,7 @@
 
 pub mod checker;
 pub mod compare;
+pub mod figures;
 pub mod flash;
 pub mod leader;
 pub mod metrics;
@@ -17,6 +18,7 @@ pub mod plant;
 pub mod report;
 pub mod scenario;
 pub mod sweep;
+pub mod viewer;
 pub mod world;
 
 pub use scenario::{Scenario, ScenarioError};

@@ -35,6 +35,9 @@ enum Command {
         /// Print nothing but errors.
         #[arg(long)]
         quiet: bool,
+        /// Do not draw the figures (fig-*.png, fig-*.svg) or write viewer.html.
+        #[arg(long)]
+        no_figures: bool,
     },
     /// Run one scenario over seeds 1..=N and print the spread of its figures.
     Sweep {
@@ -81,7 +84,8 @@ fn main() -> ExitCode {
             seed,
             out,
             quiet,
-        } => run(&scenario, seed, out, quiet),
+            no_figures,
+        } => run(&scenario, seed, out, quiet, no_figures),
         Command::Sweep { scenario, seeds, out } => sweep(&scenario, seeds, out),
         Command::Compare { seeds, out, scenarios } => compare(seeds, out, &scenarios),
         Command::Bench { scenario, seed, repeat } => bench(&scenario, seed, repeat),
@@ -117,7 +121,7 @@ fn fresh_out_dir(s: &Scenario) -> PathBuf {
     dir
 }
 
-fn run(path: &Path, seed: Option<u64>, out: Option<PathBuf>, quiet: bool) -> Result<ExitCode, AnyError> {
+fn run(path: &Path, seed: Option<u64>, out: Option<PathBuf>, quiet: bool, no_figures: bool) -> Result<ExitCode, AnyError> {
     let s = load(path, seed)?;
     if !quiet {
         for w in &s.warnings {
@@ -155,6 +159,12 @@ fn run(path: &Path, seed: Option<u64>, out: Option<PathBuf>, quiet: bool) -> Res
             trace_path.display(),
             events_path.display()
         );
+    }
+    if !no_figures {
+        let report = host_sim::figures::write_all(&dir, &s)?;
+        if !quiet {
+            println!("  {report}");
+        }
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -232,6 +242,7 @@ fn compare(seeds: u64, out: Option<PathBuf>, scenarios: &Path) -> Result<ExitCod
     fs::write(dir.join("compare.md"), &md).map_err(|e| format!("cannot write compare.md: {e}"))?;
     fs::write(dir.join("compare.json"), serde_json::to_string_pretty(&c)? + "\n")
         .map_err(|e| format!("cannot write compare.json: {e}"))?;
+    host_sim::figures::compare_chart::write(&dir, &c)?;
     println!(
         "\nwrote {} and {}",
         dir.join("compare.md").display(),
