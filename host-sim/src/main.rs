@@ -121,7 +121,13 @@ fn fresh_out_dir(s: &Scenario) -> PathBuf {
     dir
 }
 
-fn run(path: &Path, seed: Option<u64>, out: Option<PathBuf>, quiet: bool, no_figures: bool) -> Result<ExitCode, AnyError> {
+fn run(
+    path: &Path,
+    seed: Option<u64>,
+    out: Option<PathBuf>,
+    quiet: bool,
+    no_figures: bool,
+) -> Result<ExitCode, AnyError> {
     let s = load(path, seed)?;
     if !quiet {
         for w in &s.warnings {

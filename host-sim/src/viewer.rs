@@ -94,7 +94,15 @@ pub fn page(trace: &Trace, events: &[SwapEvent], info: &RunInfo) -> (String, usi
     let swaps: Vec<[serde_json::Value; 5]> = events
         .iter()
         .filter(|e| e.robot < n && e.peer < n)
-        .map(|e| [json!(e.t_s), json!(e.robot), json!(e.peer), json!(e.old_goal), json!(e.new_goal)])
+        .map(|e| {
+            [
+                json!(e.t_s),
+                json!(e.robot),
+                json!(e.peer),
+                json!(e.old_goal),
+                json!(e.new_goal),
+            ]
+        })
         .collect();
     let data = json!({
         "scenario": info.scenario,
@@ -136,7 +144,11 @@ pub fn base64(bytes: &[u8]) -> String {
         let v = (u32::from(b[0]) << 16) | (u32::from(b[1]) << 8) | u32::from(b[2]);
         out.push(A[(v >> 18) as usize & 63] as char);
         out.push(A[(v >> 12) as usize & 63] as char);
-        out.push(if c.len() > 1 { A[(v >> 6) as usize & 63] as char } else { '=' });
+        out.push(if c.len() > 1 {
+            A[(v >> 6) as usize & 63] as char
+        } else {
+            '='
+        });
         out.push(if c.len() > 2 { A[v as usize & 63] as char } else { '=' });
     }
     out

@@ -3,14 +3,14 @@
 //!
 //! Each box spans the lower to the upper quartile of the converged runs,
 //! with the median as a thick line and whiskers to the minimum and maximum;
-//! every seed is a cross beside its box. Runs that never converged have no
+//! every seed is a cross (×) beside its box. Runs that never converged have no
 //! time and are counted under the category name instead. The paper's values
 //! are red dashed lines over their box: 115 s for Simulation 1 (Section 4)
 //! and "less than 20 s" for Simulation 2 (Section 10), drawn at 20 s as an
 //! upper bound; Section 11 gives none for Simulation 3.
 
 use super::FigureError;
-use super::plot::{Ink, Line, Panel, RefLine};
+use super::plot::{Ink, Line, Mark, Panel, RefLine};
 use crate::compare::Comparison;
 use plotters::style::RGBColor;
 use std::path::{Path, PathBuf};
@@ -51,28 +51,27 @@ pub fn panel(c: &Comparison) -> Panel {
             let (min, max) = (times[0], times[times.len() - 1]);
             let (q1, med, q3) = (quantile(&times, 0.25), quantile(&times, 0.5), quantile(&times, 0.75));
             y_hi = y_hi.max(max);
-            let (l, r) = (x - 0.18, x + 0.18);
+            let (l, r) = (x - 0.12, x + 0.12);
             let black = |points: Vec<(f64, f64)>| Line {
                 points,
                 ink: Ink::Black,
             };
             lines.push(black(vec![(l, q1), (r, q1), (r, q3), (l, q3), (l, q1)]));
-            // The median, drawn three times one hair apart to read as a thick line.
-            for dy in [-0.002, 0.0, 0.002] {
-                let y = med + dy * (max - min).max(1.0);
-                lines.push(black(vec![(l, y), (r, y)]));
-            }
+            lines.push(Line {
+                points: vec![(l, med), (r, med)],
+                ink: Ink::Bold,
+            });
             lines.push(black(vec![(x, q3), (x, max)]));
             lines.push(black(vec![(x, q1), (x, min)]));
             lines.push(black(vec![(x - 0.08, max), (x + 0.08, max)]));
             lines.push(black(vec![(x - 0.08, min), (x + 0.08, min)]));
-            markers.extend(times.iter().map(|&t| (x + 0.28, t)));
+            markers.extend(times.iter().map(|&t| (x + 0.2, t)));
         }
         if let Some((_, t, label)) = PAPER_S.iter().find(|(name, _, _)| *name == sw.scenario) {
             y_hi = y_hi.max(*t);
             ref_lines.push(RefLine {
                 y: *t,
-                x_span: Some((x - 0.4, x + 0.4)),
+                x_span: Some((x - 0.45, x + 0.45)),
                 label: Some(label.to_string()),
                 colour: PAPER_RED,
             });
@@ -91,8 +90,11 @@ pub fn panel(c: &Comparison) -> Panel {
         lines,
         ref_lines,
         legend: vec![
-            ("ours: quartiles, median, min–max; + = one seed".into(), Some(Ink::Black)),
-            ("paper's value (red, dashed)".into(), None),
+            (
+                "ours: quartiles, median, min–max; × = one seed".into(),
+                Mark::Line(Ink::Black),
+            ),
+            ("the paper's value".into(), Mark::Dashed(PAPER_RED)),
         ],
         categories,
         markers,

@@ -35,7 +35,8 @@ pub mod plot;
 pub mod trace;
 
 use crate::Scenario;
-use plot::{Ink, Line, Panel, RefLine, padded_range};
+use plot::{Ink, Line, Mark, Panel, RefLine, padded_range};
+use plotters::style::BLACK;
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::time::Instant as WallClock;
@@ -200,6 +201,15 @@ fn id_list(ids: &[usize]) -> String {
     ids.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(", ")
 }
 
+/// "robots 0, 16, 32" in black, "other 45 robots" in grey (if there are others).
+fn robots_legend(n: usize, highlight: &[usize]) -> Vec<(String, Mark)> {
+    let mut out = vec![(format!("robots {}", id_list(highlight)), Mark::Line(Ink::Black))];
+    if n > highlight.len() {
+        out.push((format!("other {} robots", n - highlight.len()), Mark::Line(Ink::Grey)));
+    }
+    out
+}
+
 const TIME_SERIES_PX: (u32, u32) = (960, 540);
 
 /// Every panel, in the order of the table in the module doc.
@@ -213,10 +223,7 @@ pub fn panels(trace: &Trace, info: &RunInfo, highlight: &[usize]) -> Vec<Panel> 
         .collect();
     let ink = |id: usize| if is_black(id) { Ink::Black } else { Ink::Grey };
     let head = format!("{}, seed {}", info.scenario, info.seed);
-    let robots_legend = vec![
-        (format!("robots {}", id_list(highlight)), Some(Ink::Black)),
-        (format!("other {} robots", n - highlight.len()), Some(Ink::Grey)),
-    ];
+    let robots_legend = robots_legend(n, highlight);
     let t_range = (trace.t_s[0], *trace.t_s.last().unwrap_or(&trace.t_s[0]));
     let t_range = if t_range.1 > t_range.0 {
         t_range
@@ -276,11 +283,21 @@ pub fn panels(trace: &Trace, info: &RunInfo, highlight: &[usize]) -> Vec<Panel> 
     });
     out.push(time_series("fig-b-x", "(b) x coordinates", "x [m]", &|s| s.x_m));
     out.push(time_series("fig-c-y", "(c) y coordinates", "y [m]", &|s| s.y_m));
-    out.push(time_series("fig-d-theta", "(d) orientations θ", "θ [rad]", &|s| s.theta_rad));
-    out.push(time_series("fig-e-v", "(e) linear velocity control v", "v [m/s]", &|s| s.v_mps));
-    out.push(time_series("fig-f-omega", "(f) angular velocity control ω", "ω [rad/s]", &|s| {
-        s.omega_radps
+    out.push(time_series("fig-d-theta", "(d) orientations θ", "θ [rad]", &|s| {
+        s.theta_rad
     }));
+    out.push(time_series(
+        "fig-e-v",
+        "(e) linear velocity control v",
+        "v [m/s]",
+        &|s| s.v_mps,
+    ));
+    out.push(time_series(
+        "fig-f-omega",
+        "(f) angular velocity control ω",
+        "ω [rad/s]",
+        &|s| s.omega_radps,
+    ));
     out.push(freeze_panel(trace, &head, &order, &ink, highlight));
     out.push(distance_panel(trace, info, &head));
 
@@ -309,7 +326,7 @@ pub fn panels(trace: &Trace, info: &RunInfo, highlight: &[usize]) -> Vec<Panel> 
         let (lo, hi) = p.y_range;
         p.y_range = padded_range([lo, hi, -w * 1.05, w * 1.05], 0.0);
         p.ref_lines = vec![RefLine::dashed(w), RefLine::dashed(-w)];
-        p.legend.push((format!("±ω_max = ±{w:.1} rad/s"), None));
+        p.legend.push((format!("±ω_max = ±{w:.1} rad/s"), Mark::Dashed(BLACK)));
         out.push(p);
     }
     out
@@ -317,13 +334,7 @@ pub fn panels(trace: &Trace, info: &RunInfo, highlight: &[usize]) -> Vec<Panel> 
 
 /// Figs. 5g, 12g. The paper overlays all 48 0/1 signals; stacked, one row per
 /// robot (raised while frozen), the same signals can be told apart.
-fn freeze_panel(
-    trace: &Trace,
-    head: &str,
-    order: &[usize],
-    ink: &dyn Fn(usize) -> Ink,
-    highlight: &[usize],
-) -> Panel {
+fn freeze_panel(trace: &Trace, head: &str, order: &[usize], ink: &dyn Fn(usize) -> Ink, highlight: &[usize]) -> Panel {
     let n = trace.robots;
     let lines = order
         .iter()
@@ -365,10 +376,7 @@ fn freeze_panel(
         size_px: (960, 760),
         lines,
         ref_lines: Vec::new(),
-        legend: vec![
-            (format!("robots {}", id_list(highlight)), Some(Ink::Black)),
-            (format!("other {} robots", n - highlight.len()), Some(Ink::Grey)),
-        ],
+        legend: robots_legend(n, highlight),
         categories: Vec::new(),
         markers: Vec::new(),
     }
@@ -428,9 +436,11 @@ fn distance_panel(trace: &Trace, info: &RunInfo, head: &str) -> Panel {
     let d = Distances::new(trace);
     let t = &trace.t_s;
     let series = |v: &[f64]| -> Vec<(f64, f64)> { t.iter().copied().zip(v.iter().copied()).collect() };
+    // With one robot there are no pairs: every distance is infinite, nothing is drawn.
     let mut lines: Vec<Line> = d
         .nearest_m
         .iter()
+        .filter(|_| trace.robots >= 2)
         .map(|v| Line {
             points: series(v),
             ink: Ink::Grey,
@@ -486,10 +496,16 @@ fn distance_panel(trace: &Trace, info: &RunInfo, head: &str) -> Panel {
         lines,
         ref_lines: vec![RefLine::dashed(r)],
         legend: vec![
-            (format!("each robot to its nearest neighbour ({n})"), Some(Ink::Grey)),
-            (format!("minimum over all {} pairs", n * n.saturating_sub(1) / 2), Some(Ink::Dark)),
-            (format!("closest pairs: {pairs}"), Some(Ink::Black)),
-            (format!("r = {r:.2} m (collision radius)"), None),
+            (
+                format!("each robot to its nearest neighbour ({n})"),
+                Mark::Line(Ink::Grey),
+            ),
+            (
+                format!("minimum over all {} pairs", n * n.saturating_sub(1) / 2),
+                Mark::Line(Ink::Dark),
+            ),
+            (format!("closest pairs: {pairs}"), Mark::Line(Ink::Black)),
+            (format!("r = {r:.2} m (collision radius)"), Mark::Dashed(BLACK)),
         ],
         categories: Vec::new(),
         markers: Vec::new(),

@@ -45,6 +45,8 @@ pub enum Ink {
     Black,
     /// A summary line (the minimum over all pairs), drawn thicker than grey.
     Dark,
+    /// A thick black line (the median of a box plot).
+    Bold,
 }
 
 impl Ink {
@@ -53,8 +55,18 @@ impl Ink {
             Ink::Grey => RGBColor(175, 175, 175).stroke_width(1),
             Ink::Black => BLACK.stroke_width(1),
             Ink::Dark => RGBColor(90, 90, 90).stroke_width(2),
+            Ink::Bold => BLACK.stroke_width(3),
         }
     }
+}
+
+/// The sample drawn beside a legend entry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Mark {
+    /// A solid line in this ink.
+    Line(Ink),
+    /// A dashed line in this colour, as [`RefLine`]s are drawn.
+    Dashed(RGBColor),
 }
 
 /// A polyline in data coordinates.
@@ -73,7 +85,7 @@ pub struct RefLine {
     pub y: f64,
     /// From where to where on x; `None`: across the whole plot.
     pub x_span: Option<(f64, f64)>,
-    /// Text drawn just above its right end.
+    /// Text drawn just above its left end.
     pub label: Option<String>,
     /// Its colour.
     pub colour: RGBColor,
@@ -114,8 +126,8 @@ pub struct Panel {
     pub lines: Vec<Line>,
     /// Dashed reference lines.
     pub ref_lines: Vec<RefLine>,
-    /// Legend entries: text and how its sample is drawn. `None` ink = dashed.
-    pub legend: Vec<(String, Option<Ink>)>,
+    /// Legend entries: text and how its sample is drawn.
+    pub legend: Vec<(String, Mark)>,
     /// Category names for x = 0, 1, 2, ... (a bar or box chart); empty: numeric x labels.
     pub categories: Vec<String>,
     /// Small cross markers (individual runs of a box chart).
@@ -177,7 +189,10 @@ fn font(pt: f64) -> FontDesc<'static> {
 }
 
 /// Draws `p` on `root`: the one drawing routine for both backends.
-fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, p: &Panel) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+fn draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    p: &Panel,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     root.fill(&WHITE)?;
     let area = root.margin(MARGIN_PX, MARGIN_PX, MARGIN_PX, MARGIN_PX + 8);
     let area = area.titled(&p.title, font(TITLE_PT))?;
@@ -204,6 +219,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, p: &Panel) -> Result<
         }
     };
     let mut mesh = chart.configure_mesh();
+    mesh.x_label_formatter(&tick).y_label_formatter(&tick);
     if !p.categories.is_empty() {
         mesh.x_label_formatter(&categories).disable_x_mesh();
     }
@@ -239,10 +255,8 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, p: &Panel) -> Result<
                 r.colour.stroke_width(2),
             ))?;
             if let Some(text) = &r.label {
-                let style = font(LEGEND_PT)
-                    .color(&r.colour)
-                    .pos(Pos::new(HPos::Right, VPos::Bottom));
-                chart.draw_series(std::iter::once(Text::new(text.clone(), (x1, r.y), style)))?;
+                let style = font(LEGEND_PT).color(&r.colour).pos(Pos::new(HPos::Left, VPos::Bottom));
+                chart.draw_series(std::iter::once(Text::new(text.clone(), (x0, r.y), style)))?;
             }
         }
     }
@@ -250,17 +264,18 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, p: &Panel) -> Result<
         for (text, ink) in &p.legend {
             // An empty series carries only the legend entry.
             let anno = chart.draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?;
-            match ink {
-                Some(ink) => {
+            match *ink {
+                Mark::Line(ink) => {
                     let style = ink.style();
                     anno.label(text.as_str())
                         .legend(move |(x, y)| PathElement::new([(x, y), (x + 24, y)], style));
                 }
-                None => {
-                    anno.label(text.as_str()).legend(|(x, y)| {
+                Mark::Dashed(colour) => {
+                    let style = colour.stroke_width(2);
+                    anno.label(text.as_str()).legend(move |(x, y)| {
                         EmptyElement::at((x, y))
-                            + PathElement::new([(0, 0), (9, 0)], BLACK.stroke_width(2))
-                            + PathElement::new([(15, 0), (24, 0)], BLACK.stroke_width(2))
+                            + PathElement::new([(0, 0), (9, 0)], style)
+                            + PathElement::new([(15, 0), (24, 0)], style)
                     });
                 }
             }
@@ -274,6 +289,18 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, p: &Panel) -> Result<
             .draw()?;
     }
     Ok(())
+}
+
+/// A tick label: `20`, not `20.0`; `0.25`, not `0.25000000000000006`.
+fn tick(v: &f64) -> String {
+    let r = (v * 1e6).round() / 1e6;
+    if r == 0.0 {
+        "0".into()
+    } else if r == r.trunc() {
+        format!("{r:.0}")
+    } else {
+        format!("{r}")
+    }
 }
 
 /// Widens one of the ranges so that a metre is as long on x as on y.
@@ -342,21 +369,11 @@ pub fn clip(points: &[(f64, f64)], xr: (f64, f64), yr: (f64, f64)) -> Vec<Vec<(f
     pieces
 }
 
-fn clip_segment(
-    a: (f64, f64),
-    b: (f64, f64),
-    xr: (f64, f64),
-    yr: (f64, f64),
-) -> Option<((f64, f64), (f64, f64))> {
+fn clip_segment(a: (f64, f64), b: (f64, f64), xr: (f64, f64), yr: (f64, f64)) -> Option<((f64, f64), (f64, f64))> {
     let (dx, dy) = (b.0 - a.0, b.1 - a.1);
     let mut t0: f64 = 0.0;
     let mut t1: f64 = 1.0;
-    for (p, q) in [
-        (-dx, a.0 - xr.0),
-        (dx, xr.1 - a.0),
-        (-dy, a.1 - yr.0),
-        (dy, yr.1 - a.1),
-    ] {
+    for (p, q) in [(-dx, a.0 - xr.0), (dx, xr.1 - a.0), (-dy, a.1 - yr.0), (dy, yr.1 - a.1)] {
         if p == 0.0 {
             if q < 0.0 {
                 return None;
@@ -404,6 +421,14 @@ pub fn padded_range(values: impl IntoIterator<Item = f64>, pad: f64) -> (f64, f6
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn test_tick_labels() {
+        assert_eq!(tick(&20.0), "20");
+        assert_eq!(tick(&-0.0), "0");
+        assert_eq!(tick(&0.25000000000000006), "0.25");
+        assert_eq!(tick(&-2.5), "-2.5");
+    }
 
     #[test]
     fn test_clip_inside_is_unchanged() {

@@ -122,7 +122,11 @@ impl Trace {
             if fields.len() != columns.len() {
                 return Err(fail(
                     line,
-                    format!("expected {} columns ({TRACE_HEADER}), found {}", columns.len(), fields.len()),
+                    format!(
+                        "expected {} columns ({TRACE_HEADER}), found {}",
+                        columns.len(),
+                        fields.len()
+                    ),
                 ));
             }
             let num = |k: usize| -> Result<f64, ReadError> {
@@ -135,16 +139,17 @@ impl Trace {
                 if v.is_finite() {
                     Ok(v)
                 } else {
-                    Err(fail(line, format!("column `{}`: `{}` is not finite", columns[k], fields[k])))
+                    Err(fail(
+                        line,
+                        format!("column `{}`: `{}` is not finite", columns[k], fields[k]),
+                    ))
                 }
             };
             let t = num(0)?;
-            let id: usize = fields[1].trim().parse().map_err(|_| {
-                fail(
-                    line,
-                    format!("column `id`: cannot parse `{}` as a robot id", fields[1]),
-                )
-            })?;
+            let id: usize = fields[1]
+                .trim()
+                .parse()
+                .map_err(|_| fail(line, format!("column `id`: cannot parse `{}` as a robot id", fields[1])))?;
             let frozen = match fields[11].trim() {
                 "0" => false,
                 "1" => true,
@@ -166,7 +171,10 @@ impl Trace {
                         ));
                     }
                     if t <= prev {
-                        return Err(fail(line, format!("time {t} does not increase (previous frame at {prev})")));
+                        return Err(fail(
+                            line,
+                            format!("time {t} does not increase (previous frame at {prev})"),
+                        ));
                     }
                 }
                 t_s.push(t);
@@ -254,7 +262,11 @@ pub fn parse_events(path: &Path, text: &str) -> Result<Vec<SwapEvent>, ReadError
         if fields.len() != columns.len() {
             return Err(fail(
                 line,
-                format!("expected {} columns ({EVENTS_HEADER}), found {}", columns.len(), fields.len()),
+                format!(
+                    "expected {} columns ({EVENTS_HEADER}), found {}",
+                    columns.len(),
+                    fields.len()
+                ),
             ));
         }
         if fields[1] != "swap" {
@@ -323,7 +335,13 @@ mod tests {
 
     #[test]
     fn test_trace_two_frames_two_robots() {
-        let text = format!("{TRACE_HEADER}\n{}{}{}{}", row(0.0, 0), row(0.0, 1), row(0.1, 0), row(0.1, 1));
+        let text = format!(
+            "{TRACE_HEADER}\n{}{}{}{}",
+            row(0.0, 0),
+            row(0.0, 1),
+            row(0.1, 0),
+            row(0.1, 1)
+        );
         let t = Trace::parse(p(), &text).unwrap();
         assert_eq!(t.robots, 2);
         assert_eq!(t.frames(), 2);
