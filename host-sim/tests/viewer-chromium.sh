@@ -7,6 +7,8 @@
 #   - opened with ?t=50, ?frame=123 and ?t=-3, the DOM after load (#status) shows
 #     the asked frame and time, 48 robots drawn, and as many frozen robots as
 #     trace.csv has at that frame;
+#   - at ?t=3 as many swaps flash as events.csv has in the last 1.5 s;
+#   - ?play=1 plays (virtual time): the frame moves on;
 #   - a screenshot at ?t=50 (1200x900) is a PNG. It is the test artifact: its
 #     path is printed at the end.
 #
@@ -78,10 +80,27 @@ check "t=50" 500 50.00
 check "frame=123" 123 12.30
 check "t=-3" 0 0.00
 
+# Swaps flash for 1.5 s after their commit: at t = 3 s, those committed in [1.5 s, 3 s].
+dom="$out/dom-t_3.html"
+chrome --dump-dom "file://$html?t=3" >"$dom" || fail "chromium --dump-dom ?t=3 failed"
+want=$(awk -F, 'NR > 1 && $2 == "swap" && 3.0 - $1 >= 0 && 3.0 - $1 <= 1.5' "$run/events.csv" | wc -l)
+got=$(attr "$dom" flashing)
+[ "$want" -gt 0 ] || fail "events.csv has no swap in [1.5 s, 3 s]; the check needs one"
+[ "$got" = "$want" ] || fail "?t=3: $got swaps flashing, events.csv has $want"
+echo "viewer-chromium: ok ?t=3 -> $got swaps flashing"
+
+# Play: with virtual time the clock runs and the frame moves on from t = 10 s (frame 100).
+dom="$out/dom-play.html"
+chrome --virtual-time-budget=2000 --dump-dom "file://$html?t=10&play=1&speed=10" >"$dom" \
+    || fail "chromium --dump-dom ?play=1 failed"
+[ "$(attr "$dom" playing)" = 1 ] || fail "?play=1: not playing"
+[ "$(attr "$dom" frame)" -gt 100 ] || fail "?play=1: frame $(attr "$dom" frame) did not advance past 100"
+echo "viewer-chromium: ok ?t=10&play=1 -> playing, frame $(attr "$dom" frame)"
+
 shot="$out/viewer-t50.png"
 chrome --window-size=1200,900 --screenshot="$shot" "file://$html?t=50" >/dev/null \
     || fail "chromium --screenshot failed (see $out/chromium.log)"
 [ -s "$shot" ] || fail "no screenshot at $shot"
 [ "$(head -c 4 "$shot" | od -An -tx1 | tr -d ' \n')" = "89504e47" ] || fail "$shot is not a PNG"
 echo "viewer-chromium: screenshot $shot"
-echo "viewer-chromium: 5 passed, 0 failed"
+echo "viewer-chromium: 7 passed, 0 failed"

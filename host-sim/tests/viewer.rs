@@ -124,6 +124,51 @@ fn viewer_packs_every_frame_of_the_trace() {
     }
 }
 
+#[test]
+fn long_runs_are_decimated_under_5_mb() {
+    use host_sim::figures::RunInfo;
+    use host_sim::figures::trace::Sample;
+    // 2000 s of 48 robots at 0.1 s: ten times the paper's runs.
+    let (frames, robots) = (20_000, 48);
+    let samples = (0..frames * robots)
+        .map(|k| {
+            let (f, i) = ((k / robots) as f64, (k % robots) as f64);
+            Sample {
+                x_m: 10.0 * (0.001 * f + i).cos(),
+                y_m: 10.0 * (0.001 * f + i).sin(),
+                theta_rad: 0.001 * f,
+                x_d_m: i,
+                y_d_m: -i,
+                v_mps: 0.1,
+                omega_radps: 0.01,
+                omega_r_radps: 8.0,
+                omega_l_radps: 8.0,
+                frozen: k % 7 == 0,
+            }
+        })
+        .collect();
+    let trace = Trace {
+        robots,
+        t_s: (0..frames).map(|f| f as f64 * 0.1).collect(),
+        samples,
+    };
+    let info = RunInfo {
+        scenario: "long".into(),
+        seed: 1,
+        collision_radius_m: 0.3,
+        avoidance_radius_m: 1.2,
+        wheel_speed_max_radps: 48.6,
+        saturate: false,
+    };
+    let (page, kept, stride) = host_sim::viewer::page(&trace, &[], &info);
+    assert_eq!(stride, 4);
+    assert_eq!(kept, 5000);
+    assert!(page.len() < 5_000_000, "{} bytes", page.len());
+    let d = data(&page);
+    assert_eq!(d["t"][1].as_f64(), Some(0.4));
+    assert_eq!(d["trace_frames"], 20_000);
+}
+
 fn chromium() -> Option<PathBuf> {
     if let Some(p) = std::env::var_os("CHROMIUM") {
         return Some(PathBuf::from(p));
@@ -194,6 +239,28 @@ fn viewer_in_headless_chromium_opens_at_the_asked_moment() {
         assert_eq!(st["frozen"], frozen.to_string(), "?{q}: {st:?}");
         assert_eq!(st["playing"], "0");
     }
+    // Swaps flash for 1.5 s after their commit (events.csv).
+    let events = host_sim::figures::trace::load_events(&run.join("events.csv")).unwrap();
+    let o = chromium_cmd(&bin, &profile)
+        .arg("--dump-dom")
+        .arg(url("t=3"))
+        .output()
+        .unwrap();
+    let st = status(&String::from_utf8_lossy(&o.stdout));
+    let flashing = events.iter().filter(|e| (0.0..=1.5).contains(&(3.0 - e.t_s))).count();
+    assert!(flashing > 0, "paper-sim2 seed 1 swaps in the first seconds");
+    assert_eq!(st["flashing"], flashing.to_string(), "?t=3: {st:?}");
+
+    // Play: with virtual time the clock runs and the frame moves on from t = 10 s.
+    let o = chromium_cmd(&bin, &profile)
+        .args(["--virtual-time-budget=2000", "--dump-dom"])
+        .arg(url("t=10&play=1&speed=10"))
+        .output()
+        .unwrap();
+    let st = status(&String::from_utf8_lossy(&o.stdout));
+    assert_eq!(st["playing"], "1", "{st:?}");
+    assert!(st["frame"].parse::<usize>().unwrap() > 100, "did not advance: {st:?}");
+
     let shot = Path::new(env!("CARGO_TARGET_TMPDIR")).join("viewer-t50.png");
     let o = chromium_cmd(&bin, &profile)
         .arg(format!("--screenshot={}", shot.display()))

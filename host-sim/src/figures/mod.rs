@@ -212,9 +212,13 @@ fn robots_legend(n: usize, highlight: &[usize]) -> Vec<(String, Mark)> {
 
 const TIME_SERIES_PX: (u32, u32) = (960, 540);
 
-/// Every panel, in the order of the table in the module doc.
+/// Every panel, in the order of the table in the module doc; none for an
+/// empty trace (which [`Trace::parse`] never returns).
 pub fn panels(trace: &Trace, info: &RunInfo, highlight: &[usize]) -> Vec<Panel> {
     let n = trace.robots;
+    if trace.t_s.is_empty() || trace.samples.len() != n * trace.frames() {
+        return Vec::new();
+    }
     let is_black = |id: usize| highlight.contains(&id);
     // Grey first, black last, so the chosen robots are drawn on top.
     let order: Vec<usize> = (0..n)
