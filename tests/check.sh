@@ -24,3 +24,6 @@ cargo test --workspace --release
 
 step "deterministic fault simulation: 200 seeds x 120 s x 48 robots (release)"
 cargo run --release -q -p host-sim -- dst --seeds 200 --duration-s 120
+
+step "viewer in headless Chromium (installs chromium if missing)"
+./host-sim/tests/viewer-chromium.sh

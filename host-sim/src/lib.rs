@@ -10,6 +10,7 @@
 pub mod checker;
 pub mod compare;
 pub mod dst;
+pub mod figures;
 pub mod flash;
 pub mod leader;
 pub mod mcap_export;
@@ -19,6 +20,7 @@ pub mod plant;
 pub mod report;
 pub mod scenario;
 pub mod sweep;
+pub mod viewer;
 pub mod world;
 
 pub use scenario::{Scenario, ScenarioError};

@@ -35,6 +35,9 @@ enum Command {
         /// Print nothing but errors.
         #[arg(long)]
         quiet: bool,
+        /// Do not draw the figures (fig-*.png, fig-*.svg) or write viewer.html.
+        #[arg(long)]
+        no_figures: bool,
     },
     /// Run one scenario over seeds 1..=N and print the spread of its figures.
     Sweep {
@@ -117,7 +120,8 @@ fn main() -> ExitCode {
             seed,
             out,
             quiet,
-        } => run(&scenario, seed, out, quiet),
+            no_figures,
+        } => run(&scenario, seed, out, quiet, no_figures),
         Command::Sweep {
             scenario,
             seeds,
@@ -167,7 +171,13 @@ fn fresh_out_dir(s: &Scenario) -> PathBuf {
     dir
 }
 
-fn run(path: &Path, seed: Option<u64>, out: Option<PathBuf>, quiet: bool) -> Result<ExitCode, AnyError> {
+fn run(
+    path: &Path,
+    seed: Option<u64>,
+    out: Option<PathBuf>,
+    quiet: bool,
+    no_figures: bool,
+) -> Result<ExitCode, AnyError> {
     let s = load(path, seed)?;
     if !quiet {
         for w in &s.warnings {
@@ -206,8 +216,6 @@ fn run(path: &Path, seed: Option<u64>, out: Option<PathBuf>, quiet: bool) -> Res
         );
     }
     fs::write(&events_path, events).map_err(|e| format!("cannot write {}: {e}", events_path.display()))?;
-    let mcap_path = dir.join("run.mcap");
-    host_sim::mcap_export::write_mcap(&dir, &mcap_path)?;
     let summary = Summary::new(&s, &result, wall);
     let summary_path = dir.join("summary.json");
     fs::write(&summary_path, serde_json::to_string_pretty(&summary)? + "\n")
@@ -215,12 +223,21 @@ fn run(path: &Path, seed: Option<u64>, out: Option<PathBuf>, quiet: bool) -> Res
     if !quiet {
         print!("{}", summary.human());
         println!(
-            "  wrote {}, {}, {} and {}",
+            "  wrote {}, {} and {}",
             summary_path.display(),
             trace_path.display(),
-            events_path.display(),
-            mcap_path.display()
+            events_path.display()
         );
+    }
+    // Figures, viewer and MCAP are all derived from the files just written.
+    if !no_figures {
+        let report = host_sim::figures::write_all(&dir, &s)?;
+        let mcap_path = dir.join("run.mcap");
+        host_sim::mcap_export::write_mcap(&dir, &mcap_path)?;
+        if !quiet {
+            println!("  {report}");
+            println!("  wrote {} (open in Foxglove)", mcap_path.display());
+        }
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -343,6 +360,7 @@ fn compare(seeds: u64, out: Option<PathBuf>, scenarios: &Path) -> Result<ExitCod
     fs::write(dir.join("compare.md"), &md).map_err(|e| format!("cannot write compare.md: {e}"))?;
     fs::write(dir.join("compare.json"), serde_json::to_string_pretty(&c)? + "\n")
         .map_err(|e| format!("cannot write compare.json: {e}"))?;
+    host_sim::figures::compare_chart::write(&dir, &c)?;
     println!(
         "\nwrote {} and {}",
         dir.join("compare.md").display(),
