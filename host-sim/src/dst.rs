@@ -13,7 +13,13 @@
 //! - crashes at durable writes: torn writes (power lost mid-write: the slot
 //!   holds a prefix) and crashes just after a write, before the robot learns it
 //!   finished (so "persist" and "send" are separated);
-//! - 0–2 permanent robot failures during the safety phase.
+//! - 0–2 permanent robot failures during the safety phase. A failed robot is
+//!   taken off the floor (see `World::kill`); its flash and goal remain.
+//!
+//! The base scenario is `paper-sim3`, the paper's platform with saturated
+//! wheels: without the limit, robots reach 10 m/s and a discrete-time step can
+//! carry a pair through the steep APF wall (seen once in 200 seeds), which is
+//! not what this test is about.
 //!
 //! # A partner that died for good while we were in doubt
 //!
@@ -278,23 +284,10 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
         .filter(|&i| !world.alive()[i])
         .map(|i| [world.plants()[i].x_m, world.plants()[i].y_m])
         .collect();
-    let big_r = s.control.avoidance_radius_m as f64;
     let blocked_ids: Vec<usize> = blocked.clone();
     // Left out of the convergence check, and counted: a live robot blocked by
-    // a dead decider (it tracks a goal it may no longer own); one whose goal
-    // lies within R of a dead robot's body (unreachable); and one held in a
-    // dead robot's avoidance region, which with its goal behind the body is the
-    // saddle of Proposition 1: the paper's controller has no procedure to leave
-    // it ("requires a special procedure ... not discussed here", Section 3).
-    let near = |p: [f64; 2], d: &[f64; 2], r: f64| ((p[0] - d[0]).powi(2) + (p[1] - d[1]).powi(2)).sqrt() < r;
-    let skip = |i: usize| {
-        let g = world.goal_position_now(world.robots()[i].owned_goal().index());
-        let p = [world.plants()[i].x_m, world.plants()[i].y_m];
-        blocked_ids.contains(&i)
-            || dead_positions
-                .iter()
-                .any(|d| near(g, d, big_r + 0.3) || near(p, d, big_r))
-    };
+    // a dead decider tracks a goal it may no longer own (module doc).
+    let skip = |i: usize| blocked_ids.contains(&i);
     let excluded = (0..n).filter(|&i| world.alive()[i] && skip(i)).count();
     let worst = world.worst_live_error(&skip);
     let final_err = worst.map_or(0.0, |(_, e)| e);
@@ -303,7 +296,7 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
         let g = world.goal_position_now(world.robots()[i].owned_goal().index());
         let frozen = world.outputs().get(i).is_some_and(|o| o.frozen);
         format!(
-            "robot {i} ends {e:.2} m from its goal (bound 0.5 m): at ({:.2}, {:.2}), goal ({:.2}, {:.2}), frozen {frozen}, dead robots at {dead_positions:?}",
+            "robot {i} ends {e:.2} m from its goal (bound 0.5 m): at ({:.2}, {:.2}), goal ({:.2}, {:.2}), frozen {frozen}, dead robots (off the floor) were at {dead_positions:?}",
             p.x_m, p.y_m, g[0], g[1]
         )
     });
@@ -525,7 +518,7 @@ pub struct DstTotals {
     pub blocked_by_dead_decider: u64,
     /// Committed swaps.
     pub goal_swaps: u64,
-    /// Live robots left out of the convergence check (blocked, or at a dead robot).
+    /// Live robots left out of the convergence check (blocked by a dead decider).
     pub excluded_from_convergence: u64,
     /// Swaps that raised the true squared-error sum (stale votes; not failures).
     pub stale_position_increases: u64,
@@ -559,7 +552,7 @@ impl DstTotals {
         let f = &self.faults;
         let violations: u64 = self.failures.iter().map(|(_, c)| c).sum();
         format!(
-            "dst: {} seeds, {:.0} s simulated; faults: lost {}, duplicated {}, delayed {}, partitions {} ({} frames cut), reboots {}, torn writes {}, crashes after write {}, permanent failures {}; violations: {} in {} seeds; max in doubt {:.2} s ({:.2} s after heal, bound {} s), {} blocked by a dead decider, {} live robots held at a dead robot left out of the convergence check; {} swaps, {} raised the true error sum",
+            "dst: {} seeds, {:.0} s simulated; faults: lost {}, duplicated {}, delayed {}, partitions {} ({} frames cut), reboots {}, torn writes {}, crashes after write {}, permanent failures {}; violations: {} in {} seeds; max in doubt {:.2} s ({:.2} s after heal, bound {} s), {} blocked by a dead decider, {} live robots left out of the convergence check; {} swaps, {} raised the true error sum",
             self.seeds,
             self.sim_time_s,
             f.lost,

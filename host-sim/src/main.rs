@@ -93,7 +93,7 @@ enum Command {
         #[arg(long)]
         seed: Option<u64>,
         /// Base scenario (the swarm, controller and protocol settings).
-        #[arg(long, default_value = "scenarios/paper-sim2.toml")]
+        #[arg(long, default_value = "scenarios/paper-sim3.toml")]
         scenario: PathBuf,
         /// Write dst.json (every seed's report) into this folder.
         #[arg(long)]

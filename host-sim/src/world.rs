@@ -161,7 +161,8 @@ pub struct PersistFaults {
 /// The simulated swarm.
 pub struct World {
     /// False for robots that failed for good: they no longer step, send or
-    /// receive, but their body and their flash remain.
+    /// receive, and their body is taken off the floor (no longer sensed, so
+    /// not an obstacle); their flash, and the goal it owns, remain.
     alive: Vec<bool>,
     /// Crash injection at durable writes, if enabled.
     persist_faults: Option<PersistFaults>,
@@ -360,7 +361,11 @@ impl World {
         }
     }
 
-    /// Marks robot `i` as failed for good (see the `alive` field).
+    /// Marks robot `i` as failed for good (see the `alive` field). Its body
+    /// is removed from the arena: a static wreck in the formation would put
+    /// its neighbours in the saddle of Proposition 1, which the paper's
+    /// controller cannot leave, and the fault simulation is about the
+    /// protocol's handling of the failure, not about that known limit.
     pub fn kill(&mut self, i: usize) {
         if let Some(a) = self.alive.get_mut(i) {
             *a = false;
@@ -485,8 +490,10 @@ impl World {
             s.neighbours.clear();
         }
         let n = self.plants.len();
-        for i in 0..n {
-            for j in i + 1..n {
+        // A robot that failed for good is taken off the floor: nobody senses
+        // it and it takes no part in the distance checks (see `kill`).
+        for i in (0..n).filter(|&i| self.alive[i]) {
+            for j in (i + 1..n).filter(|&j| self.alive[j]) {
                 let (a, b) = (self.plants[i], self.plants[j]);
                 let d2 = (a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2);
                 self.metrics.pair(i, j, d2.sqrt());

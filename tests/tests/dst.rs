@@ -6,7 +6,7 @@ use swarm_tests::shipped;
 
 #[test]
 fn same_seed_gives_same_trace_hash_and_report() {
-    let base = shipped("paper-sim2");
+    let base = shipped("paper-sim3");
     let a = run_seed(&base, 7, 20.0);
     let b = run_seed(&base, 7, 20.0);
     assert_eq!(a.trace_hash, b.trace_hash);
@@ -31,7 +31,7 @@ fn fault_rates_are_drawn_from_the_seed_within_their_ranges() {
 
 #[test]
 fn short_sweep_holds_every_invariant_and_injects_every_fault() {
-    let base = shipped("paper-sim2");
+    let base = shipped("paper-sim3");
     let mut injected = host_sim::dst::DstTotals::default();
     for seed in 1..=6 {
         let r = run_seed(&base, seed, 40.0);
