@@ -47,6 +47,7 @@ pub mod freeze;
 pub mod math;
 pub mod neighbours;
 pub mod params;
+pub mod replay;
 pub mod tracking;
 pub mod types;
 pub mod wheels;
