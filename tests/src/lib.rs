@@ -20,3 +20,5 @@ pub fn inline(text: &str) -> Scenario {
         Err(e) => panic!("{e}"),
     }
 }
+
+pub mod mcu;

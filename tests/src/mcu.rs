@@ -1,0 +1,325 @@
+//! The host side of the MCU image (`firmware/mcu`): records the tape the image
+//! replays, replays it on the host, and compares the target's output stream
+//! with the host's.
+//!
+//! The tape is one robot of `scenarios/paper-sim2.toml` over the first
+//! [`TAPE_SECONDS`] seconds, recorded with `World::tap`. Recording also checks
+//! that replaying the tape on the host reproduces, bit for bit, the wheel
+//! speeds the robot produced inside the simulation, so a tape cannot silently
+//! describe a different robot.
+
+use crate::shipped;
+use firmware::agent::{Robot, Schedule};
+use firmware::replay::{self, Digest, Emit, Harness, OutRecord, Sink, Tape, TapeError, TapeEvent};
+use firmware::{Point, Pose, Sensors, Wheels};
+use host_sim::World;
+use host_sim::world::TapEvent;
+use protocol::RobotId;
+use std::path::PathBuf;
+
+/// The robot of paper-sim2 whose inputs are recorded.
+pub const TAPE_ROBOT: usize = 5;
+/// Seconds recorded.
+pub const TAPE_SECONDS: f64 = 4.0;
+/// Goal capacity of the MCU image's agent (`Robot<MCU_GOALS>`).
+pub const MCU_GOALS: usize = 64;
+
+/// Where the committed tape lives.
+pub fn tape_path() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../firmware/mcu/tape/paper-sim2.tape")
+}
+
+/// A sink that keeps every encoded output record.
+#[derive(Default)]
+struct Collect {
+    records: Vec<Vec<u8>>,
+}
+
+impl Sink for Collect {
+    fn output(&mut self, record: &[u8]) {
+        self.records.push(record.to_vec());
+    }
+}
+
+impl<const G: usize> Harness<G> for Collect {}
+
+/// Replays `tape` on the host with the MCU's goal capacity; returns every
+/// encoded output record and the summary.
+pub fn host_replay(tape: &[u8]) -> Result<(Vec<Vec<u8>>, replay::Summary), TapeError> {
+    let tape = Tape::parse(tape)?;
+    let mut robot: Robot<MCU_GOALS> = tape.header.boot()?;
+    let mut sensors = Sensors::new(Pose::default());
+    let mut sink = Collect::default();
+    let summary = replay::replay(&tape, &mut robot, &mut sensors, &mut sink)?;
+    Ok((sink.records, summary))
+}
+
+/// Records the tape: runs paper-sim2 for [`TAPE_SECONDS`] with robot
+/// [`TAPE_ROBOT`] tapped, encodes what it was given, replays that on the host
+/// and appends the End event with the host's output count and digest.
+pub fn record_tape() -> Result<Vec<u8>, String> {
+    let s = shipped("paper-sim2");
+    let mut w = World::new(s.clone()).map_err(|e| e.to_string())?;
+    let i = TAPE_ROBOT;
+    let record = w
+        .records()
+        .get(i)
+        .copied()
+        .flatten()
+        .ok_or("robot has no boot record")?;
+    w.tap(i);
+    let steps = (TAPE_SECONDS * 1e6 / s.dt.micros as f64).round() as u64;
+    let mut world_wheels: Vec<Wheels> = Vec::new();
+    for _ in 0..steps {
+        w.step();
+        world_wheels.push(w.outputs()[i].wheels);
+    }
+    // As `World::boot` builds every robot.
+    let schedule = Schedule {
+        enabled: s.exchange.enabled,
+        period: s.exchange.period,
+        roster: s.robots as u16,
+        seed: (s.seed as u32) ^ ((s.seed >> 32) as u32),
+    };
+    let goals: Vec<Point> = s
+        .goals
+        .iter()
+        .map(|d| Point {
+            x_m: d[0] as f32,
+            y_m: d[1] as f32,
+        })
+        .collect();
+    let mut tape = Vec::new();
+    let mut out = |b: &[u8]| tape.extend_from_slice(b);
+    let e = |e: TapeError| e.to_string();
+    replay::write::header(
+        &mut out,
+        RobotId(i as u16),
+        &schedule,
+        &s.control,
+        &s.platform,
+        &s.exchange.swap,
+        protocol::Instant::ZERO,
+        &record,
+        &goals,
+    )
+    .map_err(e)?;
+    for ev in w.tapped() {
+        match ev {
+            TapEvent::BeginTick { now, pose, leader } => replay::write::begin_tick(&mut out, *now, pose, leader),
+            TapEvent::Frame { now, from, bytes } => replay::write::frame(&mut out, *now, *from, bytes).map_err(e)?,
+            TapEvent::Drain { now } => replay::write::drain(&mut out, *now),
+            TapEvent::Control { now, pose, neighbours } => {
+                replay::write::control(&mut out, *now, pose, neighbours).map_err(e)?
+            }
+        }
+    }
+    // Provisional End so the tape parses; replaced below.
+    let body_len = tape.len();
+    replay::write::end(&mut |b: &[u8]| tape.extend_from_slice(b), 0, 0);
+    let (records, summary) = host_replay(&tape).map_err(e)?;
+    let replay_wheels: Vec<Wheels> = records
+        .iter()
+        .filter_map(|r| match OutRecord::decode(r) {
+            Ok((
+                OutRecord::Control {
+                    right_radps,
+                    left_radps,
+                    ..
+                },
+                _,
+            )) => Some(Wheels {
+                right_radps,
+                left_radps,
+            }),
+            _ => None,
+        })
+        .collect();
+    let same = replay_wheels.len() == world_wheels.len()
+        && replay_wheels.iter().zip(&world_wheels).all(|(a, b)| {
+            a.right_radps.to_bits() == b.right_radps.to_bits() && a.left_radps.to_bits() == b.left_radps.to_bits()
+        });
+    if !same {
+        return Err(format!(
+            "replaying the tape does not reproduce the simulated robot's wheel speeds ({} vs {} steps)",
+            replay_wheels.len(),
+            world_wheels.len()
+        ));
+    }
+    tape.truncate(body_len);
+    replay::write::end(
+        &mut |b: &[u8]| tape.extend_from_slice(b),
+        summary.outputs,
+        summary.digest,
+    );
+    Ok(tape)
+}
+
+/// Facts about a tape, for the report.
+#[derive(Debug, Clone, Default)]
+pub struct TapeFacts {
+    /// Bytes.
+    pub bytes: usize,
+    /// Events, End excluded.
+    pub events: usize,
+    /// Control steps.
+    pub control_steps: usize,
+    /// Frames received.
+    pub frames_in: usize,
+    /// Largest number of neighbours inside the avoidance radius in one step.
+    pub max_in_region: usize,
+    /// Mean number of neighbours inside the avoidance radius per step.
+    pub mean_in_region: f64,
+    /// Simulated seconds covered.
+    pub seconds: f64,
+}
+
+/// Counts what a tape contains.
+pub fn tape_facts(bytes: &[u8]) -> Result<TapeFacts, TapeError> {
+    let tape = Tape::parse(bytes)?;
+    let big_r = tape.header.params.avoidance_radius_m;
+    let mut f = TapeFacts {
+        bytes: bytes.len(),
+        ..TapeFacts::default()
+    };
+    let (mut in_region_sum, mut last_us) = (0usize, 0u64);
+    for ev in tape.events() {
+        match ev? {
+            TapeEvent::Control { now, pose, neighbours } => {
+                f.control_steps += 1;
+                let k = neighbours
+                    .iter()
+                    .filter(|p| (p.x_m - pose.x_m).hypot(p.y_m - pose.y_m) < big_r)
+                    .count();
+                f.max_in_region = f.max_in_region.max(k);
+                in_region_sum += k;
+                last_us = now.micros;
+            }
+            TapeEvent::Frame { .. } => f.frames_in += 1,
+            TapeEvent::End { .. } => break,
+            _ => {}
+        }
+        f.events += 1;
+    }
+    f.mean_in_region = in_region_sum as f64 / f.control_steps.max(1) as f64;
+    f.seconds = last_us as f64 * 1e-6;
+    Ok(f)
+}
+
+/// The output records in a QEMU log: every line `O <hex>`.
+pub fn parse_target_log(log: &str) -> Result<Vec<Vec<u8>>, String> {
+    let mut out = Vec::new();
+    for (n, line) in log.lines().enumerate() {
+        let Some(hex) = line.strip_prefix("O ") else {
+            continue;
+        };
+        let hex = hex.trim();
+        if hex.len() % 2 != 0 {
+            return Err(format!("line {}: odd hex length", n + 1));
+        }
+        let bytes: Result<Vec<u8>, _> = (0..hex.len())
+            .step_by(2)
+            .map(|k| u8::from_str_radix(&hex[k..k + 2], 16))
+            .collect();
+        out.push(bytes.map_err(|e| format!("line {}: {e}", n + 1))?);
+    }
+    Ok(out)
+}
+
+/// How the target's output stream compares with the host's.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Comparison {
+    /// Records on the host.
+    pub host_records: usize,
+    /// Records from the target.
+    pub target_records: usize,
+    /// Control records compared.
+    pub control_steps: usize,
+    /// Records whose bytes differ.
+    pub differing_records: usize,
+    /// Largest |ω_target − ω_host| over both wheels and all steps, rad/s.
+    pub max_abs_diff_radps: f64,
+    /// Largest difference in units in the last place.
+    pub max_ulps: u32,
+    /// Non-control records (frames, persists, events, frame results) that differ.
+    pub differing_protocol_records: usize,
+    /// The first difference, described.
+    pub first_difference: Option<String>,
+}
+
+impl Comparison {
+    /// True when both streams are byte-identical.
+    pub fn identical(&self) -> bool {
+        self.host_records == self.target_records && self.differing_records == 0
+    }
+}
+
+fn ulps(a: f32, b: f32) -> u32 {
+    // Map the sign-magnitude bit pattern onto a monotone integer line.
+    let key = |x: f32| {
+        let i = x.to_bits() as i32;
+        if i < 0 { i32::MIN - i } else { i }
+    };
+    (key(a) as i64 - key(b) as i64).unsigned_abs().min(u32::MAX as u64) as u32
+}
+
+/// Compares two output streams record by record.
+pub fn compare(host: &[Vec<u8>], target: &[Vec<u8>]) -> Comparison {
+    let mut c = Comparison {
+        host_records: host.len(),
+        target_records: target.len(),
+        ..Comparison::default()
+    };
+    for (k, (h, t)) in host.iter().zip(target).enumerate() {
+        let parsed = (OutRecord::decode(h), OutRecord::decode(t));
+        if let (
+            Ok((
+                OutRecord::Control {
+                    right_radps: hr,
+                    left_radps: hl,
+                    ..
+                },
+                _,
+            )),
+            Ok((
+                OutRecord::Control {
+                    right_radps: tr,
+                    left_radps: tl,
+                    ..
+                },
+                _,
+            )),
+        ) = parsed
+        {
+            c.control_steps += 1;
+            for (a, b) in [(hr, tr), (hl, tl)] {
+                c.max_abs_diff_radps = c.max_abs_diff_radps.max((a as f64 - b as f64).abs());
+                c.max_ulps = c.max_ulps.max(ulps(a, b));
+            }
+        } else if h != t {
+            c.differing_protocol_records += 1;
+        }
+        if h != t {
+            c.differing_records += 1;
+            if c.first_difference.is_none() {
+                c.first_difference = Some(format!("record {k}: host {:?} target {:?}", parsed.0, parsed.1));
+            }
+        }
+    }
+    if c.host_records != c.target_records && c.first_difference.is_none() {
+        c.first_difference = Some(format!(
+            "host produced {} records, target {}",
+            c.host_records, c.target_records
+        ));
+    }
+    c
+}
+
+/// The digest of a stream of encoded records, as the image computes it.
+pub fn digest(records: &[Vec<u8>]) -> u64 {
+    let mut d = Digest::new();
+    for r in records {
+        d.emit(r);
+    }
+    d.0
+}
