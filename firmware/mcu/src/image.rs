@@ -1,0 +1,434 @@
+//! The bare-metal image: reset, replay, benchmark, report, exit.
+//!
+//! # What it prints (semihosting stdout), one fact a line
+//!
+//! ```text
+//! I maths=libm goals=64 tape_bytes=55850        configuration
+//! O <hex>                                       one encoded OutRecord, in order
+//! S events=… controls=… outputs=… digest=0x… expected_outputs=… expected_digest=0x… match=1
+//! B layout=spread step=0 in_region=47 frozen=1 fault=0   one benchmark step
+//! K stack_used=… stack_region=…                 stack high-water mark, bytes
+//! END ok | END mismatch | END error <what>
+//! ```
+//!
+//! # Instruction-count probes
+//!
+//! `probe_begin` and the `probe_end_*` functions do nothing but store a tag;
+//! they exist so that a QEMU TCG plugin (`plugin/insn_probe.c`) can count the
+//! instructions executed between the entry of `probe_begin` and the entry of
+//! a `probe_end_*`. Each has its own tag so the linker cannot fold them into
+//! one address. `probe_end_empty` measures the probes' own overhead.
+
+use core::hint::black_box;
+use core::panic::PanicInfo;
+use core::sync::atomic::{AtomicU32, Ordering, compiler_fence};
+use cortex_m_rt::{ExceptionFrame, entry, exception};
+use cortex_m_semihosting::{debug, hio};
+use firmware::agent::Robot;
+use firmware::replay::{self, Harness, Sink, Tape, TapeError, TapeEvent};
+use firmware::{LeaderState, Output, Point, Pose, Sensors, math};
+use protocol::{Duration, Instant};
+
+/// Goal capacity of the agent on the MCU: paper-sim2 has 48 goals.
+const GOALS: usize = 64;
+
+/// Neighbours placed inside the avoidance region for the step benchmark.
+const BENCH_NEIGHBOURS: usize = 47;
+
+/// Steps timed per benchmark layout (the first one enters the freeze).
+const BENCH_STEPS: u64 = 4;
+
+const TAPE_LEN: usize = include_bytes!("../tape/paper-sim2.tape").len();
+
+/// The recorded inputs, in their own linker section (`memory.x`): test data,
+/// kept apart from the product's flash budget.
+#[unsafe(link_section = ".tape")]
+static TAPE: [u8; TAPE_LEN] = *include_bytes!("../tape/paper-sim2.tape");
+
+/// The backend of `firmware::math`, as built.
+const MATHS: &str = if cfg!(feature = "micromath") { "micromath" } else { "libm" };
+
+/// With libm the target must reproduce the host's outputs bit for bit. With
+/// micromath it cannot (the host's reference replay uses libm), so the digest
+/// is reported but not required to match.
+const EXACT: bool = !cfg!(feature = "micromath");
+
+// ---------------------------------------------------------------- probes
+
+static PROBE_TAG: AtomicU32 = AtomicU32::new(0);
+
+macro_rules! probe {
+    ($name:ident, $tag:literal) => {
+        #[doc = concat!("Instruction-count probe, tag ", stringify!($tag), " (module doc).")]
+        #[unsafe(no_mangle)]
+        #[inline(never)]
+        pub extern "C" fn $name() {
+            compiler_fence(Ordering::SeqCst);
+            PROBE_TAG.store($tag, Ordering::Relaxed);
+            compiler_fence(Ordering::SeqCst);
+        }
+    };
+}
+
+probe!(probe_begin, 1);
+probe!(probe_end_empty, 2);
+probe!(probe_end_replay_step, 3);
+probe!(probe_end_step47_spread, 4);
+probe!(probe_end_step47_inner, 5);
+probe!(probe_end_step47_coincident, 6);
+probe!(probe_end_exp, 7);
+probe!(probe_end_sqrt, 8);
+
+/// The step function: one control step of the agent (`Robot::control`, that
+/// is `Controller::step`, eqs. 3-16 and 41-43). Never inlined, so that the
+/// panic-site analysis in check.sh can start its call graph here.
+#[unsafe(no_mangle)]
+#[inline(never)]
+pub fn mcu_control_step(robot: &mut Robot<GOALS>, now: Instant, sensors: &Sensors) -> Output {
+    robot.control(now, sensors)
+}
+
+// ---------------------------------------------------------------- output
+
+/// Line-buffered text over semihosting, without `core::fmt`.
+struct Out {
+    stream: Option<hio::HostStream>,
+    line: [u8; 160],
+    len: usize,
+}
+
+impl Out {
+    fn new() -> Self {
+        Out {
+            stream: hio::hstdout().ok(),
+            line: [0; 160],
+            len: 0,
+        }
+    }
+
+    fn flush(&mut self) {
+        if let (Some(s), Some(bytes)) = (self.stream.as_mut(), self.line.get(..self.len)) {
+            let _ = s.write_all(bytes);
+        }
+        self.len = 0;
+    }
+
+    fn byte(&mut self, b: u8) {
+        if self.len >= self.line.len() {
+            self.flush();
+        }
+        if let Some(slot) = self.line.get_mut(self.len) {
+            *slot = b;
+            self.len += 1;
+        }
+    }
+
+    fn str(&mut self, s: &str) -> &mut Self {
+        for b in s.bytes() {
+            self.byte(b);
+        }
+        self
+    }
+
+    fn dec(&mut self, mut v: u64) -> &mut Self {
+        let mut digits = [0u8; 20];
+        let mut n = 0;
+        loop {
+            if let Some(d) = digits.get_mut(n) {
+                *d = b'0' + (v % 10) as u8;
+            }
+            n += 1;
+            v /= 10;
+            if v == 0 || n >= digits.len() {
+                break;
+            }
+        }
+        for k in (0..n).rev() {
+            self.byte(digits.get(k).copied().unwrap_or(b'?'));
+        }
+        self
+    }
+
+    fn hex_bytes(&mut self, bytes: &[u8]) -> &mut Self {
+        const HEX: &[u8; 16] = b"0123456789abcdef";
+        for b in bytes {
+            self.byte(HEX[(b >> 4) as usize]);
+            self.byte(HEX[(b & 15) as usize]);
+        }
+        self
+    }
+
+    fn hex64(&mut self, v: u64) -> &mut Self {
+        self.str("0x").hex_bytes(&v.to_be_bytes())
+    }
+
+    fn end(&mut self) {
+        self.byte(b'\n');
+        self.flush();
+    }
+}
+
+// ---------------------------------------------------------------- replay
+
+/// The image's side of the replay: outputs go out as `O <hex>` lines, and the
+/// control step is bracketed by probes.
+struct Mcu<'o> {
+    out: &'o mut Out,
+}
+
+impl Sink for Mcu<'_> {
+    fn output(&mut self, record: &[u8]) {
+        self.out.str("O ").hex_bytes(record).end();
+    }
+}
+
+impl Harness<GOALS> for Mcu<'_> {
+    fn control(&mut self, robot: &mut Robot<GOALS>, now: Instant, sensors: &Sensors) -> Output {
+        probe_begin();
+        let out = mcu_control_step(robot, now, sensors);
+        probe_end_replay_step();
+        out
+    }
+}
+
+fn error_name(e: TapeError) -> &'static str {
+    match e {
+        TapeError::Truncated { .. } => "tape truncated",
+        TapeError::NotATape => "not a tape",
+        TapeError::BadTag { .. } => "bad event tag",
+        TapeError::TooLong { .. } => "length too large",
+        TapeError::BadRecord => "bad boot record",
+        TapeError::NoEnd => "no End event",
+        TapeError::Agent(_) => "agent rejects configuration",
+        TapeError::DrainUnbounded => "unbounded drain",
+    }
+}
+
+// ---------------------------------------------------------------- benchmark
+
+/// Where the 47 benchmark neighbours sit, all inside the avoidance radius R.
+#[derive(Clone, Copy)]
+enum Layout {
+    /// Distances spread evenly over [r + margin, R): the regular APF branch.
+    Spread,
+    /// Distances in (0, r + margin): the held-gradient branch (`firmware::apf`).
+    Inner,
+    /// On top of the robot: the fallback direction, which costs a sin/cos each.
+    Coincident,
+}
+
+impl Layout {
+    fn name(self) -> &'static str {
+        match self {
+            Layout::Spread => "spread",
+            Layout::Inner => "inner",
+            Layout::Coincident => "coincident",
+        }
+    }
+
+    /// Distance of neighbour k of n from the robot.
+    fn distance_m(self, k: usize, n: usize, floor_m: f32, big_r_m: f32) -> f32 {
+        let f = (k as f32 + 0.5) / n as f32;
+        match self {
+            Layout::Spread => floor_m + (big_r_m - floor_m) * f,
+            Layout::Inner => floor_m * f,
+            Layout::Coincident => 0.0,
+        }
+    }
+
+    fn end_probe(self) {
+        match self {
+            Layout::Spread => probe_end_step47_spread(),
+            Layout::Inner => probe_end_step47_inner(),
+            Layout::Coincident => probe_end_step47_coincident(),
+        }
+    }
+}
+
+/// Times one control step with 47 neighbours in the avoidance region, for
+/// each layout, with the robot and leader of the tape's first tick.
+fn bench(tape: &Tape<'_>, out: &mut Out, sensors: &mut Sensors) -> Result<(), TapeError> {
+    let (mut t0, mut pose, mut leader) = (Instant::ZERO, Pose::default(), LeaderState::default());
+    if let Some(Ok(TapeEvent::BeginTick { now, pose: p, leader: l })) = tape.events().next() {
+        (t0, pose, leader) = (now, p, l);
+    }
+    let params = tape.header.params;
+    let floor_m = params.collision_radius_m + params.apf_inner_margin_m;
+    let big_r = params.avoidance_radius_m;
+    // The golden angle spreads the neighbours evenly around the robot.
+    let golden_rad = 2.399_963_2_f32;
+    for layout in [Layout::Spread, Layout::Inner, Layout::Coincident] {
+        // A fresh robot per layout, so that each starts outside the freeze.
+        let mut robot: Robot<GOALS> = tape.header.boot()?;
+        robot.begin_tick(t0, &pose, &leader);
+        for step in 0..BENCH_STEPS {
+            sensors.pose = pose;
+            sensors.neighbours.clear();
+            for k in 0..BENCH_NEIGHBOURS {
+                let l = layout.distance_m(k, BENCH_NEIGHBOURS, floor_m, big_r);
+                let (s, c) = math::sin_cos(k as f32 * golden_rad + step as f32 * 0.1);
+                let p = Point {
+                    x_m: pose.x_m + l * c,
+                    y_m: pose.y_m + l * s,
+                };
+                sensors.neighbours.insert(pose.position(), p);
+            }
+            let in_region = sensors
+                .neighbours
+                .iter()
+                .filter(|p| {
+                    let (dx, dy) = (p.x_m - pose.x_m, p.y_m - pose.y_m);
+                    dx * dx + dy * dy < big_r * big_r
+                })
+                .count();
+            let now = t0 + Duration::from_millis(10 * step);
+            probe_begin();
+            let o = mcu_control_step(black_box(&mut robot), black_box(now), black_box(sensors));
+            layout.end_probe();
+            let o = black_box(o);
+            out.str("B layout=")
+                .str(layout.name())
+                .str(" step=")
+                .dec(step)
+                .str(" in_region=")
+                .dec(in_region as u64)
+                .str(" frozen=")
+                .dec(o.frozen as u64)
+                .str(" fault=")
+                .dec(o.fault.is_some() as u64)
+                .end();
+        }
+    }
+    for _ in 0..4 {
+        probe_begin();
+        probe_end_empty();
+    }
+    // exp over the exponents eq. (3) produces: (l − r)/(l − R) ≤ −0.0112 on
+    // [r + margin, R); sqrt over the squared distances l² of eq. (8).
+    for k in 0..16 {
+        let z = black_box(-0.0112 - k as f32 * 1.5);
+        probe_begin();
+        let y = math::exp(z);
+        probe_end_exp();
+        black_box(y);
+        let l2 = black_box(0.0961 + k as f32 * 0.09);
+        probe_begin();
+        let y = math::sqrt(l2);
+        probe_end_sqrt();
+        black_box(y);
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------- stack
+
+/// Bytes of stack ever used: cortex-m-rt's `paint-stack` filled the region
+/// between `_stack_end` (the end of the statics) and `_stack_start` (the top
+/// of RAM) with 0xCCCC_CCCC at reset; the lowest word that no longer holds
+/// the paint marks the deepest the stack went. Returns (used, region size).
+fn stack_high_water() -> (usize, usize) {
+    unsafe extern "C" {
+        static _stack_start: u32;
+        static _stack_end: u32;
+    }
+    let top = &raw const _stack_start as usize;
+    let bottom = &raw const _stack_end as usize;
+    let mut at = bottom;
+    while at < top {
+        // SAFETY: `at` is word aligned (both symbols are, link.x asserts it)
+        // and lies in [_stack_end, _stack_start), RAM owned by the stack.
+        let word = unsafe { core::ptr::read_volatile(at as *const u32) };
+        if word != 0xCCCC_CCCC {
+            break;
+        }
+        at += 4;
+    }
+    (top - at, top - bottom)
+}
+
+// ---------------------------------------------------------------- main
+
+fn run(out: &mut Out) -> Result<bool, TapeError> {
+    let bytes: &[u8] = black_box(&TAPE[..]);
+    out.str("I maths=")
+        .str(MATHS)
+        .str(" goals=")
+        .dec(GOALS as u64)
+        .str(" tape_bytes=")
+        .dec(bytes.len() as u64)
+        .end();
+    let tape = Tape::parse(bytes)?;
+    let mut sensors = Sensors::new(Pose::default());
+    let mut robot: Robot<GOALS> = tape.header.boot()?;
+    let s = replay::replay(&tape, &mut robot, &mut sensors, &mut Mcu { out })?;
+    out.str("S events=")
+        .dec(s.events as u64)
+        .str(" controls=")
+        .dec(s.control_steps as u64)
+        .str(" outputs=")
+        .dec(s.outputs as u64)
+        .str(" digest=")
+        .hex64(s.digest)
+        .str(" expected_outputs=")
+        .dec(s.expected_outputs as u64)
+        .str(" expected_digest=")
+        .hex64(s.expected_digest)
+        .str(" match=")
+        .dec(s.matches() as u64)
+        .end();
+    bench(&tape, out, &mut sensors)?;
+    Ok(s.matches())
+}
+
+#[entry]
+fn main() -> ! {
+    let mut out = Out::new();
+    let ok = match run(&mut out) {
+        Ok(matched) if matched || !EXACT => {
+            let (used, region) = stack_high_water();
+            out.str("K stack_used=")
+                .dec(used as u64)
+                .str(" stack_region=")
+                .dec(region as u64)
+                .end();
+            out.str("END ok").end();
+            true
+        }
+        Ok(_) => {
+            out.str("END mismatch").end();
+            false
+        }
+        Err(e) => {
+            out.str("END error ").str(error_name(e)).end();
+            false
+        }
+    };
+    exit(ok)
+}
+
+fn exit(ok: bool) -> ! {
+    debug::exit(if ok { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
+    // Only reached if the debugger lets the program continue.
+    loop {
+        cortex_m::asm::wfi();
+    }
+}
+
+#[panic_handler]
+fn panic(_: &PanicInfo) -> ! {
+    // No formatting here: it would pull core::fmt into the image.
+    Out::new().str("END panic").end();
+    exit(false)
+}
+
+#[exception]
+unsafe fn HardFault(_frame: &ExceptionFrame) -> ! {
+    Out::new().str("END hardfault").end();
+    exit(false)
+}
+
+#[exception]
+unsafe fn DefaultHandler(_irq: i16) {
+    Out::new().str("END unexpected exception").end();
+    exit(false)
+}
