@@ -64,7 +64,10 @@ macro_rules! probe {
         #[inline(never)]
         pub extern "C" fn $name() {
             compiler_fence(Ordering::SeqCst);
-            PROBE_TAG.store($tag, Ordering::Relaxed);
+            // A volatile store cannot be removed, and its distinct tag keeps
+            // the linker from folding the probes into one address.
+            // SAFETY: the pointer comes from a live static atomic.
+            unsafe { PROBE_TAG.as_ptr().write_volatile($tag) };
             compiler_fence(Ordering::SeqCst);
         }
     };
@@ -78,6 +81,9 @@ probe!(probe_end_step47_inner, 5);
 probe!(probe_end_step47_coincident, 6);
 probe!(probe_end_exp, 7);
 probe!(probe_end_sqrt, 8);
+probe!(probe_end_expm1, 9);
+probe!(probe_end_sin_cos, 10);
+probe!(probe_end_wrap_angle, 11);
 
 /// The step function: one control step of the agent (`Robot::control`, that
 /// is `Controller::step`, eqs. 3-16 and 41-43). Never inlined, so that the
@@ -310,6 +316,19 @@ fn bench(tape: &Tape<'_>, out: &mut Out, sensors: &mut Sensors) -> Result<(), Ta
         probe_begin();
         let y = math::exp(z);
         probe_end_exp();
+        black_box(y);
+        probe_begin();
+        let y = math::expm1(z);
+        probe_end_expm1();
+        black_box(y);
+        let a = black_box(-3.1 + k as f32 * 0.41);
+        probe_begin();
+        let y = math::sin_cos(a);
+        probe_end_sin_cos();
+        black_box(y);
+        probe_begin();
+        let y = math::wrap_angle(a * 2.0);
+        probe_end_wrap_angle();
         black_box(y);
         let l2 = black_box(0.0961 + k as f32 * 0.09);
         probe_begin();
