@@ -81,10 +81,25 @@ impl Apf {
         }
         let l = if l_m < self.floor_m { self.floor_m } else { l_m };
         let z = self.exponent(l);
-        let b = math::exp(z);
-        let one_minus_b = -math::expm1(z);
+        let (b, one_minus_b) = Self::b_and_one_minus_b(z);
         let d = l - self.big_r_m;
         b * (self.r_m - self.big_r_m) / (d * d * one_minus_b * one_minus_b)
+    }
+
+    /// B = e^z of eq. (3) and 1 − B, with one exponential instead of two
+    /// (this runs once per neighbour, the largest part of a control step on
+    /// the MCU). For z < −ln 2, B < 1/2 and 1 − B has no cancellation; for
+    /// z ≥ −ln 2, B ≥ 1/2, so B = 1 + expm1(z) loses nothing and
+    /// 1 − B = −expm1(z) keeps every bit where B is close to 1. Either way
+    /// both are within 1.5 ulp of exact.
+    fn b_and_one_minus_b(z: f32) -> (f32, f32) {
+        if z < -core::f32::consts::LN_2 {
+            let b = math::exp(z);
+            (b, 1.0 - b)
+        } else {
+            let m = math::expm1(z);
+            (1.0 + m, -m)
+        }
     }
 
     /// One term of the sums in eq. (8): [∂V_ij/∂x_i, ∂V_ij/∂y_i] in the global

@@ -3,7 +3,8 @@
 //! tape's End event promises.
 //!
 //! After a deliberate change to the firmware or the simulator, regenerate it:
-//! `UPDATE_MCU_TAPE=1 cargo test -p swarm-tests --release --test mcu_tape`.
+//! `UPDATE_MCU_TAPE=1 cargo test -p swarm-tests --release --test mcu_tape -- --test-threads=1`
+//! (one thread, so that the other tests read the tape only once it is written).
 
 use swarm_tests::mcu::{self, TAPE_ROBOT, TAPE_SECONDS};
 
@@ -19,7 +20,7 @@ fn committed_tape_is_the_one_the_code_records() {
     assert!(
         committed == fresh,
         "{} is stale (robot {TAPE_ROBOT}, {TAPE_SECONDS} s of paper-sim2); regenerate it with \
-         UPDATE_MCU_TAPE=1 cargo test -p swarm-tests --release --test mcu_tape",
+         UPDATE_MCU_TAPE=1 cargo test -p swarm-tests --release --test mcu_tape -- --test-threads=1",
         path.display()
     );
 }

@@ -312,29 +312,26 @@ fn bench(tape: &Tape<'_>, out: &mut Out, sensors: &mut Sensors) -> Result<(), Ta
     // exp over the exponents eq. (3) produces: (l − r)/(l − R) ≤ −0.0112 on
     // [r + margin, R); sqrt over the squared distances l² of eq. (8).
     for k in 0..16 {
-        let z = black_box(-0.0112 - k as f32 * 1.5);
+        let z = -0.0112 - k as f32 * 1.5;
+        let a = -3.1 + k as f32 * 0.41;
+        let l2 = 0.0961 + k as f32 * 0.09;
+        // black_box after probe_begin and before the end probe pins the
+        // computation between them, even where the compiler could move it.
         probe_begin();
-        let y = math::exp(z);
+        black_box(math::exp(black_box(z)));
         probe_end_exp();
-        black_box(y);
         probe_begin();
-        let y = math::expm1(z);
+        black_box(math::expm1(black_box(z)));
         probe_end_expm1();
-        black_box(y);
-        let a = black_box(-3.1 + k as f32 * 0.41);
         probe_begin();
-        let y = math::sin_cos(a);
-        probe_end_sin_cos();
-        black_box(y);
-        probe_begin();
-        let y = math::wrap_angle(a * 2.0);
-        probe_end_wrap_angle();
-        black_box(y);
-        let l2 = black_box(0.0961 + k as f32 * 0.09);
-        probe_begin();
-        let y = math::sqrt(l2);
+        black_box(math::sqrt(black_box(l2)));
         probe_end_sqrt();
-        black_box(y);
+        probe_begin();
+        black_box(math::sin_cos(black_box(a)));
+        probe_end_sin_cos();
+        probe_begin();
+        black_box(math::wrap_angle(black_box(a * 2.0)));
+        probe_end_wrap_angle();
     }
     Ok(())
 }
