@@ -91,8 +91,17 @@ const SIN_COS_FAST_MAX_RAD: f32 = 4096.0;
 /// have few significant bits, so k·C1 and k·C2 are exact for |k| < 2¹²
 /// (|x| < [`SIN_COS_FAST_MAX_RAD`]).
 const PIO2_1: f32 = 1.570_312_5;
-const PIO2_2: f32 = 4.837_512_969_970_703e-4;
-const PIO2_3: f32 = 7.549_789_954_891_882e-8;
+const PIO2_2: f32 = 4.837_513e-4;
+const PIO2_3: f32 = 7.549_79e-8;
+
+/// Minimax coefficients on [−π/4, π/4] (Cephes `sinf`, `cosf`):
+/// sin r ≈ r + r³(S1 + r²(S2 + r²·S3)), cos r ≈ 1 − r²/2 + r⁴(C1 + r²(C2 + r²·C3)).
+const SIN_1: f32 = -1.666_665_5e-1;
+const SIN_2: f32 = 8.332_161e-3;
+const SIN_3: f32 = -1.951_529_6e-4;
+const COS_1: f32 = 4.166_664_6e-2;
+const COS_2: f32 = -1.388_731_6e-3;
+const COS_3: f32 = 2.443_315_7e-5;
 
 /// (sin x, cos x).
 ///
@@ -121,8 +130,8 @@ pub fn sin_cos(x: f32) -> (f32, f32) {
     let kr = k as f32;
     let r = ((x - kr * PIO2_1) - kr * PIO2_2) - kr * PIO2_3;
     let r2 = r * r;
-    let sin_r = r + r * r2 * (-1.666_665_461_1e-1 + r2 * (8.332_160_873_6e-3 + r2 * -1.951_529_589_1e-4));
-    let cos_r = 1.0 - 0.5 * r2 + r2 * r2 * (4.166_664_568_298_827e-2 + r2 * (-1.388_731_625_493_765e-3 + r2 * 2.443_315_711_809_948e-5));
+    let sin_r = r + r * r2 * (SIN_1 + r2 * (SIN_2 + r2 * SIN_3));
+    let cos_r = 1.0 - 0.5 * r2 + r2 * r2 * (COS_1 + r2 * (COS_2 + r2 * COS_3));
     match k & 3 {
         0 => (sin_r, cos_r),
         1 => (cos_r, -sin_r),
@@ -155,7 +164,9 @@ mod tests {
             let (s, c) = sin_cos(x);
             let (es, ec) = (x as f64).sin_cos();
             // Absolute error in units of ulp(1): sin and cos are bounded by 1.
-            worst = worst.max((s as f64 - es).abs() / one_ulp).max((c as f64 - ec).abs() / one_ulp);
+            worst = worst
+                .max((s as f64 - es).abs() / one_ulp)
+                .max((c as f64 - ec).abs() / one_ulp);
         }
         assert!(worst <= 2.0, "worst error {worst} ulp(1)");
         std::println!("sin_cos: worst absolute error {worst:.3} ulp(1) over ±8π");

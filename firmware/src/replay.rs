@@ -108,7 +108,10 @@ struct Cursor<'a> {
 impl<'a> Cursor<'a> {
     fn take(&mut self, n: usize) -> Result<&'a [u8], TapeError> {
         let end = self.at.checked_add(n).ok_or(TapeError::Truncated { at: self.at })?;
-        let s = self.bytes.get(self.at..end).ok_or(TapeError::Truncated { at: self.at })?;
+        let s = self
+            .bytes
+            .get(self.at..end)
+            .ok_or(TapeError::Truncated { at: self.at })?;
         self.at = end;
         Ok(s)
     }
@@ -218,9 +221,7 @@ impl Header<'_> {
         let mut points: Vec<Point, GOALS> = Vec::new();
         for m in 0..self.goal_count() {
             let d = self.goal(m).ok_or(TapeError::Truncated { at: 0 })?;
-            points
-                .push(d)
-                .map_err(|_| TapeError::Agent(AgentError::TooManyGoals))?;
+            points.push(d).map_err(|_| TapeError::Agent(AgentError::TooManyGoals))?;
         }
         Formation::new(&points).map_err(TapeError::Agent)
     }
@@ -806,9 +807,7 @@ impl<'a> OutRecord<'a> {
                 right_radps: c.f32()?,
                 left_radps: c.f32()?,
             },
-            2 => OutRecord::FrameResult {
-                accepted: c.u8()? != 0,
-            },
+            2 => OutRecord::FrameResult { accepted: c.u8()? != 0 },
             3 => {
                 let token = c.u32()?;
                 let n = c.u8()? as usize;
@@ -986,10 +985,13 @@ fn drain<const GOALS: usize>(
     while let Some((token, record)) = robot.poll_persist() {
         let mut buf = [0u8; RECORD_MAX];
         let len = record.encode(&mut buf).unwrap_or(0);
-        out.record(sink, &OutRecord::Persist {
-            token,
-            bytes: buf.get(..len).unwrap_or(&[]),
-        });
+        out.record(
+            sink,
+            &OutRecord::Persist {
+                token,
+                bytes: buf.get(..len).unwrap_or(&[]),
+            },
+        );
         robot.handle_persisted(token);
         n += 1;
         if n > DRAIN_LIMIT {
@@ -999,10 +1001,13 @@ fn drain<const GOALS: usize>(
     let mut buf = [0u8; MAX_FRAME];
     n = 0;
     while let Some((to, len)) = robot.poll_transmit(now, &mut buf) {
-        out.record(sink, &OutRecord::Transmit {
-            to,
-            bytes: buf.get(..len).unwrap_or(&buf),
-        });
+        out.record(
+            sink,
+            &OutRecord::Transmit {
+                to,
+                bytes: buf.get(..len).unwrap_or(&buf),
+            },
+        );
         n += 1;
         if n > DRAIN_LIMIT {
             return Err(TapeError::DrainUnbounded);

@@ -21,4 +21,5 @@ pub fn inline(text: &str) -> Scenario {
     }
 }
 
+pub mod budget;
 pub mod mcu;

@@ -54,5 +54,8 @@ fn a_target_log_is_parsed_and_compared_record_by_record() {
     let mut off = target.clone();
     off[k][3] ^= 1;
     let c = mcu::compare(&records, &off);
-    assert_eq!((c.differing_records, c.max_ulps, c.differing_protocol_records), (1, 1, 0));
+    assert_eq!(
+        (c.differing_records, c.max_ulps, c.differing_protocol_records),
+        (1, 1, 0)
+    );
 }

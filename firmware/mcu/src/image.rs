@@ -46,7 +46,11 @@ const TAPE_LEN: usize = include_bytes!("../tape/paper-sim2.tape").len();
 static TAPE: [u8; TAPE_LEN] = *include_bytes!("../tape/paper-sim2.tape");
 
 /// The backend of `firmware::math`, as built.
-const MATHS: &str = if cfg!(feature = "micromath") { "micromath" } else { "libm" };
+const MATHS: &str = if cfg!(feature = "micromath") {
+    "micromath"
+} else {
+    "libm"
+};
 
 /// With libm the target must reproduce the host's outputs bit for bit. With
 /// micromath it cannot (the host's reference replay uses libm), so the digest
@@ -255,7 +259,12 @@ impl Layout {
 /// each layout, with the robot and leader of the tape's first tick.
 fn bench(tape: &Tape<'_>, out: &mut Out, sensors: &mut Sensors) -> Result<(), TapeError> {
     let (mut t0, mut pose, mut leader) = (Instant::ZERO, Pose::default(), LeaderState::default());
-    if let Some(Ok(TapeEvent::BeginTick { now, pose: p, leader: l })) = tape.events().next() {
+    if let Some(Ok(TapeEvent::BeginTick {
+        now,
+        pose: p,
+        leader: l,
+    })) = tape.events().next()
+    {
         (t0, pose, leader) = (now, p, l);
     }
     let params = tape.header.params;

@@ -1,0 +1,316 @@
+//! Host side of `firmware/mcu/check.sh`: compares the image's outputs with the
+//! host's, and measures and enforces the MCU budgets.
+//!
+//! ```text
+//! mcu compare QEMU_LOG [--approx]      host replay vs target outputs
+//! mcu budgets --size F --nm F --objdump F --log F --plugin F
+//! mcu panics OBJDUMP ROOT              panic call sites, all and reachable from ROOT
+//! mcu maths LIBM_PLUGIN MICROMATH_PLUGIN
+//! ```
+//!
+//! Exit status: 0 pass, 1 a budget is exceeded, 2 bad usage or unreadable
+//! input, 3 the target's outputs differ from the host's.
+
+use std::collections::BTreeMap;
+use std::process::ExitCode;
+use swarm_tests::budget::{self, Counts, Sections};
+use swarm_tests::mcu;
+
+const EXIT_BUDGET: u8 = 1;
+const EXIT_USAGE: u8 = 2;
+const EXIT_MISMATCH: u8 = 3;
+
+fn read(path: &str) -> Result<String, ExitCode> {
+    std::fs::read_to_string(path).map_err(|e| {
+        eprintln!("mcu: cannot read {path}: {e}");
+        ExitCode::from(EXIT_USAGE)
+    })
+}
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let result = match args.first().map(String::as_str) {
+        Some("compare") => compare(&args[1..]),
+        Some("budgets") => budgets(&args[1..]),
+        Some("panics") => panics(&args[1..]),
+        Some("maths") => maths(&args[1..]),
+        _ => {
+            eprintln!("usage: mcu compare|budgets|panics|maths ... (see the source's doc comment)");
+            Err(ExitCode::from(EXIT_USAGE))
+        }
+    };
+    result.unwrap_or_else(|code| code)
+}
+
+fn compare(args: &[String]) -> Result<ExitCode, ExitCode> {
+    let Some(log_path) = args.first() else {
+        eprintln!("usage: mcu compare QEMU_LOG [--approx]");
+        return Err(ExitCode::from(EXIT_USAGE));
+    };
+    let approx = args.iter().any(|a| a == "--approx");
+    let log = read(log_path)?;
+    let tape_path = mcu::tape_path();
+    let tape = std::fs::read(&tape_path).map_err(|e| {
+        eprintln!("mcu: cannot read {}: {e}", tape_path.display());
+        ExitCode::from(EXIT_USAGE)
+    })?;
+    let (host, summary) = mcu::host_replay(&tape).map_err(|e| {
+        eprintln!("mcu: host replay failed: {e}");
+        ExitCode::from(EXIT_USAGE)
+    })?;
+    let target = mcu::parse_target_log(&log).map_err(|e| {
+        eprintln!("mcu: {log_path}: {e}");
+        ExitCode::from(EXIT_USAGE)
+    })?;
+    let c = mcu::compare(&host, &target);
+    let facts = mcu::tape_facts(&tape).unwrap_or_default();
+    println!(
+        "tape: robot {} of paper-sim2, {:.2} s, {} events, {} control steps, {} frames received, \
+         {:.2} neighbours in the avoidance region per step on average (max {})",
+        mcu::TAPE_ROBOT,
+        facts.seconds,
+        facts.events,
+        facts.control_steps,
+        facts.frames_in,
+        facts.mean_in_region,
+        facts.max_in_region
+    );
+    println!(
+        "host vs target: {} vs {} output records, {} differ ({} of them protocol records); \
+         {} control steps compared",
+        c.host_records, c.target_records, c.differing_records, c.differing_protocol_records, c.control_steps
+    );
+    println!(
+        "host vs target: largest wheel-speed difference {:e} rad/s ({} ulp); host digest {:#018x}",
+        c.max_abs_diff_radps, c.max_ulps, summary.digest
+    );
+    if let Some(d) = &c.first_difference {
+        println!("host vs target: first difference: {d}");
+    }
+    if c.identical() {
+        println!("host vs target: bit-identical");
+        Ok(ExitCode::SUCCESS)
+    } else if approx {
+        println!("host vs target: differ (expected for this build: --approx)");
+        Ok(ExitCode::SUCCESS)
+    } else {
+        println!("host vs target: MISMATCH");
+        Ok(ExitCode::from(EXIT_MISMATCH))
+    }
+}
+
+/// `--key value` pairs.
+fn options(args: &[String]) -> BTreeMap<String, String> {
+    args.chunks(2)
+        .filter_map(|p| match p {
+            [k, v] => Some((k.trim_start_matches("--").to_string(), v.clone())),
+            _ => None,
+        })
+        .collect()
+}
+
+fn need<'a>(opts: &'a BTreeMap<String, String>, key: &str) -> Result<&'a str, ExitCode> {
+    opts.get(key).map(String::as_str).ok_or_else(|| {
+        eprintln!("mcu budgets: missing --{key}");
+        ExitCode::from(EXIT_USAGE)
+    })
+}
+
+fn verdict(ok: bool) -> &'static str {
+    if ok { "ok" } else { "OVER BUDGET" }
+}
+
+fn kib(bytes: u64) -> f64 {
+    bytes as f64 / 1024.0
+}
+
+fn print_counts(label: &str, c: &Counts) {
+    println!(
+        "  {label:<22} n={:<4} min={:<6} mean={:<8.1} p99={:<6} max={}",
+        c.samples.len(),
+        c.min(),
+        c.mean(),
+        c.percentile(99.0),
+        c.max()
+    );
+}
+
+fn budgets(args: &[String]) -> Result<ExitCode, ExitCode> {
+    let opts = options(args);
+    let sections = Sections::parse(&read(need(&opts, "size")?)?);
+    let nm = read(need(&opts, "nm")?)?;
+    let objdump = read(need(&opts, "objdump")?)?;
+    let log = read(need(&opts, "log")?)?;
+    let plugin = read(need(&opts, "plugin")?)?;
+    let mut ok = true;
+
+    let flash = sections.flash_bytes();
+    let flash_ok = flash <= budget::FLASH_MAX_BYTES;
+    ok &= flash_ok;
+    println!(
+        "flash (.vector_table+.text+.rodata+.data): {flash} B = {:.1} KiB of {} KiB: {}",
+        kib(flash),
+        budget::FLASH_MAX_BYTES / 1024,
+        verdict(flash_ok)
+    );
+    println!(
+        "  (.text {} B, .rodata {} B; the recorded tape, test data in its own region: {} B)",
+        sections.sizes.get(".text").unwrap_or(&0),
+        sections.sizes.get(".rodata").unwrap_or(&0),
+        sections.tape_bytes()
+    );
+    let ram = sections.static_ram_bytes();
+    let ram_ok = ram <= budget::STATIC_RAM_MAX_BYTES;
+    ok &= ram_ok;
+    println!(
+        "static RAM (.data+.bss+.uninit): {ram} B of {} KiB: {}",
+        budget::STATIC_RAM_MAX_BYTES / 1024,
+        verdict(ram_ok)
+    );
+    let alloc = budget::allocator_symbols(&nm);
+    ok &= alloc.is_empty();
+    println!(
+        "heap: {} (allocator symbols in the ELF: {:?})",
+        if alloc.is_empty() { "none" } else { "PRESENT" },
+        alloc
+    );
+    match budget::stack_used(&log) {
+        Some((used, region)) => {
+            let stack_ok = used <= budget::STACK_MAX_BYTES;
+            ok &= stack_ok;
+            println!(
+                "stack high-water (painted {region} B, scanned after the run): {used} B of {} KiB: {}",
+                budget::STACK_MAX_BYTES / 1024,
+                verdict(stack_ok)
+            );
+        }
+        None => {
+            ok = false;
+            println!("stack high-water: no `K stack_used=` line in the log: FAIL");
+        }
+    }
+
+    let (counts, overhead) = budget::probe_counts(&plugin);
+    println!("instructions per probe region (QEMU TCG plugin, exact; probe overhead of {overhead} subtracted):");
+    for (label, c) in &counts {
+        if label != "empty" {
+            print_counts(label, c);
+        }
+    }
+    for label in ["step47_spread", "step47_inner"] {
+        match counts.get(label) {
+            Some(c) if !c.samples.is_empty() => {
+                let step_ok = c.max() <= budget::STEP47_MAX_INSNS;
+                ok &= step_ok;
+                println!(
+                    "control step, 47 neighbours in the avoidance region ({label}): max {} instructions of {}: {}",
+                    c.max(),
+                    budget::STEP47_MAX_INSNS,
+                    verdict(step_ok)
+                );
+            }
+            _ => {
+                ok = false;
+                println!("control step ({label}): no samples in the plugin log: FAIL");
+            }
+        }
+    }
+    if let Some(c) = counts.get("step47_coincident") {
+        println!(
+            "control step, 47 neighbours on top of the robot (degenerate, not budgeted): max {} instructions",
+            c.max()
+        );
+    }
+    if let Some(c) = counts.get("replay_step") {
+        println!(
+            "control step, paper-sim2 scenario mix (the tape's {} steps): mean {:.1}, p99 {}, max {} instructions",
+            c.samples.len(),
+            c.mean(),
+            c.percentile(99.0),
+            c.max()
+        );
+    }
+
+    let p = budget::panic_sites(&objdump, "mcu_control_step");
+    let panics_ok = p.root_found && p.reachable.is_empty();
+    ok &= panics_ok;
+    println!(
+        "panic call sites: {} in the image; {} reachable from the step function \
+         (mcu_control_step, {} functions reachable{}): {}",
+        p.total,
+        p.reachable.len(),
+        p.reachable_functions,
+        if p.root_found { "" } else { ", ROOT NOT FOUND" },
+        if panics_ok { "ok" } else { "FAIL" }
+    );
+    for (f, target) in &p.reachable {
+        println!("  {f} -> {target}");
+    }
+    println!("budgets: {}", if ok { "all met" } else { "EXCEEDED" });
+    Ok(if ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(EXIT_BUDGET)
+    })
+}
+
+fn panics(args: &[String]) -> Result<ExitCode, ExitCode> {
+    let (Some(path), Some(root)) = (args.first(), args.get(1)) else {
+        eprintln!("usage: mcu panics OBJDUMP ROOT");
+        return Err(ExitCode::from(EXIT_USAGE));
+    };
+    let p = budget::panic_sites(&read(path)?, root);
+    println!(
+        "panic call sites: {} in the image; {} reachable from {root} ({} functions reachable, root {})",
+        p.total,
+        p.reachable.len(),
+        p.reachable_functions,
+        if p.root_found { "found" } else { "NOT FOUND" }
+    );
+    for (f, target) in &p.reachable {
+        println!("  {f} -> {target}");
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// libm against micromath: accuracy here on the host (the functions are the
+/// same Rust code on both sides), instruction counts from the two images.
+fn maths(args: &[String]) -> Result<ExitCode, ExitCode> {
+    let (Some(libm_log), Some(micro_log)) = (args.first(), args.get(1)) else {
+        eprintln!("usage: mcu maths LIBM_PLUGIN_LOG MICROMATH_PLUGIN_LOG");
+        return Err(ExitCode::from(EXIT_USAGE));
+    };
+    // eq. (3)'s exponent z = (l − r)/(l − R) over l ∈ [r + margin, R): from
+    // −0.0112 down to −∞; below −87.3, e^z is subnormal in f32 and the
+    // relative error is meaningless, so the range is [−87.3, −0.0112].
+    let n = 2_000_000;
+    let zs = || (0..=n).map(move |k| -0.011_235_955 - (87.3 - 0.011_235_955) * k as f32 / n as f32);
+    let (libm_exp, libm_at) = budget::max_relative_error(zs(), libm::expf, f64::exp);
+    let (micro_exp, micro_at) = budget::max_relative_error(zs(), |z| micromath::F32Ext::exp(z), f64::exp);
+    // eq. (8)'s distances l = sqrt(l²) for l ∈ (0, R).
+    let ls = || (1..=n).map(move |k| 1.44f32 * k as f32 / n as f32);
+    let (libm_sqrt, _) = budget::max_relative_error(ls(), libm::sqrtf, f64::sqrt);
+    let (micro_sqrt, micro_sqrt_at) = budget::max_relative_error(ls(), |x| micromath::F32Ext::sqrt(x), f64::sqrt);
+    println!("maths: largest relative error over the range used ({n} points each):");
+    println!(
+        "  exp,  z in [-87.3, -0.0112]: libm {libm_exp:.3e} (at z = {libm_at}), micromath {micro_exp:.3e} (at z = {micro_at})"
+    );
+    println!(
+        "  sqrt, l^2 in (0, 1.44]:     libm {libm_sqrt:.3e} (correctly rounded; VSQRT on the MCU), micromath {micro_sqrt:.3e} (at {micro_sqrt_at})"
+    );
+    let (a, _) = budget::probe_counts(&read(libm_log)?);
+    let (b, _) = budget::probe_counts(&read(micro_log)?);
+    println!("maths: instructions on the Cortex-M4F (QEMU plugin), libm build vs micromath build:");
+    for label in ["exp", "sqrt", "step47_spread", "step47_inner", "replay_step"] {
+        if let (Some(x), Some(y)) = (a.get(label), b.get(label)) {
+            println!(
+                "  {label:<14} libm mean {:>8.1} max {:>6}   micromath mean {:>8.1} max {:>6}",
+                x.mean(),
+                x.max(),
+                y.mean(),
+                y.max()
+            );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
