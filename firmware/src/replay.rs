@@ -681,11 +681,13 @@ struct Buf {
 }
 
 impl Buf {
+    /// Appends `b`, or as much of it as fits (callers stay within
+    /// [`OUT_RECORD_MAX`]). Byte by byte, so there is no length check that
+    /// could panic.
     fn put(&mut self, b: &[u8]) {
-        let end = self.len.saturating_add(b.len());
-        if let Some(slot) = self.bytes.get_mut(self.len..end) {
-            slot.copy_from_slice(b);
-            self.len = end;
+        for (slot, byte) in self.bytes.iter_mut().skip(self.len).zip(b) {
+            *slot = *byte;
+            self.len += 1;
         }
     }
 

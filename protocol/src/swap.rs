@@ -381,9 +381,13 @@ impl<T: Copy + PartialEq, const N: usize> Fifo<T, N> {
     }
 
     fn pop(&mut self) -> Option<T> {
-        let item = self.0.first_mut()?.take();
-        self.0.rotate_left(1);
-        item
+        // Shift every slot one place to the front; the old front falls out.
+        // (`rotate_left` would do the same but carries a panicking assert.)
+        let mut carry = None;
+        for slot in self.0.iter_mut().rev() {
+            carry = core::mem::replace(slot, carry);
+        }
+        carry
     }
 
     /// Drops every item for which `keep` is false, keeping the order.

@@ -3,7 +3,7 @@
 //! # What it prints (semihosting stdout), one fact a line
 //!
 //! ```text
-//! I maths=libm goals=64 tape_bytes=55850        configuration
+//! I maths=libm goals=64 tape_bytes=… robot_bytes=… sensors_bytes=…
 //! O <hex>                                       one encoded OutRecord, in order
 //! S events=… controls=… outputs=… digest=0x… expected_outputs=… expected_digest=0x… match=1
 //! B layout=spread step=0 in_region=47 frozen=1 fault=0   one benchmark step
@@ -381,6 +381,10 @@ fn run(out: &mut Out) -> Result<bool, TapeError> {
         .dec(GOALS as u64)
         .str(" tape_bytes=")
         .dec(bytes.len() as u64)
+        .str(" robot_bytes=")
+        .dec(core::mem::size_of::<Robot<GOALS>>() as u64)
+        .str(" sensors_bytes=")
+        .dec(core::mem::size_of::<Sensors>() as u64)
         .end();
     let tape = Tape::parse(bytes)?;
     let mut sensors = Sensors::new(Pose::default());
