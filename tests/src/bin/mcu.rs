@@ -286,11 +286,11 @@ fn maths(args: &[String]) -> Result<ExitCode, ExitCode> {
     let n = 2_000_000;
     let zs = || (0..=n).map(move |k| -0.011_235_955 - (87.3 - 0.011_235_955) * k as f32 / n as f32);
     let (libm_exp, libm_at) = budget::max_relative_error(zs(), libm::expf, f64::exp);
-    let (micro_exp, micro_at) = budget::max_relative_error(zs(), |z| micromath::F32Ext::exp(z), f64::exp);
+    let (micro_exp, micro_at) = budget::max_relative_error(zs(), micromath::F32Ext::exp, f64::exp);
     // eq. (8)'s distances l = sqrt(l²) for l ∈ (0, R).
     let ls = || (1..=n).map(move |k| 1.44f32 * k as f32 / n as f32);
     let (libm_sqrt, _) = budget::max_relative_error(ls(), libm::sqrtf, f64::sqrt);
-    let (micro_sqrt, micro_sqrt_at) = budget::max_relative_error(ls(), |x| micromath::F32Ext::sqrt(x), f64::sqrt);
+    let (micro_sqrt, micro_sqrt_at) = budget::max_relative_error(ls(), micromath::F32Ext::sqrt, f64::sqrt);
     println!("maths: largest relative error over the range used ({n} points each):");
     println!(
         "  exp,  z in [-87.3, -0.0112]: libm {libm_exp:.3e} (at z = {libm_at}), micromath {micro_exp:.3e} (at z = {micro_at})"
