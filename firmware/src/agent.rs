@@ -72,12 +72,18 @@ impl core::fmt::Display for AgentError {
 impl<const GOALS: usize> Formation<GOALS> {
     /// A formation from goal displacements.
     pub fn new(displacements: &[Point]) -> Result<Self, AgentError> {
+        Self::from_points(displacements.iter().copied())
+    }
+
+    /// A formation from goal displacements produced one by one (for example
+    /// decoded from bytes), without a slice of them in memory first.
+    pub fn from_points(displacements: impl IntoIterator<Item = Point>) -> Result<Self, AgentError> {
         let mut v = Vec::new();
         for d in displacements {
             if !d.is_finite() {
                 return Err(AgentError::NonFiniteGoal);
             }
-            v.push(*d).map_err(|_| AgentError::TooManyGoals)?;
+            v.push(d).map_err(|_| AgentError::TooManyGoals)?;
         }
         Ok(Formation { displacements: v })
     }

@@ -35,7 +35,6 @@ use crate::agent::{AgentError, Formation, Robot, Schedule};
 use crate::controller::{Fault, Output};
 use crate::params::{ControlParams, Platform};
 use crate::types::{LeaderState, Point, Pose, Sensors};
-use heapless::Vec;
 use protocol::record::{DurableRecord, RECORD_MAX};
 use protocol::swap::{AbortReason, Event, Role, SwapConfig};
 use protocol::wire::{MAX_FRAME, TxnId};
@@ -218,12 +217,15 @@ impl Header<'_> {
 
     /// The formation, if it fits `GOALS`.
     pub fn formation<const GOALS: usize>(&self) -> Result<Formation<GOALS>, TapeError> {
-        let mut points: Vec<Point, GOALS> = Vec::new();
-        for m in 0..self.goal_count() {
-            let d = self.goal(m).ok_or(TapeError::Truncated { at: 0 })?;
-            points.push(d).map_err(|_| TapeError::Agent(AgentError::TooManyGoals))?;
-        }
-        Formation::new(&points).map_err(TapeError::Agent)
+        // `goals` holds whole 8-byte entries (parse took count × 8 bytes).
+        let points = self.goals.chunks_exact(8).map(|c| {
+            let mut cur = Cursor { bytes: c, at: 0 };
+            Point {
+                x_m: cur.f32().unwrap_or(f32::NAN),
+                y_m: cur.f32().unwrap_or(f32::NAN),
+            }
+        });
+        Formation::from_points(points).map_err(TapeError::Agent)
     }
 
     /// A robot booted as the recorded one was.

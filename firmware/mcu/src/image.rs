@@ -7,6 +7,7 @@
 //! O <hex>                                       one encoded OutRecord, in order
 //! S events=… controls=… outputs=… digest=0x… expected_outputs=… expected_digest=0x… match=1
 //! B layout=spread step=0 in_region=47 frozen=1 fault=0   one benchmark step
+//! F case=pose_nan fault=1 expected=1 ok        a bad input, handled as a value
 //! K stack_used=… stack_region=…                 stack high-water mark, bytes
 //! END ok | END mismatch | END error <what>
 //! ```
@@ -256,8 +257,11 @@ impl Layout {
 }
 
 /// Times one control step with 47 neighbours in the avoidance region, for
-/// each layout, with the robot and leader of the tape's first tick.
-fn bench(tape: &Tape<'_>, out: &mut Out, sensors: &mut Sensors) -> Result<(), TapeError> {
+/// each layout, with the robot and leader of the tape's first tick. Not
+/// inlined, so that its robot does not share `run`'s stack frame with the
+/// replay's.
+#[inline(never)]
+fn bench(tape: &Tape<'_>, out: &mut Out, robot: &mut Robot<GOALS>, sensors: &mut Sensors) -> Result<(), TapeError> {
     let (mut t0, mut pose, mut leader) = (Instant::ZERO, Pose::default(), LeaderState::default());
     if let Some(Ok(TapeEvent::BeginTick {
         now,
@@ -274,7 +278,7 @@ fn bench(tape: &Tape<'_>, out: &mut Out, sensors: &mut Sensors) -> Result<(), Ta
     let golden_rad = 2.399_963_2_f32;
     for layout in [Layout::Spread, Layout::Inner, Layout::Coincident] {
         // A fresh robot per layout, so that each starts outside the freeze.
-        let mut robot: Robot<GOALS> = tape.header.boot()?;
+        *robot = tape.header.boot()?;
         robot.begin_tick(t0, &pose, &leader);
         for step in 0..BENCH_STEPS {
             sensors.pose = pose;
@@ -298,7 +302,7 @@ fn bench(tape: &Tape<'_>, out: &mut Out, sensors: &mut Sensors) -> Result<(), Ta
                 .count();
             let now = t0 + Duration::from_millis(10 * step);
             probe_begin();
-            let o = mcu_control_step(black_box(&mut robot), black_box(now), black_box(sensors));
+            let o = mcu_control_step(black_box(&mut *robot), black_box(now), black_box(&*sensors));
             layout.end_probe();
             let o = black_box(o);
             out.str("B layout=")
@@ -345,6 +349,92 @@ fn bench(tape: &Tape<'_>, out: &mut Out, sensors: &mut Sensors) -> Result<(), Ta
     Ok(())
 }
 
+// ---------------------------------------------------------------- bad inputs
+
+/// Bad inputs on the control path come back as values: each case must stop
+/// the wheels with the named fault, and none may panic. Returns false if one
+/// does not.
+#[inline(never)]
+fn bad_inputs(
+    tape: &Tape<'_>,
+    out: &mut Out,
+    robot: &mut Robot<GOALS>,
+    sensors: &mut Sensors,
+) -> Result<bool, TapeError> {
+    let nan = f32::NAN;
+    let good_pose = Pose {
+        x_m: 1.0,
+        y_m: 2.0,
+        theta_rad: 0.5,
+    };
+    let good_leader = LeaderState {
+        v_mps: 0.1,
+        omega_radps: 0.01,
+        ..LeaderState::default()
+    };
+    let bad_pose = Pose { x_m: nan, ..good_pose };
+    let bad_leader = LeaderState {
+        omega_radps: f32::INFINITY,
+        ..good_leader
+    };
+    // (name, pose, leader, neighbour, expected fault code of OutRecord::Control)
+    let cases = [
+        ("pose_nan", bad_pose, good_leader, None, 1u8),
+        (
+            "neighbour_nan",
+            good_pose,
+            good_leader,
+            Some(Point { x_m: nan, y_m: 0.0 }),
+            2,
+        ),
+        ("leader_inf", good_pose, bad_leader, None, 3),
+        (
+            "goal_3e38",
+            Pose {
+                x_m: -3e38,
+                ..good_pose
+            },
+            good_leader,
+            None,
+            4,
+        ),
+        (
+            "neighbour_far",
+            good_pose,
+            good_leader,
+            Some(Point { x_m: 3e38, y_m: 3e38 }),
+            0,
+        ),
+    ];
+    let mut all_ok = true;
+    for (name, pose, leader, neighbour, expected) in cases {
+        *robot = tape.header.boot()?;
+        robot.begin_tick(Instant::ZERO, &pose, &leader);
+        sensors.pose = pose;
+        sensors.neighbours.clear();
+        if let Some(p) = neighbour {
+            sensors.neighbours.insert(pose.position(), p);
+        }
+        let o = mcu_control_step(robot, Instant::ZERO, black_box(&*sensors));
+        let code = match replay::OutRecord::from_output(&o) {
+            replay::OutRecord::Control { fault, .. } => fault,
+            _ => u8::MAX,
+        };
+        let stopped = o.fault.is_none() || (o.wheels.right_radps == 0.0 && o.wheels.left_radps == 0.0);
+        let ok = code == expected && stopped;
+        all_ok &= ok;
+        out.str("F case=")
+            .str(name)
+            .str(" fault=")
+            .dec(code as u64)
+            .str(" expected=")
+            .dec(expected as u64)
+            .str(if ok { " ok" } else { " WRONG" })
+            .end();
+    }
+    Ok(all_ok)
+}
+
 // ---------------------------------------------------------------- stack
 
 /// Bytes of stack ever used: cortex-m-rt's `paint-stack` filled the region
@@ -373,7 +463,17 @@ fn stack_high_water() -> (usize, usize) {
 
 // ---------------------------------------------------------------- main
 
-fn run(out: &mut Out) -> Result<bool, TapeError> {
+/// How a run ended, short of a tape error.
+enum Verdict {
+    /// Outputs as expected, every bad input handled.
+    Pass,
+    /// The outputs' digest is not the host's.
+    Mismatch,
+    /// A bad input was not turned into the expected fault.
+    BadInput,
+}
+
+fn run(out: &mut Out) -> Result<Verdict, TapeError> {
     let bytes: &[u8] = black_box(&TAPE[..]);
     out.str("I maths=")
         .str(MATHS)
@@ -405,15 +505,23 @@ fn run(out: &mut Out) -> Result<bool, TapeError> {
         .str(" match=")
         .dec(s.matches() as u64)
         .end();
-    bench(&tape, out, &mut sensors)?;
-    Ok(s.matches())
+    // The replay's robot and sensors are reused, so that no second agent
+    // lives on the stack.
+    bench(&tape, out, &mut robot, &mut sensors)?;
+    Ok(if !bad_inputs(&tape, out, &mut robot, &mut sensors)? {
+        Verdict::BadInput
+    } else if s.matches() || !EXACT {
+        Verdict::Pass
+    } else {
+        Verdict::Mismatch
+    })
 }
 
 #[entry]
 fn main() -> ! {
     let mut out = Out::new();
     let ok = match run(&mut out) {
-        Ok(matched) if matched || !EXACT => {
+        Ok(Verdict::Pass) => {
             let (used, region) = stack_high_water();
             out.str("K stack_used=")
                 .dec(used as u64)
@@ -423,8 +531,12 @@ fn main() -> ! {
             out.str("END ok").end();
             true
         }
-        Ok(_) => {
+        Ok(Verdict::Mismatch) => {
             out.str("END mismatch").end();
+            false
+        }
+        Ok(Verdict::BadInput) => {
+            out.str("END error a bad input was not handled as a fault").end();
             false
         }
         Err(e) => {
