@@ -18,7 +18,9 @@
 //! - [`wheels`]: differential-drive conversion and the scaling of eqs. (41)–(43);
 //! - [`neighbours`]: the fixed-capacity set of sensed neighbours;
 //! - [`controller`]: one control step that ties them together;
-//! - [`params`]: gains, radii and platform constants, validated once.
+//! - [`params`]: gains, radii and platform constants, validated once;
+//! - [`replay`]: one robot's recorded inputs replayed through the agent, with
+//!   its outputs encoded and digested (the host and the MCU image share it).
 //!
 //! # Example
 //!
