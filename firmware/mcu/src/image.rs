@@ -9,7 +9,7 @@
 //! B layout=spread step=0 in_region=47 frozen=1 fault=0   one benchmark step
 //! F case=pose_nan fault=1 expected=1 ok        a bad input, handled as a value
 //! K stack_used=… stack_region=…                 stack high-water mark, bytes
-//! END ok | END mismatch | END error <what>
+//! END ok | END mismatch | END error <what> | END panic | END hardfault
 //! ```
 //!
 //! # Instruction-count probes
