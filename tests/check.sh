@@ -19,6 +19,9 @@ cargo clippy --workspace --all-targets -- -D warnings
 step "firmware and protocol cross-compile for the Cortex-M4F"
 cargo build -p firmware -p protocol --target thumbv7em-none-eabihf --release
 
+step "the firmware on its MCU: Cortex-M4F image under QEMU, host/target agreement, budgets"
+./firmware/mcu/check.sh
+
 step "tests (release: the 48-robot scenarios run in them)"
 cargo test --workspace --release
 
