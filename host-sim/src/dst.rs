@@ -16,6 +16,13 @@
 //! - 0–2 permanent robot failures during the safety phase. A failed robot is
 //!   taken off the floor (see `World::kill`); its flash and goal remain.
 //!
+//! Phases: faults during the first half of `duration_s`, then healed (dead
+//! robots stay dead). In the healed phase every exchange in doubt whose decider
+//! is alive must resolve within [`IN_DOUBT_BOUND_S`], no two live robots may
+//! track the same goal in its last fifth, and the live robots must come within
+//! 0.5 m of their goals, by the end of the run or at most [`LIVENESS_EXTRA_S`]
+//! later (the run goes on, healed, until they do).
+//!
 //! The base scenario is `paper-sim3`, the paper's platform with saturated
 //! wheels: without the limit, robots reach 10 m/s and a discrete-time step can
 //! carry a pair through the steep APF wall (seen once in 200 seeds), which is
@@ -44,6 +51,10 @@ use std::hash::{DefaultHasher, Hash, Hasher};
 /// decider is alive resolves within this time after the faults heal (query
 /// interval 0.2 s, plus retransmissions and one round trip).
 pub const IN_DOUBT_BOUND_S: f64 = 2.0;
+
+/// How long past `duration_s` the healed liveness phase may go on before the
+/// live robots must be within 0.5 m of their goals.
+pub const LIVENESS_EXTRA_S: f64 = 120.0;
 
 /// Fault rates of one seed, drawn from the seed.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -161,6 +172,8 @@ pub struct SeedReport {
     pub excluded_from_convergence: usize,
     /// Hash of the whole trajectory (every pose of every robot at every step).
     pub trace_hash: u64,
+    /// Length of the healed phase until the live robots were within 0.5 m.
+    pub liveness_s: f64,
     /// Simulated seconds.
     pub sim_time_s: f64,
 }
@@ -240,6 +253,7 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
     let mut partitions: Vec<Partition> = Vec::new();
     let mut hasher = DefaultHasher::new();
     let mut healed = false;
+    let mut sent_before_heal = 0u64;
     let mut in_doubt_at_heal: Vec<bool> = vec![false; n];
     let mut max_after_heal = 0.0f64;
     let mut doubt_start: Vec<Option<f64>> = vec![None; n];
@@ -260,6 +274,7 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
                 faults.crashes_after_write = f.crashes_after_write;
             }
             world.set_persist_faults(None);
+            sent_before_heal = world.net_stats().frames_sent;
             for (i, d) in in_doubt_at_heal.iter_mut().enumerate() {
                 *d = world.records()[i].is_some_and(|r| r.prepared.is_some());
             }
@@ -279,6 +294,29 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
             }
         }
     }
+    // The liveness phase may run past `duration_s`: the controller's own
+    // convergence (without exchange, up to about two minutes on the saturated
+    // platform) is not what is tested, so the live robots get up to
+    // LIVENESS_EXTRA_S more of healed operation to come within 0.5 m.
+    let mut k = steps;
+    let extra_steps = (LIVENESS_EXTRA_S / dt_s).round() as u64;
+    while k < steps + extra_steps {
+        if k.is_multiple_of(100) {
+            let blocked_now = blocked_by_dead(&world);
+            let e = world
+                .worst_live_error(&|i| blocked_now.contains(&i))
+                .map_or(0.0, |(_, e)| e);
+            if e <= 0.5 {
+                break;
+            }
+        }
+        let t = k as f64 * dt_s;
+        world.step();
+        hash_step(&world, &mut hasher);
+        track_doubt(&world, t, heal_s, &mut doubt_start, &mut max_after_heal);
+        k += 1;
+    }
+    let liveness_s = k as f64 * dt_s - heal_s;
     let blocked = blocked_by_dead(&world);
     let dead_positions: Vec<[f64; 2]> = (0..n)
         .filter(|&i| !world.alive()[i])
@@ -296,7 +334,7 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
         let g = world.goal_position_now(world.robots()[i].owned_goal().index());
         let frozen = world.outputs().get(i).is_some_and(|o| o.frozen);
         format!(
-            "robot {i} ends {e:.2} m from its goal (bound 0.5 m): at ({:.2}, {:.2}), goal ({:.2}, {:.2}), frozen {frozen}, dead robots (off the floor) were at {dead_positions:?}",
+            "robot {i} is still {e:.2} m from its goal {LIVENESS_EXTRA_S} s after the run's end (bound 0.5 m): at ({:.2}, {:.2}), goal ({:.2}, {:.2}), frozen {frozen}, dead robots (off the floor) were at {dead_positions:?}",
             p.x_m, p.y_m, g[0], g[1]
         )
     });
@@ -312,11 +350,7 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
     faults.lost = result.net.frames_lost;
     faults.duplicated = result.net.frames_duplicated;
     faults.partitioned = result.net.frames_partitioned;
-    faults.delayed = if plan.delay_mean_s > 0.0 {
-        result.net.frames_sent
-    } else {
-        0
-    };
+    faults.delayed = if plan.delay_mean_s > 0.0 { sent_before_heal } else { 0 };
     faults.permanent_failures = plan.deaths.len() as u64;
     if x.assignment_violations > 0 {
         failures.push((Failure::Assignment, x.first_violation.clone().unwrap_or_default()));
@@ -356,6 +390,7 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
         final_max_error_m: final_err,
         excluded_from_convergence: excluded,
         trace_hash: hasher.finish(),
+        liveness_s,
         sim_time_s: result.sim_time_s,
     }
 }
@@ -374,6 +409,7 @@ fn empty_report(seed: u64, plan: FaultPlan, failures: Vec<(Failure, String)>) ->
         final_max_error_m: f64::NAN,
         excluded_from_convergence: 0,
         trace_hash: 0,
+        liveness_s: 0.0,
         sim_time_s: 0.0,
     }
 }
@@ -514,6 +550,8 @@ pub struct DstTotals {
     pub max_in_doubt_s: f64,
     /// Longest in doubt after the heal (decider alive).
     pub max_in_doubt_after_heal_s: f64,
+    /// Longest healed phase needed to converge.
+    pub max_liveness_s: f64,
     /// Robots left blocked by a dead decider.
     pub blocked_by_dead_decider: u64,
     /// Committed swaps.
@@ -540,6 +578,7 @@ impl DstTotals {
             }
         }
         self.max_in_doubt_s = self.max_in_doubt_s.max(r.max_in_doubt_s);
+        self.max_liveness_s = self.max_liveness_s.max(r.liveness_s);
         self.max_in_doubt_after_heal_s = self.max_in_doubt_after_heal_s.max(r.max_in_doubt_after_heal_s);
         self.blocked_by_dead_decider += r.blocked_by_dead_decider as u64;
         self.goal_swaps += r.goal_swaps;
@@ -552,7 +591,7 @@ impl DstTotals {
         let f = &self.faults;
         let violations: u64 = self.failures.iter().map(|(_, c)| c).sum();
         format!(
-            "dst: {} seeds, {:.0} s simulated; faults: lost {}, duplicated {}, delayed {}, partitions {} ({} frames cut), reboots {}, torn writes {}, crashes after write {}, permanent failures {}; violations: {} in {} seeds; max in doubt {:.2} s ({:.2} s after heal, bound {} s), {} blocked by a dead decider, {} live robots left out of the convergence check; {} swaps, {} raised the true error sum",
+            "dst: {} seeds, {:.0} s simulated; faults: lost {}, duplicated {}, delayed {}, partitions {} ({} frames cut), reboots {}, torn writes {}, crashes after write {}, permanent failures {}; violations: {} in {} seeds; max in doubt {:.2} s ({:.2} s after heal, bound {} s), {} blocked by a dead decider, {} live robots left out of the convergence check, longest healed phase to converge {:.1} s; {} swaps, {} raised the true error sum",
             self.seeds,
             self.sim_time_s,
             f.lost,
@@ -571,6 +610,7 @@ impl DstTotals {
             IN_DOUBT_BOUND_S,
             self.blocked_by_dead_decider,
             self.excluded_from_convergence,
+            self.max_liveness_s,
             self.goal_swaps,
             self.stale_position_increases
         )
