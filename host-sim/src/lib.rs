@@ -18,6 +18,7 @@ pub mod plant;
 pub mod report;
 pub mod scenario;
 pub mod sweep;
+pub mod udp;
 pub mod world;
 
 pub use scenario::{Scenario, ScenarioError};

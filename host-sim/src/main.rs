@@ -1,7 +1,8 @@
 //! `host-sim`: run scenarios of the swarm in lockstep.
 
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
 use host_sim::report::Summary;
+use host_sim::udp::{OnFailure, ProcessFault, UdpConfig};
 use host_sim::{Scenario, World};
 use std::fs::{self, File};
 use std::io::{BufWriter, Write};
@@ -35,6 +36,12 @@ enum Command {
         /// Print nothing but errors.
         #[arg(long)]
         quiet: bool,
+        /// Where the robot agents run: in this process, or each as its own
+        /// `robot` process exchanging frames over UDP on 127.0.0.1.
+        #[arg(long, value_enum, default_value_t = Transport::Inproc)]
+        transport: Transport,
+        #[command(flatten)]
+        udp: UdpArgs,
     },
     /// Run one scenario over seeds 1..=N and print the spread of its figures.
     Sweep {
@@ -93,6 +100,102 @@ enum Command {
     },
 }
 
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Transport {
+    /// Every agent in this process (the default).
+    Inproc,
+    /// Every agent in its own `robot` process, frames over UDP on loopback.
+    Udp,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum FailurePolicy {
+    /// Stop the run with an error naming the robot.
+    Stop,
+    /// Carry on with that robot dead (motors off).
+    Continue,
+}
+
+/// The flags of `--transport udp`.
+#[derive(clap::Args)]
+struct UdpArgs {
+    /// With --transport udp: the world binds this UDP port and robot i binds
+    /// PORT+1+i [default: 0, the OS picks every port].
+    #[arg(long, value_name = "PORT")]
+    udp_base_port: Option<u16>,
+    /// With --transport udp: longest wait for a robot process's reply before
+    /// it counts as failed [default: 2000].
+    #[arg(long, value_name = "MS")]
+    robot_timeout_ms: Option<u64>,
+    /// With --transport udp: what a robot process that dies or hangs does to
+    /// the run [default: stop].
+    #[arg(long, value_enum)]
+    on_robot_failure: Option<FailurePolicy>,
+    /// With --transport udp: drop each robot-to-robot datagram at the sender's
+    /// socket with this probability (seeded) [default: 0].
+    #[arg(long, value_name = "P")]
+    udp_drop: Option<f64>,
+    /// With --transport udp: how long a robot waits for a frame that the world
+    /// says was sent before it counts the frame as lost [default: 50].
+    #[arg(long, value_name = "MS")]
+    udp_frame_wait_ms: Option<u64>,
+    /// With --transport udp: the robot binary [default: `robot` beside this executable].
+    #[arg(long, value_name = "PATH")]
+    robot_bin: Option<PathBuf>,
+    /// With --transport udp, fault injection: SIGKILL robot ID's process at
+    /// T seconds of simulated time (ID@T; repeatable).
+    #[arg(long, value_name = "ID@T")]
+    udp_kill: Vec<ProcessFault>,
+    /// With --transport udp, fault injection: robot ID's process stops
+    /// answering at T seconds of simulated time (ID@T; repeatable).
+    #[arg(long, value_name = "ID@T")]
+    udp_hang: Vec<ProcessFault>,
+}
+
+impl UdpArgs {
+    fn any(&self) -> bool {
+        self.udp_base_port.is_some()
+            || self.robot_timeout_ms.is_some()
+            || self.on_robot_failure.is_some()
+            || self.udp_drop.is_some()
+            || self.udp_frame_wait_ms.is_some()
+            || self.robot_bin.is_some()
+            || !self.udp_kill.is_empty()
+            || !self.udp_hang.is_empty()
+    }
+
+    fn config(&self, scenario_path: &Path) -> Result<UdpConfig, AnyError> {
+        let robot_bin = match &self.robot_bin {
+            Some(p) => p.clone(),
+            None => std::env::current_exe()
+                .map_err(|e| format!("cannot locate this executable to find the robot binary beside it: {e}"))?
+                .with_file_name(format!("robot{}", std::env::consts::EXE_SUFFIX)),
+        };
+        let mut c = UdpConfig::new(robot_bin, scenario_path.to_path_buf());
+        if let Some(p) = self.udp_base_port {
+            c.base_port = p;
+        }
+        if let Some(ms) = self.robot_timeout_ms {
+            c.robot_timeout = std::time::Duration::from_millis(ms);
+        }
+        if let Some(f) = self.on_robot_failure {
+            c.on_failure = match f {
+                FailurePolicy::Stop => OnFailure::Stop,
+                FailurePolicy::Continue => OnFailure::Continue,
+            };
+        }
+        if let Some(p) = self.udp_drop {
+            c.drop_probability = p;
+        }
+        if let Some(ms) = self.udp_frame_wait_ms {
+            c.frame_wait = std::time::Duration::from_millis(ms);
+        }
+        c.kill.clone_from(&self.udp_kill);
+        c.hang.clone_from(&self.udp_hang);
+        Ok(c)
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -101,7 +204,9 @@ fn main() -> ExitCode {
             seed,
             out,
             quiet,
-        } => run(&scenario, seed, out, quiet),
+            transport,
+            udp,
+        } => run(&scenario, seed, out, quiet, transport, &udp),
         Command::Sweep { scenario, seeds, out } => sweep(&scenario, seeds, out),
         Command::Compare { seeds, out, scenarios } => compare(seeds, out, &scenarios),
         Command::Dst {
@@ -144,8 +249,18 @@ fn fresh_out_dir(s: &Scenario) -> PathBuf {
     dir
 }
 
-fn run(path: &Path, seed: Option<u64>, out: Option<PathBuf>, quiet: bool) -> Result<ExitCode, AnyError> {
+fn run(
+    path: &Path,
+    seed: Option<u64>,
+    out: Option<PathBuf>,
+    quiet: bool,
+    transport: Transport,
+    udp: &UdpArgs,
+) -> Result<ExitCode, AnyError> {
     let s = load(path, seed)?;
+    if transport == Transport::Inproc && udp.any() {
+        return Err("the --udp-*, --robot-* and --on-robot-failure flags need --transport udp".into());
+    }
     if !quiet {
         for w in &s.warnings {
             eprintln!("warning: {w}");
@@ -156,7 +271,10 @@ fn run(path: &Path, seed: Option<u64>, out: Option<PathBuf>, quiet: bool) -> Res
     let trace_path = dir.join("trace.csv");
     let file = File::create(&trace_path).map_err(|e| format!("cannot write {}: {e}", trace_path.display()))?;
     let mut trace = BufWriter::new(file);
-    let world = World::new(s.clone())?;
+    let world = match transport {
+        Transport::Inproc => World::new(s.clone())?,
+        Transport::Udp => World::with_udp(s.clone(), &udp.config(path)?)?,
+    };
     let start = WallClock::now();
     let result = world.run(Some(&mut trace))?;
     let wall = start.elapsed().as_secs_f64();
@@ -174,6 +292,22 @@ fn run(path: &Path, seed: Option<u64>, out: Option<PathBuf>, quiet: bool) -> Res
     let summary_path = dir.join("summary.json");
     fs::write(&summary_path, serde_json::to_string_pretty(&summary)? + "\n")
         .map_err(|e| format!("cannot write {}: {e}", summary_path.display()))?;
+    if let Some(t) = &result.transport {
+        let p = dir.join("transport.json");
+        fs::write(&p, serde_json::to_string_pretty(t)? + "\n").map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+        if !quiet {
+            println!(
+                "  udp: {} robot processes, {} control requests, {} peer datagrams ({} dropped at the sockets, {} frames lost), {} robot failures; comparable to inproc: {}",
+                t.robot_processes,
+                t.requests,
+                t.peer_sent,
+                t.peer_dropped,
+                t.frames_missing,
+                t.failures.len(),
+                if t.comparable_to_inproc { "yes" } else { "no" }
+            );
+        }
+    }
     if !quiet {
         print!("{}", summary.human());
         println!(

@@ -115,6 +115,12 @@ impl Network {
         &self.stats
     }
 
+    /// The send-order number the next frame handed to the radio will get
+    /// (frames a send keeps get the numbers from here on, one per copy).
+    pub fn next_seq(&self) -> u64 {
+        self.next_seq
+    }
+
     /// Frames not yet delivered.
     pub fn in_flight(&self) -> usize {
         self.in_flight.len()

@@ -27,6 +27,8 @@ use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
 use std::io::{self, Write};
 
+mod remote;
+
 /// Goal capacity of each simulated robot's formation table.
 pub const HOST_MAX_GOALS: usize = 1024;
 
@@ -169,7 +171,10 @@ pub struct World {
     tap: Option<(usize, Vec<TapEvent>)>,
     scenario: Scenario,
     plants: Vec<PlantState>,
+    /// The agents, when they run in this process (empty with `remote`).
     robots: Vec<HostRobot>,
+    /// The agents, when each runs in its own robot process (`--transport udp`).
+    remote: Option<Box<remote::Remote>>,
     formation: Formation<HOST_MAX_GOALS>,
     flash: Vec<Flash>,
     /// What each robot's flash holds, decoded after every write.
@@ -200,6 +205,8 @@ pub struct RunResult {
     pub exchange: ExchangeStats,
     /// What the radio did.
     pub net: NetStats,
+    /// What the UDP transport did, when the robots ran as processes.
+    pub transport: Option<crate::udp::TransportReport>,
 }
 
 /// Initial poses and assignment drawn from the seed, in this order: start
@@ -263,6 +270,22 @@ fn random_starts(s: &Scenario, rng: &mut ChaCha8Rng) -> Result<Vec<PlantState>, 
         .collect())
 }
 
+/// The formation every robot of the scenario holds (eq. 29), in f32 as on the robot.
+pub(crate) fn formation_of(scenario: &Scenario) -> Result<Formation<HOST_MAX_GOALS>, ScenarioError> {
+    let displacements: Vec<Point> = scenario
+        .goals
+        .iter()
+        .map(|d| Point {
+            x_m: d[0] as f32,
+            y_m: d[1] as f32,
+        })
+        .collect();
+    Formation::new(&displacements).map_err(|e| ScenarioError {
+        key: "swarm.robots".into(),
+        message: format!("{e} (at most {HOST_MAX_GOALS})"),
+    })
+}
+
 impl World {
     /// A world at t = 0 for the scenario.
     pub fn new(scenario: Scenario) -> Result<Self, ScenarioError> {
@@ -272,15 +295,7 @@ impl World {
             key: "swarm.robots".into(),
             message,
         };
-        let displacements: Vec<Point> = scenario
-            .goals
-            .iter()
-            .map(|d| Point {
-                x_m: d[0] as f32,
-                y_m: d[1] as f32,
-            })
-            .collect();
-        let formation = Formation::new(&displacements).map_err(|e| bad(format!("{e} (at most {HOST_MAX_GOALS})")))?;
+        let formation = formation_of(&scenario)?;
         let flash: Vec<Flash> = goal_of
             .iter()
             .map(|&g| Flash::with(&DurableRecord::new(GoalId(g as u16))))
@@ -306,6 +321,7 @@ impl World {
             outputs: vec![Output::default(); n],
             plants,
             robots,
+            remote: None,
             formation,
             flash,
             records,
@@ -322,7 +338,7 @@ impl World {
         })
     }
 
-    fn boot(
+    pub(crate) fn boot(
         s: &Scenario,
         formation: &Formation<HOST_MAX_GOALS>,
         i: usize,
@@ -351,6 +367,10 @@ impl World {
     /// newest valid record (a robot whose flash holds none cannot boot and
     /// keeps its old state; that cannot happen with two slots and whole writes).
     pub fn reboot(&mut self, i: usize) {
+        if self.remote.is_some() {
+            // A robot process owns its flash; reboots are injected in-process only.
+            return;
+        }
         let Some(record) = self.flash.get(i).and_then(Flash::read) else {
             return;
         };
@@ -396,7 +416,7 @@ impl World {
         (0..self.plants.len())
             .filter(|&i| self.alive[i] && !skip(i))
             .map(|i| {
-                let g = self.goal_position(self.robots[i].owned_goal().index(), t_s);
+                let g = self.goal_position(self.owned_goal(i), t_s);
                 let p = &self.plants[i];
                 ((g[0] - p.x_m).powi(2) + (g[1] - p.y_m).powi(2)).sqrt()
             })
@@ -428,7 +448,7 @@ impl World {
         self.network.stats()
     }
 
-    /// The agents (read only).
+    /// The agents (read only); empty when they run in robot processes.
     pub fn robots(&self) -> &[HostRobot] {
         &self.robots
     }
@@ -464,7 +484,15 @@ impl World {
 
     /// Goal index each robot currently tracks (its durably owned goal).
     pub fn goal_of(&self) -> Vec<usize> {
-        self.robots.iter().map(|r| r.owned_goal().index()).collect()
+        (0..self.plants.len()).map(|i| self.owned_goal(i)).collect()
+    }
+
+    /// Goal robot `i` durably owns: from its agent, or from its process's latest reply.
+    fn owned_goal(&self, i: usize) -> usize {
+        match &self.remote {
+            Some(r) => r.owned_goal(i),
+            None => self.robots[i].owned_goal().index(),
+        }
     }
 
     /// Live position of goal `g` at `t_s` (eq. 29), f64.
@@ -504,9 +532,9 @@ impl World {
     fn max_error_m(&self, t_s: f64) -> f64 {
         self.plants
             .iter()
-            .zip(&self.robots)
-            .map(|(p, r)| {
-                let g = self.goal_position(r.owned_goal().index(), t_s);
+            .enumerate()
+            .map(|(i, p)| {
+                let g = self.goal_position(self.owned_goal(i), t_s);
                 ((g[0] - p.x_m).powi(2) + (g[1] - p.y_m).powi(2)).sqrt()
             })
             .fold(0.0, f64::max)
@@ -514,6 +542,10 @@ impl World {
 
     /// One lockstep tick: sense, exchange, control, integrate.
     pub fn step(&mut self) {
+        if self.remote.is_some() {
+            self.step_remote();
+            return;
+        }
         let now = self.now();
         let t_s = self.t_s();
         self.sense();
@@ -803,6 +835,9 @@ impl World {
                 before.clone_from(&self.plants);
             }
             self.step();
+            if let Some(why) = self.transport_stopped() {
+                return Err(io::Error::other(why.to_string()));
+            }
             if let (true, Some(t)) = (sample, trace.as_deref_mut()) {
                 self.write_trace(t_s, &before, t)?;
             }
@@ -819,6 +854,7 @@ impl World {
             figures: self.metrics.figures(t_end),
             exchange: self.exchange.clone(),
             net: *self.network.stats(),
+            transport: self.remote.take().map(|r| r.finish(t_end)),
         })
     }
 }

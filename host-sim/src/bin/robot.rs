@@ -1,0 +1,57 @@
+//! `robot`: one robot agent as its own OS process, talking UDP on 127.0.0.1.
+//!
+//! `host-sim run <scenario> --transport udp` starts one of these per robot;
+//! it is not meant to be started by hand. It runs the real firmware agent and
+//! its own flash (`host_sim::udp::robot`), exchanges postcard frames with its
+//! peers over its own socket, and does each phase of a tick when the world
+//! says so. It exits when the world says Shutdown, or on its own after the
+//! world has been silent for `--idle-exit-ms`.
+
+use clap::Parser;
+use host_sim::udp::robot::{RobotArgs, run};
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(name = "robot", version, about = "One robot agent of a host-sim --transport udp run")]
+struct Cli {
+    /// Robot id.
+    #[arg(long)]
+    id: u16,
+    /// The world's UDP address, e.g. 127.0.0.1:40000.
+    #[arg(long)]
+    world: SocketAddr,
+    /// Own UDP port on 127.0.0.1 (0: the OS picks).
+    #[arg(long, default_value_t = 0)]
+    port: u16,
+    /// Scenario file (the one the world runs).
+    #[arg(long)]
+    scenario: PathBuf,
+    /// Override swarm.seed, as the world did.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Exit when the world has said nothing for this long.
+    #[arg(long, default_value_t = 30_000)]
+    idle_exit_ms: u64,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let args = RobotArgs {
+        id: cli.id,
+        world: cli.world,
+        port: cli.port,
+        scenario: cli.scenario,
+        seed: cli.seed,
+        idle_exit: Duration::from_millis(cli.idle_exit_ms),
+    };
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("robot {}: {e}", args.id);
+            ExitCode::from(3)
+        }
+    }
+}
