@@ -297,7 +297,7 @@ fn run(
         fs::write(&p, serde_json::to_string_pretty(t)? + "\n").map_err(|e| format!("cannot write {}: {e}", p.display()))?;
         if !quiet {
             println!(
-                "  udp: {} robot processes, {} control requests, {} peer datagrams ({} dropped at the sockets, {} frames lost), {} robot failures; comparable to inproc: {}",
+                "  udp: {} robot processes, {} control requests, {} peer datagrams sent, {} dropped at the sockets, {} lost otherwise, {} robot failures; comparable to inproc: {}",
                 t.robot_processes,
                 t.requests,
                 t.peer_sent,

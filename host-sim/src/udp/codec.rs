@@ -200,6 +200,9 @@ pub struct Sent {
     pub tag: Tag,
     /// The frame.
     pub frame: Vec<u8>,
+    /// False when the injected loss (`--udp-drop`) ate the datagram at the
+    /// socket: the lockstep then does not make the receiver wait for it.
+    pub on_air: bool,
 }
 
 /// Counters of one robot's socket, sent at shutdown.

@@ -48,14 +48,22 @@
 //! # Loss, and what is not exact
 //!
 //! `--udp-drop P` drops each outgoing peer datagram at the sender's socket with
-//! a seeded probability. The receiver does not know: when the world lists a
-//! tag that has not arrived it waits `--udp-frame-wait-ms` and then goes on
-//! without it, like a radio that never heard the frame; the protocol recovers
-//! by its timer-driven retransmissions. Such a run is no longer comparable to
-//! in-process (the checkers still are: the world records a vote position only
-//! if the decider really received that vote). The same wait catches any
-//! datagram the kernel lost; [`TransportReport::comparable_to_inproc`] says
-//! whether a run had any.
+//! a seeded probability (one ChaCha8 stream per robot, from the run's seed, so
+//! a dropped run is reproducible too). The firmware is not told: the receiver
+//! simply never hands that frame to `handle_frame`, and the protocol recovers
+//! by its timer-driven retransmissions. The socket wrapper does tell the
+//! lockstep (`codec::Sent::on_air`), so the receiver is not made to wait for a
+//! datagram that will never come. A first version let the receiver discover
+//! the loss by waiting; on this 2-core machine under load every such wait cost
+//! about 10 ms of timer slack, 50 s of wall time for a 120 s, 8-robot run.
+//!
+//! A datagram lost for any other reason (the kernel, a full buffer) is still
+//! caught: a listed tag that has not arrived is waited for up to
+//! `--udp-frame-wait-ms`, then the robot goes on without it, as a radio that
+//! never heard the frame would. A run with a drop or such a loss is no longer
+//! comparable to in-process ([`TransportReport::comparable_to_inproc`]), but
+//! its checkers are: the world records a vote position for the proposition
+//! checker only if the decider really received that vote.
 //!
 //! # Failures
 //!
@@ -374,7 +382,11 @@ pub struct TransportReport {
     pub peer_received: u64,
     /// Datagrams at robot sockets that did not decode or came from an unknown address.
     pub garbled_at_robots: u64,
-    /// Frames the radio model delivered whose datagram never reached the receiver.
+    /// Frames the radio model delivered whose datagram the injected loss ate
+    /// (the receiver's firmware never sees them).
+    pub frames_dropped: u64,
+    /// Frames the radio model delivered whose datagram never reached the
+    /// receiver for any other reason (waited out for `--udp-frame-wait-ms`).
     pub frames_missing: u64,
     /// Received peer datagrams that expired unused (the radio model dropped the frame).
     pub expired_unused: u64,

@@ -376,8 +376,13 @@ impl Agent {
                 index,
             };
             index = index.wrapping_add(1);
-            self.transmit(to, tag, &frame, socket, stats);
-            reply.sent.push(Sent { to: to.0, tag, frame });
+            let on_air = self.transmit(to, tag, &frame, socket, stats);
+            reply.sent.push(Sent {
+                to: to.0,
+                tag,
+                frame,
+                on_air,
+            });
         }
         while let Some(ev) = self.robot.poll_event() {
             reply.events.push(ev.into());
@@ -385,21 +390,23 @@ impl Agent {
     }
 
     /// One peer datagram onto the socket, unless the injected loss takes it.
-    fn transmit(&mut self, to: RobotId, tag: Tag, frame: &[u8], socket: &UdpSocket, stats: &mut RobotStats) {
+    /// False if it was not sent.
+    fn transmit(&mut self, to: RobotId, tag: Tag, frame: &[u8], socket: &UdpSocket, stats: &mut RobotStats) -> bool {
         let Some(&addr) = self.peers.get(to.index()) else {
             // No such robot: the radio model loses it; nothing to send.
-            return;
+            return false;
         };
         if let Some((rng, p)) = &mut self.drops
             && rng.random_bool(*p)
         {
             stats.peer_dropped += 1;
-            return;
+            return false;
         }
         let msg = PeerFrame {
             tag,
             frame: frame.to_vec(),
         };
+        // A send error is a datagram lost at the socket; the receiver's wait covers it.
         match codec::encode(&msg, &mut self.tx) {
             Ok(len) => match socket.send_to(&self.tx[..len], addr) {
                 Ok(_) => stats.peer_sent += 1,
@@ -407,6 +414,7 @@ impl Agent {
             },
             Err(_) => stats.send_errors += 1,
         }
+        true
     }
 
     /// The control step on a copy: its output goes to the world now; the copy

@@ -22,6 +22,15 @@ use std::collections::{BTreeMap, BTreeSet};
 /// A vote position read off the wire, by transaction (as `World::votes`).
 type VoteSeen = Option<((u16, u32), [f32; 2])>;
 
+/// The datagram that carries one frame of the radio model.
+#[derive(Clone, Copy, Debug)]
+struct Carrier {
+    to: usize,
+    tag: Tag,
+    /// False if the injected loss ate it at the sender's socket.
+    on_air: bool,
+}
+
 /// The robot processes, and what the world knows of them from their replies.
 pub(in crate::world) struct Remote {
     swarm: Swarm,
@@ -33,11 +42,13 @@ pub(in crate::world) struct Remote {
     outputs: Vec<Output>,
     /// The datagram carrying each frame the radio model holds, by the model's
     /// send-order number, with its receiver.
-    tags: BTreeMap<u64, (usize, Tag)>,
+    tags: BTreeMap<u64, Carrier>,
     /// Processes still to be killed by fault injection, and when.
     kills: Vec<(usize, Instant)>,
     failures: Vec<FailureNote>,
     frames_missing: u64,
+    /// Frames the radio model delivered whose datagram the injected loss ate.
+    frames_dropped: u64,
     /// Why the run stopped, if a robot failure stopped it.
     stopped: Option<String>,
 }
@@ -65,6 +76,7 @@ impl Remote {
             r.expired_unused += s.expired_unused;
         }
         r.frames_missing = self.frames_missing;
+        r.frames_dropped = self.frames_dropped;
         r.robots_without_stats = (0..n).filter(|&i| !have[i]).collect();
         r.failures = std::mem::take(&mut self.failures);
         r.comparable_to_inproc = self.drop_probability == 0.0
@@ -107,6 +119,7 @@ impl World {
             kills,
             failures: Vec::new(),
             frames_missing: 0,
+            frames_dropped: 0,
             stopped: None,
         }));
         Ok(w)
@@ -242,6 +255,18 @@ impl World {
                 return Ok(());
             }
             for p in packets {
+                // Every frame entered the radio with its carrier (`absorb`); frames to
+                // or from a robot that died were forgotten by both.
+                let Some(c) = self.remote.as_deref_mut().and_then(|r| r.tags.remove(&p.seq)) else {
+                    continue;
+                };
+                if !c.on_air {
+                    // Lost at the sender's socket: the receiver never hears it.
+                    if let Some(r) = self.remote.as_deref_mut() {
+                        r.frames_dropped += 1;
+                    }
+                    continue;
+                }
                 let vote = match wire::decode(&p.bytes) {
                     Ok((
                         _,
@@ -261,11 +286,7 @@ impl World {
                         bytes: p.bytes.clone(),
                     });
                 }
-                // Every frame entered the radio with its tag (`absorb`); frames to
-                // or from a robot that died were forgotten by both.
-                if let Some((_, tag)) = self.remote.as_deref_mut().and_then(|r| r.tags.remove(&p.seq)) {
-                    due.push((p.to.index(), tag, vote));
-                }
+                due.push((c.to, c.tag, vote));
             }
             if round + 1 == MAX_ROUNDS_PER_TICK {
                 self.exchange.round_limit_hits += 1;
@@ -343,7 +364,14 @@ impl World {
             let end = self.network.next_seq();
             if let Some(r) = self.remote.as_deref_mut() {
                 for seq in first..end {
-                    r.tags.insert(seq, (to.index(), s.tag));
+                    r.tags.insert(
+                        seq,
+                        Carrier {
+                            to: to.index(),
+                            tag: s.tag,
+                            on_air: s.on_air,
+                        },
+                    );
                 }
             }
         }
@@ -389,7 +417,7 @@ impl World {
                         "warning: {what} at t = {t_s:.2} s; carrying on with robot {i} dead, motors off (--on-robot-failure continue)"
                     );
                     r.swarm.retire(i);
-                    r.tags.retain(|_, (to, tag)| *to != i && tag.from as usize != i);
+                    r.tags.retain(|_, c| c.to != i && c.tag.from as usize != i);
                     r.failures.push(FailureNote { robot: i, t_s, what });
                     dead.push(i);
                 }

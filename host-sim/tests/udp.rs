@@ -1,0 +1,443 @@
+//! `host-sim run --transport udp`: robots as separate processes over real UDP
+//! on loopback. Every run here is bounded in time, and every test checks that
+//! no robot process outlives its world.
+
+use host_sim::udp::{OnFailure, UdpConfig};
+use host_sim::{Scenario, World};
+use std::fs;
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const HOST_SIM: &str = env!("CARGO_BIN_EXE_host-sim");
+const ROBOT: &str = env!("CARGO_BIN_EXE_robot");
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("host-sim-udp-{}-{name}", std::process::id()));
+    let _ = fs::remove_dir_all(&dir);
+    fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// paper-sim2 with `robots` robots for `duration_s`, written into `dir`.
+fn paper_sim2(dir: &Path, robots: usize, duration_s: f64) -> PathBuf {
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/paper-sim2.toml");
+    let text = fs::read_to_string(shipped).unwrap();
+    assert!(text.contains("\nrobots = 48\n") && text.contains("\nduration_s = 200.0\n"));
+    let text = text
+        .replace("\nrobots = 48\n", &format!("\nrobots = {robots}\n"))
+        .replace("\nduration_s = 200.0\n", &format!("\nduration_s = {duration_s:.1}\n"));
+    let p = dir.join(format!("sim2-{robots}.toml"));
+    fs::write(&p, text).unwrap();
+    p
+}
+
+/// What one bounded run of host-sim left.
+struct Run {
+    code: Option<i32>,
+    stdout: String,
+    stderr: String,
+    wall_s: f64,
+}
+
+/// Runs host-sim with `args`; kills it (and fails) if it takes longer than
+/// `limit`. Afterwards no robot process loading `scenario` may be left.
+fn run_bounded(dir: &Path, name: &str, scenario: &Path, args: &[&str], limit: Duration) -> Run {
+    let (out_path, err_path) = (dir.join(format!("{name}.stdout")), dir.join(format!("{name}.stderr")));
+    let started = Instant::now();
+    let mut child = Command::new(HOST_SIM)
+        .arg("run")
+        .arg(scenario)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(fs::File::create(&out_path).unwrap())
+        .stderr(fs::File::create(&err_path).unwrap())
+        .spawn()
+        .unwrap();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if started.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            kill_leftovers(scenario);
+            panic!("host-sim run {args:?} did not finish within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let wall_s = started.elapsed().as_secs_f64();
+    let left = leftover_robots(scenario);
+    kill_leftovers(scenario);
+    assert!(left.is_empty(), "robot processes outlived the world: {left:?}");
+    Run {
+        code: status.code(),
+        stdout: fs::read_to_string(out_path).unwrap(),
+        stderr: fs::read_to_string(err_path).unwrap(),
+        wall_s,
+    }
+}
+
+/// Robot processes whose command line names this (test-unique) scenario file.
+fn leftover_robots(scenario: &Path) -> Vec<u32> {
+    let needle = scenario.to_string_lossy().into_owned();
+    let Ok(entries) = fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            fs::read(format!("/proc/{pid}/cmdline")).is_ok_and(|c| {
+                let c = String::from_utf8_lossy(&c).replace('\0', " ");
+                c.contains("--world") && c.contains(&needle)
+            })
+        })
+        .collect()
+}
+
+fn kill_leftovers(scenario: &Path) {
+    for pid in leftover_robots(scenario) {
+        let _ = Command::new("kill").arg("-9").arg(pid.to_string()).status();
+    }
+}
+
+fn fnv(bytes: &[u8]) -> u64 {
+    host_sim::udp::fnv1a(bytes)
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// summary.json without its wall time, as text.
+fn summary_without_wall(dir: &Path) -> String {
+    let mut s = json(&dir.join("summary.json"));
+    s.as_object_mut().unwrap().remove("wall_time_s");
+    serde_json::to_string_pretty(&s).unwrap()
+}
+
+/// Same trace, events and summary (but wall time); prints the hashes.
+fn assert_same_result(what: &str, inproc: &Path, udp: &Path) {
+    for f in ["trace.csv", "events.csv"] {
+        let (a, b) = (fs::read(inproc.join(f)).unwrap(), fs::read(udp.join(f)).unwrap());
+        eprintln!("{what}: {f} fnv1a inproc {:016x} udp {:016x}", fnv(&a), fnv(&b));
+        assert!(a == b, "{what}: {f} differs between --transport inproc and udp");
+    }
+    let (a, b) = (summary_without_wall(inproc), summary_without_wall(udp));
+    eprintln!(
+        "{what}: summary.json without wall_time_s fnv1a inproc {:016x} udp {:016x}",
+        fnv(a.as_bytes()),
+        fnv(b.as_bytes())
+    );
+    assert_eq!(a, b, "{what}: summary differs");
+}
+
+fn path(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn udp_run_of_8_robots_equals_the_inproc_run() {
+    let dir = scratch("eq8");
+    let sc = paper_sim2(&dir, 8, 60.0);
+    let (a, b) = (dir.join("inproc"), dir.join("udp"));
+    let limit = Duration::from_secs(120);
+    let r = run_bounded(&dir, "inproc", &sc, &["--quiet", "--out", path(&a)], limit);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let r = run_bounded(&dir, "udp", &sc, &["--transport", "udp", "--out", path(&b)], limit);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    eprintln!("8 robots x 60 s over UDP: {:.2} s wall", r.wall_s);
+    assert!(r.stdout.contains("comparable to inproc: yes"), "{}", r.stdout);
+    assert_same_result("paper-sim2, 8 robots, 60 s, seed 1", &a, &b);
+    let t = json(&b.join("transport.json"));
+    assert_eq!(t["robot_processes"], 8);
+    assert_eq!(t["comparable_to_inproc"], true);
+    // The frames really went over the sockets, one datagram each.
+    let s = json(&b.join("summary.json"));
+    assert!(s["frames_sent"].as_u64().unwrap() > 1000);
+    assert_eq!(t["peer_sent"], s["frames_sent"]);
+    assert_eq!(t["peer_received"], s["frames_sent"]);
+}
+
+#[test]
+fn udp_run_of_48_robots_equals_the_inproc_run() {
+    let dir = scratch("eq48");
+    let sc = paper_sim2(&dir, 48, 10.0);
+    let (a, b) = (dir.join("inproc"), dir.join("udp"));
+    let limit = Duration::from_secs(180);
+    let r = run_bounded(&dir, "inproc", &sc, &["--quiet", "--out", path(&a)], limit);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let r = run_bounded(
+        &dir,
+        "udp",
+        &sc,
+        &["--quiet", "--transport", "udp", "--out", path(&b)],
+        limit,
+    );
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    eprintln!("48 robots x 10 s over UDP: {:.2} s wall", r.wall_s);
+    assert_same_result("paper-sim2, 48 robots, 10 s, seed 1", &a, &b);
+}
+
+#[test]
+fn udp_with_drops_at_the_sockets_converges_without_violations() {
+    let dir = scratch("drop");
+    let sc = paper_sim2(&dir, 8, 120.0);
+    let out = dir.join("out");
+    let args = ["--quiet", "--transport", "udp", "--udp-drop", "0.2", "--out", path(&out)];
+    let r = run_bounded(&dir, "drop", &sc, &args, Duration::from_secs(240));
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let s = json(&out.join("summary.json"));
+    let t = json(&out.join("transport.json"));
+    eprintln!(
+        "8 robots x 120 s, 20 % drop: {:.2} s wall, converged at {} s, {} swaps, {} datagrams dropped",
+        r.wall_s, s["convergence_time_s"], s["goal_swaps"], t["peer_dropped"]
+    );
+    assert_eq!(s["assignment_violations"], 0, "{}", s["first_violation"]);
+    assert_eq!(s["proposition_violations"], 0, "{}", s["first_violation"]);
+    assert_eq!(s["collisions"], 0);
+    assert_eq!(s["converged"], true, "{s}");
+    // About a fifth of all frames were lost, and the swarm still swapped goals.
+    let (sent, dropped) = (s["frames_sent"].as_f64().unwrap(), t["peer_dropped"].as_f64().unwrap());
+    assert!((0.15..0.25).contains(&(dropped / sent)), "{dropped} of {sent}");
+    assert!(s["goal_swaps"].as_u64().unwrap() > 0);
+    assert_eq!(t["comparable_to_inproc"], false);
+}
+
+#[test]
+fn killed_robot_stops_the_run_with_its_name() {
+    let dir = scratch("kill-stop");
+    let sc = paper_sim2(&dir, 8, 30.0);
+    let o = dir.join("o");
+    let args = ["--quiet", "--transport", "udp", "--udp-kill", "3@5.0", "--out", path(&o)];
+    let r = run_bounded(&dir, "run", &sc, &args, Duration::from_secs(60));
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("robot 3's process") && r.stderr.contains("died") && r.stderr.contains("t = 5.00 s"),
+        "{}",
+        r.stderr
+    );
+    assert!(r.stderr.contains("--on-robot-failure stop"), "{}", r.stderr);
+}
+
+#[test]
+fn killed_robot_is_carried_dead_when_asked() {
+    let dir = scratch("kill-continue");
+    let sc = paper_sim2(&dir, 8, 20.0);
+    let out = dir.join("o");
+    let args = [
+        "--quiet",
+        "--transport",
+        "udp",
+        "--udp-kill",
+        "3@5.0",
+        "--on-robot-failure",
+        "continue",
+        "--out",
+        path(&out),
+    ];
+    let r = run_bounded(&dir, "run", &sc, &args, Duration::from_secs(60));
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert!(r.stderr.contains("robot 3") && r.stderr.contains("carrying on"), "{}", r.stderr);
+    let t = json(&out.join("transport.json"));
+    assert_eq!(t["failures"][0]["robot"], 3, "{t}");
+    assert_eq!(t["failures"][0]["t_s"], 5.0, "{t}");
+    assert_eq!(t["robots_without_stats"], serde_json::json!([3]));
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["assignment_violations"], 0, "{}", s["first_violation"]);
+    assert_eq!(s["proposition_violations"], 0, "{}", s["first_violation"]);
+    // A dead robot's motors are off: it does not move after 5 s.
+    let trace = fs::read_to_string(out.join("trace.csv")).unwrap();
+    let rows: Vec<String> = trace
+        .lines()
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let t: f64 = f.first()?.parse().ok()?;
+            (f.get(1) == Some(&"3") && t >= 5.1).then(|| format!("{},{}", f[2], f[3]))
+        })
+        .collect();
+    assert!(rows.len() > 100 && rows.iter().all(|xy| *xy == rows[0]), "{:?}", &rows[..3]);
+}
+
+#[test]
+fn hung_robot_times_out_then_stops_or_is_carried_dead() {
+    let dir = scratch("hang");
+    let sc = paper_sim2(&dir, 8, 6.0);
+    let started = Instant::now();
+    let (oa, ob) = (dir.join("a"), dir.join("b"));
+    let args = [
+        "--quiet",
+        "--transport",
+        "udp",
+        "--udp-hang",
+        "5@2.0",
+        "--robot-timeout-ms",
+        "300",
+        "--out",
+        path(&oa),
+    ];
+    let r = run_bounded(&dir, "stop", &sc, &args, Duration::from_secs(60));
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("robot 5's process") && r.stderr.contains("did not answer within 300 ms"),
+        "{}",
+        r.stderr
+    );
+    let args = [
+        "--quiet",
+        "--transport",
+        "udp",
+        "--udp-hang",
+        "5@2.0",
+        "--robot-timeout-ms",
+        "300",
+        "--on-robot-failure",
+        "continue",
+        "--out",
+        path(&ob),
+    ];
+    let r = run_bounded(&dir, "continue", &sc, &args, Duration::from_secs(60));
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let t = json(&dir.join("b").join("transport.json"));
+    assert_eq!(t["failures"][0]["robot"], 5, "{t}");
+    // The hung process waited out once, not once per tick.
+    assert!(started.elapsed() < Duration::from_secs(50));
+}
+
+#[test]
+fn ports_in_use_are_clear_errors() {
+    let dir = scratch("ports");
+    let sc = paper_sim2(&dir, 4, 1.0);
+    // The world's own port taken.
+    let taken = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let p = taken.local_addr().unwrap().port();
+    let base = p.to_string();
+    let (oa, ob) = (dir.join("a"), dir.join("b"));
+    let args = ["--quiet", "--transport", "udp", "--udp-base-port", &base, "--out", path(&oa)];
+    let r = run_bounded(&dir, "world", &sc, &args, Duration::from_secs(60));
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(
+        r.stderr.contains(&format!("cannot bind the world's UDP socket 127.0.0.1:{p}")),
+        "{}",
+        r.stderr
+    );
+    // Robot 2's port (base + 1 + 2) taken.
+    let base = (p - 3).to_string();
+    let args = ["--quiet", "--transport", "udp", "--udp-base-port", &base, "--out", path(&ob)];
+    let r = run_bounded(&dir, "robot", &sc, &args, Duration::from_secs(60));
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(
+        r.stderr.contains(&format!("robot 2 could not start: cannot bind its UDP port 127.0.0.1:{p}")),
+        "{}",
+        r.stderr
+    );
+    drop(taken);
+}
+
+#[test]
+fn garbled_and_foreign_datagrams_change_nothing() {
+    let dir = scratch("garbled");
+    let sc = paper_sim2(&dir, 4, 10.0);
+    let (a, b) = (dir.join("inproc"), dir.join("udp"));
+    let limit = Duration::from_secs(120);
+    let r = run_bounded(&dir, "inproc", &sc, &["--quiet", "--out", path(&a)], limit);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let base = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let noise = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let s = UdpSocket::bind("127.0.0.1:0").unwrap();
+            // Junk, a wrong version, a truncated body, and a well-formed peer
+            // frame that claims to come from robot 1 (but not from its port).
+            let fake = host_sim::udp::codec::to_vec(&host_sim::udp::codec::PeerFrame {
+                tag: host_sim::udp::codec::Tag {
+                    now_us: 0,
+                    round: 0,
+                    from: 1,
+                    index: 0,
+                },
+                frame: vec![1, 2, 3],
+            })
+            .unwrap();
+            let junk: [&[u8]; 5] = [&[0xff; 40], &[9, 1, 2, 3], &[1], &[1, 0x80], &fake];
+            let mut sent = 0u32;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) && sent < 200_000 {
+                for port in base..=base + 4 {
+                    for j in junk {
+                        let _ = s.send_to(j, ("127.0.0.1", port));
+                        sent += 1;
+                    }
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        })
+    };
+    let args = [
+        "--quiet",
+        "--transport",
+        "udp",
+        "--udp-base-port",
+        &base.to_string(),
+        "--out",
+        path(&b),
+    ];
+    let r = run_bounded(&dir, "udp", &sc, &args, limit);
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    noise.join().unwrap();
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert_same_result("paper-sim2, 4 robots, 10 s, under garbage", &a, &b);
+    let t = json(&b.join("transport.json"));
+    assert!(t["garbled_at_world"].as_u64().unwrap() > 0, "{t}");
+    assert!(t["garbled_at_robots"].as_u64().unwrap() > 0, "{t}");
+}
+
+#[test]
+fn udp_flags_are_checked() {
+    let dir = scratch("flags");
+    let sc = paper_sim2(&dir, 4, 1.0);
+    let o = dir.join("o");
+    for (args, expect) in [
+        (vec!["--udp-drop", "0.1"], "need --transport udp"),
+        (vec!["--transport", "udp", "--udp-drop", "1.5"], "--udp-drop 1.5 must be in [0, 1]"),
+        (vec!["--transport", "udp", "--udp-kill", "9@1.0"], "names robot 9"),
+        (vec!["--transport", "udp", "--udp-kill", "three"], "ROBOT@SECONDS"),
+        (vec!["--transport", "udp", "--robot-bin", "/nonexistent/robot"], "no robot binary at /nonexistent/robot"),
+    ] {
+        let mut a = args.clone();
+        a.extend(["--quiet", "--out", path(&o)]);
+        let r = run_bounded(&dir, "flags", &sc, &a, Duration::from_secs(30));
+        assert_ne!(r.code, Some(0), "{args:?}");
+        assert!(r.stderr.contains(expect), "{args:?}: {}", r.stderr);
+    }
+}
+
+/// Through the library: every firmware call the world makes for a robot is
+/// the same in both transports (`World::tap`).
+#[test]
+fn udp_world_makes_the_same_firmware_calls() {
+    let dir = scratch("tap");
+    let sc = paper_sim2(&dir, 8, 3.0);
+    let s = Scenario::load(&sc).unwrap();
+    let mut local = World::new(s.clone()).unwrap();
+    let mut cfg = UdpConfig::new(PathBuf::from(ROBOT), sc.clone());
+    cfg.on_failure = OnFailure::Stop;
+    let mut remote = World::with_udp(s.clone(), &cfg).unwrap();
+    local.tap(2);
+    remote.tap(2);
+    for _ in 0..s.steps() {
+        local.step();
+        remote.step();
+        assert_eq!(remote.transport_stopped(), None);
+    }
+    assert!(local.tapped().len() > 3 * s.steps() as usize);
+    assert!(local.tapped() == remote.tapped(), "the firmware calls differ");
+    assert_eq!(local.goal_of(), remote.goal_of());
+    assert_eq!(local.outputs(), remote.outputs());
+    assert_eq!(local.records(), remote.records());
+    assert!(remote.robot_pid(0).is_some() && remote.robots().is_empty());
+    drop(remote);
+    assert!(leftover_robots(&sc).is_empty());
+}
