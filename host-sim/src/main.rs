@@ -294,7 +294,8 @@ fn run(
         .map_err(|e| format!("cannot write {}: {e}", summary_path.display()))?;
     if let Some(t) = &result.transport {
         let p = dir.join("transport.json");
-        fs::write(&p, serde_json::to_string_pretty(t)? + "\n").map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+        fs::write(&p, serde_json::to_string_pretty(t)? + "\n")
+            .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
         if !quiet {
             println!(
                 "  udp: {} robot processes, {} control requests, {} peer datagrams sent, {} dropped at the sockets, {} lost otherwise, {} robot failures; comparable to inproc: {}",

@@ -186,7 +186,15 @@ fn udp_with_drops_at_the_sockets_converges_without_violations() {
     let dir = scratch("drop");
     let sc = paper_sim2(&dir, 8, 120.0);
     let out = dir.join("out");
-    let args = ["--quiet", "--transport", "udp", "--udp-drop", "0.2", "--out", path(&out)];
+    let args = [
+        "--quiet",
+        "--transport",
+        "udp",
+        "--udp-drop",
+        "0.2",
+        "--out",
+        path(&out),
+    ];
     let r = run_bounded(&dir, "drop", &sc, &args, Duration::from_secs(240));
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     let s = json(&out.join("summary.json"));
@@ -211,7 +219,15 @@ fn killed_robot_stops_the_run_with_its_name() {
     let dir = scratch("kill-stop");
     let sc = paper_sim2(&dir, 8, 30.0);
     let o = dir.join("o");
-    let args = ["--quiet", "--transport", "udp", "--udp-kill", "3@5.0", "--out", path(&o)];
+    let args = [
+        "--quiet",
+        "--transport",
+        "udp",
+        "--udp-kill",
+        "3@5.0",
+        "--out",
+        path(&o),
+    ];
     let r = run_bounded(&dir, "run", &sc, &args, Duration::from_secs(60));
     assert_eq!(r.code, Some(2), "{}", r.stderr);
     assert!(
@@ -240,7 +256,11 @@ fn killed_robot_is_carried_dead_when_asked() {
     ];
     let r = run_bounded(&dir, "run", &sc, &args, Duration::from_secs(60));
     assert_eq!(r.code, Some(0), "{}", r.stderr);
-    assert!(r.stderr.contains("robot 3") && r.stderr.contains("carrying on"), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("robot 3") && r.stderr.contains("carrying on"),
+        "{}",
+        r.stderr
+    );
     let t = json(&out.join("transport.json"));
     assert_eq!(t["failures"][0]["robot"], 3, "{t}");
     assert_eq!(t["failures"][0]["t_s"], 5.0, "{t}");
@@ -258,7 +278,11 @@ fn killed_robot_is_carried_dead_when_asked() {
             (f.get(1) == Some(&"3") && t >= 5.1).then(|| format!("{},{}", f[2], f[3]))
         })
         .collect();
-    assert!(rows.len() > 100 && rows.iter().all(|xy| *xy == rows[0]), "{:?}", &rows[..3]);
+    assert!(
+        rows.len() > 100 && rows.iter().all(|xy| *xy == rows[0]),
+        "{:?}",
+        &rows[..3]
+    );
 }
 
 #[test]
@@ -315,21 +339,40 @@ fn ports_in_use_are_clear_errors() {
     let p = taken.local_addr().unwrap().port();
     let base = p.to_string();
     let (oa, ob) = (dir.join("a"), dir.join("b"));
-    let args = ["--quiet", "--transport", "udp", "--udp-base-port", &base, "--out", path(&oa)];
+    let args = [
+        "--quiet",
+        "--transport",
+        "udp",
+        "--udp-base-port",
+        &base,
+        "--out",
+        path(&oa),
+    ];
     let r = run_bounded(&dir, "world", &sc, &args, Duration::from_secs(60));
     assert_eq!(r.code, Some(2), "{}", r.stderr);
     assert!(
-        r.stderr.contains(&format!("cannot bind the world's UDP socket 127.0.0.1:{p}")),
+        r.stderr
+            .contains(&format!("cannot bind the world's UDP socket 127.0.0.1:{p}")),
         "{}",
         r.stderr
     );
     // Robot 2's port (base + 1 + 2) taken.
     let base = (p - 3).to_string();
-    let args = ["--quiet", "--transport", "udp", "--udp-base-port", &base, "--out", path(&ob)];
+    let args = [
+        "--quiet",
+        "--transport",
+        "udp",
+        "--udp-base-port",
+        &base,
+        "--out",
+        path(&ob),
+    ];
     let r = run_bounded(&dir, "robot", &sc, &args, Duration::from_secs(60));
     assert_eq!(r.code, Some(2), "{}", r.stderr);
     assert!(
-        r.stderr.contains(&format!("robot 2 could not start: cannot bind its UDP port 127.0.0.1:{p}")),
+        r.stderr.contains(&format!(
+            "robot 2 could not start: cannot bind its UDP port 127.0.0.1:{p}"
+        )),
         "{}",
         r.stderr
     );
@@ -401,10 +444,16 @@ fn udp_flags_are_checked() {
     let o = dir.join("o");
     for (args, expect) in [
         (vec!["--udp-drop", "0.1"], "need --transport udp"),
-        (vec!["--transport", "udp", "--udp-drop", "1.5"], "--udp-drop 1.5 must be in [0, 1]"),
+        (
+            vec!["--transport", "udp", "--udp-drop", "1.5"],
+            "--udp-drop 1.5 must be in [0, 1]",
+        ),
         (vec!["--transport", "udp", "--udp-kill", "9@1.0"], "names robot 9"),
         (vec!["--transport", "udp", "--udp-kill", "three"], "ROBOT@SECONDS"),
-        (vec!["--transport", "udp", "--robot-bin", "/nonexistent/robot"], "no robot binary at /nonexistent/robot"),
+        (
+            vec!["--transport", "udp", "--robot-bin", "/nonexistent/robot"],
+            "no robot binary at /nonexistent/robot",
+        ),
     ] {
         let mut a = args.clone();
         a.extend(["--quiet", "--out", path(&o)]);

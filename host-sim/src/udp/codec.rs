@@ -655,3 +655,306 @@ pub fn leader_from_wire(a: [f32; 5]) -> LeaderState {
         omega_radps: a[4],
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tag(now_us: u64, round: u16, from: u16, index: u16) -> Tag {
+        Tag {
+            now_us,
+            round,
+            from,
+            index,
+        }
+    }
+
+    fn round_trip<T: Serialize + DeserializeOwned + Checked + PartialEq + fmt::Debug>(msg: &T) -> Vec<u8> {
+        let bytes = to_vec(msg).unwrap();
+        assert_eq!(&decode::<T>(&bytes).unwrap(), msg);
+        bytes
+    }
+
+    #[test]
+    fn test_peer_frame_golden_bytes() {
+        let msg = PeerFrame {
+            tag: tag(10_000, 1, 2, 3),
+            frame: vec![0xaa, 0xbb],
+        };
+        // version, now_us = 10 000 as a varint, round, from, index, frame length, frame.
+        assert_eq!(round_trip(&msg), [1, 0x90, 0x4e, 1, 2, 3, 2, 0xaa, 0xbb]);
+    }
+
+    #[test]
+    fn test_requests_golden_bytes() {
+        let shutdown = Request {
+            seq: 5,
+            body: Body::Shutdown,
+        };
+        assert_eq!(round_trip(&shutdown), [1, 5, 3]);
+        let round = Request {
+            seq: 1,
+            body: Body::Round(Round {
+                now_us: 0,
+                round: 2,
+                deliver: vec![tag(1, 0, 3, 4)],
+                drain: true,
+            }),
+        };
+        assert_eq!(round_trip(&round), [1, 1, 2, 0, 2, 1, 1, 0, 3, 4, 1]);
+        let tick = Request {
+            seq: 2,
+            body: Body::Tick(Tick {
+                now_us: 0,
+                pose: [1.0, 0.0, 0.0],
+                leader: [0.0; 5],
+                neighbours: vec![[0.5, -0.5]],
+                drain: false,
+            }),
+        };
+        let mut want = vec![1, 2, 1, 0, 0x00, 0x00, 0x80, 0x3f];
+        want.extend([0; 8 + 20]);
+        want.extend([1, 0x00, 0x00, 0x00, 0x3f, 0x00, 0x00, 0x00, 0xbf, 0]);
+        assert_eq!(round_trip(&tick), want);
+        let start = Request {
+            seq: 1,
+            body: Body::Start(Start {
+                ports: vec![40001, 40002],
+                record: DurableRecord::new(GoalId(1)),
+                drop_probability: 0.25,
+                drop_seed: 7,
+                frame_wait_us: 50_000,
+                keep_us: 20_000,
+                hang_at_us: None,
+            }),
+        };
+        round_trip(&start);
+    }
+
+    #[test]
+    fn test_to_world_golden_bytes() {
+        let hello = ToWorld::Hello(Hello {
+            id: 7,
+            build: 1,
+            scenario: 2,
+        });
+        assert_eq!(round_trip(&hello), [1, 0, 7, 1, 2]);
+        let bye = ToWorld::Bye {
+            id: 1,
+            seq: 9,
+            stats: RobotStats {
+                peer_sent: 5,
+                ..RobotStats::default()
+            },
+        };
+        assert_eq!(round_trip(&bye), [1, 3, 1, 9, 5, 0, 0, 0, 0, 0, 0]);
+        let reply = ToWorld::Reply(Reply {
+            id: 1,
+            seq: 2,
+            owned_goal: 3,
+            rejected: 0,
+            missing: vec![],
+            records: vec![Some(DurableRecord::new(GoalId(4)))],
+            sent: vec![Sent {
+                to: 5,
+                tag: tag(0, 0, 1, 0),
+                frame: vec![9],
+                on_air: true,
+            }],
+            events: vec![],
+            output: WireOutput::default(),
+        });
+        let mut want = vec![
+            1, 2, 1, 2, 3, 0, 0, 1, 1, 4, 0, 0, 0, 0, 1, 5, 0, 0, 1, 0, 1, 9, 1, 0, 0, 0,
+        ];
+        // 27 zero f32s of the output.
+        want.extend([0; 27 * 4]);
+        assert_eq!(round_trip(&reply), want);
+    }
+
+    #[test]
+    fn test_output_round_trips_bit_for_bit() {
+        let mut w = WireOutput::default();
+        let fields: [&mut [f32]; 14] = [
+            &mut w.goal,
+            &mut w.error_p,
+            &mut w.error_e,
+            std::slice::from_mut(&mut w.error_theta_rad),
+            &mut w.repulsion_e,
+            &mut w.correction,
+            &mut w.tracking,
+            &mut w.repulsion,
+            &mut w.total,
+            &mut w.command,
+            &mut w.wheels_unscaled,
+            std::slice::from_mut(&mut w.scale),
+            &mut w.wheels,
+            &mut w.applied,
+        ];
+        let mut k = 1.0f32;
+        for f in fields {
+            for x in f.iter_mut() {
+                *x = k * 0.1 - 1.3;
+                k += 1.0;
+            }
+        }
+        w.nearest_neighbour_m = f32::INFINITY;
+        w.frozen = true;
+        for fault in [
+            None,
+            Some(WireFault::NonFiniteNeighbour),
+            Some(WireFault::NonFiniteOutput),
+        ] {
+            w.fault = fault;
+            let back = WireOutput::from(&Output::from(&w));
+            assert_eq!(to_vec(&back).unwrap(), to_vec(&w).unwrap());
+        }
+        // A NaN keeps its bits too.
+        w.scale = f32::from_bits(0x7fc0_1234);
+        let back = WireOutput::from(&Output::from(&w));
+        assert_eq!(back.scale.to_bits(), 0x7fc0_1234);
+    }
+
+    #[test]
+    fn test_events_round_trip() {
+        let txn = TxnId {
+            proposer: RobotId(3),
+            seq: 9,
+        };
+        let mut events = vec![];
+        for role in [Role::Decider, Role::Participant] {
+            events.push(Event::Committed {
+                txn,
+                peer: RobotId(1),
+                old_goal: GoalId(2),
+                new_goal: GoalId(5),
+                role,
+            });
+        }
+        for reason in [
+            AbortReason::NoGain,
+            AbortReason::PeerBusy,
+            AbortReason::NoAnswer,
+            AbortReason::Crossed,
+            AbortReason::NoLongerHelps,
+            AbortReason::UnknownGoal,
+            AbortReason::DeciderAborted,
+        ] {
+            events.push(Event::Aborted {
+                txn,
+                peer: RobotId(1),
+                reason,
+            });
+        }
+        for e in events {
+            let w = WireEvent::from(e);
+            assert_eq!(Event::from(decode_event(&to_vec_event(&w))), e);
+        }
+    }
+
+    fn to_vec_event(e: &WireEvent) -> Vec<u8> {
+        let mut buf = [0u8; 64];
+        postcard::to_slice(e, &mut buf).unwrap().to_vec()
+    }
+
+    fn decode_event(bytes: &[u8]) -> WireEvent {
+        postcard::from_bytes(bytes).unwrap()
+    }
+
+    #[test]
+    fn test_bad_datagrams_are_errors_not_panics() {
+        assert_eq!(decode::<Request>(&[]), Err(CodecError::Empty));
+        assert_eq!(decode::<Request>(&[2, 5, 3]), Err(CodecError::WrongVersion(2)));
+        assert_eq!(decode::<Request>(&[1, 5]), Err(CodecError::Malformed));
+        assert_eq!(decode::<Request>(&[1, 5, 3, 0]), Err(CodecError::TrailingBytes));
+        assert_eq!(decode::<Request>(&[1, 5, 9]), Err(CodecError::Malformed));
+        let long = PeerFrame {
+            tag: tag(0, 0, 0, 0),
+            frame: vec![0; MAX_FRAME + 1],
+        };
+        assert_eq!(decode::<PeerFrame>(&to_vec(&long).unwrap()), Err(CodecError::Malformed));
+        let bad_drop = Request {
+            seq: 1,
+            body: Body::Start(Start {
+                ports: vec![],
+                record: DurableRecord::new(GoalId(0)),
+                drop_probability: 2.0,
+                drop_seed: 0,
+                frame_wait_us: 0,
+                keep_us: 0,
+                hang_at_us: None,
+            }),
+        };
+        assert_eq!(
+            decode::<Request>(&to_vec(&bad_drop).unwrap()),
+            Err(CodecError::Malformed)
+        );
+        // Every prefix of valid datagrams, and some noise: errors, never panics.
+        let good = to_vec(&Request {
+            seq: 1,
+            body: Body::Round(Round {
+                now_us: 123_456,
+                round: 2,
+                deliver: vec![tag(1, 2, 3, 4); 3],
+                drain: true,
+            }),
+        })
+        .unwrap();
+        for k in 0..good.len() {
+            assert!(decode::<Request>(&good[..k]).is_err());
+            assert!(decode::<ToWorld>(&good[..k]).is_err());
+            assert!(decode::<PeerFrame>(&good[..k]).is_err());
+        }
+        let mut x = 0x1234_5678u32;
+        for len in 0..300 {
+            let noise: Vec<u8> = (0..len)
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 17;
+                    x ^= x << 5;
+                    x as u8
+                })
+                .collect();
+            let _ = decode::<Request>(&noise);
+            let _ = decode::<ToWorld>(&noise);
+            let _ = decode::<PeerFrame>(&noise);
+        }
+    }
+
+    #[test]
+    fn test_largest_messages_fit_one_datagram() {
+        // A tick of a robot with the whole formation capacity in sensing range.
+        let tick = Request {
+            seq: u32::MAX,
+            body: Body::Tick(Tick {
+                now_us: u64::MAX,
+                pose: [f32::MAX; 3],
+                leader: [f32::MAX; 5],
+                neighbours: vec![[f32::MAX; 2]; crate::world::HOST_MAX_GOALS - 1],
+                drain: true,
+            }),
+        };
+        assert!(to_vec(&tick).unwrap().len() < MAX_DATAGRAM / 4);
+        // A reply far larger than one drain can produce.
+        let reply = ToWorld::Reply(Reply {
+            id: u16::MAX,
+            seq: u32::MAX,
+            owned_goal: u16::MAX,
+            rejected: u32::MAX,
+            missing: vec![tag(u64::MAX, u16::MAX, u16::MAX, u16::MAX); 256],
+            records: vec![Some(DurableRecord::new(GoalId(u16::MAX))); 64],
+            sent: vec![
+                Sent {
+                    to: u16::MAX,
+                    tag: tag(u64::MAX, u16::MAX, u16::MAX, u16::MAX),
+                    frame: vec![0xff; MAX_FRAME],
+                    on_air: true,
+                };
+                256
+            ],
+            events: vec![],
+            output: WireOutput::default(),
+        });
+        assert!(to_vec(&reply).unwrap().len() < MAX_DATAGRAM);
+    }
+}

@@ -200,7 +200,10 @@ impl UdpConfig {
         }
         for f in self.kill.iter().chain(&self.hang) {
             if f.robot >= robots {
-                return Err(format!("fault names robot {}, but the swarm has {robots} robots", f.robot));
+                return Err(format!(
+                    "fault names robot {}, but the swarm has {robots} robots",
+                    f.robot
+                ));
             }
         }
         Ok(())

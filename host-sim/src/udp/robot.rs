@@ -20,7 +20,7 @@
 use super::codec::{
     self, Body, Hello, MAX_DATAGRAM, PeerFrame, Reply, RobotStats, Round, Sent, Start, Tag, Tick, ToWorld,
 };
-use super::swarm::{HELLO_EVERY, is_timeout};
+use super::swarm::{HELLO_EVERY, is_peer_gone, is_timeout};
 use super::{build_id, scenario_fingerprint};
 use crate::flash::Flash;
 use crate::scenario::{Scenario, ScenarioError};
@@ -146,7 +146,7 @@ pub fn run(args: &RobotArgs) -> Result<(), RobotError> {
         }
         let (len, src) = match socket.recv_from(&mut buf) {
             Ok(x) => x,
-            Err(e) if is_timeout(&e) => continue,
+            Err(e) if is_timeout(&e) || is_peer_gone(&e) => continue,
             Err(e) => return Err(e.into()),
         };
         if src != args.world {
@@ -346,7 +346,11 @@ impl Agent {
             };
             held.used = true;
             // `from` is the link-layer sender: checked against the source address on receipt.
-            if self.robot.handle_frame(self.now, RobotId(tag.from), &held.frame).is_err() {
+            if self
+                .robot
+                .handle_frame(self.now, RobotId(tag.from), &held.frame)
+                .is_err()
+            {
                 reply.rejected += 1;
             }
         }
@@ -466,6 +470,7 @@ impl Agent {
                 // Anything from the world now is a resend of the request being served.
                 Ok((len, src)) if src != self.world => self.accept(src, &buf[..len], stats),
                 Ok(_) => {}
+                Err(e) if is_peer_gone(&e) => {}
                 Err(_) => break,
             }
         }

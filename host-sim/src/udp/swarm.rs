@@ -92,7 +92,11 @@ impl Swarm {
             },
         };
         for i in 0..n {
-            let port = if cfg.base_port == 0 { 0 } else { cfg.base_port as usize + 1 + i };
+            let port = if cfg.base_port == 0 {
+                0
+            } else {
+                cfg.base_port as usize + 1 + i
+            };
             let child = Command::new(&cfg.robot_bin)
                 .arg("--id")
                 .arg(i.to_string())
@@ -126,7 +130,12 @@ impl Swarm {
         let keep_us = net.latency.micros + net.jitter.micros + 2 * scenario.dt.micros;
         let batch = (0..n)
             .map(|i| {
-                let hang = cfg.hang.iter().filter(|f| f.robot == i).map(|f| f.at_s).reduce(f64::min);
+                let hang = cfg
+                    .hang
+                    .iter()
+                    .filter(|f| f.robot == i)
+                    .map(|f| f.at_s)
+                    .reduce(f64::min);
                 let start = Start {
                     ports: ports.clone(),
                     record: records[i],
@@ -416,4 +425,14 @@ impl Drop for Swarm {
 /// A receive that timed out (the two kinds Unix and Windows report).
 pub(crate) fn is_timeout(e: &io::Error) -> bool {
     matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut)
+}
+
+/// An ICMP "port unreachable" for an earlier datagram, surfacing on a later
+/// receive (Windows does this for unconnected UDP sockets; Linux does not):
+/// a peer that died, not a problem of this socket.
+pub(crate) fn is_peer_gone(e: &io::Error) -> bool {
+    matches!(
+        e.kind(),
+        io::ErrorKind::ConnectionRefused | io::ErrorKind::ConnectionReset
+    )
 }

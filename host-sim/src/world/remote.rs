@@ -9,10 +9,10 @@
 //! which is the order in which the in-process world makes the same calls.
 
 use super::{MAX_ROUNDS_PER_TICK, TapEvent, World};
+use crate::scenario::Scenario;
 use crate::udp::codec::{self, Body, Reply, Round, Tag, Tick};
 use crate::udp::swarm::{Answer, Swarm};
 use crate::udp::{FailureNote, OnFailure, StartError, TransportReport, UdpConfig};
-use crate::scenario::Scenario;
 use firmware::Output;
 use protocol::record::DurableRecord;
 use protocol::wire::{self, Message, Vote};
@@ -303,7 +303,14 @@ impl World {
     }
 
     /// One `Round` request per live robot that has frames due or did something.
-    fn round_batch(&self, now: Instant, round: usize, due: &[(usize, Tag, VoteSeen)], did: &[bool], drain: bool) -> Vec<(usize, Body)> {
+    fn round_batch(
+        &self,
+        now: Instant,
+        round: usize,
+        due: &[(usize, Tag, VoteSeen)],
+        did: &[bool],
+        drain: bool,
+    ) -> Vec<(usize, Body)> {
         let n = self.plants.len();
         let mut deliver: Vec<Vec<Tag>> = vec![Vec::new(); n];
         for (to, tag, _) in due {
