@@ -19,8 +19,14 @@ cargo clippy --workspace --all-targets -- -D warnings
 step "firmware and protocol cross-compile for the Cortex-M4F"
 cargo build -p firmware -p protocol --target thumbv7em-none-eabihf --release
 
+step "the firmware on its MCU: Cortex-M4F image under QEMU, host/target agreement, budgets"
+./firmware/mcu/check.sh
+
 step "tests (release: the 48-robot scenarios run in them)"
 cargo test --workspace --release
 
 step "deterministic fault simulation: 200 seeds x 120 s x 48 robots (release)"
 cargo run --release -q -p host-sim -- dst --seeds 200 --duration-s 120
+
+step "viewer in headless Chromium (installs chromium if missing)"
+./host-sim/tests/viewer-chromium.sh

@@ -10,8 +10,10 @@
 pub mod checker;
 pub mod compare;
 pub mod dst;
+pub mod figures;
 pub mod flash;
 pub mod leader;
+pub mod mcap_export;
 pub mod metrics;
 pub mod network;
 pub mod plant;
@@ -19,6 +21,7 @@ pub mod report;
 pub mod scenario;
 pub mod sweep;
 pub mod udp;
+pub mod viewer;
 pub mod world;
 
 pub use scenario::{Scenario, ScenarioError};

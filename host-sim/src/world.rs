@@ -163,7 +163,8 @@ pub struct PersistFaults {
 /// The simulated swarm.
 pub struct World {
     /// False for robots that failed for good: they no longer step, send or
-    /// receive, but their body and their flash remain.
+    /// receive, and their body is taken off the floor (no longer sensed, so
+    /// not an obstacle); their flash, and the goal it owns, remain.
     alive: Vec<bool>,
     /// Crash injection at durable writes, if enabled.
     persist_faults: Option<PersistFaults>,
@@ -380,7 +381,11 @@ impl World {
         }
     }
 
-    /// Marks robot `i` as failed for good (see the `alive` field).
+    /// Marks robot `i` as failed for good (see the `alive` field). Its body
+    /// is removed from the arena: a static wreck in the formation would put
+    /// its neighbours in the saddle of Proposition 1, which the paper's
+    /// controller cannot leave, and the fault simulation is about the
+    /// protocol's handling of the failure, not about that known limit.
     pub fn kill(&mut self, i: usize) {
         if let Some(a) = self.alive.get_mut(i) {
             *a = false;
@@ -408,19 +413,18 @@ impl World {
         &mut self.network
     }
 
-    /// Sum over live robots of their distance to their goal, and the largest
-    /// such distance, at the current instant; robots for which `skip` is true
-    /// are left out.
-    pub fn live_errors(&self, skip: &dyn Fn(usize) -> bool) -> f64 {
+    /// The live robot farthest from its goal at the current instant, and that
+    /// distance; robots for which `skip` is true are left out.
+    pub fn worst_live_error(&self, skip: &dyn Fn(usize) -> bool) -> Option<(usize, f64)> {
         let t_s = self.t_s();
         (0..self.plants.len())
             .filter(|&i| self.alive[i] && !skip(i))
             .map(|i| {
                 let g = self.goal_position(self.owned_goal(i), t_s);
                 let p = &self.plants[i];
-                ((g[0] - p.x_m).powi(2) + (g[1] - p.y_m).powi(2)).sqrt()
+                (i, ((g[0] - p.x_m).powi(2) + (g[1] - p.y_m).powi(2)).sqrt())
             })
-            .fold(0.0, f64::max)
+            .max_by(|a, b| a.1.total_cmp(&b.1))
     }
 
     /// Live position of goal `g` now.
@@ -514,8 +518,10 @@ impl World {
             s.neighbours.clear();
         }
         let n = self.plants.len();
-        for i in 0..n {
-            for j in i + 1..n {
+        // A robot that failed for good is taken off the floor: nobody senses
+        // it and it takes no part in the distance checks (see `kill`).
+        for i in (0..n).filter(|&i| self.alive[i]) {
+            for j in (i + 1..n).filter(|&j| self.alive[j]) {
                 let (a, b) = (self.plants[i], self.plants[j]);
                 let d2 = (a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2);
                 self.metrics.pair(i, j, d2.sqrt());
@@ -633,7 +639,9 @@ impl World {
                     },
                 )) = wire::decode(&p.bytes)
                 {
-                    self.votes.insert((txn.proposer.0, txn.seq), position_m);
+                    // The decider decides on the first Yes it receives; later
+                    // copies (re-sent with a newer position) are duplicates to it.
+                    self.votes.entry((txn.proposer.0, txn.seq)).or_insert(position_m);
                 }
                 if let Some((k, log)) = &mut self.tap
                     && *k == p.to.index()
@@ -822,7 +830,16 @@ impl World {
     }
 
     /// Runs to the end of the scenario, writing the trace if asked.
-    pub fn run(mut self, mut trace: Option<&mut dyn Write>) -> io::Result<RunResult> {
+    pub fn run(self, trace: Option<&mut dyn Write>) -> io::Result<RunResult> {
+        self.run_with_progress(trace, &mut |_, _| {})
+    }
+
+    /// As [`World::run`], calling `progress(step, steps)` every 100 steps.
+    pub fn run_with_progress(
+        mut self,
+        mut trace: Option<&mut dyn Write>,
+        progress: &mut dyn FnMut(u64, u64),
+    ) -> io::Result<RunResult> {
         let steps = self.scenario.steps();
         if let Some(t) = trace.as_deref_mut() {
             writeln!(t, "t,id,x,y,theta,x_d,y_d,v,omega,omega_r,omega_l,freeze")?;
@@ -837,6 +854,9 @@ impl World {
             self.step();
             if let Some(why) = self.transport_stopped() {
                 return Err(io::Error::other(why.to_string()));
+            }
+            if self.step.is_multiple_of(100) {
+                progress(self.step, steps);
             }
             if let (true, Some(t)) = (sample, trace.as_deref_mut()) {
                 self.write_trace(t_s, &before, t)?;

@@ -144,9 +144,21 @@ fn udp_run_of_8_robots_equals_the_inproc_run() {
     let sc = paper_sim2(&dir, 8, 60.0);
     let (a, b) = (dir.join("inproc"), dir.join("udp"));
     let limit = Duration::from_secs(120);
-    let r = run_bounded(&dir, "inproc", &sc, &["--quiet", "--out", path(&a)], limit);
+    let r = run_bounded(
+        &dir,
+        "inproc",
+        &sc,
+        &["--quiet", "--no-figures", "--out", path(&a)],
+        limit,
+    );
     assert_eq!(r.code, Some(0), "{}", r.stderr);
-    let r = run_bounded(&dir, "udp", &sc, &["--transport", "udp", "--out", path(&b)], limit);
+    let r = run_bounded(
+        &dir,
+        "udp",
+        &sc,
+        &["--no-figures", "--transport", "udp", "--out", path(&b)],
+        limit,
+    );
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     eprintln!("8 robots x 60 s over UDP: {:.2} s wall", r.wall_s);
     assert!(r.stdout.contains("comparable to inproc: yes"), "{}", r.stdout);
@@ -167,13 +179,19 @@ fn udp_run_of_48_robots_equals_the_inproc_run() {
     let sc = paper_sim2(&dir, 48, 10.0);
     let (a, b) = (dir.join("inproc"), dir.join("udp"));
     let limit = Duration::from_secs(180);
-    let r = run_bounded(&dir, "inproc", &sc, &["--quiet", "--out", path(&a)], limit);
+    let r = run_bounded(
+        &dir,
+        "inproc",
+        &sc,
+        &["--quiet", "--no-figures", "--out", path(&a)],
+        limit,
+    );
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     let r = run_bounded(
         &dir,
         "udp",
         &sc,
-        &["--quiet", "--transport", "udp", "--out", path(&b)],
+        &["--quiet", "--no-figures", "--transport", "udp", "--out", path(&b)],
         limit,
     );
     assert_eq!(r.code, Some(0), "{}", r.stderr);
@@ -188,6 +206,7 @@ fn udp_with_drops_at_the_sockets_converges_without_violations() {
     let out = dir.join("out");
     let args = [
         "--quiet",
+        "--no-figures",
         "--transport",
         "udp",
         "--udp-drop",
@@ -221,6 +240,7 @@ fn killed_robot_stops_the_run_with_its_name() {
     let o = dir.join("o");
     let args = [
         "--quiet",
+        "--no-figures",
         "--transport",
         "udp",
         "--udp-kill",
@@ -245,6 +265,7 @@ fn killed_robot_is_carried_dead_when_asked() {
     let out = dir.join("o");
     let args = [
         "--quiet",
+        "--no-figures",
         "--transport",
         "udp",
         "--udp-kill",
@@ -293,6 +314,7 @@ fn hung_robot_times_out_then_stops_or_is_carried_dead() {
     let (oa, ob) = (dir.join("a"), dir.join("b"));
     let args = [
         "--quiet",
+        "--no-figures",
         "--transport",
         "udp",
         "--udp-hang",
@@ -311,6 +333,7 @@ fn hung_robot_times_out_then_stops_or_is_carried_dead() {
     );
     let args = [
         "--quiet",
+        "--no-figures",
         "--transport",
         "udp",
         "--udp-hang",
@@ -341,6 +364,7 @@ fn ports_in_use_are_clear_errors() {
     let (oa, ob) = (dir.join("a"), dir.join("b"));
     let args = [
         "--quiet",
+        "--no-figures",
         "--transport",
         "udp",
         "--udp-base-port",
@@ -360,6 +384,7 @@ fn ports_in_use_are_clear_errors() {
     let base = (p - 3).to_string();
     let args = [
         "--quiet",
+        "--no-figures",
         "--transport",
         "udp",
         "--udp-base-port",
@@ -385,7 +410,13 @@ fn garbled_and_foreign_datagrams_change_nothing() {
     let sc = paper_sim2(&dir, 4, 10.0);
     let (a, b) = (dir.join("inproc"), dir.join("udp"));
     let limit = Duration::from_secs(120);
-    let r = run_bounded(&dir, "inproc", &sc, &["--quiet", "--out", path(&a)], limit);
+    let r = run_bounded(
+        &dir,
+        "inproc",
+        &sc,
+        &["--quiet", "--no-figures", "--out", path(&a)],
+        limit,
+    );
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     let base = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -420,6 +451,7 @@ fn garbled_and_foreign_datagrams_change_nothing() {
     };
     let args = [
         "--quiet",
+        "--no-figures",
         "--transport",
         "udp",
         "--udp-base-port",
@@ -456,7 +488,7 @@ fn udp_flags_are_checked() {
         ),
     ] {
         let mut a = args.clone();
-        a.extend(["--quiet", "--out", path(&o)]);
+        a.extend(["--quiet", "--no-figures", "--out", path(&o)]);
         let r = run_bounded(&dir, "flags", &sc, &a, Duration::from_secs(30));
         assert_ne!(r.code, Some(0), "{args:?}");
         assert!(r.stderr.contains(expect), "{args:?}: {}", r.stderr);

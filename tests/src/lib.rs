@@ -20,3 +20,6 @@ pub fn inline(text: &str) -> Scenario {
         Err(e) => panic!("{e}"),
     }
 }
+
+pub mod budget;
+pub mod mcu;

@@ -334,8 +334,9 @@ impl World {
             .collect()
     }
 
-    /// The checker's record of vote positions, in delivery order as in-process,
-    /// but only for votes that reached their receiver.
+    /// The checker's record of vote positions, in delivery order as in-process
+    /// (the decider decides on the first Yes it receives, so the first one
+    /// counts), but only for votes that reached their receiver.
     fn record_votes(&mut self, due: &mut Vec<(usize, Tag, VoteSeen)>, replies: &[(usize, Reply)]) {
         let missing: BTreeSet<(usize, Tag)> = replies
             .iter()
@@ -345,7 +346,7 @@ impl World {
             if let Some((key, position_m)) = vote
                 && !missing.contains(&(to, tag))
             {
-                self.votes.insert(key, position_m);
+                self.votes.entry(key).or_insert(position_m);
             }
         }
     }
@@ -448,7 +449,8 @@ impl World {
     }
 
     /// The neighbour positions `sense` offered robot `k`, in the order it
-    /// offered them (robot id order), for the robot to offer its own set.
+    /// offered them (robot id order; robots that failed for good are off the
+    /// floor), for the robot to offer its own set.
     fn offered(&self, k: usize) -> Vec<[f32; 2]> {
         let range2 = self.scenario.sensing_range_m * self.scenario.sensing_range_m;
         let a = self.plants[k];
@@ -456,7 +458,7 @@ impl World {
             .iter()
             .enumerate()
             // Bit for bit the distance `sense` computes ((a-b)² = (b-a)² in IEEE arithmetic).
-            .filter(|&(j, b)| j != k && (a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2) <= range2)
+            .filter(|&(j, b)| j != k && self.alive[j] && (a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2) <= range2)
             .map(|(j, _)| {
                 let p = self.sensors[j].pose;
                 [p.x_m, p.y_m]
