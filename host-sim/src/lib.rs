@@ -20,6 +20,7 @@ pub mod plant;
 pub mod report;
 pub mod scenario;
 pub mod sweep;
+pub mod udp;
 pub mod viewer;
 pub mod world;
 

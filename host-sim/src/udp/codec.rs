@@ -1,0 +1,960 @@
+//! The datagrams of the UDP transport.
+//!
+//! Three kinds, each one UDP datagram:
+//! - [`Request`], world → robot: start, one tick, one delivery round, shutdown;
+//! - [`ToWorld`], robot → world: hello, a failed start, the answer to a request;
+//! - [`PeerFrame`], robot → robot: one firmware frame (`protocol::wire`), unchanged,
+//!   with the [`Tag`] that lets the receiver handle it in the lockstep's order.
+//!
+//! Every datagram is [`VERSION`] and then one postcard message. Postcard is not
+//! self-describing: append enum variants and fields only at the end, never
+//! reorder them, and bump [`VERSION`] on any change. The golden-byte tests at
+//! the bottom fail loudly if the format moves.
+//!
+//! The firmware types (`Output`, `Event`, ...) carry no serde derives (they are
+//! `no_std` and the wire format of the MCU is `protocol::wire`), so this module
+//! mirrors the fields the host needs and converts both ways without loss: every
+//! `f32` travels as its four bytes, so the world sees bit-identical outputs.
+
+use firmware::controller::{Fault, Output};
+use firmware::tracking::{ControlTerms, Errors};
+use firmware::{LeaderState, Point, Pose, Unicycle, Wheels};
+use nalgebra::Vector2;
+use protocol::record::DurableRecord;
+use protocol::swap::{AbortReason, Event, Role};
+use protocol::wire::{MAX_FRAME, TxnId};
+use protocol::{GoalId, RobotId};
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// First byte of every datagram of this transport.
+pub const VERSION: u8 = 1;
+
+/// Largest datagram either side sends or accepts (the IPv4 UDP payload limit
+/// is 65 507 bytes).
+pub const MAX_DATAGRAM: usize = 65_000;
+
+/// Names one peer datagram: the instant and delivery round of the lockstep in
+/// which its sender produced it, the sender, and the position of the frame in
+/// the sender's `poll_transmit` order within that round. Ordered by time first,
+/// so the oldest entries of a receive buffer sort first.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct Tag {
+    /// `now` of the tick, microseconds.
+    pub now_us: u64,
+    /// Delivery round within the tick (0: the drain after `begin_tick`).
+    pub round: u16,
+    /// Sending robot.
+    pub from: u16,
+    /// Index among the sender's frames of that round.
+    pub index: u16,
+}
+
+/// Robot → robot: one firmware frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PeerFrame {
+    /// Which frame of the lockstep this is.
+    pub tag: Tag,
+    /// The `protocol::wire` frame, at most `MAX_FRAME` bytes.
+    pub frame: Vec<u8>,
+}
+
+/// World → robot. The robot answers each `seq` exactly once and answers a
+/// repeated `seq` (the world resends after a silence) with the same bytes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Request {
+    /// Per robot, increasing from 1.
+    pub seq: u32,
+    /// What to do.
+    pub body: Body,
+}
+
+/// The requests.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Body {
+    /// Boot the agent from `record` and learn the peers' ports.
+    Start(Start),
+    /// One control tick begins: `begin_tick`, then (if `drain`) delivery round 0's drain.
+    Tick(Tick),
+    /// A later delivery round of the same tick.
+    Round(Round),
+    /// Answer with [`ToWorld::Bye`] and exit.
+    Shutdown,
+}
+
+/// Start-up parameters the world decides.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Start {
+    /// UDP port of every robot on 127.0.0.1, indexed by robot id.
+    pub ports: Vec<u16>,
+    /// The robot's first durable record (its initial goal, P(0)).
+    pub record: DurableRecord,
+    /// Probability with which the robot's socket drops each outgoing peer datagram.
+    pub drop_probability: f64,
+    /// Seed of those drops.
+    pub drop_seed: u64,
+    /// How long to wait for a peer datagram the world says was sent, microseconds.
+    pub frame_wait_us: u64,
+    /// How long a received peer datagram is kept for a later delivery, microseconds of simulated time.
+    pub keep_us: u64,
+    /// Fault injection: from this instant on, stop answering (a hung process).
+    pub hang_at_us: Option<u64>,
+}
+
+/// A tick: what the motion-capture system and the leader broadcast say.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Tick {
+    /// `now`, microseconds.
+    pub now_us: u64,
+    /// Own pose [x, y, θ].
+    pub pose: [f32; 3],
+    /// Leader [x, y, θ, v, ω].
+    pub leader: [f32; 5],
+    /// Positions of the robots within sensing range, in the order the world
+    /// offers them to `Sensors::neighbours` (robot id order).
+    pub neighbours: Vec<[f32; 2]>,
+    /// Run delivery round 0's drain (false when the exchange is off).
+    pub drain: bool,
+}
+
+/// A delivery round: handle these frames, in this order, then drain.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Round {
+    /// `now`, microseconds (the same as the tick's).
+    pub now_us: u64,
+    /// Round number within the tick.
+    pub round: u16,
+    /// Frames to hand to `handle_frame`, in the radio's delivery order.
+    pub deliver: Vec<Tag>,
+    /// Drain afterwards (false only after the last allowed round).
+    pub drain: bool,
+}
+
+/// Robot → world.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum ToWorld {
+    /// The robot process is up and waits for [`Body::Start`].
+    Hello(Hello),
+    /// The robot process cannot run; it exits after sending this.
+    StartFailed {
+        /// Robot id.
+        id: u16,
+        /// What went wrong, for the person running the world.
+        message: String,
+    },
+    /// The answer to a [`Body::Start`], [`Body::Tick`] or [`Body::Round`].
+    Reply(Reply),
+    /// The answer to [`Body::Shutdown`].
+    Bye {
+        /// Robot id.
+        id: u16,
+        /// The request answered.
+        seq: u32,
+        /// What the robot's socket did.
+        stats: RobotStats,
+    },
+}
+
+/// First words of a robot process.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Hello {
+    /// Robot id.
+    pub id: u16,
+    /// Hash of the sources the binary was built from ([`super::build_id`]).
+    pub build: u64,
+    /// Hash of the scenario it loaded ([`super::scenario_fingerprint`]).
+    pub scenario: u64,
+}
+
+/// What one request made the agent do.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Reply {
+    /// Robot id.
+    pub id: u16,
+    /// The request answered.
+    pub seq: u32,
+    /// Goal the robot durably owns after the request.
+    pub owned_goal: u16,
+    /// Frames `handle_frame` rejected.
+    pub rejected: u32,
+    /// Frames the world listed that never arrived within the wait (lost).
+    pub missing: Vec<Tag>,
+    /// After each durable write, in order: what the flash reads back.
+    pub records: Vec<Option<DurableRecord>>,
+    /// Every frame `poll_transmit` produced, in order (copies of what went on the air).
+    pub sent: Vec<Sent>,
+    /// Every `poll_event`, in order.
+    pub events: Vec<WireEvent>,
+    /// The wheel command for this tick if no further round reaches the robot
+    /// (computed on a copy of the agent, see `udp::robot`).
+    pub output: WireOutput,
+}
+
+/// One frame the robot sent.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Sent {
+    /// Receiver.
+    pub to: u16,
+    /// Its tag.
+    pub tag: Tag,
+    /// The frame.
+    pub frame: Vec<u8>,
+    /// False when the injected loss (`--udp-drop`) ate the datagram at the
+    /// socket: the lockstep then does not make the receiver wait for it.
+    pub on_air: bool,
+}
+
+/// Counters of one robot's socket, sent at shutdown.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RobotStats {
+    /// Peer datagrams handed to the socket.
+    pub peer_sent: u64,
+    /// Peer datagrams dropped by the injected loss before the socket.
+    pub peer_dropped: u64,
+    /// Peer datagrams the socket refused to send.
+    pub send_errors: u64,
+    /// Peer datagrams received.
+    pub peer_received: u64,
+    /// Datagrams that did not decode or came from an unknown address.
+    pub garbled: u64,
+    /// Frames the world listed that never arrived within the wait.
+    pub frames_missing: u64,
+    /// Received peer datagrams that were never delivered before they expired.
+    pub expired_unused: u64,
+}
+
+/// [`Role`] on the wire.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum WireRole {
+    /// [`Role::Decider`].
+    Decider,
+    /// [`Role::Participant`].
+    Participant,
+}
+
+/// [`AbortReason`] on the wire (same variants, same order).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum WireAbortReason {
+    /// [`AbortReason::NoGain`].
+    NoGain,
+    /// [`AbortReason::PeerBusy`].
+    PeerBusy,
+    /// [`AbortReason::NoAnswer`].
+    NoAnswer,
+    /// [`AbortReason::Crossed`].
+    Crossed,
+    /// [`AbortReason::NoLongerHelps`].
+    NoLongerHelps,
+    /// [`AbortReason::UnknownGoal`].
+    UnknownGoal,
+    /// [`AbortReason::DeciderAborted`].
+    DeciderAborted,
+}
+
+/// [`Event`] on the wire.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum WireEvent {
+    /// [`Event::Committed`].
+    Committed {
+        /// The exchange.
+        txn: TxnId,
+        /// The other robot.
+        peer: RobotId,
+        /// Goal owned before.
+        old_goal: GoalId,
+        /// Goal owned now.
+        new_goal: GoalId,
+        /// Side.
+        role: WireRole,
+    },
+    /// [`Event::Aborted`].
+    Aborted {
+        /// The exchange.
+        txn: TxnId,
+        /// The other robot.
+        peer: RobotId,
+        /// Why.
+        reason: WireAbortReason,
+    },
+}
+
+/// [`Fault`] on the wire.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum WireFault {
+    /// [`Fault::NonFinitePose`].
+    NonFinitePose,
+    /// [`Fault::NonFiniteNeighbour`].
+    NonFiniteNeighbour,
+    /// [`Fault::NonFiniteReference`].
+    NonFiniteReference,
+    /// [`Fault::NonFiniteOutput`].
+    NonFiniteOutput,
+}
+
+/// Every field of the controller's [`Output`], vectors as `[x, y]` and
+/// unicycle commands as `[v, ω]`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct WireOutput {
+    /// `fault`.
+    pub fault: Option<WireFault>,
+    /// `frozen`.
+    pub frozen: bool,
+    /// `goal`.
+    pub goal: [f32; 2],
+    /// `errors.p`.
+    pub error_p: [f32; 2],
+    /// `errors.e`.
+    pub error_e: [f32; 2],
+    /// `errors.e_theta_rad`.
+    pub error_theta_rad: f32,
+    /// `repulsion_e`.
+    pub repulsion_e: [f32; 2],
+    /// `correction`.
+    pub correction: [f32; 2],
+    /// `terms.tracking`.
+    pub tracking: [f32; 2],
+    /// `terms.repulsion`.
+    pub repulsion: [f32; 2],
+    /// `terms.total`.
+    pub total: [f32; 2],
+    /// `command`.
+    pub command: [f32; 2],
+    /// `wheels_unscaled` [right, left].
+    pub wheels_unscaled: [f32; 2],
+    /// `scale`.
+    pub scale: f32,
+    /// `wheels` [right, left].
+    pub wheels: [f32; 2],
+    /// `applied`.
+    pub applied: [f32; 2],
+    /// `nearest_neighbour_m`.
+    pub nearest_neighbour_m: f32,
+}
+
+/// Why bytes are not a datagram of this transport.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CodecError {
+    /// No bytes at all.
+    Empty,
+    /// The first byte is not [`VERSION`]; it is carried.
+    WrongVersion(u8),
+    /// Postcard could not decode the body, or a field is out of range.
+    Malformed,
+    /// Bytes were left after the body.
+    TrailingBytes,
+    /// The message does not fit [`MAX_DATAGRAM`] or the buffer.
+    TooLarge,
+}
+
+impl fmt::Display for CodecError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            CodecError::Empty => f.write_str("empty datagram"),
+            CodecError::WrongVersion(v) => write!(f, "datagram version {v}, expected {VERSION}"),
+            CodecError::Malformed => f.write_str("malformed datagram"),
+            CodecError::TrailingBytes => f.write_str("trailing bytes after the message"),
+            CodecError::TooLarge => write!(f, "message larger than {MAX_DATAGRAM} bytes"),
+        }
+    }
+}
+
+impl std::error::Error for CodecError {}
+
+/// Encodes `msg` into `buf`; returns the datagram's length.
+pub fn encode<T: Serialize>(msg: &T, buf: &mut [u8]) -> Result<usize, CodecError> {
+    let limit = buf.len().min(MAX_DATAGRAM);
+    let (head, body) = buf[..limit].split_first_mut().ok_or(CodecError::TooLarge)?;
+    *head = VERSION;
+    let used = postcard::to_slice(msg, body).map_err(|_| CodecError::TooLarge)?.len();
+    Ok(used + 1)
+}
+
+/// Encodes `msg` into a new vector.
+pub fn to_vec<T: Serialize>(msg: &T) -> Result<Vec<u8>, CodecError> {
+    let mut buf = vec![0u8; MAX_DATAGRAM];
+    let len = encode(msg, &mut buf)?;
+    buf.truncate(len);
+    Ok(buf)
+}
+
+/// Decodes one datagram. Never panics.
+pub fn decode<T: DeserializeOwned + Checked>(bytes: &[u8]) -> Result<T, CodecError> {
+    let (&version, body) = bytes.split_first().ok_or(CodecError::Empty)?;
+    if bytes.len() > MAX_DATAGRAM {
+        return Err(CodecError::TooLarge);
+    }
+    if version != VERSION {
+        return Err(CodecError::WrongVersion(version));
+    }
+    let (msg, rest) = postcard::take_from_bytes::<T>(body).map_err(|_| CodecError::Malformed)?;
+    if !rest.is_empty() {
+        return Err(CodecError::TrailingBytes);
+    }
+    if !msg.well_formed() {
+        return Err(CodecError::Malformed);
+    }
+    Ok(msg)
+}
+
+/// Checks postcard cannot express: bounds on embedded firmware frames.
+pub trait Checked {
+    /// True when every field is within its bounds.
+    fn well_formed(&self) -> bool;
+}
+
+impl Checked for PeerFrame {
+    fn well_formed(&self) -> bool {
+        self.frame.len() <= MAX_FRAME
+    }
+}
+
+impl Checked for Request {
+    fn well_formed(&self) -> bool {
+        match &self.body {
+            Body::Start(s) => (0.0..=1.0).contains(&s.drop_probability),
+            _ => true,
+        }
+    }
+}
+
+impl Checked for ToWorld {
+    fn well_formed(&self) -> bool {
+        match self {
+            ToWorld::Reply(r) => r.sent.iter().all(|s| s.frame.len() <= MAX_FRAME),
+            _ => true,
+        }
+    }
+}
+
+impl From<Role> for WireRole {
+    fn from(r: Role) -> Self {
+        match r {
+            Role::Decider => WireRole::Decider,
+            Role::Participant => WireRole::Participant,
+        }
+    }
+}
+
+impl From<WireRole> for Role {
+    fn from(r: WireRole) -> Self {
+        match r {
+            WireRole::Decider => Role::Decider,
+            WireRole::Participant => Role::Participant,
+        }
+    }
+}
+
+impl From<AbortReason> for WireAbortReason {
+    fn from(r: AbortReason) -> Self {
+        match r {
+            AbortReason::NoGain => WireAbortReason::NoGain,
+            AbortReason::PeerBusy => WireAbortReason::PeerBusy,
+            AbortReason::NoAnswer => WireAbortReason::NoAnswer,
+            AbortReason::Crossed => WireAbortReason::Crossed,
+            AbortReason::NoLongerHelps => WireAbortReason::NoLongerHelps,
+            AbortReason::UnknownGoal => WireAbortReason::UnknownGoal,
+            AbortReason::DeciderAborted => WireAbortReason::DeciderAborted,
+        }
+    }
+}
+
+impl From<WireAbortReason> for AbortReason {
+    fn from(r: WireAbortReason) -> Self {
+        match r {
+            WireAbortReason::NoGain => AbortReason::NoGain,
+            WireAbortReason::PeerBusy => AbortReason::PeerBusy,
+            WireAbortReason::NoAnswer => AbortReason::NoAnswer,
+            WireAbortReason::Crossed => AbortReason::Crossed,
+            WireAbortReason::NoLongerHelps => AbortReason::NoLongerHelps,
+            WireAbortReason::UnknownGoal => AbortReason::UnknownGoal,
+            WireAbortReason::DeciderAborted => AbortReason::DeciderAborted,
+        }
+    }
+}
+
+impl From<Event> for WireEvent {
+    fn from(e: Event) -> Self {
+        match e {
+            Event::Committed {
+                txn,
+                peer,
+                old_goal,
+                new_goal,
+                role,
+            } => WireEvent::Committed {
+                txn,
+                peer,
+                old_goal,
+                new_goal,
+                role: role.into(),
+            },
+            Event::Aborted { txn, peer, reason } => WireEvent::Aborted {
+                txn,
+                peer,
+                reason: reason.into(),
+            },
+        }
+    }
+}
+
+impl From<WireEvent> for Event {
+    fn from(e: WireEvent) -> Self {
+        match e {
+            WireEvent::Committed {
+                txn,
+                peer,
+                old_goal,
+                new_goal,
+                role,
+            } => Event::Committed {
+                txn,
+                peer,
+                old_goal,
+                new_goal,
+                role: role.into(),
+            },
+            WireEvent::Aborted { txn, peer, reason } => Event::Aborted {
+                txn,
+                peer,
+                reason: reason.into(),
+            },
+        }
+    }
+}
+
+impl From<Fault> for WireFault {
+    fn from(f: Fault) -> Self {
+        match f {
+            Fault::NonFinitePose => WireFault::NonFinitePose,
+            Fault::NonFiniteNeighbour => WireFault::NonFiniteNeighbour,
+            Fault::NonFiniteReference => WireFault::NonFiniteReference,
+            Fault::NonFiniteOutput => WireFault::NonFiniteOutput,
+        }
+    }
+}
+
+impl From<WireFault> for Fault {
+    fn from(f: WireFault) -> Self {
+        match f {
+            WireFault::NonFinitePose => Fault::NonFinitePose,
+            WireFault::NonFiniteNeighbour => Fault::NonFiniteNeighbour,
+            WireFault::NonFiniteReference => Fault::NonFiniteReference,
+            WireFault::NonFiniteOutput => Fault::NonFiniteOutput,
+        }
+    }
+}
+
+fn v2(v: Vector2<f32>) -> [f32; 2] {
+    [v.x, v.y]
+}
+
+fn uni(u: Unicycle) -> [f32; 2] {
+    [u.v_mps, u.omega_radps]
+}
+
+fn to_uni(a: [f32; 2]) -> Unicycle {
+    Unicycle {
+        v_mps: a[0],
+        omega_radps: a[1],
+    }
+}
+
+fn wheels(w: Wheels) -> [f32; 2] {
+    [w.right_radps, w.left_radps]
+}
+
+fn to_wheels(a: [f32; 2]) -> Wheels {
+    Wheels {
+        right_radps: a[0],
+        left_radps: a[1],
+    }
+}
+
+impl From<&Output> for WireOutput {
+    fn from(o: &Output) -> Self {
+        WireOutput {
+            fault: o.fault.map(Into::into),
+            frozen: o.frozen,
+            goal: [o.goal.x_m, o.goal.y_m],
+            error_p: v2(o.errors.p),
+            error_e: v2(o.errors.e),
+            error_theta_rad: o.errors.e_theta_rad,
+            repulsion_e: v2(o.repulsion_e),
+            correction: v2(o.correction),
+            tracking: uni(o.terms.tracking),
+            repulsion: uni(o.terms.repulsion),
+            total: uni(o.terms.total),
+            command: uni(o.command),
+            wheels_unscaled: wheels(o.wheels_unscaled),
+            scale: o.scale,
+            wheels: wheels(o.wheels),
+            applied: uni(o.applied),
+            nearest_neighbour_m: o.nearest_neighbour_m,
+        }
+    }
+}
+
+impl From<&WireOutput> for Output {
+    fn from(w: &WireOutput) -> Self {
+        Output {
+            fault: w.fault.map(Into::into),
+            frozen: w.frozen,
+            goal: Point {
+                x_m: w.goal[0],
+                y_m: w.goal[1],
+            },
+            errors: Errors {
+                p: Vector2::new(w.error_p[0], w.error_p[1]),
+                e: Vector2::new(w.error_e[0], w.error_e[1]),
+                e_theta_rad: w.error_theta_rad,
+            },
+            repulsion_e: Vector2::new(w.repulsion_e[0], w.repulsion_e[1]),
+            correction: Vector2::new(w.correction[0], w.correction[1]),
+            terms: ControlTerms {
+                tracking: to_uni(w.tracking),
+                repulsion: to_uni(w.repulsion),
+                total: to_uni(w.total),
+            },
+            command: to_uni(w.command),
+            wheels_unscaled: to_wheels(w.wheels_unscaled),
+            scale: w.scale,
+            wheels: to_wheels(w.wheels),
+            applied: to_uni(w.applied),
+            nearest_neighbour_m: w.nearest_neighbour_m,
+        }
+    }
+}
+
+/// A pose on the wire.
+pub fn pose_to_wire(p: &Pose) -> [f32; 3] {
+    [p.x_m, p.y_m, p.theta_rad]
+}
+
+/// A pose off the wire.
+pub fn pose_from_wire(a: [f32; 3]) -> Pose {
+    Pose {
+        x_m: a[0],
+        y_m: a[1],
+        theta_rad: a[2],
+    }
+}
+
+/// The leader on the wire.
+pub fn leader_to_wire(l: &LeaderState) -> [f32; 5] {
+    [l.x_m, l.y_m, l.theta_rad, l.v_mps, l.omega_radps]
+}
+
+/// The leader off the wire.
+pub fn leader_from_wire(a: [f32; 5]) -> LeaderState {
+    LeaderState {
+        x_m: a[0],
+        y_m: a[1],
+        theta_rad: a[2],
+        v_mps: a[3],
+        omega_radps: a[4],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tag(now_us: u64, round: u16, from: u16, index: u16) -> Tag {
+        Tag {
+            now_us,
+            round,
+            from,
+            index,
+        }
+    }
+
+    fn round_trip<T: Serialize + DeserializeOwned + Checked + PartialEq + fmt::Debug>(msg: &T) -> Vec<u8> {
+        let bytes = to_vec(msg).unwrap();
+        assert_eq!(&decode::<T>(&bytes).unwrap(), msg);
+        bytes
+    }
+
+    #[test]
+    fn test_peer_frame_golden_bytes() {
+        let msg = PeerFrame {
+            tag: tag(10_000, 1, 2, 3),
+            frame: vec![0xaa, 0xbb],
+        };
+        // version, now_us = 10 000 as a varint, round, from, index, frame length, frame.
+        assert_eq!(round_trip(&msg), [1, 0x90, 0x4e, 1, 2, 3, 2, 0xaa, 0xbb]);
+    }
+
+    #[test]
+    fn test_requests_golden_bytes() {
+        let shutdown = Request {
+            seq: 5,
+            body: Body::Shutdown,
+        };
+        assert_eq!(round_trip(&shutdown), [1, 5, 3]);
+        let round = Request {
+            seq: 1,
+            body: Body::Round(Round {
+                now_us: 0,
+                round: 2,
+                deliver: vec![tag(1, 0, 3, 4)],
+                drain: true,
+            }),
+        };
+        assert_eq!(round_trip(&round), [1, 1, 2, 0, 2, 1, 1, 0, 3, 4, 1]);
+        let tick = Request {
+            seq: 2,
+            body: Body::Tick(Tick {
+                now_us: 0,
+                pose: [1.0, 0.0, 0.0],
+                leader: [0.0; 5],
+                neighbours: vec![[0.5, -0.5]],
+                drain: false,
+            }),
+        };
+        let mut want = vec![1, 2, 1, 0, 0x00, 0x00, 0x80, 0x3f];
+        want.extend([0; 8 + 20]);
+        want.extend([1, 0x00, 0x00, 0x00, 0x3f, 0x00, 0x00, 0x00, 0xbf, 0]);
+        assert_eq!(round_trip(&tick), want);
+        let start = Request {
+            seq: 1,
+            body: Body::Start(Start {
+                ports: vec![40001, 40002],
+                record: DurableRecord::new(GoalId(1)),
+                drop_probability: 0.25,
+                drop_seed: 7,
+                frame_wait_us: 50_000,
+                keep_us: 20_000,
+                hang_at_us: None,
+            }),
+        };
+        round_trip(&start);
+    }
+
+    #[test]
+    fn test_to_world_golden_bytes() {
+        let hello = ToWorld::Hello(Hello {
+            id: 7,
+            build: 1,
+            scenario: 2,
+        });
+        assert_eq!(round_trip(&hello), [1, 0, 7, 1, 2]);
+        let bye = ToWorld::Bye {
+            id: 1,
+            seq: 9,
+            stats: RobotStats {
+                peer_sent: 5,
+                ..RobotStats::default()
+            },
+        };
+        assert_eq!(round_trip(&bye), [1, 3, 1, 9, 5, 0, 0, 0, 0, 0, 0]);
+        let reply = ToWorld::Reply(Reply {
+            id: 1,
+            seq: 2,
+            owned_goal: 3,
+            rejected: 0,
+            missing: vec![],
+            records: vec![Some(DurableRecord::new(GoalId(4)))],
+            sent: vec![Sent {
+                to: 5,
+                tag: tag(0, 0, 1, 0),
+                frame: vec![9],
+                on_air: true,
+            }],
+            events: vec![],
+            output: WireOutput::default(),
+        });
+        let mut want = vec![
+            1, 2, 1, 2, 3, 0, 0, 1, 1, 4, 0, 0, 0, 0, 1, 5, 0, 0, 1, 0, 1, 9, 1, 0, 0, 0,
+        ];
+        // 27 zero f32s of the output.
+        want.extend([0; 27 * 4]);
+        assert_eq!(round_trip(&reply), want);
+    }
+
+    #[test]
+    fn test_output_round_trips_bit_for_bit() {
+        let mut w = WireOutput::default();
+        let fields: [&mut [f32]; 14] = [
+            &mut w.goal,
+            &mut w.error_p,
+            &mut w.error_e,
+            std::slice::from_mut(&mut w.error_theta_rad),
+            &mut w.repulsion_e,
+            &mut w.correction,
+            &mut w.tracking,
+            &mut w.repulsion,
+            &mut w.total,
+            &mut w.command,
+            &mut w.wheels_unscaled,
+            std::slice::from_mut(&mut w.scale),
+            &mut w.wheels,
+            &mut w.applied,
+        ];
+        let mut k = 1.0f32;
+        for f in fields {
+            for x in f.iter_mut() {
+                *x = k * 0.1 - 1.3;
+                k += 1.0;
+            }
+        }
+        w.nearest_neighbour_m = f32::INFINITY;
+        w.frozen = true;
+        for fault in [
+            None,
+            Some(WireFault::NonFiniteNeighbour),
+            Some(WireFault::NonFiniteOutput),
+        ] {
+            w.fault = fault;
+            let back = WireOutput::from(&Output::from(&w));
+            assert_eq!(to_vec(&back).unwrap(), to_vec(&w).unwrap());
+        }
+        // A NaN keeps its bits too.
+        w.scale = f32::from_bits(0x7fc0_1234);
+        let back = WireOutput::from(&Output::from(&w));
+        assert_eq!(back.scale.to_bits(), 0x7fc0_1234);
+    }
+
+    #[test]
+    fn test_events_round_trip() {
+        let txn = TxnId {
+            proposer: RobotId(3),
+            seq: 9,
+        };
+        let mut events = vec![];
+        for role in [Role::Decider, Role::Participant] {
+            events.push(Event::Committed {
+                txn,
+                peer: RobotId(1),
+                old_goal: GoalId(2),
+                new_goal: GoalId(5),
+                role,
+            });
+        }
+        for reason in [
+            AbortReason::NoGain,
+            AbortReason::PeerBusy,
+            AbortReason::NoAnswer,
+            AbortReason::Crossed,
+            AbortReason::NoLongerHelps,
+            AbortReason::UnknownGoal,
+            AbortReason::DeciderAborted,
+        ] {
+            events.push(Event::Aborted {
+                txn,
+                peer: RobotId(1),
+                reason,
+            });
+        }
+        for e in events {
+            let w = WireEvent::from(e);
+            assert_eq!(Event::from(decode_event(&to_vec_event(&w))), e);
+        }
+    }
+
+    fn to_vec_event(e: &WireEvent) -> Vec<u8> {
+        let mut buf = [0u8; 64];
+        postcard::to_slice(e, &mut buf).unwrap().to_vec()
+    }
+
+    fn decode_event(bytes: &[u8]) -> WireEvent {
+        postcard::from_bytes(bytes).unwrap()
+    }
+
+    #[test]
+    fn test_bad_datagrams_are_errors_not_panics() {
+        assert_eq!(decode::<Request>(&[]), Err(CodecError::Empty));
+        assert_eq!(decode::<Request>(&[2, 5, 3]), Err(CodecError::WrongVersion(2)));
+        assert_eq!(decode::<Request>(&[1, 5]), Err(CodecError::Malformed));
+        assert_eq!(decode::<Request>(&[1, 5, 3, 0]), Err(CodecError::TrailingBytes));
+        assert_eq!(decode::<Request>(&[1, 5, 9]), Err(CodecError::Malformed));
+        let long = PeerFrame {
+            tag: tag(0, 0, 0, 0),
+            frame: vec![0; MAX_FRAME + 1],
+        };
+        assert_eq!(decode::<PeerFrame>(&to_vec(&long).unwrap()), Err(CodecError::Malformed));
+        let bad_drop = Request {
+            seq: 1,
+            body: Body::Start(Start {
+                ports: vec![],
+                record: DurableRecord::new(GoalId(0)),
+                drop_probability: 2.0,
+                drop_seed: 0,
+                frame_wait_us: 0,
+                keep_us: 0,
+                hang_at_us: None,
+            }),
+        };
+        assert_eq!(
+            decode::<Request>(&to_vec(&bad_drop).unwrap()),
+            Err(CodecError::Malformed)
+        );
+        // Every prefix of valid datagrams, and some noise: errors, never panics.
+        let good = to_vec(&Request {
+            seq: 1,
+            body: Body::Round(Round {
+                now_us: 123_456,
+                round: 2,
+                deliver: vec![tag(1, 2, 3, 4); 3],
+                drain: true,
+            }),
+        })
+        .unwrap();
+        for k in 0..good.len() {
+            assert!(decode::<Request>(&good[..k]).is_err());
+            assert!(decode::<ToWorld>(&good[..k]).is_err());
+            assert!(decode::<PeerFrame>(&good[..k]).is_err());
+        }
+        let mut x = 0x1234_5678u32;
+        for len in 0..300 {
+            let noise: Vec<u8> = (0..len)
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 17;
+                    x ^= x << 5;
+                    x as u8
+                })
+                .collect();
+            let _ = decode::<Request>(&noise);
+            let _ = decode::<ToWorld>(&noise);
+            let _ = decode::<PeerFrame>(&noise);
+        }
+    }
+
+    #[test]
+    fn test_largest_messages_fit_one_datagram() {
+        // A tick of a robot with the whole formation capacity in sensing range.
+        let tick = Request {
+            seq: u32::MAX,
+            body: Body::Tick(Tick {
+                now_us: u64::MAX,
+                pose: [f32::MAX; 3],
+                leader: [f32::MAX; 5],
+                neighbours: vec![[f32::MAX; 2]; crate::world::HOST_MAX_GOALS - 1],
+                drain: true,
+            }),
+        };
+        assert!(to_vec(&tick).unwrap().len() < MAX_DATAGRAM / 4);
+        // A reply far larger than one drain can produce.
+        let reply = ToWorld::Reply(Reply {
+            id: u16::MAX,
+            seq: u32::MAX,
+            owned_goal: u16::MAX,
+            rejected: u32::MAX,
+            missing: vec![tag(u64::MAX, u16::MAX, u16::MAX, u16::MAX); 256],
+            records: vec![Some(DurableRecord::new(GoalId(u16::MAX))); 64],
+            sent: vec![
+                Sent {
+                    to: u16::MAX,
+                    tag: tag(u64::MAX, u16::MAX, u16::MAX, u16::MAX),
+                    frame: vec![0xff; MAX_FRAME],
+                    on_air: true,
+                };
+                256
+            ],
+            events: vec![],
+            output: WireOutput::default(),
+        });
+        assert!(to_vec(&reply).unwrap().len() < MAX_DATAGRAM);
+    }
+}
