@@ -479,6 +479,10 @@ impl Swap {
     /// the robot resumes querying its decider at once, with `committed` it
     /// resumes sending the Decision at once.
     pub fn new(me: RobotId, config: SwapConfig, record: DurableRecord, now: Instant) -> Self {
+        // Mutant for the model checker (tests/model.rs), never on by default:
+        // the transaction counter is lost at every reboot, so ids repeat.
+        #[cfg(feature = "mutant-volatile-seq")]
+        let record = DurableRecord { next_seq: 0, ..record };
         let mut timers = Timers::NONE;
         if record.committed.is_some() {
             timers.set(Timer::Retransmit, Some(now));
@@ -754,10 +758,17 @@ impl Swap {
             decider: from,
             take: goal,
         };
+        #[cfg(not(feature = "mutant-no-persist-prepared"))]
         self.write_record(DurableRecord {
             prepared: Some(prepared),
             ..self.record
         });
+        // Mutant for the model checker (tests/model.rs), never on by default:
+        // prepared only in RAM, so the Yes leaves before flash holds it.
+        #[cfg(feature = "mutant-no-persist-prepared")]
+        {
+            self.record.prepared = Some(prepared);
+        }
         self.reported_position_m = view.position_m;
         self.reply(from, txn, ReplyKind::VoteYes);
         self.timers
@@ -765,7 +776,15 @@ impl Swap {
     }
 
     fn on_decision(&mut self, now: Instant, txn: TxnId, commit: bool) {
-        if let Some(p) = self.record.prepared.filter(|p| p.txn == txn) {
+        // Matched on the full transaction id: a stale Decision of an older
+        // exchange with the same decider must never resolve a newer one.
+        #[cfg(not(feature = "mutant-decision-ignores-txn"))]
+        let same = |p: &Prepared| p.txn == txn;
+        // Mutant for the model checker (tests/model.rs), never on by default:
+        // any Decision from the decider resolves whatever is prepared.
+        #[cfg(feature = "mutant-decision-ignores-txn")]
+        let same = |p: &Prepared| p.decider == txn.proposer;
+        if let Some(p) = self.record.prepared.filter(same) {
             self.resolve_prepared(now, p, commit);
             return;
         }
