@@ -4,7 +4,10 @@
 //! * [`criterion`]: the switching function σ, eq. (32) and eq. (40);
 //! * [`wire`]: postcard frames with a version byte and a CRC-32;
 //! * [`record`]: the durable record in flash and the goal-ownership rule;
-//! * [`swap`]: the sans-IO two-phase-commit state machine, [`swap::Swap`].
+//! * [`swap`]: the sans-IO two-phase-commit state machine, [`swap::Swap`];
+//! * [`auth`]: authenticated frames around the wire frames (Section 9's
+//!   integrity against a hostile radio): ChaCha20-Poly1305, counters that
+//!   never repeat, replays rejected across reboots.
 //!
 //! `no_std` (std only for unit tests), no heap, no `unsafe`, f32 throughout.
 //! Time is passed in by the caller (sans-IO): nothing here reads a clock, a
@@ -25,6 +28,7 @@
 )]
 #![warn(missing_docs)]
 
+pub mod auth;
 mod codec;
 pub mod criterion;
 pub mod ids;
