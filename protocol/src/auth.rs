@@ -932,7 +932,7 @@ mod tests {
     #[test]
     fn test_largest_frame_fits_the_radio() {
         std::println!("largest authenticated frame: {MAX_SEALED} bytes of {}", wire::MAX_FRAME);
-        assert!(MAX_SEALED <= 64);
+        const { assert!(MAX_SEALED <= 64) };
         let mut a = sealer_ready();
         let mut buf = [0u8; MAX_SEALED];
         assert_eq!(a.seal(B, &[0x55; MAX_PLAINTEXT], &mut buf), Ok(MAX_SEALED));
