@@ -1,0 +1,84 @@
+//! Replays, on stable, every committed input of every fuzz target: the seed
+//! corpus (`fuzz/corpus/<target>/`) and the inputs that once crashed a target
+//! (`fuzz/regressions/<target>/`; copy a new crash file from
+//! `fuzz/artifacts/<target>/` there when fixing it).
+
+use std::fs;
+use std::path::Path;
+
+type Target = fn(&[u8]);
+
+const TARGETS: [(&str, Target); 3] = [
+    ("decode_roundtrip", fuzz_harness::decode_roundtrip),
+    ("swap_sequence", fuzz_harness::swap_sequence),
+    ("controller_step", fuzz_harness::controller_step),
+];
+
+fn replay(dir: &Path, target: Target) -> usize {
+    let Ok(entries) = fs::read_dir(dir) else {
+        return 0;
+    };
+    let mut count = 0;
+    for entry in entries {
+        let path = entry.expect("readable directory").path();
+        if path.is_file() {
+            let data = fs::read(&path).expect("readable input");
+            println!("replaying {}", path.display());
+            target(&data);
+            count += 1;
+        }
+    }
+    count
+}
+
+#[test]
+fn corpus_and_regressions_replay_clean() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    for (name, target) in TARGETS {
+        let corpus = replay(&root.join("corpus").join(name), target);
+        let regressions = replay(&root.join("regressions").join(name), target);
+        println!("{name}: {corpus} corpus inputs, {regressions} regressions");
+        assert!(corpus > 0, "{name}: no committed corpus");
+    }
+}
+
+#[test]
+fn targets_accept_empty_and_short_inputs() {
+    for (_, target) in TARGETS {
+        for len in 0..64 {
+            target(&vec![0xA5; len]);
+            target(&vec![0x00; len]);
+            target(&vec![0xFF; len]);
+        }
+    }
+}
+
+/// A finding of the `controller_step` target, pinned: without saturation, a
+/// pose about 1e37 m away from its goal gives finite wheel speeds (about
+/// 2e38 rad/s) whose sum overflows, so `Output::applied.v_mps` is infinite
+/// while `fault` is `None`. The target no longer asserts `applied` for such
+/// inputs; this test fails the day the firmware reports them (for example
+/// as `Fault::NonFiniteOutput`), and should then be turned around.
+#[test]
+fn known_issue_applied_overflows_without_saturation() {
+    use firmware::{ControlParams, Controller, LeaderState, Platform, Point, Pose, Reference, Sensors};
+    let mut controller = Controller::new(ControlParams::paper(), Platform::paper(false)).unwrap();
+    // 8e36 m behind the goal: eq. (16) asks for v = k1·E_x = 4e36 m/s.
+    let sensors = Sensors::new(Pose {
+        x_m: -8e36,
+        y_m: 0.0,
+        theta_rad: 0.0,
+    });
+    let reference = Reference {
+        leader: LeaderState::default(),
+        displacement: Point { x_m: 0.0, y_m: 0.0 },
+    };
+    let out = controller.step(protocol::Instant::ZERO, &sensors, &reference);
+    println!("{out:?}");
+    assert!(out.wheels.is_finite());
+    assert_eq!(out.fault, None);
+    assert!(
+        !out.applied.v_mps.is_finite(),
+        "fixed: turn this test into a check of the fault"
+    );
+}
