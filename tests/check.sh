@@ -25,6 +25,9 @@ step "the firmware on its MCU: Cortex-M4F image under QEMU, host/target agreemen
 step "tests (release: the 48-robot scenarios run in them)"
 cargo test --workspace --release
 
+step "protocol: model checking, the three mutants, fuzz corpus replay"
+./protocol/check-extra.sh
+
 step "deterministic fault simulation: 200 seeds x 120 s x 48 robots (release)"
 cargo run --release -q -p host-sim -- dst --seeds 200 --duration-s 120
 
