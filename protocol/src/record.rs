@@ -10,7 +10,18 @@
 //!
 //! * a robot owns [`DurableRecord::goal`], except that
 //! * a robot with `prepared = Some(p)` owns `p.take` if its decider's record
-//!   has `committed.txn == p.txn`, and `goal` otherwise.
+//!   has `committed.txn == p.txn && committed.nonce == p.nonce`, and `goal`
+//!   otherwise.
+//!
+//! The nonce binds an outcome to one *preparation*, not just to the
+//! transaction: a participant takes a fresh nonce from its own `next_seq`
+//! (persisted, so strictly increasing across reboots) every time it prepares,
+//! the decider records the nonce of the Vote::Yes it commits, and only a
+//! Decision carrying that nonce resolves that preparation. A delayed copy of
+//! an old Propose may prepare an exchange again (after a reboot lost the
+//! volatile guards), but that preparation has a nonce the decider never
+//! committed, so neither the rule above nor a delayed copy of the old commit
+//! Decision can resolve it to the goal the decider holds.
 //!
 //! The decider's write of `committed` is the single commit point of an
 //! exchange: it switches the decider's goal and, through the rule above, the
@@ -36,7 +47,7 @@ use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
 /// First byte of an encoded record. Bump it on any incompatible change.
-pub const RECORD_VERSION: u8 = 1;
+pub const RECORD_VERSION: u8 = 2;
 
 /// Bytes needed to encode any record: version, body at its `MaxSize`, CRC.
 pub const RECORD_MAX: usize = codec::VERSION_LEN + DurableRecord::POSTCARD_MAX_SIZE + codec::CHECKSUM_LEN;
@@ -47,8 +58,10 @@ pub const RECORD_MAX: usize = codec::VERSION_LEN + DurableRecord::POSTCARD_MAX_S
 pub struct DurableRecord {
     /// The goal this robot durably owns (its column of P, eq. 30).
     pub goal: GoalId,
-    /// Next transaction sequence number. Persisted *before* a Propose with it
-    /// is sent, so transaction ids are never reused, not even across reboots.
+    /// Next transaction sequence number, and next preparation nonce: one
+    /// counter serves both. Persisted *before* a Propose with it (or a
+    /// Vote::Yes with it as nonce) is sent, so neither a transaction id nor a
+    /// nonce is ever reused, not even across reboots.
     pub next_seq: u32,
     /// Participant: voted yes and in doubt until the decider's outcome arrives.
     pub prepared: Option<Prepared>,
@@ -58,10 +71,19 @@ pub struct DurableRecord {
     /// Participant: the last commit this robot applied, kept until its decider
     /// is known to have forgotten it (it answers a Query with abort, or sends
     /// a newer Propose). While set, a delayed copy of that exchange's Propose
-    /// cannot prepare it a second time, which the ownership rule would
-    /// otherwise resolve to the same goal the decider now owns. Not part of
-    /// the ownership rule.
-    pub applied: Option<TxnId>,
+    /// is not prepared a second time, and a copy of its commit Decision is
+    /// acknowledged again. Not part of the ownership rule (the nonce is what
+    /// makes a second preparation harmless).
+    pub applied: Option<Applied>,
+}
+
+/// A participant's applied commit, awaiting confirmation that the decider forgot it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+pub struct Applied {
+    /// The exchange.
+    pub txn: TxnId,
+    /// The nonce of the preparation the commit resolved.
+    pub nonce: u32,
 }
 
 /// A participant's prepared exchange.
@@ -74,6 +96,10 @@ pub struct Prepared {
     /// If the decider commits `txn`, this robot's goal becomes `take` (eq. 35);
     /// until the outcome is known, `goal` stays.
     pub take: GoalId,
+    /// This preparation's nonce: this robot's `next_seq` when it prepared
+    /// (and bumped it in the same write). Only an outcome carrying it
+    /// resolves this preparation.
+    pub nonce: u32,
 }
 
 /// A decider's committed exchange.
@@ -86,6 +112,9 @@ pub struct Committed {
     /// The goal given to the participant; the decider's `goal` already holds
     /// the participant's former goal.
     pub gave: GoalId,
+    /// The nonce of the participant's preparation that was committed (from
+    /// its Vote::Yes).
+    pub nonce: u32,
 }
 
 impl DurableRecord {
@@ -131,13 +160,15 @@ mod tests {
                 txn,
                 decider: RobotId(u16::MAX),
                 take: GoalId(u16::MAX),
+                nonce: u32::MAX,
             }),
             committed: Some(Committed {
                 txn,
                 participant: RobotId(u16::MAX),
                 gave: GoalId(u16::MAX),
+                nonce: u32::MAX,
             }),
-            applied: Some(txn),
+            applied: Some(Applied { txn, nonce: u32::MAX }),
         }
     }
 

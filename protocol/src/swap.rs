@@ -21,6 +21,15 @@
 //! matched on the full [`TxnId`] and the peer, so a stale frame of an older
 //! exchange never touches a newer one.
 //!
+//! Every outcome is moreover bound to one *preparation*: the participant
+//! takes a fresh nonce from its durable `next_seq` whenever it prepares, its
+//! Vote::Yes carries it, the decider commits that nonce, and Decisions,
+//! Queries and Acks carry it. Only a Decision with the prepared nonce
+//! resolves a preparation, and a Query is answered with commit only for the
+//! committed nonce. So a delayed copy of an old Propose that prepares a
+//! finished exchange again (once a reboot lost the volatile guard) can never
+//! be resolved to commit, over a radio that duplicates and reorders.
+//!
 //! # Departures from the paper
 //!
 //! Section 9 suggests TCP and an external coordinator process. Here the link
@@ -34,7 +43,7 @@
 
 use crate::criterion::swap_helps;
 use crate::ids::{GoalId, RobotId};
-use crate::record::{Committed, DurableRecord, Prepared};
+use crate::record::{Applied, Committed, DurableRecord, Prepared};
 use crate::time::{Duration, Instant};
 use crate::wire::{self, DecodeError, Header, Message, TxnId, Vote};
 use core::fmt;
@@ -259,8 +268,10 @@ enum Proposal {
     /// a commit, and those are the only ways the goal changes.
     /// The position sent in the Propose (Section 7: "sends its position") is
     /// `Swap::reported_position_m`.
+    /// The exchange is `TxnId { proposer: me, seq }` (see `Swap::collecting`),
+    /// kept as its `seq` alone so `Swap` fits its budget.
     Collecting {
-        txn: TxnId,
+        seq: u32,
         peer: RobotId,
         /// Copies sent so far.
         sends: u8,
@@ -337,11 +348,26 @@ impl Timers {
 }
 
 /// A one-shot answer to a frame, built into a [`Message`] when it leaves.
+/// The receiver is always `peer`, and the exchange's proposer is `peer` for
+/// a participant's reply (votes, Ack) and this robot for a decider's
+/// (Decisions), so the transaction is stored as its `seq` alone: 12 bytes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 struct Reply {
-    to: RobotId,
-    txn: TxnId,
+    peer: RobotId,
+    seq: u32,
+    /// The preparation the reply is about (unused by NoGain and Busy).
+    nonce: u32,
     kind: ReplyKind,
+}
+
+impl Reply {
+    fn txn(&self, me: RobotId) -> TxnId {
+        let proposer = if self.kind.from_decider() { me } else { self.peer };
+        TxnId {
+            proposer,
+            seq: self.seq,
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -353,6 +379,13 @@ enum ReplyKind {
     Commit,
     Abort,
     Ack,
+}
+
+impl ReplyKind {
+    /// Sent by the exchange's decider (so the proposer is this robot).
+    fn from_decider(self) -> bool {
+        matches!(self, ReplyKind::Commit | ReplyKind::Abort)
+    }
 }
 
 /// A bounded FIFO kept compact at the front, so no index is ever needed.
@@ -466,8 +499,11 @@ pub struct Swap {
     reported_position_m: [f32; 2],
     /// Last exchange resolved as participant since boot: older copies of its
     /// Propose are ignored rather than prepared again (which would be safe
-    /// after an abort, see `DurableRecord::applied` for a commit, but wasteful).
-    last_resolved: Option<TxnId>,
+    /// after an abort, and after a commit too thanks to the nonce binding,
+    /// but wasteful). A robot never resolves its own exchange as participant,
+    /// so a proposer equal to `me` stands for "none" (4 bytes less than an
+    /// `Option`).
+    last_resolved: TxnId,
     replies: Fifo<Reply, REPLY_CAPACITY>,
     events: Fifo<Event, EVENT_CAPACITY>,
     counters: Counters,
@@ -507,7 +543,7 @@ impl Swap {
             // Unknown until a Propose brings a view; a NaN position makes any
             // σ false, so it could never cause a swap.
             reported_position_m: [f32::NAN; 2],
-            last_resolved: None,
+            last_resolved: TxnId { proposer: me, seq: 0 },
             replies: Fifo::EMPTY,
             events: Fifo::EMPTY,
             counters: Counters::default(),
@@ -549,6 +585,14 @@ impl Swap {
         &self.counters
     }
 
+    /// The exchange being collected, its peer and the Propose copies sent.
+    fn collecting(&self) -> Option<(TxnId, RobotId, u8)> {
+        match self.proposal {
+            Proposal::Idle => None,
+            Proposal::Collecting { seq, peer, sends } => Some((TxnId { proposer: self.me, seq }, peer, sends)),
+        }
+    }
+
     // ----- handle_* -----
 
     /// Handles one received frame. `from` is the link-layer sender. `view`
@@ -564,9 +608,9 @@ impl Swap {
         match msg {
             Message::Propose { txn, position_m, goal } => self.on_propose(now, from, txn, position_m, goal, view),
             Message::Vote { txn, vote } => self.on_vote(now, from, txn, vote, view),
-            Message::Decision { txn, commit } => self.on_decision(now, txn, commit),
-            Message::Query { txn } => self.on_query(from, txn),
-            Message::Ack { txn } => self.on_ack(from, txn),
+            Message::Decision { txn, commit, nonce } => self.on_decision(now, txn, commit, nonce),
+            Message::Query { txn, nonce } => self.on_query(from, txn, nonce),
+            Message::Ack { txn, nonce } => self.on_ack(from, txn, nonce),
         }
         Ok(())
     }
@@ -575,7 +619,7 @@ impl Swap {
     /// copies went unanswered for `retransmit` each. Periodic messages whose
     /// timer expired are due and leave through `poll_transmit`.
     pub fn handle_timeout(&mut self, now: Instant) {
-        if let Proposal::Collecting { txn, peer, sends, .. } = self.proposal {
+        if let Some((txn, peer, sends)) = self.collecting() {
             let exhausted = sends >= self.max_propose_sends();
             if exhausted && self.timers.is_due(Timer::Retransmit, now) {
                 // Presumed abort: nothing durable to undo.
@@ -622,7 +666,7 @@ impl Swap {
             ..self.record
         });
         let txn = TxnId { proposer: self.me, seq };
-        self.proposal = Proposal::Collecting { txn, peer, sends: 0 };
+        self.proposal = Proposal::Collecting { seq, peer, sends: 0 };
         self.reported_position_m = view.position_m;
         // Due at once; it actually leaves when the new next_seq is durable.
         self.timers.set(Timer::Retransmit, Some(now));
@@ -682,13 +726,13 @@ impl Swap {
         if !self.participant_may_prepare(now, from, txn, view) {
             return;
         }
-        if let Proposal::Collecting { txn: mine, peer, .. } = self.proposal {
+        if let Some((mine, peer, _)) = self.collecting() {
             // Crossed proposals: the lower id's proposal wins. The loser drops
             // its own, still undecided, proposal and answers as responder.
             if peer == from && from < self.me {
                 self.end_proposal(mine, peer, AbortReason::Crossed);
             } else {
-                self.reply(from, txn, ReplyKind::VoteBusy);
+                self.reply(from, txn, 0, ReplyKind::VoteBusy);
                 return;
             }
         }
@@ -703,7 +747,7 @@ impl Swap {
                 // Our Vote::Yes was lost or is slow: vote again, freshest position.
                 bump(&mut self.counters.duplicates);
                 self.reported_position_m = view.position_m;
-                self.reply(from, txn, ReplyKind::VoteYes);
+                self.reply(from, txn, p.nonce, ReplyKind::VoteYes);
                 return false;
             }
             if !is_newer_from_same_proposer(txn, p.txn) {
@@ -715,7 +759,7 @@ impl Swap {
             // p.txn): p.txn is aborted for good.
             self.resolve_prepared(now, p, false);
         }
-        if let Some(applied) = self.record.applied {
+        if let Some(Applied { txn: applied, .. }) = self.record.applied {
             if !is_newer_from_same_proposer(txn, applied) {
                 // Never prepare again while the decider may still hold the
                 // commit of `applied`: the ownership rule would then give us
@@ -726,10 +770,8 @@ impl Swap {
             // Same argument: the decider dropped its commit record of `applied`.
             self.forget_applied();
         }
-        if self
-            .last_resolved
-            .is_some_and(|r| r.proposer == txn.proposer && txn.seq <= r.seq)
-        {
+        let r = self.last_resolved;
+        if r.proposer != self.me && r.proposer == txn.proposer && txn.seq <= r.seq {
             bump(&mut self.counters.stale);
             return false;
         }
@@ -742,7 +784,7 @@ impl Swap {
         if txn.proposer == current.proposer {
             bump(&mut self.counters.stale);
         } else {
-            self.reply(from, txn, ReplyKind::VoteBusy);
+            self.reply(from, txn, 0, ReplyKind::VoteBusy);
         }
     }
 
@@ -753,17 +795,26 @@ impl Swap {
         // The responder is robot k holding m; the proposer is robot l holding n.
         let helps = goal != own_goal && self.sigma(view.position_m, own_goal, position_m, goal, view) == Some(true);
         if !helps {
-            self.reply(from, txn, ReplyKind::VoteNoGain);
+            self.reply(from, txn, 0, ReplyKind::VoteNoGain);
             return;
         }
+        // A fresh nonce for this preparation, from the same durable counter
+        // as transaction ids: never reused, not even across reboots.
+        let nonce = self.record.next_seq;
+        let Some(next_seq) = nonce.checked_add(1) else {
+            self.reply(from, txn, 0, ReplyKind::VoteBusy);
+            return;
+        };
         // Prepare before voting yes: the Yes leaves only once this is durable.
         let prepared = Prepared {
             txn,
             decider: from,
             take: goal,
+            nonce,
         };
         #[cfg(not(feature = "mutant-no-persist-prepared"))]
         self.write_record(DurableRecord {
+            next_seq,
             prepared: Some(prepared),
             ..self.record
         });
@@ -771,19 +822,22 @@ impl Swap {
         // prepared only in RAM, so the Yes leaves before flash holds it.
         #[cfg(feature = "mutant-no-persist-prepared")]
         {
+            self.record.next_seq = next_seq;
             self.record.prepared = Some(prepared);
         }
         self.reported_position_m = view.position_m;
-        self.reply(from, txn, ReplyKind::VoteYes);
+        self.reply(from, txn, nonce, ReplyKind::VoteYes);
         self.timers
             .set(Timer::Query, Some(now + interval(self.config.query_interval)));
     }
 
-    fn on_decision(&mut self, now: Instant, txn: TxnId, commit: bool) {
-        // Matched on the full transaction id: a stale Decision of an older
-        // exchange with the same decider must never resolve a newer one.
+    fn on_decision(&mut self, now: Instant, txn: TxnId, commit: bool, nonce: u32) {
+        // Matched on the full transaction id and the preparation's nonce: a
+        // stale Decision of an older exchange with the same decider, or of an
+        // earlier preparation of this very exchange, must never resolve the
+        // current one.
         #[cfg(not(feature = "mutant-decision-ignores-txn"))]
-        let same = |p: &Prepared| p.txn == txn;
+        let same = |p: &Prepared| p.txn == txn && p.nonce == nonce;
         // Mutant for the model checker (tests/model.rs), never on by default:
         // any Decision from the decider resolves whatever is prepared.
         #[cfg(feature = "mutant-decision-ignores-txn")]
@@ -792,11 +846,12 @@ impl Swap {
             self.resolve_prepared(now, p, commit);
             return;
         }
-        if commit {
-            // Already applied (or never ours): acknowledge again, never apply.
+        let applied = self.record.applied == Some(Applied { txn, nonce });
+        if commit && applied {
+            // Already applied: acknowledge again, never apply.
             bump(&mut self.counters.duplicates);
-            self.reply(txn.proposer, txn, ReplyKind::Ack);
-        } else if self.record.applied == Some(txn) {
+            self.reply(txn.proposer, txn, nonce, ReplyKind::Ack);
+        } else if !commit && applied {
             // Presumed abort for an exchange we applied as committed: the
             // decider has forgotten it, after our Ack. It never sends abort
             // for an exchange while it may still commit it, and never holds
@@ -817,7 +872,10 @@ impl Swap {
         let event = if commit {
             // Eq. (33)/(35): this robot now tracks the decider's former goal.
             record.goal = p.take;
-            record.applied = Some(p.txn);
+            record.applied = Some(Applied {
+                txn: p.txn,
+                nonce: p.nonce,
+            });
             let role = Role::Participant;
             Event::Committed {
                 txn: p.txn,
@@ -834,10 +892,11 @@ impl Swap {
             }
         };
         self.write_record(record);
-        self.last_resolved = Some(p.txn);
+        self.last_resolved = p.txn;
+        let me = self.me;
         self.replies
-            .retain(|r| !(r.kind == ReplyKind::VoteYes && r.txn == p.txn));
-        self.reply(p.decider, p.txn, ReplyKind::Ack);
+            .retain(|r| !(r.kind == ReplyKind::VoteYes && r.txn(me) == p.txn));
+        self.reply(p.decider, p.txn, p.nonce, ReplyKind::Ack);
         self.emit(event);
         // After a commit, keep asking until the decider is known to have
         // forgotten it. (`applied` is tested rather than `commit` so the timer
@@ -860,9 +919,9 @@ impl Swap {
     // ----- proposer (decider) -----
 
     fn on_vote(&mut self, now: Instant, from: RobotId, txn: TxnId, vote: Vote, view: &View) {
-        match self.proposal {
-            Proposal::Collecting { txn: mine, peer, .. } if mine == txn && peer == from => match vote {
-                Vote::Yes { position_m, goal } => self.decide(now, txn, peer, position_m, goal, view),
+        match self.collecting() {
+            Some((mine, peer, _)) if mine == txn && peer == from => match vote {
+                Vote::Yes { position_m, goal, nonce } => self.decide(now, txn, peer, nonce, position_m, goal, view),
                 Vote::NoGain => self.end_proposal(txn, peer, AbortReason::NoGain),
                 Vote::Busy => self.end_proposal(txn, peer, AbortReason::PeerBusy),
             },
@@ -872,29 +931,31 @@ impl Swap {
 
     /// A vote for an exchange not being collected: a copy, or stale.
     fn on_untracked_vote(&mut self, from: RobotId, txn: TxnId, vote: Vote) {
-        if !matches!(vote, Vote::Yes { .. }) {
+        let Vote::Yes { nonce, .. } = vote else {
             bump(&mut self.counters.stale);
             return;
-        }
-        if self.holds_commit(txn, from) {
+        };
+        if self.holds_commit(txn, from, nonce) {
             bump(&mut self.counters.duplicates);
-            self.reply(from, txn, ReplyKind::Commit);
+            self.reply(from, txn, nonce, ReplyKind::Commit);
         } else {
-            // Presumed abort: an exchange we do not track was never committed
-            // and never will be; release the prepared responder.
+            // Presumed abort: a preparation we do not track was never
+            // committed and never will be; release the prepared responder.
             bump(&mut self.counters.stale);
-            self.reply(from, txn, ReplyKind::Abort);
+            self.reply(from, txn, nonce, ReplyKind::Abort);
         }
     }
 
     /// The decision at instant t_s (Section 5): σ again with this robot's
     /// current position, so the swap lowers V at the moment it happens
     /// (Propositions 2 and 3), not at the moment it was proposed.
+    #[allow(clippy::too_many_arguments)]
     fn decide(
         &mut self,
         now: Instant,
         txn: TxnId,
         peer: RobotId,
+        nonce: u32,
         peer_position_m: [f32; 2],
         peer_goal: GoalId,
         view: &View,
@@ -906,21 +967,22 @@ impl Swap {
             self.sigma(view.position_m, own_goal, peer_position_m, peer_goal, view)
         };
         match verdict {
-            Some(true) => self.commit(now, txn, peer, peer_goal),
-            Some(false) => self.abort_decided(txn, peer, AbortReason::NoLongerHelps),
-            None => self.abort_decided(txn, peer, AbortReason::UnknownGoal),
+            Some(true) => self.commit(now, txn, peer, nonce, peer_goal),
+            Some(false) => self.abort_decided(txn, peer, nonce, AbortReason::NoLongerHelps),
+            None => self.abort_decided(txn, peer, nonce, AbortReason::UnknownGoal),
         }
     }
 
     /// The single commit point: eq. (33) applied to this robot's record. The
     /// participant's goal switches through the ownership rule at the same
     /// instant this record becomes durable.
-    fn commit(&mut self, now: Instant, txn: TxnId, peer: RobotId, peer_goal: GoalId) {
+    fn commit(&mut self, now: Instant, txn: TxnId, peer: RobotId, nonce: u32, peer_goal: GoalId) {
         let old_goal = self.record.goal;
         let committed = Committed {
             txn,
             participant: peer,
             gave: old_goal,
+            nonce,
         };
         self.write_record(DurableRecord {
             goal: peer_goal,
@@ -942,8 +1004,8 @@ impl Swap {
 
     /// Abort after a Yes: tell the prepared participant now rather than on
     /// its next Query. Nothing durable to write (presumed abort).
-    fn abort_decided(&mut self, txn: TxnId, peer: RobotId, reason: AbortReason) {
-        self.reply(peer, txn, ReplyKind::Abort);
+    fn abort_decided(&mut self, txn: TxnId, peer: RobotId, nonce: u32, reason: AbortReason) {
+        self.reply(peer, txn, nonce, ReplyKind::Abort);
         self.end_proposal(txn, peer, reason);
     }
 
@@ -953,23 +1015,25 @@ impl Swap {
         self.emit(Event::Aborted { txn, peer, reason });
     }
 
-    fn on_query(&mut self, from: RobotId, txn: TxnId) {
-        if self.holds_commit(txn, from) {
-            self.reply(from, txn, ReplyKind::Commit);
-        } else if self.record.committed.is_some_and(|c| c.txn == txn) {
+    fn on_query(&mut self, from: RobotId, txn: TxnId, nonce: u32) {
+        if self.holds_commit(txn, from, nonce) {
+            self.reply(from, txn, nonce, ReplyKind::Commit);
+        } else if self.record.committed.is_some_and(|c| c.txn == txn && c.participant != from) {
             // Our commit, asked by a robot that is not its participant.
             bump(&mut self.counters.stale);
-        } else if matches!(self.proposal, Proposal::Collecting { txn: mine, .. } if mine == txn) {
+        } else if self.collecting().is_some_and(|(mine, _, _)| mine == txn) {
             // Still collecting: the outcome is not decided; a vote will come or time out.
             bump(&mut self.counters.stale);
         } else {
-            // Presumed abort: no commit record means never committed.
-            self.reply(from, txn, ReplyKind::Abort);
+            // Presumed abort: no commit record of this preparation means it
+            // was never committed (a commit of the same exchange with another
+            // nonce was of another preparation, which this one can never be).
+            self.reply(from, txn, nonce, ReplyKind::Abort);
         }
     }
 
-    fn on_ack(&mut self, from: RobotId, txn: TxnId) {
-        if self.holds_commit(txn, from) {
+    fn on_ack(&mut self, from: RobotId, txn: TxnId, nonce: u32) {
+        if self.holds_commit(txn, from, nonce) {
             // The participant applied the commit durably: forget it.
             self.write_record(DurableRecord {
                 committed: None,
@@ -981,10 +1045,10 @@ impl Swap {
         }
     }
 
-    fn holds_commit(&self, txn: TxnId, participant: RobotId) -> bool {
+    fn holds_commit(&self, txn: TxnId, participant: RobotId, nonce: u32) -> bool {
         self.record
             .committed
-            .is_some_and(|c| c.txn == txn && c.participant == participant)
+            .is_some_and(|c| c.txn == txn && c.participant == participant && c.nonce == nonce)
     }
 
     // ----- output plumbing -----
@@ -1005,6 +1069,7 @@ impl Swap {
             Message::Decision {
                 txn: c.txn,
                 commit: true,
+                nonce: c.nonce,
             },
             Source::Decision,
         ))
@@ -1014,14 +1079,16 @@ impl Swap {
         if !self.timers.is_due(Timer::Query, now) {
             return None;
         }
-        let txn = self.record.prepared.map(|p| p.txn).or(self.record.applied)?;
-        Some((txn.proposer, Message::Query { txn }, Source::Query))
+        let (txn, nonce) = match (self.record.prepared, self.record.applied) {
+            (Some(p), _) => (p.txn, p.nonce),
+            (None, Some(a)) => (a.txn, a.nonce),
+            (None, None) => return None,
+        };
+        Some((txn.proposer, Message::Query { txn, nonce }, Source::Query))
     }
 
     fn due_propose(&self, now: Instant) -> Option<(RobotId, Message, Source)> {
-        let Proposal::Collecting { txn, peer, sends } = self.proposal else {
-            return None;
-        };
+        let (txn, peer, sends) = self.collecting()?;
         let due = sends < self.max_propose_sends() && self.timers.is_due(Timer::Retransmit, now);
         let position_m = self.reported_position_m;
         let goal = self.record.goal;
@@ -1029,12 +1096,14 @@ impl Swap {
     }
 
     fn front_reply(&self) -> Option<(RobotId, Message, Source)> {
-        let Reply { to, txn, kind } = self.replies.front()?;
-        let msg = match kind {
+        let reply = self.replies.front()?;
+        let (to, txn, nonce) = (reply.peer, reply.txn(self.me), reply.nonce);
+        let msg = match reply.kind {
             ReplyKind::VoteYes => {
                 let vote = Vote::Yes {
                     position_m: self.reported_position_m,
                     goal: self.record.goal,
+                    nonce,
                 };
                 Message::Vote { txn, vote }
             }
@@ -1043,9 +1112,17 @@ impl Swap {
                 vote: Vote::NoGain,
             },
             ReplyKind::VoteBusy => Message::Vote { txn, vote: Vote::Busy },
-            ReplyKind::Commit => Message::Decision { txn, commit: true },
-            ReplyKind::Abort => Message::Decision { txn, commit: false },
-            ReplyKind::Ack => Message::Ack { txn },
+            ReplyKind::Commit => Message::Decision {
+                txn,
+                commit: true,
+                nonce,
+            },
+            ReplyKind::Abort => Message::Decision {
+                txn,
+                commit: false,
+                nonce,
+            },
+            ReplyKind::Ack => Message::Ack { txn, nonce },
         };
         Some((to, msg, Source::Reply))
     }
@@ -1070,8 +1147,16 @@ impl Swap {
         self.timers.set(timer, Some(now + interval(period)));
     }
 
-    fn reply(&mut self, to: RobotId, txn: TxnId, kind: ReplyKind) {
-        if !self.replies.push(Reply { to, txn, kind }) {
+    fn reply(&mut self, to: RobotId, txn: TxnId, nonce: u32, kind: ReplyKind) {
+        let reply = Reply {
+            peer: to,
+            seq: txn.seq,
+            nonce,
+            kind,
+        };
+        // Every caller replies to the exchange's other robot, so the compact
+        // form always rebuilds `txn`; anything else is dropped, not misrouted.
+        if reply.txn(self.me) != txn || !self.replies.push(reply) {
             bump(&mut self.counters.dropped);
         }
     }

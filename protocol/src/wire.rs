@@ -31,7 +31,7 @@ use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
 /// First byte of every frame. Bump it on any incompatible change.
-pub const PROTOCOL_VERSION: u8 = 1;
+pub const PROTOCOL_VERSION: u8 = 2;
 
 /// Largest frame this crate emits or accepts, in bytes. Fits one IEEE
 /// 802.15.4 payload with room to spare; checked against `MaxSize` below.
@@ -77,6 +77,9 @@ pub enum Vote {
         position_m: [f32; 2],
         /// Responder's currently owned goal.
         goal: GoalId,
+        /// The nonce of this preparation (the responder's `Prepared::nonce`):
+        /// a commit binds to it, not only to the transaction.
+        nonce: u32,
     },
     /// Section 7: σ = 0, "the robots disconnect and continue motion to their goals".
     NoGain,
@@ -112,16 +115,24 @@ pub enum Message {
         txn: TxnId,
         /// `true`: the goals are exchanged (eq. 33); `false`: aborted.
         commit: bool,
+        /// The preparation decided: for a commit the nonce the decider
+        /// committed, for an abort the nonce it was asked about. A
+        /// participant applies only a Decision with its own prepared nonce.
+        nonce: u32,
     },
     /// A participant in doubt asks the decider for the outcome.
     Query {
         /// The exchange asked about.
         txn: TxnId,
+        /// The participant's preparation (or applied commit) asked about.
+        nonce: u32,
     },
     /// The participant has durably applied the outcome; the decider may forget it.
     Ack {
         /// The exchange acknowledged.
         txn: TxnId,
+        /// The preparation acknowledged; the decider forgets only its commit of it.
+        nonce: u32,
     },
 }
 
@@ -132,8 +143,8 @@ impl Message {
             Message::Propose { txn, .. }
             | Message::Vote { txn, .. }
             | Message::Decision { txn, .. }
-            | Message::Query { txn }
-            | Message::Ack { txn } => txn,
+            | Message::Query { txn, .. }
+            | Message::Ack { txn, .. } => txn,
         }
     }
 }

@@ -40,9 +40,11 @@
 //!   sender's frames only in the order sent, each at most once, across
 //!   reboots; any frame may be lost (stateright's ordered, lossy network).
 //! * [`Radio::Plaintext`]: frames are duplicated and reordered without bound
-//!   (stateright's unordered duplicating network). Over it, the real `Swap`
-//!   loses a goal after one reboot; `model_plaintext_radio_stale_propose_after_reboot`
-//!   pins the counterexample.
+//!   (stateright's unordered duplicating network). Before outcomes were bound
+//!   to a preparation's nonce, the real `Swap` gave one goal to two robots
+//!   here after one reboot (a late Propose prepared a finished exchange
+//!   again, and a late commit Decision was applied again);
+//!   `model_plaintext_radio_with_reboot` now checks that it holds.
 //!
 //! # Geometry
 //!
@@ -91,7 +93,8 @@ const CONFIG: SwapConfig = SwapConfig {
 #[derive(Clone, Copy, Debug)]
 struct ModelCfg {
     robots: usize,
-    /// Transaction ids robot i+1 may use: it proposes while `next_seq` is below.
+    /// Proposals robot i+1 may make (counted by the model, across reboots;
+    /// `next_seq` also counts preparations, as their nonces).
     seq_budget: [u32; 3],
     /// The radio between robots.
     radio: Radio,
@@ -216,6 +219,11 @@ struct Host {
     durable: DurableRecord,
     boots: u8,
     saw_abort: bool,
+    /// Proposals made this run (model bookkeeping, never seen by `Swap`), and
+    /// those whose `next_seq` reached flash: a reboot keeps only the latter,
+    /// as an unpersisted proposal's id is used again.
+    proposals: u32,
+    durable_proposals: u32,
     /// 64-bit digest of [`Host::fingerprint`], refreshed at the end of every
     /// step (stateright itself tells states apart by 64-bit fingerprints).
     digest: u64,
@@ -235,8 +243,15 @@ impl Host {
             swap.replace_range(at..end, "");
         }
         format!(
-            "{swap} now={:?} pending={:?} radio={} durable={:?} boots={} aborted={}",
-            self.now, self.pending, self.radio_due, self.durable, self.boots, self.saw_abort
+            "{swap} now={:?} pending={:?} radio={} durable={:?} boots={} aborted={} proposals={}/{}",
+            self.now,
+            self.pending,
+            self.radio_due,
+            self.durable,
+            self.boots,
+            self.saw_abort,
+            self.proposals,
+            self.durable_proposals
         )
     }
 }
@@ -315,7 +330,7 @@ impl Robot {
     }
 
     /// Boots from `record` alone: a fresh `Swap`, a clock at zero.
-    fn boot(&self, record: DurableRecord, boots: u8, o: &mut Out<Self>) -> Host {
+    fn boot(&self, record: DurableRecord, boots: u8, proposals: u32, o: &mut Out<Self>) -> Host {
         o.save(Flash::new(&record, boots));
         let swap = Swap::new(self.me, CONFIG, record, Instant::ZERO);
         let mut host = Host {
@@ -326,6 +341,8 @@ impl Robot {
             durable: record,
             boots,
             saw_abort: false,
+            proposals,
+            durable_proposals: proposals,
             digest: 0,
         };
         self.settle(&mut host, o);
@@ -364,7 +381,7 @@ impl Robot {
             .get(usize::from(self.me.0) - 1)
             .copied()
             .unwrap_or(0);
-        let may_propose = free && host.swap.is_idle() && host.swap.record().next_seq < budget;
+        let may_propose = free && host.swap.is_idle() && host.proposals < budget;
         for &peer in &self.peers {
             set(Step::Propose(peer), may_propose);
         }
@@ -385,7 +402,7 @@ impl Actor for Robot {
             Some(flash) => (flash.record(), flash.boots.saturating_add(1)),
             None => (DurableRecord::new(self.goal), 0),
         };
-        self.boot(record, boots, o)
+        self.boot(record, boots, 0, o)
     }
 
     fn on_msg(&self, _id: Id, state: &mut Cow<Host>, src: Id, msg: Frame, o: &mut Out<Self>) {
@@ -412,6 +429,7 @@ impl Actor for Robot {
                 };
                 o.save(Flash::new(&record, host.boots));
                 host.durable = record;
+                host.durable_proposals = host.proposals;
                 host.swap.handle_persisted(token);
                 // Without a Radio step the frames leave in this step, right
                 // after the acknowledgement.
@@ -429,13 +447,16 @@ impl Actor for Robot {
             Step::Reboot => {
                 // A write handed out but not acknowledged is lost with the rest.
                 let (durable, boots) = (host.durable, host.boots.saturating_add(1));
-                *host = self.boot(durable, boots, o);
+                *host = self.boot(durable, boots, host.durable_proposals, o);
                 return;
             }
             Step::Propose(peer) => {
                 let now = host.now;
                 // A refusal (busy, awaiting an ack) is a valid outcome too.
-                let _ = self.with_view(&host.swap.clone(), |view| host.swap.propose(now, peer, view));
+                let result = self.with_view(&host.swap.clone(), |view| host.swap.propose(now, peer, view));
+                if result.is_ok() {
+                    host.proposals += 1;
+                }
             }
         }
         self.settle(host, o);
@@ -455,14 +476,14 @@ fn records(state: &State) -> Vec<DurableRecord> {
 
 /// The ownership rule of `protocol::record`, implemented separately: a robot
 /// owns `goal`, except that a prepared robot owns `take` when its decider's
-/// record holds the commit of that exchange.
+/// record holds the commit of that exchange *and* of that preparation (nonce).
 fn owners(records: &[DurableRecord]) -> Vec<GoalId> {
     records
         .iter()
         .map(|own| match own.prepared {
             Some(p) => {
                 let decider = records.get(usize::from(p.decider.0).wrapping_sub(1));
-                if decider.is_some_and(|d| d.committed.is_some_and(|c| c.txn == p.txn)) {
+                if decider.is_some_and(|d| d.committed.is_some_and(|c| c.txn == p.txn && c.nonce == p.nonce)) {
                     p.take
                 } else {
                     own.goal
@@ -668,25 +689,27 @@ mod correct {
     }
 
     /// Over a radio that duplicates and reorders without bound (plaintext
-    /// frames, no per-sender order), the real `Swap` is *not* safe once a
-    /// participant reboots: a late copy of a finished exchange's Propose is
-    /// prepared again, and a late copy of its commit Decision applied again.
-    /// This test pins that finding (see `protocol::auth` for the transport
-    /// that rules it out); it fails the day `Swap` itself is made safe here,
-    /// and should then be turned into an `assert_properties`.
+    /// frames, no per-sender order), with a participant reboot. This once
+    /// had a 35-step counterexample: a late copy of a finished exchange's
+    /// Propose was prepared again after the reboot lost the volatile guard,
+    /// and a late copy of its commit Decision applied again, so both robots
+    /// owned one goal. Outcomes now bind to the preparation's nonce, and
+    /// every property holds.
     #[test]
-    fn model_plaintext_radio_stale_propose_after_reboot() {
+    fn model_plaintext_radio_with_reboot() {
         let cfg = ModelCfg {
             radio: Radio::Plaintext,
             clock_max_ms: 0,
             radio_step: false,
             ..cfg(2, [1, 1, 0], 1)
         };
-        let checker = check(cfg, true);
-        let path = checker.discovery(OWNERSHIP).expect("the known counterexample");
-        print_path(OWNERSHIP, path.clone());
-        let actions = format!("{:?}", path.into_actions());
-        assert!(actions.contains("Reboot"), "the counterexample needs a reboot");
+        let checker = check(cfg, false);
+        for property in [OWNERSHIP, TRACKS_DURABLE] {
+            if let Some(path) = checker.discovery(property) {
+                print_path(property, path);
+            }
+        }
+        checker.assert_properties();
     }
 
     /// Explores the configuration given by MODEL_* variables (see `cfg_from_env`).
