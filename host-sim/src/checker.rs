@@ -4,8 +4,9 @@
 //!
 //! Ownership rule (Section 9; `protocol::record` documents the same rule, and
 //! this is a separate implementation of it on purpose): a robot owns its
-//! recorded goal, except that a robot prepared in transaction T owns the goal
-//! it would take if its decider's durable record says T committed.
+//! recorded goal, except that a robot prepared in transaction T with nonce N
+//! owns the goal it would take if its decider's durable record says T
+//! committed with nonce N (the commit of that very preparation).
 
 use protocol::record::DurableRecord;
 
@@ -47,7 +48,9 @@ pub fn resolve(records: &[Option<DurableRecord>]) -> Vec<Option<usize>> {
                 return Some(rec.goal.index());
             };
             let decider = records.get(p.decider.index()).and_then(|d| d.as_ref());
-            let committed = decider.and_then(|d| d.committed).is_some_and(|c| c.txn == p.txn);
+            let committed = decider
+                .and_then(|d| d.committed)
+                .is_some_and(|c| c.txn == p.txn && c.nonce == p.nonce);
             Some(if committed { p.take.index() } else { rec.goal.index() })
         })
         .collect()
@@ -122,6 +125,7 @@ mod tests {
             txn,
             decider: RobotId(0),
             take: GoalId(0),
+            nonce: 7,
         });
         // Before the decision: decider still owns 0, participant 1.
         assert!(check_permutation(&[rec(0), Some(participant)], 2).is_empty());
@@ -132,6 +136,7 @@ mod tests {
             txn,
             participant: RobotId(1),
             gave: GoalId(0),
+            nonce: 7,
         });
         assert_eq!(resolve(&[Some(decider), Some(participant)]), [Some(1), Some(0)]);
         assert!(check_permutation(&[Some(decider), Some(participant)], 2).is_empty());
@@ -140,7 +145,18 @@ mod tests {
             txn: TxnId { seq: 5, ..txn },
             participant: RobotId(1),
             gave: GoalId(0),
+            nonce: 7,
         });
+        assert!(!check_permutation(&[Some(decider), Some(participant)], 2).is_empty());
+        // Nor does a commit of the same transaction but another preparation
+        // (an earlier one, whose outcome a stale frame might carry).
+        decider.committed = Some(Committed {
+            txn,
+            participant: RobotId(1),
+            gave: GoalId(0),
+            nonce: 6,
+        });
+        assert_eq!(resolve(&[Some(decider), Some(participant)]), [Some(1), Some(1)]);
         assert!(!check_permutation(&[Some(decider), Some(participant)], 2).is_empty());
     }
 }

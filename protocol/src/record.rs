@@ -185,8 +185,8 @@ mod tests {
     fn test_record_golden_fresh() {
         let mut buf = [0u8; RECORD_MAX];
         let len = DurableRecord::new(GoalId(3)).encode(&mut buf).unwrap();
-        // version, goal 3, next_seq 0, three None tags, CRC-32 LE.
-        assert_eq!(buf[..len], [0x01, 0x03, 0x00, 0x00, 0x00, 0x00, 0xD6, 0x08, 0x3E, 0x3D]);
+        // version 2, goal 3, next_seq 0, three None tags, CRC-32 LE.
+        assert_eq!(buf[..len], [0x02, 0x03, 0x00, 0x00, 0x00, 0x00, 0x78, 0x7A, 0xAA, 0xBB]);
     }
 
     #[test]

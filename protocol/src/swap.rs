@@ -921,7 +921,11 @@ impl Swap {
     fn on_vote(&mut self, now: Instant, from: RobotId, txn: TxnId, vote: Vote, view: &View) {
         match self.collecting() {
             Some((mine, peer, _)) if mine == txn && peer == from => match vote {
-                Vote::Yes { position_m, goal, nonce } => self.decide(now, txn, peer, nonce, position_m, goal, view),
+                Vote::Yes {
+                    position_m,
+                    goal,
+                    nonce,
+                } => self.decide(now, txn, peer, nonce, position_m, goal, view),
                 Vote::NoGain => self.end_proposal(txn, peer, AbortReason::NoGain),
                 Vote::Busy => self.end_proposal(txn, peer, AbortReason::PeerBusy),
             },
@@ -1018,7 +1022,11 @@ impl Swap {
     fn on_query(&mut self, from: RobotId, txn: TxnId, nonce: u32) {
         if self.holds_commit(txn, from, nonce) {
             self.reply(from, txn, nonce, ReplyKind::Commit);
-        } else if self.record.committed.is_some_and(|c| c.txn == txn && c.participant != from) {
+        } else if self
+            .record
+            .committed
+            .is_some_and(|c| c.txn == txn && c.participant != from)
+        {
             // Our commit, asked by a robot that is not its participant.
             bump(&mut self.counters.stale);
         } else if self.collecting().is_some_and(|(mine, _, _)| mine == txn) {
@@ -1271,6 +1279,8 @@ mod tests {
     };
 
     const TXN_A: TxnId = TxnId { proposer: A, seq: 0 };
+    /// B's commit of TXN_A, applied with B's first nonce.
+    const APPLIED_A: Applied = Applied { txn: TXN_A, nonce: 0 };
 
     fn t(ms: u64) -> Instant {
         Instant::from_millis(ms)
@@ -1338,12 +1348,14 @@ mod tests {
             vote: Vote::Yes {
                 position_m: POS_B,
                 goal: G0,
+                nonce: 0,
             },
         }
     }
 
+    /// A Decision for B's first preparation (nonce 0, B's `next_seq` when it prepared).
     fn decision(txn: TxnId, commit: bool) -> Message {
-        Message::Decision { txn, commit }
+        Message::Decision { txn, commit, nonce: 0 }
     }
 
     fn vote(txn: TxnId, vote: Vote) -> Message {
@@ -1382,7 +1394,8 @@ mod tests {
             Some(Prepared {
                 txn: TXN_A,
                 decider: A,
-                take: G1
+                take: G1,
+                nonce: 0
             })
         );
         assert_eq!(record.goal, G0);
@@ -1409,7 +1422,8 @@ mod tests {
             Some(Committed {
                 txn: TXN_A,
                 participant: B,
-                gave: G1
+                gave: G1,
+                nonce: 0
             })
         );
         assert_eq!(a.owned_goal(), G0);
@@ -1432,8 +1446,11 @@ mod tests {
         deliver(&mut b, t(30), A, decision(TXN_A, true), POS_B).unwrap();
         assert!(sent(&mut b, t(30)).is_empty(), "no Ack before the outcome is durable");
         let record = persist(&mut b).unwrap();
-        assert_eq!((record.goal, record.prepared, record.applied), (G1, None, Some(TXN_A)));
-        assert_eq!(sent(&mut b, t(30)), [(A, Message::Ack { txn: TXN_A })]);
+        assert_eq!(
+            (record.goal, record.prepared, record.applied),
+            (G1, None, Some(APPLIED_A))
+        );
+        assert_eq!(sent(&mut b, t(30)), [(A, Message::Ack { txn: TXN_A, nonce: 0 })]);
         let role = Role::Participant;
         let committed = Event::Committed {
             txn: TXN_A,
@@ -1545,18 +1562,20 @@ mod tests {
     #[test]
     fn test_idle_query_for_unknown_txn_answers_abort() {
         let mut a = swap_a();
-        deliver(&mut a, t(0), B, Message::Query { txn: TXN_A }, POS_A).unwrap();
+        deliver(&mut a, t(0), B, Message::Query { txn: TXN_A, nonce: 0 }, POS_A).unwrap();
         assert_eq!(sent(&mut a, t(0)), [(B, decision(TXN_A, false))]);
         assert_eq!(a.poll_persist(), None);
     }
 
     #[test]
-    fn test_idle_commit_for_unknown_txn_is_acked_never_applied() {
+    fn test_idle_commit_for_unknown_txn_is_ignored_never_applied() {
         let mut b = swap_b();
         deliver(&mut b, t(0), A, decision(TXN_A, true), POS_B).unwrap();
         assert_eq!(b.poll_persist(), None);
         assert_eq!(b.record().goal, G0);
-        assert_eq!(sent(&mut b, t(0)), [(A, Message::Ack { txn: TXN_A })]);
+        // Not applied and not acked: only an applied commit is acked again.
+        assert!(sent(&mut b, t(0)).is_empty());
+        assert_eq!(b.counters().stale, 1);
         deliver(&mut b, t(0), A, decision(TXN_A, false), POS_B).unwrap();
         assert!(sent(&mut b, t(0)).is_empty());
         assert!(events(&mut b).is_empty());
@@ -1603,6 +1622,7 @@ mod tests {
             B,
             Message::Query {
                 txn: TxnId { proposer: C, seq: 0 },
+                nonce: 0,
             },
         );
         assert_eq!(b.handle(t(0), A, &query, &v), Err(FrameError::ForeignTxn));
@@ -1675,6 +1695,7 @@ mod tests {
             Vote::Yes {
                 position_m: POS_B,
                 goal: GoalId(40),
+                nonce: 0,
             },
         );
         deliver(&mut a, t(20), B, bogus, POS_A).unwrap();
@@ -1685,6 +1706,7 @@ mod tests {
             Vote::Yes {
                 position_m: POS_B,
                 goal: G1,
+                nonce: 0,
             },
         );
         deliver(&mut a, t(20), B, same, POS_A).unwrap();
@@ -1710,7 +1732,7 @@ mod tests {
     #[test]
     fn test_proposing_query_is_ignored_while_collecting() {
         let mut a = swap_proposing();
-        deliver(&mut a, t(10), B, Message::Query { txn: TXN_A }, POS_A).unwrap();
+        deliver(&mut a, t(10), B, Message::Query { txn: TXN_A, nonce: 0 }, POS_A).unwrap();
         assert!(sent(&mut a, t(10)).is_empty());
     }
 
@@ -1722,6 +1744,7 @@ mod tests {
             Vote::Yes {
                 position_m: [1.0, 1.0],
                 goal: G2,
+                nonce: 0,
             },
         );
         deliver(&mut a, t(10), C, yes_c, POS_A).unwrap();
@@ -1751,6 +1774,7 @@ mod tests {
             Vote::Yes {
                 position_m: POS_B,
                 goal: G0,
+                nonce: 0,
             },
         );
         deliver(&mut a, t(70), B, yes1, POS_A).unwrap();
@@ -1775,7 +1799,16 @@ mod tests {
         // B drops its proposal and answers A's as responder.
         deliver(&mut b, t(6), A, propose_msg(), POS_B).unwrap();
         persist(&mut b);
-        assert_eq!(sent(&mut b, t(6)), [(A, yes_msg())]);
+        // B's own proposal used seq 0, so its preparation's nonce is 1.
+        let yes = vote(
+            TXN_A,
+            Vote::Yes {
+                position_m: POS_B,
+                goal: G0,
+                nonce: 1,
+            },
+        );
+        assert_eq!(sent(&mut b, t(6)), [(A, yes)]);
         assert_eq!(events(&mut b), [aborted(txn_b, A, AbortReason::Crossed)]);
         // The Busy for B's dropped proposal is stale at B.
         deliver(&mut b, t(7), A, vote(txn_b, Vote::Busy), POS_B).unwrap();
@@ -1796,6 +1829,7 @@ mod tests {
             Vote::Yes {
                 position_m: moved,
                 goal: G0,
+                nonce: 0,
             },
         );
         assert_eq!(sent(&mut b, t(100)), [(A, yes)]);
@@ -1822,15 +1856,15 @@ mod tests {
         let mut b = swap_prepared();
         assert_eq!(b.poll_timeout(), Some(t(210)));
         b.handle_timeout(t(210));
-        assert_eq!(sent(&mut b, t(210)), [(A, Message::Query { txn: TXN_A })]);
+        assert_eq!(sent(&mut b, t(210)), [(A, Message::Query { txn: TXN_A, nonce: 0 })]);
         b.handle_timeout(t(410));
-        assert_eq!(sent(&mut b, t(410)), [(A, Message::Query { txn: TXN_A })]);
+        assert_eq!(sent(&mut b, t(410)), [(A, Message::Query { txn: TXN_A, nonce: 0 })]);
         // The answer, at last: abort.
         deliver(&mut b, t(420), A, decision(TXN_A, false), POS_B).unwrap();
         assert!(sent(&mut b, t(420)).is_empty());
         let record = persist(&mut b).unwrap();
         assert_eq!((record.goal, record.prepared, record.applied), (G0, None, None));
-        assert_eq!(sent(&mut b, t(420)), [(A, Message::Ack { txn: TXN_A })]);
+        assert_eq!(sent(&mut b, t(420)), [(A, Message::Ack { txn: TXN_A, nonce: 0 })]);
         assert_eq!(events(&mut b), [aborted(TXN_A, A, AbortReason::DeciderAborted)]);
         assert_eq!(b.poll_timeout(), None, "no more queries");
         assert!(b.is_idle());
@@ -1840,16 +1874,84 @@ mod tests {
     fn test_prepared_decision_for_other_txn_is_never_applied() {
         let mut b = swap_prepared();
         let other = TxnId { proposer: A, seq: 7 };
-        // A commit we are not prepared in: acknowledged (idempotent), never applied.
+        // A commit we are not prepared in (nor applied): ignored, never applied.
         deliver(&mut b, t(20), A, decision(other, true), POS_B).unwrap();
         deliver(&mut b, t(20), A, decision(other, false), POS_B).unwrap();
         let txn_c = TxnId { proposer: C, seq: 0 };
         deliver(&mut b, t(20), C, decision(txn_c, true), POS_B).unwrap();
         assert_eq!(b.poll_persist(), None);
-        let expected = [(A, Message::Ack { txn: other }), (C, Message::Ack { txn: txn_c })];
-        assert_eq!(sent(&mut b, t(20)), expected);
+        assert!(sent(&mut b, t(20)).is_empty());
         assert_eq!(b.in_doubt(), Some(TXN_A));
         assert_eq!(b.record().goal, G0);
+    }
+
+    #[test]
+    fn test_prepared_decision_for_other_preparation_is_never_applied() {
+        // The hazard the nonce exists for: a stale outcome of an earlier
+        // preparation of the very same exchange.
+        let mut b = swap_prepared();
+        for commit in [true, false] {
+            let msg = Message::Decision {
+                txn: TXN_A,
+                commit,
+                nonce: 9,
+            };
+            deliver(&mut b, t(20), A, msg, POS_B).unwrap();
+        }
+        assert_eq!(b.poll_persist(), None);
+        assert!(sent(&mut b, t(20)).is_empty());
+        assert!(events(&mut b).is_empty());
+        assert_eq!(b.in_doubt(), Some(TXN_A));
+        assert_eq!(b.record().goal, G0);
+    }
+
+    #[test]
+    fn test_stale_propose_after_reboot_prepares_with_fresh_nonce_never_commits() {
+        // The model checker's counterexample on a plaintext radio, condensed:
+        // B applied TXN_A (nonce 0), learned A forgot it, rebooted (losing
+        // `last_resolved`); a late copy of A's Propose prepares TXN_A again.
+        let record = DurableRecord {
+            next_seq: 1,
+            ..DurableRecord::new(G0)
+        };
+        let mut b = Swap::new(B, CONFIG, record, t(0));
+        deliver(&mut b, t(10), A, propose_msg(), POS_B).unwrap();
+        let p = persist(&mut b).unwrap().prepared.unwrap();
+        assert_eq!((p.txn, p.nonce), (TXN_A, 1), "a fresh nonce, never 0 again");
+        assert_eq!(b.record().next_seq, 2);
+        // A late copy of A's old commit (nonce 0) is neither applied nor acked.
+        deliver(&mut b, t(20), A, decision(TXN_A, true), POS_B).unwrap();
+        assert_eq!(b.poll_persist(), None);
+        assert_eq!(b.record().goal, G0);
+        // A knows no commit of (TXN_A, 1): presumed abort releases B.
+        let mut a = swap_a();
+        deliver(&mut a, t(30), B, Message::Query { txn: TXN_A, nonce: 1 }, POS_A).unwrap();
+        let answer = Message::Decision {
+            txn: TXN_A,
+            commit: false,
+            nonce: 1,
+        };
+        assert_eq!(sent(&mut a, t(30)), [(B, answer)]);
+        deliver(&mut b, t(40), A, answer, POS_B).unwrap();
+        assert_eq!(persist(&mut b).unwrap().prepared, None);
+        assert_eq!(b.record().goal, G0);
+    }
+
+    #[test]
+    fn test_committed_query_or_ack_with_other_nonce_is_not_the_commit() {
+        let mut a = swap_committed_awaiting_ack();
+        // An Ack of another preparation does not release the commit.
+        deliver(&mut a, t(30), B, Message::Ack { txn: TXN_A, nonce: 5 }, POS_A).unwrap();
+        assert_eq!(a.poll_persist(), None);
+        assert!(a.record().committed.is_some());
+        // A Query about another preparation of TXN_A: presumed abort for it.
+        deliver(&mut a, t(30), B, Message::Query { txn: TXN_A, nonce: 5 }, POS_A).unwrap();
+        let abort = Message::Decision {
+            txn: TXN_A,
+            commit: false,
+            nonce: 5,
+        };
+        assert_eq!(sent(&mut a, t(30)), [(B, abort)]);
     }
 
     #[test]
@@ -1859,6 +1961,7 @@ mod tests {
                 txn: TxnId { proposer: A, seq: 3 },
                 decider: A,
                 take: G1,
+                nonce: 0,
             }),
             ..DurableRecord::new(G0)
         };
@@ -1886,9 +1989,13 @@ mod tests {
             Vote::Yes {
                 position_m: POS_B,
                 goal: G0,
+                nonce: 1,
             },
         );
-        assert_eq!(sent(&mut b, t(50)), [(A, Message::Ack { txn: TXN_A }), (A, yes1)]);
+        assert_eq!(
+            sent(&mut b, t(50)),
+            [(A, Message::Ack { txn: TXN_A, nonce: 0 }), (A, yes1)]
+        );
         assert_eq!(events(&mut b), [aborted(TXN_A, A, AbortReason::DeciderAborted)]);
     }
 
@@ -1902,14 +2009,14 @@ mod tests {
         assert_eq!(sent(&mut a, t(120)), [(B, decision(TXN_A, true))]);
         a.handle_timeout(t(220));
         assert_eq!(sent(&mut a, t(220)), [(B, decision(TXN_A, true))]);
-        deliver(&mut a, t(230), B, Message::Ack { txn: TXN_A }, POS_A).unwrap();
+        deliver(&mut a, t(230), B, Message::Ack { txn: TXN_A, nonce: 0 }, POS_A).unwrap();
         let record = persist(&mut a).unwrap();
         assert_eq!((record.goal, record.committed), (G0, None));
         assert!(sent(&mut a, t(1000)).is_empty());
         assert_eq!(a.poll_timeout(), None);
         assert!(a.is_idle());
         // Duplicate Ack: nothing.
-        deliver(&mut a, t(240), B, Message::Ack { txn: TXN_A }, POS_A).unwrap();
+        deliver(&mut a, t(240), B, Message::Ack { txn: TXN_A, nonce: 0 }, POS_A).unwrap();
         assert_eq!(a.poll_persist(), None);
         assert_eq!(a.counters().duplicates, 1);
     }
@@ -1917,9 +2024,9 @@ mod tests {
     #[test]
     fn test_committed_ack_from_wrong_peer_or_txn_is_ignored() {
         let mut a = swap_committed_awaiting_ack();
-        deliver(&mut a, t(30), C, Message::Ack { txn: TXN_A }, POS_A).unwrap();
+        deliver(&mut a, t(30), C, Message::Ack { txn: TXN_A, nonce: 0 }, POS_A).unwrap();
         let other = TxnId { proposer: A, seq: 9 };
-        deliver(&mut a, t(30), B, Message::Ack { txn: other }, POS_A).unwrap();
+        deliver(&mut a, t(30), B, Message::Ack { txn: other, nonce: 0 }, POS_A).unwrap();
         assert_eq!(a.poll_persist(), None);
         assert!(a.record().committed.is_some());
     }
@@ -1927,12 +2034,12 @@ mod tests {
     #[test]
     fn test_committed_query_and_duplicate_yes_answer_commit() {
         let mut a = swap_committed_awaiting_ack();
-        deliver(&mut a, t(30), B, Message::Query { txn: TXN_A }, POS_A).unwrap();
+        deliver(&mut a, t(30), B, Message::Query { txn: TXN_A, nonce: 0 }, POS_A).unwrap();
         assert_eq!(sent(&mut a, t(30)), [(B, decision(TXN_A, true))]);
         deliver(&mut a, t(40), B, yes_msg(), POS_A).unwrap();
         assert_eq!(sent(&mut a, t(40)), [(B, decision(TXN_A, true))]);
         // Someone else asking about our commit learns nothing.
-        deliver(&mut a, t(50), C, Message::Query { txn: TXN_A }, POS_A).unwrap();
+        deliver(&mut a, t(50), C, Message::Query { txn: TXN_A, nonce: 0 }, POS_A).unwrap();
         assert!(sent(&mut a, t(50)).is_empty());
         assert_eq!(a.poll_persist(), None);
     }
@@ -1962,7 +2069,8 @@ mod tests {
             Some(Prepared {
                 txn: txn_c,
                 decider: C,
-                take: G2
+                take: G2,
+                nonce: 1
             })
         );
         assert_eq!(record.committed.map(|c| c.txn), Some(TXN_A), "both coexist");
@@ -1971,6 +2079,7 @@ mod tests {
             Vote::Yes {
                 position_m: a_now,
                 goal: G0,
+                nonce: 1,
             },
         );
         assert_eq!(sent(&mut a, t(30)), [(C, yes)]);
@@ -1979,7 +2088,7 @@ mod tests {
     #[test]
     fn test_committed_stale_yes_after_ack_answers_abort() {
         let mut a = swap_committed_awaiting_ack();
-        deliver(&mut a, t(30), B, Message::Ack { txn: TXN_A }, POS_A).unwrap();
+        deliver(&mut a, t(30), B, Message::Ack { txn: TXN_A, nonce: 0 }, POS_A).unwrap();
         persist(&mut a);
         deliver(&mut a, t(40), B, yes_msg(), POS_A).unwrap();
         assert_eq!(sent(&mut a, t(40)), [(B, decision(TXN_A, false))]);
@@ -1992,7 +2101,7 @@ mod tests {
         let mut b = swap_applied();
         deliver(&mut b, t(40), A, decision(TXN_A, true), POS_B).unwrap();
         assert_eq!(b.poll_persist(), None);
-        assert_eq!(sent(&mut b, t(40)), [(A, Message::Ack { txn: TXN_A })]);
+        assert_eq!(sent(&mut b, t(40)), [(A, Message::Ack { txn: TXN_A, nonce: 0 })]);
         assert!(events(&mut b).is_empty());
         assert_eq!(b.record().goal, G1);
     }
@@ -2004,7 +2113,7 @@ mod tests {
         // went back to a goal other than G1. Preparing TXN_A again would make
         // the ownership rule give B the goal A holds.
         let record = DurableRecord {
-            applied: Some(TXN_A),
+            applied: Some(APPLIED_A),
             ..DurableRecord::new(G2)
         };
         let mut b = Swap::new(B, CONFIG, record, t(0));
@@ -2036,12 +2145,12 @@ mod tests {
         let mut b = swap_applied();
         assert_eq!(b.poll_timeout(), Some(t(230)));
         b.handle_timeout(t(230));
-        assert_eq!(sent(&mut b, t(230)), [(A, Message::Query { txn: TXN_A })]);
+        assert_eq!(sent(&mut b, t(230)), [(A, Message::Query { txn: TXN_A, nonce: 0 })]);
         // A still holds the commit (the Ack was lost): commit again, B acks again.
         deliver(&mut b, t(240), A, decision(TXN_A, true), POS_B).unwrap();
-        assert_eq!(sent(&mut b, t(240)), [(A, Message::Ack { txn: TXN_A })]);
+        assert_eq!(sent(&mut b, t(240)), [(A, Message::Ack { txn: TXN_A, nonce: 0 })]);
         b.handle_timeout(t(430));
-        assert_eq!(sent(&mut b, t(430)), [(A, Message::Query { txn: TXN_A })]);
+        assert_eq!(sent(&mut b, t(430)), [(A, Message::Query { txn: TXN_A, nonce: 0 })]);
         // A forgot it: presumed abort.
         deliver(&mut b, t(440), A, decision(TXN_A, false), POS_B).unwrap();
         assert_eq!(persist(&mut b).unwrap().applied, None);
@@ -2117,7 +2226,7 @@ mod tests {
         let b = swap_prepared();
         let mut b = reboot(B, *b.record(), t(50));
         assert_eq!(b.in_doubt(), Some(TXN_A));
-        assert_eq!(sent(&mut b, t(50)), [(A, Message::Query { txn: TXN_A })]);
+        assert_eq!(sent(&mut b, t(50)), [(A, Message::Query { txn: TXN_A, nonce: 0 })]);
         assert_eq!(b.poll_timeout(), Some(t(250)));
         // Duplicate Propose after the reboot: vote again with the current position.
         deliver(&mut b, t(60), A, propose_msg(), POS_B).unwrap();
@@ -2132,7 +2241,7 @@ mod tests {
         assert!(sent(&mut a, t(20)).is_empty());
         let mut a = reboot(A, durable, t(30));
         assert_eq!(a.owned_goal(), G1);
-        deliver(&mut a, t(40), B, Message::Query { txn: TXN_A }, POS_A).unwrap();
+        deliver(&mut a, t(40), B, Message::Query { txn: TXN_A, nonce: 0 }, POS_A).unwrap();
         assert_eq!(sent(&mut a, t(40)), [(B, decision(TXN_A, false))]);
     }
 
@@ -2154,7 +2263,7 @@ mod tests {
         assert!(sent(&mut b, t(30)).is_empty(), "no Ack before durable");
         let mut b = reboot(B, durable, t(40));
         assert_eq!(b.owned_goal(), G0);
-        assert_eq!(sent(&mut b, t(40)), [(A, Message::Query { txn: TXN_A })]);
+        assert_eq!(sent(&mut b, t(40)), [(A, Message::Query { txn: TXN_A, nonce: 0 })]);
         deliver(&mut b, t(50), A, decision(TXN_A, true), POS_B).unwrap();
         assert_eq!(persist(&mut b).unwrap().goal, G1);
     }
@@ -2163,14 +2272,14 @@ mod tests {
     fn test_reboot_applied_resumes_confirmation() {
         let b = swap_applied();
         let mut b = reboot(B, *b.record(), t(50));
-        assert_eq!(sent(&mut b, t(50)), [(A, Message::Query { txn: TXN_A })]);
+        assert_eq!(sent(&mut b, t(50)), [(A, Message::Query { txn: TXN_A, nonce: 0 })]);
     }
 
     #[test]
     fn test_reboot_before_ack_persisted_resends_decision() {
         let mut a = swap_committed_awaiting_ack();
         let durable = *a.record();
-        deliver(&mut a, t(30), B, Message::Ack { txn: TXN_A }, POS_A).unwrap();
+        deliver(&mut a, t(30), B, Message::Ack { txn: TXN_A, nonce: 0 }, POS_A).unwrap();
         let mut a = reboot(A, durable, t(40));
         assert_eq!(sent(&mut a, t(40)), [(B, decision(TXN_A, true))]);
     }
@@ -2202,7 +2311,7 @@ mod tests {
         let mut a = swap_a();
         for seq in 0..5 {
             let txn = TxnId { proposer: A, seq };
-            deliver(&mut a, t(0), B, Message::Query { txn }, POS_A).unwrap();
+            deliver(&mut a, t(0), B, Message::Query { txn, nonce: 0 }, POS_A).unwrap();
         }
         assert_eq!(sent(&mut a, t(0)).len(), REPLY_CAPACITY);
         assert_eq!(a.counters().dropped, 5 - REPLY_CAPACITY as u32);

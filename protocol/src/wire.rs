@@ -238,12 +238,15 @@ pub(crate) mod tests {
     }
 
     // The bytes below were checked by hand against the postcard wire spec:
-    // version 0x01; header from=1 (varint 01), to=300 (varint AC 02); variant
+    // version 0x02; header from=1 (varint 01), to=300 (varint AC 02); variant
     // index varint; TxnId proposer=1 (01), seq=200 (varint C8 01); f32 as 4
     // bytes little-endian (0.5 = 00 00 00 3F, -1.0 = 00 00 80 BF); bool 00/01;
-    // then CRC-32/ISO-HDLC of all preceding bytes, little-endian (cross-checked
-    // with an independent implementation, Python's zlib.crc32).
-    const PREFIX: [u8; 4] = [0x01, 0x01, 0xAC, 0x02];
+    // nonce=131 (varint: 131 = 0x83 = 1·128 + 3, so 83 01), always the last
+    // field of its variant; then CRC-32/ISO-HDLC of all preceding bytes,
+    // little-endian (cross-checked with an independent implementation,
+    // Python's zlib.crc32).
+    const PREFIX: [u8; 4] = [0x02, 0x01, 0xAC, 0x02];
+    const NONCE: u32 = 131;
 
     #[test]
     fn test_golden_propose() {
@@ -254,11 +257,11 @@ pub(crate) mod tests {
         };
         #[rustfmt::skip]
         let expected = [
-            0x01, 0x01, 0xAC, 0x02, // version, header
+            0x02, 0x01, 0xAC, 0x02, // version, header
             0x00, 0x01, 0xC8, 0x01, // Propose, txn
             0x00, 0x00, 0x00, 0x3F, 0x00, 0x00, 0x80, 0xBF, // position_m
             0x05, // goal
-            0x67, 0x0A, 0xDB, 0xEA, // crc
+            0xE3, 0x51, 0x41, 0xB9, // crc
         ];
         assert_golden(msg, &expected);
     }
@@ -268,12 +271,14 @@ pub(crate) mod tests {
         let vote = Vote::Yes {
             position_m: [0.5, -1.0],
             goal: GoalId(130),
+            nonce: NONCE,
         };
         #[rustfmt::skip]
         let expected = [
-            0x01, 0x01, 0xAC, 0x02, 0x01, 0x01, 0xC8, 0x01, // .., Vote, txn
+            0x02, 0x01, 0xAC, 0x02, 0x01, 0x01, 0xC8, 0x01, // .., Vote, txn
             0x00, 0x00, 0x00, 0x00, 0x3F, 0x00, 0x00, 0x80, 0xBF, 0x82, 0x01, // Yes, pos, goal
-            0x24, 0x4A, 0x58, 0x9F, // crc
+            0x83, 0x01, // nonce
+            0x72, 0xBD, 0x8F, 0x3A, // crc
         ];
         assert_golden(Message::Vote { txn: TXN, vote }, &expected);
     }
@@ -281,7 +286,7 @@ pub(crate) mod tests {
     #[test]
     fn test_golden_vote_no_gain() {
         let expected = [
-            0x01, 0x01, 0xAC, 0x02, 0x01, 0x01, 0xC8, 0x01, 0x01, 0x98, 0x90, 0x67, 0x84,
+            0x02, 0x01, 0xAC, 0x02, 0x01, 0x01, 0xC8, 0x01, 0x01, 0x5D, 0xAC, 0xEA, 0xBD,
         ];
         assert_golden(
             Message::Vote {
@@ -295,7 +300,7 @@ pub(crate) mod tests {
     #[test]
     fn test_golden_vote_busy() {
         let expected = [
-            0x01, 0x01, 0xAC, 0x02, 0x01, 0x01, 0xC8, 0x01, 0x02, 0x22, 0xC1, 0x6E, 0x1D,
+            0x02, 0x01, 0xAC, 0x02, 0x01, 0x01, 0xC8, 0x01, 0x02, 0xE7, 0xFD, 0xE3, 0x24,
         ];
         assert_golden(
             Message::Vote {
@@ -308,41 +313,55 @@ pub(crate) mod tests {
 
     #[test]
     fn test_golden_decision_commit() {
+        #[rustfmt::skip]
         let expected = [
-            0x01, 0x01, 0xAC, 0x02, 0x02, 0x01, 0xC8, 0x01, 0x01, 0x48, 0xEA, 0xC7, 0xC3,
+            0x02, 0x01, 0xAC, 0x02, 0x02, 0x01, 0xC8, 0x01, // .., Decision, txn
+            0x01, 0x83, 0x01, // commit, nonce
+            0x4C, 0x82, 0xED, 0xC7, // crc
         ];
-        assert_golden(Message::Decision { txn: TXN, commit: true }, &expected);
+        let msg = Message::Decision {
+            txn: TXN,
+            commit: true,
+            nonce: NONCE,
+        };
+        assert_golden(msg, &expected);
     }
 
     #[test]
     fn test_golden_decision_abort() {
+        #[rustfmt::skip]
         let expected = [
-            0x01, 0x01, 0xAC, 0x02, 0x02, 0x01, 0xC8, 0x01, 0x00, 0xDE, 0xDA, 0xC0, 0xB4,
+            0x02, 0x01, 0xAC, 0x02, 0x02, 0x01, 0xC8, 0x01, // .., Decision, txn
+            0x00, 0x83, 0x01, // abort, nonce
+            0x7B, 0xE8, 0x2F, 0xC6, // crc
         ];
-        assert_golden(
-            Message::Decision {
-                txn: TXN,
-                commit: false,
-            },
-            &expected,
-        );
+        let msg = Message::Decision {
+            txn: TXN,
+            commit: false,
+            nonce: NONCE,
+        };
+        assert_golden(msg, &expected);
     }
 
     #[test]
     fn test_golden_query() {
-        let expected = [0x01, 0x01, 0xAC, 0x02, 0x03, 0x01, 0xC8, 0x01, 0xBF, 0xFE, 0xB2, 0x7C];
-        assert_golden(Message::Query { txn: TXN }, &expected);
+        let expected = [
+            0x02, 0x01, 0xAC, 0x02, 0x03, 0x01, 0xC8, 0x01, 0x83, 0x01, 0x3C, 0x43, 0x1F, 0xF4,
+        ];
+        assert_golden(Message::Query { txn: TXN, nonce: NONCE }, &expected);
     }
 
     #[test]
     fn test_golden_ack() {
-        let expected = [0x01, 0x01, 0xAC, 0x02, 0x04, 0x01, 0xC8, 0x01, 0x06, 0xC6, 0x65, 0xE1];
-        assert_golden(Message::Ack { txn: TXN }, &expected);
+        let expected = [
+            0x02, 0x01, 0xAC, 0x02, 0x04, 0x01, 0xC8, 0x01, 0x83, 0x01, 0x84, 0x73, 0x1A, 0xE9,
+        ];
+        assert_golden(Message::Ack { txn: TXN, nonce: NONCE }, &expected);
     }
 
     #[test]
     fn test_golden_prefix_is_version_then_header() {
-        let (buf, _) = frame(Message::Ack { txn: TXN });
+        let (buf, _) = frame(Message::Ack { txn: TXN, nonce: NONCE });
         assert_eq!(buf[..4], PREFIX);
     }
 
@@ -363,6 +382,7 @@ pub(crate) mod tests {
         let vote = Vote::Yes {
             position_m,
             goal: GoalId(u16::MAX),
+            nonce: u32::MAX,
         };
         let mut buf = [0u8; MAX_FRAME];
         let yes = encode(&header, &Message::Vote { txn, vote }, &mut buf).unwrap();
@@ -377,24 +397,27 @@ pub(crate) mod tests {
 
     #[test]
     fn test_decode_rejections() {
-        let (buf, len) = frame(Message::Ack { txn: TXN });
+        let (buf, len) = frame(Message::Ack { txn: TXN, nonce: NONCE });
         assert_eq!(decode(&[]), Err(DecodeError::TooShort));
         assert_eq!(decode(&buf[..4]), Err(DecodeError::TooShort));
         assert_eq!(decode(&[0u8; MAX_FRAME + 1]), Err(DecodeError::TooLong));
         let mut wrong = buf;
-        wrong[0] = 2;
-        assert_eq!(decode(&wrong[..len]), Err(DecodeError::WrongVersion(2)));
+        wrong[0] = 1;
+        assert_eq!(decode(&wrong[..len]), Err(DecodeError::WrongVersion(1)));
         let mut flipped = buf;
         flipped[5] ^= 0x10;
         assert_eq!(decode(&flipped[..len]), Err(DecodeError::BadChecksum));
         // A valid checksum over a body postcard cannot read: unknown variant 9.
-        assert_eq!(decode(&reseal(&[0x01, 0x01, 0x02, 0x09])), Err(DecodeError::Malformed));
+        assert_eq!(
+            decode(&reseal(&[PROTOCOL_VERSION, 0x01, 0x02, 0x09])),
+            Err(DecodeError::Malformed)
+        );
         // A valid Ack body followed by one more byte.
         let mut body = buf[..len - 4].to_vec();
         body.push(0);
         assert_eq!(decode(&reseal(&body)), Err(DecodeError::TrailingBytes));
         assert_eq!(
-            encode(&HEADER, &Message::Ack { txn: TXN }, &mut [0u8; 8]),
+            encode(&HEADER, &Message::Ack { txn: TXN, nonce: NONCE }, &mut [0u8; 8]),
             Err(EncodeError::BufferTooSmall)
         );
     }
@@ -424,9 +447,10 @@ pub(crate) mod tests {
 
     pub(crate) fn arb_message() -> impl Strategy<Value = Message> {
         let vote = prop_oneof![
-            (arb_position(), any::<u16>()).prop_map(|(position_m, g)| Vote::Yes {
+            (arb_position(), any::<u16>(), any::<u32>()).prop_map(|(position_m, g, nonce)| Vote::Yes {
                 position_m,
-                goal: GoalId(g)
+                goal: GoalId(g),
+                nonce
             }),
             Just(Vote::NoGain),
             Just(Vote::Busy),
@@ -440,9 +464,13 @@ pub(crate) mod tests {
                 }
             }),
             (arb_txn(), vote).prop_map(|(txn, vote)| Message::Vote { txn, vote }),
-            (arb_txn(), any::<bool>()).prop_map(|(txn, commit)| Message::Decision { txn, commit }),
-            arb_txn().prop_map(|txn| Message::Query { txn }),
-            arb_txn().prop_map(|txn| Message::Ack { txn }),
+            (arb_txn(), any::<bool>(), any::<u32>()).prop_map(|(txn, commit, nonce)| Message::Decision {
+                txn,
+                commit,
+                nonce
+            }),
+            (arb_txn(), any::<u32>()).prop_map(|(txn, nonce)| Message::Query { txn, nonce }),
+            (arb_txn(), any::<u32>()).prop_map(|(txn, nonce)| Message::Ack { txn, nonce }),
         ]
     }
 

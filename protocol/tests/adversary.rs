@@ -382,7 +382,12 @@ impl World {
                     proposer: from,
                     seq: self.rng.below(4) as u32,
                 };
-                let msg = Message::Decision { txn, commit: true };
+                // Nonces are small (a robot's `next_seq`); reuse seq for one.
+                let msg = Message::Decision {
+                    txn,
+                    commit: true,
+                    nonce: txn.seq,
+                };
                 let mut plain = [0u8; MAX_FRAME];
                 let n = wire::encode(&Header { from, to }, &msg, &mut plain).unwrap();
                 let mut bytes = real[..HEADER_LEN].to_vec();
@@ -397,7 +402,11 @@ impl World {
             Attack::Plaintext => {
                 let txn = protocol::wire::TxnId { proposer: from, seq: 0 };
                 let mut plain = [0u8; MAX_FRAME];
-                let msg = Message::Decision { txn, commit: true };
+                let msg = Message::Decision {
+                    txn,
+                    commit: true,
+                    nonce: 0,
+                };
                 let n = wire::encode(&Header { from, to }, &msg, &mut plain).unwrap();
                 (from, to, plain[..n].to_vec())
             }

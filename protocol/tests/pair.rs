@@ -410,10 +410,10 @@ impl Pair {
 
 /// The ownership rule of `protocol::record`, implemented separately here:
 /// a robot owns `goal`, except that a prepared robot owns `take` if its
-/// decider's record holds the commit of that exchange.
+/// decider's record holds the commit of that exchange and of that preparation (nonce).
 fn resolve(own: &DurableRecord, decider: &DurableRecord) -> GoalId {
     match own.prepared {
-        Some(p) if decider.committed.is_some_and(|c| c.txn == p.txn) => p.take,
+        Some(p) if decider.committed.is_some_and(|c| c.txn == p.txn && c.nonce == p.nonce) => p.take,
         _ => own.goal,
     }
 }
@@ -503,6 +503,7 @@ fn checker_rejects_broken_ownership() {
             txn,
             participant: IDS[1],
             gave: G1,
+            nonce: 0,
         }),
         ..DurableRecord::new(G0)
     };
@@ -518,6 +519,7 @@ fn checker_rejects_broken_ownership() {
             txn,
             decider: IDS[0],
             take: G1,
+            nonce: 0,
         }),
         ..DurableRecord::new(G0)
     };

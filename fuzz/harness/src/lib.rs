@@ -255,11 +255,15 @@ fn structured_frame(input: &mut Bytes) -> (RobotId, Vec<u8>) {
     };
     let goal = GoalId(u16::from(input.u8() % 5));
     let position_m = [input.f32(), input.f32()];
+    // The preparation nonce reuses the sequence byte rather than reading one
+    // more, so the committed corpus keeps its meaning; ME's own nonces are
+    // small too (its `next_seq`), so matching ones are reached.
+    let nonce = txn.seq;
     let msg = match input.u8() % 7 {
         0 => Message::Propose { txn, position_m, goal },
         1 => Message::Vote {
             txn,
-            vote: Vote::Yes { position_m, goal },
+            vote: Vote::Yes { position_m, goal, nonce },
         },
         2 => Message::Vote {
             txn,
@@ -269,10 +273,18 @@ fn structured_frame(input: &mut Bytes) -> (RobotId, Vec<u8>) {
                 Vote::Busy
             },
         },
-        3 => Message::Decision { txn, commit: true },
-        4 => Message::Decision { txn, commit: false },
-        5 => Message::Query { txn },
-        _ => Message::Ack { txn },
+        3 => Message::Decision {
+            txn,
+            commit: true,
+            nonce,
+        },
+        4 => Message::Decision {
+            txn,
+            commit: false,
+            nonce,
+        },
+        5 => Message::Query { txn, nonce },
+        _ => Message::Ack { txn, nonce },
     };
     let mut buf = [0u8; MAX_FRAME];
     let n = wire::encode(&Header { from, to }, &msg, &mut buf).expect("every message fits");
