@@ -362,7 +362,7 @@ struct Reply {
 
 impl Reply {
     fn txn(&self, me: RobotId) -> TxnId {
-        let proposer = if self.kind.from_decider() { me } else { self.peer };
+        let proposer = if self.kind.is_decider_reply() { me } else { self.peer };
         TxnId {
             proposer,
             seq: self.seq,
@@ -383,7 +383,7 @@ enum ReplyKind {
 
 impl ReplyKind {
     /// Sent by the exchange's decider (so the proposer is this robot).
-    fn from_decider(self) -> bool {
+    fn is_decider_reply(self) -> bool {
         matches!(self, ReplyKind::Commit | ReplyKind::Abort)
     }
 }
@@ -1955,7 +1955,7 @@ mod tests {
     }
 
     #[test]
-    fn test_prepared_older_propose_from_decider_is_stale() {
+    fn test_prepared_older_propose_is_decider_reply_is_stale() {
         let record = DurableRecord {
             prepared: Some(Prepared {
                 txn: TxnId { proposer: A, seq: 3 },
@@ -1973,7 +1973,7 @@ mod tests {
     }
 
     #[test]
-    fn test_prepared_newer_propose_from_decider_aborts_old_exchange() {
+    fn test_prepared_newer_propose_is_decider_reply_aborts_old_exchange() {
         let mut b = swap_prepared();
         let txn1 = TxnId { proposer: A, seq: 1 };
         let msg = Message::Propose {
@@ -2161,7 +2161,7 @@ mod tests {
     }
 
     #[test]
-    fn test_applied_newer_propose_from_decider_clears_guard() {
+    fn test_applied_newer_propose_is_decider_reply_clears_guard() {
         let mut b = swap_applied();
         let txn1 = TxnId { proposer: A, seq: 1 };
         // A (now on G0, at B's old side) proposes again; σ favours swapping back.
