@@ -333,6 +333,11 @@ impl Robot {
     fn boot(&self, record: DurableRecord, boots: u8, proposals: u32, o: &mut Out<Self>) -> Host {
         o.save(Flash::new(&record, boots));
         let swap = Swap::new(self.me, CONFIG, record, Instant::ZERO);
+        // Proposals count against the budget; a robot whose transaction
+        // counter went back (the `mutant-volatile-seq`) gets them back, as
+        // its own ids would let it. A no-op for the real `Swap`, whose
+        // `next_seq` counts every durable proposal (and preparation).
+        let proposals = proposals.min(swap.record().next_seq);
         let mut host = Host {
             swap,
             now: Instant::ZERO,
