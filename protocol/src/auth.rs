@@ -38,13 +38,14 @@
 //! (`floor`, one above the highest accepted) and accepts a frame only if its
 //! counter is at least `floor`: each frame at most once, and a sender's
 //! frames only in the order they were sent (a frame overtaken by a later one
-//! is dropped, and `Swap` retransmits). That order is what `Swap` needs: the
-//! model checker (tests/model.rs) finds that over a radio that duplicates and
-//! reorders without bound a participant that reboots prepares a finished
-//! exchange again from a late Propose and applies its late commit again; a
-//! sliding window that accepts reordered frames would let the same late
-//! frames in. Per-sender order rules it out, and the model checker finds no
-//! counterexample over it.
+//! is dropped, and `Swap` retransmits). `Swap` no longer *needs* that order
+//! for safety: the model checker (tests/model.rs) once found that over a
+//! radio that duplicates and reorders without bound a participant that
+//! reboots prepares a finished exchange again from a late Propose and applies
+//! its late commit again; outcomes are now bound to the preparation's nonce,
+//! and the checker finds no counterexample over either radio. Per-sender
+//! order remains a second line of defence, and the authentication itself is
+//! what stops forged frames.
 //!
 //! Across a reboot of the receiver the floor must not fall. Persisting it on
 //! every frame would cost a flash write per frame, so instead the opener
