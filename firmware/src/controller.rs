@@ -160,7 +160,10 @@ impl Controller {
         // Eqs. (42), (43), then (41).
         let scale = wheels::scale_factor(wheels_unscaled, &self.platform);
         let scaled = wheels::scale(wheels_unscaled, scale);
-        if !scaled.is_finite() || !scale.is_finite() {
+        // The applied motion is checked too: finite wheel speeds near f32::MAX
+        // can still overflow in their sum (found by the controller fuzz target).
+        let applied = wheels::to_unicycle(scaled, &self.platform);
+        if !scaled.is_finite() || !scale.is_finite() || !applied.v_mps.is_finite() || !applied.omega_radps.is_finite() {
             return self.stopped(Fault::NonFiniteOutput);
         }
         Output {
@@ -175,7 +178,7 @@ impl Controller {
             wheels_unscaled,
             scale,
             wheels: scaled,
-            applied: wheels::to_unicycle(scaled, &self.platform),
+            applied,
             nearest_neighbour_m: math::sqrt(nearest2),
         }
     }

@@ -263,7 +263,11 @@ fn structured_frame(input: &mut Bytes) -> (RobotId, Vec<u8>) {
         0 => Message::Propose { txn, position_m, goal },
         1 => Message::Vote {
             txn,
-            vote: Vote::Yes { position_m, goal, nonce },
+            vote: Vote::Yes {
+                position_m,
+                goal,
+                nonce,
+            },
         },
         2 => Message::Vote {
             txn,
@@ -303,11 +307,9 @@ fn structured_frame(input: &mut Bytes) -> (RobotId, Vec<u8>) {
 /// ω_max·(1 + 1e-6) (eqs. 41–43) and the applied motion is finite.
 /// For plausible inputs, every term of the output is finite.
 ///
-/// Not checked for arbitrary inputs without saturation: the applied motion.
-/// With |pose| near 1e37 m the wheel speeds are finite (about 2e38 rad/s)
-/// but their sum overflows, so `Output::applied.v_mps` is -inf with no fault
-/// (`known_issue_applied_overflows_without_saturation` in tests/corpus.rs
-/// pins the input; the firmware should raise `Fault::NonFiniteOutput`).
+/// The applied motion is finite for every input: an overflow there is
+/// reported as `Fault::NonFiniteOutput` (an earlier finding of this target,
+/// pinned by `applied_overflow_without_saturation_is_a_fault`).
 pub fn controller_step(data: &[u8]) {
     let mut input = Bytes(data);
     let mode = input.u8();
@@ -362,15 +364,15 @@ pub fn controller_step(data: &[u8]) {
         if out.fault.is_some() {
             assert_eq!((out.wheels.right_radps, out.wheels.left_radps), (0.0, 0.0));
         }
+        assert!(
+            out.applied.v_mps.is_finite() && out.applied.omega_radps.is_finite(),
+            "{out:?}"
+        );
         if platform.saturate {
             assert!(
                 out.wheels.max_abs_radps() <= omega_max,
                 "wheel speed {} above the limit: {out:?}",
                 out.wheels.max_abs_radps()
-            );
-            assert!(
-                out.applied.v_mps.is_finite() && out.applied.omega_radps.is_finite(),
-                "{out:?}"
             );
         }
         if plausible {

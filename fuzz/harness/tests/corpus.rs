@@ -53,15 +53,14 @@ fn targets_accept_empty_and_short_inputs() {
     }
 }
 
-/// A finding of the `controller_step` target, pinned: without saturation, a
-/// pose about 1e37 m away from its goal gives finite wheel speeds (about
-/// 2e38 rad/s) whose sum overflows, so `Output::applied.v_mps` is infinite
-/// while `fault` is `None`. The target no longer asserts `applied` for such
-/// inputs; this test fails the day the firmware reports them (for example
-/// as `Fault::NonFiniteOutput`), and should then be turned around.
+/// A finding of the `controller_step` target: without saturation, a pose
+/// about 1e37 m from its goal gives finite wheel speeds (about 2e38 rad/s)
+/// whose sum overflowed, so `Output::applied.v_mps` was infinite while
+/// `fault` was `None`. The firmware now reports it as `Fault::NonFiniteOutput`
+/// with the wheels stopped.
 #[test]
-fn known_issue_applied_overflows_without_saturation() {
-    use firmware::{ControlParams, Controller, LeaderState, Platform, Point, Pose, Reference, Sensors};
+fn applied_overflow_without_saturation_is_a_fault() {
+    use firmware::{ControlParams, Controller, Fault, LeaderState, Platform, Point, Pose, Reference, Sensors};
     let mut controller = Controller::new(ControlParams::paper(), Platform::paper(false)).unwrap();
     // 8e36 m behind the goal: eq. (16) asks for v = k1·E_x = 4e36 m/s.
     let sensors = Sensors::new(Pose {
@@ -74,11 +73,7 @@ fn known_issue_applied_overflows_without_saturation() {
         displacement: Point { x_m: 0.0, y_m: 0.0 },
     };
     let out = controller.step(protocol::Instant::ZERO, &sensors, &reference);
-    println!("{out:?}");
-    assert!(out.wheels.is_finite());
-    assert_eq!(out.fault, None);
-    assert!(
-        !out.applied.v_mps.is_finite(),
-        "fixed: turn this test into a check of the fault"
-    );
+    assert_eq!(out.fault, Some(Fault::NonFiniteOutput), "{out:?}");
+    assert_eq!((out.wheels.right_radps, out.wheels.left_radps), (0.0, 0.0));
+    assert!(out.applied.v_mps.is_finite());
 }
