@@ -394,13 +394,19 @@ fn ports_in_use_are_clear_errors() {
     ];
     let r = run_bounded(&dir, "robot", &sc, &args, Duration::from_secs(60));
     assert_eq!(r.code, Some(2), "{}", r.stderr);
-    assert!(
+    // Robot 2's port is the one we hold; the ports of robots 0 and 1 are
+    // ephemeral ports that a concurrent test may happen to hold too, so the
+    // robot named may be an earlier one, but the error must name the robot
+    // and the port it could not bind.
+    let ours = format!("robot 2 could not start: cannot bind its UDP port 127.0.0.1:{p}");
+    let earlier = (1..3u16).any(|k| {
         r.stderr.contains(&format!(
-            "robot 2 could not start: cannot bind its UDP port 127.0.0.1:{p}"
-        )),
-        "{}",
-        r.stderr
-    );
+            "robot {} could not start: cannot bind its UDP port 127.0.0.1:{}",
+            k - 1,
+            p - 3 + k
+        ))
+    });
+    assert!(r.stderr.contains(&ours) || earlier, "{}", r.stderr);
     drop(taken);
 }
 
