@@ -432,6 +432,20 @@ impl World {
         self.goal_position(g, self.t_s())
     }
 
+    /// Records the `control` call about to be made for robot `i`, if it is tapped.
+    fn tap_control(&mut self, now: Instant, i: usize) {
+        if let Some((k, log)) = &mut self.tap
+            && *k == i
+            && let Some(s) = self.sensors.get(i)
+        {
+            log.push(TapEvent::Control {
+                now,
+                pose: s.pose,
+                neighbours: s.neighbours.iter().collect(),
+            });
+        }
+    }
+
     /// Starts recording every firmware call made for robot `i` (see [`TapEvent`]).
     pub fn tap(&mut self, i: usize) {
         self.tap = Some((i, Vec::new()));
@@ -580,16 +594,7 @@ impl World {
         let err = self.max_error_m(t_s);
         self.metrics.errors(t_s, err);
         for i in 0..self.plants.len() {
-            if let Some((k, log)) = &mut self.tap
-                && *k == i
-            {
-                let s = &self.sensors[i];
-                log.push(TapEvent::Control {
-                    now,
-                    pose: s.pose,
-                    neighbours: s.neighbours.iter().collect(),
-                });
-            }
+            self.tap_control(now, i);
             if !self.alive[i] {
                 // A dead robot's motors are off; it stays where it stopped.
                 self.outputs[i] = Output {

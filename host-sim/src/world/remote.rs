@@ -188,16 +188,7 @@ impl World {
         let err = self.max_error_m(t_s);
         self.metrics.errors(t_s, err);
         for i in 0..n {
-            if let Some((k, log)) = &mut self.tap
-                && *k == i
-            {
-                let s = &self.sensors[i];
-                log.push(TapEvent::Control {
-                    now,
-                    pose: s.pose,
-                    neighbours: s.neighbours.iter().collect(),
-                });
-            }
+            self.tap_control(now, i);
             if !self.alive[i] {
                 // A dead robot's motors are off; it stays where it stopped.
                 self.outputs[i] = Output {
