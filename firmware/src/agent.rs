@@ -26,13 +26,28 @@
 //!    [`Robot::poll_persist`] (write to flash, then [`Robot::handle_persisted`]),
 //!    then [`Robot::poll_transmit`] and [`Robot::poll_event`].
 //! 3. [`Robot::control`] with the sensors: the controller tracks the owned goal.
+//!
+//! # Frames on the air are authenticated
+//!
+//! Every frame is sealed and opened by the [`crate::link`] layer
+//! (ChaCha20-Poly1305 under the swarm key of the robot's configuration), so
+//! the radio carries `protocol::auth` envelopes, never plaintext; the
+//! protocol only sees frames a swarm member sent, each at most once. The link
+//! has two durable records of its own besides the swap record, and
+//! [`Robot::poll_persist`] hands out all three as a [`Persist`].
 
 use crate::controller::{Controller, Output};
+use crate::link::{LinkRecords, SwarmKey};
 use crate::params::{ControlParams, ParamError, Platform};
 use crate::types::{LeaderState, Point, Pose, Reference, Sensors};
 use heapless::Vec;
-use protocol::record::DurableRecord;
+use protocol::auth::{
+    AuthCounters, MAX_PLAINTEXT, MAX_SEALED, OpenError, Opener, OpenerRecord, SEALER_RECORD_LEN, SealCounters, Sealer,
+    SealerRecord,
+};
+use protocol::record::{DurableRecord, RECORD_MAX};
 use protocol::swap::{Event, FrameError, GoalPositions, Swap, SwapConfig, View};
+use protocol::wire::EncodeError;
 use protocol::{Duration, GoalId, Instant, RobotId};
 
 /// The formation: the displacement d_m of every goal from the leader (eq. 29),
@@ -55,6 +70,8 @@ pub enum AgentError {
     BadRoster,
     /// A controller parameter is invalid.
     Param(ParamError),
+    /// The roster has more peers than the link's capacity (`GOALS`).
+    TooManyPeers,
 }
 
 impl core::fmt::Display for AgentError {
@@ -65,6 +82,7 @@ impl core::fmt::Display for AgentError {
             AgentError::GoalOutOfRange => f.write_str("the durable record names a goal outside the formation"),
             AgentError::BadRoster => f.write_str("the roster must list at least one robot"),
             AgentError::Param(e) => write!(f, "{e}"),
+            AgentError::TooManyPeers => f.write_str("the roster has more peers than the agent's capacity"),
         }
     }
 }
@@ -132,12 +150,119 @@ pub struct Schedule {
     pub seed: u32,
 }
 
-/// One robot: controller, protocol, formation and schedule.
+/// Everything a robot reads back from flash at boot.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct BootRecords<const GOALS: usize> {
+    /// The goal exchange's record (owned goal, transaction state).
+    pub swap: DurableRecord,
+    /// The authenticated link's records.
+    pub link: LinkRecords<GOALS>,
+}
+
+impl<const GOALS: usize> BootRecords<GOALS> {
+    /// The records of a robot that never ran: it owns `goal`, and its
+    /// peers are the other ids of `0..roster`.
+    pub fn fresh(id: RobotId, goal: GoalId, roster: u16) -> Result<Self, AgentError> {
+        Ok(BootRecords {
+            swap: DurableRecord::new(goal),
+            link: LinkRecords::fresh(id, roster).map_err(|_| AgentError::TooManyPeers)?,
+        })
+    }
+}
+
+/// Which durable record a [`Persist`] is, so the host keeps each in its own
+/// storage (each is replaced whole by its next write).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum RecordKind {
+    /// [`DurableRecord`].
+    Swap,
+    /// [`SealerRecord`].
+    Sealer,
+    /// [`OpenerRecord`].
+    Opener,
+}
+
+/// A record to write to flash; report it with [`Robot::handle_persisted`]
+/// and its [`PersistToken`] once it is durable.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Persist<const GOALS: usize> {
+    /// The goal exchange's record.
+    Swap(DurableRecord),
+    /// The sealer's counter reservation.
+    Sealer(SealerRecord),
+    /// The opener's replay marks.
+    Opener(OpenerRecord<GOALS>),
+}
+
+impl<const GOALS: usize> Persist<GOALS> {
+    /// Hands the record's encoding (the bytes flash must hold; each kind
+    /// carries its own version byte and CRC-32) to `out`, piece by piece.
+    pub fn emit(&self, out: &mut impl FnMut(&[u8])) -> Result<(), EncodeError> {
+        match self {
+            Persist::Swap(r) => {
+                let mut buf = [0u8; RECORD_MAX];
+                let n = r.encode(&mut buf)?;
+                out(buf.get(..n).ok_or(EncodeError::BufferTooSmall)?);
+            }
+            Persist::Sealer(r) => {
+                let mut buf = [0u8; SEALER_RECORD_LEN];
+                let n = r.encode(&mut buf)?;
+                out(buf.get(..n).ok_or(EncodeError::BufferTooSmall)?);
+            }
+            Persist::Opener(r) => r.emit(out)?,
+        }
+        Ok(())
+    }
+
+    /// Which record this is.
+    pub fn kind(&self) -> RecordKind {
+        match self {
+            Persist::Swap(_) => RecordKind::Swap,
+            Persist::Sealer(_) => RecordKind::Sealer,
+            Persist::Opener(_) => RecordKind::Opener,
+        }
+    }
+}
+
+/// Names one handed-out record for [`Robot::handle_persisted`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PersistToken {
+    /// Which record.
+    pub kind: RecordKind,
+    /// The token of that record's state machine.
+    pub token: u32,
+}
+
+/// Why a received frame changed nothing but a counter.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RxError {
+    /// The link refused it: malformed, another swarm, forged or tampered,
+    /// replayed, unknown sender, ... (counted in [`Robot::auth_counters`]).
+    Auth(OpenError),
+    /// Authentic, but the protocol refused its plaintext.
+    Frame(FrameError),
+}
+
+impl core::fmt::Display for RxError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            RxError::Auth(e) => write!(f, "link: {e}"),
+            RxError::Frame(e) => write!(f, "protocol: {e}"),
+        }
+    }
+}
+
+/// One robot: controller, protocol, authenticated link, formation and schedule.
 #[derive(Clone, Debug)]
 pub struct Robot<const GOALS: usize> {
     id: RobotId,
     controller: Controller,
     swap: Swap,
+    sealer: Sealer,
+    opener: Opener<GOALS>,
+    /// Frames the protocol produced that could not be sealed (lost; the
+    /// protocol retransmits).
+    seal_failures: u32,
     formation: Formation<GOALS>,
     schedule: Schedule,
     next_attempt: Instant,
@@ -148,7 +273,8 @@ pub struct Robot<const GOALS: usize> {
 }
 
 impl<const GOALS: usize> Robot<GOALS> {
-    /// Boots a robot from its durable record (a fresh robot: `DurableRecord::new(goal)`).
+    /// Boots a robot from its durable records (a fresh robot:
+    /// [`BootRecords::fresh`]) with the swarm key of its configuration.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         id: RobotId,
@@ -157,10 +283,12 @@ impl<const GOALS: usize> Robot<GOALS> {
         formation: Formation<GOALS>,
         schedule: Schedule,
         swap_config: SwapConfig,
-        record: DurableRecord,
+        key: &SwarmKey,
+        records: BootRecords<GOALS>,
         now: Instant,
     ) -> Result<Self, AgentError> {
         let controller = Controller::new(params, platform).map_err(AgentError::Param)?;
+        let BootRecords { swap: record, link } = records;
         if record.goal.index() >= formation.len() {
             return Err(AgentError::GoalOutOfRange);
         }
@@ -177,6 +305,9 @@ impl<const GOALS: usize> Robot<GOALS> {
             id,
             controller,
             swap: Swap::new(id, swap_config, record, now),
+            sealer: Sealer::new(key.swarm_id(), id, key.key(), link.sealer),
+            opener: Opener::new(key.swarm_id(), id, key.key(), link.opener),
+            seal_failures: 0,
             formation,
             schedule,
             next_attempt: now + Duration::from_micros(offset_us),
@@ -236,9 +367,28 @@ impl<const GOALS: usize> Robot<GOALS> {
         let _ = self.swap.propose(now, peer, &view);
     }
 
-    /// Step 2: one received frame. A rejected frame changes nothing but a
-    /// counter in the protocol.
-    pub fn handle_frame(&mut self, now: Instant, from: RobotId, frame: &[u8]) -> Result<(), FrameError> {
+    /// The link's receive counters: accepted, and each rejection by reason.
+    pub fn auth_counters(&self) -> &AuthCounters {
+        self.opener.counters()
+    }
+
+    /// The link's send counters.
+    pub fn seal_counters(&self) -> &SealCounters {
+        self.sealer.counters()
+    }
+
+    /// Frames the protocol produced that could not be sealed (lost, and
+    /// retransmitted by the protocol).
+    pub fn seal_failures(&self) -> u32 {
+        self.seal_failures
+    }
+
+    /// Step 2: one received frame, as it came off the air. It is opened by
+    /// the link first; a rejected frame changes nothing but a counter (or,
+    /// for [`OpenError::NeedPersist`], a record handed to `poll_persist`).
+    pub fn handle_frame(&mut self, now: Instant, from: RobotId, frame: &[u8]) -> Result<(), RxError> {
+        let mut plain = [0u8; MAX_SEALED];
+        let plaintext = self.opener.open(from, frame, &mut plain).map_err(RxError::Auth)?;
         let goals = GoalsAt {
             formation: &self.formation,
             leader: self.leader,
@@ -247,22 +397,50 @@ impl<const GOALS: usize> Robot<GOALS> {
             position_m: self.position_m,
             goals: &goals,
         };
-        self.swap.handle(now, from, frame, &view)
+        self.swap.handle(now, from, plaintext, &view).map_err(RxError::Frame)
     }
 
-    /// The next record to write to flash, with its token.
-    pub fn poll_persist(&mut self) -> Option<(u32, DurableRecord)> {
-        self.swap.poll_persist()
+    /// The next record to write to flash, with its token: the swap record
+    /// first, then the link's.
+    pub fn poll_persist(&mut self) -> Option<(PersistToken, Persist<GOALS>)> {
+        if let Some((token, r)) = self.swap.poll_persist() {
+            return Some((token_of(RecordKind::Swap, token), Persist::Swap(r)));
+        }
+        if let Some((token, r)) = self.sealer.poll_persist() {
+            return Some((token_of(RecordKind::Sealer, token), Persist::Sealer(r)));
+        }
+        let (token, r) = self.opener.poll_persist()?;
+        Some((token_of(RecordKind::Opener, token), Persist::Opener(r)))
     }
 
-    /// The record with this token is durable.
-    pub fn handle_persisted(&mut self, token: u32) {
-        self.swap.handle_persisted(token)
+    /// The record handed out with this token is durable.
+    pub fn handle_persisted(&mut self, token: PersistToken) {
+        match token.kind {
+            RecordKind::Swap => self.swap.handle_persisted(token.token),
+            RecordKind::Sealer => self.sealer.handle_persisted(token.token),
+            RecordKind::Opener => self.opener.handle_persisted(token.token),
+        }
     }
 
-    /// The next frame to send: (receiver, length written into `buf`).
+    /// The next frame to send, sealed: (receiver, length written into `buf`,
+    /// at most [`MAX_SEALED`] bytes). `None` also while the sealer has no
+    /// durable counter left: the protocol's frames then wait, not lost, until
+    /// the reservation from `poll_persist` is reported durable.
     pub fn poll_transmit(&mut self, now: Instant, buf: &mut [u8]) -> Option<(RobotId, usize)> {
-        self.swap.poll_transmit(now, buf)
+        if !self.sealer.is_ready() {
+            return None;
+        }
+        let mut plain = [0u8; MAX_PLAINTEXT];
+        let (to, len) = self.swap.poll_transmit(now, &mut plain)?;
+        match plain.get(..len).map(|p| self.sealer.seal(to, p, buf)) {
+            Some(Ok(sealed)) => Some((to, sealed)),
+            _ => {
+                // A buffer too small or exhausted counters: the frame is
+                // lost like one the radio dropped, and the protocol retransmits.
+                self.seal_failures = self.seal_failures.saturating_add(1);
+                None
+            }
+        }
     }
 
     /// The next protocol event (swap committed or aborted).
@@ -287,6 +465,10 @@ impl<const GOALS: usize> Robot<GOALS> {
     }
 }
 
+fn token_of(kind: RecordKind, token: u32) -> PersistToken {
+    PersistToken { kind, token }
+}
+
 /// xorshift32 (Marsaglia): tiny, deterministic, good enough to pick partners.
 fn xorshift(state: &mut u32) -> u32 {
     let mut x = *state;
@@ -301,6 +483,9 @@ fn xorshift(state: &mut u32) -> u32 {
 mod tests {
     use super::*;
     use protocol::swap::SwapConfig;
+
+    /// A test key; real keys come from each robot's configuration.
+    const KEY: SwarmKey = SwarmKey::new(0x5A, [0x42; 32]);
 
     fn formation() -> Formation<8> {
         Formation::new(&[Point { x_m: 0.0, y_m: 0.0 }, Point { x_m: 3.0, y_m: 0.0 }]).unwrap()
@@ -320,7 +505,8 @@ mod tests {
             formation(),
             schedule,
             SwapConfig::DEFAULT,
-            DurableRecord::new(GoalId(goal)),
+            &KEY,
+            BootRecords::fresh(RobotId(id), GoalId(goal), 2).unwrap(),
             Instant::ZERO,
         )
         .unwrap()
@@ -334,33 +520,48 @@ mod tests {
         }
     }
 
-    /// One robot's outputs: persists everything, then delivers its frames to `other`.
-    fn pump(me: &mut Robot<8>, other: &mut Robot<8>, now: Instant) -> usize {
-        let mut frames = 0;
+    /// One robot's outputs: persists everything, then delivers its frames to
+    /// `other`. Returns (records persisted, frames sent); every frame is also
+    /// appended to `air`, as a listener on the radio would hear it.
+    fn pump_heard(
+        me: &mut Robot<8>,
+        other: &mut Robot<8>,
+        now: Instant,
+        air: &mut std::vec::Vec<std::vec::Vec<u8>>,
+    ) -> (usize, usize) {
+        let (mut persisted, mut frames) = (0, 0);
         while let Some((token, _)) = me.poll_persist() {
             me.handle_persisted(token);
-            frames += 1;
+            persisted += 1;
         }
         let mut buf = [0u8; 64];
         while let Some((_, len)) = me.poll_transmit(now, &mut buf) {
+            air.push(buf[..len].to_vec());
             let _ = other.handle_frame(now, me.id(), &buf[..len]);
             frames += 1;
         }
         while me.poll_event().is_some() {}
-        frames
+        (persisted, frames)
     }
 
-    /// Runs two robots with an ideal link until quiet; returns frames and persists.
-    fn settle(a: &mut Robot<8>, b: &mut Robot<8>, now: Instant) -> usize {
-        let mut total = 0;
+    /// Runs two robots with an ideal link until quiet; returns the frames
+    /// sent, and every frame heard.
+    fn settle_heard(a: &mut Robot<8>, b: &mut Robot<8>, now: Instant) -> (usize, std::vec::Vec<std::vec::Vec<u8>>) {
+        let (mut frames, mut air) = (0, std::vec::Vec::new());
         for _ in 0..20 {
-            let moved = pump(a, b, now) + pump(b, a, now);
-            total += moved;
-            if moved == 0 {
+            let (pa, fa) = pump_heard(a, b, now, &mut air);
+            let (pb, fb) = pump_heard(b, a, now, &mut air);
+            frames += fa + fb;
+            if pa + fa + pb + fb == 0 {
                 break;
             }
         }
-        total
+        (frames, air)
+    }
+
+    /// Runs two robots with an ideal link until quiet; returns the frames sent.
+    fn settle(a: &mut Robot<8>, b: &mut Robot<8>, now: Instant) -> usize {
+        settle_heard(a, b, now).0
     }
 
     #[test]
@@ -394,7 +595,8 @@ mod tests {
             formation(),
             schedule,
             SwapConfig::DEFAULT,
-            DurableRecord::new(GoalId(5)),
+            &KEY,
+            BootRecords::fresh(RobotId(0), GoalId(5), 2).unwrap(),
             Instant::ZERO,
         );
         assert_eq!(r.unwrap_err(), AgentError::GoalOutOfRange);
@@ -472,5 +674,146 @@ mod tests {
         }
         let _ = settle(&mut a, &mut b, Instant::from_millis(500));
         assert_eq!(a.owned_goal(), GoalId(0));
+    }
+
+    /// Robot 0 on goal 1 and robot 1 on goal 0 (a swap helps); returns the
+    /// frames robot 0 sent while they swapped.
+    fn swap_once(a: &mut Robot<8>, b: &mut Robot<8>) -> std::vec::Vec<std::vec::Vec<u8>> {
+        let leader = LeaderState::default();
+        let mut heard = std::vec::Vec::new();
+        for k in 0..100u64 {
+            let now = Instant::from_millis(10 * k);
+            a.begin_tick(now, &pose(3.0), &leader);
+            b.begin_tick(now, &pose(0.0), &leader);
+            heard.extend(settle_heard(a, b, now).1);
+        }
+        heard
+    }
+
+    #[test]
+    fn test_frames_on_the_air_are_sealed_and_fit_the_radio() {
+        let (mut a, mut b) = (robot(0, 0, true), robot(1, 1, true));
+        let heard = swap_once(&mut a, &mut b);
+        assert_eq!((a.owned_goal(), b.owned_goal()), (GoalId(1), GoalId(0)));
+        assert!(!heard.is_empty());
+        for f in &heard {
+            assert_eq!(f[0], protocol::auth::AUTH_VERSION, "every frame is an envelope");
+            assert!(f.len() <= protocol::wire::MAX_FRAME, "{} bytes", f.len());
+            // No plaintext frame decodes from what is on the air.
+            assert!(protocol::wire::decode(f).is_err());
+        }
+        assert_eq!(a.auth_counters().bad_tag + b.auth_counters().bad_tag, 0);
+        assert!(a.auth_counters().accepted > 0 && b.auth_counters().accepted > 0);
+    }
+
+    #[test]
+    fn test_replayed_and_forged_frames_change_nothing() {
+        let (mut a, mut b) = (robot(0, 0, true), robot(1, 1, true));
+        let heard = swap_once(&mut a, &mut b);
+        let before = (a.owned_goal(), b.owned_goal(), *a.swap().record(), *b.swap().record());
+        let now = Instant::from_millis(2000);
+        for f in &heard {
+            // Every old frame again, to both: replays, never accepted.
+            for r in [&mut a, &mut b] {
+                let from = RobotId(1 - r.id().0);
+                if let Err(e) = r.handle_frame(now, from, f) {
+                    assert!(matches!(e, RxError::Auth(_)), "{e:?}");
+                } else {
+                    panic!("a replayed frame was accepted");
+                }
+            }
+            // The same frame with one bit flipped: forged.
+            let mut t = f.clone();
+            let last = t.len() - 1;
+            t[last] ^= 1;
+            let to = protocol::RobotId(u16::from_le_bytes([t[5], t[6]]));
+            let r = if to == a.id() { &mut a } else { &mut b };
+            let from = RobotId(1 - r.id().0);
+            assert_eq!(r.handle_frame(now, from, &t), Err(RxError::Auth(OpenError::BadTag)));
+        }
+        assert!(a.auth_counters().replayed + b.auth_counters().replayed >= heard.len() as u32);
+        assert_eq!(
+            before,
+            (a.owned_goal(), b.owned_goal(), *a.swap().record(), *b.swap().record())
+        );
+    }
+
+    #[test]
+    fn test_a_robot_with_another_key_never_swaps() {
+        let (mut a, _) = (robot(0, 0, true), ());
+        let schedule = Schedule {
+            enabled: true,
+            period: Duration::from_millis(100),
+            roster: 2,
+            seed: 7,
+        };
+        let mut b = Robot::new(
+            RobotId(1),
+            ControlParams::paper(),
+            Platform::paper(true),
+            formation(),
+            schedule,
+            SwapConfig::DEFAULT,
+            &SwarmKey::new(0x5A, [0x43; 32]),
+            BootRecords::fresh(RobotId(1), GoalId(1), 2).unwrap(),
+            Instant::ZERO,
+        )
+        .unwrap();
+        swap_once(&mut a, &mut b);
+        assert_eq!((a.owned_goal(), b.owned_goal()), (GoalId(0), GoalId(1)));
+        assert!(a.auth_counters().bad_tag > 0 && b.auth_counters().bad_tag > 0);
+        assert_eq!(a.auth_counters().accepted + b.auth_counters().accepted, 0);
+    }
+
+    #[test]
+    fn test_frames_wait_for_a_durable_counter() {
+        let (mut a, mut b) = (robot(0, 0, true), robot(1, 1, true));
+        let leader = LeaderState::default();
+        let mut buf = [0u8; 64];
+        // A host that never persists: the swap record is persisted, the
+        // sealer's first reservation is not, so nothing leaves.
+        let mut held = std::vec::Vec::new();
+        for k in 0..20u64 {
+            let now = Instant::from_millis(10 * k);
+            a.begin_tick(now, &pose(3.0), &leader);
+            while let Some((token, p)) = a.poll_persist() {
+                if p.kind() == RecordKind::Sealer {
+                    held.push(token);
+                } else {
+                    a.handle_persisted(token);
+                }
+            }
+            assert!(
+                a.poll_transmit(now, &mut buf).is_none(),
+                "sent without a durable counter"
+            );
+        }
+        assert!(!a.swap().is_idle(), "robot 0 proposed and holds its frame");
+        for token in held {
+            a.handle_persisted(token);
+        }
+        while let Some((token, _)) = b.poll_persist() {
+            b.handle_persisted(token);
+        }
+        let now = Instant::from_millis(200);
+        let (_, len) = a.poll_transmit(now, &mut buf).expect("the held Propose goes out");
+        assert!(b.handle_frame(now, a.id(), &buf[..len]).is_ok());
+    }
+
+    #[test]
+    fn test_fresh_records_refuse_a_roster_over_capacity() {
+        assert_eq!(
+            BootRecords::<2>::fresh(RobotId(0), GoalId(0), 4).unwrap_err(),
+            AgentError::TooManyPeers
+        );
+        let r = BootRecords::<3>::fresh(RobotId(1), GoalId(0), 4).unwrap();
+        let ids: std::vec::Vec<u16> = r.link.opener.peers.iter().map(|p| p.id.0).collect();
+        assert_eq!(ids, [0, 2, 3]);
+    }
+
+    #[test]
+    fn test_key_is_not_printed() {
+        let text = std::format!("{KEY:?} {:?}", robot(0, 0, true));
+        assert!(!text.contains("66, 66"), "{text}");
     }
 }

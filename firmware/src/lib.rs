@@ -18,6 +18,8 @@
 //! - [`wheels`]: differential-drive conversion and the scaling of eqs. (41)–(43);
 //! - [`neighbours`]: the fixed-capacity set of sensed neighbours;
 //! - [`controller`]: one control step that ties them together;
+//! - [`agent`]: the robot: controller, goal exchange and schedule;
+//! - [`link`]: the authenticated radio link the agent sends and receives through;
 //! - [`params`]: gains, radii and platform constants, validated once;
 //! - [`replay`]: one robot's recorded inputs replayed through the agent, with
 //!   its outputs encoded and digested (the host and the MCU image share it).
@@ -46,6 +48,7 @@ pub mod agent;
 pub mod apf;
 pub mod controller;
 pub mod freeze;
+pub mod link;
 pub mod math;
 pub mod neighbours;
 pub mod params;

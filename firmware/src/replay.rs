@@ -13,7 +13,7 @@
 //! Nothing here allocates or panics on any input: a malformed tape is a
 //! [`TapeError`], with the offset where decoding stopped.
 //!
-//! # Tape format (version 1, little-endian, `f32` as IEEE bits)
+//! # Tape format (version 2, little-endian, `f32` as IEEE bits)
 //!
 //! ```text
 //! header  "KWTP" version:u8 robot:u16
@@ -21,7 +21,10 @@
 //!         control   k1 k2 k3:f32 t_u_us:u64 r R v_t margin:f32
 //!         platform  radius base omega_max:f32 saturate:u8
 //!         swap      n:u8 retransmit_us:u64 attempts:u8 query_us:u64
+//!         security  swarm:u16 key:[u8; 32]                 (the robot's configured key)
 //!         boot      now_us:u64 record_len:u8 record:[u8]   (DurableRecord::encode)
+//!                   sealer_len:u8 sealer:[u8]              (SealerRecord::encode)
+//!                   opener_len:u16 opener:[u8]             (OpenerRecord::encode)
 //!         goals     count:u16 (x:f32 y:f32)*count          (displacements d_m, eq. 29)
 //! events  tag:u8 ...
 //!         1 BeginTick  now_us:u64 pose(x y θ):f32 leader(x y θ v ω):f32
@@ -30,11 +33,17 @@
 //!         4 Control    now_us:u64 pose(x y θ):f32 n:u8 (x:f32 y:f32)*n
 //!         0 End        outputs:u32 digest:u64   (what the host's replay produced)
 //! ```
+//!
+//! A tape is test data that stands in for a robot's configuration store, so
+//! it carries the (simulation's) swarm key; the firmware never holds one of
+//! its own. Frames on a tape are sealed, exactly as they were on the air.
 
-use crate::agent::{AgentError, Formation, Robot, Schedule};
+use crate::agent::{AgentError, BootRecords, Formation, Persist, Robot, Schedule};
 use crate::controller::{Fault, Output};
+use crate::link::{LinkRecords, SwarmKey};
 use crate::params::{ControlParams, Platform};
 use crate::types::{LeaderState, Point, Pose, Sensors};
+use protocol::auth::{OpenerRecord, SEALER_RECORD_LEN, SealerRecord};
 use protocol::record::{DurableRecord, RECORD_MAX};
 use protocol::swap::{AbortReason, Event, Role, SwapConfig};
 use protocol::wire::{MAX_FRAME, TxnId};
@@ -43,7 +52,7 @@ use protocol::{Duration, GoalId, Instant, RobotId};
 /// First bytes of every tape.
 pub const TAPE_MAGIC: [u8; 4] = *b"KWTP";
 /// Version byte after the magic. Bump it on any incompatible change.
-pub const TAPE_VERSION: u8 = 1;
+pub const TAPE_VERSION: u8 = 2;
 /// Largest encoded [`OutRecord`]: a transmitted frame, tag + to + len + bytes.
 pub const OUT_RECORD_MAX: usize = 1 + 2 + 1 + MAX_FRAME;
 /// Bound on each drain loop (records, frames, events) for one drain. The
@@ -86,7 +95,7 @@ impl core::fmt::Display for TapeError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             TapeError::Truncated { at } => write!(f, "tape truncated at byte {at}"),
-            TapeError::NotATape => f.write_str("not a version-1 tape"),
+            TapeError::NotATape => f.write_str("not a version-2 tape"),
             TapeError::BadTag { at, tag } => write!(f, "unknown event tag {tag} at byte {at}"),
             TapeError::TooLong { at } => write!(f, "length field too large at byte {at}"),
             TapeError::BadRecord => f.write_str("boot record does not decode"),
@@ -190,8 +199,15 @@ pub struct Header<'a> {
     pub swap: SwapConfig,
     /// When the robot booted.
     pub boot: Instant,
+    /// The swarm key of its configuration.
+    pub key: SwarmKey,
     /// The durable record it booted from.
     pub record: DurableRecord,
+    /// The sealer record it booted from.
+    pub sealer: SealerRecord,
+    /// The opener record it booted from, encoded (decoded at boot, for the
+    /// agent's capacity).
+    opener: &'a [u8],
     /// The goal displacements, `count × (x, y)` as raw bytes.
     goals: &'a [u8],
 }
@@ -230,6 +246,13 @@ impl Header<'_> {
 
     /// A robot booted as the recorded one was.
     pub fn boot<const GOALS: usize>(&self) -> Result<Robot<GOALS>, TapeError> {
+        let records = BootRecords {
+            swap: self.record,
+            link: LinkRecords {
+                sealer: self.sealer,
+                opener: OpenerRecord::decode(self.opener).map_err(|_| TapeError::BadRecord)?,
+            },
+        };
         Robot::new(
             self.robot,
             self.params,
@@ -237,7 +260,8 @@ impl Header<'_> {
             self.formation()?,
             self.schedule,
             self.swap,
-            self.record,
+            &self.key,
+            records,
             self.boot,
         )
         .map_err(TapeError::Agent)
@@ -369,6 +393,7 @@ impl<'a> Tape<'a> {
             propose_attempts: c.u8()?,
             query_interval: c.duration()?,
         };
+        let key = SwarmKey::new(c.u16()?, c.array()?);
         let boot = c.instant()?;
         let len_at = c.at;
         let record_len = c.u8()? as usize;
@@ -376,6 +401,10 @@ impl<'a> Tape<'a> {
             return Err(TapeError::TooLong { at: len_at });
         }
         let record = DurableRecord::decode(c.take(record_len)?).map_err(|_| TapeError::BadRecord)?;
+        let sealer_len = c.u8()? as usize;
+        let sealer = SealerRecord::decode(c.take(sealer_len)?).map_err(|_| TapeError::BadRecord)?;
+        let opener_len = c.u16()? as usize;
+        let opener = c.take(opener_len)?;
         let count = c.u16()? as usize;
         let goals = c.take(count * 8)?;
         Ok(Tape {
@@ -385,8 +414,11 @@ impl<'a> Tape<'a> {
                 params,
                 platform,
                 swap,
+                key,
                 boot,
                 record,
+                sealer,
+                opener,
                 goals,
             },
             events: c,
@@ -481,17 +513,18 @@ pub mod write {
         }
     }
 
-    /// The header. `goals` are the displacements d_m; `record` the boot record.
+    /// The header. `goals` are the displacements d_m; `records` what the robot boots from.
     #[allow(clippy::too_many_arguments)]
-    pub fn header(
+    pub fn header<const PEERS: usize>(
         out: &mut impl Emit,
         robot: RobotId,
         schedule: &Schedule,
         params: &ControlParams,
         platform: &Platform,
         swap: &SwapConfig,
+        key: &SwarmKey,
         boot: Instant,
-        record: &DurableRecord,
+        records: &BootRecords<PEERS>,
         goals: &[Point],
     ) -> Result<(), TapeError> {
         out.emit(&TAPE_MAGIC);
@@ -524,11 +557,21 @@ pub mod write {
         out.emit(&swap.retransmit.micros.to_le_bytes());
         out.emit(&[swap.propose_attempts]);
         out.emit(&swap.query_interval.micros.to_le_bytes());
+        out.emit(&key.swarm_id().to_le_bytes());
+        out.emit(key.key());
         out.emit(&boot.micros.to_le_bytes());
         let mut buf = [0u8; RECORD_MAX];
-        let n = record.encode(&mut buf).map_err(|_| TapeError::BadRecord)?;
+        let n = records.swap.encode(&mut buf).map_err(|_| TapeError::BadRecord)?;
         out.emit(&[n as u8]);
         out.emit(buf.get(..n).ok_or(TapeError::BadRecord)?);
+        let mut buf = [0u8; SEALER_RECORD_LEN];
+        let n = records.link.sealer.encode(&mut buf).map_err(|_| TapeError::BadRecord)?;
+        out.emit(&[n as u8]);
+        out.emit(buf.get(..n).ok_or(TapeError::BadRecord)?);
+        let opener = &records.link.opener;
+        let n = u16::try_from(opener.encoded_len()).map_err(|_| TapeError::BadRecord)?;
+        out.emit(&n.to_le_bytes());
+        opener.emit(&mut |b| out.emit(b)).map_err(|_| TapeError::BadRecord)?;
         let count = u16::try_from(goals.len()).map_err(|_| TapeError::TooLong { at: 0 })?;
         out.emit(&count.to_le_bytes());
         for g in goals {
@@ -616,12 +659,17 @@ pub enum OutRecord<'a> {
         /// Accepted.
         accepted: bool,
     },
-    /// A record to persist, as `DurableRecord::encode` writes it.
+    /// A record to persist: which, its token, and its encoding (`Persist::emit`)
+    /// as length and [`Digest`] (an opener record can be hundreds of bytes).
     Persist {
+        /// 0 swap, 1 sealer, 2 opener.
+        kind: u8,
         /// Its token.
         token: u32,
-        /// The encoded record.
-        bytes: &'a [u8],
+        /// Bytes of the encoding.
+        len: u16,
+        /// [`Digest`] of the encoding.
+        digest: u64,
     },
     /// A frame sent.
     Transmit {
@@ -661,6 +709,14 @@ fn fault_code(f: Option<Fault>) -> u8 {
         Some(Fault::NonFiniteNeighbour) => 2,
         Some(Fault::NonFiniteReference) => 3,
         Some(Fault::NonFiniteOutput) => 4,
+    }
+}
+
+fn kind_code<const GOALS: usize>(p: &Persist<GOALS>) -> u8 {
+    match p {
+        Persist::Swap(_) => 0,
+        Persist::Sealer(_) => 1,
+        Persist::Opener(_) => 2,
     }
 }
 
@@ -760,12 +816,16 @@ impl OutRecord<'_> {
                 b.put(&left_radps.to_bits().to_le_bytes());
             }
             OutRecord::FrameResult { accepted } => b.put(&[2, accepted as u8]),
-            OutRecord::Persist { token, bytes } => {
-                let bytes = bytes.get(..RECORD_MAX).unwrap_or(bytes);
-                b.put(&[3]);
+            OutRecord::Persist {
+                kind,
+                token,
+                len,
+                digest,
+            } => {
+                b.put(&[3, kind]);
                 b.put(&token.to_le_bytes());
-                b.put(&[bytes.len() as u8]);
-                b.put(bytes);
+                b.put(&len.to_le_bytes());
+                b.put(&digest.to_le_bytes());
             }
             OutRecord::Transmit { to, bytes } => {
                 let bytes = bytes.get(..MAX_FRAME).unwrap_or(bytes);
@@ -812,14 +872,12 @@ impl<'a> OutRecord<'a> {
                 left_radps: c.f32()?,
             },
             2 => OutRecord::FrameResult { accepted: c.u8()? != 0 },
-            3 => {
-                let token = c.u32()?;
-                let n = c.u8()? as usize;
-                OutRecord::Persist {
-                    token,
-                    bytes: c.take(n)?,
-                }
-            }
+            3 => OutRecord::Persist {
+                kind: c.u8()?,
+                token: c.u32()?,
+                len: c.u16()?,
+                digest: c.u64()?,
+            },
             4 => {
                 let to = RobotId(c.u16()?);
                 let n = c.u8()? as usize;
@@ -987,13 +1045,20 @@ fn drain<const GOALS: usize>(
 ) -> Result<(), TapeError> {
     let mut n = 0;
     while let Some((token, record)) = robot.poll_persist() {
-        let mut buf = [0u8; RECORD_MAX];
-        let len = record.encode(&mut buf).unwrap_or(0);
+        let (mut digest, mut len) = (Digest::new(), 0usize);
+        record
+            .emit(&mut |b: &[u8]| {
+                digest.emit(b);
+                len = len.saturating_add(b.len());
+            })
+            .map_err(|_| TapeError::BadRecord)?;
         out.record(
             sink,
             &OutRecord::Persist {
-                token,
-                bytes: buf.get(..len).unwrap_or(&[]),
+                kind: kind_code(&record),
+                token: token.token,
+                len: u16::try_from(len).unwrap_or(u16::MAX),
+                digest: digest.0,
             },
         );
         robot.handle_persisted(token);
@@ -1050,8 +1115,9 @@ mod tests {
             &ControlParams::paper(),
             &Platform::paper(false),
             &SwapConfig::DEFAULT,
+            &SwarmKey::new(3, [9; 32]),
             Instant::ZERO,
-            &DurableRecord::new(GoalId(1)),
+            &BootRecords::<4>::fresh(RobotId(0), GoalId(1), 2).unwrap(),
             &goals,
         )
         .unwrap();
@@ -1140,6 +1206,6 @@ mod tests {
                 let _ = replay(&tape, &mut robot, &mut sensors, &mut Collect(StdVec::new()));
             }
         }
-        assert_eq!(Tape::parse(b"KWTP\x02").unwrap_err(), TapeError::NotATape);
+        assert_eq!(Tape::parse(b"KWTP\x01").unwrap_err(), TapeError::NotATape);
     }
 }

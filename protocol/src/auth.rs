@@ -91,7 +91,7 @@
 //! let mut frame = [0u8; MAX_SEALED];
 //! let len = sealer.seal(RobotId(2), b"plaintext wire frame", &mut frame).unwrap();
 //!
-//! let mut opener = Opener::new(9, RobotId(2), &key, OpenerRecord::new([RobotId(1)]));
+//! let mut opener: Opener<4> = Opener::new(9, RobotId(2), &key, OpenerRecord::new([RobotId(1)]).unwrap());
 //! let (token, _record) = opener.poll_persist().unwrap();
 //! opener.handle_persisted(token);
 //! let mut out = [0u8; MAX_SEALED];
@@ -191,53 +191,101 @@ pub struct PeerMark {
     pub mark: u32,
 }
 
-/// What the opener keeps in flash: the peers it knows, and their marks.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// What the opener keeps in flash: the peers it knows, and their marks. At
+/// most `PEERS` of them (a capacity; the roster itself comes from
+/// configuration at boot).
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub struct OpenerRecord<const PEERS: usize> {
     /// The swarm's other members, from configuration; never changes.
-    pub peers: [PeerMark; PEERS],
+    pub peers: heapless::Vec<PeerMark, PEERS>,
 }
 
+/// More peers than an [`OpenerRecord`]'s capacity.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TooManyPeers;
+
+impl fmt::Display for TooManyPeers {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("more peers than the opener's capacity")
+    }
+}
+
+impl core::error::Error for TooManyPeers {}
+
 impl<const PEERS: usize> OpenerRecord<PEERS> {
-    /// Bytes of the encoding: version, peer count, peers, CRC.
+    /// Largest encoding (a full roster): version, peer count, peers, CRC.
     pub const LEN: usize = codec::VERSION_LEN + 2 + PEERS * PEER_MARK_LEN + codec::CHECKSUM_LEN;
 
     /// The record of a robot that never opened a frame, knowing `peers`.
-    pub fn new(peers: [RobotId; PEERS]) -> Self {
-        OpenerRecord {
-            peers: peers.map(|id| PeerMark { id, mark: 0 }),
+    pub fn new(peers: impl IntoIterator<Item = RobotId>) -> Result<Self, TooManyPeers> {
+        let mut v = heapless::Vec::new();
+        for id in peers {
+            v.push(PeerMark { id, mark: 0 }).map_err(|_| TooManyPeers)?;
         }
+        Ok(OpenerRecord { peers: v })
     }
 
-    /// `[OPENER_RECORD_VERSION] [PEERS u16 LE] [(id u16, mark u32) LE ...] [CRC-32 LE]`
-    /// into `buf` (at least [`Self::LEN`] bytes); returns the length.
+    /// Bytes of this record's encoding (at most [`Self::LEN`]).
+    pub fn encoded_len(&self) -> usize {
+        Self::len_for(self.peers.len())
+    }
+
+    fn len_for(count: usize) -> usize {
+        codec::VERSION_LEN + 2 + count * PEER_MARK_LEN + codec::CHECKSUM_LEN
+    }
+
+    /// `[OPENER_RECORD_VERSION] [count u16 LE] [(id u16, mark u32) LE ...] [CRC-32 LE]`
+    /// into `buf` (use a `[u8; Self::LEN]`); returns the length.
     pub fn encode(&self, buf: &mut [u8]) -> Result<usize, wire::EncodeError> {
-        let out = buf.get_mut(..Self::LEN).ok_or(wire::EncodeError::BufferTooSmall)?;
-        let count = u16::try_from(PEERS).map_err(|_| wire::EncodeError::BufferTooSmall)?;
+        let out = buf
+            .get_mut(..self.encoded_len())
+            .ok_or(wire::EncodeError::BufferTooSmall)?;
         let mut w = Writer::new(out);
-        w.put(&[OPENER_RECORD_VERSION]);
-        w.put(&count.to_le_bytes());
-        for peer in &self.peers {
-            w.put(&peer.id.0.to_le_bytes());
-            w.put(&peer.mark.to_le_bytes());
+        self.emit(&mut |bytes| w.put(bytes))?;
+        if w.at == w.buf.len() {
+            Ok(w.at)
+        } else {
+            Err(wire::EncodeError::BufferTooSmall)
         }
-        w.finish_with_checksum()
     }
 
-    /// Decodes a record written by [`OpenerRecord::encode`] with the same
-    /// `PEERS`. Never panics.
+    /// Hands the bytes of [`encode`](Self::encode) to `out` piece by piece,
+    /// checksum last, without a buffer of [`Self::LEN`] bytes (a const
+    /// generic length cannot size an array in generic code).
+    pub fn emit(&self, out: &mut impl FnMut(&[u8])) -> Result<(), wire::EncodeError> {
+        let count = u16::try_from(self.peers.len()).map_err(|_| wire::EncodeError::BufferTooSmall)?;
+        let mut crc = codec::checksum_digest();
+        let mut put = |bytes: &[u8]| {
+            crc.update(bytes);
+            out(bytes);
+        };
+        put(&[OPENER_RECORD_VERSION]);
+        put(&count.to_le_bytes());
+        for peer in &self.peers {
+            put(&peer.id.0.to_le_bytes());
+            put(&peer.mark.to_le_bytes());
+        }
+        out(&crc.finalize().to_le_bytes());
+        Ok(())
+    }
+
+    /// Decodes a record written by [`OpenerRecord::encode`] of at most
+    /// `PEERS` peers. Never panics.
     pub fn decode(bytes: &[u8]) -> Result<Self, wire::DecodeError> {
-        let mut r = Reader::checked(OPENER_RECORD_VERSION, bytes, Self::LEN)?;
-        if usize::from(r.u16()?) != PEERS {
+        let count_bytes = bytes.get(1..3).ok_or(wire::DecodeError::TooShort)?;
+        let count = usize::from(u16::from_le_bytes([count_bytes[0], count_bytes[1]]));
+        if count > PEERS {
             return Err(wire::DecodeError::Malformed);
         }
-        let mut peers = [PeerMark {
-            id: RobotId(0),
-            mark: 0,
-        }; PEERS];
-        for peer in peers.iter_mut() {
-            peer.id = RobotId(r.u16()?);
-            peer.mark = r.u32()?;
+        let mut r = Reader::checked(OPENER_RECORD_VERSION, bytes, Self::len_for(count))?;
+        if usize::from(r.u16()?) != count {
+            return Err(wire::DecodeError::Malformed);
+        }
+        let mut peers = heapless::Vec::new();
+        for _ in 0..count {
+            let id = RobotId(r.u16()?);
+            let mark = r.u32()?;
+            peers.push(PeerMark { id, mark }).map_err(|_| wire::DecodeError::Malformed)?;
         }
         r.end()?;
         Ok(OpenerRecord { peers })
@@ -540,7 +588,7 @@ pub struct Opener<const PEERS: usize> {
     swarm: u16,
     me: RobotId,
     cipher: ChaCha20Poly1305,
-    windows: [Window; PEERS],
+    windows: heapless::Vec<Window, PEERS>,
     /// Bumped on every change of a `wanted` mark.
     version: u32,
     /// Latest version handed out by `poll_persist`.
@@ -557,12 +605,16 @@ impl<const PEERS: usize> Opener<PEERS> {
             swarm,
             me,
             cipher: ChaCha20Poly1305::new(&Key::from(*key)),
-            windows: record.peers.map(|p| Window {
-                id: p.id,
-                floor: p.mark,
-                durable: p.mark,
-                wanted: p.mark.saturating_add(OPEN_MARGIN),
-            }),
+            windows: record
+                .peers
+                .iter()
+                .map(|p| Window {
+                    id: p.id,
+                    floor: p.mark,
+                    durable: p.mark,
+                    wanted: p.mark.saturating_add(OPEN_MARGIN),
+                })
+                .collect(),
             version: 1,
             handed_out: 0,
             counters: AuthCounters::default(),
@@ -572,10 +624,14 @@ impl<const PEERS: usize> Opener<PEERS> {
     /// The latest record: durable, or about to be handed out.
     pub fn record(&self) -> OpenerRecord<PEERS> {
         OpenerRecord {
-            peers: self.windows.map(|w| PeerMark {
-                id: w.id,
-                mark: w.wanted,
-            }),
+            peers: self
+                .windows
+                .iter()
+                .map(|w| PeerMark {
+                    id: w.id,
+                    mark: w.wanted,
+                })
+                .collect(),
         }
     }
 
@@ -879,7 +935,7 @@ mod tests {
 
     /// B's opener knowing A and C, its first marks durable.
     fn opener_ready() -> Opener<2> {
-        let mut o = Opener::new(SWARM, B, &KEY, OpenerRecord::new([A, C]));
+        let mut o = Opener::new(SWARM, B, &KEY, OpenerRecord::new([A, C]).unwrap());
         persist_opener(&mut o).unwrap();
         o
     }
@@ -896,8 +952,8 @@ mod tests {
     }
 
     /// Everything of an opener but its counters.
-    fn state<const P: usize>(o: &Opener<P>) -> ([Window; P], u32, u32) {
-        (o.windows, o.version, o.handed_out)
+    fn state<const P: usize>(o: &Opener<P>) -> (heapless::Vec<Window, P>, u32, u32) {
+        (o.windows.clone(), o.version, o.handed_out)
     }
 
     // The expected bytes were computed independently with Python's
@@ -1175,13 +1231,17 @@ mod tests {
         assert_eq!(buf[..5], [0x01, 0x04, 0x03, 0x02, 0x01]);
         assert_eq!(buf[5..], codec::checksum(&buf[..5]).to_le_bytes());
         assert_eq!(SealerRecord::decode(&buf), Ok(record));
-        let opener = OpenerRecord {
-            peers: [PeerMark { id: A, mark: 7 }, PeerMark { id: C, mark: u32::MAX }],
+        let opener = OpenerRecord::<2> {
+            peers: heapless::Vec::from_slice(&[PeerMark { id: A, mark: 7 }, PeerMark { id: C, mark: u32::MAX }])
+                .unwrap(),
         };
         let mut obuf = [0u8; OpenerRecord::<2>::LEN];
         assert_eq!(opener.encode(&mut obuf), Ok(OpenerRecord::<2>::LEN));
-        assert_eq!(OpenerRecord::<2>::decode(&obuf), Ok(opener));
-        assert_eq!(OpenerRecord::<3>::decode(&obuf), Err(wire::DecodeError::TooShort));
+        assert_eq!(OpenerRecord::<2>::decode(&obuf), Ok(opener.clone()));
+        // A larger capacity reads the same roster; a smaller one refuses it by name.
+        assert_eq!(OpenerRecord::<3>::decode(&obuf).map(|r| r.peers.to_vec()), Ok(opener.peers.to_vec()));
+        assert_eq!(OpenerRecord::<1>::decode(&obuf), Err(wire::DecodeError::Malformed));
+        assert_eq!(OpenerRecord::<1>::new([A, C]), Err(TooManyPeers));
         for cut in 0..obuf.len() {
             assert!(OpenerRecord::<2>::decode(&obuf[..cut]).is_err());
         }

@@ -103,7 +103,7 @@ impl Node {
             id,
             swap: Swap::new(id, CONFIG, flash.swap, now),
             sealer: Sealer::new(SWARM, id, &KEY, flash.sealer),
-            opener: Opener::new(SWARM, id, &KEY, flash.opener),
+            opener: Opener::new(SWARM, id, &KEY, flash.opener.clone()),
             flash,
         }
     }
@@ -174,7 +174,7 @@ impl World {
                 let flash = Flash {
                     swap: DurableRecord::new(GoalId(i as u16)),
                     sealer: SealerRecord::FRESH,
-                    opener: OpenerRecord::new([peers[0], peers[1]]),
+                    opener: OpenerRecord::new([peers[0], peers[1]]).unwrap(),
                 };
                 Node::boot(IDS[i], flash, Instant::ZERO)
             })
@@ -223,7 +223,7 @@ impl World {
         let flash = Flash {
             swap: node.flash.swap,
             sealer: node.flash.sealer,
-            opener: node.flash.opener,
+            opener: node.flash.opener.clone(),
         };
         self.nodes[i] = Node::boot(node.id, flash, self.now);
         self.tally.reboots += 1;
