@@ -233,6 +233,18 @@ pub struct PersistToken {
     pub token: u32,
 }
 
+/// Frames held for the opener's durable mark at most (see `Robot::held`).
+pub const HELD_FRAMES: usize = 4;
+
+/// A received frame waiting for the opener's raised mark to be durable.
+#[derive(Clone, Debug)]
+struct Held {
+    now: Instant,
+    from: RobotId,
+    len: u8,
+    frame: [u8; MAX_SEALED],
+}
+
 /// Why a received frame changed nothing but a counter.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum RxError {
@@ -263,6 +275,12 @@ pub struct Robot<const GOALS: usize> {
     /// Frames the protocol produced that could not be sealed (lost; the
     /// protocol retransmits).
     seal_failures: u32,
+    /// Authentic frames that arrived above the opener's durable mark, held
+    /// until the raised mark is durable (`handle_persisted`), with their
+    /// arrival time: without this hold every such frame would be lost.
+    held: Vec<Held, HELD_FRAMES>,
+    /// Frames that found `held` full (lost; the protocol retransmits).
+    held_overflows: u32,
     formation: Formation<GOALS>,
     schedule: Schedule,
     next_attempt: Instant,
@@ -308,6 +326,8 @@ impl<const GOALS: usize> Robot<GOALS> {
             sealer: Sealer::new(key.swarm_id(), id, key.key(), link.sealer),
             opener: Opener::new(key.swarm_id(), id, key.key(), link.opener),
             seal_failures: 0,
+            held: Vec::new(),
+            held_overflows: 0,
             formation,
             schedule,
             next_attempt: now + Duration::from_micros(offset_us),
@@ -386,7 +406,52 @@ impl<const GOALS: usize> Robot<GOALS> {
     /// Step 2: one received frame, as it came off the air. It is opened by
     /// the link first; a rejected frame changes nothing but a counter (or,
     /// for [`OpenError::NeedPersist`], a record handed to `poll_persist`).
+    ///
+    /// A frame refused only because its counter is above the opener's
+    /// durable mark is held (up to [`HELD_FRAMES`]) and handled once the
+    /// raised mark is reported durable, as if at its arrival `now`.
     pub fn handle_frame(&mut self, now: Instant, from: RobotId, frame: &[u8]) -> Result<(), RxError> {
+        let result = self.open_and_handle(now, from, frame);
+        if let Err(RxError::Auth(OpenError::NeedPersist)) = result {
+            self.hold(now, from, frame);
+        }
+        result
+    }
+
+    /// Frames that arrived when the hold for the opener's mark was full.
+    pub fn held_overflows(&self) -> u32 {
+        self.held_overflows
+    }
+
+    fn hold(&mut self, now: Instant, from: RobotId, frame: &[u8]) {
+        let mut held = Held {
+            now,
+            from,
+            len: 0,
+            frame: [0; MAX_SEALED],
+        };
+        let (Some(slot), Ok(len)) = (held.frame.get_mut(..frame.len()), u8::try_from(frame.len())) else {
+            return;
+        };
+        slot.copy_from_slice(frame);
+        held.len = len;
+        if self.held.push(held).is_err() {
+            self.held_overflows = self.held_overflows.saturating_add(1);
+        }
+    }
+
+    /// Handles the held frames again, oldest first; a frame still above
+    /// the mark (its raise is not durable yet) is held again.
+    fn release_held(&mut self) {
+        let held = core::mem::take(&mut self.held);
+        for h in &held {
+            if let Some(frame) = h.frame.get(..usize::from(h.len)) {
+                let _ = self.handle_frame(h.now, h.from, frame);
+            }
+        }
+    }
+
+    fn open_and_handle(&mut self, now: Instant, from: RobotId, frame: &[u8]) -> Result<(), RxError> {
         let mut plain = [0u8; MAX_SEALED];
         let plaintext = self.opener.open(from, frame, &mut plain).map_err(RxError::Auth)?;
         let goals = GoalsAt {
@@ -418,7 +483,10 @@ impl<const GOALS: usize> Robot<GOALS> {
         match token.kind {
             RecordKind::Swap => self.swap.handle_persisted(token.token),
             RecordKind::Sealer => self.sealer.handle_persisted(token.token),
-            RecordKind::Opener => self.opener.handle_persisted(token.token),
+            RecordKind::Opener => {
+                self.opener.handle_persisted(token.token);
+                self.release_held();
+            }
         }
     }
 

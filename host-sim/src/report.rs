@@ -1,7 +1,8 @@
 //! `summary.json` and the summary a person reads.
 
 use crate::scenario::Scenario;
-use crate::world::RunResult;
+use crate::scenario::KeySource;
+use crate::world::{LinkStats, RunResult};
 use serde::Serialize;
 
 /// The keys of `summary.json`. Names are fixed: other tooling reads them.
@@ -58,6 +59,10 @@ pub struct Summary {
     pub max_in_doubt_s: f64,
     /// Frames the protocol rejected.
     pub frames_rejected: u64,
+    /// Frames received, by what the authenticated link made of them.
+    pub link: LinkStats,
+    /// Where the swarm key came from: `file`, `inline` or `derived-from-seed`.
+    pub key_source: String,
     /// The first violation, if any.
     pub first_violation: Option<String>,
     /// Largest wheel speed sent to a motor.
@@ -100,6 +105,13 @@ impl Summary {
             stale_position_increases: r.exchange.stale_position_increases,
             max_in_doubt_s: r.exchange.max_in_doubt_s,
             frames_rejected: r.exchange.frames_rejected,
+            link: r.exchange.link,
+            key_source: match s.security.source {
+                KeySource::File(_) => "file",
+                KeySource::Inline => "inline",
+                KeySource::DerivedFromSeed => "derived-from-seed",
+            }
+            .into(),
             first_violation: r.exchange.first_violation.clone(),
             max_wheel_speed_radps: f.max_wheel_speed_radps,
             final_max_error_m: f.final_max_error_m,
@@ -146,6 +158,21 @@ impl Summary {
             out += &format!(
                 "  exchange: {} swaps, {} aborts, {} frames ({} bytes), longest in doubt {:.3} s\n",
                 self.goal_swaps, self.swap_aborts, self.frames_sent, self.bytes_sent, self.max_in_doubt_s
+            );
+            let l = &self.link;
+            out += &format!(
+                "  link ({} key): {} accepted, {} held for a replay mark; refused {} replayed, {} bad tag, {} malformed, {} other\n",
+                self.key_source,
+                l.accepted,
+                l.need_persist,
+                l.replayed,
+                l.bad_tag,
+                l.malformed,
+                l.wrong_swarm + l.not_for_me + l.sender_mismatch + l.unknown_sender
+            );
+            out += &format!(
+                "  flash writes: {} swap, {} sealer, {} opener records\n",
+                l.swap_writes, l.sealer_writes, l.opener_writes
             );
             out += &format!(
                 "  checkers: {} assignment violations, {} proposition violations\n",

@@ -12,7 +12,10 @@ use firmware::{ControlParams, Platform};
 use protocol::Duration;
 use serde::Deserialize;
 use std::fmt;
-use std::path::Path;
+use firmware::link::SwarmKey;
+use rand::{RngCore, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::path::{Path, PathBuf};
 
 use crate::leader::Leader;
 
@@ -205,6 +208,52 @@ pub struct Exchange {
     pub net: crate::network::NetConfig,
 }
 
+/// `[security]`: the swarm's identity and key (Section 9 assumes encrypted
+/// links; `firmware::link` makes them so).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SecuritySection {
+    /// Swarm id carried in every frame header, 0–65535.
+    pub swarm_id: i64,
+    /// File holding the 256-bit key as 64 hex digits; relative paths are
+    /// taken from the scenario file's folder.
+    pub key_file: Option<String>,
+    /// The key inline, as 64 hex digits (for throwaway scenarios; a key in a
+    /// file can be kept out of version control).
+    pub key_hex: Option<String>,
+}
+
+impl Default for SecuritySection {
+    fn default() -> Self {
+        SecuritySection {
+            swarm_id: 1,
+            key_file: None,
+            key_hex: None,
+        }
+    }
+}
+
+/// Where a scenario's key came from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum KeySource {
+    /// `security.key_file`, as resolved.
+    File(PathBuf),
+    /// `security.key_hex`.
+    Inline,
+    /// Neither was given: derived from the seed, for simulation only, so a
+    /// scenario without a key still runs with every frame authenticated.
+    DerivedFromSeed,
+}
+
+/// The validated `[security]` section.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Security {
+    /// Swarm id and key (its `Debug` does not print the key).
+    pub key: SwarmKey,
+    /// Where the key came from.
+    pub source: KeySource,
+}
+
 /// The file as written.
 #[derive(Debug, Clone, PartialEq, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -221,6 +270,8 @@ pub struct ScenarioFile {
     pub sim: SimSection,
     /// `[exchange]`.
     pub exchange: ExchangeSection,
+    /// `[security]`.
+    pub security: SecuritySection,
 }
 
 impl Default for SwarmSection {
@@ -341,6 +392,8 @@ pub struct Scenario {
     pub coarse_convergence_tolerance_m: f64,
     /// Goal exchange and radio settings.
     pub exchange: Exchange,
+    /// The swarm key every robot is configured with.
+    pub security: Security,
     /// Warnings found while validating (e.g. Assumption 1).
     pub warnings: Vec<String>,
 }
@@ -354,18 +407,30 @@ impl Scenario {
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| "scenario".into());
-        Self::parse(&name, &text)
+        Self::parse_in(&name, &text, path.parent())
     }
 
-    /// Parses and validates scenario text.
+    /// Parses and validates scenario text; a relative `security.key_file`
+    /// is taken from the working directory.
     pub fn parse(name: &str, text: &str) -> Result<Self, ScenarioError> {
+        Self::parse_in(name, text, None)
+    }
+
+    /// Parses and validates scenario text whose relative paths are taken
+    /// from `dir`.
+    pub fn parse_in(name: &str, text: &str, dir: Option<&Path>) -> Result<Self, ScenarioError> {
         let file: ScenarioFile =
             toml::from_str(text).map_err(|e| err("", format!("{name}: {}", e.to_string().trim_end())))?;
-        Self::from_file(name, file)
+        Self::from_file_in(name, file, dir)
     }
 
-    /// Validates a parsed file.
+    /// Validates a parsed file (relative paths from the working directory).
     pub fn from_file(name: &str, f: ScenarioFile) -> Result<Self, ScenarioError> {
+        Self::from_file_in(name, f, None)
+    }
+
+    /// Validates a parsed file whose relative paths are taken from `dir`.
+    pub fn from_file_in(name: &str, f: ScenarioFile, dir: Option<&Path>) -> Result<Self, ScenarioError> {
         let control = control_params(&f.control)?;
         let platform = platform(&f.platform)?;
         let robots = robots(&f.swarm)?;
@@ -426,6 +491,7 @@ impl Scenario {
             convergence_tolerance_m: f.sim.convergence_tolerance_m,
             coarse_convergence_tolerance_m: f.sim.coarse_convergence_tolerance_m,
             exchange: exchange(&f.exchange)?,
+            security: security(&f.security, s.seed, dir)?,
             warnings,
         })
     }
@@ -609,6 +675,68 @@ fn probability(key: &str, p: f64) -> Result<f64, ScenarioError> {
     } else {
         Err(err(key, format!("must be in [0, 1], got {p}")))
     }
+}
+
+fn security(sec: &SecuritySection, seed: u64, dir: Option<&Path>) -> Result<Security, ScenarioError> {
+    let swarm_id = u16::try_from(sec.swarm_id)
+        .map_err(|_| err("security.swarm_id", format!("must be an integer from 0 to 65535, got {}", sec.swarm_id)))?;
+    let (key, source) = match (&sec.key_file, &sec.key_hex) {
+        (Some(_), Some(_)) => {
+            return Err(err("security.key_hex", "give either security.key_file or security.key_hex, not both"));
+        }
+        (Some(file), None) => {
+            let path = match dir {
+                Some(d) if Path::new(file).is_relative() => d.join(file),
+                _ => PathBuf::from(file),
+            };
+            let text = std::fs::read_to_string(&path)
+                .map_err(|e| err("security.key_file", format!("cannot read {}: {e}", path.display())))?;
+            let key = parse_key(text.trim())
+                .map_err(|m| err("security.key_file", format!("{}: {m}", path.display())))?;
+            (key, KeySource::File(path))
+        }
+        (None, Some(hex)) => (parse_key(hex.trim()).map_err(|m| err("security.key_hex", m))?, KeySource::Inline),
+        (None, None) => (derived_key(seed), KeySource::DerivedFromSeed),
+    };
+    Ok(Security {
+        key: SwarmKey::new(swarm_id, key),
+        source,
+    })
+}
+
+/// 64 hex digits into a 256-bit key; the message says what is wrong.
+pub fn parse_key(hex: &str) -> Result<[u8; 32], String> {
+    let digits: Vec<char> = hex.chars().collect();
+    if digits.len() != 64 {
+        return Err(format!(
+            "expected 64 hex digits (a 256-bit key), found {} characters",
+            digits.len()
+        ));
+    }
+    let mut key = [0u8; 32];
+    for (i, pair) in digits.chunks(2).enumerate() {
+        let mut byte = 0u8;
+        for (j, c) in pair.iter().enumerate() {
+            let v = c
+                .to_digit(16)
+                .ok_or_else(|| format!("character {:?} at position {} is not a hex digit", c, 2 * i + j + 1))?;
+            byte = (byte << 4) | v as u8;
+        }
+        key[i] = byte;
+    }
+    if key == [0u8; 32] {
+        return Err("a key of all zeros is not a key".into());
+    }
+    Ok(key)
+}
+
+/// The key of a scenario that names none: drawn from the seed, so runs stay
+/// reproducible. For simulation only: anyone who knows the seed knows it.
+fn derived_key(seed: u64) -> [u8; 32] {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6b65_795f_6b65_795f);
+    let mut key = [0u8; 32];
+    rng.fill_bytes(&mut key);
+    key
 }
 
 fn exchange(e: &ExchangeSection) -> Result<Exchange, ScenarioError> {

@@ -15,8 +15,9 @@ use crate::metrics::{Figures, Metrics};
 use crate::network::{NetStats, Network};
 use crate::plant::PlantState;
 use crate::scenario::{Assignment, Scenario, ScenarioError};
-use firmware::agent::{Formation, Robot, Schedule};
+use firmware::agent::{BootRecords, Formation, Persist, RecordKind, Robot, RxError, Schedule};
 use firmware::{Output, Point, Pose, Sensors};
+use protocol::auth::{MAX_SEALED, Monitor, OpenError};
 use protocol::record::DurableRecord;
 use protocol::swap::{Event, Role};
 use protocol::wire::{self, MAX_FRAME, Message, TxnId, Vote};
@@ -35,6 +36,9 @@ pub const HOST_MAX_GOALS: usize = 1024;
 /// The agent type the host runs: the real firmware agent.
 pub type HostRobot = Robot<HOST_MAX_GOALS>;
 
+/// A simulated robot's flash, sized for the host's agent.
+pub type HostFlash = Flash<HOST_MAX_GOALS>;
+
 /// Delivery rounds within one tick before the world stops (a bound, so a
 /// livelocked protocol cannot hang the simulation; counted if ever hit).
 const MAX_ROUNDS_PER_TICK: usize = 64;
@@ -42,11 +46,10 @@ const MAX_ROUNDS_PER_TICK: usize = 64;
 impl PersistFaults {
     /// Decides the fate of one write: `Some(bytes kept)` for a crash (all
     /// bytes kept: crash after the write), `None` for a normal write.
-    fn draw(&mut self, record: &DurableRecord) -> Option<usize> {
+    fn draw(&mut self, record: &Persist<HOST_MAX_GOALS>) -> Option<usize> {
         if self.torn_write > 0.0 && self.rng.random_bool(self.torn_write.clamp(0.0, 1.0)) {
             self.torn_writes += 1;
-            let mut buf = [0u8; protocol::record::RECORD_MAX];
-            let len = record.encode(&mut buf).unwrap_or(0);
+            let len = HostFlash::bytes_of(record).len();
             return Some(self.rng.random_range(0..len.max(1)));
         }
         if self.crash_after_write > 0.0 && self.rng.random_bool(self.crash_after_write.clamp(0.0, 1.0)) {
@@ -91,8 +94,13 @@ pub struct ExchangeStats {
     pub stale_position_increases: u64,
     /// Longest time any robot's flash said it was prepared (in doubt).
     pub max_in_doubt_s: f64,
-    /// Frames the protocol rejected (malformed, misaddressed, ...).
+    /// Frames the protocol rejected (malformed, misaddressed, ...) after
+    /// the link accepted them.
     pub frames_rejected: u64,
+    /// What the robots' authenticated links did with the frames they got,
+    /// counted by the world from `handle_frame`'s results (so reboots, which
+    /// reset a robot's own counters, lose nothing).
+    pub link: LinkStats,
     /// Ticks that hit the delivery-round bound.
     pub round_limit_hits: u64,
     /// Robot reboots performed.
@@ -101,6 +109,68 @@ pub struct ExchangeStats {
     pub first_violation: Option<String>,
     /// Every committed swap, in order.
     pub swaps: Vec<SwapRecord>,
+}
+
+/// Frames received, by what the link (`firmware::link`) made of them.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct LinkStats {
+    /// Authentic, new, and handed to the protocol.
+    pub accepted: u64,
+    /// Not an authenticated frame at all (plaintext, truncated, garbage).
+    pub malformed: u64,
+    /// Sealed for another swarm.
+    pub wrong_swarm: u64,
+    /// Addressed to another robot.
+    pub not_for_me: u64,
+    /// Header sender is not the link sender.
+    pub sender_mismatch: u64,
+    /// Sender is not a member.
+    pub unknown_sender: u64,
+    /// Forged or tampered: the tag does not verify.
+    pub bad_tag: u64,
+    /// Authentic but already seen (or overtaken): a replay or a duplicate.
+    pub replayed: u64,
+    /// Authentic and new but above the durable replay mark: held by the
+    /// agent until the raised mark is durable, then handled (not lost).
+    pub need_persist: u64,
+    /// Durable writes of the swap record.
+    pub swap_writes: u64,
+    /// Durable writes of the sealer's counter reservation.
+    pub sealer_writes: u64,
+    /// Durable writes of the opener's replay marks.
+    pub opener_writes: u64,
+}
+
+impl LinkStats {
+    /// Counts one result of `Robot::handle_frame`.
+    pub fn count(&mut self, result: &Result<(), RxError>) {
+        let slot = match result {
+            Ok(()) | Err(RxError::Frame(_)) => &mut self.accepted,
+            Err(RxError::Auth(e)) => match e {
+                OpenError::Malformed | OpenError::BufferTooSmall => &mut self.malformed,
+                OpenError::WrongSwarm => &mut self.wrong_swarm,
+                OpenError::NotForMe => &mut self.not_for_me,
+                OpenError::SenderMismatch => &mut self.sender_mismatch,
+                OpenError::UnknownSender => &mut self.unknown_sender,
+                OpenError::BadTag => &mut self.bad_tag,
+                OpenError::Replayed => &mut self.replayed,
+                OpenError::NeedPersist => &mut self.need_persist,
+            },
+        };
+        *slot += 1;
+    }
+
+    /// Frames the link refused, all reasons.
+    pub fn rejected(&self) -> u64 {
+        self.malformed
+            + self.wrong_swarm
+            + self.not_for_me
+            + self.sender_mismatch
+            + self.unknown_sender
+            + self.bad_tag
+            + self.replayed
+            + self.need_persist
+    }
 }
 
 /// One input to one robot's firmware, in the order the world made the calls:
@@ -177,7 +247,10 @@ pub struct World {
     /// The agents, when each runs in its own robot process (`--transport udp`).
     remote: Option<Box<remote::Remote>>,
     formation: Formation<HOST_MAX_GOALS>,
-    flash: Vec<Flash>,
+    flash: Vec<HostFlash>,
+    /// Reads frames on the air with the swarm key, for the checker only
+    /// (no replay window; the robots use their own `Opener`).
+    monitor: Monitor,
     /// What each robot's flash holds, decoded after every write.
     records: Vec<Option<DurableRecord>>,
     /// Since when each robot's durable record has said "prepared in T".
@@ -297,14 +370,15 @@ impl World {
             message,
         };
         let formation = formation_of(&scenario)?;
-        let flash: Vec<Flash> = goal_of
-            .iter()
-            .map(|&g| Flash::with(&DurableRecord::new(GoalId(g as u16))))
-            .collect();
-        let records: Vec<Option<DurableRecord>> = flash.iter().map(Flash::read).collect();
+        let mut flash: Vec<HostFlash> = Vec::with_capacity(n);
+        for (i, &g) in goal_of.iter().enumerate() {
+            let fresh = BootRecords::fresh(RobotId(i as u16), GoalId(g as u16), n as u16).map_err(|e| bad(format!("{e} (at most {HOST_MAX_GOALS})")))?;
+            flash.push(HostFlash::with(&fresh));
+        }
+        let records: Vec<Option<DurableRecord>> = flash.iter().map(HostFlash::read).collect();
         let mut robots = Vec::with_capacity(n);
-        for (i, rec) in records.iter().enumerate() {
-            let rec = rec.ok_or_else(|| bad("initial record does not encode".into()))?;
+        for (i, f) in flash.iter().enumerate() {
+            let rec = f.boot_records().ok_or_else(|| bad("initial record does not encode".into()))?;
             let robot = Self::boot(&scenario, &formation, i, rec, Instant::ZERO).map_err(|e| ScenarioError {
                 key: String::new(),
                 message: e.to_string(),
@@ -325,6 +399,7 @@ impl World {
             remote: None,
             formation,
             flash,
+            monitor: Monitor::new(scenario.security.key.swarm_id(), scenario.security.key.key()),
             records,
             in_doubt_since: vec![None; n],
             network: Network::new(scenario.exchange.net, scenario.seed),
@@ -343,7 +418,7 @@ impl World {
         s: &Scenario,
         formation: &Formation<HOST_MAX_GOALS>,
         i: usize,
-        record: DurableRecord,
+        records: BootRecords<HOST_MAX_GOALS>,
         now: Instant,
     ) -> Result<HostRobot, firmware::agent::AgentError> {
         let schedule = Schedule {
@@ -359,7 +434,8 @@ impl World {
             formation.clone(),
             schedule,
             s.exchange.swap,
-            record,
+            &s.security.key,
+            records,
             now,
         )
     }
@@ -372,7 +448,7 @@ impl World {
             // A robot process owns its flash; reboots are injected in-process only.
             return;
         }
-        let Some(record) = self.flash.get(i).and_then(Flash::read) else {
+        let Some(record) = self.flash.get(i).and_then(HostFlash::boot_records) else {
             return;
         };
         if let Ok(r) = Self::boot(&self.scenario, &self.formation, i, record, self.now()) {
@@ -636,13 +712,15 @@ impl World {
                 return;
             }
             for p in due {
-                if let Ok((
-                    _,
-                    Message::Vote {
-                        txn,
-                        vote: Vote::Yes { position_m, .. },
-                    },
-                )) = wire::decode(&p.bytes)
+                let mut plain = [0u8; MAX_SEALED];
+                if let Ok((_, frame)) = self.monitor.open(&p.bytes, &mut plain)
+                    && let Ok((
+                        _,
+                        Message::Vote {
+                            txn,
+                            vote: Vote::Yes { position_m, .. },
+                        },
+                    )) = wire::decode(frame)
                 {
                     // The decider decides on the first Yes it receives; later
                     // copies (re-sent with a newer position) are duplicates to it.
@@ -660,7 +738,9 @@ impl World {
                 let Some(r) = self.robots.get_mut(p.to.index()) else {
                     continue;
                 };
-                if r.handle_frame(now, p.from, &p.bytes).is_err() {
+                let result = r.handle_frame(now, p.from, &p.bytes);
+                self.exchange.link.count(&result);
+                if let Err(RxError::Frame(_)) = result {
                     self.exchange.frames_rejected += 1;
                 }
             }
@@ -684,8 +764,15 @@ impl World {
                 Some(keep) => self.flash[i].write_torn(&record, keep),
                 None => self.flash[i].write(&record),
             }
-            self.records[i] = self.flash[i].read();
-            self.after_write(i, now);
+            match record.kind() {
+                RecordKind::Swap => {
+                    self.exchange.link.swap_writes += 1;
+                    self.records[i] = self.flash[i].read();
+                    self.after_write(i, now);
+                }
+                RecordKind::Sealer => self.exchange.link.sealer_writes += 1,
+                RecordKind::Opener => self.exchange.link.opener_writes += 1,
+            }
             if crash.is_some() {
                 // Power lost before the robot learned the write finished:
                 // nothing that depended on it has been sent.

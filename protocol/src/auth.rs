@@ -285,7 +285,9 @@ impl<const PEERS: usize> OpenerRecord<PEERS> {
         for _ in 0..count {
             let id = RobotId(r.u16()?);
             let mark = r.u32()?;
-            peers.push(PeerMark { id, mark }).map_err(|_| wire::DecodeError::Malformed)?;
+            peers
+                .push(PeerMark { id, mark })
+                .map_err(|_| wire::DecodeError::Malformed)?;
         }
         r.end()?;
         Ok(OpenerRecord { peers })
@@ -767,6 +769,87 @@ impl<const PEERS: usize> fmt::Debug for Opener<PEERS> {
     }
 }
 
+// ----- monitor -----
+
+/// The clear header of an authenticated frame: anyone on the radio can read
+/// it (it is authenticated, not encrypted).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Envelope {
+    /// Swarm id.
+    pub swarm: u16,
+    /// Sender named in the header.
+    pub from: RobotId,
+    /// Receiver named in the header.
+    pub to: RobotId,
+    /// The sender's counter.
+    pub counter: u32,
+}
+
+impl Envelope {
+    /// The header of `frame`, if it has the shape of an authenticated frame.
+    pub fn parse(frame: &[u8]) -> Option<Envelope> {
+        if frame.len() < OVERHEAD || frame.len() > MAX_SEALED {
+            return None;
+        }
+        let h = Header::parse(frame.get(..HEADER_LEN)?)?;
+        Some(Envelope {
+            swarm: h.swarm,
+            from: h.from,
+            to: h.to,
+            counter: h.counter,
+        })
+    }
+}
+
+/// Verifies and decrypts frames without any replay window: for an observer
+/// that holds the key and judges what is on the air (the simulator's
+/// checker, tests). It accepts the same frame any number of times, so a
+/// robot must use [`Opener`] instead.
+#[derive(Clone)]
+pub struct Monitor {
+    swarm: u16,
+    cipher: ChaCha20Poly1305,
+}
+
+impl Monitor {
+    /// A monitor for `swarm` under `key`.
+    pub fn new(swarm: u16, key: &[u8; 32]) -> Self {
+        Monitor {
+            swarm,
+            cipher: ChaCha20Poly1305::new(&Key::from(*key)),
+        }
+    }
+
+    /// The header and plaintext of an authentic frame of this swarm.
+    pub fn open<'a>(&self, frame: &[u8], out: &'a mut [u8]) -> Result<(Envelope, &'a [u8]), OpenError> {
+        let env = Envelope::parse(frame).ok_or(OpenError::Malformed)?;
+        if env.swarm != self.swarm {
+            return Err(OpenError::WrongSwarm);
+        }
+        let (header_bytes, rest) = frame.split_at_checked(HEADER_LEN).ok_or(OpenError::Malformed)?;
+        let body_len = rest.len().saturating_sub(TAG_LEN);
+        let (body, tag_bytes) = rest.split_at_checked(body_len).ok_or(OpenError::Malformed)?;
+        let plain = out.get_mut(..body_len).ok_or(OpenError::BufferTooSmall)?;
+        plain.copy_from_slice(body);
+        let tag_array: [u8; TAG_LEN] = tag_bytes.try_into().map_err(|_| OpenError::Malformed)?;
+        self.cipher
+            .decrypt_in_place_detached(
+                &nonce(env.swarm, env.from, env.counter),
+                header_bytes,
+                plain,
+                &Tag::from(tag_array),
+            )
+            .map_err(|_| OpenError::BadTag)?;
+        Ok((env, plain))
+    }
+}
+
+impl fmt::Debug for Monitor {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Monitor").field("swarm", &self.swarm).finish()
+    }
+}
+
 // ----- envelope -----
 
 /// The authenticated header of a frame.
@@ -1220,6 +1303,29 @@ mod tests {
         std::println!("fresh frames refused after a reboot: {refused} (bound {OPEN_MARGIN})");
     }
 
+    #[test]
+    fn test_monitor_reads_authentic_frames_only() {
+        let mut a = sealer_ready();
+        let frame = seal(&mut a, B);
+        let m = Monitor::new(SWARM, &KEY);
+        let mut out = [0u8; MAX_SEALED];
+        let (env, plain) = m.open(&frame, &mut out).unwrap();
+        assert_eq!((env.from, env.to, env.counter, plain), (A, B, 0, &PLAIN[..]));
+        assert_eq!(Envelope::parse(&frame), Some(env));
+        let mut t = frame.clone();
+        t[HEADER_LEN] ^= 1;
+        assert_eq!(m.open(&t, &mut out).map(|_| ()), Err(OpenError::BadTag));
+        assert_eq!(
+            Monitor::new(SWARM ^ 1, &KEY).open(&frame, &mut out).map(|_| ()),
+            Err(OpenError::WrongSwarm)
+        );
+        assert_eq!(
+            Monitor::new(SWARM, &[0; 32]).open(&frame, &mut out).map(|_| ()),
+            Err(OpenError::BadTag)
+        );
+        assert_eq!(Envelope::parse(&PLAIN), None);
+    }
+
     // ----- records -----
 
     #[test]
@@ -1239,7 +1345,10 @@ mod tests {
         assert_eq!(opener.encode(&mut obuf), Ok(OpenerRecord::<2>::LEN));
         assert_eq!(OpenerRecord::<2>::decode(&obuf), Ok(opener.clone()));
         // A larger capacity reads the same roster; a smaller one refuses it by name.
-        assert_eq!(OpenerRecord::<3>::decode(&obuf).map(|r| r.peers.to_vec()), Ok(opener.peers.to_vec()));
+        assert_eq!(
+            OpenerRecord::<3>::decode(&obuf).map(|r| r.peers.to_vec()),
+            Ok(opener.peers.to_vec())
+        );
         assert_eq!(OpenerRecord::<1>::decode(&obuf), Err(wire::DecodeError::Malformed));
         assert_eq!(OpenerRecord::<1>::new([A, C]), Err(TooManyPeers));
         for cut in 0..obuf.len() {

@@ -67,6 +67,12 @@ pub fn record_tape() -> Result<Vec<u8>, String> {
         .copied()
         .flatten()
         .ok_or("robot has no boot record")?;
+    // As `World::new` boots every robot: its swap record and fresh link records.
+    let records = firmware::agent::BootRecords::<MCU_GOALS> {
+        swap: record,
+        ..firmware::agent::BootRecords::fresh(RobotId(i as u16), record.goal, s.robots as u16)
+            .map_err(|e| e.to_string())?
+    };
     w.tap(i);
     let steps = (TAPE_SECONDS * 1e6 / s.dt.micros as f64).round() as u64;
     let mut world_wheels: Vec<Wheels> = Vec::new();
@@ -99,8 +105,9 @@ pub fn record_tape() -> Result<Vec<u8>, String> {
         &s.control,
         &s.platform,
         &s.exchange.swap,
+        &s.security.key,
         protocol::Instant::ZERO,
-        &record,
+        &records,
         &goals,
     )
     .map_err(e)?;

@@ -22,9 +22,9 @@ use super::codec::{
 };
 use super::swarm::{HELLO_EVERY, is_peer_gone, is_timeout};
 use super::{build_id, scenario_fingerprint};
-use crate::flash::Flash;
 use crate::scenario::{Scenario, ScenarioError};
-use crate::world::{self, HostRobot, World};
+use crate::world::{self, HostFlash, HostRobot, World};
+use firmware::agent::{BootRecords, Persist};
 use firmware::{Point, Pose, Sensors};
 use protocol::wire::MAX_FRAME;
 use protocol::{Instant, RobotId};
@@ -237,7 +237,7 @@ struct Agent {
     robot: HostRobot,
     /// The agent after this tick's control step, adopted at the next tick.
     after_control: Option<HostRobot>,
-    flash: Flash,
+    flash: HostFlash,
     sensors: Sensors,
     now: Instant,
     world: SocketAddr,
@@ -262,9 +262,15 @@ impl Agent {
             )));
         }
         let formation = world::formation_of(s).map_err(RobotError::Scenario)?;
-        let flash = Flash::with(&start.record);
+        // The link's records start fresh: a robot process boots once per run.
+        let fresh = BootRecords {
+            swap: start.record,
+            ..BootRecords::fresh(RobotId(id), start.record.goal, s.robots as u16)
+                .map_err(|e| RobotError::Boot(e.to_string()))?
+        };
+        let flash = HostFlash::with(&fresh);
         let record = flash
-            .read()
+            .boot_records()
             .ok_or_else(|| RobotError::Boot("the initial record does not encode".into()))?;
         let robot = World::boot(s, &formation, id as usize, record, Instant::ZERO)
             .map_err(|e| RobotError::Boot(e.to_string()))?;
@@ -366,7 +372,9 @@ impl Agent {
     fn drain(&mut self, round: u16, reply: &mut Reply, socket: &UdpSocket, stats: &mut RobotStats) {
         while let Some((token, record)) = self.robot.poll_persist() {
             self.flash.write(&record);
-            reply.records.push(self.flash.read());
+            if let Persist::Swap(_) = record {
+                reply.records.push(self.flash.read());
+            }
             self.robot.handle_persisted(token);
         }
         let mut buf = [0u8; MAX_FRAME];

@@ -258,14 +258,16 @@ impl World {
                     }
                     continue;
                 }
-                let vote = match wire::decode(&p.bytes) {
-                    Ok((
+                let mut plain = [0u8; protocol::auth::MAX_SEALED];
+                let opened = self.monitor.open(&p.bytes, &mut plain).map(|(_, f)| f);
+                let vote = match opened.map(wire::decode) {
+                    Ok(Ok((
                         _,
                         Message::Vote {
                             txn,
                             vote: Vote::Yes { position_m, .. },
                         },
-                    )) => Some(((txn.proposer.0, txn.seq), position_m)),
+                    ))) => Some(((txn.proposer.0, txn.seq), position_m)),
                     _ => None,
                 };
                 if let Some((k, log)) = &mut self.tap
