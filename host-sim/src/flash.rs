@@ -146,8 +146,12 @@ impl<const GOALS: usize> Flash<GOALS> {
     pub fn write_torn(&mut self, record: &Persist<GOALS>, keep: usize) {
         let bytes = Self::bytes_of(record);
         match record {
-            Persist::Swap(_) => self.swap.write(&bytes, keep, |b| DurableRecord::from_bytes(b).is_some()),
-            Persist::Sealer(_) => self.sealer.write(&bytes, keep, |b| SealerRecord::from_bytes(b).is_some()),
+            Persist::Swap(_) => self
+                .swap
+                .write(&bytes, keep, |b| DurableRecord::from_bytes(b).is_some()),
+            Persist::Sealer(_) => self
+                .sealer
+                .write(&bytes, keep, |b| SealerRecord::from_bytes(b).is_some()),
             Persist::Opener(_) => self
                 .opener
                 .write(&bytes, keep, |b| OpenerRecord::<GOALS>::from_bytes(b).is_some()),
@@ -240,7 +244,10 @@ mod tests {
         let opener_len = F::bytes_of(&Persist::Opener(marks.clone())).len();
         for keep in 0..opener_len {
             let mut g = f.clone();
-            g.write_torn(&Persist::Sealer(SealerRecord { reserved: 128 }), keep.min(SEALER_RECORD_LEN - 1));
+            g.write_torn(
+                &Persist::Sealer(SealerRecord { reserved: 128 }),
+                keep.min(SEALER_RECORD_LEN - 1),
+            );
             let mut m2 = marks.clone();
             m2.peers[1].mark = 64;
             g.write_torn(&Persist::Opener(m2), keep);

@@ -1,7 +1,7 @@
 //! `summary.json` and the summary a person reads.
 
-use crate::scenario::Scenario;
 use crate::scenario::KeySource;
+use crate::scenario::Scenario;
 use crate::world::{LinkStats, RunResult};
 use serde::Serialize;
 

@@ -8,13 +8,13 @@
 //! Every key has a default: the paper's Section 4 settings with the leader,
 //! v_t and start area chosen in `scenarios/paper-sim1.toml`.
 
+use firmware::link::SwarmKey;
 use firmware::{ControlParams, Platform};
 use protocol::Duration;
-use serde::Deserialize;
-use std::fmt;
-use firmware::link::SwarmKey;
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use serde::Deserialize;
+use std::fmt;
 use std::path::{Path, PathBuf};
 
 use crate::leader::Leader;
@@ -678,11 +678,18 @@ fn probability(key: &str, p: f64) -> Result<f64, ScenarioError> {
 }
 
 fn security(sec: &SecuritySection, seed: u64, dir: Option<&Path>) -> Result<Security, ScenarioError> {
-    let swarm_id = u16::try_from(sec.swarm_id)
-        .map_err(|_| err("security.swarm_id", format!("must be an integer from 0 to 65535, got {}", sec.swarm_id)))?;
+    let swarm_id = u16::try_from(sec.swarm_id).map_err(|_| {
+        err(
+            "security.swarm_id",
+            format!("must be an integer from 0 to 65535, got {}", sec.swarm_id),
+        )
+    })?;
     let (key, source) = match (&sec.key_file, &sec.key_hex) {
         (Some(_), Some(_)) => {
-            return Err(err("security.key_hex", "give either security.key_file or security.key_hex, not both"));
+            return Err(err(
+                "security.key_hex",
+                "give either security.key_file or security.key_hex, not both",
+            ));
         }
         (Some(file), None) => {
             let path = match dir {
@@ -691,11 +698,14 @@ fn security(sec: &SecuritySection, seed: u64, dir: Option<&Path>) -> Result<Secu
             };
             let text = std::fs::read_to_string(&path)
                 .map_err(|e| err("security.key_file", format!("cannot read {}: {e}", path.display())))?;
-            let key = parse_key(text.trim())
-                .map_err(|m| err("security.key_file", format!("{}: {m}", path.display())))?;
+            let key =
+                parse_key(text.trim()).map_err(|m| err("security.key_file", format!("{}: {m}", path.display())))?;
             (key, KeySource::File(path))
         }
-        (None, Some(hex)) => (parse_key(hex.trim()).map_err(|m| err("security.key_hex", m))?, KeySource::Inline),
+        (None, Some(hex)) => (
+            parse_key(hex.trim()).map_err(|m| err("security.key_hex", m))?,
+            KeySource::Inline,
+        ),
         (None, None) => (derived_key(seed), KeySource::DerivedFromSeed),
     };
     Ok(Security {

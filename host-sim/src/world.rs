@@ -160,6 +160,27 @@ impl LinkStats {
         *slot += 1;
     }
 
+    /// Adds another tally (a robot process's, per request) to this one.
+    pub fn add(&mut self, o: &LinkStats) {
+        let pairs = [
+            (&mut self.accepted, o.accepted),
+            (&mut self.malformed, o.malformed),
+            (&mut self.wrong_swarm, o.wrong_swarm),
+            (&mut self.not_for_me, o.not_for_me),
+            (&mut self.sender_mismatch, o.sender_mismatch),
+            (&mut self.unknown_sender, o.unknown_sender),
+            (&mut self.bad_tag, o.bad_tag),
+            (&mut self.replayed, o.replayed),
+            (&mut self.need_persist, o.need_persist),
+            (&mut self.swap_writes, o.swap_writes),
+            (&mut self.sealer_writes, o.sealer_writes),
+            (&mut self.opener_writes, o.opener_writes),
+        ];
+        for (a, b) in pairs {
+            *a = a.saturating_add(b);
+        }
+    }
+
     /// Frames the link refused, all reasons.
     pub fn rejected(&self) -> u64 {
         self.malformed
@@ -372,13 +393,16 @@ impl World {
         let formation = formation_of(&scenario)?;
         let mut flash: Vec<HostFlash> = Vec::with_capacity(n);
         for (i, &g) in goal_of.iter().enumerate() {
-            let fresh = BootRecords::fresh(RobotId(i as u16), GoalId(g as u16), n as u16).map_err(|e| bad(format!("{e} (at most {HOST_MAX_GOALS})")))?;
+            let fresh = BootRecords::fresh(RobotId(i as u16), GoalId(g as u16), n as u16)
+                .map_err(|e| bad(format!("{e} (at most {HOST_MAX_GOALS})")))?;
             flash.push(HostFlash::with(&fresh));
         }
         let records: Vec<Option<DurableRecord>> = flash.iter().map(HostFlash::read).collect();
         let mut robots = Vec::with_capacity(n);
         for (i, f) in flash.iter().enumerate() {
-            let rec = f.boot_records().ok_or_else(|| bad("initial record does not encode".into()))?;
+            let rec = f
+                .boot_records()
+                .ok_or_else(|| bad("initial record does not encode".into()))?;
             let robot = Self::boot(&scenario, &formation, i, rec, Instant::ZERO).map_err(|e| ScenarioError {
                 key: String::new(),
                 message: e.to_string(),

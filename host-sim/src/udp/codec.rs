@@ -176,8 +176,11 @@ pub struct Reply {
     pub seq: u32,
     /// Goal the robot durably owns after the request.
     pub owned_goal: u16,
-    /// Frames `handle_frame` rejected.
+    /// Frames the protocol rejected after the link accepted them.
     pub rejected: u32,
+    /// What the link made of the frames of this request, and the durable
+    /// writes of each record kind it made.
+    pub link: crate::world::LinkStats,
     /// Frames the world listed that never arrived within the wait (lost).
     pub missing: Vec<Tag>,
     /// After each durable write, in order: what the flash reads back.
@@ -753,6 +756,7 @@ mod tests {
             seq: 2,
             owned_goal: 3,
             rejected: 0,
+            link: Default::default(),
             missing: vec![],
             records: vec![Some(DurableRecord::new(GoalId(4)))],
             sent: vec![Sent {
@@ -764,8 +768,10 @@ mod tests {
             events: vec![],
             output: WireOutput::default(),
         });
+        // ... rejected 0, then the link tally: 12 zero varints.
         let mut want = vec![
-            1, 2, 1, 2, 3, 0, 0, 1, 1, 4, 0, 0, 0, 0, 1, 5, 0, 0, 1, 0, 1, 9, 1, 0, 0, 0,
+            1, 2, 1, 2, 3, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 4, 0, 0, 0, 0, 1, 5, 0, 0, 1, 0, 1, 9, 1, 0,
+            0, 0,
         ];
         // 27 zero f32s of the output.
         want.extend([0; 27 * 4]);
@@ -941,6 +947,12 @@ mod tests {
             seq: u32::MAX,
             owned_goal: u16::MAX,
             rejected: u32::MAX,
+            link: crate::world::LinkStats {
+                accepted: u64::MAX,
+                replayed: u64::MAX,
+                opener_writes: u64::MAX,
+                ..Default::default()
+            },
             missing: vec![tag(u64::MAX, u16::MAX, u16::MAX, u16::MAX); 256],
             records: vec![Some(DurableRecord::new(GoalId(u16::MAX))); 64],
             sent: vec![

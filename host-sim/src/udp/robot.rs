@@ -307,6 +307,7 @@ impl Agent {
             seq,
             owned_goal: self.robot.owned_goal().0,
             rejected: 0,
+            link: Default::default(),
             missing: Vec::new(),
             records: Vec::new(),
             sent: Vec::new(),
@@ -352,11 +353,9 @@ impl Agent {
             };
             held.used = true;
             // `from` is the link-layer sender: checked against the source address on receipt.
-            if self
-                .robot
-                .handle_frame(self.now, RobotId(tag.from), &held.frame)
-                .is_err()
-            {
+            let result = self.robot.handle_frame(self.now, RobotId(tag.from), &held.frame);
+            reply.link.count(&result);
+            if let Err(firmware::agent::RxError::Frame(_)) = result {
                 reply.rejected += 1;
             }
         }
@@ -372,8 +371,13 @@ impl Agent {
     fn drain(&mut self, round: u16, reply: &mut Reply, socket: &UdpSocket, stats: &mut RobotStats) {
         while let Some((token, record)) = self.robot.poll_persist() {
             self.flash.write(&record);
-            if let Persist::Swap(_) = record {
-                reply.records.push(self.flash.read());
+            match record {
+                Persist::Swap(_) => {
+                    reply.link.swap_writes += 1;
+                    reply.records.push(self.flash.read());
+                }
+                Persist::Sealer(_) => reply.link.sealer_writes += 1,
+                Persist::Opener(_) => reply.link.opener_writes += 1,
             }
             self.robot.handle_persisted(token);
         }

@@ -349,7 +349,10 @@ impl World {
     /// the radio model, each event to the checker. True if it did anything.
     fn absorb(&mut self, i: usize, rep: Reply, now: Instant, t_s: f64) -> bool {
         self.exchange.frames_rejected += u64::from(rep.rejected);
-        let did = !rep.records.is_empty() || !rep.sent.is_empty() || !rep.events.is_empty();
+        self.exchange.link.add(&rep.link);
+        // Any durable write counts as work done, as in the in-process drain.
+        let link_writes = rep.link.sealer_writes + rep.link.opener_writes;
+        let did = !rep.records.is_empty() || !rep.sent.is_empty() || !rep.events.is_empty() || link_writes > 0;
         for rec in rep.records {
             self.records[i] = rec;
             self.after_write(i, now);
