@@ -133,7 +133,7 @@ const _: () = assert!(MAX_SEALED <= wire::MAX_FRAME);
 pub const SEAL_BLOCK: u32 = 64;
 
 /// How far above a peer's floor the opener's durable mark is raised.
-pub const OPEN_MARGIN: u32 = 64;
+pub const OPEN_MARGIN: u32 = 8;
 
 /// First byte of an encoded [`SealerRecord`].
 pub const SEALER_RECORD_VERSION: u8 = 1;
