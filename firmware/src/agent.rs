@@ -281,6 +281,9 @@ pub struct Robot<const GOALS: usize> {
     held: Vec<Held, HELD_FRAMES>,
     /// Frames that found `held` full (lost; the protocol retransmits).
     held_overflows: u32,
+    /// Held frames the link accepted on release: (sender, counter), for
+    /// [`Robot::poll_released`].
+    released: Vec<(RobotId, u32), HELD_FRAMES>,
     formation: Formation<GOALS>,
     schedule: Schedule,
     next_attempt: Instant,
@@ -328,6 +331,7 @@ impl<const GOALS: usize> Robot<GOALS> {
             seal_failures: 0,
             held: Vec::new(),
             held_overflows: 0,
+            released: Vec::new(),
             formation,
             schedule,
             next_attempt: now + Duration::from_micros(offset_us),
@@ -446,9 +450,21 @@ impl<const GOALS: usize> Robot<GOALS> {
         let held = core::mem::take(&mut self.held);
         for h in &held {
             if let Some(frame) = h.frame.get(..usize::from(h.len)) {
-                let _ = self.handle_frame(h.now, h.from, frame);
+                let result = self.handle_frame(h.now, h.from, frame);
+                let passed = !matches!(result, Err(RxError::Auth(_)));
+                if let (true, Some(env)) = (passed, protocol::auth::Envelope::parse(frame)) {
+                    // At most HELD_FRAMES are released per call, so this fits.
+                    let _ = self.released.push((env.from, env.counter));
+                }
             }
         }
+    }
+
+    /// A held frame the link accepted when its mark became durable, as
+    /// (sender, counter): for an observer that checks no frame is ever
+    /// accepted twice (the host's checker). Drain it after `handle_persisted`.
+    pub fn poll_released(&mut self) -> Option<(RobotId, u32)> {
+        self.released.pop()
     }
 
     fn open_and_handle(&mut self, now: Instant, from: RobotId, frame: &[u8]) -> Result<(), RxError> {

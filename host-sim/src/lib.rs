@@ -7,6 +7,7 @@
 //! over `dt` with the command held. Everything is driven by one seed; nothing
 //! depends on the wall clock, hash order or threads.
 
+pub mod adversary;
 pub mod checker;
 pub mod compare;
 pub mod dst;

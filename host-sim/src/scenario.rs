@@ -233,6 +233,14 @@ impl Default for SecuritySection {
     }
 }
 
+/// `[adversary]`: an attacker on the radio without the key (`host_sim::adversary`).
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct AdversarySection {
+    /// Attempts per second across the swarm; 0: no attacker.
+    pub rate_hz: f64,
+}
+
 /// Where a scenario's key came from.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum KeySource {
@@ -272,6 +280,8 @@ pub struct ScenarioFile {
     pub exchange: ExchangeSection,
     /// `[security]`.
     pub security: SecuritySection,
+    /// `[adversary]`.
+    pub adversary: AdversarySection,
 }
 
 impl Default for SwarmSection {
@@ -394,6 +404,8 @@ pub struct Scenario {
     pub exchange: Exchange,
     /// The swarm key every robot is configured with.
     pub security: Security,
+    /// Attacker attempts per second (0: none; in-process transport only).
+    pub adversary_rate_hz: f64,
     /// Warnings found while validating (e.g. Assumption 1).
     pub warnings: Vec<String>,
 }
@@ -492,6 +504,13 @@ impl Scenario {
             coarse_convergence_tolerance_m: f.sim.coarse_convergence_tolerance_m,
             exchange: exchange(&f.exchange)?,
             security: security(&f.security, s.seed, dir)?,
+            adversary_rate_hz: {
+                let r = f.adversary.rate_hz;
+                if !r.is_finite() || !(0.0..=10_000.0).contains(&r) {
+                    return Err(err("adversary.rate_hz", format!("must be a number from 0 to 10000, got {r}")));
+                }
+                r
+            },
             warnings,
         })
     }

@@ -9,6 +9,7 @@
 //! Sensing for all robots happens before any robot moves, so the id order
 //! cannot favour anyone.
 
+use crate::adversary::{Adversary, AdversaryTally, Attack, frame_id};
 use crate::checker::{self, Violation};
 use crate::flash::Flash;
 use crate::metrics::{Figures, Metrics};
@@ -25,7 +26,7 @@ use protocol::{GoalId, Instant, RobotId};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::{self, Write};
 
 mod remote;
@@ -94,6 +95,11 @@ pub struct ExchangeStats {
     pub stale_position_increases: u64,
     /// Longest time any robot's flash said it was prepared (in doubt).
     pub max_in_doubt_s: f64,
+    /// Frames a robot's link accepted that it had accepted before (across
+    /// reboots) or that no member sealed: must be 0.
+    pub replays_accepted: u64,
+    /// What the attacker tried, and what got through (must be nothing).
+    pub adversary: Option<AdversaryTally>,
     /// Frames the protocol rejected (malformed, misaddressed, ...) after
     /// the link accepted them.
     pub frames_rejected: u64,
@@ -272,6 +278,11 @@ pub struct World {
     /// Reads frames on the air with the swarm key, for the checker only
     /// (no replay window; the robots use their own `Opener`).
     monitor: Monitor,
+    /// The attacker on the radio, if any (in-process transport only).
+    adversary: Option<Adversary>,
+    /// (receiver, sender, counter) of every frame a robot's link accepted,
+    /// over all boots: the at-most-once checker.
+    accepted_frames: BTreeSet<(u16, u16, u32)>,
     /// What each robot's flash holds, decoded after every write.
     records: Vec<Option<DurableRecord>>,
     /// Since when each robot's durable record has said "prepared in T".
@@ -424,6 +435,15 @@ impl World {
             formation,
             flash,
             monitor: Monitor::new(scenario.security.key.swarm_id(), scenario.security.key.key()),
+            adversary: (scenario.adversary_rate_hz > 0.0).then(|| {
+                Adversary::new(
+                    scenario.seed,
+                    scenario.adversary_rate_hz,
+                    n as u16,
+                    scenario.security.key.swarm_id(),
+                )
+            }),
+            accepted_frames: BTreeSet::new(),
             records,
             in_doubt_since: vec![None; n],
             network: Network::new(scenario.exchange.net, scenario.seed),
@@ -554,6 +574,16 @@ impl World {
     /// The calls recorded so far by [`World::tap`].
     pub fn tapped(&self) -> &[TapEvent] {
         self.tap.as_ref().map_or(&[], |(_, log)| log.as_slice())
+    }
+
+    /// What the attacker tried and achieved so far, if there is one.
+    pub fn adversary_tally(&self) -> Option<&AdversaryTally> {
+        self.adversary.as_ref().map(|a| &a.tally)
+    }
+
+    /// Installs (or removes) the attacker on the radio.
+    pub fn set_adversary(&mut self, adversary: Option<Adversary>) {
+        self.adversary = adversary;
     }
 
     /// What the exchange did so far.
@@ -724,6 +754,9 @@ impl World {
     /// after round, until nothing is left for this instant. With zero latency a
     /// whole exchange completes within the tick.
     fn exchange_rounds(&mut self, now: Instant, t_s: f64) {
+        // The attacker transmits once per tick, after the first drain.
+        let dt_s = self.scenario.dt.micros as f64 * 1e-6;
+        let mut attacks = self.adversary.as_mut().map(|a| a.tick(dt_s)).unwrap_or_default();
         for round in 0..MAX_ROUNDS_PER_TICK {
             let mut busy = false;
             for i in 0..self.robots.len() {
@@ -732,44 +765,102 @@ impl World {
                 }
             }
             let due = self.network.take_due(now);
-            if due.is_empty() && !busy {
+            if due.is_empty() && !busy && attacks.is_empty() {
                 return;
             }
             for p in due {
-                let mut plain = [0u8; MAX_SEALED];
-                if let Ok((_, frame)) = self.monitor.open(&p.bytes, &mut plain)
-                    && let Ok((
-                        _,
-                        Message::Vote {
-                            txn,
-                            vote: Vote::Yes { position_m, .. },
-                        },
-                    )) = wire::decode(frame)
-                {
-                    // The decider decides on the first Yes it receives; later
-                    // copies (re-sent with a newer position) are duplicates to it.
-                    self.votes.entry((txn.proposer.0, txn.seq)).or_insert(position_m);
-                }
-                if let Some((k, log)) = &mut self.tap
-                    && *k == p.to.index()
-                {
-                    log.push(TapEvent::Frame {
-                        now,
-                        from: p.from,
-                        bytes: p.bytes.clone(),
-                    });
-                }
-                let Some(r) = self.robots.get_mut(p.to.index()) else {
-                    continue;
-                };
-                let result = r.handle_frame(now, p.from, &p.bytes);
-                self.exchange.link.count(&result);
-                if let Err(RxError::Frame(_)) = result {
-                    self.exchange.frames_rejected += 1;
+                self.read_vote(&p.bytes);
+                self.deliver(now, p.from, p.to, &p.bytes, None);
+            }
+            for a in std::mem::take(&mut attacks) {
+                if self.alive.get(a.to.index()).copied().unwrap_or(false) {
+                    self.deliver(now, a.from, a.to, &a.bytes, Some(a.attack));
                 }
             }
             if round + 1 == MAX_ROUNDS_PER_TICK {
                 self.exchange.round_limit_hits += 1;
+            }
+        }
+    }
+
+    /// The checker reads the position a Vote::Yes carries off the wire,
+    /// through the key-holding monitor (not from the robots).
+    fn read_vote(&mut self, bytes: &[u8]) {
+        let mut plain = [0u8; MAX_SEALED];
+        if let Ok((_, frame)) = self.monitor.open(bytes, &mut plain)
+            && let Ok((
+                _,
+                Message::Vote {
+                    txn,
+                    vote: Vote::Yes { position_m, .. },
+                },
+            )) = wire::decode(frame)
+        {
+            // The decider decides on the first Yes it receives; later
+            // copies (re-sent with a newer position) are duplicates to it.
+            self.votes.entry((txn.proposer.0, txn.seq)).or_insert(position_m);
+        }
+    }
+
+    /// One frame into robot `to`'s receiver, from the radio (`attack` None)
+    /// or from the attacker; judged by the link checker.
+    fn deliver(&mut self, now: Instant, from: RobotId, to: RobotId, bytes: &[u8], attack: Option<Attack>) {
+        if let Some((k, log)) = &mut self.tap
+            && *k == to.index()
+        {
+            log.push(TapEvent::Frame {
+                now,
+                from,
+                bytes: bytes.to_vec(),
+            });
+        }
+        let Some(r) = self.robots.get_mut(to.index()) else {
+            return;
+        };
+        let result = r.handle_frame(now, from, bytes);
+        self.exchange.link.count(&result);
+        if let Err(RxError::Frame(_)) = result {
+            self.exchange.frames_rejected += 1;
+        }
+        if matches!(result, Err(RxError::Auth(_))) {
+            return;
+        }
+        // The link accepted it.
+        let id = frame_id(to, bytes);
+        let first = id.is_some_and(|id| self.accepted_frames.insert(id));
+        if !first {
+            self.exchange.replays_accepted += 1;
+            self.note_violation(format!(
+                "t = {now}: robot {} accepted a frame it had accepted before (or no authenticated frame), from {}{}",
+                to.0,
+                from.0,
+                attack.map_or(String::new(), |a| format!(" (attacker, {a:?})"))
+            ));
+        }
+        if attack.is_some()
+            && let Some(adv) = self.adversary.as_mut()
+        {
+            let mut plain = [0u8; MAX_SEALED];
+            // A tag that verifies under the swarm key: a member sealed it.
+            let genuine = self.monitor.open(bytes, &mut plain).is_ok();
+            if first && genuine {
+                adv.tally.late_deliveries += 1;
+            } else {
+                adv.tally.successes += 1;
+            }
+        }
+    }
+
+    /// Held frames a robot's link accepted when their mark became durable:
+    /// into the same at-most-once check.
+    fn note_released(&mut self, i: usize, now: Instant) {
+        while let Some((from, counter)) = self.robots[i].poll_released() {
+            if !self.accepted_frames.insert((i as u16, from.0, counter)) {
+                self.exchange.replays_accepted += 1;
+                self.note_violation(format!(
+                    "t = {now}: robot {i} accepted frame {counter} of robot {} a second time",
+                    from.0
+                ));
             }
         }
     }
@@ -804,6 +895,7 @@ impl World {
                 return true;
             }
             self.robots[i].handle_persisted(token);
+            self.note_released(i, now);
             did = true;
         }
         let mut buf = [0u8; MAX_FRAME];
@@ -812,8 +904,11 @@ impl World {
                 let p = &self.plants[i];
                 ((p.x_m - q.x_m).powi(2) + (p.y_m - q.y_m).powi(2)).sqrt()
             });
-            self.network
-                .send(now, RobotId(i as u16), to, &buf[..len.min(MAX_FRAME)], d);
+            let frame = &buf[..len.min(MAX_FRAME)];
+            if let Some(a) = self.adversary.as_mut() {
+                a.hear(RobotId(i as u16), to, frame);
+            }
+            self.network.send(now, RobotId(i as u16), to, frame, d);
             did = true;
         }
         while let Some(ev) = self.robots[i].poll_event() {
@@ -988,7 +1083,10 @@ impl World {
             steps,
             sim_time_s: t_end,
             figures: self.metrics.figures(t_end),
-            exchange: self.exchange.clone(),
+            exchange: ExchangeStats {
+                adversary: self.adversary_tally().cloned(),
+                ..self.exchange.clone()
+            },
             net: *self.network.stats(),
             transport: self.remote.take().map(|r| r.finish(t_end)),
         })
