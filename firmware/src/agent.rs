@@ -33,17 +33,18 @@
 //! (ChaCha20-Poly1305 under the swarm key of the robot's configuration), so
 //! the radio carries `protocol::auth` envelopes, never plaintext; the
 //! protocol only sees frames a swarm member sent, each at most once. The link
-//! has two durable records of its own besides the swap record, and
-//! [`Robot::poll_persist`] hands out all three as a [`Persist`].
+//! has one durable record of its own besides the swap record (the sealer's
+//! epoch, written once per boot), and [`Robot::poll_persist`] hands out both
+//! as a [`Persist`]. Replay windows live in RAM: a reboot starts a new epoch,
+//! under which no frame sealed earlier verifies.
 
 use crate::controller::{Controller, Output};
-use crate::link::{LinkRecords, SwarmKey};
+use crate::link::SwarmKey;
 use crate::params::{ControlParams, ParamError, Platform};
 use crate::types::{LeaderState, Point, Pose, Reference, Sensors};
 use heapless::Vec;
 use protocol::auth::{
-    AuthCounters, MAX_PLAINTEXT, MAX_SEALED, OpenError, Opener, OpenerRecord, SEALER_RECORD_LEN, SealCounters, Sealer,
-    SealerRecord,
+    AuthCounters, MAX_PLAINTEXT, MAX_SEALED, OpenError, Opener, SEALER_RECORD_LEN, SealCounters, Sealer, SealerRecord,
 };
 use protocol::record::{DurableRecord, RECORD_MAX};
 use protocol::swap::{Event, FrameError, GoalPositions, Swap, SwapConfig, View};
@@ -151,22 +152,21 @@ pub struct Schedule {
 }
 
 /// Everything a robot reads back from flash at boot.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct BootRecords<const GOALS: usize> {
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BootRecords {
     /// The goal exchange's record (owned goal, transaction state).
     pub swap: DurableRecord,
-    /// The authenticated link's records.
-    pub link: LinkRecords<GOALS>,
+    /// The authenticated link's counter reservation (its epoch).
+    pub sealer: SealerRecord,
 }
 
-impl<const GOALS: usize> BootRecords<GOALS> {
-    /// The records of a robot that never ran: it owns `goal`, and its
-    /// peers are the other ids of `0..roster`.
-    pub fn fresh(id: RobotId, goal: GoalId, roster: u16) -> Result<Self, AgentError> {
-        Ok(BootRecords {
+impl BootRecords {
+    /// The records of a robot that never ran: it owns `goal`.
+    pub fn fresh(goal: GoalId) -> Self {
+        BootRecords {
             swap: DurableRecord::new(goal),
-            link: LinkRecords::fresh(id, roster).map_err(|_| AgentError::TooManyPeers)?,
-        })
+            sealer: SealerRecord::FRESH,
+        }
     }
 }
 
@@ -178,40 +178,34 @@ pub enum RecordKind {
     Swap,
     /// [`SealerRecord`].
     Sealer,
-    /// [`OpenerRecord`].
-    Opener,
 }
 
 /// A record to write to flash; report it with [`Robot::handle_persisted`]
 /// and its [`PersistToken`] once it is durable.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum Persist<const GOALS: usize> {
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Persist {
     /// The goal exchange's record.
     Swap(DurableRecord),
     /// The sealer's counter reservation.
     Sealer(SealerRecord),
-    /// The opener's replay marks.
-    Opener(OpenerRecord<GOALS>),
 }
 
-impl<const GOALS: usize> Persist<GOALS> {
-    /// Hands the record's encoding (the bytes flash must hold; each kind
-    /// carries its own version byte and CRC-32) to `out`, piece by piece.
-    pub fn emit(&self, out: &mut impl FnMut(&[u8])) -> Result<(), EncodeError> {
+/// Largest encoded [`Persist`].
+pub const PERSIST_MAX: usize = if RECORD_MAX > SEALER_RECORD_LEN {
+    RECORD_MAX
+} else {
+    SEALER_RECORD_LEN
+};
+
+impl Persist {
+    /// The record's encoding (the bytes flash must hold; each kind carries
+    /// its own version byte and CRC-32) into `buf` (use a `[u8; PERSIST_MAX]`);
+    /// returns the length.
+    pub fn encode(&self, buf: &mut [u8]) -> Result<usize, EncodeError> {
         match self {
-            Persist::Swap(r) => {
-                let mut buf = [0u8; RECORD_MAX];
-                let n = r.encode(&mut buf)?;
-                out(buf.get(..n).ok_or(EncodeError::BufferTooSmall)?);
-            }
-            Persist::Sealer(r) => {
-                let mut buf = [0u8; SEALER_RECORD_LEN];
-                let n = r.encode(&mut buf)?;
-                out(buf.get(..n).ok_or(EncodeError::BufferTooSmall)?);
-            }
-            Persist::Opener(r) => r.emit(out)?,
+            Persist::Swap(r) => r.encode(buf),
+            Persist::Sealer(r) => r.encode(buf),
         }
-        Ok(())
     }
 
     /// Which record this is.
@@ -219,7 +213,6 @@ impl<const GOALS: usize> Persist<GOALS> {
         match self {
             Persist::Swap(_) => RecordKind::Swap,
             Persist::Sealer(_) => RecordKind::Sealer,
-            Persist::Opener(_) => RecordKind::Opener,
         }
     }
 }
@@ -231,18 +224,6 @@ pub struct PersistToken {
     pub kind: RecordKind,
     /// The token of that record's state machine.
     pub token: u32,
-}
-
-/// Frames held for the opener's durable mark at most (see `Robot::held`).
-pub const HELD_FRAMES: usize = 4;
-
-/// A received frame waiting for the opener's raised mark to be durable.
-#[derive(Clone, Debug)]
-struct Held {
-    now: Instant,
-    from: RobotId,
-    len: u8,
-    frame: [u8; MAX_SEALED],
 }
 
 /// Why a received frame changed nothing but a counter.
@@ -275,15 +256,6 @@ pub struct Robot<const GOALS: usize> {
     /// Frames the protocol produced that could not be sealed (lost; the
     /// protocol retransmits).
     seal_failures: u32,
-    /// Authentic frames that arrived above the opener's durable mark, held
-    /// until the raised mark is durable (`handle_persisted`), with their
-    /// arrival time: without this hold every such frame would be lost.
-    held: Vec<Held, HELD_FRAMES>,
-    /// Frames that found `held` full (lost; the protocol retransmits).
-    held_overflows: u32,
-    /// Held frames the link accepted on release: (sender, counter), for
-    /// [`Robot::poll_released`].
-    released: Vec<(RobotId, u32), HELD_FRAMES>,
     formation: Formation<GOALS>,
     schedule: Schedule,
     next_attempt: Instant,
@@ -305,11 +277,11 @@ impl<const GOALS: usize> Robot<GOALS> {
         schedule: Schedule,
         swap_config: SwapConfig,
         key: &SwarmKey,
-        records: BootRecords<GOALS>,
+        records: BootRecords,
         now: Instant,
     ) -> Result<Self, AgentError> {
         let controller = Controller::new(params, platform).map_err(AgentError::Param)?;
-        let BootRecords { swap: record, link } = records;
+        let BootRecords { swap: record, sealer } = records;
         if record.goal.index() >= formation.len() {
             return Err(AgentError::GoalOutOfRange);
         }
@@ -326,12 +298,16 @@ impl<const GOALS: usize> Robot<GOALS> {
             id,
             controller,
             swap: Swap::new(id, swap_config, record, now),
-            sealer: Sealer::new(key.swarm_id(), id, key.key(), link.sealer),
-            opener: Opener::new(key.swarm_id(), id, key.key(), link.opener),
+            sealer: Sealer::new(key.swarm_id(), id, key.key(), sealer),
+            // Every other id of the roster is a peer.
+            opener: Opener::new(
+                key.swarm_id(),
+                id,
+                key.key(),
+                (0..schedule.roster).map(RobotId).filter(|&p| p != id),
+            )
+            .map_err(|_| AgentError::TooManyPeers)?,
             seal_failures: 0,
-            held: Vec::new(),
-            held_overflows: 0,
-            released: Vec::new(),
             formation,
             schedule,
             next_attempt: now + Duration::from_micros(offset_us),
@@ -407,69 +383,24 @@ impl<const GOALS: usize> Robot<GOALS> {
         self.seal_failures
     }
 
+    /// This robot's link epoch, once durable (see `protocol::auth`).
+    pub fn link_epoch(&self) -> Option<u16> {
+        self.sealer.epoch()
+    }
+
     /// Step 2: one received frame, as it came off the air. It is opened by
-    /// the link first; a rejected frame changes nothing but a counter (or,
-    /// for [`OpenError::NeedPersist`], a record handed to `poll_persist`).
-    ///
-    /// A frame refused only because its counter is above the opener's
-    /// durable mark is held (up to [`HELD_FRAMES`]) and handled once the
-    /// raised mark is reported durable, as if at its arrival `now`.
+    /// the link first; a rejected frame changes nothing but a counter (and,
+    /// when its tag fails, a notice due to its sender). A notice (an empty
+    /// authenticated frame) teaches the link the sender's epoch and ends there.
     pub fn handle_frame(&mut self, now: Instant, from: RobotId, frame: &[u8]) -> Result<(), RxError> {
-        let result = self.open_and_handle(now, from, frame);
-        if let Err(RxError::Auth(OpenError::NeedPersist)) = result {
-            self.hold(now, from, frame);
-        }
-        result
-    }
-
-    /// Frames that arrived when the hold for the opener's mark was full.
-    pub fn held_overflows(&self) -> u32 {
-        self.held_overflows
-    }
-
-    fn hold(&mut self, now: Instant, from: RobotId, frame: &[u8]) {
-        let mut held = Held {
-            now,
-            from,
-            len: 0,
-            frame: [0; MAX_SEALED],
-        };
-        let (Some(slot), Ok(len)) = (held.frame.get_mut(..frame.len()), u8::try_from(frame.len())) else {
-            return;
-        };
-        slot.copy_from_slice(frame);
-        held.len = len;
-        if self.held.push(held).is_err() {
-            self.held_overflows = self.held_overflows.saturating_add(1);
-        }
-    }
-
-    /// Handles the held frames again, oldest first; a frame still above
-    /// the mark (its raise is not durable yet) is held again.
-    fn release_held(&mut self) {
-        let held = core::mem::take(&mut self.held);
-        for h in &held {
-            if let Some(frame) = h.frame.get(..usize::from(h.len)) {
-                let result = self.handle_frame(h.now, h.from, frame);
-                let passed = !matches!(result, Err(RxError::Auth(_)));
-                if let (true, Some(env)) = (passed, protocol::auth::Envelope::parse(frame)) {
-                    // At most HELD_FRAMES are released per call, so this fits.
-                    let _ = self.released.push((env.from, env.counter));
-                }
-            }
-        }
-    }
-
-    /// A held frame the link accepted when its mark became durable, as
-    /// (sender, counter): for an observer that checks no frame is ever
-    /// accepted twice (the host's checker). Drain it after `handle_persisted`.
-    pub fn poll_released(&mut self) -> Option<(RobotId, u32)> {
-        self.released.pop()
-    }
-
-    fn open_and_handle(&mut self, now: Instant, from: RobotId, frame: &[u8]) -> Result<(), RxError> {
         let mut plain = [0u8; MAX_SEALED];
-        let plaintext = self.opener.open(from, frame, &mut plain).map_err(RxError::Auth)?;
+        let plaintext = self
+            .opener
+            .open(from, frame, self.sealer.epoch(), &mut plain)
+            .map_err(RxError::Auth)?;
+        if plaintext.is_empty() {
+            return Ok(());
+        }
         let goals = GoalsAt {
             formation: &self.formation,
             leader: self.leader,
@@ -483,15 +414,12 @@ impl<const GOALS: usize> Robot<GOALS> {
 
     /// The next record to write to flash, with its token: the swap record
     /// first, then the link's.
-    pub fn poll_persist(&mut self) -> Option<(PersistToken, Persist<GOALS>)> {
+    pub fn poll_persist(&mut self) -> Option<(PersistToken, Persist)> {
         if let Some((token, r)) = self.swap.poll_persist() {
             return Some((token_of(RecordKind::Swap, token), Persist::Swap(r)));
         }
-        if let Some((token, r)) = self.sealer.poll_persist() {
-            return Some((token_of(RecordKind::Sealer, token), Persist::Sealer(r)));
-        }
-        let (token, r) = self.opener.poll_persist()?;
-        Some((token_of(RecordKind::Opener, token), Persist::Opener(r)))
+        let (token, r) = self.sealer.poll_persist()?;
+        Some((token_of(RecordKind::Sealer, token), Persist::Sealer(r)))
     }
 
     /// The record handed out with this token is durable.
@@ -499,26 +427,30 @@ impl<const GOALS: usize> Robot<GOALS> {
         match token.kind {
             RecordKind::Swap => self.swap.handle_persisted(token.token),
             RecordKind::Sealer => self.sealer.handle_persisted(token.token),
-            RecordKind::Opener => {
-                self.opener.handle_persisted(token.token);
-                self.release_held();
-            }
         }
     }
 
     /// The next frame to send, sealed: (receiver, length written into `buf`,
-    /// at most [`MAX_SEALED`] bytes). `None` also while the sealer has no
-    /// durable counter left: the protocol's frames then wait, not lost, until
-    /// the reservation from `poll_persist` is reported durable.
+    /// at most [`MAX_SEALED`] bytes). Notices go first. `None` also while the
+    /// sealer has no durable counter left: the protocol's frames then wait,
+    /// not lost, until the reservation from `poll_persist` is reported durable.
     pub fn poll_transmit(&mut self, now: Instant, buf: &mut [u8]) -> Option<(RobotId, usize)> {
         if !self.sealer.is_ready() {
             return None;
         }
+        if let Some(peer) = self.opener.take_notice(now.micros) {
+            return self.seal(peer, &[], buf);
+        }
         let mut plain = [0u8; MAX_PLAINTEXT];
         let (to, len) = self.swap.poll_transmit(now, &mut plain)?;
-        match plain.get(..len).map(|p| self.sealer.seal(to, p, buf)) {
-            Some(Ok(sealed)) => Some((to, sealed)),
-            _ => {
+        self.seal(to, plain.get(..len)?, buf)
+    }
+
+    /// Seals for `to`'s epoch as last heard from it.
+    fn seal(&mut self, to: RobotId, plaintext: &[u8], buf: &mut [u8]) -> Option<(RobotId, usize)> {
+        match self.sealer.seal(to, self.opener.peer_epoch(to), plaintext, buf) {
+            Ok(sealed) => Some((to, sealed)),
+            Err(_) => {
                 // A buffer too small or exhausted counters: the frame is
                 // lost like one the radio dropped, and the protocol retransmits.
                 self.seal_failures = self.seal_failures.saturating_add(1);
@@ -590,7 +522,7 @@ mod tests {
             schedule,
             SwapConfig::DEFAULT,
             &KEY,
-            BootRecords::fresh(RobotId(id), GoalId(goal), 2).unwrap(),
+            BootRecords::fresh(GoalId(goal)),
             Instant::ZERO,
         )
         .unwrap()
@@ -680,7 +612,7 @@ mod tests {
             schedule,
             SwapConfig::DEFAULT,
             &KEY,
-            BootRecords::fresh(RobotId(0), GoalId(5), 2).unwrap(),
+            BootRecords::fresh(GoalId(5)),
             Instant::ZERO,
         );
         assert_eq!(r.unwrap_err(), AgentError::GoalOutOfRange);
@@ -839,7 +771,7 @@ mod tests {
             schedule,
             SwapConfig::DEFAULT,
             &SwarmKey::new(0x5A, [0x43; 32]),
-            BootRecords::fresh(RobotId(1), GoalId(1), 2).unwrap(),
+            BootRecords::fresh(GoalId(1)),
             Instant::ZERO,
         )
         .unwrap();
@@ -885,14 +817,73 @@ mod tests {
     }
 
     #[test]
-    fn test_fresh_records_refuse_a_roster_over_capacity() {
-        assert_eq!(
-            BootRecords::<2>::fresh(RobotId(0), GoalId(0), 4).unwrap_err(),
-            AgentError::TooManyPeers
+    fn test_a_roster_over_capacity_is_refused() {
+        let schedule = Schedule {
+            enabled: true,
+            period: Duration::from_millis(100),
+            roster: 10,
+            seed: 1,
+        };
+        let r = Robot::<8>::new(
+            RobotId(0),
+            ControlParams::paper(),
+            Platform::paper(true),
+            formation(),
+            schedule,
+            SwapConfig::DEFAULT,
+            &KEY,
+            BootRecords::fresh(GoalId(0)),
+            Instant::ZERO,
         );
-        let r = BootRecords::<3>::fresh(RobotId(1), GoalId(0), 4).unwrap();
-        let ids: std::vec::Vec<u16> = r.link.opener.peers.iter().map(|p| p.id.0).collect();
-        assert_eq!(ids, [0, 2, 3]);
+        assert_eq!(r.unwrap_err(), AgentError::TooManyPeers);
+    }
+
+    #[test]
+    fn test_a_rebooted_robot_is_reached_again_after_one_notice() {
+        let (mut a, mut b) = (robot(0, 0, true), robot(1, 1, true));
+        swap_once(&mut a, &mut b);
+        assert_eq!((a.owned_goal(), b.owned_goal()), (GoalId(1), GoalId(0)));
+        // B reboots from its flash: new epoch, empty replay windows.
+        let schedule = Schedule {
+            enabled: true,
+            period: Duration::from_millis(100),
+            roster: 2,
+            seed: 7,
+        };
+        let records = BootRecords {
+            swap: *b.swap().record(),
+            sealer: protocol::auth::SealerRecord {
+                reserved: protocol::auth::EPOCH_LEN,
+            },
+        };
+        let mut b = Robot::new(
+            RobotId(1),
+            ControlParams::paper(),
+            Platform::paper(true),
+            formation(),
+            schedule,
+            SwapConfig::DEFAULT,
+            &KEY,
+            records,
+            Instant::from_millis(1000),
+        )
+        .unwrap();
+        // Robot 0 now stands on goal 0 and robot 1 on goal 1: a swap helps again.
+        let leader = LeaderState::default();
+        let mut swapped = None;
+        for k in 100..200u64 {
+            let now = Instant::from_millis(10 * k);
+            a.begin_tick(now, &pose(0.0), &leader);
+            b.begin_tick(now, &pose(3.0), &leader);
+            settle(&mut a, &mut b, now);
+            if a.owned_goal() == GoalId(0) && swapped.is_none() {
+                swapped = Some(k);
+            }
+        }
+        assert_eq!(b.link_epoch(), Some(1));
+        assert!(b.auth_counters().notices_sent >= 1, "{:?}", b.auth_counters());
+        assert!(swapped.is_some(), "never swapped after the reboot");
+        assert_eq!((a.owned_goal(), b.owned_goal()), (GoalId(0), GoalId(1)));
     }
 
     #[test]

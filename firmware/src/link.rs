@@ -4,16 +4,13 @@
 //! Every frame the goal exchange sends is sealed by [`protocol::auth::Sealer`]
 //! (ChaCha20-Poly1305 under the swarm's key, a per-sender counter that never
 //! repeats) and every frame received is opened by [`protocol::auth::Opener`]
-//! (tag, swarm, receiver, known sender, per-peer replay window that survives
-//! a reboot) before [`protocol::swap::Swap`] sees a byte of it. `Swap` itself
+//! (tag under this robot's current epoch, swarm, receiver, known sender,
+//! per-peer replay window; a reboot starts a new epoch) before [`protocol::swap::Swap`] sees a byte of it. `Swap` itself
 //! is unchanged: it only ever handles plaintext a swarm member sent, at most
 //! once.
 //!
 //! The key comes from the robot's configuration ([`SwarmKey::new`]); no key is
 //! compiled into the firmware, and `Debug` never prints it.
-
-use protocol::RobotId;
-use protocol::auth::{OpenerRecord, SealerRecord, TooManyPeers};
 
 /// The swarm's identity and shared 256-bit key, from configuration.
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -47,25 +44,5 @@ impl core::fmt::Debug for SwarmKey {
             .field("swarm_id", &self.swarm_id)
             .field("key", &"<redacted>")
             .finish()
-    }
-}
-
-/// The link's two durable records, as read back from flash at boot.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct LinkRecords<const PEERS: usize> {
-    /// The sealer's counter reservation.
-    pub sealer: SealerRecord,
-    /// The opener's per-peer replay marks.
-    pub opener: OpenerRecord<PEERS>,
-}
-
-impl<const PEERS: usize> LinkRecords<PEERS> {
-    /// The records of a robot that never used its radio: robot `me` of a
-    /// swarm whose ids are `0..roster`, so its peers are every other id.
-    pub fn fresh(me: RobotId, roster: u16) -> Result<Self, TooManyPeers> {
-        Ok(LinkRecords {
-            sealer: SealerRecord::FRESH,
-            opener: OpenerRecord::new((0..roster).map(RobotId).filter(|&id| id != me))?,
-        })
     }
 }

@@ -24,7 +24,6 @@
 //!         security  swarm:u16 key:[u8; 32]                 (the robot's configured key)
 //!         boot      now_us:u64 record_len:u8 record:[u8]   (DurableRecord::encode)
 //!                   sealer_len:u8 sealer:[u8]              (SealerRecord::encode)
-//!                   opener_len:u16 opener:[u8]             (OpenerRecord::encode)
 //!         goals     count:u16 (x:f32 y:f32)*count          (displacements d_m, eq. 29)
 //! events  tag:u8 ...
 //!         1 BeginTick  now_us:u64 pose(x y θ):f32 leader(x y θ v ω):f32
@@ -38,12 +37,12 @@
 //! it carries the (simulation's) swarm key; the firmware never holds one of
 //! its own. Frames on a tape are sealed, exactly as they were on the air.
 
-use crate::agent::{AgentError, BootRecords, Formation, Persist, Robot, Schedule};
+use crate::agent::{AgentError, BootRecords, Formation, PERSIST_MAX, Persist, Robot, Schedule};
 use crate::controller::{Fault, Output};
-use crate::link::{LinkRecords, SwarmKey};
+use crate::link::SwarmKey;
 use crate::params::{ControlParams, Platform};
 use crate::types::{LeaderState, Point, Pose, Sensors};
-use protocol::auth::{OpenerRecord, SEALER_RECORD_LEN, SealerRecord};
+use protocol::auth::{SEALER_RECORD_LEN, SealerRecord};
 use protocol::record::{DurableRecord, RECORD_MAX};
 use protocol::swap::{AbortReason, Event, Role, SwapConfig};
 use protocol::wire::{MAX_FRAME, TxnId};
@@ -53,8 +52,13 @@ use protocol::{Duration, GoalId, Instant, RobotId};
 pub const TAPE_MAGIC: [u8; 4] = *b"KWTP";
 /// Version byte after the magic. Bump it on any incompatible change.
 pub const TAPE_VERSION: u8 = 2;
-/// Largest encoded [`OutRecord`]: a transmitted frame, tag + to + len + bytes.
-pub const OUT_RECORD_MAX: usize = 1 + 2 + 1 + MAX_FRAME;
+/// Largest encoded [`OutRecord`]: a transmitted frame (tag, to, len, bytes)
+/// or a persisted record (tag, kind, token, len, bytes), whichever is longer.
+pub const OUT_RECORD_MAX: usize = if 1 + 2 + 1 + MAX_FRAME > 1 + 1 + 4 + 1 + PERSIST_MAX {
+    1 + 2 + 1 + MAX_FRAME
+} else {
+    1 + 1 + 4 + 1 + PERSIST_MAX
+};
 /// Bound on each drain loop (records, frames, events) for one drain. The
 /// protocol's queues are far smaller; hitting it means the agent misbehaves.
 pub const DRAIN_LIMIT: usize = 64;
@@ -205,9 +209,6 @@ pub struct Header<'a> {
     pub record: DurableRecord,
     /// The sealer record it booted from.
     pub sealer: SealerRecord,
-    /// The opener record it booted from, encoded (decoded at boot, for the
-    /// agent's capacity).
-    opener: &'a [u8],
     /// The goal displacements, `count × (x, y)` as raw bytes.
     goals: &'a [u8],
 }
@@ -248,10 +249,7 @@ impl Header<'_> {
     pub fn boot<const GOALS: usize>(&self) -> Result<Robot<GOALS>, TapeError> {
         let records = BootRecords {
             swap: self.record,
-            link: LinkRecords {
-                sealer: self.sealer,
-                opener: OpenerRecord::decode(self.opener).map_err(|_| TapeError::BadRecord)?,
-            },
+            sealer: self.sealer,
         };
         Robot::new(
             self.robot,
@@ -403,8 +401,6 @@ impl<'a> Tape<'a> {
         let record = DurableRecord::decode(c.take(record_len)?).map_err(|_| TapeError::BadRecord)?;
         let sealer_len = c.u8()? as usize;
         let sealer = SealerRecord::decode(c.take(sealer_len)?).map_err(|_| TapeError::BadRecord)?;
-        let opener_len = c.u16()? as usize;
-        let opener = c.take(opener_len)?;
         let count = c.u16()? as usize;
         let goals = c.take(count * 8)?;
         Ok(Tape {
@@ -418,7 +414,6 @@ impl<'a> Tape<'a> {
                 boot,
                 record,
                 sealer,
-                opener,
                 goals,
             },
             events: c,
@@ -515,7 +510,7 @@ pub mod write {
 
     /// The header. `goals` are the displacements d_m; `records` what the robot boots from.
     #[allow(clippy::too_many_arguments)]
-    pub fn header<const PEERS: usize>(
+    pub fn header(
         out: &mut impl Emit,
         robot: RobotId,
         schedule: &Schedule,
@@ -524,7 +519,7 @@ pub mod write {
         swap: &SwapConfig,
         key: &SwarmKey,
         boot: Instant,
-        records: &BootRecords<PEERS>,
+        records: &BootRecords,
         goals: &[Point],
     ) -> Result<(), TapeError> {
         out.emit(&TAPE_MAGIC);
@@ -565,13 +560,9 @@ pub mod write {
         out.emit(&[n as u8]);
         out.emit(buf.get(..n).ok_or(TapeError::BadRecord)?);
         let mut buf = [0u8; SEALER_RECORD_LEN];
-        let n = records.link.sealer.encode(&mut buf).map_err(|_| TapeError::BadRecord)?;
+        let n = records.sealer.encode(&mut buf).map_err(|_| TapeError::BadRecord)?;
         out.emit(&[n as u8]);
         out.emit(buf.get(..n).ok_or(TapeError::BadRecord)?);
-        let opener = &records.link.opener;
-        let n = u16::try_from(opener.encoded_len()).map_err(|_| TapeError::BadRecord)?;
-        out.emit(&n.to_le_bytes());
-        opener.emit(&mut |b| out.emit(b)).map_err(|_| TapeError::BadRecord)?;
         let count = u16::try_from(goals.len()).map_err(|_| TapeError::TooLong { at: 0 })?;
         out.emit(&count.to_le_bytes());
         for g in goals {
@@ -659,17 +650,14 @@ pub enum OutRecord<'a> {
         /// Accepted.
         accepted: bool,
     },
-    /// A record to persist: which, its token, and its encoding (`Persist::emit`)
-    /// as length and [`Digest`] (an opener record can be hundreds of bytes).
+    /// A record to persist, as `Persist::encode` writes it.
     Persist {
-        /// 0 swap, 1 sealer, 2 opener.
+        /// 0 swap, 1 sealer.
         kind: u8,
         /// Its token.
         token: u32,
-        /// Bytes of the encoding.
-        len: u16,
-        /// [`Digest`] of the encoding.
-        digest: u64,
+        /// The encoded record.
+        bytes: &'a [u8],
     },
     /// A frame sent.
     Transmit {
@@ -712,11 +700,10 @@ fn fault_code(f: Option<Fault>) -> u8 {
     }
 }
 
-fn kind_code<const GOALS: usize>(p: &Persist<GOALS>) -> u8 {
+fn kind_code(p: &Persist) -> u8 {
     match p {
         Persist::Swap(_) => 0,
         Persist::Sealer(_) => 1,
-        Persist::Opener(_) => 2,
     }
 }
 
@@ -816,16 +803,12 @@ impl OutRecord<'_> {
                 b.put(&left_radps.to_bits().to_le_bytes());
             }
             OutRecord::FrameResult { accepted } => b.put(&[2, accepted as u8]),
-            OutRecord::Persist {
-                kind,
-                token,
-                len,
-                digest,
-            } => {
+            OutRecord::Persist { kind, token, bytes } => {
+                let bytes = bytes.get(..PERSIST_MAX).unwrap_or(bytes);
                 b.put(&[3, kind]);
                 b.put(&token.to_le_bytes());
-                b.put(&len.to_le_bytes());
-                b.put(&digest.to_le_bytes());
+                b.put(&[bytes.len() as u8]);
+                b.put(bytes);
             }
             OutRecord::Transmit { to, bytes } => {
                 let bytes = bytes.get(..MAX_FRAME).unwrap_or(bytes);
@@ -872,12 +855,16 @@ impl<'a> OutRecord<'a> {
                 left_radps: c.f32()?,
             },
             2 => OutRecord::FrameResult { accepted: c.u8()? != 0 },
-            3 => OutRecord::Persist {
-                kind: c.u8()?,
-                token: c.u32()?,
-                len: c.u16()?,
-                digest: c.u64()?,
-            },
+            3 => {
+                let kind = c.u8()?;
+                let token = c.u32()?;
+                let n = c.u8()? as usize;
+                OutRecord::Persist {
+                    kind,
+                    token,
+                    bytes: c.take(n)?,
+                }
+            }
             4 => {
                 let to = RobotId(c.u16()?);
                 let n = c.u8()? as usize;
@@ -1045,20 +1032,14 @@ fn drain<const GOALS: usize>(
 ) -> Result<(), TapeError> {
     let mut n = 0;
     while let Some((token, record)) = robot.poll_persist() {
-        let (mut digest, mut len) = (Digest::new(), 0usize);
-        record
-            .emit(&mut |b: &[u8]| {
-                digest.emit(b);
-                len = len.saturating_add(b.len());
-            })
-            .map_err(|_| TapeError::BadRecord)?;
+        let mut buf = [0u8; PERSIST_MAX];
+        let len = record.encode(&mut buf).map_err(|_| TapeError::BadRecord)?;
         out.record(
             sink,
             &OutRecord::Persist {
                 kind: kind_code(&record),
                 token: token.token,
-                len: u16::try_from(len).unwrap_or(u16::MAX),
-                digest: digest.0,
+                bytes: buf.get(..len).unwrap_or(&[]),
             },
         );
         robot.handle_persisted(token);
@@ -1117,7 +1098,7 @@ mod tests {
             &SwapConfig::DEFAULT,
             &SwarmKey::new(3, [9; 32]),
             Instant::ZERO,
-            &BootRecords::<4>::fresh(RobotId(0), GoalId(1), 2).unwrap(),
+            &BootRecords::fresh(GoalId(1)),
             &goals,
         )
         .unwrap();

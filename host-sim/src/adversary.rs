@@ -306,7 +306,7 @@ impl Adversary {
                 if let Some((token, _)) = sealer.poll_persist() {
                     sealer.handle_persisted(token);
                 }
-                let len = sealer.seal(to, &plain, &mut out).ok()?;
+                let len = sealer.seal(to, 0, &plain, &mut out).ok()?;
                 let mut b = out[..len].to_vec();
                 // In the member's name (the header is the attacker's to write).
                 if let Some(slot) = b.get_mut(3..5) {

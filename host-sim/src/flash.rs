@@ -1,13 +1,12 @@
 //! A robot's simulated flash. Each durable record the agent keeps (the swap
-//! record, and the authenticated link's sealer and opener records) has its
+//! record, and the authenticated link's sealer record) has its
 //! own pair of slots, written alternately, each with a slot sequence number,
 //! so a torn write loses at most that record's newest version and recovery
 //! takes the newest slot that decodes (every record carries its own version
 //! byte and CRC-32, `protocol::record` and `protocol::auth`).
 
 use firmware::agent::{BootRecords, Persist};
-use firmware::link::LinkRecords;
-use protocol::auth::{OpenerRecord, SEALER_RECORD_LEN, SealerRecord};
+use protocol::auth::{SEALER_RECORD_LEN, SealerRecord};
 use protocol::record::{DurableRecord, RECORD_MAX};
 
 /// A record that can live in a [`Slots`] pair.
@@ -39,18 +38,6 @@ impl FlashRecord for SealerRecord {
 
     fn from_bytes(bytes: &[u8]) -> Option<Self> {
         SealerRecord::decode(bytes).ok()
-    }
-}
-
-impl<const P: usize> FlashRecord for OpenerRecord<P> {
-    fn to_bytes(&self) -> Vec<u8> {
-        let mut v = Vec::with_capacity(self.encoded_len());
-        let _ = self.emit(&mut |b| v.extend_from_slice(b));
-        v
-    }
-
-    fn from_bytes(bytes: &[u8]) -> Option<Self> {
-        OpenerRecord::decode(bytes).ok()
     }
 }
 
@@ -107,43 +94,36 @@ impl Slots {
 
 /// The durable storage of one robot: a slot pair per record kind.
 #[derive(Debug, Clone, Default)]
-pub struct Flash<const GOALS: usize> {
+pub struct Flash {
     swap: Slots,
     sealer: Slots,
-    opener: Slots,
 }
 
-impl<const GOALS: usize> Flash<GOALS> {
+impl Flash {
     /// Flash holding `records` as their first writes.
-    pub fn with(records: &BootRecords<GOALS>) -> Self {
-        let mut f = Flash {
-            swap: Slots::default(),
-            sealer: Slots::default(),
-            opener: Slots::default(),
-        };
+    pub fn with(records: &BootRecords) -> Self {
+        let mut f = Flash::default();
         f.write(&Persist::Swap(records.swap));
-        f.write(&Persist::Sealer(records.link.sealer));
-        f.write(&Persist::Opener(records.link.opener.clone()));
+        f.write(&Persist::Sealer(records.sealer));
         f
     }
 
     /// The encoding of `record`, as flash would hold it.
-    pub fn bytes_of(record: &Persist<GOALS>) -> Vec<u8> {
+    pub fn bytes_of(record: &Persist) -> Vec<u8> {
         match record {
             Persist::Swap(r) => r.to_bytes(),
             Persist::Sealer(r) => r.to_bytes(),
-            Persist::Opener(r) => r.to_bytes(),
         }
     }
 
     /// Writes `record` to its older slot.
-    pub fn write(&mut self, record: &Persist<GOALS>) {
+    pub fn write(&mut self, record: &Persist) {
         self.write_torn(record, usize::MAX);
     }
 
     /// Writes `record` to its older slot, but keeps only its first `keep`
     /// bytes, as when power fails mid-write.
-    pub fn write_torn(&mut self, record: &Persist<GOALS>, keep: usize) {
+    pub fn write_torn(&mut self, record: &Persist, keep: usize) {
         let bytes = Self::bytes_of(record);
         match record {
             Persist::Swap(_) => self
@@ -152,9 +132,6 @@ impl<const GOALS: usize> Flash<GOALS> {
             Persist::Sealer(_) => self
                 .sealer
                 .write(&bytes, keep, |b| SealerRecord::from_bytes(b).is_some()),
-            Persist::Opener(_) => self
-                .opener
-                .write(&bytes, keep, |b| OpenerRecord::<GOALS>::from_bytes(b).is_some()),
         }
     }
 
@@ -163,36 +140,33 @@ impl<const GOALS: usize> Flash<GOALS> {
         self.swap.read()
     }
 
-    /// Everything a rebooting robot reads back; `None` if any record kind
-    /// has no valid slot (which two slots and whole first writes rule out).
-    pub fn boot_records(&self) -> Option<BootRecords<GOALS>> {
+    /// Everything a rebooting robot reads back; `None` if a record kind has
+    /// no valid slot (which two slots and whole first writes rule out).
+    pub fn boot_records(&self) -> Option<BootRecords> {
         Some(BootRecords {
             swap: self.swap.read()?,
-            link: LinkRecords {
-                sealer: self.sealer.read()?,
-                opener: self.opener.read()?,
-            },
+            sealer: self.sealer.read()?,
         })
     }
 
     /// Records written so far, of every kind.
     pub fn writes(&self) -> u64 {
-        self.swap.writes + self.sealer.writes + self.opener.writes
+        self.swap.writes + self.sealer.writes
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use protocol::{GoalId, RobotId};
+    use protocol::GoalId;
 
-    type F = Flash<8>;
+    type F = Flash;
 
     fn fresh(goal: u16) -> F {
-        F::with(&BootRecords::fresh(RobotId(0), GoalId(goal), 4).unwrap())
+        F::with(&BootRecords::fresh(GoalId(goal)))
     }
 
-    fn swap(goal: u16) -> Persist<8> {
+    fn swap(goal: u16) -> Persist {
         Persist::Swap(DurableRecord::new(GoalId(goal)))
     }
 
@@ -232,30 +206,19 @@ mod tests {
     }
 
     #[test]
-    fn test_link_records_recover_independently_of_the_swap_record() {
+    fn test_sealer_record_recovers_independently_of_the_swap_record() {
         let mut f = fresh(1);
         let first = f.boot_records().unwrap();
-        f.write(&Persist::Sealer(SealerRecord { reserved: 64 }));
-        let mut marks = first.link.opener.clone();
-        marks.peers[0].mark = 128;
-        f.write(&Persist::Opener(marks.clone()));
-        // A torn write of each link record keeps the previous one, and the
-        // swap record is untouched by either.
-        let opener_len = F::bytes_of(&Persist::Opener(marks.clone())).len();
-        for keep in 0..opener_len {
+        f.write(&Persist::Sealer(SealerRecord { reserved: 1 << 16 }));
+        // A torn write of the sealer record keeps the previous one, and the
+        // swap record is untouched by it.
+        for keep in 0..SEALER_RECORD_LEN {
             let mut g = f.clone();
-            g.write_torn(
-                &Persist::Sealer(SealerRecord { reserved: 128 }),
-                keep.min(SEALER_RECORD_LEN - 1),
-            );
-            let mut m2 = marks.clone();
-            m2.peers[1].mark = 64;
-            g.write_torn(&Persist::Opener(m2), keep);
+            g.write_torn(&Persist::Sealer(SealerRecord { reserved: 2 << 16 }), keep);
             let b = g.boot_records().unwrap();
-            assert_eq!(b.link.sealer, SealerRecord { reserved: 64 }, "keep {keep}");
-            assert_eq!(b.link.opener, marks, "keep {keep}");
+            assert_eq!(b.sealer, SealerRecord { reserved: 1 << 16 }, "keep {keep}");
             assert_eq!(b.swap, first.swap);
         }
-        assert_eq!(f.writes(), 5);
+        assert_eq!(f.writes(), 3);
     }
 }

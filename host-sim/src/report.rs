@@ -161,18 +161,19 @@ impl Summary {
             );
             let l = &self.link;
             out += &format!(
-                "  link ({} key): {} accepted, {} held for a replay mark; refused {} replayed, {} bad tag, {} malformed, {} other\n",
+                "  link ({} key): {} accepted ({} notices); refused {} replayed, {} bad tag, {} malformed, {} not ready, {} other\n",
                 self.key_source,
                 l.accepted,
-                l.need_persist,
+                l.notices,
                 l.replayed,
                 l.bad_tag,
                 l.malformed,
+                l.not_ready,
                 l.wrong_swarm + l.not_for_me + l.sender_mismatch + l.unknown_sender
             );
             out += &format!(
-                "  flash writes: {} swap, {} sealer, {} opener records\n",
-                l.swap_writes, l.sealer_writes, l.opener_writes
+                "  flash writes: {} swap records, {} sealer records (epochs)\n",
+                l.swap_writes, l.sealer_writes
             );
             out += &format!(
                 "  checkers: {} assignment violations, {} proposition violations\n",

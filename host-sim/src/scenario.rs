@@ -507,7 +507,10 @@ impl Scenario {
             adversary_rate_hz: {
                 let r = f.adversary.rate_hz;
                 if !r.is_finite() || !(0.0..=10_000.0).contains(&r) {
-                    return Err(err("adversary.rate_hz", format!("must be a number from 0 to 10000, got {r}")));
+                    return Err(err(
+                        "adversary.rate_hz",
+                        format!("must be a number from 0 to 10000, got {r}"),
+                    ));
                 }
                 r
             },

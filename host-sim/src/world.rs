@@ -37,8 +37,8 @@ pub const HOST_MAX_GOALS: usize = 1024;
 /// The agent type the host runs: the real firmware agent.
 pub type HostRobot = Robot<HOST_MAX_GOALS>;
 
-/// A simulated robot's flash, sized for the host's agent.
-pub type HostFlash = Flash<HOST_MAX_GOALS>;
+/// A simulated robot's flash.
+pub type HostFlash = Flash;
 
 /// Delivery rounds within one tick before the world stops (a bound, so a
 /// livelocked protocol cannot hang the simulation; counted if ever hit).
@@ -47,7 +47,7 @@ const MAX_ROUNDS_PER_TICK: usize = 64;
 impl PersistFaults {
     /// Decides the fate of one write: `Some(bytes kept)` for a crash (all
     /// bytes kept: crash after the write), `None` for a normal write.
-    fn draw(&mut self, record: &Persist<HOST_MAX_GOALS>) -> Option<usize> {
+    fn draw(&mut self, record: &Persist) -> Option<usize> {
         if self.torn_write > 0.0 && self.rng.random_bool(self.torn_write.clamp(0.0, 1.0)) {
             self.torn_writes += 1;
             let len = HostFlash::bytes_of(record).len();
@@ -136,15 +136,14 @@ pub struct LinkStats {
     pub bad_tag: u64,
     /// Authentic but already seen (or overtaken): a replay or a duplicate.
     pub replayed: u64,
-    /// Authentic and new but above the durable replay mark: held by the
-    /// agent until the raised mark is durable, then handled (not lost).
-    pub need_persist: u64,
+    /// The receiver had no durable epoch yet (just booted).
+    pub not_ready: u64,
+    /// Notices received: empty frames that told a robot a peer's new epoch.
+    pub notices: u64,
     /// Durable writes of the swap record.
     pub swap_writes: u64,
-    /// Durable writes of the sealer's counter reservation.
+    /// Durable writes of the sealer's counter reservation (its epoch).
     pub sealer_writes: u64,
-    /// Durable writes of the opener's replay marks.
-    pub opener_writes: u64,
 }
 
 impl LinkStats {
@@ -160,7 +159,7 @@ impl LinkStats {
                 OpenError::UnknownSender => &mut self.unknown_sender,
                 OpenError::BadTag => &mut self.bad_tag,
                 OpenError::Replayed => &mut self.replayed,
-                OpenError::NeedPersist => &mut self.need_persist,
+                OpenError::NotReady => &mut self.not_ready,
             },
         };
         *slot += 1;
@@ -177,10 +176,10 @@ impl LinkStats {
             (&mut self.unknown_sender, o.unknown_sender),
             (&mut self.bad_tag, o.bad_tag),
             (&mut self.replayed, o.replayed),
-            (&mut self.need_persist, o.need_persist),
+            (&mut self.not_ready, o.not_ready),
+            (&mut self.notices, o.notices),
             (&mut self.swap_writes, o.swap_writes),
             (&mut self.sealer_writes, o.sealer_writes),
-            (&mut self.opener_writes, o.opener_writes),
         ];
         for (a, b) in pairs {
             *a = a.saturating_add(b);
@@ -196,7 +195,7 @@ impl LinkStats {
             + self.unknown_sender
             + self.bad_tag
             + self.replayed
-            + self.need_persist
+            + self.not_ready
     }
 }
 
@@ -283,6 +282,9 @@ pub struct World {
     /// (receiver, sender, counter) of every frame a robot's link accepted,
     /// over all boots: the at-most-once checker.
     accepted_frames: BTreeSet<(u16, u16, u32)>,
+    /// Each robot's epoch as seen in the counters of the frames it sent
+    /// (used when the robots run as processes).
+    observed_epochs: Vec<u16>,
     /// What each robot's flash holds, decoded after every write.
     records: Vec<Option<DurableRecord>>,
     /// Since when each robot's durable record has said "prepared in T".
@@ -402,12 +404,10 @@ impl World {
             message,
         };
         let formation = formation_of(&scenario)?;
-        let mut flash: Vec<HostFlash> = Vec::with_capacity(n);
-        for (i, &g) in goal_of.iter().enumerate() {
-            let fresh = BootRecords::fresh(RobotId(i as u16), GoalId(g as u16), n as u16)
-                .map_err(|e| bad(format!("{e} (at most {HOST_MAX_GOALS})")))?;
-            flash.push(HostFlash::with(&fresh));
-        }
+        let flash: Vec<HostFlash> = goal_of
+            .iter()
+            .map(|&g| HostFlash::with(&BootRecords::fresh(GoalId(g as u16))))
+            .collect();
         let records: Vec<Option<DurableRecord>> = flash.iter().map(HostFlash::read).collect();
         let mut robots = Vec::with_capacity(n);
         for (i, f) in flash.iter().enumerate() {
@@ -444,6 +444,7 @@ impl World {
                 )
             }),
             accepted_frames: BTreeSet::new(),
+            observed_epochs: vec![0; n],
             records,
             in_doubt_since: vec![None; n],
             network: Network::new(scenario.exchange.net, scenario.seed),
@@ -462,7 +463,7 @@ impl World {
         s: &Scenario,
         formation: &Formation<HOST_MAX_GOALS>,
         i: usize,
-        records: BootRecords<HOST_MAX_GOALS>,
+        records: BootRecords,
         now: Instant,
     ) -> Result<HostRobot, firmware::agent::AgentError> {
         let schedule = Schedule {
@@ -769,7 +770,7 @@ impl World {
                 return;
             }
             for p in due {
-                self.read_vote(&p.bytes);
+                self.read_vote(p.to, &p.bytes);
                 self.deliver(now, p.from, p.to, &p.bytes, None);
             }
             for a in std::mem::take(&mut attacks) {
@@ -783,11 +784,20 @@ impl World {
         }
     }
 
+    /// Robot `to`'s link epoch now: read from the agent in process, or as
+    /// last seen on the air for robot processes (0: a fresh robot's).
+    fn epoch_of(&self, to: RobotId) -> u16 {
+        match self.robots.get(to.index()) {
+            Some(r) => r.link_epoch().unwrap_or(0),
+            None => self.observed_epochs.get(to.index()).copied().unwrap_or(0),
+        }
+    }
+
     /// The checker reads the position a Vote::Yes carries off the wire,
     /// through the key-holding monitor (not from the robots).
-    fn read_vote(&mut self, bytes: &[u8]) {
+    fn read_vote(&mut self, to: RobotId, bytes: &[u8]) {
         let mut plain = [0u8; MAX_SEALED];
-        if let Ok((_, frame)) = self.monitor.open(bytes, &mut plain)
+        if let Ok((_, frame)) = self.monitor.open(bytes, self.epoch_of(to), &mut plain)
             && let Ok((
                 _,
                 Message::Vote {
@@ -825,6 +835,9 @@ impl World {
         if matches!(result, Err(RxError::Auth(_))) {
             return;
         }
+        if bytes.len() == protocol::auth::OVERHEAD {
+            self.exchange.link.notices += 1;
+        }
         // The link accepted it.
         let id = frame_id(to, bytes);
         let first = id.is_some_and(|id| self.accepted_frames.insert(id));
@@ -837,30 +850,17 @@ impl World {
                 attack.map_or(String::new(), |a| format!(" (attacker, {a:?})"))
             ));
         }
+        let epoch = self.epoch_of(to);
         if attack.is_some()
             && let Some(adv) = self.adversary.as_mut()
         {
             let mut plain = [0u8; MAX_SEALED];
             // A tag that verifies under the swarm key: a member sealed it.
-            let genuine = self.monitor.open(bytes, &mut plain).is_ok();
+            let genuine = self.monitor.open(bytes, epoch, &mut plain).is_ok();
             if first && genuine {
                 adv.tally.late_deliveries += 1;
             } else {
                 adv.tally.successes += 1;
-            }
-        }
-    }
-
-    /// Held frames a robot's link accepted when their mark became durable:
-    /// into the same at-most-once check.
-    fn note_released(&mut self, i: usize, now: Instant) {
-        while let Some((from, counter)) = self.robots[i].poll_released() {
-            if !self.accepted_frames.insert((i as u16, from.0, counter)) {
-                self.exchange.replays_accepted += 1;
-                self.note_violation(format!(
-                    "t = {now}: robot {i} accepted frame {counter} of robot {} a second time",
-                    from.0
-                ));
             }
         }
     }
@@ -886,7 +886,6 @@ impl World {
                     self.after_write(i, now);
                 }
                 RecordKind::Sealer => self.exchange.link.sealer_writes += 1,
-                RecordKind::Opener => self.exchange.link.opener_writes += 1,
             }
             if crash.is_some() {
                 // Power lost before the robot learned the write finished:
@@ -895,7 +894,6 @@ impl World {
                 return true;
             }
             self.robots[i].handle_persisted(token);
-            self.note_released(i, now);
             did = true;
         }
         let mut buf = [0u8; MAX_FRAME];

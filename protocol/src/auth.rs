@@ -9,9 +9,10 @@
 //! order it was sent:
 //!
 //! ```text
-//! [AUTH_VERSION] [swarm u16] [from u16] [to u16] [counter u32]   header, all LE (associated data)
+//! [AUTH_VERSION] [swarm u16] [from u16] [to u16] [counter u32]   header, all LE
 //! [ChaCha20 of the plaintext wire frame]                           ≤ wire::MAX_FRAME_USED bytes
 //! [Poly1305 tag, 16 bytes]
+//! associated data: header ‖ receiver's epoch u16 LE (known to both ends, never sent)
 //! ```
 //!
 //! ChaCha20-Poly1305 (RFC 8439) under a per-swarm 32-byte key from the
@@ -25,42 +26,42 @@
 //! as long as no sender ever uses a counter twice, not even across reboots
 //! (a repeated ChaCha20-Poly1305 nonce leaks the XOR of two plaintexts and
 //! lets the Poly1305 key be recovered). [`Sealer`] makes that structural, as
-//! `Swap` does for its records: it uses only counters below a *reservation*
-//! that the host has reported durable, hands out the next reservation
-//! ([`Sealer::poll_persist`]) half a block before the current one runs out,
-//! and boots from the persisted reservation, abandoning whatever of the
-//! block was left. A reboot therefore costs at most [`SEAL_BLOCK`] counters
-//! and never reuses one; one flash write covers [`SEAL_BLOCK`] frames.
+//! `Swap` does for its records: a counter is `epoch ‖ sequence` (16 bits
+//! each); the sealer uses only counters of an epoch that the host has
+//! reported durable ([`Sealer::poll_persist`]), and every boot starts a new
+//! epoch above the persisted one, abandoning the rest of the old one. One
+//! flash write per boot, plus one per [`EPOCH_LEN`] frames, and never a
+//! counter used twice.
 //!
-//! # Replays never succeed
+//! # Replays never succeed, and receivers write nothing
 //!
-//! [`Opener`] keeps, per known peer, the lowest counter it may still accept
-//! (`floor`, one above the highest accepted) and accepts a frame only if its
-//! counter is at least `floor`: each frame at most once, and a sender's
-//! frames only in the order they were sent (a frame overtaken by a later one
-//! is dropped, and `Swap` retransmits). `Swap` no longer *needs* that order
-//! for safety: the model checker (tests/model.rs) once found that over a
-//! radio that duplicates and reorders without bound a participant that
-//! reboots prepares a finished exchange again from a late Propose and applies
-//! its late commit again; outcomes are now bound to the preparation's nonce,
-//! and the checker finds no counterexample over either radio. Per-sender
-//! order remains a second line of defence, and the authentication itself is
-//! what stops forged frames.
+//! A receiver's *epoch* is the epoch of the counters it seals with. Every
+//! frame is authenticated together with the epoch its receiver had when the
+//! sender last heard from it (learned from the counter of any frame the
+//! receiver sent). [`Opener`] keeps, per peer, the lowest counter it may still
+//! accept (`floor`, in RAM only) and accepts a frame only if its counter is
+//! at least `floor` and its tag verifies under the receiver's *current*
+//! epoch: each frame at most once, and a sender's frames only in the order
+//! they were sent (a frame overtaken by a later one is dropped, and `Swap`
+//! retransmits). A receiver that reboots starts a new epoch, so no frame
+//! sealed for it before the reboot verifies again, however its floors were
+//! lost; nothing about replays is ever written to flash.
 //!
-//! Across a reboot of the receiver the floor must not fall. Persisting it on
-//! every frame would cost a flash write per frame, so instead the opener
-//! persists a *mark* per peer: it accepts only counters below the durable
-//! mark, raises the mark lazily by [`OPEN_MARGIN`] when the floor comes
-//! within half of it, and boots with floor = mark. No accepted counter is
-//! ever at or above the durable mark, so none is accepted again after a
-//! reboot. The bounded liveness cost: after a reboot, a peer's next
-//! frames are rejected until its counter passes the old mark, at most
-//! [`OPEN_MARGIN`] frames of that peer's traffic (to anyone); and a frame at
-//! or above the durable mark (a peer that skipped ahead, e.g. after its own
-//! reboots) is rejected once ([`OpenError::NeedPersist`]) while the mark is
-//! raised past it, so the peer's next retransmission is accepted. The
-//! floor and the mark are raised only by frames whose tag verified, so no
-//! outsider can move them.
+//! A sender that does not yet know the receiver's new epoch gets its frames
+//! refused as [`OpenError::BadTag`]; the receiver answers a member's refused
+//! frame with a *notice* (an authenticated frame with an empty plaintext,
+//! [`Opener::take_notice`], at most once per [`NOTICE_INTERVAL_US`] per
+//! peer), from which the sender learns the epoch, and its next
+//! retransmission is accepted. So a reboot costs each peer one round trip.
+//!
+//! `Swap` no longer *needs* per-sender order for safety: the model checker
+//! (tests/model.rs) once found that over a radio that duplicates and
+//! reorders without bound a participant that reboots prepares a finished
+//! exchange again from a late Propose and applies its late commit again;
+//! outcomes are now bound to the preparation's nonce, and the checker finds
+//! no counterexample over either radio. Per-sender order remains a second
+//! line of defence, and the authentication itself is what stops forged
+//! frames.
 //!
 //! # What the key does not give
 //!
@@ -71,33 +72,36 @@
 //!
 //! # Call order
 //!
-//! Boot both halves from the records last read back from flash
-//! ([`SealerRecord::FRESH`] and [`OpenerRecord::new`] on first boot). Then,
-//! after every call: drain `poll_persist` of both, write, and report with
-//! `handle_persisted`; before draining `Swap::poll_transmit`, check
-//! [`Sealer::is_ready`] (a frame whose `seal` returns `NeedPersist` is lost,
-//! and `Swap` retransmits it); pass every received frame through
-//! [`Opener::open`] and only its plaintext to `Swap::handle`.
+//! Boot the sealer from the record last read back from flash
+//! ([`SealerRecord::FRESH`] on first boot) and the opener from the roster.
+//! Then, after every call: drain the sealer's `poll_persist`, write, and
+//! report with `handle_persisted`; before draining `Swap::poll_transmit`,
+//! check [`Sealer::is_ready`] (a frame whose `seal` returns `NeedPersist` is
+//! lost, and `Swap` retransmits it); seal each frame for
+//! [`Opener::peer_epoch`] of its receiver; send [`Opener::take_notice`]'s
+//! notices; pass every received frame through [`Opener::open`] with
+//! [`Sealer::epoch`] and only a non-empty plaintext to `Swap::handle`.
 //!
 //! ```
-//! use protocol::auth::{Opener, OpenerRecord, Sealer, SealerRecord, MAX_SEALED};
+//! use protocol::auth::{Opener, Sealer, SealerRecord, MAX_SEALED};
 //! use protocol::RobotId;
 //! // A test key. Real keys come from each robot's configuration.
 //! let key = [7u8; 32];
-//! let mut sealer = Sealer::new(9, RobotId(1), &key, SealerRecord::FRESH);
-//! let (token, record) = sealer.poll_persist().unwrap();
-//! // ... write `record` to flash, then:
-//! sealer.handle_persisted(token);
+//! let mut a = Sealer::new(9, RobotId(1), &key, SealerRecord::FRESH);
+//! let mut b = Sealer::new(9, RobotId(2), &key, SealerRecord::FRESH);
+//! for s in [&mut a, &mut b] {
+//!     let (token, _record) = s.poll_persist().unwrap();
+//!     // ... write the record to flash, then:
+//!     s.handle_persisted(token);
+//! }
+//! let mut opener: Opener<4> = Opener::new(9, RobotId(2), &key, [RobotId(1)]).unwrap();
 //! let mut frame = [0u8; MAX_SEALED];
-//! let len = sealer.seal(RobotId(2), b"plaintext wire frame", &mut frame).unwrap();
-//!
-//! let mut opener: Opener<4> = Opener::new(9, RobotId(2), &key, OpenerRecord::new([RobotId(1)]).unwrap());
-//! let (token, _record) = opener.poll_persist().unwrap();
-//! opener.handle_persisted(token);
+//! // Robot 1 has not heard from robot 2 yet: epoch 0, that of a fresh robot.
+//! let len = a.seal(RobotId(2), 0, b"plaintext wire frame", &mut frame).unwrap();
 //! let mut out = [0u8; MAX_SEALED];
-//! assert_eq!(opener.open(RobotId(1), &frame[..len], &mut out).unwrap(), b"plaintext wire frame");
+//! assert_eq!(opener.open(RobotId(1), &frame[..len], b.epoch(), &mut out).unwrap(), b"plaintext wire frame");
 //! // The same frame again is a replay.
-//! assert!(opener.open(RobotId(1), &frame[..len], &mut out).is_err());
+//! assert!(opener.open(RobotId(1), &frame[..len], b.epoch(), &mut out).is_err());
 //! ```
 
 use crate::codec;
@@ -129,11 +133,14 @@ pub const MAX_SEALED: usize = OVERHEAD + MAX_PLAINTEXT;
 // Authenticated frames still fit the radio's 64-byte frame.
 const _: () = assert!(MAX_SEALED <= wire::MAX_FRAME);
 
-/// Counters reserved by one write of the sealer's record.
-pub const SEAL_BLOCK: u32 = 64;
+/// Bits of a counter that number the frames within one epoch.
+pub const SEQUENCE_BITS: u32 = 16;
 
-/// How far above a peer's floor the opener's durable mark is raised.
-pub const OPEN_MARGIN: u32 = 8;
+/// Counters of one epoch, reserved by one write of the sealer's record.
+pub const EPOCH_LEN: u32 = 1 << SEQUENCE_BITS;
+
+/// Shortest time between two notices to the same peer.
+pub const NOTICE_INTERVAL_US: u64 = 50_000;
 
 /// First byte of an encoded [`SealerRecord`].
 pub const SEALER_RECORD_VERSION: u8 = 1;
@@ -141,18 +148,18 @@ pub const SEALER_RECORD_VERSION: u8 = 1;
 /// Bytes of an encoded [`SealerRecord`].
 pub const SEALER_RECORD_LEN: usize = codec::VERSION_LEN + 4 + codec::CHECKSUM_LEN;
 
-/// First byte of an encoded [`OpenerRecord`].
-pub const OPENER_RECORD_VERSION: u8 = 1;
-
-/// Bytes of one peer in an encoded [`OpenerRecord`]: id, mark.
-const PEER_MARK_LEN: usize = 2 + 4;
+/// The epoch of a counter.
+pub const fn epoch_of(counter: u32) -> u16 {
+    (counter >> SEQUENCE_BITS) as u16
+}
 
 // ----- durable records -----
 
 /// What the sealer keeps in flash: the end of its counter reservation.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct SealerRecord {
-    /// Every counter below this may have been used; a boot starts here.
+    /// Every counter below this may have been used; a boot starts at the
+    /// first epoch at or above it.
     pub reserved: u32,
 }
 
@@ -181,26 +188,7 @@ impl SealerRecord {
     }
 }
 
-/// One peer's durable mark: the opener never accepts a counter at or above
-/// it, and a boot sets the peer's floor to it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct PeerMark {
-    /// The peer.
-    pub id: RobotId,
-    /// Exclusive upper bound of the counters accepted before the next write.
-    pub mark: u32,
-}
-
-/// What the opener keeps in flash: the peers it knows, and their marks. At
-/// most `PEERS` of them (a capacity; the roster itself comes from
-/// configuration at boot).
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct OpenerRecord<const PEERS: usize> {
-    /// The swarm's other members, from configuration; never changes.
-    pub peers: heapless::Vec<PeerMark, PEERS>,
-}
-
-/// More peers than an [`OpenerRecord`]'s capacity.
+/// More peers than an [`Opener`]'s capacity.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct TooManyPeers;
 
@@ -211,88 +199,6 @@ impl fmt::Display for TooManyPeers {
 }
 
 impl core::error::Error for TooManyPeers {}
-
-impl<const PEERS: usize> OpenerRecord<PEERS> {
-    /// Largest encoding (a full roster): version, peer count, peers, CRC.
-    pub const LEN: usize = codec::VERSION_LEN + 2 + PEERS * PEER_MARK_LEN + codec::CHECKSUM_LEN;
-
-    /// The record of a robot that never opened a frame, knowing `peers`.
-    pub fn new(peers: impl IntoIterator<Item = RobotId>) -> Result<Self, TooManyPeers> {
-        let mut v = heapless::Vec::new();
-        for id in peers {
-            v.push(PeerMark { id, mark: 0 }).map_err(|_| TooManyPeers)?;
-        }
-        Ok(OpenerRecord { peers: v })
-    }
-
-    /// Bytes of this record's encoding (at most [`Self::LEN`]).
-    pub fn encoded_len(&self) -> usize {
-        Self::len_for(self.peers.len())
-    }
-
-    fn len_for(count: usize) -> usize {
-        codec::VERSION_LEN + 2 + count * PEER_MARK_LEN + codec::CHECKSUM_LEN
-    }
-
-    /// `[OPENER_RECORD_VERSION] [count u16 LE] [(id u16, mark u32) LE ...] [CRC-32 LE]`
-    /// into `buf` (use a `[u8; Self::LEN]`); returns the length.
-    pub fn encode(&self, buf: &mut [u8]) -> Result<usize, wire::EncodeError> {
-        let out = buf
-            .get_mut(..self.encoded_len())
-            .ok_or(wire::EncodeError::BufferTooSmall)?;
-        let mut w = Writer::new(out);
-        self.emit(&mut |bytes| w.put(bytes))?;
-        if w.at == w.buf.len() {
-            Ok(w.at)
-        } else {
-            Err(wire::EncodeError::BufferTooSmall)
-        }
-    }
-
-    /// Hands the bytes of [`encode`](Self::encode) to `out` piece by piece,
-    /// checksum last, without a buffer of [`Self::LEN`] bytes (a const
-    /// generic length cannot size an array in generic code).
-    pub fn emit(&self, out: &mut impl FnMut(&[u8])) -> Result<(), wire::EncodeError> {
-        let count = u16::try_from(self.peers.len()).map_err(|_| wire::EncodeError::BufferTooSmall)?;
-        let mut crc = codec::checksum_digest();
-        let mut put = |bytes: &[u8]| {
-            crc.update(bytes);
-            out(bytes);
-        };
-        put(&[OPENER_RECORD_VERSION]);
-        put(&count.to_le_bytes());
-        for peer in &self.peers {
-            put(&peer.id.0.to_le_bytes());
-            put(&peer.mark.to_le_bytes());
-        }
-        out(&crc.finalize().to_le_bytes());
-        Ok(())
-    }
-
-    /// Decodes a record written by [`OpenerRecord::encode`] of at most
-    /// `PEERS` peers. Never panics.
-    pub fn decode(bytes: &[u8]) -> Result<Self, wire::DecodeError> {
-        let count_bytes = bytes.get(1..3).ok_or(wire::DecodeError::TooShort)?;
-        let count = usize::from(u16::from_le_bytes([count_bytes[0], count_bytes[1]]));
-        if count > PEERS {
-            return Err(wire::DecodeError::Malformed);
-        }
-        let mut r = Reader::checked(OPENER_RECORD_VERSION, bytes, Self::len_for(count))?;
-        if usize::from(r.u16()?) != count {
-            return Err(wire::DecodeError::Malformed);
-        }
-        let mut peers = heapless::Vec::new();
-        for _ in 0..count {
-            let id = RobotId(r.u16()?);
-            let mark = r.u32()?;
-            peers
-                .push(PeerMark { id, mark })
-                .map_err(|_| wire::DecodeError::Malformed)?;
-        }
-        r.end()?;
-        Ok(OpenerRecord { peers })
-    }
-}
 
 // ----- errors and counters -----
 
@@ -311,7 +217,7 @@ pub enum SealError {
 }
 
 /// Why [`Opener::open`] rejected a frame. Each has its own counter in
-/// [`AuthCounters`]; a rejection changes nothing else.
+/// [`AuthCounters`]; a rejection changes nothing else (but a notice due).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum OpenError {
     /// Shorter than an empty envelope, longer than [`MAX_SEALED`], or not [`AUTH_VERSION`].
@@ -324,16 +230,17 @@ pub enum OpenError {
     SenderMismatch,
     /// The sender is not a known member.
     UnknownSender,
-    /// The tag does not verify: forged, or tampered with in flight. (The two
-    /// cannot be told apart without the key; that is the point of the tag.)
+    /// This robot has no durable epoch yet (its sealer's first record is
+    /// not persisted), so it cannot tell a replay from a new frame.
+    NotReady,
+    /// The tag does not verify: forged, tampered with in flight, or sealed
+    /// for an earlier epoch of this robot. (They cannot be told apart
+    /// without the key; that is the point of the tag.) A notice is due to
+    /// the named sender.
     BadTag,
     /// Authentic, but its counter is below the sender's floor: a replay, a
     /// duplicate, or a frame overtaken by a later one.
     Replayed,
-    /// Authentic and new, but at or above the durable mark: persist the
-    /// record from [`Opener::poll_persist`]; the sender's retransmission
-    /// will then be accepted.
-    NeedPersist,
     /// `out` is shorter than the plaintext.
     BufferTooSmall,
 }
@@ -357,9 +264,9 @@ impl fmt::Display for OpenError {
             OpenError::NotForMe => "frame for another robot",
             OpenError::SenderMismatch => "header sender is not the link sender",
             OpenError::UnknownSender => "sender is not a member",
-            OpenError::BadTag => "forged or tampered frame",
+            OpenError::NotReady => "no durable epoch yet: persist the sealer record first",
+            OpenError::BadTag => "forged, tampered or stale-epoch frame",
             OpenError::Replayed => "replayed or overtaken frame",
-            OpenError::NeedPersist => "counter above the durable mark: persist the opener record",
             OpenError::BufferTooSmall => "output buffer too small",
         })
     }
@@ -371,7 +278,7 @@ impl core::error::Error for OpenError {}
 /// Diagnostics of an [`Opener`], one counter per outcome. Every counter saturates.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct AuthCounters {
-    /// Frames accepted.
+    /// Frames accepted (notices included).
     pub accepted: u32,
     /// [`OpenError::Malformed`].
     pub malformed: u32,
@@ -383,16 +290,16 @@ pub struct AuthCounters {
     pub sender_mismatch: u32,
     /// [`OpenError::UnknownSender`].
     pub unknown_sender: u32,
-    /// [`OpenError::BadTag`]: forged or tampered.
+    /// [`OpenError::NotReady`].
+    pub not_ready: u32,
+    /// [`OpenError::BadTag`]: forged, tampered, or a stale epoch.
     pub bad_tag: u32,
     /// [`OpenError::Replayed`].
     pub replayed: u32,
-    /// [`OpenError::NeedPersist`].
-    pub need_persist: u32,
     /// [`OpenError::BufferTooSmall`].
     pub buffer_too_small: u32,
-    /// `handle_persisted` tokens that were not the latest record's.
-    pub stale_persist_tokens: u32,
+    /// Notices handed out by [`Opener::take_notice`].
+    pub notices_sent: u32,
 }
 
 /// Diagnostics of a [`Sealer`]. Every counter saturates.
@@ -411,8 +318,8 @@ pub struct SealCounters {
 /// The sending half: seals plaintext frames under per-sender counters that
 /// never repeat (see the module documentation for why and how).
 ///
-/// * **Getters:** [`is_ready`](Self::is_ready), [`available`](Self::available),
-///   [`record`](Self::record), [`counters`](Self::counters).
+/// * **Getters:** [`is_ready`](Self::is_ready), [`epoch`](Self::epoch),
+///   [`available`](Self::available), [`record`](Self::record), [`counters`](Self::counters).
 /// * **Input:** [`handle_persisted`](Self::handle_persisted).
 /// * **Command:** [`seal`](Self::seal).
 /// * **Output:** [`poll_persist`](Self::poll_persist).
@@ -437,17 +344,18 @@ pub struct Sealer {
 impl Sealer {
     /// Boots from the durable `record` ([`SealerRecord::FRESH`] the first
     /// time). Every counter below `record.reserved` may have been used before
-    /// the reboot, so none is usable until a new reservation is durable: the
-    /// first `poll_persist` hands one out at once.
+    /// the reboot, so the boot starts the first whole epoch at or above it,
+    /// and none is usable until that epoch is durable: the first
+    /// `poll_persist` hands it out at once.
     pub fn new(swarm: u16, me: RobotId, key: &[u8; 32], record: SealerRecord) -> Self {
-        let start = record.reserved;
+        let start = align_up(record.reserved);
         Sealer {
             swarm,
             me,
             cipher: ChaCha20Poly1305::new(&Key::from(*key)),
             next: start,
             durable: start,
-            wanted: start.saturating_add(SEAL_BLOCK),
+            wanted: start.saturating_add(EPOCH_LEN),
             version: 1,
             handed_out: 0,
             counters: SealCounters::default(),
@@ -457,6 +365,12 @@ impl Sealer {
     /// A counter is durable: [`seal`](Self::seal) will succeed (buffers permitting).
     pub fn is_ready(&self) -> bool {
         self.next < self.durable
+    }
+
+    /// This robot's epoch (that of its next counter), once it is durable:
+    /// what its [`Opener`] must authenticate frames with.
+    pub fn epoch(&self) -> Option<u16> {
+        self.is_ready().then_some(epoch_of(self.next))
     }
 
     /// How many frames can be sealed before the next write must be durable.
@@ -484,10 +398,11 @@ impl Sealer {
         }
     }
 
-    /// Seals `plaintext` (a [`wire`] frame) for `to` into `out` (use a
-    /// `[u8; MAX_SEALED]`); returns the frame's length. Uses one counter,
-    /// only on success.
-    pub fn seal(&mut self, to: RobotId, plaintext: &[u8], out: &mut [u8]) -> Result<usize, SealError> {
+    /// Seals `plaintext` (a [`wire`] frame, or empty for a notice) for `to`,
+    /// whose epoch is `to_epoch` as far as this robot knows
+    /// ([`Opener::peer_epoch`]), into `out` (use a `[u8; MAX_SEALED]`);
+    /// returns the frame's length. Uses one counter, only on success.
+    pub fn seal(&mut self, to: RobotId, to_epoch: u16, plaintext: &[u8], out: &mut [u8]) -> Result<usize, SealError> {
         if plaintext.len() > MAX_PLAINTEXT {
             return Err(SealError::TooLong);
         }
@@ -515,14 +430,18 @@ impl Sealer {
         body.copy_from_slice(plaintext);
         let tag = self
             .cipher
-            .encrypt_in_place_detached(&nonce(self.swarm, self.me, counter), &header, body)
+            .encrypt_in_place_detached(
+                &nonce(self.swarm, self.me, counter),
+                &associated(&header, to_epoch),
+                body,
+            )
             .map_err(|_| SealError::TooLong)?;
         tag_slot.copy_from_slice(tag.as_slice());
         // The counter is spent only now that the frame exists.
         self.next = counter.saturating_add(1);
         bump(&mut self.counters.sealed);
-        if self.available() < SEAL_BLOCK / 2 {
-            // Lazily ahead: the next block is durable before this one ends.
+        if self.available() < EPOCH_LEN / 2 {
+            // Lazily ahead: the next epoch is durable before this one ends.
             self.reserve_more();
         }
         Ok(len)
@@ -539,11 +458,21 @@ impl Sealer {
     }
 
     fn reserve_more(&mut self) {
-        // One block beyond what is durable; asked once until it is.
+        // One epoch beyond what is durable; asked once until it is.
         if self.wanted == self.durable {
-            self.wanted = self.durable.saturating_add(SEAL_BLOCK);
+            self.wanted = self.durable.saturating_add(EPOCH_LEN);
             self.version = self.version.wrapping_add(1);
         }
+    }
+}
+
+/// The first counter of the first epoch at or above `counter`.
+fn align_up(counter: u32) -> u32 {
+    let mask = EPOCH_LEN - 1;
+    if counter & mask == 0 {
+        counter
+    } else {
+        (counter | mask).saturating_add(1)
     }
 }
 
@@ -565,81 +494,76 @@ impl fmt::Debug for Sealer {
 
 // ----- opener -----
 
-/// One peer's acceptance state.
+/// One peer's acceptance state, in RAM only.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 struct Window {
     id: RobotId,
-    /// The lowest counter still acceptable: one above the highest accepted,
-    /// or the durable mark at boot.
+    /// The lowest counter still acceptable: one above the highest accepted.
     floor: u32,
-    /// Counters at or above this are not accepted: the durable mark.
-    durable: u32,
-    /// The mark last asked for (`>= durable`).
-    wanted: u32,
+    /// The peer's epoch, from the last frame accepted from it.
+    epoch: u16,
+    /// A refused frame named this peer: it may not know our epoch.
+    notice_due: bool,
+    /// When the last notice to this peer was handed out, µs (`None`: never).
+    notice_at_us: Option<u64>,
 }
 
 /// The receiving half: accepts only authentic frames of this swarm, for this
-/// robot, from a known member, each once and in its sender's order, across
-/// reboots (see the module documentation).
+/// robot's current epoch, from a known member, each once and in its sender's
+/// order (see the module documentation).
 ///
-/// * **Getters:** [`record`](Self::record), [`floor`](Self::floor), [`counters`](Self::counters).
-/// * **Input:** [`open`](Self::open), [`handle_persisted`](Self::handle_persisted).
-/// * **Output:** [`poll_persist`](Self::poll_persist).
+/// * **Getters:** [`floor`](Self::floor), [`peer_epoch`](Self::peer_epoch), [`counters`](Self::counters).
+/// * **Input:** [`open`](Self::open).
+/// * **Output:** [`take_notice`](Self::take_notice).
 #[derive(Clone)]
 pub struct Opener<const PEERS: usize> {
     swarm: u16,
     me: RobotId,
     cipher: ChaCha20Poly1305,
     windows: heapless::Vec<Window, PEERS>,
-    /// Bumped on every change of a `wanted` mark.
-    version: u32,
-    /// Latest version handed out by `poll_persist`.
-    handed_out: u32,
     counters: AuthCounters,
 }
 
 impl<const PEERS: usize> Opener<PEERS> {
-    /// Boots from the durable `record`: each peer's floor is its mark, so no
-    /// frame accepted before the reboot is accepted again. Marks one margin
-    /// higher are handed out by the first `poll_persist`.
-    pub fn new(swarm: u16, me: RobotId, key: &[u8; 32], record: OpenerRecord<PEERS>) -> Self {
-        Opener {
+    /// An opener for robot `me` that knows `peers` (from configuration).
+    /// Its windows start empty after every boot: the receiver's new epoch,
+    /// not a stored floor, keeps old frames out.
+    pub fn new(
+        swarm: u16,
+        me: RobotId,
+        key: &[u8; 32],
+        peers: impl IntoIterator<Item = RobotId>,
+    ) -> Result<Self, TooManyPeers> {
+        let mut windows = heapless::Vec::new();
+        for id in peers {
+            windows
+                .push(Window {
+                    id,
+                    floor: 0,
+                    epoch: 0,
+                    notice_due: false,
+                    notice_at_us: None,
+                })
+                .map_err(|_| TooManyPeers)?;
+        }
+        Ok(Opener {
             swarm,
             me,
             cipher: ChaCha20Poly1305::new(&Key::from(*key)),
-            windows: record
-                .peers
-                .iter()
-                .map(|p| Window {
-                    id: p.id,
-                    floor: p.mark,
-                    durable: p.mark,
-                    wanted: p.mark.saturating_add(OPEN_MARGIN),
-                })
-                .collect(),
-            version: 1,
-            handed_out: 0,
+            windows,
             counters: AuthCounters::default(),
-        }
-    }
-
-    /// The latest record: durable, or about to be handed out.
-    pub fn record(&self) -> OpenerRecord<PEERS> {
-        OpenerRecord {
-            peers: self
-                .windows
-                .iter()
-                .map(|w| PeerMark {
-                    id: w.id,
-                    mark: w.wanted,
-                })
-                .collect(),
-        }
+        })
     }
 
     /// The lowest counter of `peer` that may still be accepted; `None` for an unknown peer.
     pub fn floor(&self, peer: RobotId) -> Option<u32> {
-        self.windows.iter().find(|w| w.id == peer).map(|w| w.floor)
+        self.window(peer).map(|w| w.floor)
+    }
+
+    /// `peer`'s epoch as far as this robot knows (0, a fresh robot's, until
+    /// it hears from it): what to seal frames for `peer` with.
+    pub fn peer_epoch(&self, peer: RobotId) -> u16 {
+        self.window(peer).map_or(0, |w| w.epoch)
     }
 
     /// Diagnostics.
@@ -647,35 +571,41 @@ impl<const PEERS: usize> Opener<PEERS> {
         &self.counters
     }
 
-    /// The host reports that the record handed out with `token` is durable.
-    /// An older token is counted and ignored.
-    pub fn handle_persisted(&mut self, token: u32) {
-        if token == self.version && token == self.handed_out {
-            for w in self.windows.iter_mut() {
-                w.durable = w.wanted;
-            }
-        } else {
-            bump(&mut self.counters.stale_persist_tokens);
-        }
+    fn window(&self, peer: RobotId) -> Option<&Window> {
+        self.windows.iter().find(|w| w.id == peer)
     }
 
-    /// The marks to persist, if they changed since the last call, with the
-    /// token for [`handle_persisted`](Self::handle_persisted).
-    pub fn poll_persist(&mut self) -> Option<(u32, OpenerRecord<PEERS>)> {
-        if self.handed_out == self.version {
-            return None;
-        }
-        self.handed_out = self.version;
-        Some((self.version, self.record()))
+    /// A peer that should be sent a notice now (an empty sealed frame, so it
+    /// learns this robot's epoch): one whose frame was refused as
+    /// [`OpenError::BadTag`] and that got no notice in the last
+    /// [`NOTICE_INTERVAL_US`]. Bounded, so forged frames cannot make this
+    /// robot flood the radio.
+    pub fn take_notice(&mut self, now_us: u64) -> Option<RobotId> {
+        let w = self.windows.iter_mut().find(|w| {
+            w.notice_due
+                && w.notice_at_us
+                    .is_none_or(|t| now_us.saturating_sub(t) >= NOTICE_INTERVAL_US)
+        })?;
+        w.notice_due = false;
+        w.notice_at_us = Some(now_us);
+        bump(&mut self.counters.notices_sent);
+        Some(w.id)
     }
 
     /// Checks and decrypts one received frame; `from` is the link-layer
-    /// sender. Returns the plaintext wire frame, written into `out`, for
-    /// `Swap::handle`. Checks run cheapest first, and the window moves only
-    /// after the tag verified; any rejection changes nothing but its counter
-    /// (and, for `NeedPersist`, the mark asked for).
-    pub fn open<'a>(&mut self, from: RobotId, frame: &[u8], out: &'a mut [u8]) -> Result<&'a [u8], OpenError> {
-        let result = self.check(from, frame, out);
+    /// sender, `my_epoch` this robot's durable epoch ([`Sealer::epoch`]).
+    /// Returns the plaintext, written into `out`: a wire frame for
+    /// `Swap::handle`, or empty for a notice. Checks run cheapest first, and
+    /// the window moves only after the tag verified; any rejection changes
+    /// nothing but its counter (and, for `BadTag`, a notice due).
+    pub fn open<'a>(
+        &mut self,
+        from: RobotId,
+        frame: &[u8],
+        my_epoch: Option<u16>,
+        out: &'a mut [u8],
+    ) -> Result<&'a [u8], OpenError> {
+        let result = self.check(from, frame, my_epoch, out);
         let counter = match &result {
             Ok(_) => &mut self.counters.accepted,
             Err(e) => match e {
@@ -684,9 +614,9 @@ impl<const PEERS: usize> Opener<PEERS> {
                 OpenError::NotForMe => &mut self.counters.not_for_me,
                 OpenError::SenderMismatch => &mut self.counters.sender_mismatch,
                 OpenError::UnknownSender => &mut self.counters.unknown_sender,
+                OpenError::NotReady => &mut self.counters.not_ready,
                 OpenError::BadTag => &mut self.counters.bad_tag,
                 OpenError::Replayed => &mut self.counters.replayed,
-                OpenError::NeedPersist => &mut self.counters.need_persist,
                 OpenError::BufferTooSmall => &mut self.counters.buffer_too_small,
             },
         };
@@ -695,7 +625,13 @@ impl<const PEERS: usize> Opener<PEERS> {
         out.get(..len).ok_or(OpenError::BufferTooSmall)
     }
 
-    fn check(&mut self, from: RobotId, frame: &[u8], out: &mut [u8]) -> Result<usize, OpenError> {
+    fn check(
+        &mut self,
+        from: RobotId,
+        frame: &[u8],
+        my_epoch: Option<u16>,
+        out: &mut [u8],
+    ) -> Result<usize, OpenError> {
         if frame.len() < OVERHEAD || frame.len() > MAX_SEALED {
             return Err(OpenError::Malformed);
         }
@@ -715,6 +651,7 @@ impl<const PEERS: usize> Opener<PEERS> {
             .iter()
             .position(|w| w.id == from)
             .ok_or(OpenError::UnknownSender)?;
+        let my_epoch = my_epoch.ok_or(OpenError::NotReady)?;
         let body_len = rest.len().saturating_sub(TAG_LEN);
         let (body, tag_bytes) = rest.split_at_checked(body_len).ok_or(OpenError::Malformed)?;
         let plain = out.get_mut(..body_len).ok_or(OpenError::BufferTooSmall)?;
@@ -722,35 +659,25 @@ impl<const PEERS: usize> Opener<PEERS> {
         let tag_array: [u8; TAG_LEN] = tag_bytes.try_into().map_err(|_| OpenError::Malformed)?;
         let verified = self.cipher.decrypt_in_place_detached(
             &nonce(self.swarm, from, header.counter),
-            header_bytes,
+            &associated_from(header_bytes, my_epoch),
             plain,
             &Tag::from(tag_array),
         );
+        let window = self.windows.get_mut(index).ok_or(OpenError::UnknownSender)?;
         if verified.is_err() {
             plain.fill(0);
+            // Perhaps sealed for an epoch of ours the sender still believes in.
+            window.notice_due = true;
             return Err(OpenError::BadTag);
         }
-        let window = self.windows.get_mut(index).ok_or(OpenError::UnknownSender)?;
         if header.counter < window.floor {
             plain.fill(0);
             return Err(OpenError::Replayed);
         }
-        if header.counter >= window.durable {
-            plain.fill(0);
-            // Authentic and new, so it is safe to reserve past it.
-            let wanted = header.counter.saturating_add(OPEN_MARGIN);
-            if wanted > window.wanted {
-                window.wanted = wanted;
-                self.version = self.version.wrapping_add(1);
-            }
-            return Err(OpenError::NeedPersist);
-        }
         // Accepted: never again, nor anything sent before it.
         window.floor = header.counter.saturating_add(1);
-        if window.wanted.saturating_sub(window.floor) < OPEN_MARGIN / 2 {
-            window.wanted = window.floor.saturating_add(OPEN_MARGIN);
-            self.version = self.version.wrapping_add(1);
-        }
+        window.epoch = epoch_of(header.counter);
+        window.notice_due = false;
         Ok(body_len)
     }
 }
@@ -762,8 +689,6 @@ impl<const PEERS: usize> fmt::Debug for Opener<PEERS> {
             .field("swarm", &self.swarm)
             .field("me", &self.me)
             .field("windows", &self.windows)
-            .field("version", &self.version)
-            .field("handed_out", &self.handed_out)
             .field("counters", &self.counters)
             .finish()
     }
@@ -820,8 +745,9 @@ impl Monitor {
         }
     }
 
-    /// The header and plaintext of an authentic frame of this swarm.
-    pub fn open<'a>(&self, frame: &[u8], out: &'a mut [u8]) -> Result<(Envelope, &'a [u8]), OpenError> {
+    /// The header and plaintext of an authentic frame of this swarm, sealed
+    /// for receiver epoch `to_epoch`.
+    pub fn open<'a>(&self, frame: &[u8], to_epoch: u16, out: &'a mut [u8]) -> Result<(Envelope, &'a [u8]), OpenError> {
         let env = Envelope::parse(frame).ok_or(OpenError::Malformed)?;
         if env.swarm != self.swarm {
             return Err(OpenError::WrongSwarm);
@@ -835,7 +761,7 @@ impl Monitor {
         self.cipher
             .decrypt_in_place_detached(
                 &nonce(env.swarm, env.from, env.counter),
-                header_bytes,
+                &associated_from(header_bytes, to_epoch),
                 plain,
                 &Tag::from(tag_array),
             )
@@ -848,6 +774,27 @@ impl fmt::Debug for Monitor {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("Monitor").field("swarm", &self.swarm).finish()
     }
+}
+
+/// Bytes of the associated data: the header and the receiver's epoch.
+const AD_LEN: usize = HEADER_LEN + 2;
+
+/// The associated data of a frame with this header, for receiver epoch `to_epoch`.
+fn associated(header: &[u8; HEADER_LEN], to_epoch: u16) -> [u8; AD_LEN] {
+    let mut ad = [0u8; AD_LEN];
+    let (head, epoch) = ad.split_at_mut(HEADER_LEN);
+    head.copy_from_slice(header);
+    epoch.copy_from_slice(&to_epoch.to_le_bytes());
+    ad
+}
+
+/// [`associated`] from header bytes already checked to be [`HEADER_LEN`] long.
+fn associated_from(header: &[u8], to_epoch: u16) -> [u8; AD_LEN] {
+    let mut h = [0u8; HEADER_LEN];
+    for (slot, b) in h.iter_mut().zip(header) {
+        *slot = *b;
+    }
+    associated(&h, to_epoch)
 }
 
 // ----- envelope -----
@@ -954,10 +901,6 @@ impl<'a> Reader<'a> {
         head.try_into().map_err(|_| wire::DecodeError::Malformed)
     }
 
-    fn u16(&mut self) -> Result<u16, wire::DecodeError> {
-        self.take().map(u16::from_le_bytes)
-    }
-
     fn u32(&mut self) -> Result<u32, wire::DecodeError> {
         self.take().map(u32::from_le_bytes)
     }
@@ -1003,70 +946,92 @@ mod tests {
         Some(record)
     }
 
-    fn persist_opener<const P: usize>(o: &mut Opener<P>) -> Option<OpenerRecord<P>> {
-        let (token, record) = o.poll_persist()?;
-        o.handle_persisted(token);
-        Some(record)
-    }
-
-    /// A's sealer, its first reservation durable.
-    fn sealer_ready() -> Sealer {
-        let mut s = Sealer::new(SWARM, A, &KEY, SealerRecord::FRESH);
-        assert_eq!(persist_sealer(&mut s), Some(SealerRecord { reserved: SEAL_BLOCK }));
+    /// `me`'s sealer booted from `record`, its epoch durable.
+    fn sealer_from(me: RobotId, record: SealerRecord) -> Sealer {
+        let mut s = Sealer::new(SWARM, me, &KEY, record);
+        persist_sealer(&mut s).unwrap();
         s
     }
 
-    /// B's opener knowing A and C, its first marks durable.
-    fn opener_ready() -> Opener<2> {
-        let mut o = Opener::new(SWARM, B, &KEY, OpenerRecord::new([A, C]).unwrap());
-        persist_opener(&mut o).unwrap();
-        o
+    /// A's sealer, fresh, its first epoch durable.
+    fn sealer_ready() -> Sealer {
+        let mut s = Sealer::new(SWARM, A, &KEY, SealerRecord::FRESH);
+        assert_eq!(persist_sealer(&mut s), Some(SealerRecord { reserved: EPOCH_LEN }));
+        s
     }
 
+    /// B's opener knowing A and C.
+    fn opener_ready() -> Opener<2> {
+        Opener::new(SWARM, B, &KEY, [A, C]).unwrap()
+    }
+
+    /// A frame from `s` to `to`, sealed for receiver epoch 0.
     fn seal(s: &mut Sealer, to: RobotId) -> Vec<u8> {
+        seal_for(s, to, 0)
+    }
+
+    fn seal_for(s: &mut Sealer, to: RobotId, epoch: u16) -> Vec<u8> {
         let mut buf = [0u8; MAX_SEALED];
-        let len = s.seal(to, &PLAIN, &mut buf).unwrap();
+        let len = s.seal(to, epoch, &PLAIN, &mut buf).unwrap();
         buf[..len].to_vec()
     }
 
+    /// Opens at receiver epoch 0 (a fresh robot's).
     fn open<const P: usize>(o: &mut Opener<P>, from: RobotId, frame: &[u8]) -> Result<Vec<u8>, OpenError> {
-        let mut out = [0u8; MAX_SEALED];
-        o.open(from, frame, &mut out).map(<[u8]>::to_vec)
+        open_at(o, from, frame, Some(0))
     }
 
-    /// Everything of an opener but its counters.
-    fn state<const P: usize>(o: &Opener<P>) -> (heapless::Vec<Window, P>, u32, u32) {
-        (o.windows.clone(), o.version, o.handed_out)
+    fn open_at<const P: usize>(
+        o: &mut Opener<P>,
+        from: RobotId,
+        frame: &[u8],
+        epoch: Option<u16>,
+    ) -> Result<Vec<u8>, OpenError> {
+        let mut out = [0u8; MAX_SEALED];
+        o.open(from, frame, epoch, &mut out).map(<[u8]>::to_vec)
+    }
+
+    /// What decides acceptance: each peer's floor and epoch.
+    fn state<const P: usize>(o: &Opener<P>) -> std::vec::Vec<(RobotId, u32, u16)> {
+        o.windows.iter().map(|w| (w.id, w.floor, w.epoch)).collect()
     }
 
     // The expected bytes were computed independently with Python's
-    // `cryptography` package (ChaCha20Poly1305, RFC 8439): header as
-    // associated data, nonce = swarm ‖ from ‖ counter ‖ 0u32, little-endian.
+    // `cryptography` package (ChaCha20Poly1305, RFC 8439): nonce = swarm ‖
+    // from ‖ counter ‖ 0u32, associated data = header ‖ receiver epoch u16,
+    // all little-endian.
     #[rustfmt::skip]
-    const GOLDEN_COUNTER_0: [u8; 39] = [
+    const GOLDEN_COUNTER_0_EPOCH_0: [u8; 39] = [
         0xA1, 0x17, 0x5A, 0x01, 0x00, 0x02, 0x00, 0x00, 0x00, 0x00, 0x00, // header
         0x44, 0xC1, 0x41, 0xB9, 0x07, 0xC9, 0x3F, 0xA7, 0x52, 0x98, 0x68, 0x94, // ciphertext
-        0x5D, 0xA9, 0x94, 0x59, 0x61, 0x5B, 0xF8, 0xD0, 0x8D, 0x6E, 0x36, 0x81, // tag
-        0xE3, 0x7A, 0x02, 0xCB,
+        0xB5, 0x23, 0xB3, 0x59, 0x69, 0x11, 0x3C, 0xDD, 0x85, 0x7F, 0xE4, 0x91, // tag
+        0x23, 0x2A, 0x83, 0xDE,
     ];
     #[rustfmt::skip]
-    const GOLDEN_COUNTER_64: [u8; 39] = [
-        0xA1, 0x17, 0x5A, 0x01, 0x00, 0x02, 0x00, 0x40, 0x00, 0x00, 0x00,
-        0xBD, 0x5C, 0x92, 0x22, 0xA6, 0x11, 0x7A, 0x08, 0x1D, 0x19, 0x33, 0xEE,
-        0xB9, 0x18, 0x61, 0xF5, 0x8A, 0x86, 0x0C, 0xE2, 0x4F, 0xE2, 0xE0, 0x28,
-        0xF0, 0x2E, 0xEE, 0x81,
+    const GOLDEN_COUNTER_65536_EPOCH_3: [u8; 39] = [
+        0xA1, 0x17, 0x5A, 0x01, 0x00, 0x02, 0x00, 0x00, 0x00, 0x01, 0x00,
+        0x78, 0x5E, 0xFF, 0xB7, 0xCC, 0x8E, 0xE9, 0x17, 0xDB, 0xE8, 0x5E, 0x29,
+        0x8F, 0xD6, 0xA6, 0xC5, 0xED, 0x79, 0xD8, 0xE6, 0xD1, 0xD6, 0x4C, 0x72,
+        0x10, 0x41, 0x43, 0xFF,
     ];
 
     #[test]
     fn test_golden_first_frame_and_first_after_reboot() {
         let mut a = sealer_ready();
-        assert_eq!(seal(&mut a, B), GOLDEN_COUNTER_0);
-        // Reboot from the durable record: the rest of the block is abandoned.
-        let mut a = Sealer::new(SWARM, A, &KEY, a.record());
-        persist_sealer(&mut a).unwrap();
-        assert_eq!(seal(&mut a, B), GOLDEN_COUNTER_64);
+        assert_eq!(a.epoch(), Some(0));
+        assert_eq!(seal(&mut a, B), GOLDEN_COUNTER_0_EPOCH_0);
+        // Reboot from the durable record: the rest of the epoch is abandoned.
+        let mut a = sealer_from(A, a.record());
+        assert_eq!(a.epoch(), Some(1));
+        assert_eq!(seal_for(&mut a, B, 3), GOLDEN_COUNTER_65536_EPOCH_3);
         let mut b = opener_ready();
-        assert_eq!(open(&mut b, A, &GOLDEN_COUNTER_0), Ok(PLAIN.to_vec()));
+        assert_eq!(open(&mut b, A, &GOLDEN_COUNTER_0_EPOCH_0), Ok(PLAIN.to_vec()));
+        assert_eq!(b.peer_epoch(A), 0);
+        assert_eq!(
+            open_at(&mut b, A, &GOLDEN_COUNTER_65536_EPOCH_3, Some(3)),
+            Ok(PLAIN.to_vec())
+        );
+        assert_eq!(b.peer_epoch(A), 1, "learned from the counter");
     }
 
     #[test]
@@ -1075,10 +1040,14 @@ mod tests {
         const { assert!(MAX_SEALED <= 64) };
         let mut a = sealer_ready();
         let mut buf = [0u8; MAX_SEALED];
-        assert_eq!(a.seal(B, &[0x55; MAX_PLAINTEXT], &mut buf), Ok(MAX_SEALED));
-        assert_eq!(a.seal(B, &[0x55; MAX_PLAINTEXT + 1], &mut buf), Err(SealError::TooLong));
-        assert_eq!(a.seal(B, &PLAIN, &mut buf[..20]), Err(SealError::BufferTooSmall));
-        assert_eq!(a.counters().sealed, 1, "a refused seal uses no counter");
+        assert_eq!(a.seal(B, 0, &[0x55; MAX_PLAINTEXT], &mut buf), Ok(MAX_SEALED));
+        assert_eq!(
+            a.seal(B, 0, &[0x55; MAX_PLAINTEXT + 1], &mut buf),
+            Err(SealError::TooLong)
+        );
+        assert_eq!(a.seal(B, 0, &PLAIN, &mut buf[..20]), Err(SealError::BufferTooSmall));
+        assert_eq!(a.seal(B, 0, &[], &mut buf), Ok(OVERHEAD), "a notice");
+        assert_eq!(a.counters().sealed, 2, "a refused seal uses no counter");
     }
 
     // ----- sealer -----
@@ -1088,12 +1057,13 @@ mod tests {
         let mut a = Sealer::new(SWARM, A, &KEY, SealerRecord::FRESH);
         let mut buf = [0u8; MAX_SEALED];
         assert!(!a.is_ready());
-        assert_eq!(a.seal(B, &PLAIN, &mut buf), Err(SealError::NeedPersist));
+        assert_eq!(a.epoch(), None);
+        assert_eq!(a.seal(B, 0, &PLAIN, &mut buf), Err(SealError::NeedPersist));
         let (token, record) = a.poll_persist().unwrap();
-        assert_eq!(record.reserved, SEAL_BLOCK);
+        assert_eq!(record.reserved, EPOCH_LEN);
         assert_eq!(a.poll_persist(), None, "handed out once");
         assert_eq!(
-            a.seal(B, &PLAIN, &mut buf),
+            a.seal(B, 0, &PLAIN, &mut buf),
             Err(SealError::NeedPersist),
             "handed out is not durable"
         );
@@ -1101,34 +1071,39 @@ mod tests {
         assert_eq!(a.counters().stale_persist_tokens, 1);
         assert!(!a.is_ready(), "a wrong token is not durable");
         a.handle_persisted(token);
-        assert_eq!(a.available(), SEAL_BLOCK);
-        assert!(a.seal(B, &PLAIN, &mut buf).is_ok());
+        assert_eq!(a.available(), EPOCH_LEN);
+        assert!(a.seal(B, 0, &PLAIN, &mut buf).is_ok());
         assert_eq!(a.counters().need_persist, 2);
     }
 
     #[test]
     fn test_sealer_reserves_ahead_and_never_blocks_a_prompt_host() {
         let mut a = sealer_ready();
-        for i in 0..10 * SEAL_BLOCK {
+        let mut writes = 1;
+        let mut buf = [0u8; MAX_SEALED];
+        for i in 0..3 * EPOCH_LEN {
             assert!(a.is_ready(), "blocked at frame {i}");
-            seal(&mut a, B);
-            persist_sealer(&mut a);
+            a.seal(B, 0, &[], &mut buf).unwrap();
+            writes += persist_sealer(&mut a).is_some() as u32;
         }
         assert_eq!(a.counters().need_persist, 0);
-        // One write per block.
-        assert_eq!(a.record().reserved, 11 * SEAL_BLOCK);
+        // One write per epoch.
+        assert_eq!((a.record().reserved, writes), (4 * EPOCH_LEN, 4));
+        assert_eq!(a.epoch(), Some(3));
     }
 
     #[test]
-    fn test_sealer_stops_at_the_end_of_its_reservation() {
-        let mut a = sealer_ready();
-        for _ in 0..SEAL_BLOCK {
-            seal(&mut a, B);
+    fn test_sealer_boot_starts_a_new_epoch_whatever_the_record() {
+        for (reserved, epoch) in [
+            (0, 0),
+            (1, 1),
+            (EPOCH_LEN, 1),
+            (EPOCH_LEN + 1, 2),
+            (5 * EPOCH_LEN - 1, 5),
+        ] {
+            let a = sealer_from(A, SealerRecord { reserved });
+            assert_eq!(a.epoch(), Some(epoch), "reserved {reserved}");
         }
-        let mut buf = [0u8; MAX_SEALED];
-        assert_eq!(a.seal(B, &PLAIN, &mut buf), Err(SealError::NeedPersist));
-        persist_sealer(&mut a).unwrap();
-        assert!(a.seal(B, &PLAIN, &mut buf).is_ok());
     }
 
     #[test]
@@ -1136,11 +1111,9 @@ mod tests {
         let mut a = Sealer::new(SWARM, A, &KEY, SealerRecord { reserved: u32::MAX });
         persist_sealer(&mut a);
         let mut buf = [0u8; MAX_SEALED];
-        assert_eq!(a.seal(B, &PLAIN, &mut buf), Err(SealError::Exhausted));
+        assert_eq!(a.seal(B, 0, &PLAIN, &mut buf), Err(SealError::Exhausted));
     }
 
-    /// Counters never repeat, whatever interleaving of seals, writes that
-    /// complete or not, and reboots from what flash holds.
     #[test]
     fn test_sealer_reboots_never_reuse_a_nonce() {
         let mut rng = 0x1234_5678_9ABC_DEF1u64;
@@ -1158,7 +1131,7 @@ mod tests {
         for _ in 0..50_000 {
             match next() {
                 0..=59 => {
-                    if let Ok(len) = a.seal(B, &PLAIN, &mut buf) {
+                    if let Ok(len) = a.seal(B, 0, &PLAIN, &mut buf) {
                         let counter = u32::from_le_bytes(buf[7..11].try_into().unwrap());
                         assert!(used.insert(counter), "counter {counter} reused");
                         assert!(counter < flash.reserved, "used beyond the durable reservation");
@@ -1222,32 +1195,48 @@ mod tests {
         flipped_counter[8] ^= 0x01;
         let mut bad_version = good.clone();
         bad_version[0] = wire::PROTOCOL_VERSION;
+        let other_epoch = seal_for(&mut a, B, 1);
         type Pick = fn(&AuthCounters) -> u32;
-        let cases: Vec<(RobotId, Vec<u8>, OpenError, Pick)> = vec![
-            (A, good[..OVERHEAD - 1].to_vec(), OpenError::Malformed, |c| c.malformed),
-            (A, vec![0xA1; MAX_SEALED + 1], OpenError::Malformed, |c| c.malformed),
-            (A, bad_version, OpenError::Malformed, |c| c.malformed),
-            (A, seal(&mut other_swarm, B), OpenError::WrongSwarm, |c| c.wrong_swarm),
-            (A, seal(&mut to_c, C), OpenError::NotForMe, |c| c.not_for_me),
-            (C, good.clone(), OpenError::SenderMismatch, |c| c.sender_mismatch),
-            (RobotId(9), seal(&mut stranger, B), OpenError::UnknownSender, |c| {
-                c.unknown_sender
+        let cases: Vec<(RobotId, Vec<u8>, Option<u16>, OpenError, Pick)> = vec![
+            (A, good[..OVERHEAD - 1].to_vec(), Some(0), OpenError::Malformed, |c| {
+                c.malformed
             }),
-            (A, seal(&mut wrong_key, B), OpenError::BadTag, |c| c.bad_tag),
-            (A, flipped_body, OpenError::BadTag, |c| c.bad_tag),
-            (A, flipped_tag, OpenError::BadTag, |c| c.bad_tag),
-            (A, flipped_counter, OpenError::BadTag, |c| c.bad_tag),
+            (A, vec![0xA1; MAX_SEALED + 1], Some(0), OpenError::Malformed, |c| {
+                c.malformed
+            }),
+            (A, bad_version, Some(0), OpenError::Malformed, |c| c.malformed),
+            (A, PLAIN.to_vec(), Some(0), OpenError::Malformed, |c| c.malformed),
+            (A, seal(&mut other_swarm, B), Some(0), OpenError::WrongSwarm, |c| {
+                c.wrong_swarm
+            }),
+            (A, seal(&mut to_c, C), Some(0), OpenError::NotForMe, |c| c.not_for_me),
+            (C, good.clone(), Some(0), OpenError::SenderMismatch, |c| {
+                c.sender_mismatch
+            }),
+            (
+                RobotId(9),
+                seal(&mut stranger, B),
+                Some(0),
+                OpenError::UnknownSender,
+                |c| c.unknown_sender,
+            ),
+            (A, good.clone(), None, OpenError::NotReady, |c| c.not_ready),
+            (A, seal(&mut wrong_key, B), Some(0), OpenError::BadTag, |c| c.bad_tag),
+            (A, flipped_body, Some(0), OpenError::BadTag, |c| c.bad_tag),
+            (A, flipped_tag, Some(0), OpenError::BadTag, |c| c.bad_tag),
+            (A, flipped_counter, Some(0), OpenError::BadTag, |c| c.bad_tag),
+            (A, other_epoch, Some(0), OpenError::BadTag, |c| c.bad_tag),
         ];
-        for (from, frame, error, pick) in cases {
+        for (from, frame, epoch, error, pick) in cases {
             let before = state(&b);
             let count = pick(b.counters());
-            assert_eq!(open(&mut b, from, &frame), Err(error), "{error:?}");
+            assert_eq!(open_at(&mut b, from, &frame, epoch), Err(error), "{error:?}");
             assert_eq!(pick(b.counters()), count + 1, "{error:?} counted");
             assert_eq!(state(&b), before, "{error:?} changed state");
         }
         let mut small = [0u8; 4];
         let before = state(&b);
-        assert_eq!(b.open(A, &good, &mut small), Err(OpenError::BufferTooSmall));
+        assert_eq!(b.open(A, &good, Some(0), &mut small), Err(OpenError::BufferTooSmall));
         assert_eq!((b.counters().buffer_too_small, state(&b)), (1, before));
         assert_eq!(b.counters().accepted, 0);
         // After all that, the genuine frame is still accepted.
@@ -1255,52 +1244,63 @@ mod tests {
     }
 
     #[test]
-    fn test_opener_above_the_durable_mark_waits_for_persist() {
-        let mut a = Sealer::new(SWARM, A, &KEY, SealerRecord { reserved: 1000 });
-        persist_sealer(&mut a);
+    fn test_receiver_reboot_refuses_every_old_frame_and_costs_one_round_trip() {
+        let mut a = sealer_ready();
+        let mut b_sealer = sealer_ready_as(B, SealerRecord::FRESH);
         let mut b = opener_ready();
-        let frame = seal(&mut a, B);
-        assert_eq!(open(&mut b, A, &frame), Err(OpenError::NeedPersist));
-        assert_eq!(b.floor(A), Some(0), "nothing accepted");
-        let record = persist_opener(&mut b).unwrap();
-        assert_eq!(record.peers[0].mark, 1000 + OPEN_MARGIN);
-        // The sender's retransmission (a new counter) now passes.
-        assert_eq!(open(&mut b, A, &seal(&mut a, B)), Ok(PLAIN.to_vec()));
-        assert_eq!(b.counters().need_persist, 1);
+        let mut a_opener: Opener<2> = Opener::new(SWARM, A, &KEY, [B, C]).unwrap();
+        let mut sent = Vec::new();
+        for _ in 0..100 {
+            let f = seal_for(&mut a, B, a_opener.peer_epoch(B));
+            assert_eq!(open_at(&mut b, A, &f, b_sealer.epoch()), Ok(PLAIN.to_vec()));
+            sent.push(f);
+        }
+        // B reboots: its floors are gone, its epoch is new.
+        b_sealer = sealer_ready_as(B, b_sealer.record());
+        let mut b = opener_ready();
+        assert_eq!(b_sealer.epoch(), Some(1));
+        for f in &sent {
+            assert_eq!(
+                open_at(&mut b, A, f, b_sealer.epoch()),
+                Err(OpenError::BadTag),
+                "a replay got in"
+            );
+        }
+        // A still seals for epoch 0: refused, and a notice is due to A, once.
+        let stale = seal_for(&mut a, B, a_opener.peer_epoch(B));
+        assert_eq!(open_at(&mut b, A, &stale, b_sealer.epoch()), Err(OpenError::BadTag));
+        assert_eq!(b.take_notice(1_000_000), Some(A));
+        assert_eq!(b.take_notice(1_000_000), None);
+        let mut notice = [0u8; MAX_SEALED];
+        let len = b_sealer.seal(A, b.peer_epoch(A), &[], &mut notice).unwrap();
+        assert_eq!(open_at(&mut a_opener, B, &notice[..len], a.epoch()), Ok(vec![]));
+        assert_eq!(a_opener.peer_epoch(B), 1);
+        // A's retransmission, sealed for the epoch it learned, is accepted.
+        let fresh = seal_for(&mut a, B, a_opener.peer_epoch(B));
+        assert_eq!(open_at(&mut b, A, &fresh, b_sealer.epoch()), Ok(PLAIN.to_vec()));
+    }
+
+    fn sealer_ready_as(me: RobotId, record: SealerRecord) -> Sealer {
+        sealer_from(me, record)
     }
 
     #[test]
-    fn test_opener_reboot_never_accepts_a_replay() {
-        let mut a = sealer_ready();
+    fn test_notices_are_rate_limited_per_peer() {
         let mut b = opener_ready();
-        let mut flash = b.record();
-        let mut sent = Vec::new();
-        for _ in 0..3 * OPEN_MARGIN {
-            let frame = seal(&mut a, B);
-            persist_sealer(&mut a);
-            if open(&mut b, A, &frame).is_ok() {
-                sent.push(frame);
-            }
-            if let Some(record) = persist_opener(&mut b) {
-                flash = record;
-            }
+        let mut forged = [0xA1u8; 40];
+        forged[1..3].copy_from_slice(&SWARM.to_le_bytes());
+        forged[3..5].copy_from_slice(&A.0.to_le_bytes());
+        forged[5..7].copy_from_slice(&B.0.to_le_bytes());
+        let mut notices = 0;
+        for k in 0..100u64 {
+            // An attacker's frames in A's name, 1000 a second.
+            assert_eq!(open(&mut b, A, &forged), Err(OpenError::BadTag));
+            notices += b.take_notice(k * 1_000).is_some() as u32;
         }
-        assert_eq!(sent.len() as u32, 3 * OPEN_MARGIN, "a prompt host loses nothing");
-        // Reboot from flash only: no accepted frame passes again.
-        let mut b = Opener::new(SWARM, B, &KEY, flash);
-        persist_opener(&mut b);
-        for frame in &sent {
-            assert_eq!(open(&mut b, A, frame), Err(OpenError::Replayed));
-        }
-        // The liveness cost: fresh frames below the old mark are refused too,
-        // at most OPEN_MARGIN of them, then traffic resumes.
-        let mut refused = 0;
-        while open(&mut b, A, &seal(&mut a, B)).is_err() {
-            persist_sealer(&mut a);
-            refused += 1;
-            assert!(refused <= OPEN_MARGIN, "more than the margin refused");
-        }
-        std::println!("fresh frames refused after a reboot: {refused} (bound {OPEN_MARGIN})");
+        // 100 ms of forgeries, one notice per NOTICE_INTERVAL_US.
+        assert_eq!(notices, (100_000 / NOTICE_INTERVAL_US) as u32);
+        assert_eq!(b.take_notice(10_000_000), Some(A));
+        assert_eq!(b.take_notice(20_000_000), None, "no frame refused since");
     }
 
     #[test]
@@ -1309,18 +1309,19 @@ mod tests {
         let frame = seal(&mut a, B);
         let m = Monitor::new(SWARM, &KEY);
         let mut out = [0u8; MAX_SEALED];
-        let (env, plain) = m.open(&frame, &mut out).unwrap();
+        let (env, plain) = m.open(&frame, 0, &mut out).unwrap();
         assert_eq!((env.from, env.to, env.counter, plain), (A, B, 0, &PLAIN[..]));
         assert_eq!(Envelope::parse(&frame), Some(env));
         let mut t = frame.clone();
         t[HEADER_LEN] ^= 1;
-        assert_eq!(m.open(&t, &mut out).map(|_| ()), Err(OpenError::BadTag));
+        assert_eq!(m.open(&t, 0, &mut out).map(|_| ()), Err(OpenError::BadTag));
+        assert_eq!(m.open(&frame, 1, &mut out).map(|_| ()), Err(OpenError::BadTag));
         assert_eq!(
-            Monitor::new(SWARM ^ 1, &KEY).open(&frame, &mut out).map(|_| ()),
+            Monitor::new(SWARM ^ 1, &KEY).open(&frame, 0, &mut out).map(|_| ()),
             Err(OpenError::WrongSwarm)
         );
         assert_eq!(
-            Monitor::new(SWARM, &[0; 32]).open(&frame, &mut out).map(|_| ()),
+            Monitor::new(SWARM, &[0; 32]).open(&frame, 0, &mut out).map(|_| ()),
             Err(OpenError::BadTag)
         );
         assert_eq!(Envelope::parse(&PLAIN), None);
@@ -1329,7 +1330,7 @@ mod tests {
     // ----- records -----
 
     #[test]
-    fn test_records_roundtrip_golden_and_torn() {
+    fn test_record_roundtrip_golden_and_torn() {
         let mut buf = [0u8; SEALER_RECORD_LEN];
         let record = SealerRecord { reserved: 0x0102_0304 };
         assert_eq!(record.encode(&mut buf), Ok(SEALER_RECORD_LEN));
@@ -1337,27 +1338,15 @@ mod tests {
         assert_eq!(buf[..5], [0x01, 0x04, 0x03, 0x02, 0x01]);
         assert_eq!(buf[5..], codec::checksum(&buf[..5]).to_le_bytes());
         assert_eq!(SealerRecord::decode(&buf), Ok(record));
-        let opener = OpenerRecord::<2> {
-            peers: heapless::Vec::from_slice(&[PeerMark { id: A, mark: 7 }, PeerMark { id: C, mark: u32::MAX }])
-                .unwrap(),
-        };
-        let mut obuf = [0u8; OpenerRecord::<2>::LEN];
-        assert_eq!(opener.encode(&mut obuf), Ok(OpenerRecord::<2>::LEN));
-        assert_eq!(OpenerRecord::<2>::decode(&obuf), Ok(opener.clone()));
-        // A larger capacity reads the same roster; a smaller one refuses it by name.
-        assert_eq!(
-            OpenerRecord::<3>::decode(&obuf).map(|r| r.peers.to_vec()),
-            Ok(opener.peers.to_vec())
-        );
-        assert_eq!(OpenerRecord::<1>::decode(&obuf), Err(wire::DecodeError::Malformed));
-        assert_eq!(OpenerRecord::<1>::new([A, C]), Err(TooManyPeers));
-        for cut in 0..obuf.len() {
-            assert!(OpenerRecord::<2>::decode(&obuf[..cut]).is_err());
-        }
         for cut in 0..buf.len() {
             assert!(SealerRecord::decode(&buf[..cut]).is_err());
         }
         assert_eq!(record.encode(&mut [0u8; 3]), Err(wire::EncodeError::BufferTooSmall));
+    }
+
+    #[test]
+    fn test_opener_refuses_a_roster_over_capacity() {
+        assert_eq!(Opener::<1>::new(SWARM, B, &KEY, [A, C]).map(|_| ()), Err(TooManyPeers));
     }
 
     proptest! {
@@ -1365,10 +1354,11 @@ mod tests {
         fn prop_open_arbitrary_bytes_never_panics_nor_accepts(
             bytes in proptest::collection::vec(any::<u8>(), 0..80),
             from in 0u16..5,
+            epoch in proptest::option::of(0u16..4),
         ) {
             let mut b = opener_ready();
             let before = state(&b);
-            prop_assert!(open(&mut b, RobotId(from), &bytes).is_err());
+            prop_assert!(open_at(&mut b, RobotId(from), &bytes, epoch).is_err());
             prop_assert_eq!(state(&b), before);
         }
 
@@ -1385,7 +1375,6 @@ mod tests {
         #[test]
         fn prop_record_decode_never_panics(bytes in proptest::collection::vec(any::<u8>(), 0..40)) {
             let _ = SealerRecord::decode(&bytes);
-            let _ = OpenerRecord::<3>::decode(&bytes);
         }
     }
 }

@@ -24,11 +24,6 @@ pub(crate) fn checksum(bytes: &[u8]) -> u32 {
     CRC32.checksum(bytes)
 }
 
-/// A checksum computed piece by piece: equal to [`checksum`] of the pieces joined.
-pub(crate) fn checksum_digest() -> crc::Digest<'static, u32> {
-    CRC32.digest()
-}
-
 /// Writes `[version] [postcard(value)] [crc]` into `buf`; returns the length.
 pub(crate) fn seal<T: Serialize>(version: u8, value: &T, buf: &mut [u8]) -> Result<usize, EncodeError> {
     let (head, rest) = buf.split_first_mut().ok_or(EncodeError::BufferTooSmall)?;

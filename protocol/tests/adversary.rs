@@ -22,7 +22,7 @@
 //! `ADV_SEED=7 cargo test -p protocol --release --test adversary -- --nocapture`
 //! reproduces one run; `ADV_SEEDS=N` runs seeds 1..=N (default 1000).
 
-use protocol::auth::{AuthCounters, HEADER_LEN, MAX_SEALED, OVERHEAD, Opener, OpenerRecord, Sealer, SealerRecord};
+use protocol::auth::{AuthCounters, HEADER_LEN, MAX_SEALED, OVERHEAD, Opener, Sealer, SealerRecord};
 use protocol::record::DurableRecord;
 use protocol::swap::{Event, GoalPositions, Swap, SwapConfig, View};
 use protocol::wire::{self, Header, MAX_FRAME, Message};
@@ -86,7 +86,6 @@ impl GoalPositions for Circle {
 struct Flash {
     swap: DurableRecord,
     sealer: SealerRecord,
-    opener: OpenerRecord<2>,
 }
 
 struct Node {
@@ -103,7 +102,8 @@ impl Node {
             id,
             swap: Swap::new(id, CONFIG, flash.swap, now),
             sealer: Sealer::new(SWARM, id, &KEY, flash.sealer),
-            opener: Opener::new(SWARM, id, &KEY, flash.opener.clone()),
+            // Replay windows live in RAM: a reboot's new epoch keeps old frames out.
+            opener: Opener::new(SWARM, id, &KEY, IDS.iter().copied().filter(|&p| p != id)).unwrap(),
             flash,
         }
     }
@@ -170,11 +170,9 @@ impl World {
     fn new(seed: u64) -> Self {
         let nodes = (0..3)
             .map(|i| {
-                let peers: Vec<RobotId> = IDS.iter().copied().filter(|&p| p != IDS[i]).collect();
                 let flash = Flash {
                     swap: DurableRecord::new(GoalId(i as u16)),
                     sealer: SealerRecord::FRESH,
-                    opener: OpenerRecord::new([peers[0], peers[1]]).unwrap(),
                 };
                 Node::boot(IDS[i], flash, Instant::ZERO)
             })
@@ -223,7 +221,6 @@ impl World {
         let flash = Flash {
             swap: node.flash.swap,
             sealer: node.flash.sealer,
-            opener: node.flash.opener.clone(),
         };
         self.nodes[i] = Node::boot(node.id, flash, self.now);
         self.tally.reboots += 1;
@@ -243,20 +240,28 @@ impl World {
                 node.flash.sealer = record;
                 node.sealer.handle_persisted(token);
             }
-            if let Some((token, record)) = node.opener.poll_persist() {
-                node.flash.opener = record;
-                node.opener.handle_persisted(token);
-            }
         }
         let mut plain = [0u8; MAX_FRAME];
         let mut sealed = [0u8; MAX_SEALED];
         let mut out = Vec::new();
         while node.sealer.is_ready() {
+            let Some(peer) = node.opener.take_notice(now.micros) else {
+                break;
+            };
+            // A notice: the peer's frame was refused; it learns our epoch.
+            if let Ok(n) = node.sealer.seal(peer, node.opener.peer_epoch(peer), &[], &mut sealed) {
+                out.push((peer, sealed[..n].to_vec()));
+            }
+        }
+        while node.sealer.is_ready() {
             let Some((to, len)) = node.swap.poll_transmit(now, &mut plain) else {
                 break;
             };
             // A frame the sealer refuses is lost; Swap retransmits.
-            if let Ok(n) = node.sealer.seal(to, &plain[..len], &mut sealed) {
+            if let Ok(n) = node
+                .sealer
+                .seal(to, node.opener.peer_epoch(to), &plain[..len], &mut sealed)
+            {
                 out.push((to, sealed[..n].to_vec()));
             }
         }
@@ -296,7 +301,10 @@ impl World {
                 continue;
             };
             let mut out = [0u8; MAX_SEALED];
-            let result = self.nodes[i].opener.open(packet.link_from, &packet.bytes, &mut out);
+            let epoch = self.nodes[i].sealer.epoch();
+            let result = self.nodes[i]
+                .opener
+                .open(packet.link_from, &packet.bytes, epoch, &mut out);
             let Ok(plain) = result else {
                 // Rejected; the reason is counted by the opener.
                 continue;
@@ -321,6 +329,9 @@ impl World {
                 }
             }
             assert!(is_genuine, "seed {}: accepted bytes no member sealed", self.seed);
+            if plain.is_empty() {
+                continue; // a notice: for the link only
+            }
             let view = self.nodes[i].view();
             let handled = self.nodes[i].swap.handle(now, packet.link_from, &plain, &view);
             assert!(handled.is_ok(), "seed {}: {handled:?}", self.seed);
@@ -417,7 +428,7 @@ impl World {
                 }
                 let n = self
                     .foreign
-                    .seal(to, &real[HEADER_LEN..real.len() - 16], &mut sealed)
+                    .seal(to, 0, &real[HEADER_LEN..real.len() - 16], &mut sealed)
                     .unwrap_or(0);
                 (from, to, sealed[..n].to_vec())
             }
@@ -471,7 +482,7 @@ impl World {
             r.unknown_sender += c.unknown_sender;
             r.bad_tag += c.bad_tag;
             r.replayed += c.replayed;
-            r.need_persist += c.need_persist;
+            r.not_ready += c.not_ready;
         }
         tally
     }
@@ -509,7 +520,7 @@ fn adversary_without_the_key_never_succeeds() {
         r.unknown_sender += c.unknown_sender;
         r.bad_tag += c.bad_tag;
         r.replayed += c.replayed;
-        r.need_persist += c.need_persist;
+        r.not_ready += c.not_ready;
         r.accepted += c.accepted;
     }
     let attempts: u64 = total.attempts.values().sum();

@@ -68,10 +68,9 @@ pub fn record_tape() -> Result<Vec<u8>, String> {
         .flatten()
         .ok_or("robot has no boot record")?;
     // As `World::new` boots every robot: its swap record and fresh link records.
-    let records = firmware::agent::BootRecords::<MCU_GOALS> {
+    let records = firmware::agent::BootRecords {
         swap: record,
-        ..firmware::agent::BootRecords::fresh(RobotId(i as u16), record.goal, s.robots as u16)
-            .map_err(|e| e.to_string())?
+        ..firmware::agent::BootRecords::fresh(record.goal)
     };
     w.tap(i);
     let steps = (TAPE_SECONDS * 1e6 / s.dt.micros as f64).round() as u64;

@@ -4,7 +4,7 @@
 //! inputs through them on stable.
 
 use firmware::{ControlParams, Controller, LeaderState, Platform, Point, Pose, Reference, Sensors};
-use protocol::auth::{OpenerRecord, SealerRecord};
+use protocol::auth::{MAX_SEALED, Opener, SealerRecord};
 use protocol::record::{DurableRecord, RECORD_MAX};
 use protocol::swap::{Event, GoalPositions, Swap, SwapConfig, View};
 use protocol::wire::{self, Header, MAX_FRAME, Message, TxnId, Vote};
@@ -120,11 +120,12 @@ fn decode_all(data: &[u8]) {
         let n = record.encode(&mut buf).expect("re-encodes");
         assert_eq!(&buf[..n], data, "fixed layout: decode then encode is the identity");
     }
-    if let Ok(record) = OpenerRecord::<3>::decode(data) {
-        let mut buf = [0u8; OpenerRecord::<3>::LEN];
-        let n = record.encode(&mut buf).expect("re-encodes");
-        assert_eq!(&buf[..n], data, "fixed layout: decode then encode is the identity");
-    }
+    // No bytes without the key open as an authenticated frame.
+    let mut opener: Opener<3> = Opener::new(0x5A17, RobotId(2), &[0x42; 32], [RobotId(0), RobotId(1), RobotId(3)])
+        .expect("three peers fit");
+    let mut out = [0u8; MAX_SEALED];
+    let from = RobotId(u16::from(data.first().copied().unwrap_or(0) % 4));
+    assert!(opener.open(from, data, Some(0), &mut out).is_err(), "unauthenticated bytes accepted");
 }
 
 // ----- target 2: one robot's Swap under arbitrary inputs -----

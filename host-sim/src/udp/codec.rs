@@ -950,7 +950,7 @@ mod tests {
             link: crate::world::LinkStats {
                 accepted: u64::MAX,
                 replayed: u64::MAX,
-                opener_writes: u64::MAX,
+                sealer_writes: u64::MAX,
                 ..Default::default()
             },
             missing: vec![tag(u64::MAX, u16::MAX, u16::MAX, u16::MAX); 256],

@@ -265,8 +265,7 @@ impl Agent {
         // The link's records start fresh: a robot process boots once per run.
         let fresh = BootRecords {
             swap: start.record,
-            ..BootRecords::fresh(RobotId(id), start.record.goal, s.robots as u16)
-                .map_err(|e| RobotError::Boot(e.to_string()))?
+            ..BootRecords::fresh(start.record.goal)
         };
         let flash = HostFlash::with(&fresh);
         let record = flash
@@ -377,7 +376,6 @@ impl Agent {
                     reply.records.push(self.flash.read());
                 }
                 Persist::Sealer(_) => reply.link.sealer_writes += 1,
-                Persist::Opener(_) => reply.link.opener_writes += 1,
             }
             self.robot.handle_persisted(token);
         }

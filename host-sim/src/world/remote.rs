@@ -259,7 +259,10 @@ impl World {
                     continue;
                 }
                 let mut plain = [0u8; protocol::auth::MAX_SEALED];
-                let opened = self.monitor.open(&p.bytes, &mut plain).map(|(_, f)| f);
+                let opened = self
+                    .monitor
+                    .open(&p.bytes, self.epoch_of(p.to), &mut plain)
+                    .map(|(_, f)| f);
                 let vote = match opened.map(wire::decode) {
                     Ok(Ok((
                         _,
@@ -351,13 +354,20 @@ impl World {
         self.exchange.frames_rejected += u64::from(rep.rejected);
         self.exchange.link.add(&rep.link);
         // Any durable write counts as work done, as in the in-process drain.
-        let link_writes = rep.link.sealer_writes + rep.link.opener_writes;
+        let link_writes = rep.link.sealer_writes;
         let did = !rep.records.is_empty() || !rep.sent.is_empty() || !rep.events.is_empty() || link_writes > 0;
         for rec in rep.records {
             self.records[i] = rec;
             self.after_write(i, now);
         }
         for s in rep.sent {
+            // A robot's epoch, as a peer learns it: from its counters.
+            if let (Some(env), Some(e)) = (
+                protocol::auth::Envelope::parse(&s.frame),
+                self.observed_epochs.get_mut(i),
+            ) {
+                *e = protocol::auth::epoch_of(env.counter);
+            }
             let to = RobotId(s.to);
             let d = self.plants.get(to.index()).map_or(f64::INFINITY, |q| {
                 let p = &self.plants[i];
