@@ -101,6 +101,9 @@ pub struct AdversaryTally {
     /// Replays of genuine frames the robot had never received (the radio
     /// lost or delayed them), accepted once: not a success.
     pub late_deliveries: u64,
+    /// Replayed notices accepted: they carry nothing for the protocol and
+    /// only re-teach an epoch; not a success.
+    pub notice_replays: u64,
 }
 
 impl AdversaryTally {
@@ -116,6 +119,7 @@ impl AdversaryTally {
         }
         self.successes += o.successes;
         self.late_deliveries += o.late_deliveries;
+        self.notice_replays += o.notice_replays;
     }
 }
 

@@ -836,7 +836,16 @@ impl World {
             return;
         }
         if bytes.len() == protocol::auth::OVERHEAD {
+            // A notice carries nothing for the protocol; a replayed one only
+            // re-teaches an epoch (protocol::auth), so it is outside the
+            // at-most-once check.
             self.exchange.link.notices += 1;
+            if attack.is_some()
+                && let Some(adv) = self.adversary.as_mut()
+            {
+                adv.tally.notice_replays += 1;
+            }
+            return;
         }
         // The link accepted it.
         let id = frame_id(to, bytes);

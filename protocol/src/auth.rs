@@ -53,6 +53,11 @@
 //! [`Opener::take_notice`], at most once per [`NOTICE_INTERVAL_US`] per
 //! peer), from which the sender learns the epoch, and its next
 //! retransmission is accepted. So a reboot costs each peer one round trip.
+//! A notice is authenticated for [`NOTICE_EPOCH`] instead of the receiver's
+//! epoch (both ends may have rebooted and each believe an old epoch of the
+//! other; a notice bound to a believed epoch could then never arrive). A
+//! replayed notice carries nothing for `Swap`, and epochs learned only ever
+//! go up, so the worst it does is cost one more notice.
 //!
 //! `Swap` no longer *needs* per-sender order for safety: the model checker
 //! (tests/model.rs) once found that over a radio that duplicates and
@@ -138,6 +143,10 @@ pub const SEQUENCE_BITS: u32 = 16;
 
 /// Counters of one epoch, reserved by one write of the sealer's record.
 pub const EPOCH_LEN: u32 = 1 << SEQUENCE_BITS;
+
+/// The epoch notices are authenticated for: never a sealer's epoch (the
+/// counters of epoch 0xFFFF are never used).
+pub const NOTICE_EPOCH: u16 = u16::MAX;
 
 /// Shortest time between two notices to the same peer.
 pub const NOTICE_INTERVAL_US: u64 = 50_000;
@@ -408,6 +417,10 @@ impl Sealer {
         }
         let len = OVERHEAD + plaintext.len();
         let frame = out.get_mut(..len).ok_or(SealError::BufferTooSmall)?;
+        if epoch_of(self.next) == NOTICE_EPOCH {
+            // The last epoch is reserved for the notices' associated data.
+            return Err(SealError::Exhausted);
+        }
         if !self.is_ready() {
             if self.durable == u32::MAX {
                 return Err(SealError::Exhausted);
@@ -428,11 +441,13 @@ impl Sealer {
         head.copy_from_slice(&header);
         let (body, tag_slot) = rest.split_at_mut(plaintext.len());
         body.copy_from_slice(plaintext);
+        // A notice (empty) is bound to NOTICE_EPOCH, see the module doc.
+        let ad_epoch = if plaintext.is_empty() { NOTICE_EPOCH } else { to_epoch };
         let tag = self
             .cipher
             .encrypt_in_place_detached(
                 &nonce(self.swarm, self.me, counter),
-                &associated(&header, to_epoch),
+                &associated(&header, ad_epoch),
                 body,
             )
             .map_err(|_| SealError::TooLong)?;
@@ -657,9 +672,10 @@ impl<const PEERS: usize> Opener<PEERS> {
         let plain = out.get_mut(..body_len).ok_or(OpenError::BufferTooSmall)?;
         plain.copy_from_slice(body);
         let tag_array: [u8; TAG_LEN] = tag_bytes.try_into().map_err(|_| OpenError::Malformed)?;
+        let ad_epoch = if body_len == 0 { NOTICE_EPOCH } else { my_epoch };
         let verified = self.cipher.decrypt_in_place_detached(
             &nonce(self.swarm, from, header.counter),
-            &associated_from(header_bytes, my_epoch),
+            &associated_from(header_bytes, ad_epoch),
             plain,
             &Tag::from(tag_array),
         );
@@ -676,7 +692,8 @@ impl<const PEERS: usize> Opener<PEERS> {
         }
         // Accepted: never again, nor anything sent before it.
         window.floor = header.counter.saturating_add(1);
-        window.epoch = epoch_of(header.counter);
+        // Epochs only go up: a replayed old notice cannot lower it.
+        window.epoch = window.epoch.max(epoch_of(header.counter));
         window.notice_due = false;
         Ok(body_len)
     }
@@ -761,7 +778,7 @@ impl Monitor {
         self.cipher
             .decrypt_in_place_detached(
                 &nonce(env.swarm, env.from, env.counter),
-                &associated_from(header_bytes, to_epoch),
+                &associated_from(header_bytes, if body_len == 0 { NOTICE_EPOCH } else { to_epoch }),
                 plain,
                 &Tag::from(tag_array),
             )
@@ -1282,6 +1299,54 @@ mod tests {
 
     fn sealer_ready_as(me: RobotId, record: SealerRecord) -> Sealer {
         sealer_from(me, record)
+    }
+
+    #[test]
+    fn test_notices_arrive_when_both_ends_believe_old_epochs() {
+        // A at epoch 2 believes B is at 0; B at epoch 3 believes A is at 0.
+        let mut a = sealer_from(
+            A,
+            SealerRecord {
+                reserved: 2 * EPOCH_LEN,
+            },
+        );
+        let mut b = sealer_from(
+            B,
+            SealerRecord {
+                reserved: 3 * EPOCH_LEN,
+            },
+        );
+        let mut a_open: Opener<2> = Opener::new(SWARM, A, &KEY, [B, C]).unwrap();
+        let mut b_open = opener_ready();
+        let f = seal_for(&mut a, B, a_open.peer_epoch(B));
+        assert_eq!(open_at(&mut b_open, A, &f, b.epoch()), Err(OpenError::BadTag));
+        let to = b_open.take_notice(0).unwrap();
+        let mut notice = [0u8; MAX_SEALED];
+        let n = b.seal(to, b_open.peer_epoch(to), &[], &mut notice).unwrap();
+        // Sealed for A's epoch 0 as B believes it, yet A opens it.
+        assert_eq!(open_at(&mut a_open, B, &notice[..n], a.epoch()), Ok(vec![]));
+        assert_eq!(a_open.peer_epoch(B), 3);
+        let f = seal_for(&mut a, B, a_open.peer_epoch(B));
+        assert_eq!(open_at(&mut b_open, A, &f, b.epoch()), Ok(PLAIN.to_vec()));
+        assert_eq!(b_open.peer_epoch(A), 2, "and B learned A's");
+        // A replayed notice is refused, and could not lower what A knows.
+        assert_eq!(
+            open_at(&mut a_open, B, &notice[..n], a.epoch()),
+            Err(OpenError::Replayed)
+        );
+        assert_eq!(a_open.peer_epoch(B), 3);
+    }
+
+    #[test]
+    fn test_the_last_epoch_is_never_sealed_with() {
+        let mut a = sealer_from(
+            A,
+            SealerRecord {
+                reserved: (NOTICE_EPOCH as u32) << 16,
+            },
+        );
+        let mut buf = [0u8; MAX_SEALED];
+        assert_eq!(a.seal(B, 0, &PLAIN, &mut buf), Err(SealError::Exhausted));
     }
 
     #[test]

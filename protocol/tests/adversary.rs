@@ -145,6 +145,7 @@ struct Tally {
     /// Replays of real frames the radio had lost, accepted once (not a success).
     late_deliveries: u64,
     genuine_accepted: u64,
+    notices_accepted: u64,
     commits: u64,
     reboots: u64,
     rejections: AuthCounters,
@@ -310,6 +311,15 @@ impl World {
                 continue;
             };
             let plain = plain.to_vec();
+            let is_genuine = self.genuine.contains(&packet.bytes);
+            assert!(is_genuine, "seed {}: accepted bytes no member sealed", self.seed);
+            if plain.is_empty() {
+                // A notice: it carries nothing for Swap, and a replayed one
+                // only makes the receiver learn an epoch it already knows
+                // (auth's module doc), so it is outside the at-most-once rule.
+                self.tally.notices_accepted += 1;
+                continue;
+            }
             let counter = u32::from_le_bytes(packet.bytes[HEADER_LEN - 4..HEADER_LEN].try_into().unwrap());
             let first = self.accepted[i].insert((packet.link_from, counter));
             assert!(
@@ -317,7 +327,6 @@ impl World {
                 "seed {}: robot {} accepted ({}, {counter}) twice",
                 self.seed, packet.to.0, packet.link_from.0
             );
-            let is_genuine = self.genuine.contains(&packet.bytes);
             match packet.attack {
                 None => self.tally.genuine_accepted += 1,
                 // A real frame, accepted for the first time: the radio had
@@ -327,10 +336,6 @@ impl World {
                     self.tally.successes += 1;
                     panic!("seed {}: {kind:?} frame accepted by robot {}", self.seed, packet.to.0);
                 }
-            }
-            assert!(is_genuine, "seed {}: accepted bytes no member sealed", self.seed);
-            if plain.is_empty() {
-                continue; // a notice: for the link only
             }
             let view = self.nodes[i].view();
             let handled = self.nodes[i].swap.handle(now, packet.link_from, &plain, &view);
@@ -510,6 +515,7 @@ fn adversary_without_the_key_never_succeeds() {
         total.successes += t.successes;
         total.late_deliveries += t.late_deliveries;
         total.genuine_accepted += t.genuine_accepted;
+        total.notices_accepted += t.notices_accepted;
         total.commits += t.commits;
         total.reboots += t.reboots;
         let (r, c) = (&mut total.rejections, t.rejections);
@@ -530,8 +536,8 @@ fn adversary_without_the_key_never_succeeds() {
         total.successes, total.late_deliveries
     );
     println!(
-        "genuine frames accepted: {}, commits: {}, reboots: {}",
-        total.genuine_accepted, total.commits, total.reboots
+        "genuine frames accepted: {}, notices accepted: {}, commits: {}, reboots: {}",
+        total.genuine_accepted, total.notices_accepted, total.commits, total.reboots
     );
     println!(
         "receiver outcomes (each robot's last boot only): {:?}",
