@@ -14,7 +14,13 @@
 //!   holds a prefix) and crashes just after a write, before the robot learns it
 //!   finished (so "persist" and "send" are separated);
 //! - 0–2 permanent robot failures during the safety phase. A failed robot is
-//!   taken off the floor (see `World::kill`); its flash and goal remain.
+//!   taken off the floor (see `World::kill`); its flash and goal remain;
+//! - an attacker on the radio without the key ([`crate::adversary`]), making
+//!   0–50 attempts a second for the whole run, healed phase included: it
+//!   replays, tampers with, spoofs and forges frames, and sends plaintext and
+//!   foreign-key frames. Every attempt a robot's link accepted that was not a
+//!   first delivery of a genuine frame is a success, and a failure of the
+//!   seed, as is any frame a robot's link accepted twice.
 //!
 //! Phases: faults during the first half of `duration_s`, then healed (dead
 //! robots stay dead). In the healed phase every exchange in doubt whose decider
@@ -40,6 +46,7 @@
 //! other goal is dead). A witness or fencing epoch would let it rejoin, at the
 //! cost of a third party in every exchange; not done here.
 
+use crate::adversary::{Adversary, AdversaryTally};
 use crate::scenario::Scenario;
 use crate::world::{PersistFaults, RunResult, World};
 use protocol::{Duration, RobotId};
@@ -75,6 +82,8 @@ pub struct FaultPlan {
     pub crash_after_write: f64,
     /// Robots that fail for good, with the time they fail.
     pub deaths: Vec<(usize, f64)>,
+    /// Attacker attempts per second.
+    pub attack_rate_hz: f64,
 }
 
 /// Faults injected in one run, by kind.
@@ -129,6 +138,8 @@ pub enum Failure {
     SharedGoal,
     /// Live robots did not converge.
     Convergence,
+    /// A robot's link accepted a frame twice, or an attacker's frame.
+    LinkBreach,
 }
 
 impl Failure {
@@ -141,6 +152,7 @@ impl Failure {
             Failure::InDoubt => 13,
             Failure::SharedGoal => 14,
             Failure::Convergence => 15,
+            Failure::LinkBreach => 16,
         }
     }
 }
@@ -176,6 +188,10 @@ pub struct SeedReport {
     pub liveness_s: f64,
     /// Simulated seconds.
     pub sim_time_s: f64,
+    /// What the attacker tried, and what got through.
+    pub adversary: AdversaryTally,
+    /// Frames a robot's link accepted twice (or that no member sealed).
+    pub replays_accepted: u64,
 }
 
 /// Draws the fault plan of a seed.
@@ -200,6 +216,8 @@ pub fn plan(seed: u64, robots: usize, duration_s: f64) -> FaultPlan {
             deaths.push((r, rng.random_range(0.0..duration_s * 0.5)));
         }
     }
+    // Its own stream, so that the other draws did not move when it came.
+    let attack_rate_hz = ChaCha8Rng::seed_from_u64(seed ^ 0x6473_745f_6174_6b21).random_range(0.0..50.0);
     FaultPlan {
         loss,
         duplicate,
@@ -209,6 +227,7 @@ pub fn plan(seed: u64, robots: usize, duration_s: f64) -> FaultPlan {
         torn_write,
         crash_after_write,
         deaths,
+        attack_rate_hz,
     }
 }
 
@@ -240,6 +259,12 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
             return empty_report(seed, plan, failures);
         }
     };
+    world.set_adversary(Some(Adversary::new(
+        seed,
+        plan.attack_rate_hz,
+        n as u16,
+        s.security.key.swarm_id(),
+    )));
     world.set_persist_faults(Some(PersistFaults {
         rng: ChaCha8Rng::seed_from_u64(seed ^ 0x6473_745f_6673_796e),
         torn_write: plan.torn_write,
@@ -376,6 +401,18 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
     if final_err > 0.5 {
         failures.push((Failure::Convergence, worst_desc.unwrap_or_default()));
     }
+    let adversary = result.exchange.adversary.clone().unwrap_or_default();
+    if result.exchange.replays_accepted > 0 || adversary.successes > 0 {
+        failures.push((
+            Failure::LinkBreach,
+            format!(
+                "{} frames accepted twice or unsealed, {} attacker successes: {}",
+                result.exchange.replays_accepted,
+                adversary.successes,
+                result.exchange.first_violation.clone().unwrap_or_default()
+            ),
+        ));
+    }
     failures.sort_by_key(|(f, _)| *f);
     SeedReport {
         seed,
@@ -392,6 +429,8 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
         trace_hash: hasher.finish(),
         liveness_s,
         sim_time_s: result.sim_time_s,
+        adversary,
+        replays_accepted: result.exchange.replays_accepted,
     }
 }
 
@@ -411,6 +450,8 @@ fn empty_report(seed: u64, plan: FaultPlan, failures: Vec<(Failure, String)>) ->
         trace_hash: 0,
         liveness_s: 0.0,
         sim_time_s: 0.0,
+        adversary: AdversaryTally::default(),
+        replays_accepted: 0,
     }
 }
 
@@ -560,6 +601,10 @@ pub struct DstTotals {
     pub excluded_from_convergence: u64,
     /// Swaps that raised the true squared-error sum (stale votes; not failures).
     pub stale_position_increases: u64,
+    /// The attacker, over all seeds.
+    pub adversary: AdversaryTally,
+    /// Frames accepted twice, over all seeds (must be 0).
+    pub replays_accepted: u64,
 }
 
 impl DstTotals {
@@ -584,6 +629,8 @@ impl DstTotals {
         self.goal_swaps += r.goal_swaps;
         self.excluded_from_convergence += r.excluded_from_convergence as u64;
         self.stale_position_increases += r.stale_position_increases;
+        self.adversary.add(&r.adversary);
+        self.replays_accepted += r.replays_accepted;
     }
 
     /// The one-line summary printed last.
@@ -591,7 +638,7 @@ impl DstTotals {
         let f = &self.faults;
         let violations: u64 = self.failures.iter().map(|(_, c)| c).sum();
         format!(
-            "dst: {} seeds, {:.0} s simulated; faults: lost {}, duplicated {}, delayed {}, partitions {} ({} frames cut), reboots {}, torn writes {}, crashes after write {}, permanent failures {}; violations: {} in {} seeds; max in doubt {:.2} s ({:.2} s after heal, bound {} s), {} blocked by a dead decider, {} live robots left out of the convergence check, longest healed phase to converge {:.1} s; {} swaps, {} raised the true error sum",
+            "dst: {} seeds, {:.0} s simulated; faults: lost {}, duplicated {}, delayed {}, partitions {} ({} frames cut), reboots {}, torn writes {}, crashes after write {}, permanent failures {}; violations: {} in {} seeds; max in doubt {:.2} s ({:.2} s after heal, bound {} s), {} blocked by a dead decider, {} live robots left out of the convergence check, longest healed phase to converge {:.1} s; {} swaps, {} raised the true error sum; adversary: {} attempts, {} successes, {} late deliveries of lost frames, {} frames accepted twice",
             self.seeds,
             self.sim_time_s,
             f.lost,
@@ -612,7 +659,11 @@ impl DstTotals {
             self.excluded_from_convergence,
             self.max_liveness_s,
             self.goal_swaps,
-            self.stale_position_increases
+            self.stale_position_increases,
+            self.adversary.total(),
+            self.adversary.successes,
+            self.adversary.late_deliveries,
+            self.replays_accepted
         )
     }
 }

@@ -770,7 +770,6 @@ impl World {
                 return;
             }
             for p in due {
-                self.read_vote(p.to, &p.bytes);
                 self.deliver(now, p.from, p.to, &p.bytes, None);
             }
             for a in std::mem::take(&mut attacks) {
@@ -794,7 +793,8 @@ impl World {
     }
 
     /// The checker reads the position a Vote::Yes carries off the wire,
-    /// through the key-holding monitor (not from the robots).
+    /// through the key-holding monitor (not from the robots), for frames
+    /// the receiver's link accepted.
     fn read_vote(&mut self, to: RobotId, bytes: &[u8]) {
         let mut plain = [0u8; MAX_SEALED];
         if let Ok((_, frame)) = self.monitor.open(bytes, self.epoch_of(to), &mut plain)
@@ -835,6 +835,9 @@ impl World {
         if matches!(result, Err(RxError::Auth(_))) {
             return;
         }
+        // The link accepted it: if it is a Yes vote, the decider has it now
+        // (whoever put it on the air).
+        self.read_vote(to, bytes);
         if bytes.len() == protocol::auth::OVERHEAD {
             // A notice carries nothing for the protocol; a replayed one only
             // re-teaches an epoch (protocol::auth), so it is outside the
