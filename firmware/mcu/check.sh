@@ -11,7 +11,7 @@ started_s=$(date +%s)
 TARGET=thumbv7em-none-eabihf
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/target}"
 OUT="$CARGO_TARGET_DIR/mcu"
-ELF="$CARGO_TARGET_DIR/$TARGET/release/firmware-mcu"
+ELF="$CARGO_TARGET_DIR/$TARGET/mcu/firmware-mcu"
 mkdir -p "$OUT"
 
 step() { printf '\n==> mcu: %s\n' "$*"; }
@@ -37,18 +37,18 @@ QEMU=(qemu-system-arm -cpu cortex-m4 -machine mps2-an386 -nographic
       -semihosting-config enable=on,target=native)
 
 step "build the image (libm, the default maths), and lint it for the target"
-cargo build -p firmware-mcu --target "$TARGET" --release
+cargo build -p firmware-mcu --target "$TARGET" --profile mcu
 cp "$ELF" "$OUT/firmware-mcu-libm.elf"
-cargo clippy -p firmware-mcu --target "$TARGET" --release -- -D warnings
+cargo clippy -p firmware-mcu --target "$TARGET" --profile mcu -- -D warnings
 
 step "run it through the cargo runner (.cargo/config.toml): exit status 0 and END ok"
-timeout 120 cargo run -q -p firmware-mcu --target "$TARGET" --release > "$OUT/runner.log" \
+timeout 120 cargo run -q -p firmware-mcu --target "$TARGET" --profile mcu > "$OUT/runner.log" \
     || fail "the image exited non-zero under QEMU (see $OUT/runner.log)"
 grep -v '^O ' "$OUT/runner.log"
 grep -qx 'END ok' "$OUT/runner.log" || fail "the image did not report END ok"
 
 step "build the image with micromath, for the comparison"
-cargo build -p firmware-mcu --target "$TARGET" --release --features micromath
+cargo build -p firmware-mcu --target "$TARGET" --profile mcu --features micromath
 cp "$ELF" "$OUT/firmware-mcu-micromath.elf"
 
 # The insn_probe plugin, built for the plugin API version this QEMU accepts
@@ -98,7 +98,7 @@ MCU="$CARGO_TARGET_DIR/release/mcu"
 echo "-- micromath image against the libm host (informative):"
 "$MCU" compare "$OUT/micromath.log" --approx
 
-step "budgets (release image, libm)"
+step "budgets (mcu profile image, libm)"
 "$LLVM_BIN/llvm-size" -A "$OUT/firmware-mcu-libm.elf" > "$OUT/libm.size"
 "$LLVM_BIN/llvm-nm" -C "$OUT/firmware-mcu-libm.elf" > "$OUT/libm.nm"
 "$LLVM_BIN/llvm-objdump" -d -C "$OUT/firmware-mcu-libm.elf" > "$OUT/libm.objdump"

@@ -258,6 +258,7 @@ pub struct Robot<const GOALS: usize> {
     seal_failures: u32,
     formation: Formation<GOALS>,
     schedule: Schedule,
+    swap_config: SwapConfig,
     next_attempt: Instant,
     rng: u32,
     /// The latest pose and leader, used to evaluate σ when frames arrive.
@@ -288,12 +289,7 @@ impl<const GOALS: usize> Robot<GOALS> {
         if schedule.roster == 0 {
             return Err(AgentError::BadRoster);
         }
-        let mut rng = (schedule.seed ^ (id.0 as u32).wrapping_mul(0x9E37_79B9)) | 1;
-        let offset_us = if schedule.period.micros > 0 {
-            xorshift(&mut rng) as u64 % schedule.period.micros
-        } else {
-            0
-        };
+        let (rng, first_attempt) = first_draw(id, &schedule, now);
         Ok(Robot {
             id,
             controller,
@@ -310,11 +306,31 @@ impl<const GOALS: usize> Robot<GOALS> {
             seal_failures: 0,
             formation,
             schedule,
-            next_attempt: now + Duration::from_micros(offset_us),
+            next_attempt: first_attempt,
+            swap_config,
             rng,
             position_m: [f32::NAN, f32::NAN],
             leader: LeaderState::default(),
         })
+    }
+
+    /// Boots this robot again from its durable records, in place, as a
+    /// reset does: everything but the configuration (and flash) is lost.
+    /// The same as building it anew with [`Robot::new`], without a second
+    /// agent on the stack.
+    pub fn reboot(&mut self, records: BootRecords, now: Instant) -> Result<(), AgentError> {
+        if records.swap.goal.index() >= self.formation.len() {
+            return Err(AgentError::GoalOutOfRange);
+        }
+        self.controller.reset();
+        self.swap = Swap::new(self.id, self.swap_config, records.swap, now);
+        self.sealer.restart(records.sealer);
+        self.opener.reset();
+        self.seal_failures = 0;
+        (self.rng, self.next_attempt) = first_draw(self.id, &self.schedule, now);
+        self.position_m = [f32::NAN, f32::NAN];
+        self.leader = LeaderState::default();
+        Ok(())
     }
 
     /// This robot's id.
@@ -479,6 +495,18 @@ impl<const GOALS: usize> Robot<GOALS> {
         };
         self.controller.step(now, sensors, &reference)
     }
+}
+
+/// The partner generator's seed and the first attempt: offset by a random
+/// fraction of the period so that robots do not all propose in one tick.
+fn first_draw(id: RobotId, schedule: &Schedule, now: Instant) -> (u32, Instant) {
+    let mut rng = (schedule.seed ^ (id.0 as u32).wrapping_mul(0x9E37_79B9)) | 1;
+    let offset_us = if schedule.period.micros > 0 {
+        xorshift(&mut rng) as u64 % schedule.period.micros
+    } else {
+        0
+    };
+    (rng, now + Duration::from_micros(offset_us))
 }
 
 fn token_of(kind: RecordKind, token: u32) -> PersistToken {
@@ -884,6 +912,36 @@ mod tests {
         assert!(b.auth_counters().notices_sent >= 1, "{:?}", b.auth_counters());
         assert!(swapped.is_some(), "never swapped after the reboot");
         assert_eq!((a.owned_goal(), b.owned_goal()), (GoalId(0), GoalId(1)));
+    }
+
+    #[test]
+    fn test_reboot_in_place_is_a_new_boot() {
+        let (mut a, mut b) = (robot(0, 0, true), robot(1, 1, true));
+        swap_once(&mut a, &mut b);
+        let records = BootRecords {
+            swap: *b.swap().record(),
+            sealer: protocol::auth::SealerRecord {
+                reserved: protocol::auth::EPOCH_LEN,
+            },
+        };
+        let now = Instant::from_millis(1000);
+        let mut fresh = Robot::new(
+            RobotId(1),
+            ControlParams::paper(),
+            Platform::paper(true),
+            formation(),
+            b.schedule,
+            SwapConfig::DEFAULT,
+            &KEY,
+            records,
+            now,
+        )
+        .unwrap();
+        b.reboot(records, now).unwrap();
+        assert_eq!(std::format!("{b:?}"), std::format!("{fresh:?}"));
+        let mut bad = records;
+        bad.swap.goal = GoalId(7);
+        assert_eq!(fresh.reboot(bad, now), Err(AgentError::GoalOutOfRange));
     }
 
     #[test]

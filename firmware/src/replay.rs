@@ -245,6 +245,16 @@ impl Header<'_> {
         Formation::from_points(points).map_err(TapeError::Agent)
     }
 
+    /// Reboots `robot` (booted from this header) in place to the recorded
+    /// boot state, without a second agent on the stack.
+    pub fn reboot<const GOALS: usize>(&self, robot: &mut Robot<GOALS>) -> Result<(), TapeError> {
+        let records = BootRecords {
+            swap: self.record,
+            sealer: self.sealer,
+        };
+        robot.reboot(records, self.boot).map_err(TapeError::Agent)
+    }
+
     /// A robot booted as the recorded one was.
     pub fn boot<const GOALS: usize>(&self) -> Result<Robot<GOALS>, TapeError> {
         let records = BootRecords {

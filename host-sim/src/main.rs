@@ -46,6 +46,12 @@ enum Command {
         #[command(flatten)]
         udp: UdpArgs,
     },
+    /// Write a new random 256-bit swarm key (64 hex digits) to FILE, for a
+    /// scenario's `[security] key_file`. Refuses to overwrite a file.
+    Keygen {
+        /// Where to write the key.
+        file: PathBuf,
+    },
     /// Run one scenario over seeds 1..=N and print the spread of its figures.
     Sweep {
         /// Scenario TOML file.
@@ -244,6 +250,7 @@ fn main() -> ExitCode {
             out,
         } => dst(&scenario, seeds, duration_s, seed, out),
         Command::Bench { scenario, seed, repeat } => bench(&scenario, seed, repeat),
+        Command::Keygen { file } => keygen(&file),
     };
     match result {
         Ok(code) => code,
@@ -255,6 +262,24 @@ fn main() -> ExitCode {
 }
 
 type AnyError = Box<dyn std::error::Error>;
+
+/// A key from the operating system's random source, never from a seed.
+fn keygen(file: &Path) -> Result<ExitCode, AnyError> {
+    use std::io::{Read, Write};
+    let mut key = [0u8; 32];
+    std::fs::File::open("/dev/urandom")
+        .and_then(|mut f| f.read_exact(&mut key))
+        .map_err(|e| format!("cannot read /dev/urandom for a key: {e}"))?;
+    let hex: String = key.iter().map(|b| format!("{b:02x}")).collect();
+    let mut out = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(file)
+        .map_err(|e| format!("cannot create {}: {e}", file.display()))?;
+    writeln!(out, "{hex}").map_err(|e| format!("cannot write {}: {e}", file.display()))?;
+    println!("wrote a new swarm key to {}", file.display());
+    Ok(ExitCode::SUCCESS)
+}
 
 fn load(path: &Path, seed: Option<u64>) -> Result<Scenario, AnyError> {
     let mut s = Scenario::load(path)?;
@@ -288,6 +313,9 @@ fn run(
     let s = load(path, seed)?;
     if transport == Transport::Inproc && udp.any() {
         return Err("the --udp-*, --robot-* and --on-robot-failure flags need --transport udp".into());
+    }
+    if transport == Transport::Udp && s.adversary_rate_hz > 0.0 {
+        return Err("`adversary.rate_hz`: the simulated attacker runs with --transport inproc only".into());
     }
     if !quiet {
         for w in &s.warnings {

@@ -916,6 +916,88 @@ mod tests {
         }
     }
 
+    const HEX: &str = "000102030405060708090a0b0c0d0e0f101112131415161718191a1b1c1d1e1f";
+
+    #[test]
+    fn test_security_key_inline_file_and_derived() {
+        let s = parse(&format!("[security]\nswarm_id = 7\nkey_hex = \"{HEX}\"\n")).unwrap();
+        assert_eq!(s.security.source, KeySource::Inline);
+        assert_eq!(s.security.key.swarm_id(), 7);
+        assert_eq!(s.security.key.key()[31], 0x1f);
+        let dir = std::env::temp_dir().join(format!("kw-key-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("swarm.key"), format!("{HEX}\n")).unwrap();
+        let s = Scenario::parse_in("t", "[security]\nkey_file = \"swarm.key\"\n", Some(&dir)).unwrap();
+        assert_eq!(s.security.source, KeySource::File(dir.join("swarm.key")));
+        assert_eq!(s.security.key.key()[1], 0x01);
+        // No key given: one derived from the seed, equal for equal seeds.
+        let (a, b, c) = (
+            parse("").unwrap(),
+            parse("").unwrap(),
+            parse("[swarm]\nseed = 2\n").unwrap(),
+        );
+        assert_eq!(a.security.source, KeySource::DerivedFromSeed);
+        assert_eq!(a.security.key, b.security.key);
+        assert_ne!(a.security.key, c.security.key);
+        // The key is never printed.
+        assert!(!format!("{:?}", parse(&format!("[security]\nkey_hex = \"{HEX}\"\n")).unwrap()).contains("1a, 1b"));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn test_security_errors_name_the_key_and_the_problem() {
+        let bad_char = format!("{}g", &HEX[..63]);
+        let cases = [
+            (
+                "[security]\nswarm_id = 70000\n".to_string(),
+                "security.swarm_id",
+                "0 to 65535",
+            ),
+            (
+                "[security]\nswarm_id = -1\n".to_string(),
+                "security.swarm_id",
+                "0 to 65535",
+            ),
+            (
+                "[security]\nkey_hex = \"abcd\"\n".to_string(),
+                "security.key_hex",
+                "found 4 characters",
+            ),
+            (
+                format!("[security]\nkey_hex = \"{bad_char}\"\n"),
+                "security.key_hex",
+                "position 64",
+            ),
+            (
+                format!("[security]\nkey_hex = \"{}\"\n", "0".repeat(64)),
+                "security.key_hex",
+                "all zeros",
+            ),
+            (
+                format!("[security]\nkey_hex = \"{HEX}\"\nkey_file = \"k\"\n"),
+                "security.key_hex",
+                "not both",
+            ),
+            (
+                "[security]\nkey_file = \"/nonexistent/swarm.key\"\n".to_string(),
+                "security.key_file",
+                "cannot read",
+            ),
+            (
+                "[adversary]\nrate_hz = -1.0\n".to_string(),
+                "adversary.rate_hz",
+                "0 to 10000",
+            ),
+        ];
+        for (text, key, what) in cases {
+            let e = parse(&text).unwrap_err();
+            assert_eq!(e.key, key, "{text}: {e}");
+            assert!(e.to_string().contains(what), "{text}: {e}");
+        }
+        let e = parse("[security]\nkey = \"x\"\n").unwrap_err();
+        assert!(e.to_string().contains("key"), "{e}");
+    }
+
     #[test]
     fn test_wrong_type_names_the_key() {
         let e = parse("[platform]\nsaturate = 3\n").unwrap_err();

@@ -151,6 +151,8 @@ pub const NOTICE_EPOCH: u16 = u16::MAX;
 /// Shortest time between two notices to the same peer.
 pub const NOTICE_INTERVAL_US: u64 = 50_000;
 
+const _: () = assert!(core::mem::size_of::<Window>() == 16);
+
 /// First byte of an encoded [`SealerRecord`].
 pub const SEALER_RECORD_VERSION: u8 = 1;
 
@@ -371,6 +373,18 @@ impl Sealer {
         }
     }
 
+    /// Boots again from `record`, as [`new`](Self::new) would, keeping the
+    /// key: for a robot that reboots in place rather than being built anew.
+    pub fn restart(&mut self, record: SealerRecord) {
+        let start = align_up(record.reserved);
+        self.next = start;
+        self.durable = start;
+        self.wanted = start.saturating_add(EPOCH_LEN);
+        self.version = 1;
+        self.handed_out = 0;
+        self.counters = SealCounters::default();
+    }
+
     /// A counter is durable: [`seal`](Self::seal) will succeed (buffers permitting).
     pub fn is_ready(&self) -> bool {
         self.next < self.durable
@@ -411,6 +425,8 @@ impl Sealer {
     /// whose epoch is `to_epoch` as far as this robot knows
     /// ([`Opener::peer_epoch`]), into `out` (use a `[u8; MAX_SEALED]`);
     /// returns the frame's length. Uses one counter, only on success.
+    // One copy of the cipher in the image, not one per caller.
+    #[inline(never)]
     pub fn seal(&mut self, to: RobotId, to_epoch: u16, plaintext: &[u8], out: &mut [u8]) -> Result<usize, SealError> {
         if plaintext.len() > MAX_PLAINTEXT {
             return Err(SealError::TooLong);
@@ -519,8 +535,11 @@ struct Window {
     epoch: u16,
     /// A refused frame named this peer: it may not know our epoch.
     notice_due: bool,
-    /// When the last notice to this peer was handed out, µs (`None`: never).
-    notice_at_us: Option<u64>,
+    /// A notice was ever handed out for this peer.
+    noticed: bool,
+    /// When the last notice to this peer was handed out, ms, wrapping (a
+    /// u32 keeps the window at 16 bytes; 64 of them live in the agent).
+    notice_at_ms: u32,
 }
 
 /// The receiving half: accepts only authentic frames of this swarm, for this
@@ -557,7 +576,8 @@ impl<const PEERS: usize> Opener<PEERS> {
                     floor: 0,
                     epoch: 0,
                     notice_due: false,
-                    notice_at_us: None,
+                    noticed: false,
+                    notice_at_ms: 0,
                 })
                 .map_err(|_| TooManyPeers)?;
         }
@@ -568,6 +588,22 @@ impl<const PEERS: usize> Opener<PEERS> {
             windows,
             counters: AuthCounters::default(),
         })
+    }
+
+    /// Forgets every window, as a reboot does (the roster stays): for a
+    /// robot that reboots in place rather than being built anew.
+    pub fn reset(&mut self) {
+        for w in self.windows.iter_mut() {
+            *w = Window {
+                id: w.id,
+                floor: 0,
+                epoch: 0,
+                notice_due: false,
+                noticed: false,
+                notice_at_ms: 0,
+            };
+        }
+        self.counters = AuthCounters::default();
     }
 
     /// The lowest counter of `peer` that may still be accepted; `None` for an unknown peer.
@@ -596,13 +632,15 @@ impl<const PEERS: usize> Opener<PEERS> {
     /// [`NOTICE_INTERVAL_US`]. Bounded, so forged frames cannot make this
     /// robot flood the radio.
     pub fn take_notice(&mut self, now_us: u64) -> Option<RobotId> {
-        let w = self.windows.iter_mut().find(|w| {
-            w.notice_due
-                && w.notice_at_us
-                    .is_none_or(|t| now_us.saturating_sub(t) >= NOTICE_INTERVAL_US)
-        })?;
+        let now_ms = (now_us / 1000) as u32;
+        let interval_ms = (NOTICE_INTERVAL_US / 1000) as u32;
+        let w = self
+            .windows
+            .iter_mut()
+            .find(|w| w.notice_due && (!w.noticed || now_ms.wrapping_sub(w.notice_at_ms) >= interval_ms))?;
         w.notice_due = false;
-        w.notice_at_us = Some(now_us);
+        w.noticed = true;
+        w.notice_at_ms = now_ms;
         bump(&mut self.counters.notices_sent);
         Some(w.id)
     }
@@ -640,6 +678,8 @@ impl<const PEERS: usize> Opener<PEERS> {
         out.get(..len).ok_or(OpenError::BufferTooSmall)
     }
 
+    // One copy of the cipher in the image, not one per caller.
+    #[inline(never)]
     fn check(
         &mut self,
         from: RobotId,

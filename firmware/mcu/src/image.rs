@@ -278,7 +278,7 @@ fn bench(tape: &Tape<'_>, out: &mut Out, robot: &mut Robot<GOALS>, sensors: &mut
     let golden_rad = 2.399_963_2_f32;
     for layout in [Layout::Spread, Layout::Inner, Layout::Coincident] {
         // A fresh robot per layout, so that each starts outside the freeze.
-        *robot = tape.header.boot()?;
+        tape.header.reboot(robot)?;
         robot.begin_tick(t0, &pose, &leader);
         for step in 0..BENCH_STEPS {
             sensors.pose = pose;
@@ -408,7 +408,7 @@ fn bad_inputs(
     ];
     let mut all_ok = true;
     for (name, pose, leader, neighbour, expected) in cases {
-        *robot = tape.header.boot()?;
+        tape.header.reboot(robot)?;
         robot.begin_tick(Instant::ZERO, &pose, &leader);
         sensors.pose = pose;
         sensors.neighbours.clear();
