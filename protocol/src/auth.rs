@@ -1254,7 +1254,8 @@ mod tests {
         bad_version[0] = wire::PROTOCOL_VERSION;
         let other_epoch = seal_for(&mut a, B, 1);
         type Pick = fn(&AuthCounters) -> u32;
-        let cases: Vec<(RobotId, Vec<u8>, Option<u16>, OpenError, Pick)> = vec![
+        type Case = (RobotId, Vec<u8>, Option<u16>, OpenError, Pick);
+        let cases: Vec<Case> = vec![
             (A, good[..OVERHEAD - 1].to_vec(), Some(0), OpenError::Malformed, |c| {
                 c.malformed
             }),

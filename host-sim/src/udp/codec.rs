@@ -133,6 +133,8 @@ pub struct Round {
 
 /// Robot → world.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+// One per request and reply, moved a few times: its size costs nothing.
+#[allow(clippy::large_enum_variant)]
 pub enum ToWorld {
     /// The robot process is up and waits for [`Body::Start`].
     Hello(Hello),

@@ -25,6 +25,8 @@ pub(crate) const HELLO_EVERY: Duration = Duration::from_millis(200);
 
 /// One robot's answer.
 #[derive(Debug)]
+// One per request and reply, moved a few times: its size costs nothing.
+#[allow(clippy::large_enum_variant)]
 pub enum Answer {
     /// To Start, Tick or Round.
     Reply(codec::Reply),
