@@ -23,13 +23,15 @@ fn scratch(name: &str) -> PathBuf {
 /// paper-sim2 with `robots` robots for `duration_s`, written into `dir`.
 fn paper_sim2(dir: &Path, robots: usize, duration_s: f64) -> PathBuf {
     let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/paper-sim2.toml");
-    let text = fs::read_to_string(shipped).unwrap();
+    let text = fs::read_to_string(&shipped).unwrap();
     assert!(text.contains("\nrobots = 48\n") && text.contains("\nduration_s = 200.0\n"));
     let text = text
         .replace("\nrobots = 48\n", &format!("\nrobots = {robots}\n"))
         .replace("\nduration_s = 200.0\n", &format!("\nduration_s = {duration_s:.1}\n"));
     let p = dir.join(format!("sim2-{robots}.toml"));
     fs::write(&p, text).unwrap();
+    // The key file the scenario names, beside it (its path is relative).
+    fs::copy(shipped.with_file_name("simulation.key"), dir.join("simulation.key")).unwrap();
     p
 }
 
