@@ -535,11 +535,19 @@ mod tests {
         Formation::new(&[Point { x_m: 0.0, y_m: 0.0 }, Point { x_m: 3.0, y_m: 0.0 }]).unwrap()
     }
 
-    fn robot(id: u16, goal: u16, enabled: bool) -> Robot<8> {
+    /// Robot `id` of a swarm of `roster`, proposing every 0.1 s if `enabled`.
+    fn boot(
+        id: u16,
+        roster: u16,
+        enabled: bool,
+        key: &SwarmKey,
+        records: BootRecords,
+        now: Instant,
+    ) -> Result<Robot<8>, AgentError> {
         let schedule = Schedule {
             enabled,
             period: Duration::from_millis(100),
-            roster: 2,
+            roster,
             seed: 7,
         };
         Robot::new(
@@ -549,11 +557,24 @@ mod tests {
             formation(),
             schedule,
             SwapConfig::DEFAULT,
-            &KEY,
-            BootRecords::fresh(GoalId(goal)),
-            Instant::ZERO,
+            key,
+            records,
+            now,
         )
-        .unwrap()
+    }
+
+    fn robot(id: u16, goal: u16, enabled: bool) -> Robot<8> {
+        boot(id, 2, enabled, &KEY, BootRecords::fresh(GoalId(goal)), Instant::ZERO).unwrap()
+    }
+
+    /// Robot 1's records after a reboot of `b`: its swap record, the next epoch.
+    fn rebooted_records(b: &Robot<8>) -> BootRecords {
+        BootRecords {
+            swap: *b.swap().record(),
+            sealer: protocol::auth::SealerRecord {
+                reserved: protocol::auth::EPOCH_LEN,
+            },
+        }
     }
 
     fn pose(x: f32) -> Pose {
@@ -626,23 +647,7 @@ mod tests {
 
     #[test]
     fn test_record_naming_unknown_goal_is_rejected() {
-        let schedule = Schedule {
-            enabled: true,
-            period: Duration::from_millis(100),
-            roster: 2,
-            seed: 1,
-        };
-        let r = Robot::new(
-            RobotId(0),
-            ControlParams::paper(),
-            Platform::paper(true),
-            formation(),
-            schedule,
-            SwapConfig::DEFAULT,
-            &KEY,
-            BootRecords::fresh(GoalId(5)),
-            Instant::ZERO,
-        );
+        let r = boot(0, 2, true, &KEY, BootRecords::fresh(GoalId(5)), Instant::ZERO);
         assert_eq!(r.unwrap_err(), AgentError::GoalOutOfRange);
     }
 
@@ -784,25 +789,9 @@ mod tests {
 
     #[test]
     fn test_a_robot_with_another_key_never_swaps() {
-        let (mut a, _) = (robot(0, 0, true), ());
-        let schedule = Schedule {
-            enabled: true,
-            period: Duration::from_millis(100),
-            roster: 2,
-            seed: 7,
-        };
-        let mut b = Robot::new(
-            RobotId(1),
-            ControlParams::paper(),
-            Platform::paper(true),
-            formation(),
-            schedule,
-            SwapConfig::DEFAULT,
-            &SwarmKey::new(0x5A, [0x43; 32]),
-            BootRecords::fresh(GoalId(1)),
-            Instant::ZERO,
-        )
-        .unwrap();
+        let mut a = robot(0, 0, true);
+        let other_key = SwarmKey::new(0x5A, [0x43; 32]);
+        let mut b = boot(1, 2, true, &other_key, BootRecords::fresh(GoalId(1)), Instant::ZERO).unwrap();
         swap_once(&mut a, &mut b);
         assert_eq!((a.owned_goal(), b.owned_goal()), (GoalId(0), GoalId(1)));
         assert!(a.auth_counters().bad_tag > 0 && b.auth_counters().bad_tag > 0);
@@ -846,23 +835,7 @@ mod tests {
 
     #[test]
     fn test_a_roster_over_capacity_is_refused() {
-        let schedule = Schedule {
-            enabled: true,
-            period: Duration::from_millis(100),
-            roster: 10,
-            seed: 1,
-        };
-        let r = Robot::<8>::new(
-            RobotId(0),
-            ControlParams::paper(),
-            Platform::paper(true),
-            formation(),
-            schedule,
-            SwapConfig::DEFAULT,
-            &KEY,
-            BootRecords::fresh(GoalId(0)),
-            Instant::ZERO,
-        );
+        let r = boot(0, 10, true, &KEY, BootRecords::fresh(GoalId(0)), Instant::ZERO);
         assert_eq!(r.unwrap_err(), AgentError::TooManyPeers);
     }
 
@@ -872,30 +845,7 @@ mod tests {
         swap_once(&mut a, &mut b);
         assert_eq!((a.owned_goal(), b.owned_goal()), (GoalId(1), GoalId(0)));
         // B reboots from its flash: new epoch, empty replay windows.
-        let schedule = Schedule {
-            enabled: true,
-            period: Duration::from_millis(100),
-            roster: 2,
-            seed: 7,
-        };
-        let records = BootRecords {
-            swap: *b.swap().record(),
-            sealer: protocol::auth::SealerRecord {
-                reserved: protocol::auth::EPOCH_LEN,
-            },
-        };
-        let mut b = Robot::new(
-            RobotId(1),
-            ControlParams::paper(),
-            Platform::paper(true),
-            formation(),
-            schedule,
-            SwapConfig::DEFAULT,
-            &KEY,
-            records,
-            Instant::from_millis(1000),
-        )
-        .unwrap();
+        let mut b = boot(1, 2, true, &KEY, rebooted_records(&b), Instant::from_millis(1000)).unwrap();
         // Robot 0 now stands on goal 0 and robot 1 on goal 1: a swap helps again.
         let leader = LeaderState::default();
         let mut swapped = None;
@@ -918,25 +868,9 @@ mod tests {
     fn test_reboot_in_place_is_a_new_boot() {
         let (mut a, mut b) = (robot(0, 0, true), robot(1, 1, true));
         swap_once(&mut a, &mut b);
-        let records = BootRecords {
-            swap: *b.swap().record(),
-            sealer: protocol::auth::SealerRecord {
-                reserved: protocol::auth::EPOCH_LEN,
-            },
-        };
+        let records = rebooted_records(&b);
         let now = Instant::from_millis(1000);
-        let mut fresh = Robot::new(
-            RobotId(1),
-            ControlParams::paper(),
-            Platform::paper(true),
-            formation(),
-            b.schedule,
-            SwapConfig::DEFAULT,
-            &KEY,
-            records,
-            now,
-        )
-        .unwrap();
+        let mut fresh = boot(1, 2, true, &KEY, records, now).unwrap();
         b.reboot(records, now).unwrap();
         assert_eq!(std::format!("{b:?}"), std::format!("{fresh:?}"));
         let mut bad = records;
