@@ -185,6 +185,9 @@ pub struct Reply {
     pub link: crate::world::LinkStats,
     /// Frames the world listed that never arrived within the wait (lost).
     pub missing: Vec<Tag>,
+    /// Frames that arrived but the robot's link refused (so the checker
+    /// does not take a vote from them, as in process).
+    pub refused: Vec<Tag>,
     /// After each durable write, in order: what the flash reads back.
     pub records: Vec<Option<DurableRecord>>,
     /// Every frame `poll_transmit` produced, in order (copies of what went on the air).
@@ -760,6 +763,7 @@ mod tests {
             rejected: 0,
             link: Default::default(),
             missing: vec![],
+            refused: vec![],
             records: vec![Some(DurableRecord::new(GoalId(4)))],
             sent: vec![Sent {
                 to: 5,
@@ -770,11 +774,12 @@ mod tests {
             events: vec![],
             output: WireOutput::default(),
         });
-        // ... rejected 0, then the link tally: 12 zero varints.
-        let mut want = vec![
-            1, 2, 1, 2, 3, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 4, 0, 0, 0, 0, 1, 5, 0, 0, 1, 0, 1, 9, 1, 0,
-            0, 0,
-        ];
+        // id, seq, owned goal, rejected 0; the link tally (12 zero varints);
+        // no missing and no refused tags; the rest as before the tally.
+        let mut want = vec![1, 2, 1, 2, 3, 0];
+        want.extend([0; 12]);
+        want.extend([0, 0]);
+        want.extend([1, 1, 4, 0, 0, 0, 0, 1, 5, 0, 0, 1, 0, 1, 9, 1, 0, 0, 0]);
         // 27 zero f32s of the output.
         want.extend([0; 27 * 4]);
         assert_eq!(round_trip(&reply), want);
@@ -956,6 +961,7 @@ mod tests {
                 ..Default::default()
             },
             missing: vec![tag(u64::MAX, u16::MAX, u16::MAX, u16::MAX); 256],
+            refused: vec![tag(u64::MAX, u16::MAX, u16::MAX, u16::MAX); 256],
             records: vec![Some(DurableRecord::new(GoalId(u16::MAX))); 64],
             sent: vec![
                 Sent {

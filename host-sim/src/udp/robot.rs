@@ -308,6 +308,7 @@ impl Agent {
             rejected: 0,
             link: Default::default(),
             missing: Vec::new(),
+            refused: Vec::new(),
             records: Vec::new(),
             sent: Vec::new(),
             events: Vec::new(),
@@ -354,8 +355,10 @@ impl Agent {
             // `from` is the link-layer sender: checked against the source address on receipt.
             let result = self.robot.handle_frame(self.now, RobotId(tag.from), &held.frame);
             reply.link.count(&result);
-            if let Err(firmware::agent::RxError::Frame(_)) = result {
-                reply.rejected += 1;
+            match result {
+                Err(firmware::agent::RxError::Frame(_)) => reply.rejected += 1,
+                Err(firmware::agent::RxError::Auth(_)) => reply.refused.push(*tag),
+                Ok(()) => {}
             }
         }
         stats.frames_missing += reply.missing.len() as u64;

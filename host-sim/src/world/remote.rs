@@ -334,9 +334,10 @@ impl World {
     /// (the decider decides on the first Yes it receives, so the first one
     /// counts), but only for votes that reached their receiver.
     fn record_votes(&mut self, due: &mut Vec<(usize, Tag, VoteSeen)>, replies: &[(usize, Reply)]) {
+        // As in process: only votes the decider's link accepted count.
         let missing: BTreeSet<(usize, Tag)> = replies
             .iter()
-            .flat_map(|(i, r)| r.missing.iter().map(move |t| (*i, *t)))
+            .flat_map(|(i, r)| r.missing.iter().chain(&r.refused).map(move |t| (*i, *t)))
             .collect();
         for (to, tag, vote) in due.drain(..) {
             if let Some((key, position_m)) = vote
