@@ -398,3 +398,151 @@ pub fn controller_step(data: &[u8]) {
         }
     }
 }
+
+// ----- target 4: the authenticated link under an arbitrary radio -----
+
+/// One end of a link: its sealer, its opener, and what its flash holds.
+struct LinkEnd {
+    me: RobotId,
+    sealer: protocol::auth::Sealer,
+    opener: Opener<1>,
+    flash: SealerRecord,
+    /// A record handed out but not yet reported durable.
+    pending: Option<(u32, SealerRecord)>,
+}
+
+const LINK_SWARM: u16 = 0x0B0B;
+const LINK_KEY: [u8; 32] = [0x5C; 32];
+
+impl LinkEnd {
+    fn boot(me: RobotId, peer: RobotId, flash: SealerRecord) -> Self {
+        LinkEnd {
+            me,
+            sealer: protocol::auth::Sealer::new(LINK_SWARM, me, &LINK_KEY, flash),
+            opener: Opener::new(LINK_SWARM, me, &LINK_KEY, [peer]).expect("one peer fits"),
+            flash,
+            pending: None,
+        }
+    }
+}
+
+/// Two robots' links (`protocol::auth`) over a radio the fuzz bytes drive:
+/// seals, notices, deliveries of any frame ever sent (so duplicates, replays
+/// and reordering), bit flips, truncations, persists that come late or never,
+/// and reboots that keep only the last durable sealer record. Checks after
+/// every step:
+///
+/// * a sealer never uses a counter twice for one key, across reboots, and
+///   never one its durable record does not cover;
+/// * a frame the link accepts is byte for byte one a member sealed, with the
+///   plaintext it was sealed with;
+/// * no (sender, counter) carrying a plaintext is accepted twice by one
+///   receiver, across reboots (notices, empty, are outside this rule);
+/// * a frame sealed for an earlier epoch of the receiver is never accepted.
+pub fn link_sequence(data: &[u8]) {
+    use std::collections::{BTreeMap, BTreeSet};
+    let ids = [RobotId(1), RobotId(2)];
+    let mut ends = [
+        LinkEnd::boot(ids[0], ids[1], SealerRecord::FRESH),
+        LinkEnd::boot(ids[1], ids[0], SealerRecord::FRESH),
+    ];
+    // Every frame sent: (sender index, bytes, plaintext, receiver epoch it was sealed for).
+    let mut air: Vec<(usize, Vec<u8>, Vec<u8>, u16)> = Vec::new();
+    let mut used: [BTreeSet<u32>; 2] = [BTreeSet::new(), BTreeSet::new()];
+    let mut accepted: [BTreeSet<u32>; 2] = [BTreeSet::new(), BTreeSet::new()];
+    let sealed: BTreeMap<Vec<u8>, Vec<u8>> = BTreeMap::new();
+    let mut sealed = sealed;
+    let mut b = Bytes(data);
+    let mut now_us = 0u64;
+    let mut steps = 0;
+    while !b.is_empty() && steps < 4096 {
+        steps += 1;
+        now_us += u64::from(b.u8()) * 1000;
+        let i = usize::from(b.u8() & 1);
+        let other = 1 - i;
+        match b.u8() % 8 {
+            0 | 1 => {
+                // Seal a plaintext (or a notice) for the peer's epoch as known.
+                let len = usize::from(b.u8()) % (protocol::auth::MAX_PLAINTEXT + 1);
+                let plain: Vec<u8> = (0..len).map(|k| k as u8 ^ b.u8()).collect();
+                let to_epoch = ends[i].opener.peer_epoch(ids[other]);
+                let mut out = [0u8; MAX_SEALED];
+                if let Ok(n) = ends[i].sealer.seal(ids[other], to_epoch, &plain, &mut out) {
+                    let env = protocol::auth::Envelope::parse(&out[..n]).expect("a sealed frame parses");
+                    assert!(used[i].insert(env.counter), "counter {} used twice", env.counter);
+                    assert!(env.counter < ends[i].flash.reserved, "counter beyond the durable reservation");
+                    sealed.insert(out[..n].to_vec(), plain.clone());
+                    air.push((i, out[..n].to_vec(), plain, to_epoch));
+                }
+            }
+            2 | 3 => {
+                // Deliver any frame ever sent, perhaps damaged.
+                if air.is_empty() {
+                    continue;
+                }
+                let k = usize::from(b.u16()) % air.len();
+                let (from, mut bytes, _, _) = air[k].clone();
+                match b.u8() % 4 {
+                    0 => {
+                        let bit = usize::from(b.u16()) % (bytes.len() * 8);
+                        bytes[bit / 8] ^= 1 << (bit % 8);
+                    }
+                    1 => bytes.truncate(usize::from(b.u8()) % bytes.len()),
+                    _ => {}
+                }
+                let to = 1 - from;
+                let epoch = ends[to].sealer.epoch();
+                let mut out = [0u8; MAX_SEALED];
+                if let Ok(plain) = ends[to].opener.open(ids[from], &bytes, epoch, &mut out) {
+                    let original = sealed.get(&bytes).expect("accepted bytes no member sealed");
+                    assert_eq!(plain, &original[..], "plaintext changed in flight");
+                    let env = protocol::auth::Envelope::parse(&bytes).expect("accepted frames parse");
+                    if !plain.is_empty() {
+                        assert!(accepted[to].insert(env.counter), "frame {} accepted twice", env.counter);
+                        let sealed_for = air.iter().find(|(_, f, _, _)| *f == bytes).map(|a| a.3);
+                        assert_eq!(sealed_for, epoch, "accepted a frame sealed for another epoch");
+                    }
+                }
+            }
+            4 => {
+                // The host writes the next record (the write may be lost to a reboot).
+                if let Some(p) = ends[i].sealer.poll_persist() {
+                    ends[i].pending = Some(p);
+                }
+                if b.u8() % 2 == 0
+                    && let Some((token, record)) = ends[i].pending.take()
+                {
+                    ends[i].flash = record;
+                    ends[i].sealer.handle_persisted(token);
+                }
+            }
+            5 => {
+                if let Some(peer) = ends[i].opener.take_notice(now_us) {
+                    let mut out = [0u8; MAX_SEALED];
+                    let to_epoch = ends[i].opener.peer_epoch(peer);
+                    if let Ok(n) = ends[i].sealer.seal(peer, to_epoch, &[], &mut out) {
+                        let env = protocol::auth::Envelope::parse(&out[..n]).expect("a notice parses");
+                        assert!(used[i].insert(env.counter), "counter {} used twice", env.counter);
+                        sealed.insert(out[..n].to_vec(), Vec::new());
+                        air.push((i, out[..n].to_vec(), Vec::new(), to_epoch));
+                    }
+                }
+            }
+            6 => {
+                // Reboot: only the durable record survives.
+                let flash = ends[i].flash;
+                ends[i] = LinkEnd::boot(ids[i], ids[other], flash);
+            }
+            _ => {
+                // Arbitrary bytes from the radio.
+                let len = usize::from(b.u8()) % 80;
+                let bytes = b.take(len).to_vec();
+                let epoch = ends[i].sealer.epoch();
+                let mut out = [0u8; MAX_SEALED];
+                if ends[i].opener.open(ids[other], &bytes, epoch, &mut out).is_ok() {
+                    assert!(sealed.contains_key(&bytes), "arbitrary bytes accepted");
+                }
+            }
+        }
+    }
+}

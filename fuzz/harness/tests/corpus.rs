@@ -8,10 +8,11 @@ use std::path::Path;
 
 type Target = fn(&[u8]);
 
-const TARGETS: [(&str, Target); 3] = [
+const TARGETS: [(&str, Target); 4] = [
     ("decode_roundtrip", fuzz_harness::decode_roundtrip),
     ("swap_sequence", fuzz_harness::swap_sequence),
     ("controller_step", fuzz_harness::controller_step),
+    ("link_sequence", fuzz_harness::link_sequence),
 ];
 
 fn replay(dir: &Path, target: Target) -> usize {
