@@ -317,6 +317,20 @@ pub struct RunResult {
     pub transport: Option<crate::udp::TransportReport>,
 }
 
+/// The transaction and position a Yes vote's plaintext carries.
+pub(crate) fn yes_vote(plain: &[u8]) -> Option<((u16, u32), [f32; 2])> {
+    match wire::decode(plain) {
+        Ok((
+            _,
+            Message::Vote {
+                txn,
+                vote: Vote::Yes { position_m, .. },
+            },
+        )) => Some(((txn.proposer.0, txn.seq), position_m)),
+        _ => None,
+    }
+}
+
 /// Initial poses and assignment drawn from the seed, in this order: start
 /// positions (rejection sampled), headings, then the permutation.
 pub fn initial_state(s: &Scenario) -> Result<(Vec<PlantState>, Vec<usize>), ScenarioError> {
@@ -792,24 +806,13 @@ impl World {
         }
     }
 
-    /// The checker reads the position a Vote::Yes carries off the wire,
-    /// through the key-holding monitor (not from the robots), for frames
-    /// the receiver's link accepted.
-    fn read_vote(&mut self, to: RobotId, bytes: &[u8]) {
-        let mut plain = [0u8; MAX_SEALED];
-        if let Ok((_, frame)) = self.monitor.open(bytes, self.epoch_of(to), &mut plain)
-            && let Ok((
-                _,
-                Message::Vote {
-                    txn,
-                    vote: Vote::Yes { position_m, .. },
-                },
-            )) = wire::decode(frame)
-        {
-            // The decider decides on the first Yes it receives; later
-            // copies (re-sent with a newer position) are duplicates to it.
-            self.votes.entry((txn.proposer.0, txn.seq)).or_insert(position_m);
-        }
+    /// The plaintext of frame `bytes` as robot `to` would open it, read by
+    /// the key-holding monitor (the checker never reaches into a robot).
+    fn monitor_open<'a>(&self, to: RobotId, bytes: &[u8], out: &'a mut [u8; MAX_SEALED]) -> Option<&'a [u8]> {
+        self.monitor
+            .open(bytes, self.epoch_of(to), out)
+            .ok()
+            .map(|(_, plain)| plain)
     }
 
     /// One frame into robot `to`'s receiver, from the radio (`attack` None)
@@ -835,10 +838,16 @@ impl World {
         if matches!(result, Err(RxError::Auth(_))) {
             return;
         }
-        // The link accepted it: if it is a Yes vote, the decider has it now
-        // (whoever put it on the air).
-        self.read_vote(to, bytes);
-        if bytes.len() == protocol::auth::OVERHEAD {
+        // The link accepted it. If it is a Yes vote, the decider has it now
+        // (whoever put it on the air); it decides on the first it receives.
+        let mut plain = [0u8; MAX_SEALED];
+        let opened = self.monitor_open(to, bytes, &mut plain);
+        // A tag that verifies under the swarm key: a member sealed it.
+        let genuine = opened.is_some();
+        if let Some((txn, position_m)) = opened.and_then(yes_vote) {
+            self.votes.entry(txn).or_insert(position_m);
+        }
+        if protocol::auth::is_notice(bytes) {
             // A notice carries nothing for the protocol; a replayed one only
             // re-teaches an epoch (protocol::auth), so it is outside the
             // at-most-once check.
@@ -862,13 +871,9 @@ impl World {
                 attack.map_or(String::new(), |a| format!(" (attacker, {a:?})"))
             ));
         }
-        let epoch = self.epoch_of(to);
         if attack.is_some()
             && let Some(adv) = self.adversary.as_mut()
         {
-            let mut plain = [0u8; MAX_SEALED];
-            // A tag that verifies under the swarm key: a member sealed it.
-            let genuine = self.monitor.open(bytes, epoch, &mut plain).is_ok();
             if first && genuine {
                 adv.tally.late_deliveries += 1;
             } else {

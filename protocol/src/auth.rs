@@ -457,15 +457,10 @@ impl Sealer {
         head.copy_from_slice(&header);
         let (body, tag_slot) = rest.split_at_mut(plaintext.len());
         body.copy_from_slice(plaintext);
-        // A notice (empty) is bound to NOTICE_EPOCH, see the module doc.
-        let ad_epoch = if plaintext.is_empty() { NOTICE_EPOCH } else { to_epoch };
+        let ad = associated(&header, ad_epoch(plaintext.len(), to_epoch));
         let tag = self
             .cipher
-            .encrypt_in_place_detached(
-                &nonce(self.swarm, self.me, counter),
-                &associated(&header, ad_epoch),
-                body,
-            )
+            .encrypt_in_place_detached(&nonce(self.swarm, self.me, counter), &ad, body)
             .map_err(|_| SealError::TooLong)?;
         tag_slot.copy_from_slice(tag.as_slice());
         // The counter is spent only now that the frame exists.
@@ -690,7 +685,7 @@ impl<const PEERS: usize> Opener<PEERS> {
         if frame.len() < OVERHEAD || frame.len() > MAX_SEALED {
             return Err(OpenError::Malformed);
         }
-        let (header_bytes, rest) = frame.split_at_checked(HEADER_LEN).ok_or(OpenError::Malformed)?;
+        let header_bytes = frame.get(..HEADER_LEN).ok_or(OpenError::Malformed)?;
         let header = Header::parse(header_bytes).ok_or(OpenError::Malformed)?;
         if header.swarm != self.swarm {
             return Err(OpenError::WrongSwarm);
@@ -707,27 +702,21 @@ impl<const PEERS: usize> Opener<PEERS> {
             .position(|w| w.id == from)
             .ok_or(OpenError::UnknownSender)?;
         let my_epoch = my_epoch.ok_or(OpenError::NotReady)?;
-        let body_len = rest.len().saturating_sub(TAG_LEN);
-        let (body, tag_bytes) = rest.split_at_checked(body_len).ok_or(OpenError::Malformed)?;
-        let plain = out.get_mut(..body_len).ok_or(OpenError::BufferTooSmall)?;
-        plain.copy_from_slice(body);
-        let tag_array: [u8; TAG_LEN] = tag_bytes.try_into().map_err(|_| OpenError::Malformed)?;
-        let ad_epoch = if body_len == 0 { NOTICE_EPOCH } else { my_epoch };
-        let verified = self.cipher.decrypt_in_place_detached(
-            &nonce(self.swarm, from, header.counter),
-            &associated_from(header_bytes, ad_epoch),
-            plain,
-            &Tag::from(tag_array),
-        );
+        let verified = decrypt(&self.cipher, self.swarm, from, header.counter, frame, my_epoch, out);
         let window = self.windows.get_mut(index).ok_or(OpenError::UnknownSender)?;
-        if verified.is_err() {
-            plain.fill(0);
-            // Perhaps sealed for an epoch of ours the sender still believes in.
-            window.notice_due = true;
-            return Err(OpenError::BadTag);
-        }
+        let body_len = match verified {
+            Ok(len) => len,
+            Err(OpenError::BadTag) => {
+                // Perhaps sealed for an epoch of ours the sender still believes in.
+                window.notice_due = true;
+                return Err(OpenError::BadTag);
+            }
+            Err(e) => return Err(e),
+        };
         if header.counter < window.floor {
-            plain.fill(0);
+            if let Some(plain) = out.get_mut(..body_len) {
+                plain.fill(0);
+            }
             return Err(OpenError::Replayed);
         }
         // Accepted: never again, nor anything sent before it.
@@ -809,20 +798,8 @@ impl Monitor {
         if env.swarm != self.swarm {
             return Err(OpenError::WrongSwarm);
         }
-        let (header_bytes, rest) = frame.split_at_checked(HEADER_LEN).ok_or(OpenError::Malformed)?;
-        let body_len = rest.len().saturating_sub(TAG_LEN);
-        let (body, tag_bytes) = rest.split_at_checked(body_len).ok_or(OpenError::Malformed)?;
-        let plain = out.get_mut(..body_len).ok_or(OpenError::BufferTooSmall)?;
-        plain.copy_from_slice(body);
-        let tag_array: [u8; TAG_LEN] = tag_bytes.try_into().map_err(|_| OpenError::Malformed)?;
-        self.cipher
-            .decrypt_in_place_detached(
-                &nonce(env.swarm, env.from, env.counter),
-                &associated_from(header_bytes, if body_len == 0 { NOTICE_EPOCH } else { to_epoch }),
-                plain,
-                &Tag::from(tag_array),
-            )
-            .map_err(|_| OpenError::BadTag)?;
+        let len = decrypt(&self.cipher, env.swarm, env.from, env.counter, frame, to_epoch, out)?;
+        let plain = out.get(..len).ok_or(OpenError::BufferTooSmall)?;
         Ok((env, plain))
     }
 }
@@ -831,6 +808,46 @@ impl fmt::Debug for Monitor {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("Monitor").field("swarm", &self.swarm).finish()
     }
+}
+
+/// True if `frame` has the length of a notice: an envelope with an empty plaintext.
+pub fn is_notice(frame: &[u8]) -> bool {
+    frame.len() == OVERHEAD
+}
+
+/// The epoch a frame's tag binds: the receiver's, or [`NOTICE_EPOCH`] for a
+/// notice (empty plaintext; see the module doc).
+fn ad_epoch(plaintext_len: usize, to_epoch: u16) -> u16 {
+    if plaintext_len == 0 { NOTICE_EPOCH } else { to_epoch }
+}
+
+/// Verifies and decrypts `frame` (an envelope of `swarm`'s `from` with
+/// `counter`, sealed for receiver epoch `to_epoch`) into `out`; returns the
+/// plaintext's length. Nothing of a frame whose tag fails is left in `out`.
+fn decrypt(
+    cipher: &ChaCha20Poly1305,
+    swarm: u16,
+    from: RobotId,
+    counter: u32,
+    frame: &[u8],
+    to_epoch: u16,
+    out: &mut [u8],
+) -> Result<usize, OpenError> {
+    let (header_bytes, rest) = frame.split_at_checked(HEADER_LEN).ok_or(OpenError::Malformed)?;
+    let body_len = rest.len().checked_sub(TAG_LEN).ok_or(OpenError::Malformed)?;
+    let (body, tag_bytes) = rest.split_at_checked(body_len).ok_or(OpenError::Malformed)?;
+    let plain = out.get_mut(..body_len).ok_or(OpenError::BufferTooSmall)?;
+    plain.copy_from_slice(body);
+    let tag_array: [u8; TAG_LEN] = tag_bytes.try_into().map_err(|_| OpenError::Malformed)?;
+    let ad = associated_from(header_bytes, ad_epoch(body_len, to_epoch));
+    if cipher
+        .decrypt_in_place_detached(&nonce(swarm, from, counter), &ad, plain, &Tag::from(tag_array))
+        .is_err()
+    {
+        plain.fill(0);
+        return Err(OpenError::BadTag);
+    }
+    Ok(body_len)
 }
 
 /// Bytes of the associated data: the header and the receiver's epoch.

@@ -477,20 +477,25 @@ impl World {
         }
         let mut tally = world.tally;
         for node in &world.nodes {
-            let c = node.opener.counters();
-            let r = &mut tally.rejections;
-            r.accepted += c.accepted;
-            r.malformed += c.malformed;
-            r.wrong_swarm += c.wrong_swarm;
-            r.not_for_me += c.not_for_me;
-            r.sender_mismatch += c.sender_mismatch;
-            r.unknown_sender += c.unknown_sender;
-            r.bad_tag += c.bad_tag;
-            r.replayed += c.replayed;
-            r.not_ready += c.not_ready;
+            add_counters(&mut tally.rejections, node.opener.counters());
         }
         tally
     }
+}
+
+/// Adds one opener's outcome counters to a total.
+fn add_counters(r: &mut AuthCounters, c: &AuthCounters) {
+    r.accepted += c.accepted;
+    r.malformed += c.malformed;
+    r.wrong_swarm += c.wrong_swarm;
+    r.not_for_me += c.not_for_me;
+    r.sender_mismatch += c.sender_mismatch;
+    r.unknown_sender += c.unknown_sender;
+    r.not_ready += c.not_ready;
+    r.bad_tag += c.bad_tag;
+    r.replayed += c.replayed;
+    r.buffer_too_small += c.buffer_too_small;
+    r.notices_sent += c.notices_sent;
 }
 
 fn seeds() -> Vec<u64> {
@@ -518,16 +523,7 @@ fn adversary_without_the_key_never_succeeds() {
         total.notices_accepted += t.notices_accepted;
         total.commits += t.commits;
         total.reboots += t.reboots;
-        let (r, c) = (&mut total.rejections, t.rejections);
-        r.malformed += c.malformed;
-        r.wrong_swarm += c.wrong_swarm;
-        r.not_for_me += c.not_for_me;
-        r.sender_mismatch += c.sender_mismatch;
-        r.unknown_sender += c.unknown_sender;
-        r.bad_tag += c.bad_tag;
-        r.replayed += c.replayed;
-        r.not_ready += c.not_ready;
-        r.accepted += c.accepted;
+        add_counters(&mut total.rejections, &t.rejections);
     }
     let attempts: u64 = total.attempts.values().sum();
     println!("adversary attempts by kind: {:?} (total {attempts})", total.attempts);

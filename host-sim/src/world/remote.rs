@@ -15,7 +15,6 @@ use crate::udp::swarm::{Answer, Swarm};
 use crate::udp::{FailureNote, OnFailure, StartError, TransportReport, UdpConfig};
 use firmware::Output;
 use protocol::record::DurableRecord;
-use protocol::wire::{self, Message, Vote};
 use protocol::{Instant, RobotId};
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -259,20 +258,7 @@ impl World {
                     continue;
                 }
                 let mut plain = [0u8; protocol::auth::MAX_SEALED];
-                let opened = self
-                    .monitor
-                    .open(&p.bytes, self.epoch_of(p.to), &mut plain)
-                    .map(|(_, f)| f);
-                let vote = match opened.map(wire::decode) {
-                    Ok(Ok((
-                        _,
-                        Message::Vote {
-                            txn,
-                            vote: Vote::Yes { position_m, .. },
-                        },
-                    ))) => Some(((txn.proposer.0, txn.seq), position_m)),
-                    _ => None,
-                };
+                let vote = self.monitor_open(p.to, &p.bytes, &mut plain).and_then(super::yes_vote);
                 if let Some((k, log)) = &mut self.tap
                     && *k == p.to.index()
                 {
