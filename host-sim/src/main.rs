@@ -1,14 +1,14 @@
 //! `host-sim`: run scenarios of the swarm in lockstep.
 
 use clap::{Parser, Subcommand, ValueEnum};
-use host_sim::report::Summary;
-use host_sim::udp::{OnFailure, ProcessFault, UdpConfig};
-use host_sim::{Scenario, World};
 use std::fs::{self, File};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant as WallClock;
+use swarm_sim::report::Summary;
+use swarm_sim::{Scenario, World};
+use swarm_udp::{OnFailure, ProcessFault, UdpConfig};
 
 #[derive(Parser)]
 #[command(
@@ -111,6 +111,12 @@ enum Command {
         /// Write dst.json (every seed's report) into this folder.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Test the checkers: plant a deliberately broken robot in every seed
+        /// (corrupt-record, mirrored-position, blind, deaf-when-prepared,
+        /// wrong-goal, stuck-wheels, link-rollback); the DST must then fail
+        /// with the exit code of the checker it trips.
+        #[arg(long)]
+        plant: Option<swarm_sim::planted::Planted>,
     },
     /// Time the simulation loop (no file output): median of repeated runs.
     Bench {
@@ -248,7 +254,8 @@ fn main() -> ExitCode {
             seed,
             scenario,
             out,
-        } => dst(&scenario, seeds, duration_s, seed, out),
+            plant,
+        } => dst(&scenario, seeds, duration_s, seed, out, plant),
         Command::Bench { scenario, seed, repeat } => bench(&scenario, seed, repeat),
         Command::Keygen { file } => keygen(&file),
     };
@@ -329,7 +336,7 @@ fn run(
     let mut trace = BufWriter::new(file);
     let world = match transport {
         Transport::Inproc => World::new(s.clone())?,
-        Transport::Udp => World::with_udp(s.clone(), &udp.config(path)?)?,
+        Transport::Udp => swarm_udp::fleet::world(s.clone(), &udp.config(path)?)?,
     };
     let start = WallClock::now();
     let mut pb: Option<indicatif::ProgressBar> = None;
@@ -365,7 +372,7 @@ fn run(
         let p = dir.join("transport.json");
         fs::write(&p, serde_json::to_string_pretty(t)? + "\n")
             .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
-        if !quiet {
+        if !quiet && let Ok(t) = serde_json::from_value::<swarm_udp::TransportReport>(t.clone()) {
             println!(
                 "  udp: {} robot processes, {} control requests, {} peer datagrams sent, {} dropped at the sockets, {} lost otherwise, {} robot failures; comparable to inproc: {}",
                 t.robot_processes,
@@ -389,9 +396,9 @@ fn run(
     }
     // Figures, viewer and MCAP are all derived from the files just written.
     if !no_figures {
-        let report = host_sim::figures::write_all(&dir, &s)?;
+        let report = swarm_viz::figures::write_all(&dir, &s)?;
         let mcap_path = dir.join("run.mcap");
-        host_sim::mcap_export::write_mcap(&dir, &mcap_path)?;
+        swarm_viz::mcap_export::write_mcap(&dir, &mcap_path)?;
         if !quiet {
             println!("  {report}");
             println!("  wrote {} (open in Foxglove)", mcap_path.display());
@@ -417,7 +424,7 @@ fn bench(path: &Path, seed: Option<u64>, repeat: u32) -> Result<ExitCode, AnyErr
         s.name,
         s.robots,
         s.duration_s,
-        s.dt.micros as f64 * 1e-6,
+        swarm_sim::time::Seconds::as_secs_f64(&s.dt),
         s.steps(),
         median,
         times.len(),
@@ -460,9 +467,9 @@ fn sweep(
     let (seed_list, file) = match &shard {
         None => ((1..=seeds).collect::<Vec<u64>>(), "sweep.json".to_string()),
         Some(text) => {
-            let (k, n) = host_sim::sweep::parse_shard(text)?;
+            let (k, n) = swarm_sim::sweep::parse_shard(text)?;
             (
-                host_sim::sweep::shard_seeds(seeds, k, n),
+                swarm_sim::sweep::shard_seeds(seeds, k, n),
                 format!("sweep-shard-{k}-of-{n}.json"),
             )
         }
@@ -471,9 +478,9 @@ fn sweep(
         return Err("this shard has no seeds".into());
     }
     let pb = progress_bar(seed_list.len() as u64, quiet, &s.name);
-    let r = host_sim::sweep::sweep_with_progress(&s, &seed_list, threads(), &|| pb.inc(1))?;
+    let r = swarm_sim::sweep::sweep_with_progress(&s, &seed_list, threads(), &|| pb.inc(1))?;
     pb.finish_and_clear();
-    print!("{}", host_sim::sweep::table(&r));
+    print!("{}", swarm_sim::sweep::table(&r));
     if let Some(dir) = out {
         fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
         let p = dir.join(file);
@@ -488,12 +495,12 @@ fn merge(files: &[PathBuf], out: Option<PathBuf>) -> Result<ExitCode, AnyError> 
     let mut parts = Vec::new();
     for f in files {
         let text = fs::read_to_string(f).map_err(|e| format!("cannot read {}: {e}", f.display()))?;
-        let part: host_sim::sweep::SweepResult =
+        let part: swarm_sim::sweep::SweepResult =
             serde_json::from_str(&text).map_err(|e| format!("{}: not a sweep result: {e}", f.display()))?;
         parts.push(part);
     }
-    let r = host_sim::sweep::merge(parts)?;
-    print!("{}", host_sim::sweep::table(&r));
+    let r = swarm_sim::sweep::merge(parts)?;
+    print!("{}", swarm_sim::sweep::table(&r));
     if let Some(dir) = out {
         fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
         let p = dir.join("sweep.json");
@@ -509,7 +516,7 @@ fn compare(seeds: u64, out: Option<PathBuf>, scenarios: &Path) -> Result<ExitCod
         return Err("--seeds must be at least 1".into());
     }
     let pb = progress_bar(3 * seeds, false, "compare");
-    let c = host_sim::compare::compare_with_progress(scenarios, seeds, threads(), &|| pb.inc(1))?;
+    let c = swarm_sim::compare::compare_with_progress(scenarios, seeds, threads(), &|| pb.inc(1))?;
     pb.finish_and_clear();
     let md = c.markdown();
     print!("{md}");
@@ -518,7 +525,7 @@ fn compare(seeds: u64, out: Option<PathBuf>, scenarios: &Path) -> Result<ExitCod
     fs::write(dir.join("compare.md"), &md).map_err(|e| format!("cannot write compare.md: {e}"))?;
     fs::write(dir.join("compare.json"), serde_json::to_string_pretty(&c)? + "\n")
         .map_err(|e| format!("cannot write compare.json: {e}"))?;
-    host_sim::figures::compare_chart::write(&dir, &c)?;
+    swarm_viz::figures::compare_chart::write(&dir, &c)?;
     println!(
         "\nwrote {} and {}",
         dir.join("compare.md").display(),
@@ -527,10 +534,17 @@ fn compare(seeds: u64, out: Option<PathBuf>, scenarios: &Path) -> Result<ExitCod
     Ok(ExitCode::SUCCESS)
 }
 
-fn dst(path: &Path, seeds: u64, duration_s: f64, one: Option<u64>, out: Option<PathBuf>) -> Result<ExitCode, AnyError> {
-    use host_sim::dst::{DstTotals, run_seed};
+fn dst(
+    path: &Path,
+    seeds: u64,
+    duration_s: f64,
+    one: Option<u64>,
+    out: Option<PathBuf>,
+    plant: Option<swarm_sim::planted::Planted>,
+) -> Result<ExitCode, AnyError> {
     use std::sync::Mutex;
     use std::sync::atomic::{AtomicU64, Ordering};
+    use swarm_sim::dst::{DstTotals, run_seed_planted};
     if !duration_s.is_finite() || duration_s < 1.0 {
         return Err("--duration-s must be at least 1".into());
     }
@@ -544,7 +558,7 @@ fn dst(path: &Path, seeds: u64, duration_s: f64, one: Option<u64>, out: Option<P
     };
     let next = AtomicU64::new(0);
     let done = AtomicU64::new(0);
-    let slots: Vec<Mutex<Option<host_sim::dst::SeedReport>>> = seed_list.iter().map(|_| Mutex::new(None)).collect();
+    let slots: Vec<Mutex<Option<swarm_sim::dst::SeedReport>>> = seed_list.iter().map(|_| Mutex::new(None)).collect();
     let started = WallClock::now();
     std::thread::scope(|scope| {
         for _ in 0..threads().min(seed_list.len()) {
@@ -552,7 +566,7 @@ fn dst(path: &Path, seeds: u64, duration_s: f64, one: Option<u64>, out: Option<P
                 loop {
                     let k = next.fetch_add(1, Ordering::Relaxed) as usize;
                     let Some(&seed) = seed_list.get(k) else { break };
-                    let r = run_seed(&base, seed, duration_s);
+                    let r = run_seed_planted(&base, seed, duration_s, plant);
                     if !r.failures.is_empty() {
                         eprintln!("seed {seed} FAILED: {:?}", r.failures);
                         eprintln!(
@@ -574,7 +588,7 @@ fn dst(path: &Path, seeds: u64, duration_s: f64, one: Option<u64>, out: Option<P
             });
         }
     });
-    let reports: Vec<host_sim::dst::SeedReport> = slots
+    let reports: Vec<swarm_sim::dst::SeedReport> = slots
         .into_iter()
         .filter_map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner()))
         .collect();

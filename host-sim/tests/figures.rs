@@ -1,11 +1,11 @@
 //! The figures `host-sim run` draws, checked on a real paper-sim2 run.
 
-use host_sim::Scenario;
-use host_sim::figures::trace::Trace;
-use host_sim::figures::{FigureError, RunInfo, write_all, write_figures};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
+use swarm_sim::Scenario;
+use swarm_sim::trace::Trace;
+use swarm_viz::figures::{FigureError, RunInfo, write_all, write_figures};
 
 /// (stem, size in pixels, text that must appear in the SVG: axis labels with units).
 const PANELS: [(&str, (u32, u32), &[&str]); 10] = [
@@ -204,9 +204,9 @@ fn bad_trace_names_file_and_line() {
 
 #[test]
 fn compare_chart_marks_the_paper_values() {
-    let c = host_sim::compare::compare(&root().join("scenarios"), 2, 2).unwrap();
+    let c = swarm_sim::compare::compare(&root().join("scenarios"), 2, 2).unwrap();
     let dir = scratch("compare");
-    let [png, svg] = host_sim::figures::compare_chart::write(&dir, &c).unwrap();
+    let [png, svg] = swarm_viz::figures::compare_chart::write(&dir, &c).unwrap();
     assert_eq!(png_size(&png), (960, 600));
     let svg = std::fs::read_to_string(svg).unwrap();
     for t in [

@@ -2,13 +2,13 @@
 //! on loopback. Every run here is bounded in time, and every test checks that
 //! no robot process outlives its world.
 
-use host_sim::udp::{OnFailure, UdpConfig};
-use host_sim::{Scenario, World};
 use std::fs;
 use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
+use swarm_sim::{Scenario, World};
+use swarm_udp::{OnFailure, UdpConfig};
 
 const HOST_SIM: &str = env!("CARGO_BIN_EXE_host-sim");
 const ROBOT: &str = env!("CARGO_BIN_EXE_robot");
@@ -106,7 +106,7 @@ fn kill_leftovers(scenario: &Path) {
 }
 
 fn fnv(bytes: &[u8]) -> u64 {
-    host_sim::udp::fnv1a(bytes)
+    swarm_udp::fnv1a(bytes)
 }
 
 fn json(path: &Path) -> serde_json::Value {
@@ -434,8 +434,8 @@ fn garbled_and_foreign_datagrams_change_nothing() {
             let s = UdpSocket::bind("127.0.0.1:0").unwrap();
             // Junk, a wrong version, a truncated body, and a well-formed peer
             // frame that claims to come from robot 1 (but not from its port).
-            let fake = host_sim::udp::codec::to_vec(&host_sim::udp::codec::PeerFrame {
-                tag: host_sim::udp::codec::Tag {
+            let fake = swarm_udp::codec::to_vec(&swarm_udp::codec::PeerFrame {
+                tag: swarm_udp::codec::Tag {
                     now_us: 0,
                     round: 0,
                     from: 1,
@@ -513,7 +513,7 @@ fn udp_world_makes_the_same_firmware_calls() {
     let mut local = World::new(s.clone()).unwrap();
     let mut cfg = UdpConfig::new(PathBuf::from(ROBOT), sc.clone());
     cfg.on_failure = OnFailure::Stop;
-    let mut remote = World::with_udp(s.clone(), &cfg).unwrap();
+    let mut remote = swarm_udp::fleet::world(s.clone(), &cfg).unwrap();
     local.tap(2);
     remote.tap(2);
     for _ in 0..s.steps() {

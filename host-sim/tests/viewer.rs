@@ -5,10 +5,10 @@
 //! installs Chromium when it is missing; here a missing browser only skips
 //! the browser part.
 
-use host_sim::figures::trace::Trace;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
+use swarm_sim::trace::Trace;
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -126,8 +126,8 @@ fn viewer_packs_every_frame_of_the_trace() {
 
 #[test]
 fn long_runs_are_decimated_under_5_mb() {
-    use host_sim::figures::RunInfo;
-    use host_sim::figures::trace::Sample;
+    use swarm_sim::trace::Sample;
+    use swarm_viz::figures::RunInfo;
     // 2000 s of 48 robots at 0.1 s: ten times the paper's runs.
     let (frames, robots) = (20_000, 48);
     let samples = (0..frames * robots)
@@ -160,7 +160,7 @@ fn long_runs_are_decimated_under_5_mb() {
         wheel_speed_max_radps: 48.6,
         saturate: false,
     };
-    let (page, kept, stride) = host_sim::viewer::page(&trace, &[], &info);
+    let (page, kept, stride) = swarm_viz::viewer::page(&trace, &[], &info);
     assert_eq!(stride, 4);
     assert_eq!(kept, 5000);
     assert!(page.len() < 5_000_000, "{} bytes", page.len());
@@ -240,7 +240,7 @@ fn viewer_in_headless_chromium_opens_at_the_asked_moment() {
         assert_eq!(st["playing"], "0");
     }
     // Swaps flash for 1.5 s after their commit (events.csv).
-    let events = host_sim::figures::trace::load_events(&run.join("events.csv")).unwrap();
+    let events = swarm_sim::trace::load_events(&run.join("events.csv")).unwrap();
     let o = chromium_cmd(&bin, &profile)
         .arg("--dump-dom")
         .arg(url("t=3"))

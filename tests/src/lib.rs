@@ -1,6 +1,6 @@
 //! Helpers shared by the cross-crate tests.
 
-use host_sim::Scenario;
+use swarm_sim::Scenario;
 
 /// Reads a scenario shipped in `scenarios/`.
 pub fn shipped(name: &str) -> Scenario {

@@ -12,10 +12,10 @@ use crate::shipped;
 use firmware::agent::{Robot, Schedule};
 use firmware::replay::{self, Digest, Emit, Harness, OutRecord, Sink, Tape, TapeError, TapeEvent};
 use firmware::{Point, Pose, Sensors, Wheels};
-use host_sim::World;
-use host_sim::world::TapEvent;
 use protocol::RobotId;
 use std::path::PathBuf;
+use swarm_sim::World;
+use swarm_sim::world::TapEvent;
 
 /// The robot of paper-sim2 whose inputs are recorded.
 pub const TAPE_ROBOT: usize = 5;

@@ -1,10 +1,10 @@
 //! The firmware controller in closed loop with the host's exact plant.
 
 use firmware::{ControlParams, Controller, Platform, Point, Pose, Reference, Sensors};
-use host_sim::World;
-use host_sim::leader::Leader;
-use host_sim::plant::PlantState;
 use protocol::Instant;
+use swarm_sim::World;
+use swarm_sim::leader::Leader;
+use swarm_sim::plant::PlantState;
 use swarm_tests::inline;
 
 /// Tracking errors (5), (6) computed in f64 from the true plant state.
@@ -132,7 +132,7 @@ fn closed_loop_reproduces_error_dynamics_eq7() {
     assert!(largest_rate > 0.5, "{largest_rate}");
 }
 
-fn head_on(saturate: bool) -> host_sim::RunResult {
+fn head_on(saturate: bool) -> swarm_sim::RunResult {
     // Two robots driven straight at each other along one line: each one's
     // goal is behind the other. Both share the leader's heading (+x), so
     // robot 0 drives forward and robot 1 reverses into it (v = k1·e_x < 0).

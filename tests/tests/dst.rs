@@ -1,7 +1,7 @@
 //! Deterministic fault simulation: reproducibility and a short sweep (the
 //! full 200-seed sweep runs from the command line in the test script).
 
-use host_sim::dst::{Failure, plan, run_seed};
+use swarm_sim::dst::{Failure, plan, run_seed};
 use swarm_tests::shipped;
 
 #[test]
@@ -32,7 +32,7 @@ fn fault_rates_are_drawn_from_the_seed_within_their_ranges() {
 #[test]
 fn short_sweep_holds_every_invariant_and_injects_every_fault() {
     let base = shipped("paper-sim3");
-    let mut injected = host_sim::dst::DstTotals::default();
+    let mut injected = swarm_sim::dst::DstTotals::default();
     for seed in 1..=6 {
         let r = run_seed(&base, seed, 40.0);
         let hard: Vec<_> = r.failures.iter().filter(|(f, _)| *f != Failure::Convergence).collect();

@@ -1,7 +1,7 @@
 //! The paper's Simulation 1 (Section 4) and run determinism.
 
-use host_sim::World;
-use host_sim::report::Summary;
+use swarm_sim::World;
+use swarm_sim::report::Summary;
 use swarm_tests::shipped;
 
 #[test]
@@ -25,7 +25,7 @@ fn paper_sim1_converges_without_collision() {
 fn same_seed_gives_identical_summary_and_trace() {
     let mut s = shipped("paper-sim1");
     s.duration_s = 30.0;
-    let run = |s: &host_sim::Scenario| {
+    let run = |s: &swarm_sim::Scenario| {
         let mut trace = Vec::new();
         let r = World::new(s.clone()).unwrap().run(Some(&mut trace)).unwrap();
         (Summary::new(s, &r, 0.0).deterministic_json(), trace)

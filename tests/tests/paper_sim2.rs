@@ -1,8 +1,8 @@
 //! The paper's Simulations 2 and 3 (Sections 10, 11): distributed goal
 //! exchange over the simulated radio, with the checkers watching.
 
-use host_sim::sweep::sweep;
-use host_sim::{RunResult, Scenario, World};
+use swarm_sim::sweep::sweep;
+use swarm_sim::{RunResult, Scenario, World};
 use swarm_tests::shipped;
 
 fn assert_clean(r: &RunResult, what: &str) {

@@ -2,17 +2,17 @@
 //!
 //! `host-sim run <scenario> --transport udp` starts one of these per robot;
 //! it is not meant to be started by hand. It runs the real firmware agent and
-//! its own flash (`host_sim::udp::robot`), exchanges postcard frames with its
+//! its own flash (`swarm_udp::robot`), exchanges postcard frames with its
 //! peers over its own socket, and does each phase of a tick when the world
 //! says so. It exits when the world says Shutdown, or on its own after the
 //! world has been silent for `--idle-exit-ms`.
 
 use clap::Parser;
-use host_sim::udp::robot::{RobotArgs, run};
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
+use swarm_udp::robot::{RobotArgs, run};
 
 #[derive(Parser)]
 #[command(name = "robot", version, about = "One robot agent of a host-sim --transport udp run")]

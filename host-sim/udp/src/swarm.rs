@@ -9,12 +9,12 @@
 
 use super::codec::{self, Body, Request, RobotStats, Start, ToWorld};
 use super::{FailureKind, RobotFailure, StartError, TransportReport, UdpConfig, build_id, scenario_fingerprint};
-use crate::scenario::Scenario;
 use protocol::record::DurableRecord;
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+use swarm_sim::Scenario;
 
 /// How often the world looks at its pending requests while none is answered:
 /// a dead process is noticed within this, and it bounds each blocking receive.

@@ -11,9 +11,9 @@
 
 use super::FigureError;
 use super::plot::{Ink, Line, Mark, Panel, RefLine};
-use crate::compare::Comparison;
 use plotters::style::RGBColor;
 use std::path::{Path, PathBuf};
+use swarm_sim::compare::Comparison;
 
 /// The paper's convergence times by scenario name, with the label drawn.
 const PAPER_S: [(&str, f64, &str); 2] = [

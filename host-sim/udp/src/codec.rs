@@ -182,7 +182,7 @@ pub struct Reply {
     pub rejected: u32,
     /// What the link made of the frames of this request, and the durable
     /// writes of each record kind it made.
-    pub link: crate::world::LinkStats,
+    pub link: swarm_sim::world::LinkStats,
     /// Frames the world listed that never arrived within the wait (lost).
     pub missing: Vec<Tag>,
     /// Frames that arrived but the robot's link refused (so the checker
@@ -943,7 +943,7 @@ mod tests {
                 now_us: u64::MAX,
                 pose: [f32::MAX; 3],
                 leader: [f32::MAX; 5],
-                neighbours: vec![[f32::MAX; 2]; crate::world::HOST_MAX_GOALS - 1],
+                neighbours: vec![[f32::MAX; 2]; swarm_sim::boot::HOST_MAX_GOALS - 1],
                 drain: true,
             }),
         };
@@ -954,7 +954,7 @@ mod tests {
             seq: u32::MAX,
             owned_goal: u16::MAX,
             rejected: u32::MAX,
-            link: crate::world::LinkStats {
+            link: swarm_sim::world::LinkStats {
                 accepted: u64::MAX,
                 replayed: u64::MAX,
                 sealer_writes: u64::MAX,

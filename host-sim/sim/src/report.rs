@@ -112,7 +112,7 @@ impl Summary {
                 KeySource::DerivedFromSeed => "derived-from-seed",
             }
             .into(),
-            first_violation: r.exchange.first_violation.clone(),
+            first_violation: r.exchange.breaches.first().map(ToString::to_string),
             max_wheel_speed_radps: f.max_wheel_speed_radps,
             final_max_error_m: f.final_max_error_m,
             faults: f.faults,

@@ -32,14 +32,14 @@
 
 pub mod compare_chart;
 pub mod plot;
-pub mod trace;
+pub use swarm_sim::trace;
 
-use crate::Scenario;
 use plot::{Ink, Line, Mark, Panel, RefLine, padded_range};
 use plotters::style::BLACK;
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::time::Instant as WallClock;
+use swarm_sim::Scenario;
 use trace::{ReadError, Trace};
 
 /// What the figures need to know about the run besides its trace.

@@ -1,9 +1,10 @@
-//! Build fingerprint of host-sim and its `robot` binary.
+//! Build fingerprint of the UDP transport, linked into host-sim and its `robot` binary.
 //!
 //! `cargo run` builds only the binary it runs, so after a source change the
 //! `robot` binary beside `host-sim` can be stale, and a stale robot would
 //! silently run different firmware. Both binaries embed this hash of the
-//! sources they are built from (host-sim, firmware, protocol, Cargo.lock);
+//! sources they are built from (this crate, the engine, firmware, protocol,
+//! Cargo.lock);
 //! `host-sim run --transport udp` refuses robots whose hash differs.
 
 use std::fs;
@@ -11,10 +12,17 @@ use std::path::{Path, PathBuf};
 
 fn main() {
     let manifest = PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_default());
-    let root = manifest.parent().map(Path::to_path_buf).unwrap_or_default();
+    // host-sim/udp → the workspace root.
+    let root = manifest
+        .parent()
+        .and_then(Path::parent)
+        .map(Path::to_path_buf)
+        .unwrap_or_default();
     let inputs = [
         manifest.join("src"),
         manifest.join("Cargo.toml"),
+        root.join("host-sim").join("sim").join("src"),
+        root.join("host-sim").join("sim").join("Cargo.toml"),
         root.join("firmware").join("src"),
         root.join("firmware").join("Cargo.toml"),
         root.join("protocol").join("src"),

@@ -6,53 +6,19 @@
 //! - `/events`: swaps (from `events.csv`) and freeze starts and ends (from the
 //!   trace's freeze column).
 //!
-//! It reads the `trace.csv` and `events.csv` a run wrote, so it can also be
-//! applied to old runs.
+//! It reads the `trace.csv` and `events.csv` a run wrote (through the
+//! engine's reader, `swarm_sim::trace`), so it can also be applied to old
+//! runs. Chunks are compressed with zstd, the Foxglove default.
 
 use std::collections::BTreeMap;
 use std::fs;
 use std::io::BufWriter;
 use std::path::Path;
+use swarm_sim::trace::{Trace, load_events};
 
 const POSE_SCHEMA: &str = r#"{"type":"object","properties":{"position":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}},"orientation":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}}}"#;
 const TWIST_SCHEMA: &str = r#"{"type":"object","properties":{"linear":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}},"angular":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}}}}"#;
 const EVENT_SCHEMA: &str = r#"{"type":"object","properties":{"kind":{"type":"string"},"robot":{"type":"integer"},"peer":{"type":"integer"},"t":{"type":"number"}}}"#;
-
-/// One trace row, the columns MCAP needs.
-struct Row {
-    t_s: f64,
-    id: usize,
-    x: f64,
-    y: f64,
-    theta: f64,
-    v: f64,
-    omega: f64,
-    freeze: bool,
-}
-
-fn parse_trace(path: &Path) -> Result<Vec<Row>, String> {
-    let text = fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    let mut rows = Vec::new();
-    for (n, line) in text.lines().enumerate().skip(1) {
-        let f: Vec<&str> = line.split(',').collect();
-        let bad = || format!("{}:{}: not a trace row: `{line}`", path.display(), n + 1);
-        if f.len() != 12 {
-            return Err(bad());
-        }
-        let num = |k: usize| f[k].parse::<f64>().map_err(|_| bad());
-        rows.push(Row {
-            t_s: num(0)?,
-            id: f[1].parse().map_err(|_| bad())?,
-            x: num(2)?,
-            y: num(3)?,
-            theta: num(4)?,
-            v: num(7)?,
-            omega: num(8)?,
-            freeze: f[11] == "1",
-        });
-    }
-    Ok(rows)
-}
 
 fn ns(t_s: f64) -> u64 {
     (t_s * 1e9).round().max(0.0) as u64
@@ -60,12 +26,20 @@ fn ns(t_s: f64) -> u64 {
 
 /// Writes `out` (e.g. `run.mcap`) from a run folder's `trace.csv` and `events.csv`.
 pub fn write_mcap(dir: &Path, out: &Path) -> Result<(), String> {
-    let rows = parse_trace(&dir.join("trace.csv"))?;
+    let trace = Trace::load(&dir.join("trace.csv")).map_err(|e| e.to_string())?;
     let events_path = dir.join("events.csv");
-    let events = fs::read_to_string(&events_path).unwrap_or_default();
+    // A run without exchange may have no events file: no swap events then.
+    let events = if events_path.exists() {
+        load_events(&events_path).map_err(|e| e.to_string())?
+    } else {
+        Vec::new()
+    };
     let file = fs::File::create(out).map_err(|e| format!("cannot write {}: {e}", out.display()))?;
     let err = |e: mcap::McapError| format!("{}: {e}", out.display());
-    let mut w = mcap::Writer::new(BufWriter::new(file)).map_err(err)?;
+    let mut w = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .create(BufWriter::new(file))
+        .map_err(err)?;
     let pose_s = w
         .add_schema("geometry_msgs/Pose", "jsonschema", POSE_SCHEMA.as_bytes())
         .map_err(err)?;
@@ -90,45 +64,47 @@ pub fn write_mcap(dir: &Path, out: &Path) -> Result<(), String> {
         };
         w.write_to_known_channel(&header, body.as_bytes())
     };
-    for r in &rows {
-        let (pose_ch, twist_ch) = match channels.get(&r.id) {
-            Some(c) => *c,
-            None => {
-                let p = w
-                    .add_channel(pose_s, &format!("/robot_{:02}/pose", r.id), "json", &meta)
-                    .map_err(err)?;
-                let t = w
-                    .add_channel(twist_s, &format!("/robot_{:02}/cmd_vel", r.id), "json", &meta)
-                    .map_err(err)?;
-                channels.insert(r.id, (p, t));
-                (p, t)
+    for (frame, &t_s) in trace.t_s.iter().enumerate() {
+        for id in 0..trace.robots {
+            let r = trace.at(frame, id);
+            let (pose_ch, twist_ch) = match channels.get(&id) {
+                Some(c) => *c,
+                None => {
+                    let p = w
+                        .add_channel(pose_s, &format!("/robot_{id:02}/pose"), "json", &meta)
+                        .map_err(err)?;
+                    let t = w
+                        .add_channel(twist_s, &format!("/robot_{id:02}/cmd_vel"), "json", &meta)
+                        .map_err(err)?;
+                    channels.insert(id, (p, t));
+                    (p, t)
+                }
+            };
+            let (qz, qw) = ((0.5 * r.theta_rad).sin(), (0.5 * r.theta_rad).cos());
+            let pose = format!(
+                r#"{{"position":{{"x":{},"y":{},"z":0.0}},"orientation":{{"x":0.0,"y":0.0,"z":{qz},"w":{qw}}}}}"#,
+                r.x_m, r.y_m
+            );
+            write(&mut w, pose_ch, t_s, pose).map_err(err)?;
+            let twist = format!(
+                r#"{{"linear":{{"x":{},"y":0.0,"z":0.0}},"angular":{{"x":0.0,"y":0.0,"z":{}}}}}"#,
+                r.v_mps, r.omega_radps
+            );
+            write(&mut w, twist_ch, t_s, twist).map_err(err)?;
+            let was = frozen.insert(id, r.frozen).unwrap_or(false);
+            if was != r.frozen {
+                let kind = if r.frozen { "freeze_start" } else { "freeze_end" };
+                let ev = format!(r#"{{"kind":"{kind}","robot":{id},"peer":-1,"t":{t_s}}}"#);
+                write(&mut w, events_ch, t_s, ev).map_err(err)?;
             }
-        };
-        let (qz, qw) = ((0.5 * r.theta).sin(), (0.5 * r.theta).cos());
-        let pose = format!(
-            r#"{{"position":{{"x":{},"y":{},"z":0.0}},"orientation":{{"x":0.0,"y":0.0,"z":{qz},"w":{qw}}}}}"#,
-            r.x, r.y
-        );
-        write(&mut w, pose_ch, r.t_s, pose).map_err(err)?;
-        let twist = format!(
-            r#"{{"linear":{{"x":{},"y":0.0,"z":0.0}},"angular":{{"x":0.0,"y":0.0,"z":{}}}}}"#,
-            r.v, r.omega
-        );
-        write(&mut w, twist_ch, r.t_s, twist).map_err(err)?;
-        let was = frozen.insert(r.id, r.freeze).unwrap_or(false);
-        if was != r.freeze {
-            let kind = if r.freeze { "freeze_start" } else { "freeze_end" };
-            let ev = format!(r#"{{"kind":"{kind}","robot":{},"peer":-1,"t":{}}}"#, r.id, r.t_s);
-            write(&mut w, events_ch, r.t_s, ev).map_err(err)?;
         }
     }
-    for line in events.lines().skip(1) {
-        let f: Vec<&str> = line.split(',').collect();
-        if f.len() >= 4 {
-            let t: f64 = f[0].parse().unwrap_or(0.0);
-            let ev = format!(r#"{{"kind":"{}","robot":{},"peer":{},"t":{t}}}"#, f[1], f[2], f[3]);
-            write(&mut w, events_ch, t, ev).map_err(err)?;
-        }
+    for e in &events {
+        let ev = format!(
+            r#"{{"kind":"swap","robot":{},"peer":{},"t":{}}}"#,
+            e.robot, e.peer, e.t_s
+        );
+        write(&mut w, events_ch, e.t_s, ev).map_err(err)?;
     }
     w.finish().map_err(err)?;
     Ok(())
@@ -144,7 +120,7 @@ mod tests {
         fs::create_dir_all(&dir).unwrap();
         fs::write(
             dir.join("trace.csv"),
-            "t,id,x,y,theta,x_d,y_d,v,omega,omega_r,omega_l,freeze\n0.00,0,1.0,2.0,1.5707963,0,0,0.3,0.1,1,1,0\n0.00,1,3.0,4.0,0.0,0,0,0.2,0.0,1,1,1\n0.10,0,1.1,2.0,1.5707963,0,0,0.3,0.1,1,1,1\n",
+            "t,id,x,y,theta,x_d,y_d,v,omega,omega_r,omega_l,freeze\n0.00,0,1.0,2.0,1.5707963,0,0,0.3,0.1,1,1,0\n0.00,1,3.0,4.0,0.0,0,0,0.2,0.0,1,1,1\n0.10,0,1.1,2.0,1.5707963,0,0,0.3,0.1,1,1,1\n0.10,1,3.0,4.0,0.0,0,0,0.2,0.0,1,1,1\n",
         )
         .unwrap();
         fs::write(
@@ -187,6 +163,6 @@ mod tests {
         fs::create_dir_all(&dir).unwrap();
         fs::write(dir.join("trace.csv"), "header\n1,2,3\n").unwrap();
         let e = write_mcap(&dir, &dir.join("x.mcap")).unwrap_err();
-        assert!(e.contains("trace.csv:2"), "{e}");
+        assert!(e.contains("trace.csv:1"), "{e}");
     }
 }

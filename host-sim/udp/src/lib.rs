@@ -20,7 +20,7 @@
 //! With loopback as the only network, a seed gives byte-identical trace.csv,
 //! events.csv and summary.json (but its wall time) with either transport; a
 //! test checks it. That needs every firmware call in the same order with the
-//! same arguments. The world drives the same phases as [`crate::World::step`]:
+//! same arguments. The world drives the same phases as `swarm_sim::World::step`:
 //!
 //! 1. `Tick` to every live robot: `begin_tick`, then delivery round 0's drain
 //!    (persist, each followed by a flash read-back; transmit; events).
@@ -76,15 +76,16 @@
 //! world that crashed.
 
 pub mod codec;
+pub mod fleet;
 pub mod robot;
 pub mod swarm;
 
-use crate::scenario::{Scenario, ScenarioError};
 use serde::Serialize;
 use std::fmt;
 use std::io;
 use std::path::PathBuf;
 use std::time::Duration;
+use swarm_sim::{Scenario, ScenarioError};
 
 /// Hash of the sources this binary was built from (see `host-sim/build.rs`):
 /// host-sim refuses a `robot` binary built from other sources.
@@ -352,7 +353,7 @@ impl fmt::Display for RobotFailure {
 }
 
 /// One robot failure the run carried on after.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct FailureNote {
     /// The robot.
     pub robot: usize,
@@ -363,7 +364,7 @@ pub struct FailureNote {
 }
 
 /// What the UDP transport did in one run (`transport.json`).
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct TransportReport {
     /// Robot processes started.
     pub robot_processes: usize,

@@ -7,6 +7,35 @@
 //! division by ω. Euler integration would add an error of order v·ω·dt² per
 //! step that accumulates over a 200 s run.
 
+/// The plant's own differential drive, in f64, built from the scenario's
+/// platform. The plant integrates the wheel speeds the firmware sends to its
+/// motors through this model, never the firmware's own f32 forward
+/// kinematics, so a kinematics bug in the firmware shows in the motion.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DiffDrive {
+    /// Wheel radius ρ, metres.
+    pub wheel_radius_m: f64,
+    /// Wheel base b, metres.
+    pub wheel_base_m: f64,
+}
+
+impl DiffDrive {
+    /// The drive of `platform` (the paper's: ρ = 0.01225 m, b = 0.148 m).
+    pub fn of(platform: &firmware::Platform) -> Self {
+        DiffDrive {
+            wheel_radius_m: f64::from(platform.wheel_radius_m),
+            wheel_base_m: f64::from(platform.wheel_base_m),
+        }
+    }
+
+    /// Forward kinematics: v = ρ(ω_R + ω_L)/2 and ω = ρ(ω_R − ω_L)/b, as (v, ω).
+    pub fn unicycle(&self, right_radps: f64, left_radps: f64) -> (f64, f64) {
+        let v_mps = self.wheel_radius_m * 0.5 * (right_radps + left_radps);
+        let omega_radps = self.wheel_radius_m * (right_radps - left_radps) / self.wheel_base_m;
+        (v_mps, omega_radps)
+    }
+}
+
 /// Pose of one simulated robot, global frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlantState {
@@ -32,6 +61,12 @@ impl PlantState {
         self.x_m += chord * mid.cos();
         self.y_m += chord * mid.sin();
         self.theta_rad += omega_radps * dt_s;
+    }
+
+    /// Advances by `dt_s` with the wheels of `drive` held at `wheels`.
+    pub fn advance_wheels(&mut self, drive: &DiffDrive, wheels: &firmware::Wheels, dt_s: f64) {
+        let (v_mps, omega_radps) = drive.unicycle(f64::from(wheels.right_radps), f64::from(wheels.left_radps));
+        self.advance(v_mps, omega_radps, dt_s);
     }
 }
 

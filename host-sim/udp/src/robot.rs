@@ -22,8 +22,6 @@ use super::codec::{
 };
 use super::swarm::{HELLO_EVERY, is_peer_gone, is_timeout};
 use super::{build_id, scenario_fingerprint};
-use crate::scenario::{Scenario, ScenarioError};
-use crate::world::{self, HostFlash, HostRobot, World};
 use firmware::agent::{BootRecords, Persist};
 use firmware::{Point, Pose, Sensors};
 use protocol::wire::MAX_FRAME;
@@ -36,6 +34,9 @@ use std::io;
 use std::net::{SocketAddr, UdpSocket};
 use std::path::PathBuf;
 use std::time::{Duration, Instant as WallClock};
+use swarm_sim::boot::{self, HostRobot};
+use swarm_sim::flash::Flash as HostFlash;
+use swarm_sim::{Scenario, ScenarioError};
 
 /// Longest blocking receive of the main loop (bounds the idle check).
 const POLL: Duration = Duration::from_millis(100);
@@ -261,7 +262,7 @@ impl Agent {
                 s.robots
             )));
         }
-        let formation = world::formation_of(s).map_err(RobotError::Scenario)?;
+        let formation = boot::formation_of(s).map_err(RobotError::Scenario)?;
         // The link's records start fresh: a robot process boots once per run.
         let fresh = BootRecords {
             swap: start.record,
@@ -271,7 +272,7 @@ impl Agent {
         let record = flash
             .boot_records()
             .ok_or_else(|| RobotError::Boot("the initial record does not encode".into()))?;
-        let robot = World::boot(s, &formation, id as usize, record, Instant::ZERO)
+        let robot = boot::boot(s, &formation, id as usize, record, Instant::ZERO)
             .map_err(|e| RobotError::Boot(e.to_string()))?;
         let drops = (start.drop_probability > 0.0).then(|| {
             let seed = start.drop_seed ^ (u64::from(id) << 32 | u64::from(id));

@@ -19,10 +19,10 @@
 //! `stride`-th frame so that at most [`MAX_ROBOT_FRAMES`] robot-frames are
 //! packed (about 4.5 MB); the page says so when it happens.
 
-use crate::figures::trace::{SwapEvent, Trace};
 use crate::figures::{FigureError, RunInfo, highlighted};
 use serde_json::json;
 use std::path::{Path, PathBuf};
+use swarm_sim::trace::{SwapEvent, Trace};
 
 /// The page, with `__VIEWER_TITLE__` and `__VIEWER_DATA__` to fill.
 static TEMPLATE: &str = include_str!("../assets/viewer.html");

@@ -47,7 +47,10 @@
 //! cost of a third party in every exchange; not done here.
 
 use crate::adversary::{Adversary, AdversaryTally};
+use crate::checker::Breach;
+use crate::planted::Planted;
 use crate::scenario::Scenario;
+use crate::time::Seconds;
 use crate::world::{PersistFaults, RunResult, World};
 use protocol::{Duration, RobotId};
 use rand::{Rng, SeedableRng};
@@ -143,6 +146,15 @@ pub enum Failure {
 }
 
 impl Failure {
+    /// The kind of failure a checker's breach is.
+    pub fn of(b: &Breach) -> Failure {
+        match b {
+            Breach::Ownership(_) => Failure::Assignment,
+            Breach::Proposition(_) => Failure::Proposition,
+            Breach::AtMostOnce(_) => Failure::LinkBreach,
+        }
+    }
+
     /// Process exit code for this kind of failure.
     pub fn exit_code(self) -> u8 {
         match self {
@@ -239,6 +251,12 @@ struct Partition {
 
 /// Runs one seed: `duration_s` of simulation, faults in the first half.
 pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
+    run_seed_planted(base, seed, duration_s, None)
+}
+
+/// As [`run_seed`], with a deliberately broken robot ([`Planted`]) in the
+/// swarm, to show that the checker it must trip fails the seed.
+pub fn run_seed_planted(base: &Scenario, seed: u64, duration_s: f64, planted: Option<Planted>) -> SeedReport {
     let mut s = base.clone();
     s.seed = seed;
     s.duration_s = duration_s;
@@ -259,6 +277,12 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
             return empty_report(seed, plan, failures);
         }
     };
+    if let Some(p) = planted
+        && !world.plant(p)
+    {
+        failures.push((Failure::Convergence, format!("cannot plant {p}")));
+        return empty_report(seed, plan, failures);
+    }
     world.set_adversary(Some(Adversary::new(
         seed,
         plan.attack_rate_hz,
@@ -272,7 +296,7 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
         torn_writes: 0,
         crashes_after_write: 0,
     }));
-    let dt_s = s.dt.micros as f64 * 1e-6;
+    let dt_s = s.dt.as_secs_f64();
     let steps = s.steps();
     let mut faults = FaultCounts::default();
     let mut partitions: Vec<Partition> = Vec::new();
@@ -356,7 +380,7 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
     let final_err = worst.map_or(0.0, |(_, e)| e);
     let worst_desc = worst.map(|(i, e)| {
         let p = world.plants()[i];
-        let g = world.goal_position_now(world.robots()[i].owned_goal().index());
+        let g = world.goal_position_now(world.owned_goal(i));
         let frozen = world.outputs().get(i).is_some_and(|o| o.frozen);
         format!(
             "robot {i} is still {e:.2} m from its goal {LIVENESS_EXTRA_S} s after the run's end (bound 0.5 m): at ({:.2}, {:.2}), goal ({:.2}, {:.2}), frozen {frozen}, dead robots (off the floor) were at {dead_positions:?}",
@@ -377,11 +401,21 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
     faults.partitioned = result.net.frames_partitioned;
     faults.delayed = if plan.delay_mean_s > 0.0 { sent_before_heal } else { 0 };
     faults.permanent_failures = plan.deaths.len() as u64;
+    // The checkers' breaches, typed (the first of each kind).
+    let breach = |kind: Failure| {
+        result
+            .exchange
+            .breaches
+            .iter()
+            .find(|b| Failure::of(b) == kind)
+            .map(ToString::to_string)
+            .unwrap_or_default()
+    };
     if x.assignment_violations > 0 {
-        failures.push((Failure::Assignment, x.first_violation.clone().unwrap_or_default()));
+        failures.push((Failure::Assignment, breach(Failure::Assignment)));
     }
     if x.proposition_violations > 0 {
-        failures.push((Failure::Proposition, x.first_violation.clone().unwrap_or_default()));
+        failures.push((Failure::Proposition, breach(Failure::Proposition)));
     }
     if result.figures.collisions > 0 {
         failures.push((
@@ -409,7 +443,7 @@ pub fn run_seed(base: &Scenario, seed: u64, duration_s: f64) -> SeedReport {
                 "{} frames accepted twice or unsealed, {} attacker successes: {}",
                 result.exchange.replays_accepted,
                 adversary.successes,
-                result.exchange.first_violation.clone().unwrap_or_default()
+                breach(Failure::LinkBreach)
             ),
         ));
     }
@@ -548,12 +582,10 @@ fn track_doubt(world: &World, t: f64, heal_s: f64, start: &mut [Option<f64>], ma
 /// Two live robots tracking the same goal.
 fn shared_goal(world: &World) -> Option<String> {
     let mut holder = std::collections::BTreeMap::new();
-    for (i, r) in world.robots().iter().enumerate() {
-        if !world.alive()[i] {
-            continue;
-        }
-        if let Some(j) = holder.insert(r.owned_goal().index(), i) {
-            return Some(format!("robots {j} and {i} both track goal {}", r.owned_goal().index()));
+    for i in (0..world.alive().len()).filter(|&i| world.alive()[i]) {
+        let g = world.owned_goal(i);
+        if let Some(j) = holder.insert(g, i) {
+            return Some(format!("robots {j} and {i} both track goal {g}"));
         }
     }
     None

@@ -1,6 +1,6 @@
-//! Invariant checkers. They read only what is durable (the records in each
-//! robot's simulated flash) and what is physically true (the f64 plant), never
-//! a robot's in-memory state, and they never fix anything.
+//! The ownership checker: after every durable write, the goals the robots
+//! own durably are a permutation (no goal lost, none held twice). It reads
+//! only the records in each robot's simulated flash.
 //!
 //! Ownership rule (Section 9; `protocol::record` documents the same rule, and
 //! this is a separate implementation of it on purpose): a robot owns its
@@ -8,6 +8,7 @@
 //! owns the goal it would take if its decider's durable record says T
 //! committed with nonce N (the commit of that very preparation).
 
+use protocol::Instant;
 use protocol::record::DurableRecord;
 
 /// A broken invariant, with enough detail to debug it.
@@ -34,6 +35,49 @@ pub enum Violation {
         /// The goal it names.
         goal: usize,
     },
+}
+
+/// After robot `robot` wrote its record at `t`, ownership was not a permutation.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Breach {
+    /// When.
+    pub t: Instant,
+    /// The robot whose write broke it.
+    pub robot: usize,
+    /// What its flash held then.
+    pub record: Option<DurableRecord>,
+    /// How it is broken.
+    pub violations: Vec<Violation>,
+}
+
+/// Checks every robot's durable records after each write.
+#[derive(Debug, Clone, Default)]
+pub struct Ownership {
+    /// Writes after which ownership was not a permutation.
+    pub breaches: u64,
+}
+
+impl Ownership {
+    /// After robot `robot` wrote at `t`: `records` is every robot's flash now.
+    pub fn after_write(
+        &mut self,
+        t: Instant,
+        robot: usize,
+        records: &[Option<DurableRecord>],
+        goals: usize,
+    ) -> Option<Breach> {
+        let violations = check_permutation(records, goals);
+        if violations.is_empty() {
+            return None;
+        }
+        self.breaches += 1;
+        Some(Breach {
+            t,
+            robot,
+            record: records.get(robot).copied().flatten(),
+            violations,
+        })
+    }
 }
 
 /// The goal each robot durably owns, resolved by the ownership rule.
@@ -80,13 +124,6 @@ pub fn check_permutation(records: &[Option<DurableRecord>], goals: usize) -> Vec
         }
     }
     out
-}
-
-/// Sum of squared position errors of robots k and l (the terms V_pk + V_pl of
-/// eq. 39, without the factor 1/2) when k tracks `goal_k` and l tracks `goal_l`.
-pub fn pair_cost(pos_k: [f64; 2], goal_k: [f64; 2], pos_l: [f64; 2], goal_l: [f64; 2]) -> f64 {
-    let sq = |p: [f64; 2], g: [f64; 2]| (g[0] - p[0]).powi(2) + (g[1] - p[1]).powi(2);
-    sq(pos_k, goal_k) + sq(pos_l, goal_l)
 }
 
 #[cfg(test)]

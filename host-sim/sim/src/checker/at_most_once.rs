@@ -1,0 +1,55 @@
+//! The at-most-once checker: no robot's link ever accepts the same frame
+//! (sender, counter) twice, across reboots, nor a frame that no member
+//! sealed. Notices carry nothing for the protocol and are outside the rule
+//! (`protocol::auth`).
+
+use crate::adversary::{Attack, frame_id};
+use protocol::{Instant, RobotId};
+use std::collections::BTreeSet;
+
+/// A robot's link accepted a frame it had accepted before, or no authenticated frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Breach {
+    /// When.
+    pub t: Instant,
+    /// The receiver.
+    pub robot: RobotId,
+    /// The link-layer sender.
+    pub from: RobotId,
+    /// What the attacker meant by it, if it sent it.
+    pub attack: Option<Attack>,
+}
+
+/// Every frame a link accepted, over all boots.
+#[derive(Debug, Clone, Default)]
+pub struct AtMostOnce {
+    /// (receiver, sender, counter) of every accepted frame.
+    accepted: BTreeSet<(u16, u16, u32)>,
+    /// Frames accepted twice or unsealed.
+    pub breaches: u64,
+}
+
+impl AtMostOnce {
+    /// Robot `to`'s link accepted `bytes` (not a notice). `Ok(())` for a
+    /// first acceptance.
+    pub fn accepted(
+        &mut self,
+        t: Instant,
+        from: RobotId,
+        to: RobotId,
+        bytes: &[u8],
+        attack: Option<Attack>,
+    ) -> Result<(), Breach> {
+        let first = frame_id(to, bytes).is_some_and(|id| self.accepted.insert(id));
+        if first {
+            return Ok(());
+        }
+        self.breaches += 1;
+        Err(Breach {
+            t,
+            robot: to,
+            from,
+            attack,
+        })
+    }
+}

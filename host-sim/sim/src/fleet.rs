@@ -1,0 +1,445 @@
+//! Where the robot agents run: the transport interface of the world.
+//!
+//! The [`World`](crate::World) owns everything that is not a robot (the
+//! plant, sensing, the radio model, the checkers, the metrics) and drives
+//! one tick in three phases; a [`Fleet`] makes the firmware calls of each
+//! phase for every live robot and reports what came out through a [`Sink`],
+//! in robot-id order. The world never asks which fleet it has:
+//!
+//! - [`InProcess`]: the agents and their flash in this process;
+//! - `swarm_udp::UdpFleet`: each agent in its own OS process, frames over UDP.
+//!
+//! The phases of one tick at `now` (see `World::step`):
+//!
+//! ```text
+//! begin  begin_tick(now, pose, leader) for every live robot; with `drain`, its first drain
+//! round  handle_frame for each delivery, in the radio's order; with `drain`, drain
+//!        every robot that received a frame or did work in the phase before
+//!        (repeated by the world until a round moves nothing)
+//! control  control(now, sensors) for every live robot
+//! ```
+//!
+//! A drain is `firmware::agent::Robot::drain`: persist (each write reported
+//! through [`Sink::wrote`]), transmit ([`Sink::transmit`]), events
+//! ([`Sink::event`]), in that order.
+
+use crate::boot::{self, HOST_MAX_GOALS, HostRobot};
+use crate::flash::Flash;
+use crate::planted::Planted;
+use crate::scenario::{Scenario, ScenarioError};
+use firmware::agent::{BootRecords, Formation, Persist, RecordKind, RxError};
+use firmware::{LeaderState, Output, Pose, Sensors};
+use protocol::record::DurableRecord;
+use protocol::swap::Event;
+use protocol::{GoalId, Instant, RobotId};
+use std::fmt;
+use std::ops::Range;
+
+/// One frame the radio hands to a robot.
+#[derive(Debug, Clone, Copy)]
+pub struct Delivery<'a> {
+    /// The radio's send-order number of this copy; `None` for a frame the
+    /// attacker put on the air.
+    pub seq: Option<u64>,
+    /// Link-layer sender.
+    pub from: RobotId,
+    /// Receiver.
+    pub to: RobotId,
+    /// The sealed frame.
+    pub bytes: &'a [u8],
+    /// What the attacker meant by it, if it put it on the air.
+    pub attack: Option<crate::adversary::Attack>,
+}
+
+/// What became of one delivery, as far as the fleet knows it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Reception {
+    /// The agent's own answer (in-process): the link's and the protocol's verdict.
+    Handled(Result<(), RxError>),
+    /// The link accepted it (a remote robot reports only that much; its link
+    /// tally comes through [`Sink::tally`]).
+    Accepted,
+    /// The link refused it (remote).
+    Refused,
+    /// It never reached the agent (lost below the radio model, remote only).
+    Missing,
+}
+
+/// The world's side of a phase: what a fleet reports, in the order it happened.
+pub trait Sink {
+    /// Before robot `i`'s write of `record`: whether power fails during
+    /// (`Some(bytes kept)`) or right after (`Some(usize::MAX)`) it.
+    fn write_fate(&mut self, i: usize, record: &Persist) -> Option<usize>;
+    /// Robot `i` wrote a record of `kind`; for the swap record, `record` is
+    /// what its flash holds now, read back.
+    fn wrote(&mut self, i: usize, kind: RecordKind, record: Option<DurableRecord>);
+    /// Robot `i` rebooted (a crash at a write).
+    fn rebooted(&mut self, i: usize);
+    /// Robot `i` put `frame` on the air for `to`; the radio's send-order
+    /// numbers of the copies it made.
+    fn transmit(&mut self, i: usize, to: RobotId, frame: &[u8]) -> Range<u64>;
+    /// One protocol event of robot `i`.
+    fn event(&mut self, i: usize, event: Event);
+    /// One delivery, with what became of it; `epoch` is the receiver's link
+    /// epoch right after it (what a frame sealed for it must be bound to).
+    fn received(&mut self, d: &Delivery, reception: Reception, epoch: u16);
+    /// A remote robot's own count of what its link did (no writes in it).
+    fn tally(&mut self, link: &crate::world::LinkStats, rejected: u64);
+    /// Robot `i` failed for good (its process died): the world takes it off the floor.
+    fn failed(&mut self, i: usize);
+}
+
+/// What the world shows a fleet at the start of a tick.
+#[derive(Debug, Clone, Copy)]
+pub struct TickView<'a> {
+    /// Time of the tick.
+    pub now: Instant,
+    /// What each robot senses now, by id.
+    pub sensors: &'a [Sensors],
+    /// The leader now.
+    pub leader: &'a LeaderState,
+    /// Which robots are alive.
+    pub alive: &'a [bool],
+    /// The true poses (the plant), by id.
+    pub plants: &'a [crate::plant::PlantState],
+}
+
+/// A fleet that can no longer go on (a robot process failed under
+/// `--on-robot-failure stop`): the run stops with this message.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FleetError(pub String);
+
+impl fmt::Display for FleetError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for FleetError {}
+
+/// Where the agents run (module doc). True from `begin` and `round`: some
+/// robot did work (wrote, sent, or raised an event).
+pub trait Fleet {
+    /// Phase 1: `begin_tick` for every live robot; with `drain`, its first drain.
+    fn begin(&mut self, view: &TickView, drain: bool, sink: &mut dyn Sink) -> Result<bool, FleetError>;
+    /// One delivery round (module doc).
+    fn round(
+        &mut self,
+        now: Instant,
+        alive: &[bool],
+        deliveries: &[Delivery],
+        drain: bool,
+        sink: &mut dyn Sink,
+    ) -> Result<bool, FleetError>;
+    /// The wheel command of every live robot, into `outputs` (dead robots' are left alone).
+    fn control(&mut self, view: &TickView, outputs: &mut [Output]) -> Result<(), FleetError>;
+    /// The goal robot `i` durably owns, as its agent believes.
+    fn owned_goal(&self, i: usize) -> GoalId;
+    /// Robot `i`'s current link epoch (0 before it has one).
+    fn link_epoch(&self, i: usize) -> u16;
+    /// Reboots robot `i` from its flash (everything else is lost). False if
+    /// this fleet cannot (a robot process owns its flash).
+    fn reboot(&mut self, i: usize, now: Instant) -> bool;
+    /// The agents, when they run in this process.
+    fn agents(&self) -> Option<&[HostRobot]> {
+        None
+    }
+    /// Plants a deliberately broken robot (see [`Planted`]). False if this
+    /// fleet cannot.
+    fn plant(&mut self, _planted: Planted, _now: Instant) -> bool {
+        false
+    }
+    /// Process id of robot `i`, when it runs as a process.
+    fn pid(&self, _i: usize) -> Option<u32> {
+        None
+    }
+    /// Ends the run: what the transport did, if it has anything to say.
+    fn finish(self: Box<Self>, _t_end_s: f64) -> Option<serde_json::Value> {
+        None
+    }
+}
+
+/// The agents in this process, each with its own simulated flash.
+pub struct InProcess {
+    scenario: Scenario,
+    formation: Formation<HOST_MAX_GOALS>,
+    robots: Vec<HostRobot>,
+    flash: Vec<Flash>,
+    /// A deliberately broken robot, for the tests of the checkers.
+    planted: Option<Planted>,
+}
+
+impl InProcess {
+    /// Boots every robot of `scenario` from its fresh boot records at t = 0.
+    pub fn boot(scenario: &Scenario, boots: &[BootRecords]) -> Result<Self, ScenarioError> {
+        let formation = boot::formation_of(scenario)?;
+        let flash: Vec<Flash> = boots.iter().map(Flash::with).collect();
+        let mut robots = Vec::with_capacity(boots.len());
+        for (i, f) in flash.iter().enumerate() {
+            let rec = f.boot_records().ok_or_else(|| ScenarioError {
+                key: "swarm.robots".into(),
+                message: "initial record does not encode".into(),
+            })?;
+            let robot = boot::boot(scenario, &formation, i, rec, Instant::ZERO).map_err(|e| ScenarioError {
+                key: String::new(),
+                message: e.to_string(),
+            })?;
+            robots.push(robot);
+        }
+        Ok(InProcess {
+            scenario: scenario.clone(),
+            formation,
+            robots,
+            flash,
+            planted: None,
+        })
+    }
+
+    /// Persist, then send, then events, for robot `i`. True if it did anything.
+    fn drain(&mut self, i: usize, now: Instant, sink: &mut dyn Sink) -> bool {
+        let corrupt = match self.planted {
+            Some(Planted::CorruptRecord) if i == 0 => self.robots.get(1).map(HostRobot::owned_goal),
+            _ => None,
+        };
+        let (Some(robot), Some(flash)) = (self.robots.get_mut(i), self.flash.get_mut(i)) else {
+            return false;
+        };
+        let mut io = Io {
+            i,
+            flash,
+            sink,
+            corrupt,
+        };
+        let (did_work, crashed) = drain_agent(robot, now, &mut io);
+        if crashed {
+            // Power lost before the robot learned the write finished: nothing
+            // that depended on it has been sent.
+            if self.reboot(i, now) {
+                sink.rebooted(i);
+            }
+        }
+        did_work
+    }
+
+    /// Hands robot `d.to` one frame (twice, with its RAM rolled back in
+    /// between, under [`Planted::LinkRollback`]).
+    fn deliver(&mut self, now: Instant, d: &Delivery, sink: &mut dyn Sink) {
+        let i = d.to.index();
+        if self.planted == Some(Planted::DeafWhenPrepared)
+            && self
+                .flash
+                .get(i)
+                .and_then(Flash::read)
+                .is_some_and(|r| r.prepared.is_some())
+        {
+            return;
+        }
+        let Some(r) = self.robots.get_mut(i) else {
+            return;
+        };
+        let before = (self.planted == Some(Planted::LinkRollback) && i == 0).then(|| r.clone());
+        let result = r.handle_frame(now, d.from, d.bytes);
+        sink.received(d, Reception::Handled(result), r.link_epoch().unwrap_or(0));
+        if let Some(before) = before
+            && result.is_ok()
+            && !protocol::auth::is_notice(d.bytes)
+        {
+            *r = before;
+            let again = r.handle_frame(now, d.from, d.bytes);
+            sink.received(d, Reception::Handled(again), r.link_epoch().unwrap_or(0));
+        }
+    }
+
+    /// The pose robot `i`'s agent is told it has at `begin_tick`.
+    fn told_pose(&self, pose: &Pose) -> Pose {
+        match self.planted {
+            Some(Planted::MirroredPosition) => Pose {
+                x_m: -pose.x_m,
+                y_m: -pose.y_m,
+                ..*pose
+            },
+            _ => *pose,
+        }
+    }
+}
+
+/// The in-process drain's outputs, routed to the flash and the world.
+struct Io<'a> {
+    i: usize,
+    flash: &'a mut Flash,
+    sink: &'a mut dyn Sink,
+    /// Under [`Planted::CorruptRecord`]: the goal every swap record is
+    /// written with instead of its own.
+    corrupt: Option<GoalId>,
+}
+
+/// TEMPORARY until `Robot::drain` lands: persist, transmit, events.
+fn drain_agent(robot: &mut HostRobot, now: Instant, io: &mut Io) -> (bool, bool) {
+    let mut did = false;
+    while let Some((token, record)) = robot.poll_persist() {
+        if !io.persist(&record) {
+            return (true, true);
+        }
+        robot.handle_persisted(token);
+        did = true;
+    }
+    let mut buf = [0u8; protocol::wire::MAX_FRAME];
+    while let Some((to, len)) = robot.poll_transmit(now, &mut buf) {
+        io.transmit(to, buf.get(..len).unwrap_or(&[]));
+        did = true;
+    }
+    while let Some(ev) = robot.poll_event() {
+        io.event(ev);
+        did = true;
+    }
+    (did, false)
+}
+
+impl Io<'_> {
+    /// True if the write completed and the robot goes on.
+    fn persist(&mut self, record: &Persist) -> bool {
+        let planted;
+        let record = match (record, self.corrupt) {
+            (Persist::Swap(r), Some(goal)) => {
+                planted = Persist::Swap(DurableRecord { goal, ..*r });
+                &planted
+            }
+            _ => record,
+        };
+        let crash = self.sink.write_fate(self.i, record);
+        match crash {
+            Some(keep) => self.flash.write_torn(record, keep),
+            None => self.flash.write(record),
+        }
+        let kind = record.kind();
+        let read = match kind {
+            RecordKind::Swap => self.flash.read(),
+            RecordKind::Sealer => None,
+        };
+        self.sink.wrote(self.i, kind, read);
+        crash.is_none()
+    }
+
+    fn transmit(&mut self, to: RobotId, frame: &[u8]) {
+        self.sink.transmit(self.i, to, frame);
+    }
+
+    fn event(&mut self, event: Event) {
+        self.sink.event(self.i, event);
+    }
+}
+
+impl Fleet for InProcess {
+    fn begin(&mut self, view: &TickView, drain: bool, sink: &mut dyn Sink) -> Result<bool, FleetError> {
+        for (i, s) in view.sensors.iter().enumerate() {
+            let pose = self.told_pose(&s.pose);
+            if view.alive.get(i).copied().unwrap_or(false)
+                && let Some(r) = self.robots.get_mut(i)
+            {
+                r.begin_tick(view.now, &pose, view.leader);
+            }
+        }
+        let mut busy = false;
+        if drain {
+            for i in (0..self.robots.len()).filter(|&i| view.alive.get(i).copied().unwrap_or(false)) {
+                busy |= self.drain(i, view.now, sink);
+            }
+        }
+        Ok(busy)
+    }
+
+    fn round(
+        &mut self,
+        now: Instant,
+        alive: &[bool],
+        deliveries: &[Delivery],
+        drain: bool,
+        sink: &mut dyn Sink,
+    ) -> Result<bool, FleetError> {
+        for d in deliveries {
+            self.deliver(now, d, sink);
+        }
+        if !drain {
+            return Ok(false);
+        }
+        // Every live robot is drained, as the firmware's main loop would; one
+        // with nothing to do does nothing.
+        let mut busy = false;
+        for i in (0..self.robots.len()).filter(|&i| alive.get(i).copied().unwrap_or(false)) {
+            busy |= self.drain(i, now, sink);
+        }
+        Ok(busy)
+    }
+
+    fn control(&mut self, view: &TickView, outputs: &mut [Output]) -> Result<(), FleetError> {
+        let mut blind = Sensors::new(Pose::default());
+        for (i, (r, o)) in self.robots.iter_mut().zip(outputs.iter_mut()).enumerate() {
+            let Some(s) = view
+                .sensors
+                .get(i)
+                .filter(|_| view.alive.get(i).copied().unwrap_or(false))
+            else {
+                continue;
+            };
+            *o = match self.planted {
+                Some(Planted::Blind) => {
+                    blind.pose = s.pose;
+                    r.control(view.now, &blind)
+                }
+                Some(Planted::StuckWheels) if i == 0 => {
+                    r.control(view.now, s);
+                    Output {
+                        scale: 1.0,
+                        ..Output::default()
+                    }
+                }
+                _ => r.control(view.now, s),
+            };
+        }
+        Ok(())
+    }
+
+    fn owned_goal(&self, i: usize) -> GoalId {
+        self.robots.get(i).map_or(GoalId(u16::MAX), |r| r.owned_goal())
+    }
+
+    fn link_epoch(&self, i: usize) -> u16 {
+        self.robots.get(i).and_then(|r| r.link_epoch()).unwrap_or(0)
+    }
+
+    fn reboot(&mut self, i: usize, now: Instant) -> bool {
+        let Some(record) = self.flash.get(i).and_then(Flash::boot_records) else {
+            return false;
+        };
+        match boot::boot(&self.scenario, &self.formation, i, record, now) {
+            Ok(r) => {
+                self.robots[i] = r;
+                true
+            }
+            Err(_) => false,
+        }
+    }
+
+    fn agents(&self) -> Option<&[HostRobot]> {
+        Some(&self.robots)
+    }
+
+    fn plant(&mut self, planted: Planted, now: Instant) -> bool {
+        self.planted = Some(planted);
+        if planted == Planted::WrongGoal {
+            // Robot 0 reboots believing it owns robot 1's goal; its flash is unchanged.
+            let (Some(mut records), Some(goal)) = (
+                self.flash.first().and_then(Flash::boot_records),
+                self.robots.get(1).map(HostRobot::owned_goal),
+            ) else {
+                return false;
+            };
+            records.swap.goal = goal;
+            match boot::boot(&self.scenario, &self.formation, 0, records, now) {
+                Ok(r) => self.robots[0] = r,
+                Err(_) => return false,
+            }
+        }
+        true
+    }
+}

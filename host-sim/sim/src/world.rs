@@ -1,0 +1,1118 @@
+//! The lockstep world: N firmware agents over an exact f64 plant.
+//!
+//! Each tick at t_k, in robot-id order:
+//! 1. every robot senses the world *as it is at t_k* (own pose, as from motion
+//!    capture, and the positions of robots within sensing range);
+//! 2. the exchange: every robot's protocol outputs are drained and the radio
+//!    delivers what is due, round after round, until nothing moves;
+//! 3. every robot's firmware computes its wheel command;
+//! 4. the plant integrates every robot over dt with its command held.
+//!
+//! Sensing for all robots happens before any robot moves, so the id order
+//! cannot favour anyone. The agents run behind a [`Fleet`] (in this process,
+//! or as robot processes); the world drives the same phases either way.
+
+use crate::adversary::{Adversary, AdversaryTally, Injection};
+use crate::checker::proposition::Commit;
+use crate::checker::{self, Breach, Checkers, Violation};
+use crate::flash::Flash;
+use crate::fleet::{Delivery, Fleet, FleetError, InProcess, Reception, Sink, TickView};
+use crate::metrics::{Figures, Metrics};
+use crate::network::{NetStats, Network};
+use crate::plant::PlantState;
+use crate::scenario::{Assignment, Scenario, ScenarioError};
+use firmware::agent::{BootRecords, Persist, RecordKind, RxError};
+use firmware::{Output, Point, Pose, Sensors};
+use protocol::auth::{MAX_SEALED, Monitor, OpenError};
+use protocol::record::DurableRecord;
+use protocol::swap::{Event, Role};
+use protocol::wire::{self, Message, Vote};
+use protocol::{GoalId, Instant, RobotId};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::io::{self, Write};
+use std::ops::Range;
+
+pub use crate::boot::{HOST_MAX_GOALS, HostRobot};
+use crate::time::Seconds;
+
+/// A simulated robot's flash.
+pub type HostFlash = Flash;
+
+/// Delivery rounds within one tick before the world stops (a bound, so a
+/// livelocked protocol cannot hang the simulation; counted if ever hit).
+pub const MAX_ROUNDS_PER_TICK: usize = 64;
+
+impl PersistFaults {
+    /// Decides the fate of one write: `Some(bytes kept)` for a crash (all
+    /// bytes kept: crash after the write), `None` for a normal write.
+    fn draw(&mut self, record: &Persist) -> Option<usize> {
+        if self.torn_write > 0.0 && self.rng.random_bool(self.torn_write.clamp(0.0, 1.0)) {
+            self.torn_writes += 1;
+            let len = HostFlash::bytes_of(record).len();
+            return Some(self.rng.random_range(0..len.max(1)));
+        }
+        if self.crash_after_write > 0.0 && self.rng.random_bool(self.crash_after_write.clamp(0.0, 1.0)) {
+            self.crashes_after_write += 1;
+            return Some(usize::MAX);
+        }
+        None
+    }
+}
+
+/// One committed swap, as seen at its decider (for events.csv and viewers).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct SwapRecord {
+    /// Decision time.
+    pub t_s: f64,
+    /// The decider.
+    pub robot: usize,
+    /// The participant.
+    pub peer: usize,
+    /// The decider's goal before (the participant's after).
+    pub old_goal: usize,
+    /// The decider's goal after (the participant's before).
+    pub new_goal: usize,
+}
+
+/// What the exchange did, seen from outside the robots.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ExchangeStats {
+    /// Committed swaps (counted once, at the decider).
+    pub goal_swaps: u64,
+    /// Exchanges that ended without a swap (counted at the proposer).
+    pub swap_aborts: u64,
+    /// Ownership checks that found the durable assignment not a permutation.
+    pub assignment_violations: u64,
+    /// Committed swaps whose decision did not lower the squared-error sum on
+    /// the positions the decision used (the decider's own position at the
+    /// decision instant and the one the responder's vote carried).
+    pub proposition_violations: u64,
+    /// Committed swaps that raised the squared-error sum on the *true*
+    /// positions at the commit instant. Under delay the vote's position is
+    /// stale, so this can happen without any fault; counted, not failed.
+    pub stale_position_increases: u64,
+    /// Longest time any robot's flash said it was prepared (in doubt).
+    pub max_in_doubt_s: f64,
+    /// Frames a robot's link accepted that it had accepted before (across
+    /// reboots) or that no member sealed: must be 0.
+    pub replays_accepted: u64,
+    /// What the attacker tried, and what got through (must be nothing).
+    pub adversary: Option<AdversaryTally>,
+    /// Frames the protocol rejected (malformed, misaddressed, ...) after
+    /// the link accepted them.
+    pub frames_rejected: u64,
+    /// What the robots' authenticated links did with the frames they got,
+    /// counted by the world from `handle_frame`'s results (so reboots, which
+    /// reset a robot's own counters, lose nothing).
+    pub link: LinkStats,
+    /// Ticks that hit the delivery-round bound.
+    pub round_limit_hits: u64,
+    /// Robot reboots performed.
+    pub reboots: u64,
+    /// The first breach of each kind the checkers saw, in order.
+    pub breaches: Vec<Breach>,
+    /// Every committed swap, in order.
+    pub swaps: Vec<SwapRecord>,
+}
+
+/// Frames received, by what the link (`firmware::link`) made of them.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct LinkStats {
+    /// Authentic, new, and handed to the protocol.
+    pub accepted: u64,
+    /// Not an authenticated frame at all (plaintext, truncated, garbage).
+    pub malformed: u64,
+    /// Sealed for another swarm.
+    pub wrong_swarm: u64,
+    /// Addressed to another robot.
+    pub not_for_me: u64,
+    /// Header sender is not the link sender.
+    pub sender_mismatch: u64,
+    /// Sender is not a member.
+    pub unknown_sender: u64,
+    /// Forged or tampered: the tag does not verify.
+    pub bad_tag: u64,
+    /// Authentic but already seen (or overtaken): a replay or a duplicate.
+    pub replayed: u64,
+    /// The receiver had no durable epoch yet (just booted).
+    pub not_ready: u64,
+    /// Notices received: empty frames that told a robot a peer's new epoch.
+    pub notices: u64,
+    /// Durable writes of the swap record.
+    pub swap_writes: u64,
+    /// Durable writes of the sealer's counter reservation (its epoch).
+    pub sealer_writes: u64,
+}
+
+impl LinkStats {
+    /// Counts one result of `Robot::handle_frame`.
+    pub fn count(&mut self, result: &Result<(), RxError>) {
+        let slot = match result {
+            Ok(()) | Err(RxError::Frame(_)) => &mut self.accepted,
+            Err(RxError::Auth(e)) => match e {
+                OpenError::Malformed | OpenError::BufferTooSmall => &mut self.malformed,
+                OpenError::WrongSwarm => &mut self.wrong_swarm,
+                OpenError::NotForMe => &mut self.not_for_me,
+                OpenError::SenderMismatch => &mut self.sender_mismatch,
+                OpenError::UnknownSender => &mut self.unknown_sender,
+                OpenError::BadTag => &mut self.bad_tag,
+                OpenError::Replayed => &mut self.replayed,
+                OpenError::NotReady => &mut self.not_ready,
+            },
+        };
+        *slot += 1;
+    }
+
+    /// Adds another tally (a robot process's, per request) to this one.
+    pub fn add(&mut self, o: &LinkStats) {
+        let pairs = [
+            (&mut self.accepted, o.accepted),
+            (&mut self.malformed, o.malformed),
+            (&mut self.wrong_swarm, o.wrong_swarm),
+            (&mut self.not_for_me, o.not_for_me),
+            (&mut self.sender_mismatch, o.sender_mismatch),
+            (&mut self.unknown_sender, o.unknown_sender),
+            (&mut self.bad_tag, o.bad_tag),
+            (&mut self.replayed, o.replayed),
+            (&mut self.not_ready, o.not_ready),
+            (&mut self.notices, o.notices),
+            (&mut self.swap_writes, o.swap_writes),
+            (&mut self.sealer_writes, o.sealer_writes),
+        ];
+        for (a, b) in pairs {
+            *a = a.saturating_add(b);
+        }
+    }
+
+    /// Frames the link refused, all reasons.
+    pub fn rejected(&self) -> u64 {
+        self.malformed
+            + self.wrong_swarm
+            + self.not_for_me
+            + self.sender_mismatch
+            + self.unknown_sender
+            + self.bad_tag
+            + self.replayed
+            + self.not_ready
+    }
+}
+
+/// One input to one robot's firmware, in the order the world made the calls:
+/// enough to replay that robot's agent elsewhere (for example on the MCU
+/// image) and compare its outputs.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TapEvent {
+    /// `Robot::begin_tick(now, pose, leader)`.
+    BeginTick {
+        /// Time.
+        now: Instant,
+        /// Own pose as sensed.
+        pose: Pose,
+        /// Leader state.
+        leader: firmware::LeaderState,
+    },
+    /// `Robot::handle_frame(now, from, bytes)`.
+    Frame {
+        /// Time.
+        now: Instant,
+        /// Link-layer sender.
+        from: RobotId,
+        /// The frame.
+        bytes: Vec<u8>,
+    },
+    /// Drain: every `poll_persist` (each persisted at once), then every
+    /// `poll_transmit`, then every `poll_event`.
+    Drain {
+        /// Time.
+        now: Instant,
+    },
+    /// `Robot::control(now, sensors)`; `neighbours` are in insertion order.
+    Control {
+        /// Time.
+        now: Instant,
+        /// Own pose.
+        pose: Pose,
+        /// Sensed neighbour positions.
+        neighbours: Vec<Point>,
+    },
+}
+
+/// Crashes injected at durable writes (the deterministic-simulation faults
+/// that separate "persist" from "send").
+#[derive(Debug, Clone)]
+pub struct PersistFaults {
+    /// Draws for the faults, from the run's seed.
+    pub rng: ChaCha8Rng,
+    /// Per write: power fails mid-write (a torn slot), and the robot reboots.
+    pub torn_write: f64,
+    /// Per write: the write completes, then the robot reboots before it
+    /// learns so (nothing that depends on the record has been sent).
+    pub crash_after_write: f64,
+    /// Torn writes injected.
+    pub torn_writes: u64,
+    /// Crashes after a write injected.
+    pub crashes_after_write: u64,
+}
+
+/// The simulated swarm.
+pub struct World {
+    /// Where the agents run.
+    fleet: Box<dyn Fleet>,
+    /// Robot poses, in id order (the exact f64 plant, eq. 1).
+    plants: Vec<PlantState>,
+    /// What each robot senses this tick.
+    sensors: Vec<Sensors>,
+    /// The last controller outputs, in id order.
+    outputs: Vec<Output>,
+    /// Robot whose inputs are being recorded, and the record.
+    tap: Option<(usize, Vec<TapEvent>)>,
+    /// Why the run stopped, if the fleet could not go on.
+    stopped: Option<String>,
+    step: u64,
+    metrics: Metrics,
+    /// Everything the fleet reports into (the [`Sink`]).
+    env: Env,
+}
+
+/// The world but its agents, plant and sensors: what a fleet reports into.
+struct Env {
+    scenario: Scenario,
+    /// False for robots that failed for good: they no longer step, send or
+    /// receive, and their body is taken off the floor (no longer sensed, so
+    /// not an obstacle); their flash, and the goal it owns, remain.
+    alive: Vec<bool>,
+    /// True positions this tick (for radio range and the checkers).
+    positions: Vec<[f64; 2]>,
+    /// Each robot's own pose as it sensed it this tick.
+    sensed: Vec<Pose>,
+    now: Instant,
+    t_s: f64,
+    /// Crash injection at durable writes, if enabled.
+    persist_faults: Option<PersistFaults>,
+    /// Reads frames on the air with the swarm key, for the checker only
+    /// (no replay window; the robots use their own `Opener`).
+    monitor: Monitor,
+    /// The attacker on the radio, if any (in-process transport only).
+    adversary: Option<Adversary>,
+    /// What each robot's flash holds, decoded after every write.
+    records: Vec<Option<DurableRecord>>,
+    network: Network,
+    /// The checkers, watching from outside.
+    checkers: Checkers,
+    exchange: ExchangeStats,
+}
+
+/// The outcome of a run.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// Steps simulated.
+    pub steps: u64,
+    /// Simulated seconds.
+    pub sim_time_s: f64,
+    /// Measured figures.
+    pub figures: Figures,
+    /// What the exchange did.
+    pub exchange: ExchangeStats,
+    /// What the radio did.
+    pub net: NetStats,
+    /// What the transport did, when it has something to say (robot processes).
+    pub transport: Option<serde_json::Value>,
+}
+
+/// The transaction and position a Yes vote's plaintext carries.
+pub fn yes_vote(plain: &[u8]) -> Option<((u16, u32), [f32; 2])> {
+    match wire::decode(plain) {
+        Ok((
+            _,
+            Message::Vote {
+                txn,
+                vote: Vote::Yes { position_m, .. },
+            },
+        )) => Some(((txn.proposer.0, txn.seq), position_m)),
+        _ => None,
+    }
+}
+
+/// Initial poses and assignment drawn from the seed, in this order: start
+/// positions (rejection sampled), headings, then the permutation.
+pub fn initial_state(s: &Scenario) -> Result<(Vec<PlantState>, Vec<usize>), ScenarioError> {
+    let mut rng = ChaCha8Rng::seed_from_u64(s.seed);
+    let plants = match &s.start {
+        Some(v) => v
+            .iter()
+            .map(|p| PlantState {
+                x_m: p[0],
+                y_m: p[1],
+                theta_rad: p[2],
+            })
+            .collect(),
+        None => random_starts(s, &mut rng)?,
+    };
+    let mut goal_of: Vec<usize> = (0..s.robots).collect();
+    match &s.assignment {
+        Assignment::Random => goal_of.shuffle(&mut rng),
+        Assignment::Identity => {}
+        Assignment::Explicit(p) => goal_of.clone_from(p),
+    }
+    Ok((plants, goal_of))
+}
+
+fn random_starts(s: &Scenario, rng: &mut ChaCha8Rng) -> Result<Vec<PlantState>, ScenarioError> {
+    let w = s.start_half_width_m;
+    let sep2 = s.start_min_separation_m * s.start_min_separation_m;
+    let mut pos: Vec<[f64; 2]> = Vec::with_capacity(s.robots);
+    let mut attempts = 0u64;
+    while pos.len() < s.robots {
+        attempts += 1;
+        if attempts > 1_000_000 {
+            return Err(ScenarioError {
+                key: "swarm.start_half_width_m".into(),
+                message: format!(
+                    "cannot place {} robots at least {} m apart in a square of half width {w} m (placed {} after 10⁶ draws)",
+                    s.robots,
+                    s.start_min_separation_m,
+                    pos.len()
+                ),
+            });
+        }
+        let p = [rng.random_range(-w..w), rng.random_range(-w..w)];
+        if pos
+            .iter()
+            .all(|q| (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) >= sep2)
+        {
+            pos.push(p);
+        }
+    }
+    let pi = std::f64::consts::PI;
+    Ok(pos
+        .into_iter()
+        .map(|p| PlantState {
+            x_m: p[0],
+            y_m: p[1],
+            theta_rad: rng.random_range(-pi..pi),
+        })
+        .collect())
+}
+
+/// The boot records every robot starts with, from the scenario's assignment.
+pub fn initial_boots(s: &Scenario) -> Result<(Vec<PlantState>, Vec<BootRecords>), ScenarioError> {
+    let (plants, goal_of) = initial_state(s)?;
+    let boots = goal_of.iter().map(|&g| BootRecords::fresh(GoalId(g as u16))).collect();
+    Ok((plants, boots))
+}
+
+impl World {
+    /// A world at t = 0 for the scenario, its agents in this process.
+    pub fn new(scenario: Scenario) -> Result<Self, ScenarioError> {
+        Self::with_fleet(scenario, |s, boots| {
+            InProcess::boot(s, boots).map(|f| Box::new(f) as Box<dyn Fleet>)
+        })
+    }
+
+    /// A world at t = 0 whose agents run in the fleet `make` starts from
+    /// every robot's boot records.
+    pub fn with_fleet<E: From<ScenarioError>>(
+        scenario: Scenario,
+        make: impl FnOnce(&Scenario, &[BootRecords]) -> Result<Box<dyn Fleet>, E>,
+    ) -> Result<Self, E> {
+        let (plants, boots) = initial_boots(&scenario)?;
+        crate::boot::formation_of(&scenario)?;
+        let n = scenario.robots;
+        let records: Vec<Option<DurableRecord>> = boots.iter().map(|b| Flash::with(b).read()).collect();
+        let fleet = make(&scenario, &boots)?;
+        let metrics = Metrics::new(
+            n,
+            scenario.control.collision_radius_m as f64,
+            scenario.convergence_tolerance_m,
+            scenario.coarse_convergence_tolerance_m,
+        );
+        let env = Env {
+            alive: vec![true; n],
+            positions: plants.iter().map(|p| [p.x_m, p.y_m]).collect(),
+            sensed: vec![Pose::default(); n],
+            now: Instant::ZERO,
+            t_s: 0.0,
+            persist_faults: None,
+            monitor: Monitor::new(scenario.security.key.swarm_id(), scenario.security.key.key()),
+            adversary: (scenario.adversary_rate_hz > 0.0).then(|| {
+                Adversary::new(
+                    scenario.seed,
+                    scenario.adversary_rate_hz,
+                    n as u16,
+                    scenario.security.key.swarm_id(),
+                )
+            }),
+            records,
+            network: Network::new(scenario.exchange.net, scenario.seed),
+            checkers: Checkers::new(n),
+            exchange: ExchangeStats::default(),
+            scenario,
+        };
+        Ok(World {
+            fleet,
+            sensors: plants.iter().map(|_| Sensors::new(Pose::default())).collect(),
+            outputs: vec![Output::default(); n],
+            plants,
+            tap: None,
+            stopped: None,
+            step: 0,
+            metrics,
+            env,
+        })
+    }
+
+    /// Reboots robot `i`: everything but its flash is lost. It boots from the
+    /// newest valid record (a robot whose flash holds none cannot boot and
+    /// keeps its old state; that cannot happen with two slots and whole
+    /// writes). A fleet whose robots own their flash (processes) ignores it.
+    pub fn reboot(&mut self, i: usize) {
+        if self.fleet.reboot(i, self.now()) {
+            self.env.exchange.reboots += 1;
+        }
+    }
+
+    /// Marks robot `i` as failed for good (see `Env::alive`). Its body
+    /// is removed from the arena: a static wreck in the formation would put
+    /// its neighbours in the saddle of Proposition 1, which the paper's
+    /// controller cannot leave, and the fault simulation is about the
+    /// protocol's handling of the failure, not about that known limit.
+    pub fn kill(&mut self, i: usize) {
+        self.env.failed(i);
+    }
+
+    /// Plants a deliberately broken robot ([`crate::planted`]); false if the
+    /// fleet cannot (robot processes).
+    pub fn plant(&mut self, planted: crate::planted::Planted) -> bool {
+        self.fleet.plant(planted, self.now())
+    }
+
+    /// Which robots are alive.
+    pub fn alive(&self) -> &[bool] {
+        &self.env.alive
+    }
+
+    /// Enables crash injection at durable writes.
+    pub fn set_persist_faults(&mut self, faults: Option<PersistFaults>) {
+        self.env.persist_faults = faults;
+    }
+
+    /// The crash injector, with its counters.
+    pub fn persist_faults(&self) -> Option<&PersistFaults> {
+        self.env.persist_faults.as_ref()
+    }
+
+    /// The radio, to change its knobs or cut links.
+    pub fn network_mut(&mut self) -> &mut Network {
+        &mut self.env.network
+    }
+
+    /// The live robot farthest from its goal at the current instant, and that
+    /// distance; robots for which `skip` is true are left out.
+    pub fn worst_live_error(&self, skip: &dyn Fn(usize) -> bool) -> Option<(usize, f64)> {
+        let t_s = self.t_s();
+        (0..self.plants.len())
+            .filter(|&i| self.env.alive[i] && !skip(i))
+            .map(|i| {
+                let g = self.env.goal_position(self.owned_goal(i), t_s);
+                let p = &self.plants[i];
+                (i, ((g[0] - p.x_m).powi(2) + (g[1] - p.y_m).powi(2)).sqrt())
+            })
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+    }
+
+    /// Live position of goal `g` now.
+    pub fn goal_position_now(&self, g: usize) -> [f64; 2] {
+        self.env.goal_position(g, self.t_s())
+    }
+
+    /// Starts recording every firmware call made for robot `i` (see [`TapEvent`]).
+    pub fn tap(&mut self, i: usize) {
+        self.tap = Some((i, Vec::new()));
+    }
+
+    /// The calls recorded so far by [`World::tap`].
+    pub fn tapped(&self) -> &[TapEvent] {
+        self.tap.as_ref().map_or(&[], |(_, log)| log.as_slice())
+    }
+
+    /// Records `event` if it is a call for the tapped robot `i`.
+    fn tape(&mut self, i: usize, event: impl FnOnce() -> TapEvent) {
+        if let Some((k, log)) = &mut self.tap
+            && *k == i
+        {
+            log.push(event());
+        }
+    }
+
+    /// What the attacker tried and achieved so far, if there is one.
+    pub fn adversary_tally(&self) -> Option<&AdversaryTally> {
+        self.env.adversary.as_ref().map(|a| &a.tally)
+    }
+
+    /// Installs (or removes) the attacker on the radio.
+    pub fn set_adversary(&mut self, adversary: Option<Adversary>) {
+        self.env.adversary = adversary;
+    }
+
+    /// What the exchange did so far.
+    pub fn exchange_stats(&self) -> &ExchangeStats {
+        &self.env.exchange
+    }
+
+    /// What the radio did so far.
+    pub fn net_stats(&self) -> &NetStats {
+        self.env.network.stats()
+    }
+
+    /// The agents (read only), when they run in this process.
+    pub fn robots(&self) -> &[HostRobot] {
+        self.fleet.agents().unwrap_or(&[])
+    }
+
+    /// The decoded content of every robot's flash.
+    pub fn records(&self) -> &[Option<DurableRecord>] {
+        &self.env.records
+    }
+
+    /// The scenario being run.
+    pub fn scenario(&self) -> &Scenario {
+        &self.env.scenario
+    }
+
+    /// Current simulated time.
+    pub fn now(&self) -> Instant {
+        Instant::from_micros(self.step * self.env.scenario.dt.micros)
+    }
+
+    fn t_s(&self) -> f64 {
+        self.now().as_secs_f64()
+    }
+
+    /// Robot poses, in id order.
+    pub fn plants(&self) -> &[PlantState] {
+        &self.plants
+    }
+
+    /// The last controller outputs, in id order.
+    pub fn outputs(&self) -> &[Output] {
+        &self.outputs
+    }
+
+    /// Goal index each robot currently tracks (its durably owned goal).
+    pub fn goal_of(&self) -> Vec<usize> {
+        (0..self.plants.len()).map(|i| self.owned_goal(i)).collect()
+    }
+
+    /// Goal robot `i` durably owns, as its agent believes.
+    pub fn owned_goal(&self, i: usize) -> usize {
+        self.fleet.owned_goal(i).index()
+    }
+
+    /// Process id of robot `i`, when the robots run as processes.
+    pub fn robot_pid(&self, i: usize) -> Option<u32> {
+        self.fleet.pid(i)
+    }
+
+    /// Why the run stopped, when the fleet could not go on.
+    pub fn transport_stopped(&self) -> Option<&str> {
+        self.stopped.as_deref()
+    }
+
+    /// Senses every pair once: pair metrics, and the neighbour sets.
+    fn sense(&mut self) {
+        let range2 = self.env.scenario.sensing_range_m * self.env.scenario.sensing_range_m;
+        for (((s, p), own), at) in self
+            .sensors
+            .iter_mut()
+            .zip(&self.plants)
+            .zip(&mut self.env.sensed)
+            .zip(&mut self.env.positions)
+        {
+            s.pose = Pose {
+                x_m: p.x_m as f32,
+                y_m: p.y_m as f32,
+                theta_rad: p.theta_rad as f32,
+            };
+            s.neighbours.clear();
+            *own = s.pose;
+            *at = [p.x_m, p.y_m];
+        }
+        let n = self.plants.len();
+        let alive = &self.env.alive;
+        // A robot that failed for good is taken off the floor: nobody senses
+        // it and it takes no part in the distance checks (see `kill`).
+        for i in (0..n).filter(|&i| alive[i]) {
+            for j in (i + 1..n).filter(|&j| alive[j]) {
+                let (a, b) = (self.plants[i], self.plants[j]);
+                let d2 = (a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2);
+                self.metrics.pair(i, j, d2.sqrt());
+                if d2 <= range2 {
+                    let (pa, pb) = (self.sensors[i].pose.position(), self.sensors[j].pose.position());
+                    self.sensors[i].neighbours.insert(pa, pb);
+                    self.sensors[j].neighbours.insert(pb, pa);
+                }
+            }
+        }
+    }
+
+    /// Largest distance from a robot to its live (unfrozen) goal at `t_s`.
+    fn max_error_m(&self, t_s: f64) -> f64 {
+        self.plants
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let g = self.env.goal_position(self.owned_goal(i), t_s);
+                ((g[0] - p.x_m).powi(2) + (g[1] - p.y_m).powi(2)).sqrt()
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// One lockstep tick: sense, exchange, control, integrate. A fleet that
+    /// cannot go on stops the run (see [`World::transport_stopped`]).
+    pub fn step(&mut self) {
+        if self.stopped.is_some() {
+            return;
+        }
+        if let Err(e) = self.tick() {
+            self.stopped = Some(e.0);
+        }
+    }
+
+    fn tick(&mut self) -> Result<(), FleetError> {
+        let now = self.now();
+        let t_s = self.t_s();
+        (self.env.now, self.env.t_s) = (now, t_s);
+        self.sense();
+        let leader = self.env.scenario.leader.state_at(t_s);
+        if let Some((k, log)) = &mut self.tap
+            && let Some(s) = self.sensors.get(*k)
+        {
+            log.push(TapEvent::BeginTick {
+                now,
+                pose: s.pose,
+                leader,
+            });
+        }
+        // The attacker transmits once per tick, after the first drain, what it
+        // heard before this tick.
+        let dt_s = self.env.scenario.dt.as_secs_f64();
+        let attacks = match self.env.adversary.as_mut() {
+            Some(a) if self.env.scenario.exchange.enabled => a.tick(dt_s),
+            _ => Vec::new(),
+        };
+        let exchange = self.env.scenario.exchange.enabled;
+        let alive = self.env.alive.clone();
+        let view = TickView {
+            now,
+            sensors: &self.sensors,
+            leader: &leader,
+            alive: &alive,
+            plants: &self.plants,
+        };
+        let busy = self.fleet.begin(&view, exchange, &mut self.env)?;
+        if exchange {
+            self.tape_drains(now);
+            self.rounds(now, busy, attacks)?;
+        }
+        let err = self.max_error_m(t_s);
+        self.metrics.errors(t_s, err);
+        self.control(now, t_s, &leader)?;
+        let dt_s = self.env.scenario.dt.as_secs_f64();
+        for (p, o) in self.plants.iter_mut().zip(&self.outputs) {
+            p.advance(o.applied.v_mps as f64, o.applied.omega_radps as f64, dt_s);
+        }
+        self.step += 1;
+        Ok(())
+    }
+
+    /// Delivers due frames and drains the robots, round after round, until
+    /// nothing is left for this instant. With zero latency a whole exchange
+    /// completes within the tick; the rounds are bounded, so a livelocked
+    /// protocol cannot hang the simulation (counted if ever hit).
+    fn rounds(&mut self, now: Instant, mut busy: bool, mut attacks: Vec<Injection>) -> Result<(), FleetError> {
+        for round in 0..MAX_ROUNDS_PER_TICK {
+            let due = self.env.network.take_due(now);
+            if due.is_empty() && !busy && attacks.is_empty() {
+                return Ok(());
+            }
+            let alive = self.env.alive.clone();
+            let mut deliveries: Vec<Delivery> = due
+                .iter()
+                .map(|p| Delivery {
+                    seq: Some(p.seq),
+                    from: p.from,
+                    to: p.to,
+                    bytes: &p.bytes,
+                    attack: None,
+                })
+                .collect();
+            let attacks_now = std::mem::take(&mut attacks);
+            deliveries.extend(
+                attacks_now
+                    .iter()
+                    .filter(|a| alive.get(a.to.index()).copied().unwrap_or(false))
+                    .map(|a| Delivery {
+                        seq: None,
+                        from: a.from,
+                        to: a.to,
+                        bytes: &a.bytes,
+                        attack: Some(a.attack),
+                    }),
+            );
+            for d in &deliveries {
+                let (to, from, bytes) = (d.to.index(), d.from, d.bytes);
+                self.tape(to, || TapEvent::Frame {
+                    now,
+                    from,
+                    bytes: bytes.to_vec(),
+                });
+            }
+            // As in-process before: the last round's deliveries are handled, not drained.
+            let last = round + 1 == MAX_ROUNDS_PER_TICK;
+            busy = self.fleet.round(now, &alive, &deliveries, !last, &mut self.env)?;
+            if last {
+                self.env.exchange.round_limit_hits += 1;
+            } else {
+                self.tape_drains(now);
+            }
+        }
+        Ok(())
+    }
+
+    /// Records a drain for the tapped robot, if it is alive (every live
+    /// robot is drained in a round).
+    fn tape_drains(&mut self, now: Instant) {
+        if let Some((k, log)) = &mut self.tap
+            && self.env.alive.get(*k).copied().unwrap_or(false)
+        {
+            log.push(TapEvent::Drain { now });
+        }
+    }
+
+    /// Every robot's wheel command, and the metrics of it.
+    fn control(&mut self, now: Instant, t_s: f64, leader: &firmware::LeaderState) -> Result<(), FleetError> {
+        for i in 0..self.plants.len() {
+            let pose = self.sensors[i].pose;
+            let neighbours = &self.sensors[i].neighbours;
+            if let Some((k, log)) = &mut self.tap
+                && *k == i
+            {
+                log.push(TapEvent::Control {
+                    now,
+                    pose,
+                    neighbours: neighbours.iter().collect(),
+                });
+            }
+            if !self.env.alive[i] {
+                // A dead robot's motors are off; it stays where it stopped.
+                self.outputs[i] = Output {
+                    scale: 1.0,
+                    ..Output::default()
+                };
+            }
+        }
+        let alive = self.env.alive.clone();
+        let view = TickView {
+            now,
+            sensors: &self.sensors,
+            leader,
+            alive: &alive,
+            plants: &self.plants,
+        };
+        self.fleet.control(&view, &mut self.outputs)?;
+        for (i, out) in self.outputs.iter().enumerate().filter(|(i, _)| alive[*i]) {
+            self.metrics.control(
+                i,
+                t_s,
+                out.frozen,
+                out.wheels.max_abs_radps() as f64,
+                out.fault.is_some(),
+            );
+        }
+        Ok(())
+    }
+
+    /// Violations of the ownership invariant right now.
+    pub fn check_ownership(&self) -> Vec<Violation> {
+        checker::check_permutation(&self.env.records, self.env.scenario.goals.len())
+    }
+
+    /// One trace row per robot for the current outputs, at the time they were computed.
+    fn write_trace(&self, t_s: f64, before: &[PlantState], out: &mut dyn Write) -> io::Result<()> {
+        for (i, (p, o)) in before.iter().zip(&self.outputs).enumerate() {
+            writeln!(
+                out,
+                "{t_s:.2},{i},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.4},{:.4},{}",
+                p.x_m,
+                p.y_m,
+                p.theta_rad,
+                o.goal.x_m,
+                o.goal.y_m,
+                o.applied.v_mps,
+                o.applied.omega_radps,
+                o.wheels.right_radps,
+                o.wheels.left_radps,
+                o.frozen as u8
+            )?;
+        }
+        Ok(())
+    }
+
+    /// Runs to the end of the scenario, writing the trace if asked.
+    pub fn run(self, trace: Option<&mut dyn Write>) -> io::Result<RunResult> {
+        self.run_with_progress(trace, &mut |_, _| {})
+    }
+
+    /// As [`World::run`], calling `progress(step, steps)` every 100 steps.
+    pub fn run_with_progress(
+        mut self,
+        mut trace: Option<&mut dyn Write>,
+        progress: &mut dyn FnMut(u64, u64),
+    ) -> io::Result<RunResult> {
+        let steps = self.env.scenario.steps();
+        if let Some(t) = trace.as_deref_mut() {
+            writeln!(t, "{}", crate::trace::TRACE_HEADER)?;
+        }
+        let mut before = Vec::with_capacity(self.plants.len());
+        while self.step < steps {
+            let sample = self.step.is_multiple_of(self.env.scenario.trace_every_steps);
+            let t_s = self.t_s();
+            if sample && trace.is_some() {
+                before.clone_from(&self.plants);
+            }
+            self.step();
+            if let Some(why) = self.transport_stopped() {
+                return Err(io::Error::other(why.to_string()));
+            }
+            if self.step.is_multiple_of(100) {
+                progress(self.step, steps);
+            }
+            if let (true, Some(t)) = (sample, trace.as_deref_mut()) {
+                self.write_trace(t_s, &before, t)?;
+            }
+        }
+        // Final observation at t_end: distances and errors, no control.
+        let t_end = self.t_s();
+        self.sense();
+        let err = self.max_error_m(t_end);
+        self.metrics.errors(t_end, err);
+        self.env.close_in_doubt(self.now());
+        let adversary = self.adversary_tally().cloned();
+        self.env.exchange.breaches.clone_from(&self.env.checkers.breaches);
+        Ok(RunResult {
+            steps,
+            sim_time_s: t_end,
+            figures: self.metrics.figures(t_end),
+            exchange: ExchangeStats {
+                adversary,
+                ..self.env.exchange.clone()
+            },
+            net: *self.env.network.stats(),
+            transport: self.fleet.finish(t_end),
+        })
+    }
+}
+
+impl Env {
+    /// Live position of goal `g` at `t_s` (eq. 29), f64.
+    fn goal_position(&self, g: usize, t_s: f64) -> [f64; 2] {
+        let (lx, ly, _) = self.scenario.leader.pose_at(t_s);
+        let d = self.scenario.goals.get(g).copied().unwrap_or([f64::NAN; 2]);
+        [lx + d[0], ly + d[1]]
+    }
+
+    /// The plaintext of frame `bytes` as its receiver (at link epoch `epoch`)
+    /// would open it, read by the key-holding monitor (the checker never
+    /// reaches into a robot).
+    fn monitor_open<'a>(&self, epoch: u16, bytes: &[u8], out: &'a mut [u8; MAX_SEALED]) -> Option<&'a [u8]> {
+        self.monitor.open(bytes, epoch, out).ok().map(|(_, plain)| plain)
+    }
+
+    /// The checkers, after every durable write of robot `i`: ownership is a
+    /// permutation, and in-doubt time is tracked from the durable record.
+    fn after_write(&mut self, i: usize) {
+        let now = self.now;
+        let goals = self.scenario.goals.len();
+        if let Some(b) = self.checkers.ownership.after_write(now, i, &self.records, goals) {
+            self.exchange.assignment_violations += 1;
+            self.checkers.note(Breach::Ownership(b));
+        }
+        let record = self.records.get(i).copied().flatten();
+        self.checkers.in_doubt.after_write(i, record.as_ref(), now);
+        self.exchange.max_in_doubt_s = self.checkers.in_doubt.max_s;
+    }
+
+    /// Final in-doubt accounting at the end of a run.
+    fn close_in_doubt(&mut self, now: Instant) {
+        self.checkers.in_doubt.close(now);
+        self.exchange.max_in_doubt_s = self.checkers.in_doubt.max_s;
+    }
+
+    /// The link accepted frame `d` at a receiver now at link epoch `epoch`:
+    /// the vote it may carry, and the at-most-once and attacker checkers.
+    fn accepted(&mut self, d: &Delivery, epoch: u16) {
+        let (now, from, to, bytes) = (self.now, d.from, d.to, d.bytes);
+        // If it is a Yes vote, the decider has it now (whoever put it on the
+        // air); it decides on the first it receives.
+        let mut plain = [0u8; MAX_SEALED];
+        let opened = self.monitor_open(epoch, bytes, &mut plain);
+        // A tag that verifies under the swarm key: a member sealed it.
+        let genuine = opened.is_some();
+        if let Some((txn, position_m)) = opened.and_then(yes_vote) {
+            self.checkers.proposition.vote(txn, position_m);
+        }
+        if protocol::auth::is_notice(bytes) {
+            // A notice carries nothing for the protocol; a replayed one only
+            // re-teaches an epoch (protocol::auth), so it is outside the
+            // at-most-once check.
+            self.exchange.link.notices += 1;
+            if d.attack.is_some()
+                && let Some(adv) = self.adversary.as_mut()
+            {
+                adv.tally.notice_replays += 1;
+            }
+            return;
+        }
+        let first = match self.checkers.at_most_once.accepted(now, from, to, bytes, d.attack) {
+            Ok(()) => true,
+            Err(b) => {
+                self.exchange.replays_accepted += 1;
+                self.checkers.note(Breach::AtMostOnce(b));
+                false
+            }
+        };
+        if d.attack.is_some()
+            && let Some(adv) = self.adversary.as_mut()
+        {
+            if first && genuine {
+                adv.tally.late_deliveries += 1;
+            } else {
+                adv.tally.successes += 1;
+            }
+        }
+    }
+
+    /// The checkers' view of a protocol event of robot `i`.
+    fn on_event(&mut self, i: usize, ev: Event) {
+        let t_s = self.t_s;
+        match ev {
+            Event::Committed {
+                txn,
+                peer,
+                old_goal,
+                new_goal,
+                role: Role::Decider,
+            } => {
+                self.exchange.goal_swaps += 1;
+                self.exchange.swaps.push(SwapRecord {
+                    t_s,
+                    robot: i,
+                    peer: peer.index(),
+                    old_goal: old_goal.index(),
+                    new_goal: new_goal.index(),
+                });
+                let (Some(&true_own), Some(&true_peer), Some(own)) = (
+                    self.positions.get(i),
+                    self.positions.get(peer.index()),
+                    self.sensed.get(i),
+                ) else {
+                    return;
+                };
+                let commit = Commit {
+                    t_s,
+                    decider: i,
+                    peer: peer.index(),
+                    txn: (txn.proposer.0, txn.seq),
+                    used_own: [own.x_m as f64, own.y_m as f64],
+                    true_own,
+                    true_peer,
+                    goal_before: self.goal_position(old_goal.index(), t_s),
+                    goal_after: self.goal_position(new_goal.index(), t_s),
+                };
+                let found = self.checkers.proposition.committed(&commit);
+                self.exchange.stale_position_increases = self.checkers.proposition.stale_increases;
+                if let Some(b) = found {
+                    self.exchange.proposition_violations += 1;
+                    self.checkers.note(Breach::Proposition(b));
+                }
+            }
+            Event::Aborted { txn, .. } if txn.proposer.index() == i => {
+                self.exchange.swap_aborts += 1;
+                self.checkers.proposition.aborted((txn.proposer.0, txn.seq));
+            }
+            _ => {}
+        }
+    }
+}
+
+impl Sink for Env {
+    fn write_fate(&mut self, _i: usize, record: &Persist) -> Option<usize> {
+        self.persist_faults.as_mut().and_then(|f| f.draw(record))
+    }
+
+    fn wrote(&mut self, i: usize, kind: RecordKind, record: Option<DurableRecord>) {
+        match kind {
+            RecordKind::Swap => {
+                self.exchange.link.swap_writes += 1;
+                if let Some(r) = self.records.get_mut(i) {
+                    *r = record;
+                }
+                self.after_write(i);
+            }
+            RecordKind::Sealer => self.exchange.link.sealer_writes += 1,
+        }
+    }
+
+    fn rebooted(&mut self, _i: usize) {
+        self.exchange.reboots += 1;
+    }
+
+    fn transmit(&mut self, i: usize, to: RobotId, frame: &[u8]) -> Range<u64> {
+        let d = match (self.positions.get(i), self.positions.get(to.index())) {
+            (Some(p), Some(q)) => ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt(),
+            _ => f64::INFINITY,
+        };
+        let from = RobotId(i as u16);
+        if let Some(a) = self.adversary.as_mut() {
+            a.hear(from, to, frame);
+        }
+        let first = self.network.next_seq();
+        self.network.send(self.now, from, to, frame, d);
+        first..self.network.next_seq()
+    }
+
+    fn event(&mut self, i: usize, event: Event) {
+        self.on_event(i, event);
+    }
+
+    fn received(&mut self, d: &Delivery, reception: Reception, epoch: u16) {
+        let accepted = match reception {
+            Reception::Handled(result) => {
+                self.exchange.link.count(&result);
+                if let Err(RxError::Frame(_)) = result {
+                    self.exchange.frames_rejected += 1;
+                }
+                !matches!(result, Err(RxError::Auth(_)))
+            }
+            Reception::Accepted => true,
+            Reception::Refused | Reception::Missing => false,
+        };
+        if accepted {
+            self.accepted(d, epoch);
+        }
+    }
+
+    fn tally(&mut self, link: &LinkStats, rejected: u64) {
+        self.exchange.frames_rejected += rejected;
+        self.exchange.link.add(link);
+    }
+
+    fn failed(&mut self, i: usize) {
+        if let Some(a) = self.alive.get_mut(i) {
+            *a = false;
+            self.network.forget(RobotId(i as u16));
+        }
+    }
+}
