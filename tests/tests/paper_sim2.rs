@@ -7,8 +7,8 @@ use swarm_tests::shipped;
 
 fn assert_clean(r: &RunResult, what: &str) {
     let x = &r.exchange;
-    assert_eq!(x.assignment_violations, 0, "{what}: {:?}", x.first_violation);
-    assert_eq!(x.proposition_violations, 0, "{what}: {:?}", x.first_violation);
+    assert_eq!(x.assignment_violations, 0, "{what}: {:?}", x.breaches);
+    assert_eq!(x.proposition_violations, 0, "{what}: {:?}", x.breaches);
     assert_eq!(r.figures.collisions, 0, "{what}");
     assert!(r.figures.min_pair_distance_m > 0.3, "{what}");
 }
