@@ -88,6 +88,10 @@ impl core::fmt::Display for AgentError {
     }
 }
 
+/// The message of a wrapped [`ParamError`] is part of `Display`, so `source`
+/// is left at `None` (a reporter would otherwise print it twice).
+impl core::error::Error for AgentError {}
+
 impl<const GOALS: usize> Formation<GOALS> {
     /// A formation from goal displacements.
     pub fn new(displacements: &[Point]) -> Result<Self, AgentError> {
@@ -244,6 +248,10 @@ impl core::fmt::Display for RxError {
         }
     }
 }
+
+/// The wrapped error's message is part of `Display`, so `source` is left at
+/// `None` (a reporter would otherwise print it twice).
+impl core::error::Error for RxError {}
 
 /// One robot: controller, protocol, authenticated link, formation and schedule.
 #[derive(Clone, Debug)]

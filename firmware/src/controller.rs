@@ -43,6 +43,8 @@ impl fmt::Display for Fault {
     }
 }
 
+impl core::error::Error for Fault {}
+
 /// Everything one step computed, term by term.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Output {

@@ -110,6 +110,10 @@ impl core::fmt::Display for TapeError {
     }
 }
 
+/// The wrapped [`AgentError`]'s message is part of `Display`, so `source` is
+/// left at `None` (a reporter would otherwise print it twice).
+impl core::error::Error for TapeError {}
+
 /// A little-endian reader over a byte slice that never panics.
 #[derive(Clone, Copy, Debug)]
 struct Cursor<'a> {
