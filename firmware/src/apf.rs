@@ -249,4 +249,15 @@ mod tests {
         let g = gradient_robot_frame(Vector2::new(0.0, 3.0), 0.0, 1.0);
         assert!((g.x).abs() < 1e-6 && (g.y + 3.0).abs() < 1e-6);
     }
+
+    #[test]
+    fn test_eq13_rotation_by_hand_at_thirty_degrees() {
+        // θ = 30°: sin θ = 1/2, cos θ = √3/2; ∇V = (1, 2) in the global frame.
+        // ∂V/∂e_x = −cos θ·1 − sin θ·2 = −√3/2 − 1 ≈ −1.8660254,
+        // ∂V/∂e_y = sin θ·1 − cos θ·2 = 1/2 − √3 ≈ −1.2320508.
+        let half_sqrt3 = 0.866_025_4f32;
+        let g = gradient_robot_frame(Vector2::new(1.0, 2.0), 0.5, half_sqrt3);
+        assert!((g.x + 1.866_025_4).abs() < 1e-6, "{g:?}");
+        assert!((g.y + 1.232_050_8).abs() < 1e-6, "{g:?}");
+    }
 }

@@ -390,4 +390,126 @@ mod tests {
         assert_eq!(out.terms.tracking.omega_radps, 0.0);
         assert!(out.command.v_mps >= 0.01, "Assumption 3 keeps a minimum speed");
     }
+
+    #[test]
+    fn test_goal_is_leader_position_plus_displacement() {
+        // Eq. (2): x_id = x_l + d_ix = 1 + 3 = 4, y_id = y_l + d_iy = 2 + (−1) = 1.
+        // Eq. (5) then gives p = goal − position = (4 − 0.5, 1 − 0.25).
+        let mut c = ctl(true);
+        let r = Reference {
+            leader: LeaderState {
+                x_m: 1.0,
+                y_m: 2.0,
+                theta_rad: 0.0,
+                v_mps: 0.0,
+                omega_radps: 0.0,
+            },
+            displacement: Point { x_m: 3.0, y_m: -1.0 },
+        };
+        let out = c.step(Instant::ZERO, &sensors_at(0.5, 0.25, 0.0, &[]), &r);
+        assert_eq!(out.fault, None);
+        assert_eq!(out.goal, Point { x_m: 4.0, y_m: 1.0 });
+        assert_eq!(out.goal, r.goal_position());
+        assert_eq!(out.errors.p, Vector2::new(3.5, 0.75));
+    }
+
+    #[test]
+    fn test_repulsion_is_rotated_into_the_robot_frame_at_its_heading() {
+        // Robot at the origin looking along +y (θ = 90°), neighbour 0.75 m
+        // straight ahead. Eq. (8)'s term: ∇_xy V = dV/dl·(i − j)/l =
+        // dV/dl·(0, −1) = (0, g) with g = −dV/dl > 0. Eq. (13):
+        // ∂V/∂e_x = −cos θ·0 − sin θ·g = −g, ∂V/∂e_y = sin θ·0 − cos θ·g ≈ 0.
+        // So the repulsion slows the robot (eq. 16: k1·(−g) < 0) and does not
+        // turn it.
+        let mut c = ctl(false);
+        let theta = core::f32::consts::FRAC_PI_2;
+        let s = sensors_at(0.0, 0.0, theta, &[(0.0, 0.75)]);
+        let out = c.step(Instant::ZERO, &s, &Reference::fixed_goal(0.0, 0.0));
+        let g = -c.apf.dv_dl(0.75);
+        assert!(g > 0.0);
+        let (sin_t, cos_t) = math::sin_cos(theta);
+        let rep = out.repulsion_e;
+        assert!((rep.x + sin_t * g).abs() <= 1e-6 * g, "{rep:?}");
+        assert!((rep.y + cos_t * g).abs() <= 1e-6 * g, "{rep:?}");
+        assert!((out.terms.repulsion.v_mps + 0.5 * g).abs() <= 1e-6 * g);
+    }
+
+    #[test]
+    fn test_overflow_of_applied_speed_alone_is_a_fault() {
+        // Goal 4.9e36 m straight ahead: v = k1·e_x = 2.45e36 m/s (eq. 16),
+        // both wheels v/ρ = 2e38 rad/s, finite, but ρ·(ω_R + ω_L)/2 overflows
+        // in the sum, while ρ·(ω_R − ω_L)/b = 0 stays finite: only the applied
+        // speed is not finite.
+        let mut c = ctl(false);
+        let s = sensors_at(0.0, 0.0, 0.0, &[]);
+        let r = Reference::fixed_goal(4.9e36, 0.0);
+        let w = wheels::from_unicycle(
+            Unicycle {
+                v_mps: 0.5 * 4.9e36,
+                omega_radps: 0.0,
+            },
+            c.platform(),
+        );
+        let applied = wheels::to_unicycle(w, c.platform());
+        assert!(w.is_finite() && !applied.v_mps.is_finite() && applied.omega_radps.is_finite());
+        let out = c.step(Instant::ZERO, &s, &r);
+        assert_eq!(out.fault, Some(Fault::NonFiniteOutput));
+        assert_eq!(out.wheels, Wheels::default());
+    }
+
+    #[test]
+    fn test_overflow_of_applied_turn_rate_alone_is_a_fault() {
+        // Goal 6.6e37 m to the left: ω = k2·e_y = 3.3e37 rad/s (eq. 16), v is
+        // raised to v_t (Assumption 3); the wheels ±ω·b/(2ρ) ≈ ±2e38 rad/s are
+        // finite and sum to 0, but their difference overflows: only the
+        // applied turn rate is not finite.
+        let mut c = ctl(false);
+        let s = sensors_at(0.0, 0.0, 0.0, &[]);
+        let r = Reference::fixed_goal(0.0, 6.6e37);
+        let w = wheels::from_unicycle(
+            Unicycle {
+                v_mps: 0.01,
+                omega_radps: 0.5 * 6.6e37,
+            },
+            c.platform(),
+        );
+        let applied = wheels::to_unicycle(w, c.platform());
+        assert!(w.is_finite() && applied.v_mps.is_finite() && !applied.omega_radps.is_finite());
+        let out = c.step(Instant::ZERO, &s, &r);
+        assert_eq!(out.fault, Some(Fault::NonFiniteOutput));
+        assert_eq!(out.wheels, Wheels::default());
+    }
+
+    #[test]
+    fn test_reset_forgets_the_freeze() {
+        // Assumption 2: a neighbour 1 m away (< R) freezes the reference,
+        // holding the leader at x_l = 0.
+        let mut c = ctl(true);
+        let near = sensors_at(0.0, 0.0, 0.0, &[(0.0, 1.0)]);
+        let leader_at = |x_m: f32| Reference {
+            leader: LeaderState {
+                x_m,
+                ..LeaderState::default()
+            },
+            displacement: Point { x_m: 2.0, y_m: 0.0 },
+        };
+        assert!(!c.is_frozen());
+        assert!(c.step(Instant::ZERO, &near, &leader_at(0.0)).frozen);
+        assert!(c.is_frozen());
+        // Still frozen 10 ms later (t_u = 1 s): the held leader is used.
+        assert_eq!(c.step(Instant::from_millis(10), &near, &leader_at(0.5)).goal.x_m, 2.0);
+        c.reset();
+        assert!(!c.is_frozen());
+        // After the reset the freeze starts over from the live leader.
+        let out = c.step(Instant::from_millis(20), &near, &leader_at(0.5));
+        assert!(out.frozen && c.is_frozen());
+        assert_eq!(out.goal.x_m, 2.5);
+    }
+
+    #[test]
+    fn test_fault_is_an_error_with_its_message() {
+        let e: &dyn core::error::Error = &Fault::NonFiniteOutput;
+        assert_eq!(format!("{e}"), "computed wheel command is not finite");
+        assert!(e.source().is_none());
+    }
 }
