@@ -260,4 +260,55 @@ mod tests {
         assert!((g.x + 1.866_025_4).abs() < 1e-6, "{g:?}");
         assert!((g.y + 1.232_050_8).abs() < 1e-6, "{g:?}");
     }
+
+    #[test]
+    fn test_b_and_one_minus_b_are_accurate_on_both_branches() {
+        // Eqs. (3), (4): B = e^z and 1 − B, both within 2 ulp of the f64
+        // values on either side of z = −ln 2 (the doc claims 1.5 ulp). Where B
+        // is close to 1 (z near 0) a plain 1 − e^z would be off by up to half
+        // an ulp of 1, far more than 2 ulp of 1 − B.
+        for z in [
+            -20.0f32, -5.0, -1.0, -0.7, -0.69, -0.5, -0.1, -1e-2, -1e-3, -1e-4, -3e-5,
+        ] {
+            let (b, one_minus_b) = Apf::b_and_one_minus_b(z);
+            let b_exact = (z as f64).exp();
+            let one_minus_b_exact = -(z as f64).exp_m1();
+            let ulp2 = |x: f64| 2.0 * f32::EPSILON as f64 * x;
+            assert!((b as f64 - b_exact).abs() <= ulp2(b_exact), "z = {z}: B = {b}");
+            assert!(
+                (one_minus_b as f64 - one_minus_b_exact).abs() <= ulp2(one_minus_b_exact),
+                "z = {z}: 1 − B = {one_minus_b}"
+            );
+        }
+    }
+
+    #[test]
+    fn test_gradient_xy_is_dv_dl_along_the_unit_vector_from_the_neighbour() {
+        // Eq. (8)'s term: ∇_xy V = dV/dl·∂l/∂(x_i, y_i), with ∂l/∂(x_i, y_i) =
+        // (i − j)/l, here (0.6, 0.8), across the avoidance region up to R.
+        let a = apf();
+        let other = Vector2::new(1.0f32, 2.0);
+        let unit = Vector2::new(0.6f32, 0.8);
+        for l in [0.5f32, 0.9, 1.1, 1.15] {
+            let g = a.gradient_xy(other + unit * l, other, 0.0);
+            let expected = unit * a.dv_dl(l);
+            assert!(expected.norm() > 0.0, "l = {l}");
+            assert!(
+                (g - expected).norm() <= 1e-4 * expected.norm(),
+                "l = {l}: {g:?} vs {expected:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn test_coincident_robots_push_backwards_at_any_heading() {
+        // θ = 60°: the push −∇V is along −(cos θ, sin θ), with the magnitude
+        // held below r + margin, so ∇V = −dV/dl(0)·(cos θ, sin θ).
+        let a = apf();
+        let theta = core::f32::consts::FRAC_PI_3;
+        let p = Vector2::new(-2.0f32, 0.5);
+        let g = a.gradient_xy(p, p, theta);
+        let expected = Vector2::new(0.5f32, 0.866_025_4) * -a.dv_dl(0.0);
+        assert!((g - expected).norm() <= 1e-5 * expected.norm(), "{g:?} vs {expected:?}");
+    }
 }

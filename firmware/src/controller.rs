@@ -49,7 +49,7 @@ impl core::error::Error for Fault {}
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Output {
     /// Set when the step stopped the wheels; every other field is then zero
-    /// except `frozen`.
+    /// except `frozen`, `scale` (1) and `nearest_neighbour_m` (+∞).
     pub fault: Option<Fault>,
     /// Assumption 2: the reference is frozen (Fig. 5g).
     pub frozen: bool,
@@ -511,5 +511,47 @@ mod tests {
         let e: &dyn core::error::Error = &Fault::NonFiniteOutput;
         assert_eq!(format!("{e}"), "computed wheel command is not finite");
         assert!(e.source().is_none());
+    }
+
+    #[test]
+    fn test_neighbour_exactly_at_avoidance_radius_does_not_freeze() {
+        // Eq. (3): B = 0 for l ≥ R, and Assumption 2's avoidance region is
+        // r < l < R, so a neighbour at exactly R = 1.2 m leaves the reference
+        // live; 1.19 m freezes it.
+        let mut c = ctl(true);
+        let r = Reference::fixed_goal(3.0, 0.0);
+        let out = c.step(Instant::ZERO, &sensors_at(0.0, 0.0, 0.0, &[(1.2, 0.0)]), &r);
+        assert!(!out.frozen);
+        assert_eq!(out.repulsion_e, Vector2::zeros());
+        let out = c.step(Instant::from_millis(10), &sensors_at(0.0, 0.0, 0.0, &[(1.19, 0.0)]), &r);
+        assert!(out.frozen);
+    }
+
+    #[test]
+    fn test_nearest_neighbour_distance_is_measured_from_the_robot() {
+        // l_ij = ‖(x_j, y_j) − (x_i, y_i)‖ (text after eq. 3): from (2, 1) to
+        // (2.5, 1) is 0.5 m, to (2, 3) is 2 m.
+        let mut c = ctl(true);
+        let s = sensors_at(2.0, 1.0, 0.0, &[(2.0, 3.0), (2.5, 1.0)]);
+        let out = c.step(Instant::ZERO, &s, &Reference::fixed_goal(0.0, 0.0));
+        assert_eq!(out.nearest_neighbour_m, 0.5);
+        assert!(out.frozen);
+    }
+
+    #[test]
+    fn test_fault_output_reports_no_scaling_and_no_neighbour() {
+        // A stopped step: wheels and every term zero, s_i = 1 (eq. 42: nothing
+        // was scaled), no neighbour distance measured (+∞).
+        let mut c = ctl(true);
+        let s = sensors_at(f32::NAN, 0.0, 0.0, &[(0.5, 0.0)]);
+        let out = c.step(Instant::ZERO, &s, &Reference::fixed_goal(1.0, 1.0));
+        let expected = Output {
+            fault: Some(Fault::NonFinitePose),
+            frozen: false,
+            scale: 1.0,
+            nearest_neighbour_m: f32::INFINITY,
+            ..Output::default()
+        };
+        assert_eq!(out, expected);
     }
 }

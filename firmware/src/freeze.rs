@@ -139,4 +139,20 @@ mod tests {
             Freeze::Live => panic!("should be frozen"),
         }
     }
+
+    #[test]
+    fn test_refresh_keeps_its_grid_after_a_slightly_late_step() {
+        // Assumption 2: refreshes every t_u while inside. Frozen at 0 s, the
+        // refresh due at 1 s happens at 1.005 s; the next is still due at 2 s.
+        let mut f = Freeze::Live;
+        f.update(Instant::from_millis(0), true, &leader_at(0.0), T_U);
+        let out = f.update(Instant::from_millis(1005), true, &leader_at(1.005), T_U);
+        assert!((out.x_m - 0.1005).abs() < 1e-6);
+        match f {
+            Freeze::Frozen { refresh_at, .. } => assert_eq!(refresh_at, Instant::from_millis(2000)),
+            Freeze::Live => panic!("should be frozen"),
+        }
+        let out = f.update(Instant::from_millis(2000), true, &leader_at(2.0), T_U);
+        assert!((out.x_m - 0.2).abs() < 1e-6);
+    }
 }
