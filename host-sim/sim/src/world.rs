@@ -19,7 +19,7 @@ use crate::flash::Flash;
 use crate::fleet::{Delivery, Fleet, FleetError, InProcess, Reception, Sink, TickView};
 use crate::metrics::{Figures, Metrics};
 use crate::network::{NetStats, Network};
-use crate::plant::PlantState;
+use crate::plant::{DiffDrive, PlantState};
 use crate::scenario::{Assignment, Scenario, ScenarioError};
 use firmware::agent::{BootRecords, Persist, RecordKind, RxError};
 use firmware::{Output, Point, Pose, Sensors};
@@ -262,6 +262,8 @@ pub struct World {
     fleet: Box<dyn Fleet>,
     /// Robot poses, in id order (the exact f64 plant, eq. 1).
     plants: Vec<PlantState>,
+    /// The robots' differential drive, from the scenario's platform.
+    drive: DiffDrive,
     /// What each robot senses this tick.
     sensors: Vec<Sensors>,
     /// The last controller outputs, in id order.
@@ -451,6 +453,7 @@ impl World {
             scenario,
         };
         Ok(World {
+            drive: DiffDrive::of(&env.scenario.platform),
             fleet,
             sensors: plants.iter().map(|_| Sensors::new(Pose::default())).collect(),
             outputs: vec![Output::default(); n],
@@ -719,9 +722,11 @@ impl World {
         let err = self.max_error_m(t_s);
         self.metrics.errors(t_s, err);
         self.control(now, t_s, &leader)?;
+        // The plant integrates the wheel speeds sent to the motors through its
+        // own f64 drive (`plant::DiffDrive`), not the firmware's `applied`.
         let dt_s = self.env.scenario.dt.as_secs_f64();
         for (p, o) in self.plants.iter_mut().zip(&self.outputs) {
-            p.advance(o.applied.v_mps as f64, o.applied.omega_radps as f64, dt_s);
+            p.advance_wheels(&self.drive, &o.wheels, dt_s);
         }
         self.step += 1;
         Ok(())
