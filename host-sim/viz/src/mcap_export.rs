@@ -80,9 +80,10 @@ pub fn write_mcap(dir: &Path, out: &Path) -> Result<(), String> {
                     (p, t)
                 }
             };
+            // The trace holds θ to 5 decimals; 6 in the quaternion keep all of it.
             let (qz, qw) = ((0.5 * r.theta_rad).sin(), (0.5 * r.theta_rad).cos());
             let pose = format!(
-                r#"{{"position":{{"x":{},"y":{},"z":0.0}},"orientation":{{"x":0.0,"y":0.0,"z":{qz},"w":{qw}}}}}"#,
+                r#"{{"position":{{"x":{},"y":{},"z":0.0}},"orientation":{{"x":0.0,"y":0.0,"z":{qz:.6},"w":{qw:.6}}}}}"#,
                 r.x_m, r.y_m
             );
             write(&mut w, pose_ch, t_s, pose).map_err(err)?;
@@ -155,6 +156,35 @@ mod tests {
             })
             .collect();
         assert_eq!(kinds, ["freeze_start", "freeze_start", "swap"]);
+    }
+
+    #[test]
+    fn test_a_whole_run_is_zstd_compressed_and_reads_back_in_full() {
+        let dir = std::env::temp_dir().join(format!("mcap-zstd-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let (robots, frames) = (8, 200);
+        let mut trace = String::from(swarm_sim::trace::TRACE_HEADER) + "\n";
+        for f in 0..frames {
+            for id in 0..robots {
+                let t = f as f64 * 0.1;
+                trace += &format!(
+                    "{t:.2},{id},{:.5},{:.5},{:.5},0,0,0.10000,0.01000,8.0,8.0,0\n",
+                    t * 0.1 + id as f64,
+                    t * 0.05,
+                    0.01 * t
+                );
+            }
+        }
+        fs::write(dir.join("trace.csv"), trace).unwrap();
+        fs::write(dir.join("events.csv"), "t,kind,robot,peer,old_goal,new_goal\n").unwrap();
+        let out = dir.join("run.mcap");
+        write_mcap(&dir, &out).unwrap();
+        let bytes = fs::read(&out).unwrap();
+        let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary section");
+        assert!(!summary.chunk_indexes.is_empty());
+        assert!(summary.chunk_indexes.iter().all(|c| c.compression == "zstd"));
+        let messages = mcap::MessageStream::new(&bytes).unwrap().map(|m| m.unwrap()).count();
+        assert_eq!(messages, 2 * robots * frames);
     }
 
     #[test]
