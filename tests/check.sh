@@ -22,6 +22,15 @@ cargo build -p firmware -p protocol --target thumbv7em-none-eabihf --release
 step "the firmware on its MCU: Cortex-M4F image under QEMU, host/target agreement, budgets"
 ./firmware/mcu/check.sh
 
+step "the engine depends on no plotting or CLI crate"
+if cargo tree -p swarm-sim -e normal --prefix none | grep -E '^(plotters|mcap|clap|indicatif) '; then
+  echo "swarm-sim must not depend on the crates above" >&2
+  exit 1
+fi
+
+step "firmware and protocol unit tests in debug (integer overflow checks on)"
+cargo test -p firmware -p protocol --lib
+
 step "tests (release: the 48-robot scenarios run in them)"
 cargo test --workspace --release
 
