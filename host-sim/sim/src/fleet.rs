@@ -104,6 +104,19 @@ pub struct TickView<'a> {
     pub plants: &'a [crate::plant::PlantState],
 }
 
+/// What the world hands a fleet in one delivery round.
+#[derive(Debug, Clone, Copy)]
+pub struct RoundView<'a> {
+    /// Time of the tick.
+    pub now: Instant,
+    /// Which robots are alive.
+    pub alive: &'a [bool],
+    /// The frames due, in the radio's delivery order.
+    pub deliveries: &'a [Delivery<'a>],
+    /// Drain the robots after the deliveries (false in the last round of a tick).
+    pub drain: bool,
+}
+
 /// A fleet that can no longer go on (a robot process failed under
 /// `--on-robot-failure stop`): the run stops with this message.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -123,14 +136,7 @@ pub trait Fleet {
     /// Phase 1: `begin_tick` for every live robot; with `drain`, its first drain.
     fn begin(&mut self, view: &TickView, drain: bool, sink: &mut dyn Sink) -> Result<bool, FleetError>;
     /// One delivery round (module doc).
-    fn round(
-        &mut self,
-        now: Instant,
-        alive: &[bool],
-        deliveries: &[Delivery],
-        drain: bool,
-        sink: &mut dyn Sink,
-    ) -> Result<bool, FleetError>;
+    fn round(&mut self, round: &RoundView, sink: &mut dyn Sink) -> Result<bool, FleetError>;
     /// The wheel command of every live robot, into `outputs` (dead robots' are left alone).
     fn control(&mut self, view: &TickView, outputs: &mut [Output]) -> Result<(), FleetError>;
     /// The goal robot `i` durably owns, as its agent believes.
@@ -348,14 +354,13 @@ impl Fleet for InProcess {
         Ok(busy)
     }
 
-    fn round(
-        &mut self,
-        now: Instant,
-        alive: &[bool],
-        deliveries: &[Delivery],
-        drain: bool,
-        sink: &mut dyn Sink,
-    ) -> Result<bool, FleetError> {
+    fn round(&mut self, round: &RoundView, sink: &mut dyn Sink) -> Result<bool, FleetError> {
+        let RoundView {
+            now,
+            alive,
+            deliveries,
+            drain,
+        } = *round;
         for d in deliveries {
             self.deliver(now, d, sink);
         }

@@ -16,7 +16,7 @@ use crate::adversary::{Adversary, AdversaryTally, Injection};
 use crate::checker::proposition::Commit;
 use crate::checker::{self, Breach, Checkers, Violation};
 use crate::flash::Flash;
-use crate::fleet::{Delivery, Fleet, FleetError, InProcess, Reception, Sink, TickView};
+use crate::fleet::{Delivery, Fleet, FleetError, InProcess, Reception, RoundView, Sink, TickView};
 use crate::metrics::{Figures, Metrics};
 use crate::network::{NetStats, Network};
 use crate::plant::{DiffDrive, PlantState};
@@ -776,7 +776,13 @@ impl World {
             }
             // As in-process before: the last round's deliveries are handled, not drained.
             let last = round + 1 == MAX_ROUNDS_PER_TICK;
-            busy = self.fleet.round(now, &alive, &deliveries, !last, &mut self.env)?;
+            let view = RoundView {
+                now,
+                alive: &alive,
+                deliveries: &deliveries,
+                drain: !last,
+            };
+            busy = self.fleet.round(&view, &mut self.env)?;
             if last {
                 self.env.exchange.round_limit_hits += 1;
             } else {

@@ -16,7 +16,7 @@ use firmware::agent::{BootRecords, RecordKind};
 use protocol::record::DurableRecord;
 use protocol::{GoalId, Instant, RobotId};
 use std::collections::{BTreeMap, BTreeSet};
-use swarm_sim::fleet::{Delivery, Fleet, FleetError, Reception, Sink, TickView};
+use swarm_sim::fleet::{Fleet, FleetError, Reception, RoundView, Sink, TickView};
 use swarm_sim::time::Seconds;
 use swarm_sim::world::LinkStats;
 use swarm_sim::{Scenario, World};
@@ -261,14 +261,13 @@ impl Fleet for UdpFleet {
         Ok(self.absorb_all(replies, sink))
     }
 
-    fn round(
-        &mut self,
-        now: Instant,
-        alive: &[bool],
-        deliveries: &[Delivery],
-        drain: bool,
-        sink: &mut dyn Sink,
-    ) -> Result<bool, FleetError> {
+    fn round(&mut self, view: &RoundView, sink: &mut dyn Sink) -> Result<bool, FleetError> {
+        let RoundView {
+            now,
+            alive,
+            deliveries,
+            drain,
+        } = *view;
         let n = self.goals.len();
         // Which datagram carries each delivery (every frame entered the radio
         // with its carrier in `absorb`; frames to or from a robot that died

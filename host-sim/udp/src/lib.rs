@@ -3,7 +3,7 @@
 //!
 //! This is the shape of a deployment on Linux robots over Wi-Fi: each robot
 //! runs the `robot` binary (`src/bin/robot.rs`, the code in [`robot`]), which
-//! holds the real `firmware::agent::Robot`, built by the same `World::boot` as
+//! holds the real `firmware::agent::Robot`, built by the same `swarm_sim::boot::boot` as
 //! in-process, and its own two-slot flash. The world process keeps what is not
 //! a robot: the plant, the leader, sensing ("motion capture"), the checkers,
 //! the metrics, and the lockstep.
