@@ -43,25 +43,47 @@ fn test_a_healthy_seed_passes() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
-#[test]
-fn test_ownership_checker_fires_on_a_corrupted_record() {
-    assert_fires("corrupt-record", 10, "Assignment", &scenario());
+/// A test that `--plant $plant` on the paper-sim3 DST fails with `$code`, naming `$failure`.
+macro_rules! fires {
+    ($name:ident, $plant:literal, $code:literal, $failure:literal) => {
+        #[test]
+        fn $name() {
+            assert_fires($plant, $code, $failure, &scenario());
+        }
+    };
 }
 
-#[test]
-fn test_proposition_checker_fires_on_decisions_from_false_positions() {
-    assert_fires("mirrored-position", 11, "Proposition", &scenario());
-}
-
-#[test]
-fn test_collision_checker_fires_on_blind_robots() {
-    assert_fires("blind", 12, "Collision", &scenario());
-}
-
-#[test]
-fn test_in_doubt_checker_fires_on_a_deaf_participant() {
-    assert_fires("deaf-when-prepared", 13, "InDoubt", &scenario());
-}
+fires!(
+    test_ownership_checker_fires_on_a_corrupted_record,
+    "corrupt-record",
+    10,
+    "Assignment"
+);
+fires!(
+    test_proposition_checker_fires_on_decisions_from_false_positions,
+    "mirrored-position",
+    11,
+    "Proposition"
+);
+fires!(test_collision_checker_fires_on_blind_robots, "blind", 12, "Collision");
+fires!(
+    test_in_doubt_checker_fires_on_a_deaf_participant,
+    "deaf-when-prepared",
+    13,
+    "InDoubt"
+);
+fires!(
+    test_convergence_checker_fires_on_stuck_wheels,
+    "stuck-wheels",
+    15,
+    "Convergence"
+);
+fires!(
+    test_at_most_once_checker_fires_on_a_link_whose_ram_rolls_back,
+    "link-rollback",
+    16,
+    "LinkBreach"
+);
 
 #[test]
 fn test_shared_goal_checker_fires_on_a_robot_with_a_wrong_goal() {
@@ -81,16 +103,6 @@ fn test_shared_goal_checker_fires_on_a_robot_with_a_wrong_goal() {
     let path = dir.join("no-exchange.toml");
     std::fs::write(&path, text).unwrap();
     assert_fires("wrong-goal", 14, "SharedGoal", &path);
-}
-
-#[test]
-fn test_convergence_checker_fires_on_stuck_wheels() {
-    assert_fires("stuck-wheels", 15, "Convergence", &scenario());
-}
-
-#[test]
-fn test_at_most_once_checker_fires_on_a_link_whose_ram_rolls_back() {
-    assert_fires("link-rollback", 16, "LinkBreach", &scenario());
 }
 
 #[test]

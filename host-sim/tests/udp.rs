@@ -140,12 +140,12 @@ fn path(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
-#[test]
-fn udp_run_of_8_robots_equals_the_inproc_run() {
-    let dir = scratch("eq8");
-    let sc = paper_sim2(&dir, 8, 60.0);
+/// Runs the same `robots`-robot paper-sim2 scenario in process and over UDP,
+/// asserts both succeed with the same result; gives the UDP run's folder and stdout.
+fn inproc_equals_udp(name: &str, robots: usize, duration_s: f64, limit: Duration) -> (PathBuf, String) {
+    let dir = scratch(name);
+    let sc = paper_sim2(&dir, robots, duration_s);
     let (a, b) = (dir.join("inproc"), dir.join("udp"));
-    let limit = Duration::from_secs(120);
     let r = run_bounded(
         &dir,
         "inproc",
@@ -154,17 +154,19 @@ fn udp_run_of_8_robots_equals_the_inproc_run() {
         limit,
     );
     assert_eq!(r.code, Some(0), "{}", r.stderr);
-    let r = run_bounded(
-        &dir,
-        "udp",
-        &sc,
-        &["--no-figures", "--transport", "udp", "--out", path(&b)],
-        limit,
-    );
+    let args = ["--no-figures", "--transport", "udp", "--out", path(&b)];
+    let r = run_bounded(&dir, "udp", &sc, &args, limit);
     assert_eq!(r.code, Some(0), "{}", r.stderr);
-    eprintln!("8 robots x 60 s over UDP: {:.2} s wall", r.wall_s);
+    eprintln!("{robots} robots x {duration_s} s over UDP: {:.2} s wall", r.wall_s);
     assert!(r.stdout.contains("comparable to inproc: yes"), "{}", r.stdout);
-    assert_same_result("paper-sim2, 8 robots, 60 s, seed 1", &a, &b);
+    let what = format!("paper-sim2, {robots} robots, {duration_s} s, seed 1");
+    assert_same_result(&what, &a, &b);
+    (b, r.stdout)
+}
+
+#[test]
+fn udp_run_of_8_robots_equals_the_inproc_run() {
+    let (b, _) = inproc_equals_udp("eq8", 8, 60.0, Duration::from_secs(120));
     let t = json(&b.join("transport.json"));
     assert_eq!(t["robot_processes"], 8);
     assert_eq!(t["comparable_to_inproc"], true);
@@ -177,28 +179,7 @@ fn udp_run_of_8_robots_equals_the_inproc_run() {
 
 #[test]
 fn udp_run_of_48_robots_equals_the_inproc_run() {
-    let dir = scratch("eq48");
-    let sc = paper_sim2(&dir, 48, 10.0);
-    let (a, b) = (dir.join("inproc"), dir.join("udp"));
-    let limit = Duration::from_secs(180);
-    let r = run_bounded(
-        &dir,
-        "inproc",
-        &sc,
-        &["--quiet", "--no-figures", "--out", path(&a)],
-        limit,
-    );
-    assert_eq!(r.code, Some(0), "{}", r.stderr);
-    let r = run_bounded(
-        &dir,
-        "udp",
-        &sc,
-        &["--quiet", "--no-figures", "--transport", "udp", "--out", path(&b)],
-        limit,
-    );
-    assert_eq!(r.code, Some(0), "{}", r.stderr);
-    eprintln!("48 robots x 10 s over UDP: {:.2} s wall", r.wall_s);
-    assert_same_result("paper-sim2, 48 robots, 10 s, seed 1", &a, &b);
+    inproc_equals_udp("eq48", 48, 10.0, Duration::from_secs(180));
 }
 
 #[test]
