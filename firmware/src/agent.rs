@@ -22,9 +22,10 @@
 //!
 //! 1. [`Robot::begin_tick`] with the time, own pose and the leader: timeouts and
 //!    the scheduled proposal.
-//! 2. Exchange frames: [`Robot::handle_frame`] for each received frame; drain
-//!    [`Robot::poll_persist`] (write to flash, then [`Robot::handle_persisted`]),
-//!    then [`Robot::poll_transmit`] and [`Robot::poll_event`].
+//! 2. Exchange frames: [`Robot::handle_frame`] for each received frame; then
+//!    [`Robot::drain`]: [`Robot::poll_persist`] (write to flash, then
+//!    [`Robot::handle_persisted`]), then [`Robot::poll_transmit`] and
+//!    [`Robot::poll_event`], each loop bounded.
 //! 3. [`Robot::control`] with the sensors: the controller tracks the owned goal.
 //!
 //! # Frames on the air are authenticated
@@ -48,7 +49,7 @@ use protocol::auth::{
 };
 use protocol::record::{DurableRecord, RECORD_MAX};
 use protocol::swap::{Event, FrameError, GoalPositions, Swap, SwapConfig, View};
-use protocol::wire::EncodeError;
+use protocol::wire::{EncodeError, MAX_FRAME};
 use protocol::{Duration, GoalId, Instant, RobotId};
 
 /// The formation: the displacement d_m of every goal from the leader (eq. 29),
@@ -139,6 +140,10 @@ impl<const GOALS: usize> GoalPositions for GoalsAt<'_, GOALS> {
 }
 
 /// When and with whom a robot proposes exchanges.
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Schedule {
     /// Propose at all (false in the paper's Simulation 1).
@@ -152,6 +157,10 @@ pub struct Schedule {
 }
 
 /// Everything a robot reads back from flash at boot.
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct BootRecords {
     /// The goal exchange's record (owned goal, transaction state).
@@ -172,6 +181,10 @@ impl BootRecords {
 
 /// Which durable record a [`Persist`] is, so the host keeps each in its own
 /// storage (each is replaced whole by its next write).
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum RecordKind {
     /// [`DurableRecord`].
@@ -182,6 +195,10 @@ pub enum RecordKind {
 
 /// A record to write to flash; report it with [`Robot::handle_persisted`]
 /// and its [`PersistToken`] once it is durable.
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Persist {
     /// The goal exchange's record.
@@ -218,12 +235,58 @@ impl Persist {
 }
 
 /// Names one handed-out record for [`Robot::handle_persisted`].
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct PersistToken {
     /// Which record.
     pub kind: RecordKind,
     /// The token of that record's state machine.
     pub token: u32,
+}
+
+/// Bound on the records one [`Robot::drain`] persists. Each durable write
+/// releases at most one further record per state machine (swap, sealer), so a
+/// drain persists two or three at most; the bound only caps a misbehaving agent.
+pub const DRAIN_MAX_PERSISTS: usize = 8;
+/// Bound on the frames one [`Robot::drain`] transmits: notices (at most one
+/// per peer) plus the protocol's handful of queued frames fit easily.
+pub const DRAIN_MAX_FRAMES: usize = 256;
+/// Bound on the events one [`Robot::drain`] releases (the protocol queues two).
+pub const DRAIN_MAX_EVENTS: usize = 16;
+
+/// What the caller does with a drain's outputs.
+pub trait DrainIo {
+    /// Makes `record` durable. `Durable`: the write completed and the robot goes on (the drain then calls `handle_persisted`). `Crashed`: power was lost during or right after the write; the drain stops at once, before anything that depends on the record is sent.
+    fn persist(&mut self, record: &Persist) -> PersistOutcome;
+    /// Puts one sealed frame on the air.
+    fn transmit(&mut self, to: RobotId, frame: &[u8]);
+    /// One protocol event.
+    fn event(&mut self, event: Event);
+}
+
+/// How a [`DrainIo::persist`] ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PersistOutcome {
+    /// The write completed; the robot learns so (`handle_persisted`).
+    Durable,
+    /// Power was lost during or right after the write: the robot never learns
+    /// whether it completed, and the caller reboots it from flash.
+    Crashed,
+}
+
+/// What one [`Robot::drain`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Drained {
+    /// Something was persisted (or a persist crashed), sent, or released.
+    pub did_work: bool,
+    /// A persist returned [`PersistOutcome::Crashed`]; the drain stopped there.
+    pub crashed: bool,
+    /// A loop stopped at its `DRAIN_MAX_*` bound; what is left waits, queued,
+    /// for the next drain.
+    pub bound_hit: bool,
 }
 
 /// Why a received frame changed nothing but a counter.
@@ -478,6 +541,71 @@ impl<const GOALS: usize> Robot<GOALS> {
     /// The next protocol event (swap committed or aborted).
     pub fn poll_event(&mut self) -> Option<Event> {
         self.swap.poll_event()
+    }
+
+    /// Step 2's outputs, in the one order every caller uses (the host's
+    /// worlds, the replay, the MCU image):
+    ///
+    /// 1. persist: every [`Robot::poll_persist`] record goes to
+    ///    [`DrainIo::persist`]; when it comes back `Durable` the drain calls
+    ///    [`Robot::handle_persisted`] and goes on; when it comes back `Crashed`
+    ///    the drain returns at once (`crashed`), before any frame or event, so
+    ///    nothing that depends on the record has left;
+    /// 2. transmit: every sealed frame of [`Robot::poll_transmit`] goes to
+    ///    [`DrainIo::transmit`];
+    /// 3. events: every [`Robot::poll_event`] goes to [`DrainIo::event`].
+    ///
+    /// Each loop stops after [`DRAIN_MAX_PERSISTS`], [`DRAIN_MAX_FRAMES`] and
+    /// [`DRAIN_MAX_EVENTS`] items respectively (`bound_hit`); nothing is lost
+    /// then, the rest waits for the next drain. `did_work` is true exactly when
+    /// a record was persisted (or its write crashed), a frame was sent or an
+    /// event released.
+    pub fn drain(&mut self, now: Instant, io: &mut impl DrainIo) -> Drained {
+        self.drain_bounded(now, io, [DRAIN_MAX_PERSISTS, DRAIN_MAX_FRAMES, DRAIN_MAX_EVENTS])
+    }
+
+    /// [`Robot::drain`] with the bounds `[persists, frames, events]` (tests use small ones).
+    fn drain_bounded(&mut self, now: Instant, io: &mut impl DrainIo, bounds: [usize; 3]) -> Drained {
+        let [max_persists, max_frames, max_events] = bounds;
+        let mut d = Drained::default();
+        let mut persisted = 0;
+        while persisted < max_persists {
+            let Some((token, record)) = self.poll_persist() else {
+                break;
+            };
+            persisted += 1;
+            d.did_work = true;
+            match io.persist(&record) {
+                PersistOutcome::Durable => self.handle_persisted(token),
+                PersistOutcome::Crashed => {
+                    d.crashed = true;
+                    return d;
+                }
+            }
+        }
+        d.bound_hit |= persisted == max_persists;
+        let mut buf = [0u8; MAX_FRAME];
+        let mut sent = 0;
+        while sent < max_frames {
+            let Some((to, len)) = self.poll_transmit(now, &mut buf) else {
+                break;
+            };
+            sent += 1;
+            d.did_work = true;
+            io.transmit(to, buf.get(..len).unwrap_or(&buf));
+        }
+        d.bound_hit |= sent == max_frames;
+        let mut released = 0;
+        while released < max_events {
+            let Some(ev) = self.poll_event() else {
+                break;
+            };
+            released += 1;
+            d.did_work = true;
+            io.event(ev);
+        }
+        d.bound_hit |= released == max_events;
+        d
     }
 
     /// Step 3: one control step toward the durably owned goal.
@@ -876,6 +1004,153 @@ mod tests {
         let mut bad = records;
         bad.swap.goal = GoalId(7);
         assert_eq!(fresh.reboot(bad, now), Err(AgentError::GoalOutOfRange));
+    }
+
+    /// What a drain handed out, in order.
+    #[derive(Debug, Clone, PartialEq)]
+    enum Io {
+        Persist(RecordKind),
+        Transmit(RobotId, std::vec::Vec<u8>),
+        Event(Event),
+    }
+
+    /// A [`DrainIo`] that logs, and crashes at the `crash_at`-th persist.
+    #[derive(Default)]
+    struct Log {
+        items: std::vec::Vec<Io>,
+        crash_at: Option<usize>,
+        persists: usize,
+    }
+
+    impl DrainIo for Log {
+        fn persist(&mut self, record: &Persist) -> PersistOutcome {
+            self.items.push(Io::Persist(record.kind()));
+            self.persists += 1;
+            if self.crash_at == Some(self.persists) {
+                PersistOutcome::Crashed
+            } else {
+                PersistOutcome::Durable
+            }
+        }
+
+        fn transmit(&mut self, to: RobotId, frame: &[u8]) {
+            self.items.push(Io::Transmit(to, frame.to_vec()));
+        }
+
+        fn event(&mut self, event: Event) {
+            self.items.push(Io::Event(event));
+        }
+    }
+
+    /// 0 persist, 1 transmit, 2 event.
+    fn rank(io: &Io) -> u8 {
+        match io {
+            Io::Persist(_) => 0,
+            Io::Transmit(..) => 1,
+            Io::Event(_) => 2,
+        }
+    }
+
+    #[test]
+    fn test_drain_persists_then_transmits_then_releases_events() {
+        let (mut a, mut b) = (robot(0, 0, true), robot(1, 1, true));
+        let leader = LeaderState::default();
+        let (mut saw_all_three, mut committed) = (false, false);
+        for k in 0..100u64 {
+            let now = Instant::from_millis(10 * k);
+            a.begin_tick(now, &pose(3.0), &leader);
+            b.begin_tick(now, &pose(0.0), &leader);
+            for _ in 0..20 {
+                let (mut la, mut lb) = (Log::default(), Log::default());
+                let (da, db) = (a.drain(now, &mut la), b.drain(now, &mut lb));
+                for (d, log, to) in [(da, &la, &mut b), (db, &lb, &mut a)] {
+                    assert_eq!(d.did_work, !log.items.is_empty());
+                    assert!(!d.crashed && !d.bound_hit, "{d:?}");
+                    assert!(
+                        log.items.windows(2).all(|w| rank(&w[0]) <= rank(&w[1])),
+                        "{:?}",
+                        log.items
+                    );
+                    saw_all_three |= [0, 1, 2].iter().all(|r| log.items.iter().any(|i| rank(i) == *r));
+                    for item in &log.items {
+                        match item {
+                            Io::Transmit(dest, frame) => {
+                                assert_eq!(*dest, to.id());
+                                let _ = to.handle_frame(now, RobotId(1 - to.id().0), frame);
+                            }
+                            Io::Event(Event::Committed { .. }) => committed = true,
+                            _ => {}
+                        }
+                    }
+                }
+                if la.items.is_empty() && lb.items.is_empty() {
+                    break;
+                }
+            }
+        }
+        assert!(committed, "the robots swapped through drain alone");
+        assert!(saw_all_three, "one drain persisted, sent and released an event");
+        assert_eq!((a.owned_goal(), b.owned_goal()), (GoalId(1), GoalId(0)));
+    }
+
+    #[test]
+    fn test_a_crashed_persist_stops_the_drain_before_any_frame() {
+        let mut a = robot(0, 0, true);
+        let now = Instant::from_millis(200);
+        a.begin_tick(now, &pose(3.0), &LeaderState::default());
+        let mut log = Log {
+            crash_at: Some(1),
+            ..Log::default()
+        };
+        let d = a.drain(now, &mut log);
+        assert_eq!(
+            d,
+            Drained {
+                did_work: true,
+                crashed: true,
+                bound_hit: false
+            }
+        );
+        assert_eq!(log.items.len(), 1, "{:?}", log.items);
+        assert!(matches!(log.items[0], Io::Persist(_)));
+        // The robot never learned the write finished: nothing may leave yet.
+        let mut buf = [0u8; MAX_FRAME];
+        assert!(a.poll_transmit(now, &mut buf).is_none());
+        // A drain with nothing to do did no work.
+        let mut idle = robot(1, 1, false);
+        let mut log = Log::default();
+        let _ = idle.drain(now, &mut log);
+        assert_eq!(idle.drain(now, &mut Log::default()), Drained::default());
+    }
+
+    #[test]
+    fn test_drain_stops_at_its_bound_and_loses_nothing() {
+        let mut a = robot(0, 0, true);
+        let now = Instant::from_millis(200);
+        a.begin_tick(now, &pose(3.0), &LeaderState::default());
+        // Two records wait (the swap record with the proposal's sequence
+        // number, the sealer's first reservation); persist one per drain.
+        let mut first = Log::default();
+        let d = a.drain_bounded(now, &mut first, [1, 8, 8]);
+        assert!(d.bound_hit && d.did_work && !d.crashed, "{d:?}");
+        assert_eq!(
+            first.items.len(),
+            1,
+            "frames wait for the second record: {:?}",
+            first.items
+        );
+        let mut second = Log::default();
+        let d = a.drain_bounded(now, &mut second, [1, 8, 8]);
+        assert!(d.bound_hit, "{d:?}");
+        assert!(matches!(second.items[0], Io::Persist(_)));
+        assert_ne!(first.items[0], second.items[0], "each record once");
+        assert!(
+            matches!(second.items[1..], [Io::Transmit(..)]),
+            "the Propose leaves once both are durable: {:?}",
+            second.items
+        );
+        // Nothing left.
+        assert!(!a.drain(now, &mut Log::default()).did_work);
     }
 
     #[test]

@@ -20,6 +20,10 @@ use nalgebra::Vector2;
 use protocol::Instant;
 
 /// Why a step stopped the wheels.
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Fault {
     /// The robot's own pose had a NaN or infinite component.
@@ -44,6 +48,7 @@ impl fmt::Display for Fault {
 }
 
 /// Everything one step computed, term by term.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Output {
     /// Set when the step stopped the wheels; every other field is then zero
@@ -56,8 +61,10 @@ pub struct Output {
     /// Eqs. (5), (6).
     pub errors: Errors,
     /// Σ_j [∂V_ij/∂e_ix, ∂V_ij/∂e_iy], eqs. (12)–(15).
+    #[cfg_attr(feature = "serde", serde(with = "crate::types::vec2"))]
     pub repulsion_e: Vector2<f32>,
     /// Eq. (15): [E_ix, E_iy] = e + Σ∇_e V.
+    #[cfg_attr(feature = "serde", serde(with = "crate::types::vec2"))]
     pub correction: Vector2<f32>,
     /// Eq. (16), split into its tracking and repulsion parts.
     pub terms: ControlTerms,

@@ -21,8 +21,10 @@
 //! - [`agent`]: the robot: controller, goal exchange and schedule;
 //! - [`link`]: the authenticated radio link the agent sends and receives through;
 //! - [`params`]: gains, radii and platform constants, validated once;
-//! - [`replay`]: one robot's recorded inputs replayed through the agent, with
-//!   its outputs encoded and digested (the host and the MCU image share it).
+//! - `replay` (feature `serde`, on by default): one robot's recorded inputs
+//!   replayed through the agent, with its outputs encoded and digested (the
+//!   host and the MCU image share it);
+//! - [`digest`]: the one digest (FNV-1a) of output streams.
 //!
 //! # Example
 //!
@@ -47,11 +49,13 @@
 pub mod agent;
 pub mod apf;
 pub mod controller;
+pub mod digest;
 pub mod freeze;
 pub mod link;
 pub mod math;
 pub mod neighbours;
 pub mod params;
+#[cfg(feature = "serde")]
 pub mod replay;
 pub mod tracking;
 pub mod types;

@@ -13,6 +13,10 @@
 //! compiled into the firmware, and `Debug` never prints it.
 
 /// The swarm's identity and shared 256-bit key, from configuration.
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+)]
 #[derive(Clone, Copy, PartialEq, Eq)]
 pub struct SwarmKey {
     swarm_id: u16,

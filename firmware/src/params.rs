@@ -5,6 +5,10 @@ use core::fmt;
 use protocol::Duration;
 
 /// Controller parameters (Sections 2 and 4).
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ControlParams {
     /// k1 of eq. (16): gain on the longitudinal correction E_x.
@@ -27,6 +31,10 @@ pub struct ControlParams {
 }
 
 /// The differential-drive platform (Section 11).
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Platform {
     /// Wheel radius, metres. The paper gives a wheel *diameter* of 0.0245 m, so

@@ -3,189 +3,137 @@
 //! A *tape* holds everything one robot's agent was given during a host-sim
 //! run, in the order the calls were made: its configuration, then every
 //! `begin_tick`, received frame, drain of its protocol outputs and control
-//! step, each with its time. [`replay`] feeds a tape to a fresh [`Robot`] and
-//! hands every output it produces (wheel speeds, records to persist, frames
-//! sent, protocol events) to a [`Harness`] as one encoded [`OutRecord`], and
-//! folds them into a digest. The host and the Cortex-M4F image run this same
-//! code on the same tape, so their output streams can be compared byte for
-//! byte.
+//! step, each with its time ([`TapeEvent`], the one type of a recorded
+//! firmware call: the host records them, the tape stores them, the replay
+//! decodes them). [`replay`] feeds a tape to a fresh [`Robot`] and hands every
+//! output it produces (wheel speeds, records to persist, frames sent,
+//! protocol events) to a [`Harness`] as one postcard-encoded [`OutRecord`],
+//! and folds them into a [`Digest`]. The host and the Cortex-M4F image run
+//! this same code on the same tape, so their output streams can be compared
+//! byte for byte.
 //!
-//! Nothing here allocates or panics on any input: a malformed tape is a
-//! [`TapeError`], with the offset where decoding stopped.
+//! Nothing here allocates or panics on any input: a tape is decoded from a
+//! byte slice with postcard's `take_from_bytes`, and a malformed one is a
+//! [`TapeError`] with the offset where decoding stopped.
 //!
-//! # Tape format (version 2, little-endian, `f32` as IEEE bits)
+//! # Tape format (version 3)
 //!
 //! ```text
-//! header  "KWTP" version:u8 robot:u16
-//!         schedule  enabled:u8 period_us:u64 roster:u16 seed:u32
-//!         control   k1 k2 k3:f32 t_u_us:u64 r R v_t margin:f32
-//!         platform  radius base omega_max:f32 saturate:u8
-//!         swap      n:u8 retransmit_us:u64 attempts:u8 query_us:u64
-//!         security  swarm:u16 key:[u8; 32]                 (the robot's configured key)
-//!         boot      now_us:u64 record_len:u8 record:[u8]   (DurableRecord::encode)
-//!                   sealer_len:u8 sealer:[u8]              (SealerRecord::encode)
-//!         goals     count:u16 (x:f32 y:f32)*count          (displacements d_m, eq. 29)
-//! events  tag:u8 ...
-//!         1 BeginTick  now_us:u64 pose(x y θ):f32 leader(x y θ v ω):f32
-//!         2 Frame      now_us:u64 from:u16 len:u8 bytes
-//!         3 Drain      now_us:u64
-//!         4 Control    now_us:u64 pose(x y θ):f32 n:u8 (x:f32 y:f32)*n
-//!         0 End        outputs:u32 digest:u64   (what the host's replay produced)
+//! "KWTP" TAPE_VERSION:u8                      magic and version, then postcard records:
+//! HeaderRecord                                robot, schedule, control, platform, swap
+//!                                             config, swarm key, boot time, boot records,
+//!                                             goal count
+//! Point × goal count                          the displacements d_m (eq. 29)
+//! Entry::Call(TapeEvent) ...                  one per recorded call, in order
+//! Entry::End(End)                             what the host's replay produced
 //! ```
+//!
+//! Every record is plain postcard (varint integers, `f32` as 4 bytes LE,
+//! enums as a varint variant index); the enums are append-only, and the
+//! golden-byte tests below pin every kind of record.
 //!
 //! A tape is test data that stands in for a robot's configuration store, so
 //! it carries the (simulation's) swarm key; the firmware never holds one of
 //! its own. Frames on a tape are sealed, exactly as they were on the air.
 
-use crate::agent::{AgentError, BootRecords, Formation, PERSIST_MAX, Persist, Robot, Schedule};
+use crate::agent::{AgentError, BootRecords, DrainIo, Formation, Persist, PersistOutcome, Robot, Schedule};
 use crate::controller::{Fault, Output};
 use crate::link::SwarmKey;
+use crate::neighbours::MAX_NEIGHBOURS;
 use crate::params::{ControlParams, Platform};
-use crate::types::{LeaderState, Point, Pose, Sensors};
-use protocol::auth::{SEALER_RECORD_LEN, SealerRecord};
-use protocol::record::{DurableRecord, RECORD_MAX};
-use protocol::swap::{AbortReason, Event, Role, SwapConfig};
-use protocol::wire::{MAX_FRAME, TxnId};
-use protocol::{Duration, GoalId, Instant, RobotId};
+use crate::types::{LeaderState, Point, Pose, Sensors, Wheels};
+use heapless::Vec;
+use postcard::experimental::max_size::MaxSize;
+use protocol::swap::{Event, SwapConfig};
+use protocol::wire::MAX_FRAME;
+use protocol::{Instant, RobotId};
+use serde::{Deserialize, Serialize};
+
+pub use crate::digest::{Digest, Emit};
 
 /// First bytes of every tape.
 pub const TAPE_MAGIC: [u8; 4] = *b"KWTP";
 /// Version byte after the magic. Bump it on any incompatible change.
-pub const TAPE_VERSION: u8 = 2;
-/// Largest encoded [`OutRecord`]: a transmitted frame (tag, to, len, bytes)
-/// or a persisted record (tag, kind, token, len, bytes), whichever is longer.
-pub const OUT_RECORD_MAX: usize = if 1 + 2 + 1 + MAX_FRAME > 1 + 1 + 4 + 1 + PERSIST_MAX {
-    1 + 2 + 1 + MAX_FRAME
-} else {
-    1 + 1 + 4 + 1 + PERSIST_MAX
-};
-/// Bound on each drain loop (records, frames, events) for one drain. The
-/// protocol's queues are far smaller; hitting it means the agent misbehaves.
-pub const DRAIN_LIMIT: usize = 64;
+pub const TAPE_VERSION: u8 = 3;
+/// Largest encoded [`OutRecord`] (its postcard `MaxSize`).
+pub const OUT_RECORD_MAX: usize = OutRecord::POSTCARD_MAX_SIZE;
+/// Largest encoded tape [`Entry`].
+pub const ENTRY_MAX: usize = Entry::POSTCARD_MAX_SIZE;
+/// Largest encoded header record.
+pub const HEADER_MAX: usize = HeaderRecord::POSTCARD_MAX_SIZE;
+/// Bytes of one encoded goal displacement (two `f32`, fixed width in postcard).
+const GOAL_LEN: usize = Point::POSTCARD_MAX_SIZE;
 
-/// Why a tape could not be replayed.
+/// Why a tape could not be recorded or replayed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TapeError {
-    /// The tape ended inside a field.
-    Truncated {
-        /// Byte offset where the missing field starts.
-        at: usize,
-    },
     /// The magic or version is wrong.
     NotATape,
-    /// An event tag is unknown.
-    BadTag {
-        /// Byte offset of the tag.
-        at: usize,
-        /// The tag.
-        tag: u8,
-    },
-    /// A length field is larger than its buffer allows.
-    TooLong {
-        /// Byte offset of the length.
+    /// The tape ended inside a record.
+    Truncated {
+        /// Byte offset where the incomplete record starts.
         at: usize,
     },
-    /// The boot record does not decode.
-    BadRecord,
-    /// The tape has no End event.
+    /// A record does not decode (unknown variant, bad bool, over capacity, ...).
+    Malformed {
+        /// Byte offset where the record starts.
+        at: usize,
+    },
+    /// A frame or neighbour list is larger than a tape event holds.
+    TooLong,
+    /// The tape has no End record.
     NoEnd,
     /// The configuration is rejected by the agent.
     Agent(AgentError),
-    /// A drain produced more than [`DRAIN_LIMIT`] items of one kind.
+    /// A drain stopped at one of its bounds (`agent::DRAIN_MAX_*`).
     DrainUnbounded,
+    /// A record did not fit its buffer (cannot happen: buffers are its `MaxSize`).
+    Encode,
 }
 
 impl core::fmt::Display for TapeError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            TapeError::Truncated { at } => write!(f, "tape truncated at byte {at}"),
-            TapeError::NotATape => f.write_str("not a version-2 tape"),
-            TapeError::BadTag { at, tag } => write!(f, "unknown event tag {tag} at byte {at}"),
-            TapeError::TooLong { at } => write!(f, "length field too large at byte {at}"),
-            TapeError::BadRecord => f.write_str("boot record does not decode"),
-            TapeError::NoEnd => f.write_str("tape has no End event"),
+            TapeError::NotATape => write!(f, "not a version-{TAPE_VERSION} tape"),
+            TapeError::Truncated { at } => write!(f, "tape truncated in the record at byte {at}"),
+            TapeError::Malformed { at } => write!(f, "malformed record at byte {at}"),
+            TapeError::TooLong => f.write_str("a frame or neighbour list is too long for a tape event"),
+            TapeError::NoEnd => f.write_str("tape has no End record"),
             TapeError::Agent(e) => write!(f, "agent rejects the tape's configuration: {e}"),
-            TapeError::DrainUnbounded => write!(f, "a drain produced more than {DRAIN_LIMIT} items"),
+            TapeError::DrainUnbounded => f.write_str("a drain stopped at its bound"),
+            TapeError::Encode => f.write_str("a record did not fit its buffer"),
         }
     }
 }
 
-/// A little-endian reader over a byte slice that never panics.
-#[derive(Clone, Copy, Debug)]
-struct Cursor<'a> {
-    bytes: &'a [u8],
-    at: usize,
+/// The tape's first record: the agent's configuration.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
+struct HeaderRecord {
+    robot: RobotId,
+    schedule: Schedule,
+    params: ControlParams,
+    platform: Platform,
+    swap: SwapConfig,
+    key: SwarmKey,
+    boot: Instant,
+    records: BootRecords,
+    goals: u16,
 }
 
-impl<'a> Cursor<'a> {
-    fn take(&mut self, n: usize) -> Result<&'a [u8], TapeError> {
-        let end = self.at.checked_add(n).ok_or(TapeError::Truncated { at: self.at })?;
-        let s = self
-            .bytes
-            .get(self.at..end)
-            .ok_or(TapeError::Truncated { at: self.at })?;
-        self.at = end;
-        Ok(s)
-    }
-
-    fn array<const N: usize>(&mut self) -> Result<[u8; N], TapeError> {
-        let mut out = [0u8; N];
-        out.copy_from_slice(self.take(N)?);
-        Ok(out)
-    }
-
-    fn u8(&mut self) -> Result<u8, TapeError> {
-        Ok(u8::from_le_bytes(self.array()?))
-    }
-
-    fn u16(&mut self) -> Result<u16, TapeError> {
-        Ok(u16::from_le_bytes(self.array()?))
-    }
-
-    fn u32(&mut self) -> Result<u32, TapeError> {
-        Ok(u32::from_le_bytes(self.array()?))
-    }
-
-    fn u64(&mut self) -> Result<u64, TapeError> {
-        Ok(u64::from_le_bytes(self.array()?))
-    }
-
-    fn f32(&mut self) -> Result<f32, TapeError> {
-        Ok(f32::from_bits(self.u32()?))
-    }
-
-    fn instant(&mut self) -> Result<Instant, TapeError> {
-        Ok(Instant::from_micros(self.u64()?))
-    }
-
-    fn duration(&mut self) -> Result<Duration, TapeError> {
-        Ok(Duration::from_micros(self.u64()?))
-    }
-
-    fn pose(&mut self) -> Result<Pose, TapeError> {
-        Ok(Pose {
-            x_m: self.f32()?,
-            y_m: self.f32()?,
-            theta_rad: self.f32()?,
-        })
-    }
-
-    fn is_empty(&self) -> bool {
-        self.at >= self.bytes.len()
-    }
+/// Decodes one `T` from the front of `bytes`, which start at tape offset `at`;
+/// returns it and the rest.
+fn take<'a, T: Deserialize<'a>>(bytes: &'a [u8], at: usize) -> Result<(T, &'a [u8]), TapeError> {
+    postcard::take_from_bytes(bytes).map_err(|e| match e {
+        postcard::Error::DeserializeUnexpectedEnd => TapeError::Truncated { at },
+        _ => TapeError::Malformed { at },
+    })
 }
 
-/// Something that accepts bytes: a `Vec` on the host, a digest or a
-/// semihosting stream on the MCU.
-pub trait Emit {
-    /// Appends `bytes`.
-    fn emit(&mut self, bytes: &[u8]);
-}
-
-impl<F: FnMut(&[u8])> Emit for F {
-    fn emit(&mut self, bytes: &[u8]) {
-        self(bytes)
-    }
+/// Encodes `value` into `buf` and hands the bytes to `out`.
+fn put<T: Serialize>(out: &mut impl Emit, value: &T, buf: &mut [u8]) -> Result<(), TapeError> {
+    let bytes = postcard::to_slice(value, buf).map_err(|_| TapeError::Encode)?;
+    out.emit(bytes);
+    Ok(())
 }
 
 /// The agent's configuration as stored at the head of a tape.
@@ -205,42 +153,32 @@ pub struct Header<'a> {
     pub boot: Instant,
     /// The swarm key of its configuration.
     pub key: SwarmKey,
-    /// The durable record it booted from.
-    pub record: DurableRecord,
-    /// The sealer record it booted from.
-    pub sealer: SealerRecord,
-    /// The goal displacements, `count × (x, y)` as raw bytes.
+    /// The durable records it booted from.
+    pub records: BootRecords,
+    /// The goal displacements, `count` postcard `Point`s of [`GOAL_LEN`] bytes.
     goals: &'a [u8],
 }
 
 impl Header<'_> {
     /// Number of goals of the formation.
     pub fn goal_count(&self) -> usize {
-        self.goals.len() / 8
+        self.goals.len() / GOAL_LEN
     }
 
     /// Displacement d_m of goal `m` (eq. 29).
     pub fn goal(&self, m: usize) -> Option<Point> {
-        let at = m.checked_mul(8)?;
-        let mut c = Cursor {
-            bytes: self.goals.get(at..at.checked_add(8)?)?,
-            at: 0,
-        };
-        Some(Point {
-            x_m: c.f32().ok()?,
-            y_m: c.f32().ok()?,
-        })
+        let at = m.checked_mul(GOAL_LEN)?;
+        postcard::from_bytes(self.goals.get(at..at.checked_add(GOAL_LEN)?)?).ok()
     }
 
     /// The formation, if it fits `GOALS`.
     pub fn formation<const GOALS: usize>(&self) -> Result<Formation<GOALS>, TapeError> {
-        // `goals` holds whole 8-byte entries (parse took count × 8 bytes).
-        let points = self.goals.chunks_exact(8).map(|c| {
-            let mut cur = Cursor { bytes: c, at: 0 };
-            Point {
-                x_m: cur.f32().unwrap_or(f32::NAN),
-                y_m: cur.f32().unwrap_or(f32::NAN),
-            }
+        // `parse` checked that every entry decodes; NaN would be refused anyway.
+        let points = self.goals.chunks_exact(GOAL_LEN).map(|c| {
+            postcard::from_bytes(c).unwrap_or(Point {
+                x_m: f32::NAN,
+                y_m: f32::NAN,
+            })
         });
         Formation::from_points(points).map_err(TapeError::Agent)
     }
@@ -248,19 +186,11 @@ impl Header<'_> {
     /// Reboots `robot` (booted from this header) in place to the recorded
     /// boot state, without a second agent on the stack.
     pub fn reboot<const GOALS: usize>(&self, robot: &mut Robot<GOALS>) -> Result<(), TapeError> {
-        let records = BootRecords {
-            swap: self.record,
-            sealer: self.sealer,
-        };
-        robot.reboot(records, self.boot).map_err(TapeError::Agent)
+        robot.reboot(self.records, self.boot).map_err(TapeError::Agent)
     }
 
     /// A robot booted as the recorded one was.
     pub fn boot<const GOALS: usize>(&self) -> Result<Robot<GOALS>, TapeError> {
-        let records = BootRecords {
-            swap: self.record,
-            sealer: self.sealer,
-        };
         Robot::new(
             self.robot,
             self.params,
@@ -269,16 +199,17 @@ impl Header<'_> {
             self.schedule,
             self.swap,
             &self.key,
-            records,
+            self.records,
             self.boot,
         )
         .map_err(TapeError::Agent)
     }
 }
 
-/// One recorded call, borrowing its bytes from the tape.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum TapeEvent<'a> {
+/// One recorded firmware call, owned: the host records these as it makes the
+/// calls (`world.rs`'s tap), the tape stores them, and the replay decodes them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
+pub enum TapeEvent {
     /// `Robot::begin_tick(now, pose, leader)`.
     BeginTick {
         /// Time.
@@ -294,11 +225,10 @@ pub enum TapeEvent<'a> {
         now: Instant,
         /// Link-layer sender.
         from: RobotId,
-        /// The frame.
-        bytes: &'a [u8],
+        /// The frame, as it came off the air (at most a radio frame).
+        bytes: Vec<u8, MAX_FRAME>,
     },
-    /// Every `poll_persist` (each persisted at once), then every
-    /// `poll_transmit`, then every `poll_event`.
+    /// `Robot::drain(now, ..)`: persist, transmit, events.
     Drain {
         /// Time.
         now: Instant,
@@ -309,201 +239,153 @@ pub enum TapeEvent<'a> {
         now: Instant,
         /// Own pose.
         pose: Pose,
-        /// Neighbour positions, `n × (x, y)` as raw bytes, in insertion order.
-        neighbours: NeighbourBytes<'a>,
-    },
-    /// The end of the tape: what the host's replay of it produced.
-    End {
-        /// Number of output records.
-        outputs: u32,
-        /// [`Digest`] of their encodings.
-        digest: u64,
+        /// Neighbour positions, in insertion order.
+        neighbours: Vec<Point, MAX_NEIGHBOURS>,
     },
 }
 
-/// Recorded neighbour positions, decoded on use.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct NeighbourBytes<'a>(&'a [u8]);
-
-impl NeighbourBytes<'_> {
-    /// Number of positions.
-    pub fn len(&self) -> usize {
-        self.0.len() / 8
-    }
-
-    /// True when there is none.
-    pub fn is_empty(&self) -> bool {
-        self.0.len() < 8
-    }
-
-    /// The positions, in recorded order.
-    pub fn iter(&self) -> impl Iterator<Item = Point> + '_ {
-        self.0.chunks_exact(8).map(|c| {
-            let mut cur = Cursor { bytes: c, at: 0 };
-            Point {
-                x_m: cur.f32().unwrap_or(f32::NAN),
-                y_m: cur.f32().unwrap_or(f32::NAN),
-            }
+impl TapeEvent {
+    /// A received frame; [`TapeError::TooLong`] if it is longer than a radio frame.
+    pub fn frame(now: Instant, from: RobotId, bytes: &[u8]) -> Result<Self, TapeError> {
+        Ok(TapeEvent::Frame {
+            now,
+            from,
+            bytes: Vec::from_slice(bytes).map_err(|_| TapeError::TooLong)?,
         })
     }
 
-    /// Loads `sensors` with `pose` and these neighbours, in recorded order.
-    pub fn fill(&self, pose: Pose, sensors: &mut Sensors) {
-        sensors.pose = pose;
-        sensors.neighbours.clear();
-        for p in self.iter() {
-            sensors.neighbours.insert(pose.position(), p);
+    /// A control step; [`TapeError::TooLong`] past [`MAX_NEIGHBOURS`] neighbours.
+    pub fn control(now: Instant, pose: Pose, neighbours: impl IntoIterator<Item = Point>) -> Result<Self, TapeError> {
+        let mut v = Vec::new();
+        for p in neighbours {
+            v.push(p).map_err(|_| TapeError::TooLong)?;
+        }
+        Ok(TapeEvent::Control {
+            now,
+            pose,
+            neighbours: v,
+        })
+    }
+
+    /// When the call was made.
+    pub fn now(&self) -> Instant {
+        match self {
+            TapeEvent::BeginTick { now, .. }
+            | TapeEvent::Frame { now, .. }
+            | TapeEvent::Drain { now }
+            | TapeEvent::Control { now, .. } => *now,
         }
     }
 }
 
-/// A decoded tape: its header and an iterator over its events.
+/// Loads `sensors` with `pose` and `neighbours`, in recorded order.
+pub fn fill_sensors(pose: Pose, neighbours: &[Point], sensors: &mut Sensors) {
+    sensors.pose = pose;
+    sensors.neighbours.clear();
+    for p in neighbours {
+        sensors.neighbours.insert(pose.position(), *p);
+    }
+}
+
+/// The end of a tape: what the host's replay of it produced.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+pub struct End {
+    /// Number of output records.
+    pub outputs: u32,
+    /// [`Digest`] of their encodings.
+    pub digest: u64,
+}
+
+/// One record after the header and goals.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
+pub enum Entry {
+    /// A recorded call.
+    Call(TapeEvent),
+    /// The last record.
+    End(End),
+}
+
+/// A decoded tape: its header and an iterator over its entries.
 #[derive(Clone, Copy, Debug)]
 pub struct Tape<'a> {
     /// The agent configuration.
     pub header: Header<'a>,
-    events: Cursor<'a>,
+    /// The entries, from byte `events_at` of the tape on.
+    events: &'a [u8],
+    events_at: usize,
 }
 
 impl<'a> Tape<'a> {
     /// Decodes the header of `bytes`.
     pub fn parse(bytes: &'a [u8]) -> Result<Self, TapeError> {
-        let mut c = Cursor { bytes, at: 0 };
-        if c.array::<4>()? != TAPE_MAGIC || c.u8()? != TAPE_VERSION {
+        let (magic, rest) = bytes
+            .split_at_checked(TAPE_MAGIC.len() + 1)
+            .ok_or(TapeError::NotATape)?;
+        if magic.get(..TAPE_MAGIC.len()) != Some(&TAPE_MAGIC[..]) || magic.last() != Some(&TAPE_VERSION) {
             return Err(TapeError::NotATape);
         }
-        let robot = RobotId(c.u16()?);
-        let schedule = Schedule {
-            enabled: c.u8()? != 0,
-            period: c.duration()?,
-            roster: c.u16()?,
-            seed: c.u32()?,
-        };
-        let params = ControlParams {
-            k1: c.f32()?,
-            k2: c.f32()?,
-            k3: c.f32()?,
-            refresh_period: c.duration()?,
-            collision_radius_m: c.f32()?,
-            avoidance_radius_m: c.f32()?,
-            min_speed_mps: c.f32()?,
-            apf_inner_margin_m: c.f32()?,
-        };
-        let platform = Platform {
-            wheel_radius_m: c.f32()?,
-            wheel_base_m: c.f32()?,
-            wheel_speed_max_radps: c.f32()?,
-            saturate: c.u8()? != 0,
-        };
-        let swap = SwapConfig {
-            exponent_n: c.u8()?,
-            retransmit: c.duration()?,
-            propose_attempts: c.u8()?,
-            query_interval: c.duration()?,
-        };
-        let key = SwarmKey::new(c.u16()?, c.array()?);
-        let boot = c.instant()?;
-        let len_at = c.at;
-        let record_len = c.u8()? as usize;
-        if record_len > RECORD_MAX {
-            return Err(TapeError::TooLong { at: len_at });
+        let mut at = magic.len();
+        let (h, after_header) = take::<HeaderRecord>(rest, at)?;
+        at += rest.len() - after_header.len();
+        let goals_len = GOAL_LEN * h.goals as usize;
+        let (goals, events) = after_header
+            .split_at_checked(goals_len)
+            .ok_or(TapeError::Truncated { at })?;
+        for (k, c) in goals.chunks_exact(GOAL_LEN).enumerate() {
+            let _: Point = take(c, at + k * GOAL_LEN)?.0;
         }
-        let record = DurableRecord::decode(c.take(record_len)?).map_err(|_| TapeError::BadRecord)?;
-        let sealer_len = c.u8()? as usize;
-        let sealer = SealerRecord::decode(c.take(sealer_len)?).map_err(|_| TapeError::BadRecord)?;
-        let count = c.u16()? as usize;
-        let goals = c.take(count * 8)?;
         Ok(Tape {
             header: Header {
-                robot,
-                schedule,
-                params,
-                platform,
-                swap,
-                key,
-                boot,
-                record,
-                sealer,
+                robot: h.robot,
+                schedule: h.schedule,
+                params: h.params,
+                platform: h.platform,
+                swap: h.swap,
+                boot: h.boot,
+                key: h.key,
+                records: h.records,
                 goals,
             },
-            events: c,
+            events,
+            events_at: at + goals_len,
         })
     }
 
-    /// The events, in recorded order. Iteration stops after the first error.
+    /// The entries, in recorded order. Iteration stops after the first error.
     pub fn events(&self) -> Events<'a> {
         Events {
-            cursor: self.events,
+            rest: self.events,
+            at: self.events_at,
             failed: false,
         }
     }
 }
 
-/// Iterator over the events of a [`Tape`].
+/// Iterator over the entries of a [`Tape`].
 #[derive(Clone, Debug)]
 pub struct Events<'a> {
-    cursor: Cursor<'a>,
+    rest: &'a [u8],
+    at: usize,
     failed: bool,
 }
 
-impl<'a> Iterator for Events<'a> {
-    type Item = Result<TapeEvent<'a>, TapeError>;
+impl Iterator for Events<'_> {
+    type Item = Result<Entry, TapeError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        if self.failed || self.cursor.is_empty() {
+        if self.failed || self.rest.is_empty() {
             return None;
         }
-        let item = Self::decode(&mut self.cursor);
-        self.failed = item.is_err();
-        Some(item)
-    }
-}
-
-impl<'a> Events<'a> {
-    fn decode(c: &mut Cursor<'a>) -> Result<TapeEvent<'a>, TapeError> {
-        let tag_at = c.at;
-        match c.u8()? {
-            0 => Ok(TapeEvent::End {
-                outputs: c.u32()?,
-                digest: c.u64()?,
-            }),
-            1 => Ok(TapeEvent::BeginTick {
-                now: c.instant()?,
-                pose: c.pose()?,
-                leader: LeaderState {
-                    x_m: c.f32()?,
-                    y_m: c.f32()?,
-                    theta_rad: c.f32()?,
-                    v_mps: c.f32()?,
-                    omega_radps: c.f32()?,
-                },
-            }),
-            2 => {
-                let now = c.instant()?;
-                let from = RobotId(c.u16()?);
-                let len_at = c.at;
-                let len = c.u8()? as usize;
-                if len > MAX_FRAME {
-                    return Err(TapeError::TooLong { at: len_at });
-                }
-                Ok(TapeEvent::Frame {
-                    now,
-                    from,
-                    bytes: c.take(len)?,
-                })
+        match take::<Entry>(self.rest, self.at) {
+            Ok((entry, rest)) => {
+                self.at += self.rest.len() - rest.len();
+                self.rest = rest;
+                Some(Ok(entry))
             }
-            3 => Ok(TapeEvent::Drain { now: c.instant()? }),
-            4 => {
-                let now = c.instant()?;
-                let pose = c.pose()?;
-                let n = c.u8()? as usize;
-                Ok(TapeEvent::Control {
-                    now,
-                    pose,
-                    neighbours: NeighbourBytes(c.take(n * 8)?),
-                })
+            Err(e) => {
+                self.failed = true;
+                Some(Err(e))
             }
-            tag => Err(TapeError::BadTag { at: tag_at, tag }),
         }
     }
 }
@@ -511,12 +393,6 @@ impl<'a> Events<'a> {
 /// Writes tapes; used by the host to record one.
 pub mod write {
     use super::*;
-
-    fn f32s(out: &mut impl Emit, values: &[f32]) {
-        for v in values {
-            out.emit(&v.to_bits().to_le_bytes());
-        }
-    }
 
     /// The header. `goals` are the displacements d_m; `records` what the robot boots from.
     #[allow(clippy::too_many_arguments)]
@@ -534,399 +410,102 @@ pub mod write {
     ) -> Result<(), TapeError> {
         out.emit(&TAPE_MAGIC);
         out.emit(&[TAPE_VERSION]);
-        out.emit(&robot.0.to_le_bytes());
-        out.emit(&[schedule.enabled as u8]);
-        out.emit(&schedule.period.micros.to_le_bytes());
-        out.emit(&schedule.roster.to_le_bytes());
-        out.emit(&schedule.seed.to_le_bytes());
-        f32s(out, &[params.k1, params.k2, params.k3]);
-        out.emit(&params.refresh_period.micros.to_le_bytes());
-        f32s(
-            out,
-            &[
-                params.collision_radius_m,
-                params.avoidance_radius_m,
-                params.min_speed_mps,
-                params.apf_inner_margin_m,
-            ],
-        );
-        f32s(
-            out,
-            &[
-                platform.wheel_radius_m,
-                platform.wheel_base_m,
-                platform.wheel_speed_max_radps,
-            ],
-        );
-        out.emit(&[platform.saturate as u8, swap.exponent_n]);
-        out.emit(&swap.retransmit.micros.to_le_bytes());
-        out.emit(&[swap.propose_attempts]);
-        out.emit(&swap.query_interval.micros.to_le_bytes());
-        out.emit(&key.swarm_id().to_le_bytes());
-        out.emit(key.key());
-        out.emit(&boot.micros.to_le_bytes());
-        let mut buf = [0u8; RECORD_MAX];
-        let n = records.swap.encode(&mut buf).map_err(|_| TapeError::BadRecord)?;
-        out.emit(&[n as u8]);
-        out.emit(buf.get(..n).ok_or(TapeError::BadRecord)?);
-        let mut buf = [0u8; SEALER_RECORD_LEN];
-        let n = records.sealer.encode(&mut buf).map_err(|_| TapeError::BadRecord)?;
-        out.emit(&[n as u8]);
-        out.emit(buf.get(..n).ok_or(TapeError::BadRecord)?);
-        let count = u16::try_from(goals.len()).map_err(|_| TapeError::TooLong { at: 0 })?;
-        out.emit(&count.to_le_bytes());
+        let record = HeaderRecord {
+            robot,
+            schedule: *schedule,
+            params: *params,
+            platform: *platform,
+            swap: *swap,
+            key: *key,
+            boot,
+            records: *records,
+            goals: u16::try_from(goals.len()).map_err(|_| TapeError::TooLong)?,
+        };
+        put(out, &record, &mut [0u8; HEADER_MAX])?;
         for g in goals {
-            f32s(out, &[g.x_m, g.y_m]);
+            put(out, g, &mut [0u8; GOAL_LEN])?;
         }
         Ok(())
     }
 
-    /// A `begin_tick` call.
-    pub fn begin_tick(out: &mut impl Emit, now: Instant, pose: &Pose, leader: &LeaderState) {
-        out.emit(&[1]);
-        out.emit(&now.micros.to_le_bytes());
-        f32s(
-            out,
-            &[
-                pose.x_m,
-                pose.y_m,
-                pose.theta_rad,
-                leader.x_m,
-                leader.y_m,
-                leader.theta_rad,
-                leader.v_mps,
-                leader.omega_radps,
-            ],
-        );
+    /// One recorded call.
+    pub fn event(out: &mut impl Emit, event: &TapeEvent) -> Result<(), TapeError> {
+        // `Entry` borrows nothing, so the event is cloned into it; the host
+        // records, so this costs nothing on the robot.
+        put(out, &Entry::Call(event.clone()), &mut [0u8; ENTRY_MAX])
     }
 
-    /// A received frame.
-    pub fn frame(out: &mut impl Emit, now: Instant, from: RobotId, bytes: &[u8]) -> Result<(), TapeError> {
-        if bytes.len() > MAX_FRAME {
-            return Err(TapeError::TooLong { at: 0 });
-        }
-        out.emit(&[2]);
-        out.emit(&now.micros.to_le_bytes());
-        out.emit(&from.0.to_le_bytes());
-        out.emit(&[bytes.len() as u8]);
-        out.emit(bytes);
-        Ok(())
-    }
-
-    /// A drain of the protocol's outputs.
-    pub fn drain(out: &mut impl Emit, now: Instant) {
-        out.emit(&[3]);
-        out.emit(&now.micros.to_le_bytes());
-    }
-
-    /// A control step.
-    pub fn control(out: &mut impl Emit, now: Instant, pose: &Pose, neighbours: &[Point]) -> Result<(), TapeError> {
-        let n = u8::try_from(neighbours.len()).map_err(|_| TapeError::TooLong { at: 0 })?;
-        out.emit(&[4]);
-        out.emit(&now.micros.to_le_bytes());
-        f32s(out, &[pose.x_m, pose.y_m, pose.theta_rad]);
-        out.emit(&[n]);
-        for p in neighbours {
-            f32s(out, &[p.x_m, p.y_m]);
-        }
-        Ok(())
-    }
-
-    /// The End event with the expected outputs.
-    pub fn end(out: &mut impl Emit, outputs: u32, digest: u64) {
-        out.emit(&[0]);
-        out.emit(&outputs.to_le_bytes());
-        out.emit(&digest.to_le_bytes());
+    /// The End record with the expected outputs.
+    pub fn end(out: &mut impl Emit, outputs: u32, digest: u64) -> Result<(), TapeError> {
+        put(out, &Entry::End(End { outputs, digest }), &mut [0u8; ENTRY_MAX])
     }
 }
 
-/// One output of the agent, as produced during a replay.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum OutRecord<'a> {
+/// One output of the agent, as produced during a replay. The variants are
+/// append-only (postcard encodes the variant index).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
+pub enum OutRecord {
     /// A control step's result: eq. (41)'s wheel speeds, the fault, the
     /// freeze flag of Assumption 2.
     Control {
-        /// `Fault` as a code: 0 none, 1 pose, 2 neighbour, 3 reference, 4 output.
-        fault: u8,
+        /// Why the wheels were stopped, if they were.
+        fault: Option<Fault>,
         /// Assumption 2.
         frozen: bool,
-        /// ω_R, rad/s.
-        right_radps: f32,
-        /// ω_L, rad/s.
-        left_radps: f32,
+        /// ω_R, ω_L.
+        wheels: Wheels,
     },
     /// What `handle_frame` returned: `true` when the frame was accepted.
     FrameResult {
         /// Accepted.
         accepted: bool,
     },
-    /// A record to persist, as `Persist::encode` writes it.
-    Persist {
-        /// 0 swap, 1 sealer.
-        kind: u8,
-        /// Its token.
-        token: u32,
-        /// The encoded record.
-        bytes: &'a [u8],
-    },
-    /// A frame sent.
+    /// A record handed to `DrainIo::persist`.
+    Persist(Persist),
+    /// A frame handed to `DrainIo::transmit`.
     Transmit {
         /// Receiver.
         to: RobotId,
-        /// The frame.
-        bytes: &'a [u8],
+        /// The sealed frame.
+        frame: Vec<u8, MAX_FRAME>,
     },
-    /// `Event::Committed`.
-    Committed {
-        /// The exchange.
-        txn: TxnId,
-        /// The other robot.
-        peer: RobotId,
-        /// Goal owned before.
-        old_goal: GoalId,
-        /// Goal owned now.
-        new_goal: GoalId,
-        /// 0 decider, 1 participant.
-        role: u8,
-    },
-    /// `Event::Aborted`.
-    Aborted {
-        /// The exchange.
-        txn: TxnId,
-        /// The other robot.
-        peer: RobotId,
-        /// `AbortReason` as a code, 1-based in declaration order.
-        reason: u8,
-    },
+    /// An event handed to `DrainIo::event`.
+    Event(Event),
 }
 
-fn fault_code(f: Option<Fault>) -> u8 {
-    match f {
-        None => 0,
-        Some(Fault::NonFinitePose) => 1,
-        Some(Fault::NonFiniteNeighbour) => 2,
-        Some(Fault::NonFiniteReference) => 3,
-        Some(Fault::NonFiniteOutput) => 4,
-    }
-}
-
-fn kind_code(p: &Persist) -> u8 {
-    match p {
-        Persist::Swap(_) => 0,
-        Persist::Sealer(_) => 1,
-    }
-}
-
-fn reason_code(r: AbortReason) -> u8 {
-    match r {
-        AbortReason::NoGain => 1,
-        AbortReason::PeerBusy => 2,
-        AbortReason::NoAnswer => 3,
-        AbortReason::Crossed => 4,
-        AbortReason::NoLongerHelps => 5,
-        AbortReason::UnknownGoal => 6,
-        AbortReason::DeciderAborted => 7,
-    }
-}
-
-/// A fixed buffer that an [`OutRecord`] is encoded into.
-struct Buf {
-    bytes: [u8; OUT_RECORD_MAX],
-    len: usize,
-}
-
-impl Buf {
-    /// Appends `b`, or as much of it as fits (callers stay within
-    /// [`OUT_RECORD_MAX`]). Byte by byte, so there is no length check that
-    /// could panic.
-    fn put(&mut self, b: &[u8]) {
-        for (slot, byte) in self.bytes.iter_mut().skip(self.len).zip(b) {
-            *slot = *byte;
-            self.len += 1;
-        }
-    }
-
-    fn txn(&mut self, t: TxnId) {
-        self.put(&t.proposer.0.to_le_bytes());
-        self.put(&t.seq.to_le_bytes());
-    }
-
-    fn as_slice(&self) -> &[u8] {
-        self.bytes.get(..self.len).unwrap_or(&[])
-    }
-}
-
-impl OutRecord<'_> {
+impl OutRecord {
     /// The record for a control step's output.
-    pub fn from_output(out: &Output) -> OutRecord<'static> {
+    pub fn from_output(out: &Output) -> OutRecord {
         OutRecord::Control {
-            fault: fault_code(out.fault),
+            fault: out.fault,
             frozen: out.frozen,
-            right_radps: out.wheels.right_radps,
-            left_radps: out.wheels.left_radps,
+            wheels: out.wheels,
         }
     }
 
-    /// The record for a protocol event.
-    pub fn from_event(ev: &Event) -> OutRecord<'static> {
-        match *ev {
-            Event::Committed {
-                txn,
-                peer,
-                old_goal,
-                new_goal,
-                role,
-            } => OutRecord::Committed {
-                txn,
-                peer,
-                old_goal,
-                new_goal,
-                role: match role {
-                    Role::Decider => 0,
-                    Role::Participant => 1,
-                },
-            },
-            Event::Aborted { txn, peer, reason } => OutRecord::Aborted {
-                txn,
-                peer,
-                reason: reason_code(reason),
-            },
+    /// The record for a transmitted frame, cut to a radio frame if longer.
+    pub fn transmit(to: RobotId, frame: &[u8]) -> OutRecord {
+        let frame = frame.get(..MAX_FRAME).unwrap_or(frame);
+        OutRecord::Transmit {
+            to,
+            frame: Vec::from_slice(frame).unwrap_or_default(),
         }
     }
 
-    /// Hands the canonical encoding (at most [`OUT_RECORD_MAX`] bytes) to `out`.
-    /// Byte slices longer than their field allows are cut to fit.
-    pub fn encode(&self, out: &mut impl Emit) {
-        let mut b = Buf {
-            bytes: [0; OUT_RECORD_MAX],
-            len: 0,
-        };
-        match *self {
-            OutRecord::Control {
-                fault,
-                frozen,
-                right_radps,
-                left_radps,
-            } => {
-                b.put(&[1, fault, frozen as u8]);
-                b.put(&right_radps.to_bits().to_le_bytes());
-                b.put(&left_radps.to_bits().to_le_bytes());
-            }
-            OutRecord::FrameResult { accepted } => b.put(&[2, accepted as u8]),
-            OutRecord::Persist { kind, token, bytes } => {
-                let bytes = bytes.get(..PERSIST_MAX).unwrap_or(bytes);
-                b.put(&[3, kind]);
-                b.put(&token.to_le_bytes());
-                b.put(&[bytes.len() as u8]);
-                b.put(bytes);
-            }
-            OutRecord::Transmit { to, bytes } => {
-                let bytes = bytes.get(..MAX_FRAME).unwrap_or(bytes);
-                b.put(&[4]);
-                b.put(&to.0.to_le_bytes());
-                b.put(&[bytes.len() as u8]);
-                b.put(bytes);
-            }
-            OutRecord::Committed {
-                txn,
-                peer,
-                old_goal,
-                new_goal,
-                role,
-            } => {
-                b.put(&[5]);
-                b.txn(txn);
-                b.put(&peer.0.to_le_bytes());
-                b.put(&old_goal.0.to_le_bytes());
-                b.put(&new_goal.0.to_le_bytes());
-                b.put(&[role]);
-            }
-            OutRecord::Aborted { txn, peer, reason } => {
-                b.put(&[6]);
-                b.txn(txn);
-                b.put(&peer.0.to_le_bytes());
-                b.put(&[reason]);
-            }
-        }
-        out.emit(b.as_slice());
+    /// The encoding (at most [`OUT_RECORD_MAX`] bytes) in `buf`.
+    pub fn encode<'b>(&self, buf: &'b mut [u8; OUT_RECORD_MAX]) -> Result<&'b [u8], TapeError> {
+        postcard::to_slice(self, buf)
+            .map(|b| &*b)
+            .map_err(|_| TapeError::Encode)
     }
-}
 
-impl<'a> OutRecord<'a> {
-    /// Decodes one record from the front of `bytes`; returns it and the rest.
-    pub fn decode(bytes: &'a [u8]) -> Result<(Self, &'a [u8]), TapeError> {
-        let mut c = Cursor { bytes, at: 0 };
-        let tag_at = c.at;
-        let rec = match c.u8()? {
-            1 => OutRecord::Control {
-                fault: c.u8()?,
-                frozen: c.u8()? != 0,
-                right_radps: c.f32()?,
-                left_radps: c.f32()?,
-            },
-            2 => OutRecord::FrameResult { accepted: c.u8()? != 0 },
-            3 => {
-                let kind = c.u8()?;
-                let token = c.u32()?;
-                let n = c.u8()? as usize;
-                OutRecord::Persist {
-                    kind,
-                    token,
-                    bytes: c.take(n)?,
-                }
-            }
-            4 => {
-                let to = RobotId(c.u16()?);
-                let n = c.u8()? as usize;
-                OutRecord::Transmit { to, bytes: c.take(n)? }
-            }
-            5 => OutRecord::Committed {
-                txn: TxnId {
-                    proposer: RobotId(c.u16()?),
-                    seq: c.u32()?,
-                },
-                peer: RobotId(c.u16()?),
-                old_goal: GoalId(c.u16()?),
-                new_goal: GoalId(c.u16()?),
-                role: c.u8()?,
-            },
-            6 => OutRecord::Aborted {
-                txn: TxnId {
-                    proposer: RobotId(c.u16()?),
-                    seq: c.u32()?,
-                },
-                peer: RobotId(c.u16()?),
-                reason: c.u8()?,
-            },
-            tag => return Err(TapeError::BadTag { at: tag_at, tag }),
-        };
-        Ok((rec, bytes.get(c.at..).unwrap_or(&[])))
-    }
-}
-
-/// FNV-1a, 64 bit: a tiny digest of the output stream, identical on every
-/// platform. Not cryptographic; it only has to notice an accidental difference.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Digest(pub u64);
-
-impl Digest {
-    /// The FNV-1a offset basis.
-    pub const fn new() -> Self {
-        Digest(0xcbf2_9ce4_8422_2325)
-    }
-}
-
-impl Default for Digest {
-    fn default() -> Self {
-        Digest::new()
-    }
-}
-
-impl Emit for Digest {
-    fn emit(&mut self, bytes: &[u8]) {
-        for b in bytes {
-            self.0 ^= *b as u64;
-            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+    /// Decodes one record that fills `bytes` exactly.
+    pub fn decode(bytes: &[u8]) -> Result<Self, TapeError> {
+        match take::<OutRecord>(bytes, 0)? {
+            (rec, []) => Ok(rec),
+            (_, rest) => Err(TapeError::Malformed {
+                at: bytes.len() - rest.len(),
+            }),
         }
     }
 }
@@ -971,9 +550,49 @@ impl Summary {
     }
 }
 
+/// One entry, reduced to what the replay loop needs once the sensors are
+/// loaded: the neighbour list stays in [`next_step`]'s frame, off the stack
+/// the control step runs on (the MCU's stack budget).
+enum Step {
+    BeginTick {
+        now: Instant,
+        pose: Pose,
+        leader: LeaderState,
+    },
+    Frame {
+        now: Instant,
+        from: RobotId,
+        bytes: Vec<u8, MAX_FRAME>,
+    },
+    Drain {
+        now: Instant,
+    },
+    /// The sensors hold the recorded pose and neighbours.
+    Control {
+        now: Instant,
+    },
+    End(End),
+}
+
+/// Decodes the next entry; a Control event's pose and neighbours go straight
+/// into `sensors`.
+#[inline(never)]
+fn next_step(events: &mut Events<'_>, sensors: &mut Sensors) -> Option<Result<Step, TapeError>> {
+    Some(events.next()?.map(|entry| match entry {
+        Entry::End(end) => Step::End(end),
+        Entry::Call(TapeEvent::BeginTick { now, pose, leader }) => Step::BeginTick { now, pose, leader },
+        Entry::Call(TapeEvent::Frame { now, from, bytes }) => Step::Frame { now, from, bytes },
+        Entry::Call(TapeEvent::Drain { now }) => Step::Drain { now },
+        Entry::Call(TapeEvent::Control { now, pose, neighbours }) => {
+            fill_sensors(pose, &neighbours, sensors);
+            Step::Control { now }
+        }
+    }))
+}
+
 /// Feeds every event of `tape` to `robot`, in order, and hands each output to
 /// `harness`. `sensors` is scratch space (it is large, so the caller decides
-/// where it lives). The End event is required.
+/// where it lives). The End record is required.
 pub fn replay<const GOALS: usize>(
     tape: &Tape<'_>,
     robot: &mut Robot<GOALS>,
@@ -983,126 +602,127 @@ pub fn replay<const GOALS: usize>(
     let mut out = Outputs {
         digest: Digest::new(),
         count: 0,
+        error: None,
     };
     let (mut events, mut control_steps) = (0u32, 0u32);
-    for event in tape.events() {
-        match event? {
-            TapeEvent::End { outputs, digest } => {
+    let mut entries = tape.events();
+    while let Some(step) = next_step(&mut entries, sensors) {
+        match step? {
+            Step::End(end) => {
                 return Ok(Summary {
                     events,
                     control_steps,
                     outputs: out.count,
                     digest: out.digest.0,
-                    expected_outputs: outputs,
-                    expected_digest: digest,
+                    expected_outputs: end.outputs,
+                    expected_digest: end.digest,
                 });
             }
-            TapeEvent::BeginTick { now, pose, leader } => robot.begin_tick(now, &pose, &leader),
-            TapeEvent::Frame { now, from, bytes } => {
-                let accepted = robot.handle_frame(now, from, bytes).is_ok();
+            Step::BeginTick { now, pose, leader } => robot.begin_tick(now, &pose, &leader),
+            Step::Frame { now, from, bytes } => {
+                let accepted = robot.handle_frame(now, from, &bytes).is_ok();
                 out.record(harness, &OutRecord::FrameResult { accepted });
             }
-            TapeEvent::Drain { now } => drain(robot, now, harness, &mut out)?,
-            TapeEvent::Control { now, pose, neighbours } => {
-                neighbours.fill(pose, sensors);
+            Step::Drain { now } => {
+                let drained = robot.drain(
+                    now,
+                    &mut ReplayIo {
+                        sink: &mut *harness,
+                        out: &mut out,
+                    },
+                );
+                if drained.bound_hit {
+                    return Err(TapeError::DrainUnbounded);
+                }
+            }
+            Step::Control { now } => {
                 let o = harness.control(robot, now, sensors);
                 out.record(harness, &OutRecord::from_output(&o));
                 control_steps = control_steps.saturating_add(1);
             }
+        }
+        if let Some(e) = out.error {
+            return Err(e);
         }
         events = events.saturating_add(1);
     }
     Err(TapeError::NoEnd)
 }
 
-/// The output side of a replay: the digest and the count.
+/// The output side of a replay: the digest, the count, the first encoding error.
 struct Outputs {
     digest: Digest,
     count: u32,
+    error: Option<TapeError>,
 }
 
 impl Outputs {
-    fn record(&mut self, sink: &mut impl Sink, rec: &OutRecord<'_>) {
-        let digest = &mut self.digest;
-        rec.encode(&mut |bytes: &[u8]| {
-            digest.emit(bytes);
-            sink.output(bytes);
-        });
-        self.count = self.count.saturating_add(1);
+    fn record(&mut self, sink: &mut impl Sink, rec: &OutRecord) {
+        let mut buf = [0u8; OUT_RECORD_MAX];
+        match rec.encode(&mut buf) {
+            Ok(bytes) => {
+                self.digest.emit(bytes);
+                sink.output(bytes);
+                self.count = self.count.saturating_add(1);
+            }
+            Err(e) => self.error = self.error.or(Some(e)),
+        }
     }
 }
 
-/// The drain the host-sim world performs: persist every record at once, then
-/// send every frame, then release every event (`World::drain`).
-fn drain<const GOALS: usize>(
-    robot: &mut Robot<GOALS>,
-    now: Instant,
-    sink: &mut impl Sink,
-    out: &mut Outputs,
-) -> Result<(), TapeError> {
-    let mut n = 0;
-    while let Some((token, record)) = robot.poll_persist() {
-        let mut buf = [0u8; PERSIST_MAX];
-        let len = record.encode(&mut buf).map_err(|_| TapeError::BadRecord)?;
-        out.record(
-            sink,
-            &OutRecord::Persist {
-                kind: kind_code(&record),
-                token: token.token,
-                bytes: buf.get(..len).unwrap_or(&[]),
-            },
-        );
-        robot.handle_persisted(token);
-        n += 1;
-        if n > DRAIN_LIMIT {
-            return Err(TapeError::DrainUnbounded);
-        }
+/// A replay's [`DrainIo`]: every persist is durable at once (the tape records
+/// a run without crashes), and every output becomes an [`OutRecord`].
+struct ReplayIo<'s, S: Sink> {
+    sink: &'s mut S,
+    out: &'s mut Outputs,
+}
+
+impl<S: Sink> DrainIo for ReplayIo<'_, S> {
+    fn persist(&mut self, record: &Persist) -> PersistOutcome {
+        self.out.record(self.sink, &OutRecord::Persist(*record));
+        PersistOutcome::Durable
     }
-    let mut buf = [0u8; MAX_FRAME];
-    n = 0;
-    while let Some((to, len)) = robot.poll_transmit(now, &mut buf) {
-        out.record(
-            sink,
-            &OutRecord::Transmit {
-                to,
-                bytes: buf.get(..len).unwrap_or(&buf),
-            },
-        );
-        n += 1;
-        if n > DRAIN_LIMIT {
-            return Err(TapeError::DrainUnbounded);
-        }
+
+    fn transmit(&mut self, to: RobotId, frame: &[u8]) {
+        self.out.record(self.sink, &OutRecord::transmit(to, frame));
     }
-    n = 0;
-    while let Some(ev) = robot.poll_event() {
-        out.record(sink, &OutRecord::from_event(&ev));
-        n += 1;
-        if n > DRAIN_LIMIT {
-            return Err(TapeError::DrainUnbounded);
-        }
+
+    fn event(&mut self, event: Event) {
+        self.out.record(self.sink, &OutRecord::Event(event));
     }
-    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::agent::RecordKind;
+    use protocol::auth::SealerRecord;
+    use protocol::record::{Committed, DurableRecord, Prepared};
+    use protocol::swap::{AbortReason, Role};
+    use protocol::wire::TxnId;
+    use protocol::{Duration, GoalId};
     use std::vec::Vec as StdVec;
 
-    fn tiny_tape() -> StdVec<u8> {
-        let mut t = StdVec::new();
-        let mut out = |b: &[u8]| t.extend_from_slice(b);
-        let goals = [Point { x_m: 1.0, y_m: 0.0 }, Point { x_m: -1.0, y_m: 0.0 }];
-        let schedule = Schedule {
+    fn hex(b: &[u8]) -> std::string::String {
+        b.iter().map(|x| std::format!("{x:02x}")).collect()
+    }
+
+    fn schedule() -> Schedule {
+        Schedule {
             enabled: true,
             period: Duration::from_millis(100),
             roster: 2,
             seed: 7,
-        };
+        }
+    }
+
+    fn header_bytes() -> StdVec<u8> {
+        let mut t = StdVec::new();
+        let goals = [Point { x_m: 1.0, y_m: 0.0 }, Point { x_m: -1.0, y_m: 0.0 }];
         write::header(
-            &mut out,
+            &mut |b: &[u8]| t.extend_from_slice(b),
             RobotId(0),
-            &schedule,
+            &schedule(),
             &ControlParams::paper(),
             &Platform::paper(false),
             &SwapConfig::DEFAULT,
@@ -1112,6 +732,12 @@ mod tests {
             &goals,
         )
         .unwrap();
+        t
+    }
+
+    fn tiny_tape() -> StdVec<u8> {
+        let mut t = header_bytes();
+        let mut out = |b: &[u8]| t.extend_from_slice(b);
         for k in 0..20u64 {
             let now = Instant::from_millis(10 * k);
             let pose = Pose {
@@ -1119,18 +745,21 @@ mod tests {
                 y_m: 0.5,
                 theta_rad: 0.1,
             };
-            write::begin_tick(&mut out, now, &pose, &LeaderState::default());
-            write::drain(&mut out, now);
-            write::control(&mut out, now, &pose, &[Point { x_m: 0.5, y_m: 0.5 }]).unwrap();
+            let leader = LeaderState::default();
+            write::event(&mut out, &TapeEvent::BeginTick { now, pose, leader }).unwrap();
+            write::event(&mut out, &TapeEvent::Drain { now }).unwrap();
+            let ev = TapeEvent::control(now, pose, [Point { x_m: 0.5, y_m: 0.5 }]).unwrap();
+            write::event(&mut out, &ev).unwrap();
         }
         t
     }
 
-    struct Collect(StdVec<u8>);
+    #[derive(Default)]
+    struct Collect(StdVec<StdVec<u8>>);
 
     impl Sink for Collect {
         fn output(&mut self, record: &[u8]) {
-            self.0.extend_from_slice(record);
+            self.0.push(record.to_vec());
         }
     }
 
@@ -1140,32 +769,41 @@ mod tests {
     fn test_replay_round_trips_and_outputs_decode() {
         let mut bytes = tiny_tape();
         let tape = Tape::parse(&bytes).unwrap();
+        assert_eq!(tape.header.goal_count(), 2);
+        assert_eq!(tape.header.goal(1), Some(Point { x_m: -1.0, y_m: 0.0 }));
+        assert_eq!(tape.header.goal(2), None);
         let mut robot: Robot<4> = tape.header.boot().unwrap();
         let mut sensors = Sensors::new(Pose::default());
         // No End yet.
         assert_eq!(
-            replay(&tape, &mut robot, &mut sensors, &mut Collect(StdVec::new())),
+            replay(&tape, &mut robot, &mut sensors, &mut Collect::default()),
             Err(TapeError::NoEnd)
         );
-        let mut first = Collect(StdVec::new());
+        let mut first = Collect::default();
         let mut robot: Robot<4> = tape.header.boot().unwrap();
         let _ = replay(&tape, &mut robot, &mut sensors, &mut first);
         let mut digest = Digest::new();
-        digest.emit(&first.0);
-        let mut count = 0;
-        let mut rest = first.0.as_slice();
-        while !rest.is_empty() {
-            let (rec, r) = OutRecord::decode(rest).unwrap();
-            let mut again = StdVec::new();
-            rec.encode(&mut |b: &[u8]| again.extend_from_slice(b));
-            assert_eq!(&again[..], &rest[..rest.len() - r.len()]);
-            rest = r;
-            count += 1;
+        let mut kinds = [0usize; 5];
+        for r in &first.0 {
+            digest.emit(r);
+            let rec = OutRecord::decode(r).unwrap();
+            let mut buf = [0u8; OUT_RECORD_MAX];
+            assert_eq!(rec.encode(&mut buf).unwrap(), &r[..]);
+            kinds[r[0] as usize] += 1;
         }
-        write::end(&mut |b: &[u8]| bytes.extend_from_slice(b), count, digest.0);
+        // Control steps, and the persists of the proposal and the sealer's
+        // reservation, and its Propose copies.
+        assert_eq!(kinds[0], 20);
+        assert!(kinds[2] >= 2 && kinds[3] >= 1, "{kinds:?}");
+        write::end(
+            &mut |b: &[u8]| bytes.extend_from_slice(b),
+            first.0.len() as u32,
+            digest.0,
+        )
+        .unwrap();
         let tape = Tape::parse(&bytes).unwrap();
         let mut robot: Robot<4> = tape.header.boot().unwrap();
-        let s = replay(&tape, &mut robot, &mut sensors, &mut Collect(StdVec::new())).unwrap();
+        let s = replay(&tape, &mut robot, &mut sensors, &mut Collect::default()).unwrap();
         assert!(s.matches(), "{s:?}");
         assert_eq!((s.control_steps, s.events), (20, 60));
     }
@@ -1177,7 +815,7 @@ mod tests {
             if let Ok(tape) = Tape::parse(&bytes[..cut]) {
                 let mut robot: Robot<4> = tape.header.boot().unwrap();
                 let mut sensors = Sensors::new(Pose::default());
-                assert!(replay(&tape, &mut robot, &mut sensors, &mut Collect(StdVec::new())).is_err());
+                assert!(replay(&tape, &mut robot, &mut sensors, &mut Collect::default()).is_err());
             }
         }
         let mut rng = 0x1234_5678u32;
@@ -1194,9 +832,306 @@ mod tests {
                 && let Ok(mut robot) = tape.header.boot::<4>()
             {
                 let mut sensors = Sensors::new(Pose::default());
-                let _ = replay(&tape, &mut robot, &mut sensors, &mut Collect(StdVec::new()));
+                let _ = replay(&tape, &mut robot, &mut sensors, &mut Collect::default());
             }
         }
-        assert_eq!(Tape::parse(b"KWTP\x01").unwrap_err(), TapeError::NotATape);
+        assert_eq!(Tape::parse(b"KWTP\x02").unwrap_err(), TapeError::NotATape);
+        assert_eq!(Tape::parse(b"KWT").unwrap_err(), TapeError::NotATape);
+        assert_eq!(Tape::parse(b"KWTP\x03").unwrap_err(), TapeError::Truncated { at: 5 });
+        // An unknown entry variant.
+        let mut b = header_bytes();
+        let at = b.len();
+        b.push(7);
+        let tape = Tape::parse(&b).unwrap();
+        assert_eq!(tape.events().next(), Some(Err(TapeError::Malformed { at })));
+    }
+
+    #[test]
+    fn test_golden_header() {
+        let b = header_bytes();
+        assert_eq!(&b[..5], b"KWTP\x03");
+        assert_eq!(hex(&b[5..]), GOLDEN_HEADER, "{}", hex(&b[5..]));
+    }
+
+    /// robot 00; schedule: enabled 01, period a08d06 (100 000 µs), roster 02,
+    /// seed 07; control k1 k2 k3 (f32 LE), t_u 80843d, r R v_t margin;
+    /// platform radius base ω_max, saturate 00; swap n 02, retransmit
+    /// d08603, attempts 04, query c09a0c; key: swarm 03, 32 × 09; boot 00;
+    /// records: swap goal 01, next_seq 00, prepared/committed/applied None,
+    /// sealer reserved 00000000 (fixed width); goals 02; then the two Points
+    /// (1, 0) and (-1, 0).
+    const GOLDEN_HEADER: &str = concat!(
+        "0001a08d060207",
+        "0000003f0000003f0000803f",
+        "c0843d",
+        "9a99993e9a99993f0ad7233c0ad7233c",
+        "39b4483c508d173e6666424200",
+        "02d0860304c09a0c",
+        "03",
+        "0909090909090909090909090909090909090909090909090909090909090909",
+        "00",
+        "0100000000",
+        "00000000",
+        "02",
+        "0000803f00000000",
+        "000080bf00000000",
+    );
+
+    /// Every entry kind, encoded.
+    fn entries() -> [(Entry, &'static str); 5] {
+        let now = Instant::from_micros(300);
+        let pose = Pose {
+            x_m: 1.0,
+            y_m: -2.0,
+            theta_rad: 0.5,
+        };
+        let leader = LeaderState {
+            x_m: 0.25,
+            y_m: 0.0,
+            theta_rad: 0.0,
+            v_mps: 0.1,
+            omega_radps: -0.5,
+        };
+        [
+            (
+                Entry::Call(TapeEvent::BeginTick { now, pose, leader }),
+                "0000ac020000803f000000c00000003f0000803e0000000000000000cdcccc3d000000bf",
+            ),
+            (
+                Entry::Call(TapeEvent::frame(now, RobotId(300), &[0xA1, 2, 3]).unwrap()),
+                "0001ac02ac0203a10203",
+            ),
+            (Entry::Call(TapeEvent::Drain { now }), "0002ac02"),
+            (
+                Entry::Call(TapeEvent::control(now, pose, [Point { x_m: 2.0, y_m: 1.0 }]).unwrap()),
+                "0003ac020000803f000000c00000003f01000000400000803f",
+            ),
+            (
+                Entry::End(End {
+                    outputs: 5,
+                    digest: 0x0102_0304_0506_0708,
+                }),
+                "0105888e98a8c0e0808101",
+            ),
+        ]
+    }
+
+    #[test]
+    fn test_golden_entries_and_round_trip() {
+        for (entry, golden) in entries() {
+            let mut buf = [0u8; ENTRY_MAX];
+            let b = postcard::to_slice(&entry, &mut buf).unwrap();
+            assert_eq!(hex(b), golden, "{entry:?}: {}", hex(b));
+            let (back, rest) = take::<Entry>(b, 0).unwrap();
+            assert!(rest.is_empty());
+            assert_eq!(back, entry);
+        }
+    }
+
+    fn txn() -> TxnId {
+        TxnId {
+            proposer: RobotId(1),
+            seq: 200,
+        }
+    }
+
+    /// Every out-record kind, encoded.
+    fn out_records() -> [(OutRecord, &'static str); 8] {
+        let record = DurableRecord {
+            prepared: Some(Prepared {
+                txn: txn(),
+                decider: RobotId(1),
+                take: GoalId(4),
+                nonce: 9,
+            }),
+            ..DurableRecord::new(GoalId(3))
+        };
+        [
+            (
+                OutRecord::Control {
+                    fault: None,
+                    frozen: true,
+                    wheels: Wheels {
+                        right_radps: 1.5,
+                        left_radps: -0.25,
+                    },
+                },
+                "0000010000c03f000080be",
+            ),
+            (
+                OutRecord::Control {
+                    fault: Some(Fault::NonFiniteOutput),
+                    frozen: false,
+                    wheels: Wheels::default(),
+                },
+                "000103000000000000000000",
+            ),
+            (OutRecord::FrameResult { accepted: true }, "0101"),
+            (OutRecord::Persist(Persist::Swap(record)), "020003000101c8010104090000"),
+            (
+                OutRecord::Persist(Persist::Sealer(SealerRecord { reserved: 1 << 16 })),
+                "020100000100",
+            ),
+            (OutRecord::transmit(RobotId(2), &[0xA1, 0xFF]), "030202a1ff"),
+            (
+                OutRecord::Event(Event::Committed {
+                    txn: txn(),
+                    peer: RobotId(1),
+                    old_goal: GoalId(3),
+                    new_goal: GoalId(4),
+                    role: Role::Participant,
+                }),
+                "040001c80101030401",
+            ),
+            (
+                OutRecord::Event(Event::Aborted {
+                    txn: txn(),
+                    peer: RobotId(1),
+                    reason: AbortReason::DeciderAborted,
+                }),
+                "040101c8010106",
+            ),
+        ]
+    }
+
+    #[test]
+    fn test_golden_out_records_and_round_trip() {
+        for (rec, golden) in out_records() {
+            let mut buf = [0u8; OUT_RECORD_MAX];
+            let b = rec.encode(&mut buf).unwrap();
+            assert_eq!(hex(b), golden, "{rec:?}: {}", hex(b));
+            assert_eq!(OutRecord::decode(b), Ok(rec));
+        }
+        assert_eq!(
+            OutRecord::decode(&[1, 1, 0]),
+            Err(TapeError::Malformed { at: 2 }),
+            "a record with trailing bytes"
+        );
+    }
+
+    #[test]
+    fn test_the_largest_records_fit_their_buffers() {
+        let big = u32::MAX;
+        let t = TxnId {
+            proposer: RobotId(u16::MAX),
+            seq: big,
+        };
+        let record = DurableRecord {
+            goal: GoalId(u16::MAX),
+            next_seq: big,
+            prepared: Some(Prepared {
+                txn: t,
+                decider: RobotId(u16::MAX),
+                take: GoalId(u16::MAX),
+                nonce: big,
+            }),
+            committed: Some(Committed {
+                txn: t,
+                participant: RobotId(u16::MAX),
+                gave: GoalId(u16::MAX),
+                nonce: big,
+            }),
+            applied: Some(protocol::record::Applied { txn: t, nonce: big }),
+        };
+        let mut buf = [0u8; OUT_RECORD_MAX];
+        let persist = OutRecord::Persist(Persist::Swap(record))
+            .encode(&mut buf)
+            .unwrap()
+            .len();
+        let frame = OutRecord::transmit(RobotId(u16::MAX), &[0xFF; MAX_FRAME])
+            .encode(&mut buf)
+            .unwrap()
+            .len();
+        assert!(persist.max(frame) <= OUT_RECORD_MAX);
+        let nan = Point {
+            x_m: f32::NAN,
+            y_m: f32::MAX,
+        };
+        let mut buf = [0u8; ENTRY_MAX];
+        let control = Entry::Call(
+            TapeEvent::control(Instant::from_micros(u64::MAX), Pose::default(), [nan; MAX_NEIGHBOURS]).unwrap(),
+        );
+        assert!(postcard::to_slice(&control, &mut buf).is_ok());
+        assert_eq!(
+            TapeEvent::control(Instant::ZERO, Pose::default(), [nan; MAX_NEIGHBOURS + 1]),
+            Err(TapeError::TooLong)
+        );
+        assert_eq!(
+            TapeEvent::frame(Instant::ZERO, RobotId(0), &[0; MAX_FRAME + 1]),
+            Err(TapeError::TooLong)
+        );
+        let mut out = StdVec::new();
+        let key = SwarmKey::new(u16::MAX, [0xFF; 32]);
+        let params = ControlParams::paper();
+        let records = BootRecords {
+            swap: record,
+            sealer: SealerRecord { reserved: big },
+        };
+        write::header(
+            &mut |b: &[u8]| out.extend_from_slice(b),
+            RobotId(u16::MAX),
+            &Schedule {
+                enabled: true,
+                period: Duration::from_micros(u64::MAX),
+                roster: u16::MAX,
+                seed: big,
+            },
+            &params,
+            &Platform::paper(true),
+            &SwapConfig {
+                retransmit: Duration::from_micros(u64::MAX),
+                query_interval: Duration::from_micros(u64::MAX),
+                ..SwapConfig::DEFAULT
+            },
+            &key,
+            Instant::from_micros(u64::MAX),
+            &records,
+            &[],
+        )
+        .unwrap();
+        assert!(out.len() - 5 <= HEADER_MAX);
+        assert_eq!(RecordKind::Swap, Persist::Swap(record).kind());
+    }
+
+    #[test]
+    fn test_host_types_round_trip_through_postcard() {
+        fn round_trip<T: Serialize + for<'de> Deserialize<'de> + PartialEq + core::fmt::Debug>(v: T) {
+            let mut buf = [0u8; 512];
+            let b = postcard::to_slice(&v, &mut buf).unwrap();
+            let (back, rest) = postcard::take_from_bytes::<T>(b).unwrap();
+            assert!(rest.is_empty());
+            assert_eq!(back, v);
+        }
+        let mut ctl = crate::Controller::new(ControlParams::paper(), Platform::paper(true)).unwrap();
+        let mut sensors = Sensors::new(Pose {
+            x_m: 0.0,
+            y_m: -1.0,
+            theta_rad: 0.3,
+        });
+        sensors
+            .neighbours
+            .insert(sensors.pose.position(), Point { x_m: 0.2, y_m: -1.1 });
+        let out = ctl.step(Instant::ZERO, &sensors, &crate::Reference::fixed_goal(1.0, 0.5));
+        assert!(out.errors.p.norm() > 0.0 && out.repulsion_e.norm() > 0.0, "{out:?}");
+        round_trip(out);
+        round_trip(Output::default());
+        round_trip(sensors.pose);
+        round_trip(LeaderState {
+            x_m: 1.0,
+            y_m: 2.0,
+            theta_rad: 3.0,
+            v_mps: 0.1,
+            omega_radps: -0.2,
+        });
+        for (rec, _) in out_records() {
+            if let OutRecord::Event(ev) = rec {
+                round_trip(ev);
+            }
+        }
+        round_trip(ControlParams::paper());
+        round_trip(Platform::paper(true));
+        round_trip(schedule());
+        round_trip(SwapConfig::DEFAULT);
+        round_trip(Some(Fault::NonFiniteNeighbour));
     }
 }

@@ -6,11 +6,14 @@ use crate::types::{Point, Pose, Unicycle};
 use nalgebra::Vector2;
 
 /// The tracking errors of one robot.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Errors {
     /// Eq. (5): [p_ix, p_iy] = goal − position, global frame, metres.
+    #[cfg_attr(feature = "serde", serde(with = "crate::types::vec2"))]
     pub p: Vector2<f32>,
     /// Eq. (6): [e_ix, e_iy], the same error in the robot frame, metres.
+    #[cfg_attr(feature = "serde", serde(with = "crate::types::vec2"))]
     pub e: Vector2<f32>,
     /// Eqs. (5), (6): e_iθ = p_iθ = θ_l − θ_i, wrapped to [−π, π].
     pub e_theta_rad: f32,
@@ -42,6 +45,10 @@ pub fn sgn_leader(v_l_mps: f32) -> f32 {
 }
 
 /// The two parts of eq. (16), kept apart so plots and tests can see them.
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+)]
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ControlTerms {
     /// The tracking part: v_l cos e_θ + k1 e_x and ω_l + k2 sgn(v_l) e_y + k3 e_θ.

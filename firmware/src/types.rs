@@ -4,6 +4,10 @@ use crate::neighbours::Neighbours;
 use nalgebra::Vector2;
 
 /// A robot's pose in the global frame, the state q_i of eq. (1).
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+)]
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Pose {
     /// x_i, metres.
@@ -15,6 +19,10 @@ pub struct Pose {
 }
 
 /// A position in the global frame.
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+)]
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Point {
     /// x, metres.
@@ -25,6 +33,10 @@ pub struct Point {
 
 /// The virtual leader: its position and heading and the velocities [v_l ω_l]
 /// the formation should imitate (Section 2).
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+)]
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct LeaderState {
     /// x_l, metres.
@@ -41,6 +53,10 @@ pub struct LeaderState {
 
 /// What the robot tracks: the shared leader and the displacement of the goal
 /// it owns, [d_ix d_iy] of eq. (2).
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+)]
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Reference {
     /// The virtual leader, as of this control step.
@@ -60,6 +76,10 @@ pub struct Sensors {
 }
 
 /// Unicycle controls u_i = [v_i ω_i] of eq. (1).
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+)]
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Unicycle {
     /// Linear velocity v, metres per second.
@@ -69,6 +89,10 @@ pub struct Unicycle {
 }
 
 /// Right and left wheel angular velocities ω_R, ω_L (Section 11).
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+)]
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Wheels {
     /// ω_R, radians per second.
@@ -160,5 +184,22 @@ impl Wheels {
     /// True when both speeds are finite.
     pub fn is_finite(&self) -> bool {
         self.right_radps.is_finite() && self.left_radps.is_finite()
+    }
+}
+
+/// `Vector2<f32>` as postcard carries it: `[x, y]`, two `f32`s (nalgebra's own
+/// serde support is not enabled; this keeps the layout explicit).
+#[cfg(feature = "serde")]
+pub(crate) mod vec2 {
+    use nalgebra::Vector2;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub(crate) fn serialize<S: Serializer>(v: &Vector2<f32>, s: S) -> Result<S::Ok, S::Error> {
+        [v.x, v.y].serialize(s)
+    }
+
+    pub(crate) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vector2<f32>, D::Error> {
+        let [x, y] = <[f32; 2]>::deserialize(d)?;
+        Ok(Vector2::new(x, y))
     }
 }

@@ -115,6 +115,8 @@ use crate::wire;
 use chacha20poly1305::aead::AeadInPlace;
 use chacha20poly1305::{ChaCha20Poly1305, Key, KeyInit, Nonce, Tag};
 use core::fmt;
+use postcard::experimental::max_size::MaxSize;
+use serde::{Deserialize, Serialize};
 
 /// First byte of an authenticated frame; differs from
 /// [`wire::PROTOCOL_VERSION`], so the two kinds cannot be mistaken.
@@ -156,8 +158,9 @@ const _: () = assert!(core::mem::size_of::<Window>() == 16);
 /// First byte of an encoded [`SealerRecord`].
 pub const SEALER_RECORD_VERSION: u8 = 1;
 
-/// Bytes of an encoded [`SealerRecord`].
-pub const SEALER_RECORD_LEN: usize = codec::VERSION_LEN + 4 + codec::CHECKSUM_LEN;
+/// Bytes of an encoded [`SealerRecord`]: version, body at its `MaxSize`, CRC.
+/// The body is one fixed-width integer, so every record is exactly this long.
+pub const SEALER_RECORD_LEN: usize = codec::VERSION_LEN + SealerRecord::POSTCARD_MAX_SIZE + codec::CHECKSUM_LEN;
 
 /// The epoch of a counter.
 pub const fn epoch_of(counter: u32) -> u16 {
@@ -167,35 +170,36 @@ pub const fn epoch_of(counter: u32) -> u16 {
 // ----- durable records -----
 
 /// What the sealer keeps in flash: the end of its counter reservation.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct SealerRecord {
     /// Every counter below this may have been used; a boot starts at the
-    /// first epoch at or above it.
+    /// first epoch at or above it. Fixed-width (postcard's `fixint::le`), not
+    /// a varint, so every record has the same length and a torn write is
+    /// always shorter than a whole one.
+    #[serde(with = "postcard::fixint::le")]
     pub reserved: u32,
+}
+
+/// The body is one `u32` as `fixint::le`: four bytes, not the varint's five
+/// that `#[derive(MaxSize)]` would count (it does not see the serde attribute).
+impl MaxSize for SealerRecord {
+    const POSTCARD_MAX_SIZE: usize = core::mem::size_of::<u32>();
 }
 
 impl SealerRecord {
     /// A robot that never sealed a frame.
     pub const FRESH: SealerRecord = SealerRecord { reserved: 0 };
 
-    /// `[SEALER_RECORD_VERSION] [reserved u32 LE] [CRC-32 LE]` into `buf`
-    /// (use a `[u8; SEALER_RECORD_LEN]`); returns the length.
+    /// `[SEALER_RECORD_VERSION] [postcard: reserved u32 LE] [CRC-32 LE]`
+    /// (`protocol::codec`) into `buf` (use a `[u8; SEALER_RECORD_LEN]`);
+    /// returns the length, always [`SEALER_RECORD_LEN`].
     pub fn encode(&self, buf: &mut [u8]) -> Result<usize, wire::EncodeError> {
-        let out = buf
-            .get_mut(..SEALER_RECORD_LEN)
-            .ok_or(wire::EncodeError::BufferTooSmall)?;
-        let mut w = Writer::new(out);
-        w.put(&[SEALER_RECORD_VERSION]);
-        w.put(&self.reserved.to_le_bytes());
-        w.finish_with_checksum()
+        codec::seal(SEALER_RECORD_VERSION, self, buf)
     }
 
     /// Decodes a record written by [`SealerRecord::encode`]. Never panics.
     pub fn decode(bytes: &[u8]) -> Result<Self, wire::DecodeError> {
-        let mut r = Reader::checked(SEALER_RECORD_VERSION, bytes, SEALER_RECORD_LEN)?;
-        let reserved = r.u32()?;
-        r.end()?;
-        Ok(SealerRecord { reserved })
+        codec::open(SEALER_RECORD_VERSION, bytes)
     }
 }
 
@@ -912,82 +916,6 @@ fn nonce(swarm: u16, from: RobotId, counter: u32) -> Nonce {
     Nonce::from([s0, s1, f0, f1, c0, c1, c2, c3, 0, 0, 0, 0])
 }
 
-/// Writes fixed fields into a buffer whose length the caller checked.
-struct Writer<'a> {
-    buf: &'a mut [u8],
-    at: usize,
-}
-
-impl<'a> Writer<'a> {
-    fn new(buf: &'a mut [u8]) -> Self {
-        Writer { buf, at: 0 }
-    }
-
-    fn put(&mut self, bytes: &[u8]) {
-        if let Some(slot) = self.buf.get_mut(self.at..self.at + bytes.len()) {
-            slot.copy_from_slice(bytes);
-            self.at += bytes.len();
-        }
-    }
-
-    fn finish_with_checksum(mut self) -> Result<usize, wire::EncodeError> {
-        let covered = self.buf.get(..self.at).ok_or(wire::EncodeError::BufferTooSmall)?;
-        let crc = codec::checksum(covered).to_le_bytes();
-        let end = self.at + codec::CHECKSUM_LEN;
-        self.put(&crc);
-        if self.at == end && end == self.buf.len() {
-            Ok(end)
-        } else {
-            Err(wire::EncodeError::BufferTooSmall)
-        }
-    }
-}
-
-/// Reads fixed fields of a record whose version, length and checksum were checked.
-struct Reader<'a> {
-    rest: &'a [u8],
-}
-
-impl<'a> Reader<'a> {
-    fn checked(version: u8, bytes: &'a [u8], len: usize) -> Result<Self, wire::DecodeError> {
-        if bytes.len() < len {
-            return Err(wire::DecodeError::TooShort);
-        }
-        if bytes.len() > len {
-            return Err(wire::DecodeError::TooLong);
-        }
-        let crc_at = len.saturating_sub(codec::CHECKSUM_LEN);
-        let (covered, crc) = bytes.split_at_checked(crc_at).ok_or(wire::DecodeError::TooShort)?;
-        let (&found, body) = covered.split_first().ok_or(wire::DecodeError::TooShort)?;
-        if found != version {
-            return Err(wire::DecodeError::WrongVersion(found));
-        }
-        let expected = u32::from_le_bytes(crc.try_into().map_err(|_| wire::DecodeError::TooShort)?);
-        if codec::checksum(covered) != expected {
-            return Err(wire::DecodeError::BadChecksum);
-        }
-        Ok(Reader { rest: body })
-    }
-
-    fn take<const N: usize>(&mut self) -> Result<[u8; N], wire::DecodeError> {
-        let (head, rest) = self.rest.split_at_checked(N).ok_or(wire::DecodeError::Malformed)?;
-        self.rest = rest;
-        head.try_into().map_err(|_| wire::DecodeError::Malformed)
-    }
-
-    fn u32(&mut self) -> Result<u32, wire::DecodeError> {
-        self.take().map(u32::from_le_bytes)
-    }
-
-    fn end(self) -> Result<(), wire::DecodeError> {
-        if self.rest.is_empty() {
-            Ok(())
-        } else {
-            Err(wire::DecodeError::TrailingBytes)
-        }
-    }
-}
-
 fn bump(counter: &mut u32) {
     *counter = counter.saturating_add(1);
 }
@@ -1465,6 +1393,15 @@ mod tests {
             assert!(SealerRecord::decode(&buf[..cut]).is_err());
         }
         assert_eq!(record.encode(&mut [0u8; 3]), Err(wire::EncodeError::BufferTooSmall));
+        // Fixed width: the extremes are as long as any record, and the constant is exact.
+        for reserved in [0, u32::MAX] {
+            assert_eq!(SealerRecord { reserved }.encode(&mut buf), Ok(SEALER_RECORD_LEN));
+        }
+        assert_eq!(SEALER_RECORD_LEN, 9);
+        // A record followed by a stray byte is refused, not truncated.
+        let mut long = [0u8; SEALER_RECORD_LEN + 1];
+        long[..SEALER_RECORD_LEN].copy_from_slice(&buf);
+        assert!(SealerRecord::decode(&long).is_err());
     }
 
     #[test]

@@ -47,10 +47,12 @@ use crate::record::{Applied, Committed, DurableRecord, Prepared};
 use crate::time::{Duration, Instant};
 use crate::wire::{self, DecodeError, Header, Message, TxnId, Vote};
 use core::fmt;
+use postcard::experimental::max_size::MaxSize;
+use serde::{Deserialize, Serialize};
 
 /// Tuning of the exchange. Every retry is bounded or periodic: nothing here
 /// can make a robot send faster than one frame per interval per exchange.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub struct SwapConfig {
     /// The exponent n of σ, eq. (40); 2 gives eq. (32), the one covered by
     /// Propositions 2 and 3.
@@ -105,7 +107,7 @@ pub struct View<'a> {
 }
 
 /// Which side of an exchange this robot was on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum Role {
     /// Proposed and decided it.
     Decider,
@@ -114,7 +116,7 @@ pub enum Role {
 }
 
 /// Why an exchange ended without a swap.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum AbortReason {
     /// The responder's σ was 0 (Section 7: "if it is negative the robots disconnect").
     NoGain,
@@ -134,7 +136,7 @@ pub enum AbortReason {
 
 /// Something the application should know. Released by [`Swap::poll_event`]
 /// only once the record it follows from is durable.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum Event {
     /// The goals were exchanged (eq. 33): this robot now durably owns `new_goal`.
     Committed {

@@ -5,18 +5,19 @@
 
 use core::fmt;
 use core::ops::{Add, AddAssign, Sub};
+use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
 /// A point in time, in microseconds since an arbitrary epoch (boot, or the
 /// start of a simulated run).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, MaxSize)]
 pub struct Instant {
     /// Microseconds since the epoch.
     pub micros: u64,
 }
 
 /// A span of time in microseconds.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, MaxSize)]
 pub struct Duration {
     /// Length in microseconds.
     pub micros: u64,
