@@ -10,7 +10,7 @@
 
 use crate::shipped;
 use firmware::agent::{Robot, Schedule};
-use firmware::replay::{self, Digest, Emit, Harness, OutRecord, Sink, Tape, TapeError, TapeEvent};
+use firmware::replay::{self, Digest, Emit, Entry, Harness, OutRecord, Sink, Tape, TapeError, TapeEvent};
 use firmware::{Point, Pose, Sensors, Wheels};
 use host_sim::World;
 use host_sim::world::TapEvent;
@@ -111,33 +111,28 @@ pub fn record_tape() -> Result<Vec<u8>, String> {
     )
     .map_err(e)?;
     for ev in w.tapped() {
-        match ev {
-            TapEvent::BeginTick { now, pose, leader } => replay::write::begin_tick(&mut out, *now, pose, leader),
-            TapEvent::Frame { now, from, bytes } => replay::write::frame(&mut out, *now, *from, bytes).map_err(e)?,
-            TapEvent::Drain { now } => replay::write::drain(&mut out, *now),
+        let ev = match ev {
+            TapEvent::BeginTick { now, pose, leader } => TapeEvent::BeginTick {
+                now: *now,
+                pose: *pose,
+                leader: *leader,
+            },
+            TapEvent::Frame { now, from, bytes } => TapeEvent::frame(*now, *from, bytes).map_err(e)?,
+            TapEvent::Drain { now } => TapeEvent::Drain { now: *now },
             TapEvent::Control { now, pose, neighbours } => {
-                replay::write::control(&mut out, *now, pose, neighbours).map_err(e)?
+                TapeEvent::control(*now, *pose, neighbours.iter().copied()).map_err(e)?
             }
-        }
+        };
+        replay::write::event(&mut out, &ev).map_err(e)?;
     }
     // Provisional End so the tape parses; replaced below.
     let body_len = tape.len();
-    replay::write::end(&mut |b: &[u8]| tape.extend_from_slice(b), 0, 0);
+    replay::write::end(&mut |b: &[u8]| tape.extend_from_slice(b), 0, 0).map_err(e)?;
     let (records, summary) = host_replay(&tape).map_err(e)?;
     let replay_wheels: Vec<Wheels> = records
         .iter()
         .filter_map(|r| match OutRecord::decode(r) {
-            Ok((
-                OutRecord::Control {
-                    right_radps,
-                    left_radps,
-                    ..
-                },
-                _,
-            )) => Some(Wheels {
-                right_radps,
-                left_radps,
-            }),
+            Ok(OutRecord::Control { wheels, .. }) => Some(wheels),
             _ => None,
         })
         .collect();
@@ -157,7 +152,8 @@ pub fn record_tape() -> Result<Vec<u8>, String> {
         &mut |b: &[u8]| tape.extend_from_slice(b),
         summary.outputs,
         summary.digest,
-    );
+    )
+    .map_err(e)?;
     Ok(tape)
 }
 
@@ -191,7 +187,7 @@ pub fn tape_facts(bytes: &[u8]) -> Result<TapeFacts, TapeError> {
     let (mut in_region_sum, mut last_us) = (0usize, 0u64);
     for ev in tape.events() {
         match ev? {
-            TapeEvent::Control { now, pose, neighbours } => {
+            Entry::Call(TapeEvent::Control { now, pose, neighbours }) => {
                 f.control_steps += 1;
                 let k = neighbours
                     .iter()
@@ -201,8 +197,8 @@ pub fn tape_facts(bytes: &[u8]) -> Result<TapeFacts, TapeError> {
                 in_region_sum += k;
                 last_us = now.micros;
             }
-            TapeEvent::Frame { .. } => f.frames_in += 1,
-            TapeEvent::End { .. } => break,
+            Entry::Call(TapeEvent::Frame { .. }) => f.frames_in += 1,
+            Entry::End(_) => break,
             _ => {}
         }
         f.events += 1;
@@ -278,27 +274,9 @@ pub fn compare(host: &[Vec<u8>], target: &[Vec<u8>]) -> Comparison {
     };
     for (k, (h, t)) in host.iter().zip(target).enumerate() {
         let parsed = (OutRecord::decode(h), OutRecord::decode(t));
-        if let (
-            Ok((
-                OutRecord::Control {
-                    right_radps: hr,
-                    left_radps: hl,
-                    ..
-                },
-                _,
-            )),
-            Ok((
-                OutRecord::Control {
-                    right_radps: tr,
-                    left_radps: tl,
-                    ..
-                },
-                _,
-            )),
-        ) = parsed
-        {
+        if let (Ok(OutRecord::Control { wheels: hw, .. }), Ok(OutRecord::Control { wheels: tw, .. })) = &parsed {
             c.control_steps += 1;
-            for (a, b) in [(hr, tr), (hl, tl)] {
+            for (a, b) in [(hw.right_radps, tw.right_radps), (hw.left_radps, tw.left_radps)] {
                 c.max_abs_diff_radps = c.max_abs_diff_radps.max((a as f64 - b as f64).abs());
                 c.max_ulps = c.max_ulps.max(ulps(a, b));
             }
@@ -321,7 +299,8 @@ pub fn compare(host: &[Vec<u8>], target: &[Vec<u8>]) -> Comparison {
     c
 }
 
-/// The digest of a stream of encoded records, as the image computes it.
+/// The digest of a stream of encoded records, as the image computes it
+/// (`firmware::digest`).
 pub fn digest(records: &[Vec<u8>]) -> u64 {
     let mut d = Digest::new();
     for r in records {

@@ -49,8 +49,9 @@ fn a_target_log_is_parsed_and_compared_record_by_record() {
     let target = mcu::parse_target_log(&format!("banner\n{log}S done\n")).unwrap();
     let c = mcu::compare(&records, &target);
     assert!(c.identical() && c.max_ulps == 0, "{c:?}");
-    // One wheel speed one ulp off is seen as such.
-    let k = records.iter().position(|r| r[0] == 1).unwrap();
+    // One wheel speed one ulp off is seen as such: a Control record without a
+    // fault is [variant 0, None 0, frozen, ω_R f32 LE, ω_L f32 LE].
+    let k = records.iter().position(|r| r[0] == 0 && r[1] == 0).unwrap();
     let mut off = target.clone();
     off[k][3] ^= 1;
     let c = mcu::compare(&records, &off);

@@ -4,7 +4,7 @@
 //!
 //! ```text
 //! I maths=libm goals=64 tape_bytes=… robot_bytes=… sensors_bytes=…
-//! O <hex>                                       one encoded OutRecord, in order
+//! O <hex>                                       one postcard-encoded OutRecord, in order
 //! S events=… controls=… outputs=… digest=0x… expected_outputs=… expected_digest=0x… match=1
 //! B layout=spread step=0 in_region=47 frozen=1 fault=0   one benchmark step
 //! F case=pose_nan fault=1 expected=1 ok        a bad input, handled as a value
@@ -26,8 +26,8 @@ use core::sync::atomic::{AtomicU32, Ordering, compiler_fence};
 use cortex_m_rt::{ExceptionFrame, entry, exception};
 use cortex_m_semihosting::{debug, hio};
 use firmware::agent::Robot;
-use firmware::replay::{self, Harness, Sink, Tape, TapeError, TapeEvent};
-use firmware::{LeaderState, Output, Point, Pose, Sensors, math};
+use firmware::replay::{Entry, Harness, Sink, Tape, TapeError, TapeEvent};
+use firmware::{Fault, LeaderState, Output, Point, Pose, Sensors, math};
 use protocol::{Duration, Instant};
 
 /// Goal capacity of the agent on the MCU: paper-sim2 has 48 goals.
@@ -204,14 +204,14 @@ impl Harness<GOALS> for Mcu<'_> {
 
 fn error_name(e: TapeError) -> &'static str {
     match e {
-        TapeError::Truncated { .. } => "tape truncated",
         TapeError::NotATape => "not a tape",
-        TapeError::BadTag { .. } => "bad event tag",
-        TapeError::TooLong { .. } => "length too large",
-        TapeError::BadRecord => "bad boot record",
-        TapeError::NoEnd => "no End event",
+        TapeError::Truncated { .. } => "tape truncated",
+        TapeError::Malformed { .. } => "malformed record",
+        TapeError::TooLong => "event too long",
+        TapeError::NoEnd => "no End record",
         TapeError::Agent(_) => "agent rejects configuration",
         TapeError::DrainUnbounded => "unbounded drain",
+        TapeError::Encode => "record does not fit",
     }
 }
 
@@ -256,21 +256,35 @@ impl Layout {
     }
 }
 
+/// The time, pose and leader of the tape's first entry if it is a
+/// `begin_tick`. Not inlined: the decoded entry (a neighbour list's worth of
+/// bytes) stays off the benchmark's stack.
+#[inline(never)]
+fn first_tick(tape: &Tape<'_>) -> (Instant, Pose, LeaderState) {
+    match tape.events().next() {
+        Some(Ok(Entry::Call(TapeEvent::BeginTick { now, pose, leader }))) => (now, pose, leader),
+        _ => (Instant::ZERO, Pose::default(), LeaderState::default()),
+    }
+}
+
+/// The fault as the `F` lines print it: 0 none, 1 pose, 2 neighbour, 3 reference, 4 output.
+fn fault_code(f: Option<Fault>) -> u8 {
+    match f {
+        None => 0,
+        Some(Fault::NonFinitePose) => 1,
+        Some(Fault::NonFiniteNeighbour) => 2,
+        Some(Fault::NonFiniteReference) => 3,
+        Some(Fault::NonFiniteOutput) => 4,
+    }
+}
+
 /// Times one control step with 47 neighbours in the avoidance region, for
 /// each layout, with the robot and leader of the tape's first tick. Not
 /// inlined, so that its robot does not share `run`'s stack frame with the
 /// replay's.
 #[inline(never)]
 fn bench(tape: &Tape<'_>, out: &mut Out, robot: &mut Robot<GOALS>, sensors: &mut Sensors) -> Result<(), TapeError> {
-    let (mut t0, mut pose, mut leader) = (Instant::ZERO, Pose::default(), LeaderState::default());
-    if let Some(Ok(TapeEvent::BeginTick {
-        now,
-        pose: p,
-        leader: l,
-    })) = tape.events().next()
-    {
-        (t0, pose, leader) = (now, p, l);
-    }
+    let (t0, pose, leader) = first_tick(tape);
     let params = tape.header.params;
     let floor_m = params.collision_radius_m + params.apf_inner_margin_m;
     let big_r = params.avoidance_radius_m;
@@ -377,7 +391,7 @@ fn bad_inputs(
         omega_radps: f32::INFINITY,
         ..good_leader
     };
-    // (name, pose, leader, neighbour, expected fault code of OutRecord::Control)
+    // (name, pose, leader, neighbour, expected `fault_code`)
     let cases = [
         ("pose_nan", bad_pose, good_leader, None, 1u8),
         (
@@ -416,10 +430,7 @@ fn bad_inputs(
             sensors.neighbours.insert(pose.position(), p);
         }
         let o = mcu_control_step(robot, Instant::ZERO, black_box(&*sensors));
-        let code = match replay::OutRecord::from_output(&o) {
-            replay::OutRecord::Control { fault, .. } => fault,
-            _ => u8::MAX,
-        };
+        let code = fault_code(o.fault);
         let stopped = o.fault.is_none() || (o.wheels.right_radps == 0.0 && o.wheels.left_radps == 0.0);
         let ok = code == expected && stopped;
         all_ok &= ok;
@@ -489,7 +500,7 @@ fn run(out: &mut Out) -> Result<Verdict, TapeError> {
     let tape = Tape::parse(bytes)?;
     let mut sensors = Sensors::new(Pose::default());
     let mut robot: Robot<GOALS> = tape.header.boot()?;
-    let s = replay::replay(&tape, &mut robot, &mut sensors, &mut Mcu { out })?;
+    let s = firmware::replay::replay(&tape, &mut robot, &mut sensors, &mut Mcu { out })?;
     out.str("S events=")
         .dec(s.events as u64)
         .str(" controls=")
