@@ -208,6 +208,9 @@ impl Header<'_> {
 
 /// One recorded firmware call, owned: the host records these as it makes the
 /// calls (`world.rs`'s tap), the tape stores them, and the replay decodes them.
+// Owned and heap-free by design (the host pushes these; a Box is not
+// available on the robot), so a Control event carries its neighbour list inline.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub enum TapeEvent {
     /// `Robot::begin_tick(now, pose, leader)`.
@@ -297,6 +300,7 @@ pub struct End {
 }
 
 /// One record after the header and goals.
+#[allow(clippy::large_enum_variant)] // as `TapeEvent`: no heap to box into
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub enum Entry {
     /// A recorded call.
