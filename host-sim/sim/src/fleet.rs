@@ -19,7 +19,8 @@
 //! control  control(now, sensors) for every live robot
 //! ```
 //!
-//! A drain is `firmware::agent::Robot::drain`: persist (each write reported
+//! A drain is [`firmware::agent::Robot::drain`], the one drain every caller
+//! of the agent uses (the host, the robot process, the replay): persist (each write reported
 //! through [`Sink::wrote`]), transmit ([`Sink::transmit`]), events
 //! ([`Sink::event`]), in that order.
 
@@ -27,7 +28,7 @@ use crate::boot::{self, HOST_MAX_GOALS, HostRobot};
 use crate::flash::Flash;
 use crate::planted::Planted;
 use crate::scenario::{Scenario, ScenarioError};
-use firmware::agent::{BootRecords, Formation, Persist, RecordKind, RxError};
+use firmware::agent::{BootRecords, DrainIo, Formation, Persist, PersistOutcome, RecordKind, RxError};
 use firmware::{LeaderState, Output, Pose, Sensors};
 use protocol::record::DurableRecord;
 use protocol::swap::Event;
@@ -216,15 +217,15 @@ impl InProcess {
             sink,
             corrupt,
         };
-        let (did_work, crashed) = drain_agent(robot, now, &mut io);
-        if crashed {
+        let drained = robot.drain(now, &mut io);
+        if drained.crashed {
             // Power lost before the robot learned the write finished: nothing
             // that depended on it has been sent.
             if self.reboot(i, now) {
                 sink.rebooted(i);
             }
         }
-        did_work
+        drained.did_work
     }
 
     /// Hands robot `d.to` one frame (twice, with its RAM rolled back in
@@ -279,31 +280,8 @@ struct Io<'a> {
     corrupt: Option<GoalId>,
 }
 
-/// TEMPORARY until `Robot::drain` lands: persist, transmit, events.
-fn drain_agent(robot: &mut HostRobot, now: Instant, io: &mut Io) -> (bool, bool) {
-    let mut did = false;
-    while let Some((token, record)) = robot.poll_persist() {
-        if !io.persist(&record) {
-            return (true, true);
-        }
-        robot.handle_persisted(token);
-        did = true;
-    }
-    let mut buf = [0u8; protocol::wire::MAX_FRAME];
-    while let Some((to, len)) = robot.poll_transmit(now, &mut buf) {
-        io.transmit(to, buf.get(..len).unwrap_or(&[]));
-        did = true;
-    }
-    while let Some(ev) = robot.poll_event() {
-        io.event(ev);
-        did = true;
-    }
-    (did, false)
-}
-
-impl Io<'_> {
-    /// True if the write completed and the robot goes on.
-    fn persist(&mut self, record: &Persist) -> bool {
+impl DrainIo for Io<'_> {
+    fn persist(&mut self, record: &Persist) -> PersistOutcome {
         let planted;
         let record = match (record, self.corrupt) {
             (Persist::Swap(r), Some(goal)) => {
@@ -323,7 +301,10 @@ impl Io<'_> {
             RecordKind::Sealer => None,
         };
         self.sink.wrote(self.i, kind, read);
-        crash.is_none()
+        match crash {
+            Some(_) => PersistOutcome::Crashed,
+            None => PersistOutcome::Durable,
+        }
     }
 
     fn transmit(&mut self, to: RobotId, frame: &[u8]) {

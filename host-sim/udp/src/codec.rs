@@ -11,19 +11,16 @@
 //! reorder them, and bump [`VERSION`] on any change. The golden-byte tests at
 //! the bottom fail loudly if the format moves.
 //!
-//! The firmware types (`Output`, `Event`, ...) carry no serde derives (they are
-//! `no_std` and the wire format of the MCU is `protocol::wire`), so this module
-//! mirrors the fields the host needs and converts both ways without loss: every
-//! `f32` travels as its four bytes, so the world sees bit-identical outputs.
+//! The firmware types (`Output`, `Event`, `Pose`, ...) travel as they are,
+//! through their serde derives (the firmware's `serde` feature): one
+//! serialisation path, no mirror types. Every `f32` travels as its four
+//! bytes, so the world sees bit-identical outputs.
 
-use firmware::controller::{Fault, Output};
-use firmware::tracking::{ControlTerms, Errors};
-use firmware::{LeaderState, Point, Pose, Unicycle, Wheels};
-use nalgebra::Vector2;
+use firmware::controller::Output;
+use firmware::{LeaderState, Pose};
 use protocol::record::DurableRecord;
-use protocol::swap::{AbortReason, Event, Role};
-use protocol::wire::{MAX_FRAME, TxnId};
-use protocol::{GoalId, RobotId};
+use protocol::swap::Event;
+use protocol::wire::MAX_FRAME;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -107,10 +104,10 @@ pub struct Start {
 pub struct Tick {
     /// `now`, microseconds.
     pub now_us: u64,
-    /// Own pose [x, y, θ].
-    pub pose: [f32; 3],
-    /// Leader [x, y, θ, v, ω].
-    pub leader: [f32; 5],
+    /// Own pose.
+    pub pose: Pose,
+    /// The leader.
+    pub leader: LeaderState,
     /// Positions of the robots within sensing range, in the order the world
     /// offers them to `Sensors::neighbours` (robot id order).
     pub neighbours: Vec<[f32; 2]>,
@@ -192,11 +189,11 @@ pub struct Reply {
     pub records: Vec<Option<DurableRecord>>,
     /// Every frame `poll_transmit` produced, in order (copies of what went on the air).
     pub sent: Vec<Sent>,
-    /// Every `poll_event`, in order.
-    pub events: Vec<WireEvent>,
+    /// Every protocol event, in order.
+    pub events: Vec<Event>,
     /// The wheel command for this tick if no further round reaches the robot
     /// (computed on a copy of the agent, see `udp::robot`).
-    pub output: WireOutput,
+    pub output: Output,
 }
 
 /// One frame the robot sent.
@@ -230,114 +227,6 @@ pub struct RobotStats {
     pub frames_missing: u64,
     /// Received peer datagrams that were never delivered before they expired.
     pub expired_unused: u64,
-}
-
-/// [`Role`] on the wire.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum WireRole {
-    /// [`Role::Decider`].
-    Decider,
-    /// [`Role::Participant`].
-    Participant,
-}
-
-/// [`AbortReason`] on the wire (same variants, same order).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum WireAbortReason {
-    /// [`AbortReason::NoGain`].
-    NoGain,
-    /// [`AbortReason::PeerBusy`].
-    PeerBusy,
-    /// [`AbortReason::NoAnswer`].
-    NoAnswer,
-    /// [`AbortReason::Crossed`].
-    Crossed,
-    /// [`AbortReason::NoLongerHelps`].
-    NoLongerHelps,
-    /// [`AbortReason::UnknownGoal`].
-    UnknownGoal,
-    /// [`AbortReason::DeciderAborted`].
-    DeciderAborted,
-}
-
-/// [`Event`] on the wire.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum WireEvent {
-    /// [`Event::Committed`].
-    Committed {
-        /// The exchange.
-        txn: TxnId,
-        /// The other robot.
-        peer: RobotId,
-        /// Goal owned before.
-        old_goal: GoalId,
-        /// Goal owned now.
-        new_goal: GoalId,
-        /// Side.
-        role: WireRole,
-    },
-    /// [`Event::Aborted`].
-    Aborted {
-        /// The exchange.
-        txn: TxnId,
-        /// The other robot.
-        peer: RobotId,
-        /// Why.
-        reason: WireAbortReason,
-    },
-}
-
-/// [`Fault`] on the wire.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum WireFault {
-    /// [`Fault::NonFinitePose`].
-    NonFinitePose,
-    /// [`Fault::NonFiniteNeighbour`].
-    NonFiniteNeighbour,
-    /// [`Fault::NonFiniteReference`].
-    NonFiniteReference,
-    /// [`Fault::NonFiniteOutput`].
-    NonFiniteOutput,
-}
-
-/// Every field of the controller's [`Output`], vectors as `[x, y]` and
-/// unicycle commands as `[v, ω]`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct WireOutput {
-    /// `fault`.
-    pub fault: Option<WireFault>,
-    /// `frozen`.
-    pub frozen: bool,
-    /// `goal`.
-    pub goal: [f32; 2],
-    /// `errors.p`.
-    pub error_p: [f32; 2],
-    /// `errors.e`.
-    pub error_e: [f32; 2],
-    /// `errors.e_theta_rad`.
-    pub error_theta_rad: f32,
-    /// `repulsion_e`.
-    pub repulsion_e: [f32; 2],
-    /// `correction`.
-    pub correction: [f32; 2],
-    /// `terms.tracking`.
-    pub tracking: [f32; 2],
-    /// `terms.repulsion`.
-    pub repulsion: [f32; 2],
-    /// `terms.total`.
-    pub total: [f32; 2],
-    /// `command`.
-    pub command: [f32; 2],
-    /// `wheels_unscaled` [right, left].
-    pub wheels_unscaled: [f32; 2],
-    /// `scale`.
-    pub scale: f32,
-    /// `wheels` [right, left].
-    pub wheels: [f32; 2],
-    /// `applied`.
-    pub applied: [f32; 2],
-    /// `nearest_neighbour_m`.
-    pub nearest_neighbour_m: f32,
 }
 
 /// Why bytes are not a datagram of this transport.
@@ -435,238 +324,15 @@ impl Checked for ToWorld {
     }
 }
 
-impl From<Role> for WireRole {
-    fn from(r: Role) -> Self {
-        match r {
-            Role::Decider => WireRole::Decider,
-            Role::Participant => WireRole::Participant,
-        }
-    }
-}
-
-impl From<WireRole> for Role {
-    fn from(r: WireRole) -> Self {
-        match r {
-            WireRole::Decider => Role::Decider,
-            WireRole::Participant => Role::Participant,
-        }
-    }
-}
-
-impl From<AbortReason> for WireAbortReason {
-    fn from(r: AbortReason) -> Self {
-        match r {
-            AbortReason::NoGain => WireAbortReason::NoGain,
-            AbortReason::PeerBusy => WireAbortReason::PeerBusy,
-            AbortReason::NoAnswer => WireAbortReason::NoAnswer,
-            AbortReason::Crossed => WireAbortReason::Crossed,
-            AbortReason::NoLongerHelps => WireAbortReason::NoLongerHelps,
-            AbortReason::UnknownGoal => WireAbortReason::UnknownGoal,
-            AbortReason::DeciderAborted => WireAbortReason::DeciderAborted,
-        }
-    }
-}
-
-impl From<WireAbortReason> for AbortReason {
-    fn from(r: WireAbortReason) -> Self {
-        match r {
-            WireAbortReason::NoGain => AbortReason::NoGain,
-            WireAbortReason::PeerBusy => AbortReason::PeerBusy,
-            WireAbortReason::NoAnswer => AbortReason::NoAnswer,
-            WireAbortReason::Crossed => AbortReason::Crossed,
-            WireAbortReason::NoLongerHelps => AbortReason::NoLongerHelps,
-            WireAbortReason::UnknownGoal => AbortReason::UnknownGoal,
-            WireAbortReason::DeciderAborted => AbortReason::DeciderAborted,
-        }
-    }
-}
-
-impl From<Event> for WireEvent {
-    fn from(e: Event) -> Self {
-        match e {
-            Event::Committed {
-                txn,
-                peer,
-                old_goal,
-                new_goal,
-                role,
-            } => WireEvent::Committed {
-                txn,
-                peer,
-                old_goal,
-                new_goal,
-                role: role.into(),
-            },
-            Event::Aborted { txn, peer, reason } => WireEvent::Aborted {
-                txn,
-                peer,
-                reason: reason.into(),
-            },
-        }
-    }
-}
-
-impl From<WireEvent> for Event {
-    fn from(e: WireEvent) -> Self {
-        match e {
-            WireEvent::Committed {
-                txn,
-                peer,
-                old_goal,
-                new_goal,
-                role,
-            } => Event::Committed {
-                txn,
-                peer,
-                old_goal,
-                new_goal,
-                role: role.into(),
-            },
-            WireEvent::Aborted { txn, peer, reason } => Event::Aborted {
-                txn,
-                peer,
-                reason: reason.into(),
-            },
-        }
-    }
-}
-
-impl From<Fault> for WireFault {
-    fn from(f: Fault) -> Self {
-        match f {
-            Fault::NonFinitePose => WireFault::NonFinitePose,
-            Fault::NonFiniteNeighbour => WireFault::NonFiniteNeighbour,
-            Fault::NonFiniteReference => WireFault::NonFiniteReference,
-            Fault::NonFiniteOutput => WireFault::NonFiniteOutput,
-        }
-    }
-}
-
-impl From<WireFault> for Fault {
-    fn from(f: WireFault) -> Self {
-        match f {
-            WireFault::NonFinitePose => Fault::NonFinitePose,
-            WireFault::NonFiniteNeighbour => Fault::NonFiniteNeighbour,
-            WireFault::NonFiniteReference => Fault::NonFiniteReference,
-            WireFault::NonFiniteOutput => Fault::NonFiniteOutput,
-        }
-    }
-}
-
-fn v2(v: Vector2<f32>) -> [f32; 2] {
-    [v.x, v.y]
-}
-
-fn uni(u: Unicycle) -> [f32; 2] {
-    [u.v_mps, u.omega_radps]
-}
-
-fn to_uni(a: [f32; 2]) -> Unicycle {
-    Unicycle {
-        v_mps: a[0],
-        omega_radps: a[1],
-    }
-}
-
-fn wheels(w: Wheels) -> [f32; 2] {
-    [w.right_radps, w.left_radps]
-}
-
-fn to_wheels(a: [f32; 2]) -> Wheels {
-    Wheels {
-        right_radps: a[0],
-        left_radps: a[1],
-    }
-}
-
-impl From<&Output> for WireOutput {
-    fn from(o: &Output) -> Self {
-        WireOutput {
-            fault: o.fault.map(Into::into),
-            frozen: o.frozen,
-            goal: [o.goal.x_m, o.goal.y_m],
-            error_p: v2(o.errors.p),
-            error_e: v2(o.errors.e),
-            error_theta_rad: o.errors.e_theta_rad,
-            repulsion_e: v2(o.repulsion_e),
-            correction: v2(o.correction),
-            tracking: uni(o.terms.tracking),
-            repulsion: uni(o.terms.repulsion),
-            total: uni(o.terms.total),
-            command: uni(o.command),
-            wheels_unscaled: wheels(o.wheels_unscaled),
-            scale: o.scale,
-            wheels: wheels(o.wheels),
-            applied: uni(o.applied),
-            nearest_neighbour_m: o.nearest_neighbour_m,
-        }
-    }
-}
-
-impl From<&WireOutput> for Output {
-    fn from(w: &WireOutput) -> Self {
-        Output {
-            fault: w.fault.map(Into::into),
-            frozen: w.frozen,
-            goal: Point {
-                x_m: w.goal[0],
-                y_m: w.goal[1],
-            },
-            errors: Errors {
-                p: Vector2::new(w.error_p[0], w.error_p[1]),
-                e: Vector2::new(w.error_e[0], w.error_e[1]),
-                e_theta_rad: w.error_theta_rad,
-            },
-            repulsion_e: Vector2::new(w.repulsion_e[0], w.repulsion_e[1]),
-            correction: Vector2::new(w.correction[0], w.correction[1]),
-            terms: ControlTerms {
-                tracking: to_uni(w.tracking),
-                repulsion: to_uni(w.repulsion),
-                total: to_uni(w.total),
-            },
-            command: to_uni(w.command),
-            wheels_unscaled: to_wheels(w.wheels_unscaled),
-            scale: w.scale,
-            wheels: to_wheels(w.wheels),
-            applied: to_uni(w.applied),
-            nearest_neighbour_m: w.nearest_neighbour_m,
-        }
-    }
-}
-
-/// A pose on the wire.
-pub fn pose_to_wire(p: &Pose) -> [f32; 3] {
-    [p.x_m, p.y_m, p.theta_rad]
-}
-
-/// A pose off the wire.
-pub fn pose_from_wire(a: [f32; 3]) -> Pose {
-    Pose {
-        x_m: a[0],
-        y_m: a[1],
-        theta_rad: a[2],
-    }
-}
-
-/// The leader on the wire.
-pub fn leader_to_wire(l: &LeaderState) -> [f32; 5] {
-    [l.x_m, l.y_m, l.theta_rad, l.v_mps, l.omega_radps]
-}
-
-/// The leader off the wire.
-pub fn leader_from_wire(a: [f32; 5]) -> LeaderState {
-    LeaderState {
-        x_m: a[0],
-        y_m: a[1],
-        theta_rad: a[2],
-        v_mps: a[3],
-        omega_radps: a[4],
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use firmware::controller::Fault;
+    use firmware::{Point, Unicycle, Wheels};
+    use nalgebra::Vector2;
+    use protocol::swap::{AbortReason, Role};
+    use protocol::wire::TxnId;
+    use protocol::{GoalId, RobotId};
 
     fn tag(now_us: u64, round: u16, from: u16, index: u16) -> Tag {
         Tag {
@@ -714,8 +380,12 @@ mod tests {
             seq: 2,
             body: Body::Tick(Tick {
                 now_us: 0,
-                pose: [1.0, 0.0, 0.0],
-                leader: [0.0; 5],
+                pose: Pose {
+                    x_m: 1.0,
+                    y_m: 0.0,
+                    theta_rad: 0.0,
+                },
+                leader: LeaderState::default(),
                 neighbours: vec![[0.5, -0.5]],
                 drain: false,
             }),
@@ -772,7 +442,7 @@ mod tests {
                 on_air: true,
             }],
             events: vec![],
-            output: WireOutput::default(),
+            output: zero_output(),
         });
         // id, seq, owned goal, rejected 0; the link tally (12 zero varints);
         // no missing and no refused tags; the rest as before the tally.
@@ -785,47 +455,40 @@ mod tests {
         assert_eq!(round_trip(&reply), want);
     }
 
+    /// An output whose every field is zero (the golden bytes below).
+    fn zero_output() -> Output {
+        Output {
+            nearest_neighbour_m: 0.0,
+            scale: 0.0,
+            ..Output::default()
+        }
+    }
+
     #[test]
     fn test_output_round_trips_bit_for_bit() {
-        let mut w = WireOutput::default();
-        let fields: [&mut [f32]; 14] = [
-            &mut w.goal,
-            &mut w.error_p,
-            &mut w.error_e,
-            std::slice::from_mut(&mut w.error_theta_rad),
-            &mut w.repulsion_e,
-            &mut w.correction,
-            &mut w.tracking,
-            &mut w.repulsion,
-            &mut w.total,
-            &mut w.command,
-            &mut w.wheels_unscaled,
-            std::slice::from_mut(&mut w.scale),
-            &mut w.wheels,
-            &mut w.applied,
-        ];
-        let mut k = 1.0f32;
-        for f in fields {
-            for x in f.iter_mut() {
-                *x = k * 0.1 - 1.3;
-                k += 1.0;
-            }
-        }
-        w.nearest_neighbour_m = f32::INFINITY;
-        w.frozen = true;
-        for fault in [
-            None,
-            Some(WireFault::NonFiniteNeighbour),
-            Some(WireFault::NonFiniteOutput),
-        ] {
-            w.fault = fault;
-            let back = WireOutput::from(&Output::from(&w));
-            assert_eq!(to_vec(&back).unwrap(), to_vec(&w).unwrap());
-        }
+        let mut o = zero_output();
+        o.frozen = true;
+        o.goal = Point { x_m: 0.1, y_m: -0.2 };
+        o.errors.e_theta_rad = 1.5;
+        o.repulsion_e = Vector2::new(0.3, -0.4);
+        o.wheels = Wheels {
+            right_radps: 48.6,
+            left_radps: -3.25,
+        };
+        o.applied = Unicycle {
+            v_mps: 0.7,
+            omega_radps: -0.01,
+        };
+        o.nearest_neighbour_m = f32::INFINITY;
         // A NaN keeps its bits too.
-        w.scale = f32::from_bits(0x7fc0_1234);
-        let back = WireOutput::from(&Output::from(&w));
-        assert_eq!(back.scale.to_bits(), 0x7fc0_1234);
+        o.scale = f32::from_bits(0x7fc0_1234);
+        for fault in [None, Some(Fault::NonFiniteNeighbour), Some(Fault::NonFiniteOutput)] {
+            o.fault = fault;
+            let bytes = to_vec(&o).unwrap();
+            let back: Output = postcard::from_bytes(&bytes[1..]).unwrap();
+            assert_eq!(to_vec(&back).unwrap(), bytes);
+            assert_eq!(back.scale.to_bits(), 0x7fc0_1234);
+        }
     }
 
     #[test]
@@ -860,18 +523,10 @@ mod tests {
             });
         }
         for e in events {
-            let w = WireEvent::from(e);
-            assert_eq!(Event::from(decode_event(&to_vec_event(&w))), e);
+            let mut buf = [0u8; 64];
+            let bytes = postcard::to_slice(&e, &mut buf).unwrap();
+            assert_eq!(postcard::from_bytes::<Event>(bytes).unwrap(), e);
         }
-    }
-
-    fn to_vec_event(e: &WireEvent) -> Vec<u8> {
-        let mut buf = [0u8; 64];
-        postcard::to_slice(e, &mut buf).unwrap().to_vec()
-    }
-
-    fn decode_event(bytes: &[u8]) -> WireEvent {
-        postcard::from_bytes(bytes).unwrap()
     }
 
     #[test]
@@ -941,8 +596,18 @@ mod tests {
             seq: u32::MAX,
             body: Body::Tick(Tick {
                 now_us: u64::MAX,
-                pose: [f32::MAX; 3],
-                leader: [f32::MAX; 5],
+                pose: Pose {
+                    x_m: f32::MAX,
+                    y_m: f32::MAX,
+                    theta_rad: f32::MAX,
+                },
+                leader: LeaderState {
+                    x_m: f32::MAX,
+                    y_m: f32::MAX,
+                    theta_rad: f32::MAX,
+                    v_mps: f32::MAX,
+                    omega_radps: f32::MAX,
+                },
                 neighbours: vec![[f32::MAX; 2]; swarm_sim::boot::HOST_MAX_GOALS - 1],
                 drain: true,
             }),
@@ -973,7 +638,7 @@ mod tests {
                 256
             ],
             events: vec![],
-            output: WireOutput::default(),
+            output: zero_output(),
         });
         assert!(to_vec(&reply).unwrap().len() < MAX_DATAGRAM);
     }

@@ -8,7 +8,7 @@
 //! answers are taken in robot-id order, which is the order in which the
 //! in-process fleet makes the same calls.
 
-use crate::codec::{self, Body, Reply, Round, Tag, Tick};
+use crate::codec::{Body, Reply, Round, Tag, Tick};
 use crate::swarm::{Answer, Swarm};
 use crate::{FailureNote, OnFailure, StartError, TransportReport, UdpConfig};
 use firmware::Output;
@@ -178,14 +178,14 @@ impl UdpFleet {
             }
         }
         for ev in rep.events {
-            sink.event(i, ev.into());
+            sink.event(i, ev);
         }
         self.frames_missing += rep.missing.len() as u64;
         if let Some(g) = self.goals.get_mut(i) {
             *g = GoalId(rep.owned_goal);
         }
         if let Some(o) = self.outputs.get_mut(i) {
-            *o = (&rep.output).into();
+            *o = rep.output;
         }
         did
     }
@@ -249,8 +249,8 @@ impl Fleet for UdpFleet {
             .map(|i| {
                 let tick = Tick {
                     now_us: view.now.micros,
-                    pose: codec::pose_to_wire(&view.sensors[i].pose),
-                    leader: codec::leader_to_wire(view.leader),
+                    pose: view.sensors[i].pose,
+                    leader: *view.leader,
                     neighbours: self.offered(view, i),
                     drain,
                 };

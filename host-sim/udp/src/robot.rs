@@ -22,9 +22,9 @@ use super::codec::{
 };
 use super::swarm::{HELLO_EVERY, is_peer_gone, is_timeout};
 use super::{build_id, scenario_fingerprint};
-use firmware::agent::{BootRecords, Persist};
+use firmware::Output;
+use firmware::agent::{BootRecords, DrainIo, Persist, PersistOutcome};
 use firmware::{Point, Pose, Sensors};
-use protocol::wire::MAX_FRAME;
 use protocol::{Instant, RobotId};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -252,6 +252,87 @@ struct Agent {
     tx: Vec<u8>,
 }
 
+/// A robot process's drain outputs: its own flash, its socket, its reply.
+struct RobotIo<'a> {
+    id: u16,
+    now: Instant,
+    round: u16,
+    /// Position of the next frame in this drain's transmit order.
+    index: u16,
+    flash: &'a mut HostFlash,
+    peers: &'a [SocketAddr],
+    drops: &'a mut Option<(ChaCha8Rng, f64)>,
+    tx: &'a mut Vec<u8>,
+    socket: &'a UdpSocket,
+    stats: &'a mut RobotStats,
+    reply: &'a mut Reply,
+}
+
+impl DrainIo for RobotIo<'_> {
+    fn persist(&mut self, record: &Persist) -> PersistOutcome {
+        self.flash.write(record);
+        match record {
+            Persist::Swap(_) => {
+                self.reply.link.swap_writes += 1;
+                self.reply.records.push(self.flash.read());
+            }
+            Persist::Sealer(_) => self.reply.link.sealer_writes += 1,
+        }
+        PersistOutcome::Durable
+    }
+
+    fn transmit(&mut self, to: RobotId, frame: &[u8]) {
+        let tag = Tag {
+            now_us: self.now.micros,
+            round: self.round,
+            from: self.id,
+            index: self.index,
+        };
+        self.index = self.index.wrapping_add(1);
+        let on_air = self.send(to, tag, frame);
+        self.reply.sent.push(Sent {
+            to: to.0,
+            tag,
+            frame: frame.to_vec(),
+            on_air,
+        });
+    }
+
+    fn event(&mut self, event: protocol::swap::Event) {
+        self.reply.events.push(event);
+    }
+}
+
+impl RobotIo<'_> {
+    /// One peer datagram onto the socket, unless the injected loss takes it.
+    /// False if it was not sent.
+    fn send(&mut self, to: RobotId, tag: Tag, frame: &[u8]) -> bool {
+        let Some(&addr) = self.peers.get(to.index()) else {
+            // No such robot: the radio model loses it; nothing to send.
+            return false;
+        };
+        if let Some((rng, p)) = self.drops.as_mut()
+            && rng.random_bool(*p)
+        {
+            self.stats.peer_dropped += 1;
+            return false;
+        }
+        let msg = PeerFrame {
+            tag,
+            frame: frame.to_vec(),
+        };
+        // A send error is a datagram lost at the socket; the receiver's wait covers it.
+        match codec::encode(&msg, self.tx) {
+            Ok(len) => match self.socket.send_to(self.tx.get(..len).unwrap_or(&[]), addr) {
+                Ok(_) => self.stats.peer_sent += 1,
+                Err(_) => self.stats.send_errors += 1,
+            },
+            Err(_) => self.stats.send_errors += 1,
+        }
+        true
+    }
+}
+
 impl Agent {
     /// Boots from the record the world hands out, through this robot's own flash.
     fn boot(s: &Scenario, id: u16, world: SocketAddr, start: &Start) -> Result<Agent, RobotError> {
@@ -313,7 +394,7 @@ impl Agent {
             records: Vec::new(),
             sent: Vec::new(),
             events: Vec::new(),
-            output: codec::WireOutput::default(),
+            output: Output::default(),
         }
     }
 
@@ -324,8 +405,7 @@ impl Agent {
         }
         self.now = Instant::from_micros(t.now_us);
         self.expire(t.now_us, stats);
-        let pose = codec::pose_from_wire(t.pose);
-        let leader = codec::leader_from_wire(t.leader);
+        let (pose, leader) = (t.pose, t.leader);
         self.robot.begin_tick(self.now, &pose, &leader);
         // The same calls the world's `sense` makes, in the same order.
         self.sensors.pose = pose;
@@ -370,69 +450,23 @@ impl Agent {
         reply
     }
 
-    /// Persist (write, read back, acknowledge), then send, then events.
+    /// The agent's one drain (`Robot::drain`): persist (write, read back,
+    /// acknowledge), then send, then events, into `reply`.
     fn drain(&mut self, round: u16, reply: &mut Reply, socket: &UdpSocket, stats: &mut RobotStats) {
-        while let Some((token, record)) = self.robot.poll_persist() {
-            self.flash.write(&record);
-            match record {
-                Persist::Swap(_) => {
-                    reply.link.swap_writes += 1;
-                    reply.records.push(self.flash.read());
-                }
-                Persist::Sealer(_) => reply.link.sealer_writes += 1,
-            }
-            self.robot.handle_persisted(token);
-        }
-        let mut buf = [0u8; MAX_FRAME];
-        let mut index = 0u16;
-        while let Some((to, len)) = self.robot.poll_transmit(self.now, &mut buf) {
-            let frame = buf[..len.min(MAX_FRAME)].to_vec();
-            let tag = Tag {
-                now_us: self.now.micros,
-                round,
-                from: self.id,
-                index,
-            };
-            index = index.wrapping_add(1);
-            let on_air = self.transmit(to, tag, &frame, socket, stats);
-            reply.sent.push(Sent {
-                to: to.0,
-                tag,
-                frame,
-                on_air,
-            });
-        }
-        while let Some(ev) = self.robot.poll_event() {
-            reply.events.push(ev.into());
-        }
-    }
-
-    /// One peer datagram onto the socket, unless the injected loss takes it.
-    /// False if it was not sent.
-    fn transmit(&mut self, to: RobotId, tag: Tag, frame: &[u8], socket: &UdpSocket, stats: &mut RobotStats) -> bool {
-        let Some(&addr) = self.peers.get(to.index()) else {
-            // No such robot: the radio model loses it; nothing to send.
-            return false;
+        let mut io = RobotIo {
+            id: self.id,
+            now: self.now,
+            round,
+            index: 0,
+            flash: &mut self.flash,
+            peers: &self.peers,
+            drops: &mut self.drops,
+            tx: &mut self.tx,
+            socket,
+            stats,
+            reply,
         };
-        if let Some((rng, p)) = &mut self.drops
-            && rng.random_bool(*p)
-        {
-            stats.peer_dropped += 1;
-            return false;
-        }
-        let msg = PeerFrame {
-            tag,
-            frame: frame.to_vec(),
-        };
-        // A send error is a datagram lost at the socket; the receiver's wait covers it.
-        match codec::encode(&msg, &mut self.tx) {
-            Ok(len) => match socket.send_to(&self.tx[..len], addr) {
-                Ok(_) => stats.peer_sent += 1,
-                Err(_) => stats.send_errors += 1,
-            },
-            Err(_) => stats.send_errors += 1,
-        }
-        true
+        self.robot.drain(self.now, &mut io);
     }
 
     /// The control step on a copy: its output goes to the world now; the copy
@@ -440,7 +474,7 @@ impl Agent {
     fn control_on_copy(&mut self, reply: &mut Reply) {
         let mut next = self.robot.clone();
         let out = next.control(self.now, &self.sensors);
-        reply.output = (&out).into();
+        reply.output = out;
         reply.owned_goal = self.robot.owned_goal().0;
         self.after_control = Some(next);
     }
