@@ -111,6 +111,7 @@
 
 use crate::codec;
 use crate::ids::RobotId;
+use crate::invariant::InvariantError;
 use crate::wire;
 use chacha20poly1305::aead::AeadInPlace;
 use chacha20poly1305::{ChaCha20Poly1305, Key, KeyInit, Nonce, Tag};
@@ -473,6 +474,37 @@ impl Sealer {
         Ok(len)
     }
 
+    /// Checks the invariants every reachable state obeys (see
+    /// [`InvariantError`]): for tests, simulators and fuzzers to call after
+    /// every step. Returns the first broken one; never panics.
+    pub fn check_invariants(&self) -> Result<(), InvariantError> {
+        // Only counters of a durable reservation are used, and the host is
+        // asked for at most what it was asked for.
+        if self.next > self.durable || self.durable > self.wanted {
+            return Err(InvariantError::SealerOrder);
+        }
+        // One epoch ahead at a time (`reserve_more`).
+        if self.wanted != self.durable && self.wanted != self.durable.saturating_add(EPOCH_LEN) {
+            return Err(InvariantError::SealerReservation);
+        }
+        // Whole epochs only, so an epoch names one boot's counters (`wanted`
+        // then is one too, by the rule above).
+        if !is_epoch_boundary(self.durable) {
+            return Err(InvariantError::SealerAlignment);
+        }
+        // The next epoch is asked for only once fewer than half an epoch is
+        // left (the first boot holds one whole epoch), so a reboot abandons
+        // less than an epoch and a half.
+        if self.durable.saturating_sub(self.next) >= EPOCH_LEN + EPOCH_LEN / 2 {
+            return Err(InvariantError::SealerSurplus);
+        }
+        // A new record is asked for only once the last one is durable.
+        if self.version.wrapping_sub(self.handed_out) > 1 {
+            return Err(InvariantError::SealerPersistOrder);
+        }
+        Ok(())
+    }
+
     /// The reservation to persist, if it changed since the last call, with
     /// the token for [`handle_persisted`](Self::handle_persisted).
     pub fn poll_persist(&mut self) -> Option<(u32, SealerRecord)> {
@@ -490,6 +522,11 @@ impl Sealer {
             self.version = self.version.wrapping_add(1);
         }
     }
+}
+
+/// The first counter of an epoch, or `u32::MAX`, where reservations saturate.
+fn is_epoch_boundary(counter: u32) -> bool {
+    counter.is_multiple_of(EPOCH_LEN) || counter == u32::MAX
 }
 
 /// The first counter of the first epoch at or above `counter`.
@@ -599,6 +636,30 @@ impl<const PEERS: usize> Opener<PEERS> {
             };
         }
         self.counters = AuthCounters::default();
+    }
+
+    /// Checks the invariants every reachable state obeys (see
+    /// [`InvariantError`]): for tests, simulators and fuzzers to call after
+    /// every step. Returns the first broken one; never panics.
+    pub fn check_invariants(&self) -> Result<(), InvariantError> {
+        for (i, w) in self.windows.iter().enumerate() {
+            // Floors only rise, so the last accepted counter (floor - 1) is
+            // the highest, and the epoch learned is its epoch.
+            let last_epoch = w.floor.checked_sub(1).map_or(0, epoch_of);
+            if w.epoch != last_epoch {
+                return Err(InvariantError::WindowEpoch);
+            }
+            if !w.noticed && w.notice_at_ms != 0 {
+                return Err(InvariantError::NoticeClock);
+            }
+            // A second window for a peer would never be used (`check`
+            // takes the first), and this robot's frames are never accepted.
+            let mut later = self.windows.iter().skip(i.saturating_add(1));
+            if w.id == self.me || later.any(|o| o.id == w.id) {
+                return Err(InvariantError::DuplicateWindow);
+            }
+        }
+        Ok(())
     }
 
     /// The lowest counter of `peer` that may still be accepted; `None` for an unknown peer.
@@ -1015,8 +1076,11 @@ mod tests {
     const PLAIN: [u8; 12] = [0x01, 0x01, 0xAC, 0x02, 0x04, 0x01, 0xC8, 0x01, 0x06, 0xC6, 0x65, 0xE1];
 
     fn persist_sealer(s: &mut Sealer) -> Option<SealerRecord> {
+        assert_eq!(s.check_invariants(), Ok(()), "{s:?}");
         let (token, record) = s.poll_persist()?;
+        assert_eq!(s.check_invariants(), Ok(()), "{s:?}");
         s.handle_persisted(token);
+        assert_eq!(s.check_invariants(), Ok(()), "{s:?}");
         Some(record)
     }
 
@@ -1047,6 +1111,7 @@ mod tests {
     fn seal_for(s: &mut Sealer, to: RobotId, epoch: u16) -> Vec<u8> {
         let mut buf = [0u8; MAX_SEALED];
         let len = s.seal(to, epoch, &PLAIN, &mut buf).unwrap();
+        assert_eq!(s.check_invariants(), Ok(()), "{s:?}");
         buf[..len].to_vec()
     }
 
@@ -1062,7 +1127,9 @@ mod tests {
         epoch: Option<u16>,
     ) -> Result<Vec<u8>, OpenError> {
         let mut out = [0u8; MAX_SEALED];
-        o.open(from, frame, epoch, &mut out).map(<[u8]>::to_vec)
+        let result = o.open(from, frame, epoch, &mut out).map(<[u8]>::to_vec);
+        assert_eq!(o.check_invariants(), Ok(()), "{o:?}");
+        result
     }
 
     /// What decides acceptance: each peer's floor and epoch.
@@ -1470,6 +1537,128 @@ mod tests {
     #[test]
     fn test_opener_refuses_a_roster_over_capacity() {
         assert_eq!(Opener::<1>::new(SWARM, B, &KEY, [A, C]).map(|_| ()), Err(TooManyPeers));
+    }
+
+    // ----- invariants: each one can break, and says which -----
+
+    #[test]
+    fn test_sealer_invariants_hold_through_boot_persist_and_reboot() {
+        let mut a = Sealer::new(SWARM, A, &KEY, SealerRecord { reserved: 5 });
+        assert_eq!(a.check_invariants(), Ok(()), "booted, nothing durable");
+        persist_sealer(&mut a).unwrap();
+        a.restart(SealerRecord { reserved: u32::MAX - 3 });
+        assert_eq!(a.check_invariants(), Ok(()), "booted into the saturated end");
+        persist_sealer(&mut a);
+    }
+
+    #[test]
+    fn test_sealer_next_beyond_durable_breaks_order() {
+        let mut a = sealer_ready();
+        a.next = a.durable + 1;
+        assert_eq!(a.check_invariants(), Err(InvariantError::SealerOrder));
+    }
+
+    #[test]
+    fn test_sealer_durable_beyond_wanted_breaks_order() {
+        let mut a = sealer_ready();
+        a.wanted = 0;
+        assert_eq!(a.check_invariants(), Err(InvariantError::SealerOrder));
+    }
+
+    #[test]
+    fn test_sealer_reservation_two_epochs_ahead_is_refused() {
+        let mut a = sealer_ready();
+        a.wanted = a.durable + 2 * EPOCH_LEN;
+        assert_eq!(a.check_invariants(), Err(InvariantError::SealerReservation));
+        // One ahead is the pending request of `reserve_more`.
+        a.wanted = a.durable + EPOCH_LEN;
+        assert_eq!(a.check_invariants(), Ok(()));
+    }
+
+    #[test]
+    fn test_sealer_unaligned_reservation_is_refused() {
+        let mut a = sealer_ready();
+        a.durable += 1;
+        a.wanted = a.durable;
+        assert_eq!(a.check_invariants(), Err(InvariantError::SealerAlignment));
+        let mut a = sealer_ready();
+        a.wanted = a.durable + 1;
+        assert_eq!(a.check_invariants(), Err(InvariantError::SealerReservation));
+        // Unaligned below the saturated end, one epoch short of it.
+        let mut a = sealer_ready();
+        a.durable = u32::MAX - 7;
+        a.wanted = u32::MAX;
+        a.next = a.durable;
+        assert_eq!(a.check_invariants(), Err(InvariantError::SealerAlignment));
+    }
+
+    #[test]
+    fn test_sealer_surplus_of_an_epoch_and_a_half_is_refused() {
+        let mut a = sealer_ready();
+        a.durable = 2 * EPOCH_LEN;
+        a.wanted = a.durable;
+        a.next = a.durable - (EPOCH_LEN + EPOCH_LEN / 2);
+        assert_eq!(a.check_invariants(), Err(InvariantError::SealerSurplus));
+        // The most a prompt host ever leaves unused (see `seal`).
+        a.next += 1;
+        assert_eq!(a.check_invariants(), Ok(()));
+    }
+
+    #[test]
+    fn test_sealer_two_records_pending_breaks_persist_order() {
+        let mut a = sealer_ready();
+        a.version += 2;
+        assert_eq!(a.check_invariants(), Err(InvariantError::SealerPersistOrder));
+        a.version -= 1;
+        assert_eq!(a.check_invariants(), Ok(()), "one record pending");
+    }
+
+    #[test]
+    fn test_opener_invariants_hold_after_accepting_and_notices() {
+        let mut a = sealer_from(
+            A,
+            SealerRecord {
+                reserved: 3 * EPOCH_LEN,
+            },
+        );
+        let mut b = opener_ready();
+        open(&mut b, A, &seal(&mut a, B)).unwrap();
+        assert_eq!(b.peer_epoch(A), 3);
+        assert_eq!(open(&mut b, C, &seal(&mut a, B)), Err(OpenError::SenderMismatch));
+        b.take_notice(7_000);
+        assert_eq!(b.check_invariants(), Ok(()));
+    }
+
+    #[test]
+    fn test_opener_window_epoch_not_its_last_counter_is_refused() {
+        let mut b = opener_ready();
+        b.windows[0].epoch = 1;
+        assert_eq!(
+            b.check_invariants(),
+            Err(InvariantError::WindowEpoch),
+            "nothing accepted yet"
+        );
+        b.windows[0].floor = EPOCH_LEN + 1;
+        assert_eq!(b.check_invariants(), Ok(()), "counter 65536 was the last one");
+        b.windows[0].floor = EPOCH_LEN;
+        assert_eq!(b.check_invariants(), Err(InvariantError::WindowEpoch));
+    }
+
+    #[test]
+    fn test_opener_notice_time_without_a_notice_is_refused() {
+        let mut b = opener_ready();
+        b.windows[1].notice_at_ms = 3;
+        assert_eq!(b.check_invariants(), Err(InvariantError::NoticeClock));
+        b.windows[1].noticed = true;
+        assert_eq!(b.check_invariants(), Ok(()));
+    }
+
+    #[test]
+    fn test_opener_duplicate_or_own_window_is_refused() {
+        let twice: Opener<2> = Opener::new(SWARM, B, &KEY, [A, A]).unwrap();
+        assert_eq!(twice.check_invariants(), Err(InvariantError::DuplicateWindow));
+        let own: Opener<2> = Opener::new(SWARM, B, &KEY, [A, B]).unwrap();
+        assert_eq!(own.check_invariants(), Err(InvariantError::DuplicateWindow));
     }
 
     proptest! {

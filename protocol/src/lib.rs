@@ -5,6 +5,8 @@
 //! * [`wire`]: postcard frames with a version byte and a CRC-32;
 //! * [`record`]: the durable record in flash and the goal-ownership rule;
 //! * [`swap`]: the sans-IO two-phase-commit state machine, [`swap::Swap`];
+//! * [`invariant`]: what [`swap::Swap`], [`auth::Sealer`] and
+//!   [`auth::Opener`] report when a check of their internal invariants fails;
 //! * [`auth`]: authenticated frames around the wire frames (Section 9's
 //!   integrity against a hostile radio): ChaCha20-Poly1305, counters that
 //!   never repeat, replays rejected across reboots.
@@ -32,10 +34,12 @@ pub mod auth;
 mod codec;
 pub mod criterion;
 pub mod ids;
+pub mod invariant;
 pub mod record;
 pub mod swap;
 pub mod time;
 pub mod wire;
 
 pub use ids::{GoalId, RobotId};
+pub use invariant::InvariantError;
 pub use time::{Duration, Instant};

@@ -43,6 +43,7 @@
 
 use crate::criterion::swap_helps;
 use crate::ids::{GoalId, RobotId};
+use crate::invariant::InvariantError;
 use crate::record::{Applied, Committed, DurableRecord, Prepared};
 use crate::time::{Duration, Instant};
 use crate::wire::{self, DecodeError, Header, Message, TxnId, Vote};
@@ -583,6 +584,100 @@ impl Swap {
     /// Diagnostics.
     pub fn counters(&self) -> &Counters {
         &self.counters
+    }
+
+    /// Checks the invariants every reachable state obeys, in both
+    /// directions where there is one (a timer is armed *iff* a state needs
+    /// it): for tests, simulators and fuzzers to call after every step, so
+    /// a bug shows at the step that made it. Returns the first broken one;
+    /// never panics.
+    pub fn check_invariants(&self) -> Result<(), InvariantError> {
+        let r = &self.record;
+        // persisted <= handed out <= version, each counted back from the
+        // version because it wraps.
+        if self.version.wrapping_sub(self.handed_out_version) > self.version.wrapping_sub(self.persisted_version) {
+            return Err(InvariantError::PersistOrder);
+        }
+        // What the controller tracks is the latest record once it is durable.
+        if self.is_persisted() && self.durable_goal != r.goal {
+            return Err(InvariantError::DurableGoal);
+        }
+        let collecting = self.collecting();
+        if let Some((txn, peer, sends)) = collecting {
+            // `propose` needs `is_idle`, and neither preparing nor
+            // committing leaves the proposal collecting.
+            if r.prepared.is_some() || r.committed.is_some() {
+                return Err(InvariantError::CollectingWhileBusy);
+            }
+            if txn.seq >= r.next_seq {
+                return Err(InvariantError::SeqNotAllocated);
+            }
+            if peer == self.me {
+                return Err(InvariantError::ForeignRecord);
+            }
+            if sends > self.max_propose_sends() {
+                return Err(InvariantError::ProposeSends);
+            }
+            if !self.reported_position_m.iter().all(|c| c.is_finite()) {
+                return Err(InvariantError::ReportedPosition);
+            }
+        }
+        if let Some(p) = r.prepared {
+            // Prepared from a Propose, which only its proposer may send.
+            if p.decider != p.txn.proposer || p.decider == self.me {
+                return Err(InvariantError::ForeignRecord);
+            }
+            if p.nonce >= r.next_seq {
+                return Err(InvariantError::SeqNotAllocated);
+            }
+            // Preparing forgets the applied commit first (`participant_may_prepare`).
+            if r.applied.is_some() {
+                return Err(InvariantError::PreparedWhileApplied);
+            }
+        }
+        if let Some(c) = r.committed {
+            if c.txn.proposer != self.me || c.participant == self.me {
+                return Err(InvariantError::ForeignRecord);
+            }
+            if c.txn.seq >= r.next_seq {
+                return Err(InvariantError::SeqNotAllocated);
+            }
+        }
+        if let Some(a) = r.applied {
+            // A robot never resolves its own exchange as participant.
+            if a.txn.proposer == self.me {
+                return Err(InvariantError::ForeignRecord);
+            }
+            if a.nonce >= r.next_seq {
+                return Err(InvariantError::SeqNotAllocated);
+            }
+        }
+        // Timers as data: armed exactly while a periodic message may be due.
+        let retransmits = collecting.is_some() || r.committed.is_some();
+        if self.timers.get(Timer::Retransmit).is_some() != retransmits {
+            return Err(InvariantError::RetransmitTimer);
+        }
+        let queries = r.prepared.is_some() || r.applied.is_some();
+        if self.timers.get(Timer::Query).is_some() != queries {
+            return Err(InvariantError::QueryTimer);
+        }
+        // A Vote::Yes leaves only for the preparation the record holds;
+        // resolving it drops the queued copies (`resolve_prepared`).
+        let me = self.me;
+        let holds = |reply: &Reply| {
+            r.prepared
+                .is_some_and(|p| p.txn == reply.txn(me) && p.nonce == reply.nonce)
+        };
+        if self
+            .replies
+            .0
+            .iter()
+            .flatten()
+            .any(|reply| reply.kind == ReplyKind::VoteYes && !holds(reply))
+        {
+            return Err(InvariantError::UnpreparedVote);
+        }
+        Ok(())
     }
 
     /// The exchange being collected, its peer and the Propose copies sent.
@@ -1279,6 +1374,13 @@ mod tests {
     };
 
     const TXN_A: TxnId = TxnId { proposer: A, seq: 0 };
+    /// B's preparation of TXN_A, with B's first nonce.
+    const PREPARED_A: Prepared = Prepared {
+        txn: TXN_A,
+        decider: A,
+        take: G1,
+        nonce: 0,
+    };
     /// B's commit of TXN_A, applied with B's first nonce.
     const APPLIED_A: Applied = Applied { txn: TXN_A, nonce: 0 };
 
@@ -1293,10 +1395,20 @@ mod tests {
         }
     }
 
+    /// The invariants hold; every helper below checks them after its step,
+    /// so every test asserts them in every state it passes through.
+    #[track_caller]
+    fn checked(swap: &Swap) {
+        assert_eq!(swap.check_invariants(), Ok(()), "{swap:?}");
+    }
+
     /// Drains `poll_persist` and reports the record durable, as flash would.
     fn persist(swap: &mut Swap) -> Option<DurableRecord> {
+        checked(swap);
         let (token, record) = swap.poll_persist()?;
+        checked(swap);
         swap.handle_persisted(token);
+        checked(swap);
         Some(record)
     }
 
@@ -1304,7 +1416,9 @@ mod tests {
     fn sent(swap: &mut Swap, now: Instant) -> Vec<(RobotId, Message)> {
         let mut out = Vec::new();
         let mut buf = [0u8; MAX_FRAME];
+        checked(swap);
         while let Some((to, len)) = swap.poll_transmit(now, &mut buf) {
+            checked(swap);
             let (header, msg) = wire::decode(&buf[..len]).unwrap();
             assert_eq!(header, Header { from: swap.me(), to });
             out.push((to, msg));
@@ -1314,7 +1428,9 @@ mod tests {
     }
 
     fn events(swap: &mut Swap) -> Vec<Event> {
-        std::iter::from_fn(|| swap.poll_event()).collect()
+        let events = std::iter::from_fn(|| swap.poll_event()).collect();
+        checked(swap);
+        events
     }
 
     fn frame(from: RobotId, to: RobotId, msg: Message) -> Vec<u8> {
@@ -1331,7 +1447,9 @@ mod tests {
         position_m: [f32; 2],
     ) -> Result<(), FrameError> {
         let bytes = frame(from, swap.me(), msg);
-        swap.handle(now, from, &bytes, &view(position_m))
+        let result = swap.handle(now, from, &bytes, &view(position_m));
+        checked(swap);
+        result
     }
 
     fn propose_msg() -> Message {
@@ -1363,11 +1481,17 @@ mod tests {
     }
 
     fn swap_a() -> Swap {
-        Swap::new(A, CONFIG, DurableRecord::new(G1), t(0))
+        booted(A, DurableRecord::new(G1), t(0))
     }
 
     fn swap_b() -> Swap {
-        Swap::new(B, CONFIG, DurableRecord::new(G0), t(0))
+        booted(B, DurableRecord::new(G0), t(0))
+    }
+
+    fn booted(me: RobotId, durable: DurableRecord, now: Instant) -> Swap {
+        let swap = Swap::new(me, CONFIG, durable, now);
+        checked(&swap);
+        swap
     }
 
     // ----- fixtures: one per state -----
@@ -1507,7 +1631,7 @@ mod tests {
             next_seq: u32::MAX,
             ..DurableRecord::new(G1)
         };
-        let mut full = Swap::new(A, CONFIG, record, t(0));
+        let mut full = booted(A, record, t(0));
         assert_eq!(full.propose(t(0), B, &view(POS_A)), Err(ProposeError::SeqExhausted));
         assert_eq!(a.poll_persist(), None);
         assert_eq!(full.poll_persist(), None);
@@ -1914,7 +2038,7 @@ mod tests {
             next_seq: 1,
             ..DurableRecord::new(G0)
         };
-        let mut b = Swap::new(B, CONFIG, record, t(0));
+        let mut b = booted(B, record, t(0));
         deliver(&mut b, t(10), A, propose_msg(), POS_B).unwrap();
         let p = persist(&mut b).unwrap().prepared.unwrap();
         assert_eq!((p.txn, p.nonce), (TXN_A, 1), "a fresh nonce, never 0 again");
@@ -1963,9 +2087,11 @@ mod tests {
                 take: G1,
                 nonce: 0,
             }),
+            // Nonce 0 was taken from next_seq when B prepared.
+            next_seq: 1,
             ..DurableRecord::new(G0)
         };
-        let mut b = Swap::new(B, CONFIG, record, t(0));
+        let mut b = booted(B, record, t(0));
         sent(&mut b, t(0));
         deliver(&mut b, t(1), A, propose_msg(), POS_B).unwrap();
         assert!(sent(&mut b, t(1)).is_empty());
@@ -2114,9 +2240,11 @@ mod tests {
         // the ownership rule give B the goal A holds.
         let record = DurableRecord {
             applied: Some(APPLIED_A),
+            // Nonce 0 was taken from next_seq when B prepared TXN_A.
+            next_seq: 1,
             ..DurableRecord::new(G2)
         };
-        let mut b = Swap::new(B, CONFIG, record, t(0));
+        let mut b = booted(B, record, t(0));
         sent(&mut b, t(0));
         deliver(&mut b, t(10), A, propose_msg(), [2.0, 2.0]).unwrap();
         assert_eq!(b.poll_persist(), None);
@@ -2179,7 +2307,7 @@ mod tests {
     // ----- reboots at each step: rebuilt from the last persisted record -----
 
     fn reboot(me: RobotId, durable: DurableRecord, now: Instant) -> Swap {
-        Swap::new(me, CONFIG, durable, now)
+        booted(me, durable, now)
     }
 
     #[test]
@@ -2317,6 +2445,212 @@ mod tests {
         assert_eq!(a.counters().dropped, 5 - REPLY_CAPACITY as u32);
     }
 
+    // ----- invariants: each one can break, and says which -----
+
+    #[track_caller]
+    fn broken(swap: &Swap, expected: InvariantError) {
+        assert_eq!(swap.check_invariants(), Err(expected), "{swap:?}");
+    }
+
+    const PREPARED_C: Prepared = Prepared {
+        txn: TxnId { proposer: C, seq: 0 },
+        decider: C,
+        take: G2,
+        nonce: 0,
+    };
+
+    #[test]
+    fn test_invariants_hold_in_every_fixture() {
+        for swap in all_fixtures() {
+            assert_eq!(swap.check_invariants(), Ok(()), "{swap:?}");
+        }
+    }
+
+    #[test]
+    fn test_invariants_persist_token_ahead_of_hand_out() {
+        let mut a = swap_proposing();
+        a.handed_out_version = 0;
+        broken(&a, InvariantError::PersistOrder);
+    }
+
+    #[test]
+    fn test_invariants_durable_goal_differs_once_persisted() {
+        let mut a = swap_committed_awaiting_ack();
+        a.durable_goal = G1;
+        broken(&a, InvariantError::DurableGoal);
+        // Before the commit is durable the old goal is the right one.
+        let mut a = swap_proposing();
+        deliver(&mut a, t(20), B, yes_msg(), POS_A).unwrap();
+        assert_eq!((a.owned_goal(), a.record().goal), (G1, G0));
+    }
+
+    #[test]
+    fn test_invariants_collecting_while_prepared_or_committed() {
+        let mut a = swap_proposing();
+        a.record.prepared = Some(PREPARED_C);
+        broken(&a, InvariantError::CollectingWhileBusy);
+        let mut a = swap_proposing();
+        a.record.committed = Some(Committed {
+            txn: TXN_A,
+            participant: B,
+            gave: G1,
+            nonce: 0,
+        });
+        broken(&a, InvariantError::CollectingWhileBusy);
+    }
+
+    #[test]
+    fn test_invariants_collecting_seq_not_below_next_seq() {
+        let mut a = swap_proposing();
+        a.record.next_seq = 0;
+        broken(&a, InvariantError::SeqNotAllocated);
+    }
+
+    #[test]
+    fn test_invariants_collecting_with_self() {
+        let mut a = swap_proposing();
+        a.proposal = Proposal::Collecting {
+            seq: 0,
+            peer: A,
+            sends: 1,
+        };
+        broken(&a, InvariantError::ForeignRecord);
+    }
+
+    #[test]
+    fn test_invariants_collecting_more_sends_than_attempts() {
+        let mut a = swap_proposing();
+        for at in [100, 200] {
+            a.handle_timeout(t(at));
+            assert_eq!(sent(&mut a, t(at)), [(B, propose_msg())]);
+        }
+        assert_eq!(a.collecting().map(|c| c.2), Some(CONFIG.propose_attempts));
+        a.proposal = Proposal::Collecting {
+            seq: 0,
+            peer: B,
+            sends: CONFIG.propose_attempts + 1,
+        };
+        broken(&a, InvariantError::ProposeSends);
+    }
+
+    #[test]
+    fn test_invariants_collecting_with_unknown_position() {
+        let mut a = swap_proposing();
+        a.reported_position_m = [0.0, f32::NAN];
+        broken(&a, InvariantError::ReportedPosition);
+    }
+
+    #[test]
+    fn test_invariants_prepared_for_a_foreign_decider() {
+        let mut b = swap_prepared();
+        b.record.prepared = Some(Prepared {
+            decider: C,
+            ..PREPARED_A
+        });
+        broken(&b, InvariantError::ForeignRecord);
+        let mut b = swap_prepared();
+        let own = TxnId { proposer: B, seq: 0 };
+        b.record.prepared = Some(Prepared {
+            txn: own,
+            decider: B,
+            ..PREPARED_A
+        });
+        broken(&b, InvariantError::ForeignRecord);
+    }
+
+    #[test]
+    fn test_invariants_prepared_nonce_not_below_next_seq() {
+        let mut b = swap_prepared();
+        b.record.next_seq = 0;
+        broken(&b, InvariantError::SeqNotAllocated);
+    }
+
+    #[test]
+    fn test_invariants_prepared_while_applied() {
+        let mut b = swap_prepared();
+        b.record.applied = Some(Applied {
+            txn: TxnId { proposer: C, seq: 4 },
+            nonce: 0,
+        });
+        broken(&b, InvariantError::PreparedWhileApplied);
+    }
+
+    #[test]
+    fn test_invariants_committed_foreign_txn_or_self_participant() {
+        let mut a = swap_committed_awaiting_ack();
+        let c = a.record.committed.unwrap();
+        a.record.committed = Some(Committed {
+            txn: TxnId { proposer: B, seq: 0 },
+            ..c
+        });
+        broken(&a, InvariantError::ForeignRecord);
+        a.record.committed = Some(Committed { participant: A, ..c });
+        broken(&a, InvariantError::ForeignRecord);
+        a.record.committed = Some(c);
+        a.record.next_seq = 0;
+        broken(&a, InvariantError::SeqNotAllocated);
+    }
+
+    #[test]
+    fn test_invariants_applied_own_txn_or_nonce_not_below_next_seq() {
+        let mut b = swap_applied();
+        b.record.applied = Some(Applied {
+            txn: TxnId { proposer: B, seq: 0 },
+            nonce: 0,
+        });
+        broken(&b, InvariantError::ForeignRecord);
+        let mut b = swap_applied();
+        b.record.next_seq = 0;
+        broken(&b, InvariantError::SeqNotAllocated);
+    }
+
+    #[test]
+    fn test_invariants_retransmit_timer_iff_collecting_or_committed() {
+        let mut a = swap_proposing();
+        a.timers.set(Timer::Retransmit, None);
+        broken(&a, InvariantError::RetransmitTimer);
+        let mut a = swap_committed_awaiting_ack();
+        a.timers.set(Timer::Retransmit, None);
+        broken(&a, InvariantError::RetransmitTimer);
+        let mut a = swap_a();
+        a.timers.set(Timer::Retransmit, Some(t(5)));
+        broken(&a, InvariantError::RetransmitTimer);
+    }
+
+    #[test]
+    fn test_invariants_query_timer_iff_prepared_or_applied() {
+        let mut b = swap_prepared();
+        b.timers.set(Timer::Query, None);
+        broken(&b, InvariantError::QueryTimer);
+        let mut b = swap_applied();
+        b.timers.set(Timer::Query, None);
+        broken(&b, InvariantError::QueryTimer);
+        let mut b = swap_b();
+        b.timers.set(Timer::Query, Some(t(5)));
+        broken(&b, InvariantError::QueryTimer);
+    }
+
+    #[test]
+    fn test_invariants_queued_yes_without_its_preparation() {
+        let yes = |seq, nonce| Reply {
+            peer: A,
+            seq,
+            nonce,
+            kind: ReplyKind::VoteYes,
+        };
+        let mut b = swap_b();
+        assert!(b.replies.push(yes(0, 0)));
+        broken(&b, InvariantError::UnpreparedVote);
+        let mut b = swap_prepared();
+        assert!(b.replies.push(yes(0, 0)));
+        assert_eq!(b.check_invariants(), Ok(()), "the prepared one");
+        assert!(b.replies.push(yes(0, 7)));
+        broken(&b, InvariantError::UnpreparedVote);
+        let mut b = swap_prepared();
+        assert!(b.replies.push(yes(3, 0)));
+        broken(&b, InvariantError::UnpreparedVote);
+    }
+
     fn all_fixtures() -> Vec<Swap> {
         vec![
             swap_a(),
@@ -2351,6 +2685,7 @@ mod tests {
             for mut swap in all_fixtures() {
                 let bytes = frame(RobotId(from), swap.me(), msg);
                 let _ = swap.handle(t(1000), RobotId(from), &bytes, &view(position));
+                prop_assert_eq!(swap.check_invariants(), Ok(()));
                 persist(&mut swap);
                 sent(&mut swap, t(1000));
                 events(&mut swap);
