@@ -404,6 +404,15 @@ impl<const GOALS: usize> Robot<GOALS> {
         self.sealer.epoch()
     }
 
+    /// The first broken internal invariant of the exchange, the sealer or
+    /// the opener, in that order (see `protocol::InvariantError`): for
+    /// simulators and tests to check after every step.
+    pub fn check_invariants(&self) -> Result<(), protocol::InvariantError> {
+        self.swap.check_invariants()?;
+        self.sealer.check_invariants()?;
+        self.opener.check_invariants()
+    }
+
     /// Step 2: one received frame, as it came off the air. It is opened by
     /// the link first; a rejected frame changes nothing but a counter (and,
     /// when its tag fails, a notice due to its sender). A notice (an empty
