@@ -60,6 +60,7 @@
 //! * always: ownership from the durable records alone is a permutation (the
 //!   rule of `protocol::record`, implemented here separately);
 //! * always: a running robot's `owned_goal` is its durable goal;
+//! * always: every robot's `Swap::check_invariants` holds;
 //! * sometimes: an exchange commits (a durable goal changed);
 //! * sometimes: an exchange aborts (an `Event::Aborted`).
 //!
@@ -507,6 +508,7 @@ fn is_permutation(owned: &[GoalId]) -> bool {
 
 const OWNERSHIP: &str = "ownership from durable records is a permutation";
 const TRACKS_DURABLE: &str = "a running robot tracks its durable goal";
+const INVARIANTS: &str = "every robot keeps its state machine's invariants";
 const COMMITS: &str = "an exchange commits";
 const ABORTS: &str = "an exchange aborts";
 
@@ -545,6 +547,12 @@ fn model(cfg: ModelCfg) -> ActorModel<Robot, ModelCfg> {
                 .iter()
                 .zip(&records)
                 .all(|(host, record)| host.swap.owned_goal() == record.goal && host.durable == *record)
+        })
+        .property(Expectation::Always, INVARIANTS, |_, state| {
+            state
+                .actor_states
+                .iter()
+                .all(|host| host.swap.check_invariants().is_ok())
         })
         .property(Expectation::Sometimes, COMMITS, |model, state| {
             records(state)
@@ -642,6 +650,19 @@ fn print_path(name: &str, path: stateright::Path<State, <ActorModel<Robot, Model
             })
             .collect();
         println!("    flash {}", flash.join(" "));
+        let broken: Vec<String> = state
+            .actor_states
+            .iter()
+            .filter_map(|host| {
+                host.swap
+                    .check_invariants()
+                    .err()
+                    .map(|e| format!("{}: {e}", host.swap.me()))
+            })
+            .collect();
+        if !broken.is_empty() {
+            println!("    broken {}", broken.join("; "));
+        }
         if let Some(action) = action {
             println!("  {action:?}");
         }
@@ -684,7 +705,7 @@ mod correct {
         for (name, cfg) in CONFIGS {
             println!("{name}:");
             let checker = check(cfg, false);
-            for property in [OWNERSHIP, TRACKS_DURABLE] {
+            for property in [OWNERSHIP, TRACKS_DURABLE, INVARIANTS] {
                 if let Some(path) = checker.discovery(property) {
                     print_path(property, path);
                 }
@@ -709,7 +730,7 @@ mod correct {
             ..cfg(2, [1, 1, 0], 1)
         };
         let checker = check(cfg, false);
-        for property in [OWNERSHIP, TRACKS_DURABLE] {
+        for property in [OWNERSHIP, TRACKS_DURABLE, INVARIANTS] {
             if let Some(path) = checker.discovery(property) {
                 print_path(property, path);
             }
@@ -737,7 +758,7 @@ fn model_catches_mutant() {
     for (name, cfg) in CONFIGS {
         println!("{name}:");
         let checker = check(cfg, true);
-        for property in [OWNERSHIP, TRACKS_DURABLE] {
+        for property in [OWNERSHIP, TRACKS_DURABLE, INVARIANTS] {
             if let Some(path) = checker.discovery(property) {
                 println!("MUTANT CAUGHT by \"{property}\" in \"{name}\"");
                 print_path(property, path);

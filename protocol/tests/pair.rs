@@ -10,7 +10,8 @@
 //!   resolve within a bounded time;
 //! * after every step the checker, which lives here and not in the protocol,
 //!   resolves ownership from the two *persisted* records alone and asserts it
-//!   is a permutation of the two goals.
+//!   is a permutation of the two goals;
+//! * after every call into a robot, `Swap::check_invariants` must hold.
 //!
 //! Run one seed: `PAIR_SEED=123 cargo test -p protocol --test pair -- --nocapture`.
 //! Run more seeds: `PAIR_SEEDS=5000 cargo test -p protocol --release --test pair`.
@@ -217,6 +218,7 @@ impl Pair {
         self.deliver_due();
         for i in 0..2 {
             self.nodes[i].swap.handle_timeout(self.now);
+            invariants(&self.nodes[i], self.seed, "handle_timeout");
         }
         for i in 0..2 {
             self.act(i);
@@ -237,7 +239,7 @@ impl Pair {
     }
 
     fn deliver_due(&mut self) {
-        let now = self.now;
+        let (now, seed) = (self.now, self.seed);
         let (mut due, later): (Vec<Packet>, Vec<Packet>) = self.wire.drain(..).partition(|p| p.at <= now);
         self.wire = later;
         due.sort_by_key(|p| p.at);
@@ -251,6 +253,7 @@ impl Pair {
             // Frames are well-formed here; a rejection would be a bug.
             let result = node.swap.handle(now, packet.from, &packet.bytes, &view);
             assert!(result.is_ok(), "{result:?}");
+            invariants(node, seed, "handle");
             assert_eq!(node.flash, before, "handle never writes flash itself");
         }
     }
@@ -260,6 +263,7 @@ impl Pair {
         let faults = self.faults;
         let now = self.now;
         let peer = IDS[1 - i];
+        let seed = self.seed;
         let rng = &mut self.rng;
         let node = &mut self.nodes[i];
         // Motion: a random walk with occasional jumps, so σ keeps changing.
@@ -276,22 +280,26 @@ impl Pair {
             };
             // Refusals are fine (e.g. in doubt); the robot tries again later.
             let _ = node.swap.propose(now, peer, &view);
+            invariants(node, seed, "propose");
         }
         if rng.chance(faults.reboot) {
             // Power loss: all volatile state and the unwritten record are gone.
             node.swap = Swap::new(node.id, CONFIG, node.flash, now);
             node.unpersisted = None;
             self.stats.reboots += 1;
+            invariants(node, seed, "reboot");
         }
     }
 
     fn drain(&mut self, i: usize) {
         let now = self.now;
         let slow = self.faults.slow_persist;
+        let seed = self.seed;
         let node = &mut self.nodes[i];
         // Records reach flash only when drained from poll_persist; maybe later.
         if let Some(handed_out) = node.swap.poll_persist() {
             node.unpersisted = Some(handed_out);
+            invariants(node, seed, "poll_persist");
         }
         if let Some((token, record)) = node.unpersisted
             && !self.rng.chance(slow)
@@ -299,12 +307,14 @@ impl Pair {
             node.flash = record;
             node.unpersisted = None;
             node.swap.handle_persisted(token);
+            invariants(node, seed, "handle_persisted");
         }
         let mut buf = [0u8; MAX_FRAME];
         let mut out = Vec::new();
         while let Some((to, len)) = node.swap.poll_transmit(now, &mut buf) {
             out.push((to, buf[..len].to_vec()));
             assert!(out.len() < 32, "poll_transmit must run dry");
+            invariants(node, seed, "poll_transmit");
         }
         while let Some(event) = node.swap.poll_event() {
             match event {
@@ -323,6 +333,7 @@ impl Pair {
                 }
             }
         }
+        invariants(node, seed, "poll_event");
         let from = node.id;
         for (to, bytes) in out {
             self.send(from, to, bytes);
@@ -405,6 +416,17 @@ impl Pair {
             assert!(node.flash.prepared.is_none() && node.flash.committed.is_none());
         }
         pair.stats
+    }
+}
+
+/// The state machine's own invariants (`Swap::check_invariants`), after
+/// every call the host makes; a broken one fails the seed where it broke.
+fn invariants(node: &Node, seed: u64, after: &str) {
+    if let Err(e) = node.swap.check_invariants() {
+        panic!(
+            "{} after {after}: invariant broken: {e}\n{:?}\nreproduce: PAIR_SEED={seed} cargo test -p protocol --test pair -- --nocapture",
+            node.id, node.swap
+        );
     }
 }
 
