@@ -2445,6 +2445,99 @@ mod tests {
         assert_eq!(a.counters().dropped, 5 - REPLY_CAPACITY as u32);
     }
 
+    // ----- guards the mutation run found untested -----
+
+    #[test]
+    fn test_idle_abort_for_unknown_txn_is_counted_stale() {
+        let mut b = swap_b();
+        deliver(&mut b, t(0), A, decision(TXN_A, false), POS_B).unwrap();
+        assert_eq!(b.poll_persist(), None);
+        assert!(sent(&mut b, t(0)).is_empty());
+        assert_eq!((b.counters().stale, b.counters().duplicates), (1, 0));
+    }
+
+    #[test]
+    fn test_prepared_newer_propose_of_other_proposer_is_busy() {
+        let mut b = swap_prepared();
+        // A higher seq, but of another proposer: it says nothing about TXN_A.
+        let txn_c = TxnId { proposer: C, seq: 5 };
+        let msg = Message::Propose {
+            txn: txn_c,
+            position_m: [1.0, 1.0],
+            goal: G2,
+        };
+        deliver(&mut b, t(20), C, msg, POS_B).unwrap();
+        assert_eq!(b.poll_persist(), None);
+        assert_eq!(sent(&mut b, t(20)), [(C, vote(txn_c, Vote::Busy))]);
+        assert_eq!(b.in_doubt(), Some(TXN_A));
+        assert!(events(&mut b).is_empty());
+    }
+
+    #[test]
+    fn test_prepared_aborted_then_copy_of_its_propose_is_ignored() {
+        let mut b = swap_prepared();
+        deliver(&mut b, t(20), A, decision(TXN_A, false), POS_B).unwrap();
+        persist(&mut b).unwrap();
+        assert_eq!(sent(&mut b, t(20)), [(A, Message::Ack { txn: TXN_A, nonce: 0 })]);
+        // A late copy of the Propose of the exchange just resolved.
+        let stale_before = b.counters().stale;
+        deliver(&mut b, t(30), A, propose_msg(), POS_B).unwrap();
+        assert_eq!(b.poll_persist(), None, "never prepared again");
+        assert!(sent(&mut b, t(30)).is_empty());
+        assert_eq!(b.counters().stale, stale_before + 1);
+    }
+
+    #[test]
+    fn test_prepared_aborted_then_other_proposer_same_seq_is_answered() {
+        let mut b = swap_prepared();
+        deliver(&mut b, t(20), A, decision(TXN_A, false), POS_B).unwrap();
+        persist(&mut b).unwrap();
+        sent(&mut b, t(20));
+        // Seq 0 again, but C's: B's guard for A's exchanges must not hide it.
+        let txn_c = TxnId { proposer: C, seq: 0 };
+        let msg = Message::Propose {
+            txn: txn_c,
+            position_m: [1.0, 1.0],
+            goal: G2,
+        };
+        deliver(&mut b, t(30), C, msg, POS_B).unwrap();
+        persist(&mut b);
+        let answers = sent(&mut b, t(30));
+        assert!(
+            matches!(answers[..], [(C, Message::Vote { txn, .. })] if txn == txn_c),
+            "{answers:?}"
+        );
+    }
+
+    #[test]
+    fn test_proposing_token_never_handed_out_is_stale() {
+        let mut a = swap_a();
+        a.propose(t(0), B, &view(POS_A)).unwrap();
+        // The token the next poll_persist would hand out, reported too early
+        // (say, a token of the previous boot): nothing may leave yet.
+        a.handle_persisted(1);
+        assert_eq!(a.counters().stale_persist_tokens, 1);
+        assert!(sent(&mut a, t(0)).is_empty());
+        persist(&mut a).unwrap();
+        assert_eq!(sent(&mut a, t(0)), [(B, propose_msg())]);
+    }
+
+    #[test]
+    fn test_prepared_token_of_an_older_record_is_stale() {
+        let mut b = swap_b();
+        deliver(&mut b, t(10), A, propose_msg(), POS_B).unwrap();
+        let (old, _) = b.poll_persist().unwrap();
+        // A newer record (the outcome) before flash reports the older one.
+        deliver(&mut b, t(20), A, decision(TXN_A, true), POS_B).unwrap();
+        b.handle_persisted(old);
+        checked(&b);
+        assert_eq!(b.counters().stale_persist_tokens, 1);
+        assert_eq!(b.owned_goal(), G0, "the commit is not durable");
+        assert!(sent(&mut b, t(20)).is_empty());
+        assert_eq!(persist(&mut b).unwrap().goal, G1);
+        assert_eq!(b.owned_goal(), G1);
+    }
+
     // ----- invariants: each one can break, and says which -----
 
     #[track_caller]
