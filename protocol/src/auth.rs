@@ -1222,10 +1222,21 @@ mod tests {
         let mut a = sealer_ready();
         let mut writes = 1;
         let mut buf = [0u8; MAX_SEALED];
-        for i in 0..3 * EPOCH_LEN {
-            assert!(a.is_ready(), "blocked at frame {i}");
-            a.seal(B, 0, &[], &mut buf).unwrap();
-            writes += persist_sealer(&mut a).is_some() as u32;
+        for epoch in 0..3 {
+            // Sealing only advances `next` while more than half an epoch is
+            // left, so the frames between the points that matter are skipped
+            // (3 × 65 536 seals take half a minute in a debug build): 32
+            // frames around the point where the next epoch is asked for, and
+            // 32 across the end of this one.
+            for from in [EPOCH_LEN / 2 - 16, EPOCH_LEN - 16] {
+                assert!(a.next <= epoch * EPOCH_LEN + from);
+                a.next = epoch * EPOCH_LEN + from;
+                for i in 0..32 {
+                    assert!(a.is_ready(), "blocked at frame {} of epoch {epoch}", from + i);
+                    a.seal(B, 0, &[], &mut buf).unwrap();
+                    writes += persist_sealer(&mut a).is_some() as u32;
+                }
+            }
         }
         assert_eq!(a.counters().need_persist, 0);
         // One write per epoch.
@@ -1291,6 +1302,7 @@ mod tests {
                     pending = None;
                 }
             }
+            assert_eq!(a.check_invariants(), Ok(()), "{a:?}");
         }
         assert!(used.len() > 5_000, "{} frames", used.len());
     }
