@@ -1551,6 +1551,36 @@ mod tests {
         assert_eq!(Opener::<1>::new(SWARM, B, &KEY, [A, C]).map(|_| ()), Err(TooManyPeers));
     }
 
+    #[test]
+    fn test_errors_display_distinct_messages() {
+        let seal_errors = [
+            SealError::NeedPersist,
+            SealError::Exhausted,
+            SealError::TooLong,
+            SealError::BufferTooSmall,
+        ];
+        let open_errors = [
+            OpenError::Malformed,
+            OpenError::WrongSwarm,
+            OpenError::NotForMe,
+            OpenError::SenderMismatch,
+            OpenError::UnknownSender,
+            OpenError::NotReady,
+            OpenError::BadTag,
+            OpenError::Replayed,
+            OpenError::BufferTooSmall,
+        ];
+        // Distinct within each type (both have "output buffer too small").
+        let seal: Vec<String> = seal_errors.iter().map(ToString::to_string).collect();
+        let open: Vec<String> = open_errors.iter().map(ToString::to_string).collect();
+        for texts in [&seal, &open] {
+            let distinct: std::collections::BTreeSet<&String> = texts.iter().collect();
+            assert_eq!(distinct.len(), texts.len(), "{texts:?}");
+            assert!(texts.iter().all(|t| !t.is_empty()));
+        }
+        assert_eq!(TooManyPeers.to_string(), "more peers than the opener's capacity");
+    }
+
     // ----- invariants: each one can break, and says which -----
 
     #[test]

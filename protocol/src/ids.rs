@@ -41,3 +41,14 @@ impl fmt::Display for GoalId {
         write!(f, "goal {}", self.0)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn test_ids_display_name_their_kind() {
+        assert_eq!(RobotId(7).to_string(), "robot 7");
+        assert_eq!(GoalId(3).to_string(), "goal 3");
+    }
+}

@@ -2538,6 +2538,32 @@ mod tests {
         assert_eq!(b.owned_goal(), G1);
     }
 
+    #[test]
+    fn test_errors_display_distinct_messages() {
+        let frame_errors = [
+            FrameError::Decode(DecodeError::BadChecksum),
+            FrameError::NotForMe,
+            FrameError::SenderMismatch,
+            FrameError::ForeignTxn,
+        ];
+        let propose_errors = [
+            ProposeError::Busy,
+            ProposeError::AwaitingAck,
+            ProposeError::SelfPeer,
+            ProposeError::SeqExhausted,
+            ProposeError::BadPosition,
+        ];
+        let texts: Vec<String> = frame_errors
+            .iter()
+            .map(ToString::to_string)
+            .chain(propose_errors.iter().map(ToString::to_string))
+            .collect();
+        let distinct: std::collections::BTreeSet<&String> = texts.iter().collect();
+        assert_eq!(distinct.len(), texts.len(), "{texts:?}");
+        assert!(texts.iter().all(|t| !t.is_empty()));
+        assert_eq!(texts[0], "undecodable frame: bad checksum");
+    }
+
     // ----- invariants: each one can break, and says which -----
 
     #[track_caller]

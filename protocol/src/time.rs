@@ -139,6 +139,12 @@ mod tests {
     }
 
     #[test]
+    fn test_time_display_seconds_and_micros() {
+        assert_eq!(Instant::from_micros(1_000_500).to_string(), "1.000500s");
+        assert_eq!(Duration::from_micros(2_000_007).to_string(), "2.000007s");
+    }
+
+    #[test]
     fn test_instant_arithmetic_saturates() {
         let t = Instant::from_millis(5);
         assert_eq!(Instant::ZERO - t, Duration::ZERO);

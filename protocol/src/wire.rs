@@ -225,6 +225,24 @@ pub(crate) mod tests {
         seq: 200,
     };
 
+    #[test]
+    fn test_errors_display_distinct_messages() {
+        let decode_errors = [
+            DecodeError::TooShort,
+            DecodeError::TooLong,
+            DecodeError::WrongVersion(9),
+            DecodeError::BadChecksum,
+            DecodeError::Malformed,
+            DecodeError::TrailingBytes,
+        ];
+        let mut texts: Vec<String> = decode_errors.iter().map(ToString::to_string).collect();
+        texts.push(EncodeError::BufferTooSmall.to_string());
+        let distinct: std::collections::BTreeSet<&String> = texts.iter().collect();
+        assert_eq!(distinct.len(), texts.len(), "{texts:?}");
+        assert!(texts.iter().all(|t| !t.is_empty()));
+        assert_eq!(texts[2], "unknown version 9");
+    }
+
     fn frame(msg: Message) -> ([u8; MAX_FRAME], usize) {
         let mut buf = [0u8; MAX_FRAME];
         let len = encode(&HEADER, &msg, &mut buf).unwrap();
