@@ -1581,6 +1581,55 @@ mod tests {
         assert_eq!(TooManyPeers.to_string(), "more peers than the opener's capacity");
     }
 
+    #[test]
+    fn test_sealer_restart_is_a_boot_from_the_record() {
+        let mut a = sealer_ready();
+        seal(&mut a, B);
+        let record = a.record();
+        a.restart(record);
+        assert_eq!(a.check_invariants(), Ok(()));
+        assert!(!a.is_ready(), "nothing of the new epoch is durable yet");
+        assert_eq!(a.counters(), &SealCounters::default());
+        assert_eq!(
+            persist_sealer(&mut a),
+            Some(SealerRecord {
+                reserved: 2 * EPOCH_LEN
+            })
+        );
+        let mut fresh = sealer_from(A, record);
+        assert_eq!(a.epoch(), Some(1));
+        assert_eq!(seal(&mut a, B), seal(&mut fresh, B), "the same first counter");
+    }
+
+    /// A frame in A's name to B that no key sealed.
+    fn forged_from_a() -> [u8; 40] {
+        let mut forged = [0xA1u8; 40];
+        forged[1..3].copy_from_slice(&SWARM.to_le_bytes());
+        forged[3..5].copy_from_slice(&A.0.to_le_bytes());
+        forged[5..7].copy_from_slice(&B.0.to_le_bytes());
+        forged
+    }
+
+    #[test]
+    fn test_opener_reset_forgets_every_window() {
+        let mut a = sealer_from(
+            A,
+            SealerRecord {
+                reserved: 2 * EPOCH_LEN,
+            },
+        );
+        let mut b = opener_ready();
+        open(&mut b, A, &seal(&mut a, B)).unwrap();
+        assert_eq!(open(&mut b, A, &forged_from_a()), Err(OpenError::BadTag));
+        assert_eq!(b.take_notice(7_000), Some(A));
+        assert_eq!(open(&mut b, A, &forged_from_a()), Err(OpenError::BadTag));
+        b.reset();
+        assert_eq!(b.check_invariants(), Ok(()));
+        assert_eq!(state(&b), [(A, 0, 0), (C, 0, 0)]);
+        assert_eq!(b.counters(), &AuthCounters::default());
+        assert_eq!(b.take_notice(8_000), None, "no notice due after a reset");
+    }
+
     // ----- invariants: each one can break, and says which -----
 
     #[test]
