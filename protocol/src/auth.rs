@@ -1601,6 +1601,34 @@ mod tests {
         assert_eq!(seal(&mut a, B), seal(&mut fresh, B), "the same first counter");
     }
 
+    #[test]
+    fn test_sealer_token_not_the_latest_handed_out_is_stale() {
+        let mut a = sealer_ready();
+        // Half an epoch sealed (skipped, see the reserve-ahead test): the
+        // next seal asks for the next epoch, as record version 2.
+        a.next = EPOCH_LEN / 2;
+        seal(&mut a, B);
+        assert_eq!(
+            a.record(),
+            SealerRecord {
+                reserved: 2 * EPOCH_LEN
+            }
+        );
+        // Version 2 reported before it was handed out, then version 1 again.
+        a.handle_persisted(2);
+        a.handle_persisted(1);
+        assert_eq!(a.counters().stale_persist_tokens, 2);
+        assert_eq!(a.available(), EPOCH_LEN / 2 - 1, "nothing new is durable");
+        assert_eq!(a.check_invariants(), Ok(()));
+        assert_eq!(
+            persist_sealer(&mut a),
+            Some(SealerRecord {
+                reserved: 2 * EPOCH_LEN
+            })
+        );
+        assert_eq!(a.available(), EPOCH_LEN + EPOCH_LEN / 2 - 1);
+    }
+
     /// A frame in A's name to B that no key sealed.
     fn forged_from_a() -> [u8; 40] {
         let mut forged = [0xA1u8; 40];
