@@ -1629,6 +1629,26 @@ mod tests {
         assert_eq!(a.available(), EPOCH_LEN + EPOCH_LEN / 2 - 1);
     }
 
+    #[test]
+    fn test_debug_shows_the_state_never_the_key() {
+        let key_bytes = format!("{:?}", KEY);
+        let sealer = format!("{:?}", sealer_ready());
+        assert!(
+            sealer.starts_with("Sealer {") && sealer.contains("durable: 65536"),
+            "{sealer}"
+        );
+        let opener = format!("{:?}", opener_ready());
+        assert!(
+            opener.starts_with("Opener {") && opener.contains("windows: ["),
+            "{opener}"
+        );
+        let monitor = format!("{:?}", Monitor::new(SWARM, &KEY));
+        assert_eq!(monitor, "Monitor { swarm: 23063 }");
+        for text in [sealer, opener, monitor] {
+            assert!(!text.contains(&key_bytes[1..key_bytes.len() - 1]), "{text}");
+        }
+    }
+
     /// A frame in A's name to B that no key sealed.
     fn forged_from_a() -> [u8; 40] {
         let mut forged = [0xA1u8; 40];
