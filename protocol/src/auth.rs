@@ -1649,6 +1649,17 @@ mod tests {
         }
     }
 
+    #[test]
+    fn test_opener_accepts_the_largest_frame_and_nothing_longer() {
+        let mut a = sealer_ready();
+        let mut b = opener_ready();
+        let mut buf = [0u8; MAX_SEALED + 1];
+        let plain = [0x55; MAX_PLAINTEXT];
+        assert_eq!(a.seal(B, 0, &plain, &mut buf), Ok(MAX_SEALED));
+        assert_eq!(open(&mut b, A, &buf[..MAX_SEALED]), Ok(plain.to_vec()));
+        assert_eq!(open(&mut b, A, &buf), Err(OpenError::Malformed), "one byte more");
+    }
+
     /// A frame in A's name to B that no key sealed.
     fn forged_from_a() -> [u8; 40] {
         let mut forged = [0xA1u8; 40];
