@@ -203,14 +203,23 @@ pub fn swap_sequence(data: &[u8]) {
                 _ => now += Duration::from_micros(u64::from(input.u32())),
             },
         }
+        invariants(&swap, "a step");
         drain(&mut swap, now, &mut pending);
         // What the controller tracks is what flash holds, at every step.
         assert_eq!(swap.owned_goal(), flash.goal, "owned goal is not the durable goal");
     }
 }
 
+/// `Swap::check_invariants`: a broken one is a failure, named with the state.
+fn invariants(swap: &Swap, after: &str) {
+    if let Err(e) = swap.check_invariants() {
+        panic!("invariant broken after {after}: {e}\n{swap:?}");
+    }
+}
+
 fn drain(swap: &mut Swap, now: Instant, pending: &mut Option<(u32, DurableRecord)>) {
     if let Some((token, record)) = swap.poll_persist() {
+        invariants(swap, "poll_persist");
         let mut buf = [0u8; RECORD_MAX];
         let n = record.encode(&mut buf).expect("every record fits RECORD_MAX");
         assert_eq!(
@@ -228,6 +237,7 @@ fn drain(swap: &mut Swap, now: Instant, pending: &mut Option<(u32, DurableRecord
         assert_eq!(header, Header { from: ME, to });
         sent += 1;
         assert!(sent < 64, "poll_transmit must run dry");
+        invariants(swap, "poll_transmit");
     }
     while let Some(event) = swap.poll_event() {
         assert!(pending.is_none(), "an event left before its record was durable");
@@ -235,6 +245,7 @@ fn drain(swap: &mut Swap, now: Instant, pending: &mut Option<(u32, DurableRecord
             assert_ne!(old_goal, new_goal);
         }
     }
+    invariants(swap, "poll_event");
 }
 
 /// A well-formed frame for `ME` built from fuzz bytes.
@@ -438,7 +449,8 @@ impl LinkEnd {
 ///   plaintext it was sealed with;
 /// * no (sender, counter) carrying a plaintext is accepted twice by one
 ///   receiver, across reboots (notices, empty, are outside this rule);
-/// * a frame sealed for an earlier epoch of the receiver is never accepted.
+/// * a frame sealed for an earlier epoch of the receiver is never accepted;
+/// * both ends' `Sealer::check_invariants` and `Opener::check_invariants` hold.
 pub fn link_sequence(data: &[u8]) {
     use std::collections::{BTreeMap, BTreeSet};
     let ids = [RobotId(1), RobotId(2)];
@@ -542,6 +554,15 @@ pub fn link_sequence(data: &[u8]) {
                 if ends[i].opener.open(ids[other], &bytes, epoch, &mut out).is_ok() {
                     assert!(sealed.contains_key(&bytes), "arbitrary bytes accepted");
                 }
+            }
+        }
+        for end in &ends {
+            let checked = end.sealer.check_invariants().and(end.opener.check_invariants());
+            if let Err(e) = checked {
+                panic!(
+                    "{}: invariant broken at step {steps}: {e}\n{:?}\n{:?}",
+                    end.me, end.sealer, end.opener
+                );
             }
         }
     }
