@@ -1660,6 +1660,27 @@ mod tests {
         assert_eq!(open(&mut b, A, &buf), Err(OpenError::Malformed), "one byte more");
     }
 
+    #[test]
+    fn test_envelope_and_notice_are_told_by_length() {
+        let mut a = sealer_ready();
+        let mut buf = [0u8; MAX_SEALED + 1];
+        let n = a.seal(B, 0, &[], &mut buf).unwrap();
+        assert!(is_notice(&buf[..n]));
+        let env = Envelope::parse(&buf[..n]);
+        let expected = Envelope {
+            swarm: SWARM,
+            from: A,
+            to: B,
+            counter: 0,
+        };
+        assert_eq!(env, Some(expected), "the shortest envelope");
+        assert_eq!(Envelope::parse(&buf[..n - 1]), None, "shorter than an empty envelope");
+        let m = a.seal(B, 0, &[0x55; MAX_PLAINTEXT], &mut buf).unwrap();
+        assert!(!is_notice(&buf[..m]));
+        assert_eq!(Envelope::parse(&buf[..m]).map(|e| e.counter), Some(1), "the longest");
+        assert_eq!(Envelope::parse(&buf[..m + 1]), None, "longer than the largest frame");
+    }
+
     /// A frame in A's name to B that no key sealed.
     fn forged_from_a() -> [u8; 40] {
         let mut forged = [0xA1u8; 40];
