@@ -143,6 +143,9 @@ pub enum Failure {
     Convergence,
     /// A robot's link accepted a frame twice, or an attacker's frame.
     LinkBreach,
+    /// A robot's protocol state broke one of its own invariants
+    /// (`Robot::check_invariants`, checked after every tick).
+    Invariant,
 }
 
 impl Failure {
@@ -165,6 +168,7 @@ impl Failure {
             Failure::SharedGoal => 14,
             Failure::Convergence => 15,
             Failure::LinkBreach => 16,
+            Failure::Invariant => 17,
         }
     }
 }
@@ -333,6 +337,7 @@ pub fn run_seed_planted(base: &Scenario, seed: u64, duration_s: f64, planted: Op
         }
         world.step();
         hash_step(&world, &mut hasher);
+        check_invariants(&world, t, &mut failures);
         if healed {
             track_doubt(&world, t, heal_s, &mut doubt_start, &mut max_after_heal);
             if t >= settle_from_s
@@ -362,6 +367,7 @@ pub fn run_seed_planted(base: &Scenario, seed: u64, duration_s: f64, planted: Op
         let t = k as f64 * dt_s;
         world.step();
         hash_step(&world, &mut hasher);
+        check_invariants(&world, t, &mut failures);
         track_doubt(&world, t, heal_s, &mut doubt_start, &mut max_after_heal);
         k += 1;
     }
@@ -548,6 +554,23 @@ fn inject(
         if world.alive()[r] {
             world.reboot(r);
         }
+    }
+}
+
+/// Every live robot's protocol invariants (`Robot::check_invariants`), in
+/// both directions, after a tick; the first broken one fails the seed.
+fn check_invariants(world: &World, t: f64, failures: &mut Vec<(Failure, String)>) {
+    if failures.iter().any(|(f, _)| *f == Failure::Invariant) {
+        return;
+    }
+    let broken = world
+        .robots()
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| world.alive().get(*i).copied().unwrap_or(false))
+        .find_map(|(i, r)| r.check_invariants().err().map(|e| (i, e)));
+    if let Some((i, e)) = broken {
+        failures.push((Failure::Invariant, format!("t = {t:.2} s: robot {i}: {e}")));
     }
 }
 
