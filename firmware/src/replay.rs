@@ -24,9 +24,16 @@
 //!                                             config, swarm key, boot time, boot records,
 //!                                             goal count
 //! Point × goal count                          the displacements d_m (eq. 29)
-//! Entry::Call(TapeEvent) ...                  one per recorded call, in order
+//! Entry::Call(CallRecord) ...                 one per recorded call, in order; a
+//!   Point × n                                 Control call (now, pose, n:u8) is followed
+//!                                             by its n neighbours, in insertion order
 //! Entry::End(End)                             what the host's replay produced
 //! ```
+//!
+//! No record holds a whole neighbour list: the replay decodes a Control
+//! call's neighbours one at a time straight into the robot's [`Sensors`].
+//! (These bytes are those of the first version-3 tapes, where the list was
+//! one postcard `Vec`: its varint length is the same byte as `n` for n ≤ 127.)
 //!
 //! Every record is plain postcard (varint integers, `f32` as 4 bytes LE,
 //! enums as a varint variant index); the enums are append-only, and the
@@ -57,11 +64,12 @@ pub const TAPE_MAGIC: [u8; 4] = *b"KWTP";
 pub const TAPE_VERSION: u8 = 3;
 /// Largest encoded [`OutRecord`] (its postcard `MaxSize`).
 pub const OUT_RECORD_MAX: usize = OutRecord::POSTCARD_MAX_SIZE;
-/// Largest encoded tape [`Entry`].
+/// Largest encoded tape [`Entry`] (a Control call's neighbours are records of their own).
 pub const ENTRY_MAX: usize = Entry::POSTCARD_MAX_SIZE;
 /// Largest encoded header record.
 pub const HEADER_MAX: usize = HeaderRecord::POSTCARD_MAX_SIZE;
-/// Bytes of one encoded goal displacement (two `f32`, fixed width in postcard).
+/// Bytes of one encoded goal displacement or neighbour (two `f32`, fixed
+/// width in postcard).
 const GOAL_LEN: usize = Point::POSTCARD_MAX_SIZE;
 
 /// Why a tape could not be recorded or replayed.
@@ -207,11 +215,13 @@ impl Header<'_> {
 }
 
 /// One recorded firmware call, owned: the host records these as it makes the
-/// calls (`world.rs`'s tap), the tape stores them, and the replay decodes them.
-// Owned and heap-free by design (the host pushes these; a Box is not
-// available on the robot), so a Control event carries its neighbour list inline.
+/// calls (`world.rs`'s tap) and [`write::event`] puts them on the tape. The
+/// replay never builds one: it reads a [`CallRecord`] and the neighbours
+/// after it.
+// Owned and heap-free by design (the host pushes these), so a Control event
+// carries its neighbour list inline.
 #[allow(clippy::large_enum_variant)]
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
+#[derive(Clone, Debug, PartialEq)]
 pub enum TapeEvent {
     /// `Robot::begin_tick(now, pose, leader)`.
     BeginTick {
@@ -282,13 +292,79 @@ impl TapeEvent {
 }
 
 /// Loads `sensors` with `pose` and `neighbours`, in recorded order.
-pub fn fill_sensors(pose: Pose, neighbours: &[Point], sensors: &mut Sensors) {
+pub fn fill_sensors(pose: Pose, neighbours: impl IntoIterator<Item = Point>, sensors: &mut Sensors) {
     sensors.pose = pose;
     sensors.neighbours.clear();
     for p in neighbours {
-        sensors.neighbours.insert(pose.position(), *p);
+        sensors.neighbours.insert(pose.position(), p);
     }
 }
+
+/// A recorded call as it is on the tape: a [`TapeEvent`], except that a
+/// Control call carries only its neighbour count; the `n` neighbours follow
+/// it as `Point` records ([`Events::neighbours`]). The variants are
+/// append-only, in [`TapeEvent`]'s order.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
+pub enum CallRecord {
+    /// `Robot::begin_tick(now, pose, leader)`.
+    BeginTick {
+        /// Time.
+        now: Instant,
+        /// Own pose.
+        pose: Pose,
+        /// Leader state.
+        leader: LeaderState,
+    },
+    /// `Robot::handle_frame(now, from, bytes)`.
+    Frame {
+        /// Time.
+        now: Instant,
+        /// Link-layer sender.
+        from: RobotId,
+        /// The frame, as it came off the air (at most a radio frame).
+        bytes: Vec<u8, MAX_FRAME>,
+    },
+    /// `Robot::drain(now, ..)`.
+    Drain {
+        /// Time.
+        now: Instant,
+    },
+    /// `Robot::control(now, sensors)`; `n` (at most [`MAX_NEIGHBOURS`])
+    /// neighbour `Point`s follow.
+    Control {
+        /// Time.
+        now: Instant,
+        /// Own pose.
+        pose: Pose,
+        /// Number of neighbours after this record.
+        n: u8,
+    },
+}
+
+/// The neighbours after a Control record: `Point`s of [`GOAL_LEN`] bytes,
+/// each decoded when it is reached.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Neighbours<'a> {
+    bytes: &'a [u8],
+}
+
+impl Iterator for Neighbours<'_> {
+    type Item = Point;
+
+    fn next(&mut self) -> Option<Point> {
+        let (point, rest) = self.bytes.split_at_checked(GOAL_LEN)?;
+        self.bytes = rest;
+        // Any 8 bytes are two f32: this cannot fail.
+        postcard::from_bytes(point).ok()
+    }
+
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        let n = self.bytes.len() / GOAL_LEN;
+        (n, Some(n))
+    }
+}
+
+impl ExactSizeIterator for Neighbours<'_> {}
 
 /// The end of a tape: what the host's replay of it produced.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
@@ -299,12 +375,11 @@ pub struct End {
     pub digest: u64,
 }
 
-/// One record after the header and goals.
-#[allow(clippy::large_enum_variant)] // as `TapeEvent`: no heap to box into
+/// One record after the header and goals (and a Control call's neighbours).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub enum Entry {
     /// A recorded call.
-    Call(TapeEvent),
+    Call(CallRecord),
     /// The last record.
     End(End),
 }
@@ -361,36 +436,60 @@ impl<'a> Tape<'a> {
             rest: self.events,
             at: self.events_at,
             failed: false,
+            neighbours: Neighbours::default(),
         }
     }
 }
 
-/// Iterator over the entries of a [`Tape`].
+/// Iterator over the entries of a [`Tape`]. A Control call's neighbours are
+/// not part of its entry: [`Events::neighbours`] reads them.
 #[derive(Clone, Debug)]
 pub struct Events<'a> {
     rest: &'a [u8],
     at: usize,
     failed: bool,
+    neighbours: Neighbours<'a>,
+}
+
+impl<'a> Events<'a> {
+    /// The neighbours of the Control call `next` returned last (none after
+    /// any other entry). Their bytes were checked to be on the tape.
+    pub fn neighbours(&self) -> Neighbours<'a> {
+        self.neighbours
+    }
+
+    fn entry(&mut self) -> Result<Entry, TapeError> {
+        let at = self.at;
+        let (entry, rest) = take::<Entry>(self.rest, at)?;
+        let n = match entry {
+            Entry::Call(CallRecord::Control { n, .. }) => n as usize,
+            _ => 0,
+        };
+        if n > MAX_NEIGHBOURS {
+            return Err(TapeError::Malformed { at });
+        }
+        let after = at + self.rest.len() - rest.len();
+        let (points, rest) = rest
+            .split_at_checked(n * GOAL_LEN)
+            .ok_or(TapeError::Truncated { at: after })?;
+        self.neighbours = Neighbours { bytes: points };
+        self.at = after + points.len();
+        self.rest = rest;
+        Ok(entry)
+    }
 }
 
 impl Iterator for Events<'_> {
     type Item = Result<Entry, TapeError>;
 
     fn next(&mut self) -> Option<Self::Item> {
+        self.neighbours = Neighbours::default();
         if self.failed || self.rest.is_empty() {
             return None;
         }
-        match take::<Entry>(self.rest, self.at) {
-            Ok((entry, rest)) => {
-                self.at += self.rest.len() - rest.len();
-                self.rest = rest;
-                Some(Ok(entry))
-            }
-            Err(e) => {
-                self.failed = true;
-                Some(Err(e))
-            }
-        }
+        let entry = self.entry();
+        self.failed = entry.is_err();
+        Some(entry)
     }
 }
 
@@ -432,11 +531,34 @@ pub mod write {
         Ok(())
     }
 
-    /// One recorded call.
+    /// One recorded call; a Control call as its record and then one `Point`
+    /// record per neighbour.
     pub fn event(out: &mut impl Emit, event: &TapeEvent) -> Result<(), TapeError> {
-        // `Entry` borrows nothing, so the event is cloned into it; the host
-        // records, so this costs nothing on the robot.
-        put(out, &Entry::Call(event.clone()), &mut [0u8; ENTRY_MAX])
+        let record = match event {
+            TapeEvent::BeginTick { now, pose, leader } => CallRecord::BeginTick {
+                now: *now,
+                pose: *pose,
+                leader: *leader,
+            },
+            TapeEvent::Frame { now, from, bytes } => CallRecord::Frame {
+                now: *now,
+                from: *from,
+                bytes: bytes.clone(),
+            },
+            TapeEvent::Drain { now } => CallRecord::Drain { now: *now },
+            TapeEvent::Control { now, pose, neighbours } => CallRecord::Control {
+                now: *now,
+                pose: *pose,
+                n: u8::try_from(neighbours.len()).map_err(|_| TapeError::TooLong)?,
+            },
+        };
+        put(out, &Entry::Call(record), &mut [0u8; ENTRY_MAX])?;
+        if let TapeEvent::Control { neighbours, .. } = event {
+            for p in neighbours {
+                put(out, p, &mut [0u8; GOAL_LEN])?;
+            }
+        }
+        Ok(())
     }
 
     /// The End record with the expected outputs.
@@ -555,8 +677,7 @@ impl Summary {
 }
 
 /// One entry, reduced to what the replay loop needs once the sensors are
-/// loaded: the neighbour list stays in [`next_step`]'s frame, off the stack
-/// the control step runs on (the MCU's stack budget).
+/// loaded.
 enum Step {
     BeginTick {
         now: Instant,
@@ -578,17 +699,18 @@ enum Step {
     End(End),
 }
 
-/// Decodes the next entry; a Control event's pose and neighbours go straight
-/// into `sensors`.
+/// Decodes the next entry; a Control call's pose and neighbours go straight
+/// into `sensors`, one neighbour at a time.
 #[inline(never)]
 fn next_step(events: &mut Events<'_>, sensors: &mut Sensors) -> Option<Result<Step, TapeError>> {
-    Some(events.next()?.map(|entry| match entry {
+    let entry = events.next()?;
+    Some(entry.map(|entry| match entry {
         Entry::End(end) => Step::End(end),
-        Entry::Call(TapeEvent::BeginTick { now, pose, leader }) => Step::BeginTick { now, pose, leader },
-        Entry::Call(TapeEvent::Frame { now, from, bytes }) => Step::Frame { now, from, bytes },
-        Entry::Call(TapeEvent::Drain { now }) => Step::Drain { now },
-        Entry::Call(TapeEvent::Control { now, pose, neighbours }) => {
-            fill_sensors(pose, &neighbours, sensors);
+        Entry::Call(CallRecord::BeginTick { now, pose, leader }) => Step::BeginTick { now, pose, leader },
+        Entry::Call(CallRecord::Frame { now, from, bytes }) => Step::Frame { now, from, bytes },
+        Entry::Call(CallRecord::Drain { now }) => Step::Drain { now },
+        Entry::Call(CallRecord::Control { now, pose, .. }) => {
+            fill_sensors(pose, events.neighbours(), sensors);
             Step::Control { now }
         }
     }))
@@ -881,8 +1003,8 @@ mod tests {
         "000080bf00000000",
     );
 
-    /// Every entry kind, encoded.
-    fn entries() -> [(Entry, &'static str); 5] {
+    /// Every call kind, as `write::event` puts it on the tape.
+    fn calls() -> [(TapeEvent, &'static str); 4] {
         let now = Instant::from_micros(300);
         let pose = Pose {
             x_m: 1.0,
@@ -898,38 +1020,80 @@ mod tests {
         };
         [
             (
-                Entry::Call(TapeEvent::BeginTick { now, pose, leader }),
+                TapeEvent::BeginTick { now, pose, leader },
                 "0000ac020000803f000000c00000003f0000803e0000000000000000cdcccc3d000000bf",
             ),
             (
-                Entry::Call(TapeEvent::frame(now, RobotId(300), &[0xA1, 2, 3]).unwrap()),
+                TapeEvent::frame(now, RobotId(300), &[0xA1, 2, 3]).unwrap(),
                 "0001ac02ac0203a10203",
             ),
-            (Entry::Call(TapeEvent::Drain { now }), "0002ac02"),
+            (TapeEvent::Drain { now }, "0002ac02"),
+            // The Control record (now, pose, n = 2), then its two Points.
             (
-                Entry::Call(TapeEvent::control(now, pose, [Point { x_m: 2.0, y_m: 1.0 }]).unwrap()),
-                "0003ac020000803f000000c00000003f01000000400000803f",
-            ),
-            (
-                Entry::End(End {
-                    outputs: 5,
-                    digest: 0x0102_0304_0506_0708,
-                }),
-                "0105888e98a8c0e0808101",
+                TapeEvent::control(now, pose, [Point { x_m: 2.0, y_m: 1.0 }, Point { x_m: -1.0, y_m: 0.0 }]).unwrap(),
+                "0003ac020000803f000000c00000003f02000000400000803f000080bf00000000",
             ),
         ]
     }
 
+    fn events_of(b: &[u8]) -> Events<'_> {
+        Events {
+            rest: b,
+            at: 0,
+            failed: false,
+            neighbours: Neighbours::default(),
+        }
+    }
+
+    /// The owned event an entry and its neighbours stand for.
+    fn owned(entry: Entry, neighbours: Neighbours<'_>) -> TapeEvent {
+        match entry {
+            Entry::Call(CallRecord::BeginTick { now, pose, leader }) => TapeEvent::BeginTick { now, pose, leader },
+            Entry::Call(CallRecord::Frame { now, from, bytes }) => TapeEvent::Frame { now, from, bytes },
+            Entry::Call(CallRecord::Drain { now }) => TapeEvent::Drain { now },
+            Entry::Call(CallRecord::Control { now, pose, n }) => {
+                assert_eq!(neighbours.len(), n as usize);
+                TapeEvent::control(now, pose, neighbours).unwrap()
+            }
+            Entry::End(_) => panic!("not a call"),
+        }
+    }
+
     #[test]
     fn test_golden_entries_and_round_trip() {
-        for (entry, golden) in entries() {
-            let mut buf = [0u8; ENTRY_MAX];
-            let b = postcard::to_slice(&entry, &mut buf).unwrap();
-            assert_eq!(hex(b), golden, "{entry:?}: {}", hex(b));
-            let (back, rest) = take::<Entry>(b, 0).unwrap();
-            assert!(rest.is_empty());
-            assert_eq!(back, entry);
+        for (event, golden) in calls() {
+            let mut b = StdVec::new();
+            write::event(&mut |x: &[u8]| b.extend_from_slice(x), &event).unwrap();
+            assert_eq!(hex(&b), golden, "{event:?}: {}", hex(&b));
+            let mut events = events_of(&b);
+            let entry = events.next().unwrap().unwrap();
+            assert_eq!(owned(entry, events.neighbours()), event);
+            assert_eq!(events.next(), None);
+            assert_eq!(events.neighbours().len(), 0);
         }
+        let mut b = StdVec::new();
+        write::end(&mut |x: &[u8]| b.extend_from_slice(x), 5, 0x0102_0304_0506_0708).unwrap();
+        assert_eq!(hex(&b), "0105888e98a8c0e0808101");
+        let end = End {
+            outputs: 5,
+            digest: 0x0102_0304_0506_0708,
+        };
+        assert_eq!(events_of(&b).next(), Some(Ok(Entry::End(end))));
+        // More neighbours than a robot holds, and neighbours cut short.
+        let control = hex_bytes(calls()[3].1);
+        let mut over = control[..16].to_vec();
+        over.push(MAX_NEIGHBOURS as u8 + 1);
+        over.extend_from_slice(&[0; GOAL_LEN * (MAX_NEIGHBOURS + 1)]);
+        assert_eq!(events_of(&over).next(), Some(Err(TapeError::Malformed { at: 0 })));
+        let cut = &control[..30];
+        assert_eq!(events_of(cut).next(), Some(Err(TapeError::Truncated { at: 17 })));
+    }
+
+    fn hex_bytes(h: &str) -> StdVec<u8> {
+        (0..h.len())
+            .step_by(2)
+            .map(|k| u8::from_str_radix(&h[k..k + 2], 16).unwrap())
+            .collect()
     }
 
     fn txn() -> TxnId {
@@ -1051,11 +1215,12 @@ mod tests {
             x_m: f32::NAN,
             y_m: f32::MAX,
         };
-        let mut buf = [0u8; ENTRY_MAX];
-        let control = Entry::Call(
-            TapeEvent::control(Instant::from_micros(u64::MAX), Pose::default(), [nan; MAX_NEIGHBOURS]).unwrap(),
-        );
-        assert!(postcard::to_slice(&control, &mut buf).is_ok());
+        let control =
+            TapeEvent::control(Instant::from_micros(u64::MAX), Pose::default(), [nan; MAX_NEIGHBOURS]).unwrap();
+        let mut b = StdVec::new();
+        write::event(&mut |x: &[u8]| b.extend_from_slice(x), &control).unwrap();
+        let frame = TapeEvent::frame(Instant::from_micros(u64::MAX), RobotId(u16::MAX), &[0xFF; MAX_FRAME]).unwrap();
+        write::event(&mut |x: &[u8]| b.extend_from_slice(x), &frame).unwrap();
         assert_eq!(
             TapeEvent::control(Instant::ZERO, Pose::default(), [nan; MAX_NEIGHBOURS + 1]),
             Err(TapeError::TooLong)

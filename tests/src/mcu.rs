@@ -10,7 +10,7 @@
 
 use crate::shipped;
 use firmware::agent::{Robot, Schedule};
-use firmware::replay::{self, Digest, Emit, Entry, Harness, OutRecord, Sink, Tape, TapeError, TapeEvent};
+use firmware::replay::{self, CallRecord, Digest, Emit, Entry, Harness, OutRecord, Sink, Tape, TapeError, TapeEvent};
 use firmware::{Point, Pose, Sensors, Wheels};
 use host_sim::World;
 use host_sim::world::TapEvent;
@@ -185,19 +185,20 @@ pub fn tape_facts(bytes: &[u8]) -> Result<TapeFacts, TapeError> {
         ..TapeFacts::default()
     };
     let (mut in_region_sum, mut last_us) = (0usize, 0u64);
-    for ev in tape.events() {
+    let mut events = tape.events();
+    while let Some(ev) = events.next() {
         match ev? {
-            Entry::Call(TapeEvent::Control { now, pose, neighbours }) => {
+            Entry::Call(CallRecord::Control { now, pose, .. }) => {
                 f.control_steps += 1;
-                let k = neighbours
-                    .iter()
+                let k = events
+                    .neighbours()
                     .filter(|p| (p.x_m - pose.x_m).hypot(p.y_m - pose.y_m) < big_r)
                     .count();
                 f.max_in_region = f.max_in_region.max(k);
                 in_region_sum += k;
                 last_us = now.micros;
             }
-            Entry::Call(TapeEvent::Frame { .. }) => f.frames_in += 1,
+            Entry::Call(CallRecord::Frame { .. }) => f.frames_in += 1,
             Entry::End(_) => break,
             _ => {}
         }

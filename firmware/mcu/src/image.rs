@@ -26,7 +26,7 @@ use core::sync::atomic::{AtomicU32, Ordering, compiler_fence};
 use cortex_m_rt::{ExceptionFrame, entry, exception};
 use cortex_m_semihosting::{debug, hio};
 use firmware::agent::Robot;
-use firmware::replay::{Entry, Harness, Sink, Tape, TapeError, TapeEvent};
+use firmware::replay::{CallRecord, Entry, Harness, Sink, Tape, TapeError};
 use firmware::{Fault, LeaderState, Output, Point, Pose, Sensors, math};
 use protocol::{Duration, Instant};
 
@@ -257,12 +257,11 @@ impl Layout {
 }
 
 /// The time, pose and leader of the tape's first entry if it is a
-/// `begin_tick`. Not inlined: the decoded entry (a neighbour list's worth of
-/// bytes) stays off the benchmark's stack.
+/// `begin_tick`. Not inlined: the decoded entry stays off the benchmark's stack.
 #[inline(never)]
 fn first_tick(tape: &Tape<'_>) -> (Instant, Pose, LeaderState) {
     match tape.events().next() {
-        Some(Ok(Entry::Call(TapeEvent::BeginTick { now, pose, leader }))) => (now, pose, leader),
+        Some(Ok(Entry::Call(CallRecord::BeginTick { now, pose, leader }))) => (now, pose, leader),
         _ => (Instant::ZERO, Pose::default(), LeaderState::default()),
     }
 }
