@@ -113,6 +113,13 @@ pub fn min_speed(v_mps: f32, v_t_mps: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Section 4's gains.
+    const PAPER_GAINS: Gains = Gains {
+        k1: 0.5,
+        k2: 0.5,
+        k3: 1.0,
+    };
     use core::f32::consts::{FRAC_PI_2, PI};
 
     #[test]
@@ -147,11 +154,7 @@ mod tests {
 
     #[test]
     fn test_eq16_by_hand() {
-        let gains = Gains {
-            k1: 0.5,
-            k2: 0.5,
-            k3: 1.0,
-        };
+        let gains = PAPER_GAINS;
         let err = Errors {
             p: Vector2::zeros(),
             e: Vector2::new(2.0, -1.0),
@@ -174,11 +177,7 @@ mod tests {
         assert_eq!(sgn_leader(0.1), 1.0);
         assert_eq!(sgn_leader(-0.1), -1.0);
         // With v_l = 0 the lateral correction is still there.
-        let gains = Gains {
-            k1: 0.5,
-            k2: 0.5,
-            k3: 1.0,
-        };
+        let gains = PAPER_GAINS;
         let err = Errors {
             p: Vector2::zeros(),
             e: Vector2::new(0.0, 1.0),

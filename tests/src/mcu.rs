@@ -79,21 +79,9 @@ pub fn record_tape() -> Result<Vec<u8>, String> {
         w.step();
         world_wheels.push(w.outputs()[i].wheels);
     }
-    // As `World::boot` builds every robot.
-    let schedule = Schedule {
-        enabled: s.exchange.enabled,
-        period: s.exchange.period,
-        roster: s.robots as u16,
-        seed: (s.seed as u32) ^ ((s.seed >> 32) as u32),
-    };
-    let goals: Vec<Point> = s
-        .goals
-        .iter()
-        .map(|d| Point {
-            x_m: d[0] as f32,
-            y_m: d[1] as f32,
-        })
-        .collect();
+    // As `swarm_sim::boot` builds every robot.
+    let schedule = swarm_sim::boot::schedule_of(&s);
+    let goals = swarm_sim::boot::displacements(&s);
     let mut tape = Vec::new();
     let mut out = |b: &[u8]| tape.extend_from_slice(b);
     let e = |e: TapeError| e.to_string();

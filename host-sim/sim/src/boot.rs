@@ -14,17 +14,21 @@ pub const HOST_MAX_GOALS: usize = 1024;
 /// The agent type the host runs: the real firmware agent.
 pub type HostRobot = Robot<HOST_MAX_GOALS>;
 
-/// The formation every robot of the scenario holds (eq. 29), in f32 as on the robot.
-pub fn formation_of(scenario: &Scenario) -> Result<Formation<HOST_MAX_GOALS>, ScenarioError> {
-    let displacements: Vec<Point> = scenario
+/// The goals' displacements d_m from the leader (eq. 29), in f32 as on the robot.
+pub fn displacements(scenario: &Scenario) -> Vec<Point> {
+    scenario
         .goals
         .iter()
         .map(|d| Point {
             x_m: d[0] as f32,
             y_m: d[1] as f32,
         })
-        .collect();
-    Formation::new(&displacements).map_err(|e| ScenarioError {
+        .collect()
+}
+
+/// The formation every robot of the scenario holds (eq. 29), in f32 as on the robot.
+pub fn formation_of(scenario: &Scenario) -> Result<Formation<HOST_MAX_GOALS>, ScenarioError> {
+    Formation::new(&displacements(scenario)).map_err(|e| ScenarioError {
         key: "swarm.robots".into(),
         message: format!("{e} (at most {HOST_MAX_GOALS})"),
     })

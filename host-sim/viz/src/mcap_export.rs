@@ -183,8 +183,11 @@ mod tests {
         let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary section");
         assert!(!summary.chunk_indexes.is_empty());
         assert!(summary.chunk_indexes.iter().all(|c| c.compression == "zstd"));
-        let messages = mcap::MessageStream::new(&bytes).unwrap().map(|m| m.unwrap()).count();
-        assert_eq!(messages, 2 * robots * frames);
+        let messages: Vec<_> = mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .collect::<Result<_, _>>()
+            .unwrap();
+        assert_eq!(messages.len(), 2 * robots * frames);
     }
 
     #[test]
