@@ -82,4 +82,17 @@ mod tests {
         assert_eq!(seal(1, &7u8, &mut buf), Ok(6));
         assert_eq!(open::<u8>(1, &buf), Ok(7));
     }
+
+    #[test]
+    fn test_open_an_empty_body_is_malformed_and_shorter_is_too_short() {
+        // Version and a valid checksum over it, and no body: long enough to
+        // be checked, so the verdict is the body's, not the length's.
+        let mut frame = [1u8, 0, 0, 0, 0];
+        let crc = checksum(&frame[..1]).to_le_bytes();
+        frame[1..].copy_from_slice(&crc);
+        assert_eq!(open::<u8>(1, &frame), Err(DecodeError::Malformed));
+        for len in 0..frame.len() {
+            assert_eq!(open::<u8>(1, &frame[..len]), Err(DecodeError::TooShort), "{len} bytes");
+        }
+    }
 }
