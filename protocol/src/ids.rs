@@ -51,4 +51,12 @@ mod tests {
         assert_eq!(RobotId(7).to_string(), "robot 7");
         assert_eq!(GoalId(3).to_string(), "goal 3");
     }
+
+    #[test]
+    fn test_ids_index_their_tables_by_value() {
+        assert_eq!(RobotId(7).index(), 7);
+        assert_eq!(RobotId(u16::MAX).index(), 65_535);
+        assert_eq!(GoalId(3).index(), 3);
+        assert_eq!(GoalId(u16::MAX).index(), 65_535);
+    }
 }

@@ -140,6 +140,26 @@ mod tests {
     }
 
     #[test]
+    fn test_secs_f32_of_instants_and_durations() {
+        let close = |a: f32, b: f32| (a - b).abs() <= 1e-6 * b.abs();
+        assert!(close(Instant::from_millis(2_500).secs_f32(), 2.5));
+        assert!(close(Duration::from_millis(2_500).secs_f32(), 2.5));
+        assert!(close(Instant::from_micros(250).secs_f32(), 250e-6));
+        assert!(close(Duration::from_micros(250).secs_f32(), 250e-6));
+        assert_eq!(Instant::ZERO.secs_f32(), 0.0);
+    }
+
+    #[test]
+    fn test_durations_add_and_an_instant_advances_in_place() {
+        let d = Duration::from_millis(1) + Duration::from_millis(2);
+        assert_eq!(d, Duration::from_millis(3));
+        assert_eq!(Duration::from_micros(u64::MAX) + d, Duration::from_micros(u64::MAX));
+        let mut t = Instant::from_millis(10);
+        t += Duration::from_millis(5);
+        assert_eq!(t, Instant::from_millis(15));
+    }
+
+    #[test]
     fn test_time_display_seconds_and_micros() {
         assert_eq!(Instant::from_micros(1_000_500).to_string(), "1.000500s");
         assert_eq!(Duration::from_micros(2_000_007).to_string(), "2.000007s");

@@ -419,6 +419,8 @@ pub(crate) mod tests {
         assert_eq!(decode(&[]), Err(DecodeError::TooShort));
         assert_eq!(decode(&buf[..4]), Err(DecodeError::TooShort));
         assert_eq!(decode(&[0u8; MAX_FRAME + 1]), Err(DecodeError::TooLong));
+        // Exactly MAX_FRAME bytes is a frame's size, checked for what it says.
+        assert_ne!(decode(&[0u8; MAX_FRAME]), Err(DecodeError::TooLong));
         let mut wrong = buf;
         wrong[0] = 1;
         assert_eq!(decode(&wrong[..len]), Err(DecodeError::WrongVersion(1)));
