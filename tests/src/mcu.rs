@@ -9,9 +9,9 @@
 //! describe a different robot.
 
 use crate::shipped;
-use firmware::agent::{Robot, Schedule};
+use firmware::agent::Robot;
 use firmware::replay::{self, CallRecord, Digest, Emit, Entry, Harness, OutRecord, Sink, Tape, TapeError, TapeEvent};
-use firmware::{Point, Pose, Sensors, Wheels};
+use firmware::{Pose, Sensors, Wheels};
 use protocol::RobotId;
 use std::path::PathBuf;
 use swarm_sim::World;
