@@ -5,15 +5,19 @@
 //!   → freeze (Assumption 2) → minimum speed (Assumption 3) → wheels (41)–(43)
 //! ```
 //!
+//! With `Law::Vfo` the step from (15) on is (V1)–(V5) of [`crate::vfo`]
+//! instead of (16) and Assumption 3; the rest of the chain is the same.
+//!
 //! The freeze is decided first in the code (it needs only the neighbour
 //! distances) because it chooses the reference the errors are taken against.
 
 use crate::apf::{self, Apf};
 use crate::freeze::Freeze;
 use crate::math;
-use crate::params::{ControlParams, ParamError, Platform};
+use crate::params::{ControlParams, Law, ParamError, Platform};
 use crate::tracking::{self, ControlTerms, Errors, Gains};
-use crate::types::{Point, Reference, Sensors, Unicycle, Wheels};
+use crate::types::{LeaderState, Point, Reference, Sensors, Unicycle, Wheels};
+use crate::vfo;
 use crate::wheels;
 use core::fmt;
 use nalgebra::Vector2;
@@ -153,18 +157,8 @@ impl Controller {
         let repulsion_e = apf::gradient_robot_frame(grad_xy, sin_t, cos_t);
         // Eq. (15).
         let correction = errors.e + repulsion_e;
-        let gains = Gains {
-            k1: self.params.k1,
-            k2: self.params.k2,
-            k3: self.params.k3,
-        };
-        // Eq. (16).
-        let terms = tracking::control(&gains, &errors, repulsion_e, leader.v_mps, leader.omega_radps);
-        // Assumption 3.
-        let command = Unicycle {
-            v_mps: tracking::min_speed(terms.total.v_mps, self.params.min_speed_mps),
-            ..terms.total
-        };
+        // Eq. (16) with Assumption 3, or (V1)–(V5).
+        let (terms, command) = self.law(&errors, repulsion_e, &leader);
         let wheels_unscaled = wheels::from_unicycle(command, &self.platform);
         // Eqs. (42), (43), then (41).
         let scale = wheels::scale_factor(wheels_unscaled, &self.platform);
@@ -189,6 +183,39 @@ impl Controller {
             wheels: scaled,
             applied,
             nearest_neighbour_m: math::sqrt(nearest2),
+        }
+    }
+
+    /// The tracking law the parameters choose, and the unicycle command it
+    /// gives (after Assumption 3 for eq. 16).
+    fn law(&self, errors: &Errors, repulsion_e: Vector2<f32>, leader: &LeaderState) -> (ControlTerms, Unicycle) {
+        match self.params.law {
+            Law::Paper => {
+                let gains = Gains {
+                    k1: self.params.k1,
+                    k2: self.params.k2,
+                    k3: self.params.k3,
+                };
+                // Eq. (16).
+                let terms = tracking::control(&gains, errors, repulsion_e, leader.v_mps, leader.omega_radps);
+                // Assumption 3.
+                let command = Unicycle {
+                    v_mps: tracking::min_speed(terms.total.v_mps, self.params.min_speed_mps),
+                    ..terms.total
+                };
+                (terms, command)
+            }
+            Law::Vfo(gains) => {
+                // (V2): never ask for more than the wheels can give.
+                let cap = if self.platform.saturate {
+                    libm::fminf(gains.speed_cap_mps, self.platform.top_speed_mps())
+                } else {
+                    gains.speed_cap_mps
+                };
+                // (V1)–(V5); no Assumption 3 (crate::vfo explains why).
+                let terms = vfo::control(&gains, cap, errors, repulsion_e, leader.v_mps, leader.omega_radps);
+                (terms, terms.total)
+            }
         }
     }
 
@@ -236,7 +263,7 @@ impl Controller {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::types::{LeaderState, Pose};
+    use crate::types::Pose;
 
     fn ctl(saturate: bool) -> Controller {
         Controller::new(ControlParams::paper(), Platform::paper(saturate)).unwrap()

@@ -14,6 +14,8 @@
 //! Modules, one per concept:
 //! - [`apf`]: the artificial potential, eqs. (3), (4), and its gradient (8), (12)–(15);
 //! - [`tracking`]: the errors (5), (6) and the control law (16) with Assumption 3;
+//! - [`vfo`]: a second law, vector-field orientation on the corrected error
+//!   (`control.law = "vfo"`), for still formations and speed;
 //! - [`freeze`]: the reference freeze of Assumption 2;
 //! - [`wheels`]: differential-drive conversion and the scaling of eqs. (41)–(43);
 //! - [`neighbours`]: the fixed-capacity set of sensed neighbours;
@@ -72,9 +74,10 @@ pub mod params;
 pub mod replay;
 pub mod tracking;
 pub mod types;
+pub mod vfo;
 pub mod wheels;
 
 pub use controller::{Controller, Fault, Output};
 pub use neighbours::{MAX_NEIGHBOURS, NeighbourSet, Neighbours};
-pub use params::{ControlParams, ParamError, Platform};
+pub use params::{ControlParams, Law, ParamError, Platform};
 pub use types::{LeaderState, Point, Pose, Reference, Sensors, Unicycle, Wheels};

@@ -140,6 +140,13 @@ pub fn sin_cos(x: f32) -> (f32, f32) {
     }
 }
 
+/// atan2(y, x) in [−π, π]: libm's `atan2f`, pure `f32`, so host and MCU agree
+/// bit for bit. Used by the VFO law (V3).
+#[inline]
+pub fn atan2(y: f32, x: f32) -> f32 {
+    libm::atan2f(y, x)
+}
+
 /// Wraps an angle to [−π, π].
 ///
 /// The orientation error p_θ of eq. (5) is a difference of angles; without the

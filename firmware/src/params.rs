@@ -1,8 +1,22 @@
 //! Gains, radii and platform constants, validated once at construction so the
 //! control step never meets a bad parameter.
 
+use crate::vfo::VfoGains;
 use core::fmt;
 use protocol::Duration;
+
+/// Which tracking law steers the robot.
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Law {
+    /// Eq. (16) with gains k1, k2, k3 and Assumption 3 ([`crate::tracking`]).
+    Paper,
+    /// Vector-field orientation on the APF-corrected error ([`crate::vfo`]).
+    Vfo(VfoGains),
+}
 
 /// Controller parameters (Sections 2 and 4).
 #[cfg_attr(
@@ -28,6 +42,8 @@ pub struct ControlParams {
     /// Where eq. (3) leaves the implementation a choice: for l < r + margin the
     /// APF gradient is held at its value at l = r + margin. See [`crate::apf`].
     pub apf_inner_margin_m: f32,
+    /// The tracking law; [`Law::Paper`] in the paper's scenarios.
+    pub law: Law,
 }
 
 /// The differential-drive platform (Section 11).
@@ -96,7 +112,15 @@ impl ControlParams {
             avoidance_radius_m: 1.2,
             min_speed_mps: 0.01,
             apf_inner_margin_m: 0.01,
+            law: Law::Paper,
         }
+    }
+
+    /// The paper's settings with the VFO law and its default gains.
+    pub const fn vfo() -> Self {
+        let mut p = Self::paper();
+        p.law = Law::Vfo(VfoGains::default_gains());
+        p
     }
 
     /// Checks every parameter; the error names the first bad one.
@@ -126,6 +150,12 @@ impl ControlParams {
                 reason: "must be smaller than avoidance_radius_m - collision_radius_m",
             });
         }
+        if let Law::Vfo(g) = self.law {
+            positive("vfo.k_p", g.k_p)?;
+            positive("vfo.k_a", g.k_a)?;
+            positive("vfo.speed_cap_mps", g.speed_cap_mps)?;
+            positive("vfo.heading_gate_mps", g.heading_gate_mps)?;
+        }
         Ok(())
     }
 }
@@ -147,6 +177,11 @@ impl Platform {
         positive("wheel_radius_m", self.wheel_radius_m)?;
         positive("wheel_base_m", self.wheel_base_m)?;
         positive("wheel_speed_max_radps", self.wheel_speed_max_radps)
+    }
+
+    /// The top linear speed, ρ·ω_max (both wheels at ω_max), m/s.
+    pub fn top_speed_mps(&self) -> f32 {
+        self.wheel_radius_m * self.wheel_speed_max_radps
     }
 }
 
@@ -180,6 +215,21 @@ mod tests {
             break_it(&mut p);
             assert_eq!(p.validate().map_err(|e| e.param), Err(name));
         }
+        type BreakVfo = fn(&mut VfoGains);
+        let cases: [(BreakVfo, &str); 4] = [
+            (|g| g.k_p = 0.0, "vfo.k_p"),
+            (|g| g.k_a = f32::NAN, "vfo.k_a"),
+            (|g| g.speed_cap_mps = -1.0, "vfo.speed_cap_mps"),
+            (|g| g.heading_gate_mps = f32::INFINITY, "vfo.heading_gate_mps"),
+        ];
+        for (break_it, name) in cases {
+            let mut g = VfoGains::default_gains();
+            break_it(&mut g);
+            let mut p = ControlParams::vfo();
+            p.law = Law::Vfo(g);
+            assert_eq!(p.validate().map_err(|e| e.param), Err(name));
+        }
+        assert_eq!(ControlParams::vfo().validate(), Ok(()));
         let mut plat = Platform::paper(true);
         plat.wheel_radius_m = f32::NAN;
         assert_eq!(plat.validate().map_err(|e| e.param), Err("wheel_radius_m"));

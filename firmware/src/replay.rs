@@ -61,7 +61,7 @@ pub use crate::digest::{Digest, Emit};
 /// First bytes of every tape.
 pub const TAPE_MAGIC: [u8; 4] = *b"KWTP";
 /// Version byte after the magic. Bump it on any incompatible change.
-pub const TAPE_VERSION: u8 = 3;
+pub const TAPE_VERSION: u8 = 4;
 /// Largest encoded [`OutRecord`] (its postcard `MaxSize`).
 pub const OUT_RECORD_MAX: usize = OutRecord::POSTCARD_MAX_SIZE;
 /// Largest encoded tape [`Entry`] (a Control call's neighbours are records of their own).
@@ -965,9 +965,9 @@ mod tests {
                 let _ = replay(&tape, &mut robot, &mut sensors, &mut Collect::default());
             }
         }
-        assert_eq!(Tape::parse(b"KWTP\x02").unwrap_err(), TapeError::NotATape);
+        assert_eq!(Tape::parse(b"KWTP\x03").unwrap_err(), TapeError::NotATape);
         assert_eq!(Tape::parse(b"KWT").unwrap_err(), TapeError::NotATape);
-        assert_eq!(Tape::parse(b"KWTP\x03").unwrap_err(), TapeError::Truncated { at: 5 });
+        assert_eq!(Tape::parse(b"KWTP\x04").unwrap_err(), TapeError::Truncated { at: 5 });
         // An unknown entry variant.
         let mut b = header_bytes();
         let at = b.len();
@@ -979,12 +979,12 @@ mod tests {
     #[test]
     fn test_golden_header() {
         let b = header_bytes();
-        assert_eq!(&b[..5], b"KWTP\x03");
+        assert_eq!(&b[..5], b"KWTP\x04");
         assert_eq!(hex(&b[5..]), GOLDEN_HEADER, "{}", hex(&b[5..]));
     }
 
     /// robot 00; schedule: enabled 01, period a08d06 (100 000 µs), roster 02,
-    /// seed 07; control k1 k2 k3 (f32 LE), t_u 80843d, r R v_t margin;
+    /// seed 07; control k1 k2 k3 (f32 LE), t_u 80843d, r R v_t margin, law 00 (paper);
     /// platform radius base ω_max, saturate 00; swap n 02, retransmit
     /// d08603, attempts 04, query c09a0c; key: swarm 03, 32 × 09; boot 00;
     /// records: swap goal 01, next_seq 00, prepared/committed/applied None,
@@ -994,7 +994,7 @@ mod tests {
         "0001a08d060207",
         "0000003f0000003f0000803f",
         "c0843d",
-        "9a99993e9a99993f0ad7233c0ad7233c",
+        "9a99993e9a99993f0ad7233c0ad7233c00",
         "39b4483c508d173e6666424200",
         "02d0860304c09a0c",
         "03",

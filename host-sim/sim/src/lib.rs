@@ -19,6 +19,7 @@ pub mod dst;
 pub mod flash;
 pub mod fleet;
 pub mod leader;
+pub mod limit;
 pub mod metrics;
 pub mod network;
 pub mod plant;

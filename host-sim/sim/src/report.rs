@@ -26,6 +26,17 @@ pub struct Summary {
     /// Earliest t after which every robot's position error stays below the
     /// tolerance (0.05 m) until the end; null if never.
     pub convergence_time_s: Option<f64>,
+    /// The physical limit: no controller can converge before this
+    /// (crate::limit: the bottleneck assignment at the top speed, the
+    /// leader's motion counted); null without a top speed or above 256 robots.
+    pub lower_bound_s: Option<f64>,
+    /// The bottleneck distance to the goals at `lower_bound_s`, metres.
+    pub lower_bound_distance_m: Option<f64>,
+    /// `convergence_time_s` / `lower_bound_s`.
+    pub convergence_over_lower_bound: Option<f64>,
+    /// The final assignment's Σd² over the optimal assignment's, at the
+    /// initial positions and the goals at t = 0 (1: optimal).
+    pub assignment_cost_ratio: Option<f64>,
     /// The same at 0.5 m, about what can be read off the paper's plots.
     pub coarse_convergence_time_s: Option<f64>,
     /// When the last freeze (Assumption 2) ended; the end of the run if some
@@ -90,6 +101,13 @@ impl Summary {
             wall_time_s,
             converged: f.convergence_time_s.is_some(),
             convergence_time_s: f.convergence_time_s.map(round_ms),
+            lower_bound_s: r.lower_bound.map(|b| round_ms(b.time_s)),
+            lower_bound_distance_m: r.lower_bound.map(|b| b.distance_m),
+            convergence_over_lower_bound: match (f.convergence_time_s, r.lower_bound) {
+                (Some(t), Some(b)) if b.time_s > 0.0 => Some(t / b.time_s),
+                _ => None,
+            },
+            assignment_cost_ratio: r.assignment_cost_ratio,
             coarse_convergence_time_s: f.coarse_convergence_time_s.map(round_ms),
             last_freeze_end_s: f.last_freeze_end_s.map(round_ms),
             robots_frozen_at_end: f.robots_frozen_at_end,
@@ -141,6 +159,15 @@ impl Summary {
             opt(self.convergence_time_s),
             opt(self.coarse_convergence_time_s)
         );
+        if let (Some(lb), Some(d)) = (self.lower_bound_s, self.lower_bound_distance_m) {
+            let ratio = self
+                .convergence_over_lower_bound
+                .map_or(String::new(), |r| format!(", converged at {r:.2}x it"));
+            out += &format!("  physical limit: {lb:.1} s ({d:.2} m at the top speed){ratio}\n");
+        }
+        if let Some(r) = self.assignment_cost_ratio {
+            out += &format!("  final assignment: {r:.3}x the optimal sum of squared distances (at t = 0)\n");
+        }
         out += &format!(
             "  last freeze ended: {}   robots frozen {:.1} % of the time\n",
             opt(self.last_freeze_end_s),

@@ -9,7 +9,8 @@
 //! v_t and start area chosen in `scenarios/paper-sim1.toml`.
 
 use firmware::link::SwarmKey;
-use firmware::{ControlParams, Platform};
+use firmware::vfo::VfoGains;
+use firmware::{ControlParams, Law, Platform};
 use protocol::Duration;
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -117,6 +118,48 @@ pub struct ControlSection {
     pub min_speed_mps: f64,
     /// APF gradient held below r + this (see firmware::apf).
     pub apf_inner_margin_m: f64,
+    /// The tracking law: `"paper"` (eq. 16, the default) or `"vfo"`
+    /// (firmware::vfo).
+    pub law: LawName,
+    /// `[control.vfo]`: the VFO law's gains; only read with `law = "vfo"`.
+    pub vfo: Option<VfoSection>,
+}
+
+/// `control.law`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum LawName {
+    /// Eq. (16) with Assumption 3.
+    #[default]
+    Paper,
+    /// Vector-field orientation, (V1)–(V5) of firmware::vfo.
+    Vfo,
+}
+
+/// `[control.vfo]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VfoSection {
+    /// k_p of (V1), 1/s.
+    pub k_p: f64,
+    /// k_a of (V4), 1/s.
+    pub k_a: f64,
+    /// v_cap of (V2), m/s.
+    pub speed_cap_mps: f64,
+    /// h_gate of (V4), m/s.
+    pub heading_gate_mps: f64,
+}
+
+impl Default for VfoSection {
+    fn default() -> Self {
+        let g = firmware::vfo::VfoGains::default_gains();
+        VfoSection {
+            k_p: g.k_p as f64,
+            k_a: g.k_a as f64,
+            speed_cap_mps: g.speed_cap_mps as f64,
+            heading_gate_mps: g.heading_gate_mps as f64,
+        }
+    }
 }
 
 /// `[platform]`.
@@ -131,6 +174,9 @@ pub struct PlatformSection {
     pub wheel_base_m: f64,
     /// ω_max.
     pub wheel_speed_max_radps: f64,
+    /// The top speed for the lower bound when the wheels do not saturate
+    /// (`saturate = false`); with saturation it is ρ·ω_max.
+    pub v_max_mps: Option<f64>,
 }
 
 /// `[sim]`.
@@ -324,6 +370,8 @@ impl Default for ControlSection {
             avoidance_radius_m: p.avoidance_radius_m as f64,
             min_speed_mps: p.min_speed_mps as f64,
             apf_inner_margin_m: p.apf_inner_margin_m as f64,
+            law: LawName::Paper,
+            vfo: None,
         }
     }
 }
@@ -336,6 +384,7 @@ impl Default for PlatformSection {
             wheel_radius_m: p.wheel_radius_m as f64,
             wheel_base_m: p.wheel_base_m as f64,
             wheel_speed_max_radps: p.wheel_speed_max_radps as f64,
+            v_max_mps: None,
         }
     }
 }
@@ -390,6 +439,9 @@ pub struct Scenario {
     pub control: ControlParams,
     /// Platform.
     pub platform: Platform,
+    /// The top speed the lower bound assumes: ρ·ω_max with saturation,
+    /// `platform.v_max_mps` without, else none (crate::limit).
+    pub top_speed_mps: Option<f64>,
     /// Simulated time.
     pub duration_s: f64,
     /// Control period, integer microseconds (exact lockstep).
@@ -445,6 +497,7 @@ impl Scenario {
     pub fn from_file_in(name: &str, f: ScenarioFile, dir: Option<&Path>) -> Result<Self, ScenarioError> {
         let control = control_params(&f.control)?;
         let platform = platform(&f.platform)?;
+        let top_speed_mps = top_speed(&f.platform, &platform)?;
         let robots = robots(&f.swarm)?;
         let goals = goals(&f.swarm, robots)?;
         let start = start(&f.swarm, robots)?;
@@ -497,6 +550,7 @@ impl Scenario {
             },
             control,
             platform,
+            top_speed_mps,
             duration_s: f.sim.duration_s,
             dt,
             trace_every_steps,
@@ -570,6 +624,7 @@ fn control_params(c: &ControlSection) -> Result<ControlParams, ScenarioError> {
         avoidance_radius_m: f32_of("control.avoidance_radius_m", c.avoidance_radius_m)?,
         min_speed_mps: f32_of("control.min_speed_mps", c.min_speed_mps)?,
         apf_inner_margin_m: f32_of("control.apf_inner_margin_m", c.apf_inner_margin_m)?,
+        law: law(c)?,
     };
     p.validate().map_err(|e| {
         let key = match e.param {
@@ -579,6 +634,40 @@ fn control_params(c: &ControlSection) -> Result<ControlParams, ScenarioError> {
         err(&key, e.reason)
     })?;
     Ok(p)
+}
+
+fn law(c: &ControlSection) -> Result<Law, ScenarioError> {
+    match (c.law, &c.vfo) {
+        (LawName::Paper, None) => Ok(Law::Paper),
+        (LawName::Paper, Some(_)) => Err(err(
+            "control.vfo",
+            "is given but control.law is \"paper\"; set control.law = \"vfo\" or remove [control.vfo]",
+        )),
+        (LawName::Vfo, v) => {
+            let v = v.clone().unwrap_or_default();
+            Ok(Law::Vfo(VfoGains {
+                k_p: f32_of("control.vfo.k_p", v.k_p)?,
+                k_a: f32_of("control.vfo.k_a", v.k_a)?,
+                speed_cap_mps: f32_of("control.vfo.speed_cap_mps", v.speed_cap_mps)?,
+                heading_gate_mps: f32_of("control.vfo.heading_gate_mps", v.heading_gate_mps)?,
+            }))
+        }
+    }
+}
+
+fn top_speed(p: &PlatformSection, plat: &Platform) -> Result<Option<f64>, ScenarioError> {
+    match (plat.saturate, p.v_max_mps) {
+        (true, None) => Ok(Some(plat.top_speed_mps() as f64)),
+        (true, Some(_)) => Err(err(
+            "platform.v_max_mps",
+            "is only for saturate = false: with saturation the top speed is wheel_radius_m * wheel_speed_max_radps",
+        )),
+        (false, Some(v)) => {
+            finite_positive("platform.v_max_mps", v)?;
+            Ok(Some(v))
+        }
+        (false, None) => Ok(None),
+    }
 }
 
 fn platform(p: &PlatformSection) -> Result<Platform, ScenarioError> {

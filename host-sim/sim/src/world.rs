@@ -321,6 +321,12 @@ pub struct RunResult {
     pub net: NetStats,
     /// What the transport did, when it has something to say (robot processes).
     pub transport: Option<serde_json::Value>,
+    /// The physical lower bound on convergence (crate::limit); None without a
+    /// top speed, or above `limit::MAX_ROBOTS`.
+    pub lower_bound: Option<crate::limit::LowerBound>,
+    /// The final assignment's Σd² over the optimal one's, at the initial
+    /// positions and the goals at t = 0 (crate::limit).
+    pub assignment_cost_ratio: Option<f64>,
 }
 
 /// The transaction and position a Yes vote's plaintext carries.
@@ -912,6 +918,7 @@ impl World {
         self.env.close_in_doubt(self.now());
         let adversary = self.adversary_tally().cloned();
         self.env.exchange.breaches.clone_from(&self.env.checkers.breaches);
+        let (lower_bound, assignment_cost_ratio) = (self.lower_bound(), self.assignment_cost_ratio());
         Ok(RunResult {
             steps,
             sim_time_s: t_end,
@@ -922,7 +929,40 @@ impl World {
             },
             net: *self.env.network.stats(),
             transport: self.fleet.finish(t_end),
+            lower_bound,
+            assignment_cost_ratio,
         })
+    }
+
+    /// The robots' start positions, as `initial_state` drew them.
+    fn start_positions(&self) -> Vec<[f64; 2]> {
+        match initial_state(&self.env.scenario) {
+            Ok((plants, _)) => plants.iter().map(|p| [p.x_m, p.y_m]).collect(),
+            Err(_) => Vec::new(),
+        }
+    }
+
+    /// crate::limit's lower bound for this run's starts, goals and leader.
+    fn lower_bound(&self) -> Option<crate::limit::LowerBound> {
+        let s = &self.env.scenario;
+        let v_max = s.top_speed_mps?;
+        let goals_at = |t: f64| (0..s.goals.len()).map(|g| self.env.goal_position(g, t)).collect();
+        crate::limit::lower_bound(
+            &self.start_positions(),
+            goals_at,
+            v_max,
+            s.leader.v_mps,
+            s.convergence_tolerance_m,
+            s.duration_s,
+        )
+    }
+
+    /// crate::limit's assignment cost ratio of the goals owned at the end.
+    fn assignment_cost_ratio(&self) -> Option<f64> {
+        let goals: Vec<[f64; 2]> = (0..self.env.scenario.goals.len())
+            .map(|g| self.env.goal_position(g, 0.0))
+            .collect();
+        crate::limit::assignment_cost_ratio(&self.start_positions(), &goals, &self.goal_of())
     }
 }
 
