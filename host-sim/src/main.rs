@@ -80,7 +80,8 @@ enum Command {
         out: Option<PathBuf>,
     },
     /// Run the paper's three simulations over seeds 1..=N; print the table
-    /// beside the paper's values and write compare.json and compare.md.
+    /// beside the paper's values, then those and fast-sim1..3 and still-sim3
+    /// against the physical limit; write compare.json and compare.md.
     Compare {
         /// Number of seeds.
         #[arg(long, default_value_t = 20)]
@@ -88,7 +89,7 @@ enum Command {
         /// Output folder (default: out/compare).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Folder holding paper-sim1.toml, paper-sim2.toml and paper-sim3.toml.
+        /// Folder holding paper-sim1..3.toml, fast-sim1..3.toml and still-sim3.toml.
         #[arg(long, default_value = "scenarios")]
         scenarios: PathBuf,
     },
@@ -515,7 +516,7 @@ fn compare(seeds: u64, out: Option<PathBuf>, scenarios: &Path) -> Result<ExitCod
     if seeds == 0 {
         return Err("--seeds must be at least 1".into());
     }
-    let pb = progress_bar(3 * seeds, false, "compare");
+    let pb = progress_bar((3 + swarm_sim::compare::BEYOND.len() as u64) * seeds, false, "compare");
     let c = swarm_sim::compare::compare_with_progress(scenarios, seeds, threads(), &|| pb.inc(1))?;
     pb.finish_and_clear();
     let md = c.markdown();

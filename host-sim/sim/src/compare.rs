@@ -1,5 +1,7 @@
 //! `host-sim compare`: the paper's three simulations over many seeds, next to
-//! the values the paper reports.
+//! the values the paper reports; then those three and the scenarios that go
+//! beyond the paper (`fast-sim1..3`, `still-sim3`: the VFO law, a still
+//! leader) against the physical limit of each run (crate::limit).
 
 use crate::scenario::{Scenario, ScenarioError};
 use crate::sweep::{SweepResult, sweep_with_progress};
@@ -24,6 +26,9 @@ const PAPER: [(&str, [&str; 3]); 8] = [
     ),
 ];
 
+/// The scenarios of the second table, after the paper's three.
+pub const BEYOND: [&str; 4] = ["fast-sim1", "fast-sim2", "fast-sim3", "still-sim3"];
+
 /// The comparison table.
 #[derive(Debug, Clone, Serialize)]
 pub struct Comparison {
@@ -33,6 +38,51 @@ pub struct Comparison {
     pub sweeps: Vec<SweepResult>,
     /// Rows: (figure, paper values, measured cells).
     pub rows: Vec<Row>,
+    /// The sweeps of [`BEYOND`], in that order.
+    pub beyond: Vec<SweepResult>,
+    /// Every scenario (the paper's three, then [`BEYOND`]) against its limit.
+    pub limits: Vec<LimitRow>,
+}
+
+/// One scenario against the physical limit: "median (min–max)" cells.
+#[derive(Debug, Clone, Serialize)]
+pub struct LimitRow {
+    /// Scenario name.
+    pub scenario: String,
+    /// Convergence to 0.05 m, seconds, and how many seeds converged.
+    pub convergence_s: String,
+    /// `lower_bound_s`.
+    pub lower_bound_s: String,
+    /// Convergence ÷ lower bound, per seed.
+    pub ratio: String,
+    /// Last freeze end, seconds.
+    pub last_freeze_end_s: String,
+    /// Final assignment cost ÷ optimal.
+    pub assignment_cost_ratio: String,
+    /// Collisions over all seeds.
+    pub collisions: usize,
+    /// Fastest wheel over all seeds, rad/s.
+    pub max_wheel_speed_radps: String,
+}
+
+impl LimitRow {
+    fn of(r: &SweepResult) -> Self {
+        LimitRow {
+            scenario: r.scenario.clone(),
+            convergence_s: format!(
+                "{} [{}/{}]",
+                r.convergence_time_s.cell(1),
+                r.converged,
+                r.runs.len()
+            ),
+            lower_bound_s: r.lower_bound_s.cell(1),
+            ratio: r.convergence_over_lower_bound.cell(2),
+            last_freeze_end_s: r.last_freeze_end_s.cell(1),
+            assignment_cost_ratio: r.assignment_cost_ratio.cell(3),
+            collisions: r.collisions_total,
+            max_wheel_speed_radps: format!("{:.1}", r.max_wheel_speed_radps),
+        }
+    }
 }
 
 /// One row of the table.
@@ -59,11 +109,16 @@ pub fn compare_with_progress(
     tick: &(dyn Fn() + Sync),
 ) -> Result<Comparison, ScenarioError> {
     let seed_list: Vec<u64> = (1..=seeds).collect();
-    let mut sweeps = Vec::new();
-    for name in ["paper-sim1", "paper-sim2", "paper-sim3"] {
+    let run = |name: &str| -> Result<SweepResult, ScenarioError> {
         let s = Scenario::load(&dir.join(format!("{name}.toml")))?;
-        sweeps.push(sweep_with_progress(&s, &seed_list, threads, tick)?);
-    }
+        sweep_with_progress(&s, &seed_list, threads, tick)
+    };
+    let sweeps = ["paper-sim1", "paper-sim2", "paper-sim3"]
+        .iter()
+        .map(|n| run(n))
+        .collect::<Result<Vec<_>, _>>()?;
+    let beyond = BEYOND.iter().map(|n| run(n)).collect::<Result<Vec<_>, _>>()?;
+    let limits = sweeps.iter().chain(&beyond).map(LimitRow::of).collect();
     let measured: Vec<[String; 8]> = sweeps.iter().map(cells).collect();
     let rows = PAPER
         .iter()
@@ -74,7 +129,13 @@ pub fn compare_with_progress(
             measured: measured.iter().map(|m| m[k].clone()).collect(),
         })
         .collect();
-    Ok(Comparison { seeds, sweeps, rows })
+    Ok(Comparison {
+        seeds,
+        sweeps,
+        rows,
+        beyond,
+        limits,
+    })
 }
 
 fn cells(r: &SweepResult) -> [String; 8] {
@@ -107,6 +168,20 @@ impl Comparison {
             out += &format!(
                 "| {} | {} | {} | {} | {} | {} | {} |\n",
                 r.figure, r.paper[0], r.measured[0], r.paper[1], r.measured[1], r.paper[2], r.measured[2]
+            );
+        }
+        out += "\nAgainst the physical limit (`lower_bound_s`: the bottleneck assignment at the top speed, the leader's motion counted; docs/outputs.md).\n\n| scenario | convergence 0.05 m (s) [converged] | limit (s) | convergence ÷ limit | last freeze end (s) | assignment cost ÷ optimal | collisions | fastest wheel (rad/s) |\n|---|---|---|---|---|---|---|---|\n";
+        for r in &self.limits {
+            out += &format!(
+                "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                r.scenario,
+                r.convergence_s,
+                r.lower_bound_s,
+                r.ratio,
+                r.last_freeze_end_s,
+                r.assignment_cost_ratio,
+                r.collisions,
+                r.max_wheel_speed_radps
             );
         }
         out

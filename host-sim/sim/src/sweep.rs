@@ -74,6 +74,14 @@ pub struct SweepResult {
     pub goal_swaps: Spread,
     /// Spread of `frozen_fraction`.
     pub frozen_fraction: Spread,
+    /// Spread of `lower_bound_s`, the physical limit (crate::limit).
+    pub lower_bound_s: Spread,
+    /// Spread of `convergence_over_lower_bound`, per seed.
+    pub convergence_over_lower_bound: Spread,
+    /// Spread of `assignment_cost_ratio`.
+    pub assignment_cost_ratio: Spread,
+    /// Largest wheel speed sent to a motor in any seed.
+    pub max_wheel_speed_radps: f64,
     /// Total collisions over all seeds.
     pub collisions_total: usize,
     /// Runs that converged.
@@ -178,10 +186,21 @@ pub fn table(r: &SweepResult) -> String {
         "  convergence time (0.5 m):  {} s\n",
         r.coarse_convergence_time_s.cell(1)
     );
+    if r.lower_bound_s.missing < r.seeds.len() {
+        out += &format!("  physical limit:            {} s\n", r.lower_bound_s.cell(1));
+        out += &format!(
+            "  convergence / limit:       {}\n",
+            r.convergence_over_lower_bound.cell(2)
+        );
+    }
+    if r.assignment_cost_ratio.missing < r.seeds.len() {
+        out += &format!("  assignment cost / optimal: {}\n", r.assignment_cost_ratio.cell(3));
+    }
     out += &format!("  last freeze end:           {} s\n", r.last_freeze_end_s.cell(1));
     out += &format!("  frozen fraction:           {}\n", r.frozen_fraction.cell(3));
     out += &format!("  min pair distance:         {} m\n", r.min_pair_distance_m.cell(3));
     out += &format!("  goal swaps:                {}\n", r.goal_swaps.cell(0));
+    out += &format!("  fastest wheel:             {:.1} rad/s\n", r.max_wheel_speed_radps);
     out += &format!("  collisions (all seeds):    {}\n", r.collisions_total);
     out
 }
@@ -207,6 +226,10 @@ fn summarise(scenario: &str, seeds: &[u64], runs: Vec<Summary>) -> SweepResult {
         min_pair_distance_m: col(|s| Some(s.min_pair_distance_m)),
         goal_swaps: col(|s| Some(s.goal_swaps as f64)),
         frozen_fraction: col(|s| Some(s.frozen_fraction)),
+        lower_bound_s: col(|s| s.lower_bound_s),
+        convergence_over_lower_bound: col(|s| s.convergence_over_lower_bound),
+        assignment_cost_ratio: col(|s| s.assignment_cost_ratio),
+        max_wheel_speed_radps: runs.iter().map(|s| s.max_wheel_speed_radps).fold(0.0, f64::max),
         collisions_total: runs.iter().map(|s| s.collisions).sum(),
         converged: runs.iter().filter(|s| s.converged).count(),
         runs,
