@@ -360,6 +360,62 @@ mod tests {
     }
 
     #[test]
+    fn test_vfo_bad_input_stops_wheels() {
+        let mut c = Controller::new(ControlParams::vfo(), Platform::paper(true)).unwrap();
+        let goal = Reference::fixed_goal(1.0, 1.0);
+        let cases = [
+            (sensors_at(f32::NAN, 0.0, 0.0, &[]), goal, Fault::NonFinitePose),
+            (sensors_at(0.0, 0.0, f32::INFINITY, &[]), goal, Fault::NonFinitePose),
+            (
+                sensors_at(0.0, 0.0, 0.0, &[(f32::NAN, 0.5)]),
+                goal,
+                Fault::NonFiniteNeighbour,
+            ),
+            (
+                sensors_at(0.0, 0.0, 0.0, &[]),
+                Reference::fixed_goal(f32::NAN, 0.0),
+                Fault::NonFiniteReference,
+            ),
+        ];
+        for (s, r, fault) in cases {
+            let out = c.step(Instant::ZERO, &s, &r);
+            assert_eq!(out.fault, Some(fault));
+            assert_eq!(out.wheels, Wheels::default());
+        }
+        // A goal 3e38 m away is no fault for this law: the field is capped,
+        // so the robot drives toward it within the wheel limit.
+        let out = c.step(
+            Instant::ZERO,
+            &sensors_at(0.0, 0.0, 0.0, &[]),
+            &Reference::fixed_goal(3e38, 0.0),
+        );
+        assert_eq!(out.fault, None);
+        assert!(out.wheels.max_abs_radps() <= 48.6 && out.applied.v_mps > 0.5, "{out:?}");
+    }
+
+    #[test]
+    fn test_vfo_caps_speed_at_the_platform_top_speed() {
+        // Saturated: the cap is min(1 m/s, 0.595 m/s); a goal straight ahead
+        // gives both wheels exactly ω_max.
+        let mut c = Controller::new(ControlParams::vfo(), Platform::paper(true)).unwrap();
+        let out = c.step(
+            Instant::ZERO,
+            &sensors_at(0.0, 0.0, 0.0, &[]),
+            &Reference::fixed_goal(5.0, 0.0),
+        );
+        assert!((out.command.v_mps - 0.01225 * 48.6).abs() < 1e-5, "{out:?}");
+        assert!((out.wheels.right_radps - 48.6).abs() < 1e-3 && (out.wheels.left_radps - 48.6).abs() < 1e-3);
+        // Unsaturated: the law's own 1 m/s.
+        let mut c = Controller::new(ControlParams::vfo(), Platform::paper(false)).unwrap();
+        let out = c.step(
+            Instant::ZERO,
+            &sensors_at(0.0, 0.0, 0.0, &[]),
+            &Reference::fixed_goal(5.0, 0.0),
+        );
+        assert!((out.command.v_mps - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
     fn test_overflowing_command_is_a_fault_not_infinity() {
         // A goal 1e38 m away overflows v = k1·e_x·(1/ρ) in the wheel conversion.
         let mut c = ctl(false);

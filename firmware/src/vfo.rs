@@ -112,13 +112,27 @@ pub fn field(k_p: f32, correction_e: Vector2<f32>, e_theta_rad: f32, v_l_mps: f3
     Vector2::new(k_p * correction_e.x + v_l_mps * c, k_p * correction_e.y + v_l_mps * s)
 }
 
+/// |h| and h/|h|, without overflow: a goal 10³⁸ m away must still give a
+/// direction (|h|² is +∞ above about 1.8·10¹⁹, and |h| itself may exceed
+/// f32::MAX, where it is +∞ but the direction is still exact). None for h = 0.
+fn polar(h: Vector2<f32>) -> Option<(f32, Vector2<f32>)> {
+    let n2 = h.norm_squared();
+    if n2.is_finite() {
+        let n = math::sqrt(n2);
+        return if n > 0.0 { Some((n, h / n)) } else { None };
+    }
+    let m = libm::fmaxf(libm::fabsf(h.x), libm::fabsf(h.y));
+    let s = h / m;
+    let l = math::sqrt(s.norm_squared());
+    Some((m * l, s / l))
+}
+
 /// (V3), (V4): the turn rate that brings the heading onto `h`.
 pub fn turn_rate(gains: &VfoGains, h: Vector2<f32>, omega_l_radps: f32) -> f32 {
-    let norm = math::sqrt(h.norm_squared());
-    if !(norm > 0.0) {
+    let Some((norm, _)) = polar(h) else {
         // No field, no direction: only the feed-forward.
         return omega_l_radps;
-    }
+    };
     let alpha = math::atan2(h.y, h.x);
     let gate = if norm < gains.heading_gate_mps {
         norm / gains.heading_gate_mps
@@ -130,11 +144,9 @@ pub fn turn_rate(gains: &VfoGains, h: Vector2<f32>, omega_l_radps: f32) -> f32 {
 
 /// (V2), (V5): the forward speed, the capped field projected on the heading.
 pub fn speed(h: Vector2<f32>, v_cap_mps: f32) -> f32 {
-    let norm = math::sqrt(h.norm_squared());
-    if norm > v_cap_mps {
-        h.x * (v_cap_mps / norm)
-    } else {
-        h.x
+    match polar(h) {
+        Some((norm, unit)) if norm > v_cap_mps => unit.x * v_cap_mps,
+        _ => h.x,
     }
 }
 
@@ -255,6 +267,14 @@ mod tests {
         assert!((t.tracking.omega_radps + t.repulsion.omega_radps - t.total.omega_radps).abs() < 1e-6);
         // The APF pushes back (E_x smaller) and left (E_y larger).
         assert!(t.repulsion.v_mps < 0.0 && t.repulsion.omega_radps > 0.0);
+    }
+
+    #[test]
+    fn test_huge_field_keeps_its_direction() {
+        // |h|² overflows f32; the cap and the angle must not.
+        let h = Vector2::new(3e38, 3e38);
+        assert!((speed(h, 1.0) - core::f32::consts::FRAC_1_SQRT_2).abs() < 1e-6);
+        assert!((turn_rate(&G, h, 0.0) - 5.0 * FRAC_PI_4).abs() < 1e-5);
     }
 
     #[test]

@@ -69,12 +69,7 @@ impl LimitRow {
     fn of(r: &SweepResult) -> Self {
         LimitRow {
             scenario: r.scenario.clone(),
-            convergence_s: format!(
-                "{} [{}/{}]",
-                r.convergence_time_s.cell(1),
-                r.converged,
-                r.runs.len()
-            ),
+            convergence_s: format!("{} [{}/{}]", r.convergence_time_s.cell(1), r.converged, r.runs.len()),
             lower_bound_s: r.lower_bound_s.cell(1),
             ratio: r.convergence_over_lower_bound.cell(2),
             last_freeze_end_s: r.last_freeze_end_s.cell(1),
