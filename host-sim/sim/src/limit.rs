@@ -106,7 +106,8 @@ pub fn lower_bound(
     tol_m: f64,
     horizon_s: f64,
 ) -> Option<LowerBound> {
-    if starts.len() > MAX_ROBOTS || !(v_max_mps > leader_speed_mps.abs()) {
+    let outrun = v_max_mps.partial_cmp(&leader_speed_mps.abs()) != Some(std::cmp::Ordering::Greater);
+    if starts.len() > MAX_ROBOTS || outrun {
         return None;
     }
     let reachable = |t: f64| assignable_within(starts, &goals_at(t), v_max_mps * t + tol_m);
