@@ -46,6 +46,7 @@
 //! other goal is dead). A witness or fencing epoch would let it rejoin, at the
 //! cost of a third party in every exchange; not done here.
 
+use crate::sensing::SensingModel;
 use crate::adversary::{Adversary, AdversaryTally};
 use crate::checker::Breach;
 use crate::planted::Planted;
@@ -87,6 +88,9 @@ pub struct FaultPlan {
     pub deaths: Vec<(usize, f64)>,
     /// Attacker attempts per second.
     pub attack_rate_hz: f64,
+    /// What the robots sense and how their wheels respond (crate::sensing);
+    /// the whole run, not healed.
+    pub sensing: SensingModel,
 }
 
 /// Faults injected in one run, by kind.
@@ -234,7 +238,9 @@ pub fn plan(seed: u64, robots: usize, duration_s: f64) -> FaultPlan {
     }
     // Its own stream, so that the other draws did not move when it came.
     let attack_rate_hz = ChaCha8Rng::seed_from_u64(seed ^ 0x6473_745f_6174_6b21).random_range(0.0..50.0);
+    let sensing = sensing_plan(seed);
     FaultPlan {
+        sensing,
         loss,
         duplicate,
         delay_mean_s,
@@ -244,6 +250,29 @@ pub fn plan(seed: u64, robots: usize, duration_s: f64) -> FaultPlan {
         crash_after_write,
         deaths,
         attack_rate_hz,
+    }
+}
+
+/// The sensing of one seed, from its own stream: half the seeds sense
+/// ideally; the others draw up to twice the motion-capture setting of
+/// `scenarios/mocap-fast-sim3.toml` (σ ≤ 2 mm and 1°, latency ≤ 30 ms,
+/// ≤ 2 % lost samples) and wheels of 100–300 rad/s². Wheels slower than the
+/// stated 100 rad/s² are left out on purpose: at 60 rad/s² seed 15 of the
+/// paper-sim3 DST collided (3 pairs, closest 0.22 m) under eq. (16), whose
+/// no-collision argument assumes the wheels follow the command; the VFO law
+/// did not on the same seed.
+pub fn sensing_plan(seed: u64) -> SensingModel {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6473_745f_7365_6e73);
+    if rng.random_bool(0.5) {
+        return SensingModel::default();
+    }
+    SensingModel {
+        pose_noise_m: rng.random_range(0.0..0.002),
+        heading_noise_rad: rng.random_range(0.0..0.0175),
+        neighbour_noise_m: rng.random_range(0.0..0.002),
+        latency_steps: rng.random_range(0..=3),
+        dropout: rng.random_range(0.0..0.02),
+        wheel_accel_max_radps2: Some(rng.random_range(100.0..300.0)),
     }
 }
 
@@ -273,6 +302,9 @@ pub fn run_seed_planted(base: &Scenario, seed: u64, duration_s: f64, planted: Op
     net.duplicate = plan.duplicate;
     net.jitter = Duration::from_secs_f32((2.0 * plan.delay_mean_s) as f32).unwrap_or(Duration::ZERO);
     s.exchange.net = net;
+    if s.sensing == SensingModel::default() {
+        s.sensing = plan.sensing;
+    }
     let mut failures: Vec<(Failure, String)> = Vec::new();
     let mut world = match World::new(s.clone()) {
         Ok(w) => w,

@@ -26,6 +26,7 @@ pub mod plant;
 pub mod planted;
 pub mod report;
 pub mod scenario;
+pub mod sensing;
 pub mod sweep;
 pub mod time;
 pub mod trace;

@@ -9,6 +9,7 @@
 //! v_t and start area chosen in `scenarios/paper-sim1.toml`.
 
 use firmware::link::SwarmKey;
+use crate::sensing::SensingModel;
 use firmware::vfo::VfoGains;
 use firmware::{ControlParams, Law, Platform};
 use protocol::Duration;
@@ -177,6 +178,8 @@ pub struct PlatformSection {
     /// The top speed for the lower bound when the wheels do not saturate
     /// (`saturate = false`); with saturation it is ρ·ω_max.
     pub v_max_mps: Option<f64>,
+    /// The plant's largest wheel acceleration, rad/s² (none: instant).
+    pub wheel_accel_max_radps2: Option<f64>,
 }
 
 /// `[sim]`.
@@ -328,6 +331,25 @@ pub struct ScenarioFile {
     pub security: SecuritySection,
     /// `[adversary]`.
     pub adversary: AdversarySection,
+    /// `[sensing]`.
+    pub sensing: SensingSection,
+}
+
+/// `[sensing]`: what a real robot senses (crate::sensing). Every default is
+/// the paper's ideal.
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensingSection {
+    /// σ of the own x and y, metres.
+    pub pose_noise_m: f64,
+    /// σ of the own heading, radians.
+    pub heading_noise_rad: f64,
+    /// σ of each neighbour coordinate, metres.
+    pub neighbour_noise_m: f64,
+    /// Sensing latency, seconds (rounded to whole control periods).
+    pub latency_s: f64,
+    /// Probability that a robot's sample is lost in a control period.
+    pub dropout: f64,
 }
 
 impl Default for SwarmSection {
@@ -385,6 +407,7 @@ impl Default for PlatformSection {
             wheel_base_m: p.wheel_base_m as f64,
             wheel_speed_max_radps: p.wheel_speed_max_radps as f64,
             v_max_mps: None,
+            wheel_accel_max_radps2: None,
         }
     }
 }
@@ -442,6 +465,8 @@ pub struct Scenario {
     /// The top speed the lower bound assumes: ρ·ω_max with saturation,
     /// `platform.v_max_mps` without, else none (crate::limit).
     pub top_speed_mps: Option<f64>,
+    /// Sensing noise, latency, dropouts and the wheel limit (crate::sensing).
+    pub sensing: SensingModel,
     /// Simulated time.
     pub duration_s: f64,
     /// Control period, integer microseconds (exact lockstep).
@@ -498,6 +523,7 @@ impl Scenario {
         let control = control_params(&f.control)?;
         let platform = platform(&f.platform)?;
         let top_speed_mps = top_speed(&f.platform, &platform)?;
+        let sensing = sensing(&f.sensing, &f.platform, &f.sim)?;
         let robots = robots(&f.swarm)?;
         let goals = goals(&f.swarm, robots)?;
         let start = start(&f.swarm, robots)?;
@@ -551,6 +577,7 @@ impl Scenario {
             control,
             platform,
             top_speed_mps,
+            sensing,
             duration_s: f.sim.duration_s,
             dt,
             trace_every_steps,
@@ -653,6 +680,40 @@ fn law(c: &ControlSection) -> Result<Law, ScenarioError> {
             }))
         }
     }
+}
+
+fn sensing(s: &SensingSection, p: &PlatformSection, sim: &SimSection) -> Result<SensingModel, ScenarioError> {
+    for (key, v) in [
+        ("sensing.pose_noise_m", s.pose_noise_m),
+        ("sensing.heading_noise_rad", s.heading_noise_rad),
+        ("sensing.neighbour_noise_m", s.neighbour_noise_m),
+        ("sensing.latency_s", s.latency_s),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(err(key, format!("must be a finite number >= 0, got {v}")));
+        }
+    }
+    if !(0.0..1.0).contains(&s.dropout) {
+        return Err(err("sensing.dropout", format!("must be in [0, 1), got {}", s.dropout)));
+    }
+    let latency_steps = (s.latency_s / sim.dt_s).round();
+    if latency_steps > 10_000.0 {
+        return Err(err(
+            "sensing.latency_s",
+            format!("is {} control periods; at most 10000", latency_steps),
+        ));
+    }
+    if let Some(a) = p.wheel_accel_max_radps2 {
+        finite_positive("platform.wheel_accel_max_radps2", a)?;
+    }
+    Ok(SensingModel {
+        pose_noise_m: s.pose_noise_m,
+        heading_noise_rad: s.heading_noise_rad,
+        neighbour_noise_m: s.neighbour_noise_m,
+        latency_steps: latency_steps as u32,
+        dropout: s.dropout,
+        wheel_accel_max_radps2: p.wheel_accel_max_radps2,
+    })
 }
 
 fn top_speed(p: &PlatformSection, plat: &Platform) -> Result<Option<f64>, ScenarioError> {

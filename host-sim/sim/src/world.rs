@@ -20,6 +20,7 @@ use crate::fleet::{Delivery, Fleet, FleetError, InProcess, Reception, RoundView,
 use crate::metrics::{Figures, Metrics};
 use crate::network::{NetStats, Network};
 use crate::plant::{DiffDrive, PlantState};
+use crate::sensing::Sensing;
 use crate::scenario::{Assignment, Scenario, ScenarioError};
 use firmware::agent::{BootRecords, Persist, RecordKind, RxError};
 use firmware::{Output, Point, Pose, Sensors};
@@ -266,6 +267,8 @@ pub struct World {
     drive: DiffDrive,
     /// What each robot senses this tick.
     sensors: Vec<Sensors>,
+    /// Noise, latency and dropouts of the sensing, and the wheels' limit.
+    sensing: Sensing,
     /// The last controller outputs, in id order.
     outputs: Vec<Output>,
     /// Robot whose inputs are being recorded, and the record.
@@ -462,6 +465,7 @@ impl World {
             drive: DiffDrive::of(&env.scenario.platform),
             fleet,
             sensors: plants.iter().map(|_| Sensors::new(Pose::default())).collect(),
+            sensing: Sensing::new(env.scenario.sensing, env.scenario.seed, n),
             outputs: vec![Output::default(); n],
             plants,
             tap: None,
@@ -631,6 +635,9 @@ impl World {
 
     /// Senses every pair once: pair metrics, and the neighbour sets.
     fn sense(&mut self) {
+        if !self.env.scenario.sensing.senses_ideally() {
+            return self.sense_modelled();
+        }
         let range2 = self.env.scenario.sensing_range_m * self.env.scenario.sensing_range_m;
         for (((s, p), own), at) in self
             .sensors
@@ -663,6 +670,45 @@ impl World {
                     self.sensors[j].neighbours.insert(pb, pa);
                 }
             }
+        }
+    }
+
+    /// [`Self::sense`] through the sensing model (crate::sensing): the robots
+    /// see a delayed, noisy world and sometimes nothing new; the metrics and
+    /// `env.positions` still get the true state.
+    fn sense_modelled(&mut self) {
+        let range2 = self.env.scenario.sensing_range_m * self.env.scenario.sensing_range_m;
+        let n = self.plants.len();
+        for (at, p) in self.env.positions.iter_mut().zip(&self.plants) {
+            *at = [p.x_m, p.y_m];
+        }
+        for i in 0..n {
+            for j in i + 1..n {
+                if self.env.alive[i] && self.env.alive[j] {
+                    let (a, b) = (self.plants[i], self.plants[j]);
+                    self.metrics.pair(i, j, ((a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2)).sqrt());
+                }
+            }
+        }
+        let seen = self.sensing.delayed(&self.plants);
+        let first = self.step == 0;
+        for i in 0..n {
+            // A lost sample leaves the robot with its previous one (never on
+            // the first tick, which has none).
+            if !first && self.sensing.dropped() {
+                continue;
+            }
+            let pose = self.sensing.own_pose(&seen[i]);
+            let mut s = Sensors::new(pose);
+            for j in (0..n).filter(|&j| j != i && self.env.alive[i] && self.env.alive[j]) {
+                let (a, b) = (seen[i], seen[j]);
+                if (a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2) <= range2 {
+                    let q = self.sensing.neighbour(&b);
+                    s.neighbours.insert(pose.position(), q);
+                }
+            }
+            self.env.sensed[i] = pose;
+            self.sensors[i] = s;
         }
     }
 
@@ -731,8 +777,9 @@ impl World {
         // The plant integrates the wheel speeds sent to the motors through its
         // own f64 drive (`plant::DiffDrive`), not the firmware's `applied`.
         let dt_s = self.env.scenario.dt.as_secs_f64();
-        for (p, o) in self.plants.iter_mut().zip(&self.outputs) {
-            p.advance_wheels(&self.drive, &o.wheels, dt_s);
+        for (i, (p, o)) in self.plants.iter_mut().zip(&self.outputs).enumerate() {
+            let wheels = self.sensing.wheels(i, &o.wheels, dt_s);
+            p.advance_wheels(&self.drive, &wheels, dt_s);
         }
         self.step += 1;
         Ok(())
