@@ -46,11 +46,11 @@
 //! other goal is dead). A witness or fencing epoch would let it rejoin, at the
 //! cost of a third party in every exchange; not done here.
 
-use crate::sensing::SensingModel;
 use crate::adversary::{Adversary, AdversaryTally};
 use crate::checker::Breach;
 use crate::planted::Planted;
 use crate::scenario::Scenario;
+use crate::sensing::SensingModel;
 use crate::time::Seconds;
 use crate::world::{PersistFaults, RunResult, World};
 use protocol::{Duration, RobotId};

@@ -8,8 +8,8 @@
 //! Every key has a default: the paper's Section 4 settings with the leader,
 //! v_t and start area chosen in `scenarios/paper-sim1.toml`.
 
-use firmware::link::SwarmKey;
 use crate::sensing::SensingModel;
+use firmware::link::SwarmKey;
 use firmware::vfo::VfoGains;
 use firmware::{ControlParams, Law, Platform};
 use protocol::Duration;

@@ -20,8 +20,8 @@ use crate::fleet::{Delivery, Fleet, FleetError, InProcess, Reception, RoundView,
 use crate::metrics::{Figures, Metrics};
 use crate::network::{NetStats, Network};
 use crate::plant::{DiffDrive, PlantState};
-use crate::sensing::Sensing;
 use crate::scenario::{Assignment, Scenario, ScenarioError};
+use crate::sensing::Sensing;
 use firmware::agent::{BootRecords, Persist, RecordKind, RxError};
 use firmware::{Output, Point, Pose, Sensors};
 use protocol::auth::{MAX_SEALED, Monitor, OpenError};
@@ -686,7 +686,8 @@ impl World {
             for j in i + 1..n {
                 if self.env.alive[i] && self.env.alive[j] {
                     let (a, b) = (self.plants[i], self.plants[j]);
-                    self.metrics.pair(i, j, ((a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2)).sqrt());
+                    self.metrics
+                        .pair(i, j, ((a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2)).sqrt());
                 }
             }
         }

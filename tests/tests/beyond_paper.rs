@@ -1,0 +1,95 @@
+//! The scenarios past the paper: the VFO law against the physical limit
+//! (fast-sim2, fast-sim3, still-sim3), and both laws under the stated
+//! realistic sensing and wheels (mocap-fast-sim3, host-sim/sim/src/sensing.rs).
+
+use swarm_sim::{RunResult, Scenario, World};
+use swarm_tests::shipped;
+
+fn run(s: &Scenario) -> RunResult {
+    World::new(s.clone()).unwrap().run(None).unwrap()
+}
+
+fn assert_safe(r: &RunResult, what: &str) {
+    assert_eq!(r.figures.collisions, 0, "{what}: collisions");
+    assert!(
+        r.figures.min_pair_distance_m > 0.3,
+        "{what}: {}",
+        r.figures.min_pair_distance_m
+    );
+    assert_eq!(r.figures.faults, 0, "{what}: faults");
+    assert_eq!(r.exchange.assignment_violations, 0, "{what}");
+    assert_eq!(r.exchange.proposition_violations, 0, "{what}");
+}
+
+#[test]
+fn fast_sim3_converges_within_twice_the_physical_limit() {
+    let r = run(&shipped("fast-sim3"));
+    assert_safe(&r, "fast-sim3");
+    assert!(r.figures.max_wheel_speed_radps <= 48.6 + 1e-3);
+    let t = r.figures.convergence_time_s.expect("converges");
+    let lb = r.lower_bound.expect("saturated wheels give a top speed").time_s;
+    assert!(lb > 10.0, "the bound is the real one (about 15 s), not 0: {lb}");
+    assert!(t >= lb, "nothing beats the limit: {t} < {lb}");
+    assert!(t <= 2.0 * lb, "{t} s against a limit of {lb} s");
+}
+
+#[test]
+fn fast_sim2_meets_the_papers_headline() {
+    let r = run(&shipped("fast-sim2"));
+    assert_safe(&r, "fast-sim2");
+    let t = r.figures.convergence_time_s.expect("converges");
+    assert!(t < 20.0, "convergence {t} s");
+    assert!(r.figures.last_freeze_end_s.expect("robots froze") < 13.0);
+}
+
+#[test]
+fn still_formation_forms() {
+    let s = shipped("still-sim3");
+    assert_eq!((s.leader.v_mps, s.leader.omega_radps), (0.0, 0.0));
+    let r = run(&s);
+    assert_safe(&r, "still-sim3");
+    assert!(r.figures.convergence_time_s.is_some(), "{:?}", r.figures);
+    assert!(r.figures.final_max_error_m < 0.05);
+}
+
+#[test]
+fn still_formation_does_not_form_under_eq16() {
+    // The weakness the second law removes (issue 12): the paper's law with a
+    // still leader stays far from its goals.
+    let mut s = shipped("still-sim3");
+    s.control.law = firmware::Law::Paper;
+    s.duration_s = 60.0;
+    let r = run(&s);
+    assert!(r.figures.coarse_convergence_time_s.is_none(), "{:?}", r.figures);
+}
+
+#[test]
+fn realistic_sensing_keeps_both_laws_safe_and_the_vfo_law_fast() {
+    let mocap = shipped("mocap-fast-sim3");
+    assert!(!mocap.sensing.senses_ideally() && mocap.sensing.wheel_accel_max_radps2 == Some(100.0));
+    let noisy = run(&mocap);
+    assert_safe(&noisy, "mocap, VFO");
+    let ideal = run(&shipped("fast-sim3"));
+    let (t_noisy, t_ideal) = (
+        noisy.figures.convergence_time_s.expect("converges under noise"),
+        ideal.figures.convergence_time_s.unwrap(),
+    );
+    assert!(t_noisy <= 1.2 * t_ideal, "{t_noisy} s against {t_ideal} s ideal");
+    let mut paper = mocap.clone();
+    paper.control.law = firmware::Law::Paper;
+    assert_safe(&run(&paper), "mocap, eq. (16)");
+}
+
+#[test]
+fn realistic_sensing_is_reproducible_from_the_seed() {
+    let mut s = shipped("mocap-fast-sim3");
+    s.duration_s = 5.0;
+    let a = swarm_sim::report::Summary::new(&s, &run(&s), 0.0).deterministic_json();
+    let b = swarm_sim::report::Summary::new(&s, &run(&s), 0.0).deterministic_json();
+    assert_eq!(a, b);
+    // And the noise is really there: an ideal run differs.
+    let mut ideal = s.clone();
+    ideal.sensing = Default::default();
+    let c = swarm_sim::report::Summary::new(&ideal, &run(&ideal), 0.0).deterministic_json();
+    assert_ne!(a, c);
+}
