@@ -37,8 +37,9 @@ cargo test --workspace --release
 step "protocol: model checking, the three mutants, fuzz corpus replay"
 ./protocol/check-extra.sh
 
-step "deterministic fault simulation: 80 seeds x 120 s x 48 robots (release; the 200-seed sweep is a command of its own, docs/verification.md)"
-cargo run --release -q -p host-sim -- dst --seeds 80 --duration-s 120
+step "deterministic fault simulation: 40 seeds x 120 s x 48 robots for each law, eq. (16) and VFO (release; the 200-seed sweeps are commands of their own, docs/verification.md)"
+cargo run --release -q -p host-sim -- dst --seeds 40 --duration-s 120 --scenario scenarios/paper-sim3.toml
+cargo run --release -q -p host-sim -- dst --seeds 40 --duration-s 120 --scenario scenarios/fast-sim3.toml
 
 step "viewer in headless Chromium (installs chromium if missing)"
 ./host-sim/tests/viewer-chromium.sh
