@@ -18,6 +18,7 @@ pub mod compare;
 pub mod dst;
 pub mod flash;
 pub mod fleet;
+pub mod grid;
 pub mod leader;
 pub mod limit;
 pub mod metrics;

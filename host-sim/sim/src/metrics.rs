@@ -20,7 +20,9 @@ pub struct Metrics {
     control_samples: u64,
     last_freeze_end_s: Option<f64>,
     min_pair_distance_m: f64,
-    collided: Vec<bool>,
+    /// Pairs (i < j) that came within r: a set, not an N × N table, so that
+    /// memory grows with the collisions, not with N².
+    collided: std::collections::BTreeSet<(usize, usize)>,
     collisions: usize,
     max_wheel_speed_radps: f64,
     last_max_error_m: f64,
@@ -70,7 +72,7 @@ impl Metrics {
             control_samples: 0,
             last_freeze_end_s: None,
             min_pair_distance_m: f64::INFINITY,
-            collided: vec![false; n * n],
+            collided: std::collections::BTreeSet::new(),
             collisions: 0,
             max_wheel_speed_radps: 0.0,
             last_max_error_m: 0.0,
@@ -84,15 +86,14 @@ impl Metrics {
         if distance_m < self.min_pair_distance_m {
             self.min_pair_distance_m = distance_m;
         }
-        if distance_m < self.collision_radius_m {
-            let k = i * self.n + j;
-            if let Some(c) = self.collided.get_mut(k)
-                && !*c
-            {
-                *c = true;
-                self.collisions += 1;
-            }
+        if distance_m < self.collision_radius_m && self.collided.insert((i, j)) {
+            self.collisions += 1;
         }
+    }
+
+    /// The closest approach so far (+∞ before any pair was measured).
+    pub fn min_pair_distance_m(&self) -> f64 {
+        self.min_pair_distance_m
     }
 
     /// The largest position error over robots at sample time `t_s`.

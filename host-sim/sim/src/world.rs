@@ -17,6 +17,7 @@ use crate::checker::proposition::Commit;
 use crate::checker::{self, Breach, Checkers, Violation};
 use crate::flash::Flash;
 use crate::fleet::{Delivery, Fleet, FleetError, InProcess, Reception, RoundView, Sink, TickView};
+use crate::grid::Grid;
 use crate::metrics::{Figures, Metrics};
 use crate::network::{NetStats, Network};
 use crate::plant::{DiffDrive, PlantState};
@@ -269,6 +270,8 @@ pub struct World {
     sensors: Vec<Sensors>,
     /// Noise, latency and dropouts of the sensing, and the wheels' limit.
     sensing: Sensing,
+    /// Scratch for the grid's candidates (kept to avoid an allocation a tick).
+    near: Vec<usize>,
     /// The last controller outputs, in id order.
     outputs: Vec<Output>,
     /// Robot whose inputs are being recorded, and the record.
@@ -466,6 +469,7 @@ impl World {
             fleet,
             sensors: plants.iter().map(|_| Sensors::new(Pose::default())).collect(),
             sensing: Sensing::new(env.scenario.sensing, env.scenario.seed, n),
+            near: Vec::new(),
             outputs: vec![Output::default(); n],
             plants,
             tap: None,
@@ -656,18 +660,59 @@ impl World {
             *at = [p.x_m, p.y_m];
         }
         let n = self.plants.len();
-        let alive = &self.env.alive;
         // A robot that failed for good is taken off the floor: nobody senses
         // it and it takes no part in the distance checks (see `kill`).
+        let alive = &self.env.alive;
+        let plants = &self.plants;
+        let grid = Grid::build(
+            self.cell_m(),
+            (0..n)
+                .filter(|&i| alive[i])
+                .map(|i| (i, [plants[i].x_m, plants[i].y_m])),
+        );
+        let mut near = std::mem::take(&mut self.near);
         for i in (0..n).filter(|&i| alive[i]) {
-            for j in (i + 1..n).filter(|&j| alive[j]) {
+            let a = self.plants[i];
+            grid.near([a.x_m, a.y_m], &mut near);
+            let pa = self.sensors[i].pose.position();
+            // Ascending j: the order the all-pairs scan inserted neighbours in.
+            for &j in near.iter().filter(|&&j| j != i) {
+                let b = self.plants[j];
+                let d2 = (a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2);
+                if j > i {
+                    self.metrics.pair(i, j, d2.sqrt());
+                }
+                if d2 <= range2 {
+                    let pb = self.sensors[j].pose.position();
+                    self.sensors[i].neighbours.insert(pa, pb);
+                }
+            }
+        }
+        self.near = near;
+        self.exact_min_pair_distance();
+    }
+
+    /// Cells of the sensing grid: at least the sensing range, so that every
+    /// sensed neighbour is in the 3 × 3 cells around a robot, and at least r.
+    fn cell_m(&self) -> f64 {
+        let s = &self.env.scenario;
+        s.sensing_range_m.max(f64::from(s.control.collision_radius_m)).max(1e-3)
+    }
+
+    /// The grid reports only pairs within a cell of each other. The closest
+    /// approach stays exact: while no pair has ever come that close, every
+    /// pair is measured (an O(N²) tick, only early in sparse runs).
+    fn exact_min_pair_distance(&mut self) {
+        if self.metrics.min_pair_distance_m() <= self.cell_m() {
+            return;
+        }
+        let n = self.plants.len();
+        for i in (0..n).filter(|&i| self.env.alive[i]) {
+            for j in (i + 1..n).filter(|&j| self.env.alive[j]) {
                 let (a, b) = (self.plants[i], self.plants[j]);
                 let d2 = (a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2);
-                self.metrics.pair(i, j, d2.sqrt());
-                if d2 <= range2 {
-                    let (pa, pb) = (self.sensors[i].pose.position(), self.sensors[j].pose.position());
-                    self.sensors[i].neighbours.insert(pa, pb);
-                    self.sensors[j].neighbours.insert(pb, pa);
+                if d2.sqrt() > self.cell_m() {
+                    self.metrics.pair(i, j, d2.sqrt());
                 }
             }
         }
@@ -682,16 +727,32 @@ impl World {
         for (at, p) in self.env.positions.iter_mut().zip(&self.plants) {
             *at = [p.x_m, p.y_m];
         }
-        for i in 0..n {
-            for j in i + 1..n {
-                if self.env.alive[i] && self.env.alive[j] {
-                    let (a, b) = (self.plants[i], self.plants[j]);
-                    self.metrics
-                        .pair(i, j, ((a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2)).sqrt());
-                }
+        let alive = &self.env.alive;
+        let plants = &self.plants;
+        let cell_m = self.cell_m();
+        let truth = Grid::build(
+            cell_m,
+            (0..n)
+                .filter(|&i| alive[i])
+                .map(|i| (i, [plants[i].x_m, plants[i].y_m])),
+        );
+        let mut near = std::mem::take(&mut self.near);
+        for i in (0..n).filter(|&i| self.env.alive[i]) {
+            let a = self.plants[i];
+            truth.near([a.x_m, a.y_m], &mut near);
+            for &j in near.iter().filter(|&&j| j > i) {
+                let b = self.plants[j];
+                self.metrics
+                    .pair(i, j, ((a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2)).sqrt());
             }
         }
+        self.exact_min_pair_distance();
         let seen = self.sensing.delayed(&self.plants);
+        let alive = &self.env.alive;
+        let delayed = Grid::build(
+            cell_m,
+            (0..n).filter(|&i| alive[i]).map(|i| (i, [seen[i].x_m, seen[i].y_m])),
+        );
         let first = self.step == 0;
         for i in 0..n {
             // A lost sample leaves the robot with its previous one (never on
@@ -701,16 +762,20 @@ impl World {
             }
             let pose = self.sensing.own_pose(&seen[i]);
             let mut s = Sensors::new(pose);
-            for j in (0..n).filter(|&j| j != i && self.env.alive[i] && self.env.alive[j]) {
-                let (a, b) = (seen[i], seen[j]);
-                if (a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2) <= range2 {
-                    let q = self.sensing.neighbour(&b);
-                    s.neighbours.insert(pose.position(), q);
+            if self.env.alive[i] {
+                delayed.near([seen[i].x_m, seen[i].y_m], &mut near);
+                for &j in near.iter().filter(|&&j| j != i) {
+                    let (a, b) = (seen[i], seen[j]);
+                    if (a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2) <= range2 {
+                        let q = self.sensing.neighbour(&b);
+                        s.neighbours.insert(pose.position(), q);
+                    }
                 }
             }
             self.env.sensed[i] = pose;
             self.sensors[i] = s;
         }
+        self.near = near;
     }
 
     /// Largest distance from a robot to its live (unfrozen) goal at `t_s`.
