@@ -1,32 +1,68 @@
-//! The host side of the MCU image (`firmware/mcu`): records the tape the image
-//! replays, replays it on the host, and compares the target's output stream
-//! with the host's.
+//! The host side of the MCU image (`firmware/mcu`): records the tapes the
+//! image replays, replays them on the host, and compares the target's output
+//! streams with the host's.
 //!
-//! The tape is one robot of `scenarios/paper-sim2.toml` over the first
-//! [`TAPE_SECONDS`] seconds, recorded with `World::tap`. Recording also checks
-//! that replaying the tape on the host reproduces, bit for bit, the wheel
-//! speeds the robot produced inside the simulation, so a tape cannot silently
-//! describe a different robot.
+//! Each tape ([`TAPES`]) is one robot of a shipped scenario over its first
+//! seconds, recorded with `World::tap`: [`PAPER_SIM2`] drives eq. (16),
+//! [`FAST_SIM3`] the VFO law (`firmware::vfo`) with the wheels scaled by
+//! eqs. (41)-(43). Recording also checks that replaying the tape on the host
+//! reproduces, bit for bit, the wheel speeds the robot produced inside the
+//! simulation, so a tape cannot silently describe a different robot.
 
 use crate::shipped;
 use firmware::agent::Robot;
 use firmware::replay::{self, CallRecord, Digest, Emit, Entry, Harness, OutRecord, Sink, Tape, TapeError, TapeEvent};
 use firmware::{Pose, Sensors, Wheels};
 use protocol::RobotId;
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use swarm_sim::World;
 use swarm_sim::world::TapEvent;
 
-/// The robot of paper-sim2 whose inputs are recorded.
-pub const TAPE_ROBOT: usize = 5;
-/// Seconds recorded.
-pub const TAPE_SECONDS: f64 = 4.0;
 /// Goal capacity of the MCU image's agent (`Robot<MCU_GOALS>`).
 pub const MCU_GOALS: usize = 64;
 
-/// Where the committed tape lives.
-pub fn tape_path() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../firmware/mcu/tape/paper-sim2.tape")
+/// What one tape records: which robot of which shipped scenario, for how long.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TapeSpec {
+    /// The scenario (`scenarios/<scenario>.toml`); also the tape's name: its
+    /// file is `firmware/mcu/tape/<scenario>.tape` and the image announces its
+    /// replay with an `R tape=<scenario>` line.
+    pub scenario: &'static str,
+    /// The robot whose inputs are recorded.
+    pub robot: usize,
+    /// Seconds recorded from the start.
+    pub seconds: f64,
+}
+
+/// Robot 5 of paper-sim2 over 4 s: eq. (16), goal exchange, the APF.
+pub const PAPER_SIM2: TapeSpec = TapeSpec {
+    scenario: "paper-sim2",
+    robot: 5,
+    seconds: 4.0,
+};
+
+/// Robot 24 of fast-sim3 over 4 s: the VFO law, goal exchange, the APF, and
+/// wheels scaled to 48.6 rad/s (eqs. 41-43), which lowers the field's cap.
+/// Robot 5, as in paper-sim2, meets no neighbour within R in these 4 s; robot
+/// 24 has one or two in R for 243 of its 400 steps (frozen for as many),
+/// receives 87 frames, and its wheels saturate in 399 steps.
+pub const FAST_SIM3: TapeSpec = TapeSpec {
+    scenario: "fast-sim3",
+    robot: 24,
+    seconds: 4.0,
+};
+
+/// Every tape the image replays, in the order it replays them.
+pub const TAPES: [TapeSpec; 2] = [PAPER_SIM2, FAST_SIM3];
+
+impl TapeSpec {
+    /// Where the committed tape lives.
+    pub fn path(&self) -> PathBuf {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../firmware/mcu/tape")
+            .join(format!("{}.tape", self.scenario))
+    }
 }
 
 /// A sink that keeps every encoded output record.
@@ -54,13 +90,13 @@ pub fn host_replay(tape: &[u8]) -> Result<(Vec<Vec<u8>>, replay::Summary), TapeE
     Ok((sink.records, summary))
 }
 
-/// Records the tape: runs paper-sim2 for [`TAPE_SECONDS`] with robot
-/// [`TAPE_ROBOT`] tapped, encodes what it was given, replays that on the host
+/// Records a tape: runs the scenario for `spec.seconds` with robot
+/// `spec.robot` tapped, encodes what it was given, replays that on the host
 /// and appends the End event with the host's output count and digest.
-pub fn record_tape() -> Result<Vec<u8>, String> {
-    let s = shipped("paper-sim2");
+pub fn record_tape(spec: &TapeSpec) -> Result<Vec<u8>, String> {
+    let s = shipped(spec.scenario);
     let mut w = World::new(s.clone()).map_err(|e| e.to_string())?;
-    let i = TAPE_ROBOT;
+    let i = spec.robot;
     let record = w
         .records()
         .get(i)
@@ -73,7 +109,7 @@ pub fn record_tape() -> Result<Vec<u8>, String> {
         ..firmware::agent::BootRecords::fresh(record.goal)
     };
     w.tap(i);
-    let steps = (TAPE_SECONDS * 1e6 / s.dt.micros as f64).round() as u64;
+    let steps = (spec.seconds * 1e6 / s.dt.micros as f64).round() as u64;
     let mut world_wheels: Vec<Wheels> = Vec::new();
     for _ in 0..steps {
         w.step();
@@ -197,13 +233,32 @@ pub fn tape_facts(bytes: &[u8]) -> Result<TapeFacts, TapeError> {
     Ok(f)
 }
 
-/// The output records in a QEMU log: every line `O <hex>`.
-pub fn parse_target_log(log: &str) -> Result<Vec<Vec<u8>>, String> {
-    let mut out = Vec::new();
+/// The output records in a QEMU log, by tape: a line `R tape=NAME …` opens
+/// the replay of tape NAME, and every `O <hex>` line after it, up to the next
+/// `R` line, is one of its records. An `O` line before any `R` line, or a tape
+/// replayed twice, is an error.
+pub fn parse_target_log(log: &str) -> Result<BTreeMap<String, Vec<Vec<u8>>>, String> {
+    let mut tapes: BTreeMap<String, Vec<Vec<u8>>> = BTreeMap::new();
+    let mut current: Option<String> = None;
     for (n, line) in log.lines().enumerate() {
+        if let Some(rest) = line.strip_prefix("R ") {
+            let name = rest
+                .split_whitespace()
+                .find_map(|f| f.strip_prefix("tape="))
+                .ok_or_else(|| format!("line {}: an R line without tape=", n + 1))?;
+            if tapes.insert(name.to_string(), Vec::new()).is_some() {
+                return Err(format!("line {}: tape {name} replayed twice", n + 1));
+            }
+            current = Some(name.to_string());
+            continue;
+        }
         let Some(hex) = line.strip_prefix("O ") else {
             continue;
         };
+        let records = current
+            .as_ref()
+            .and_then(|name| tapes.get_mut(name))
+            .ok_or_else(|| format!("line {}: an output record before any R line", n + 1))?;
         let hex = hex.trim();
         if hex.len() % 2 != 0 {
             return Err(format!("line {}: odd hex length", n + 1));
@@ -212,9 +267,9 @@ pub fn parse_target_log(log: &str) -> Result<Vec<Vec<u8>>, String> {
             .step_by(2)
             .map(|k| u8::from_str_radix(&hex[k..k + 2], 16))
             .collect();
-        out.push(bytes.map_err(|e| format!("line {}: {e}", n + 1))?);
+        records.push(bytes.map_err(|e| format!("line {}: {e}", n + 1))?);
     }
-    Ok(out)
+    Ok(tapes)
 }
 
 /// How the target's output stream compares with the host's.

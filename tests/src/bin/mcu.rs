@@ -2,7 +2,7 @@
 //! host's, and measures and enforces the MCU budgets.
 //!
 //! ```text
-//! mcu compare QEMU_LOG [--approx]      host replay vs target outputs
+//! mcu compare QEMU_LOG [--approx]      host replay vs target outputs, every tape of mcu::TAPES
 //! mcu budgets --size F --nm F --objdump F --log F --plugin F
 //! mcu panics OBJDUMP ROOT              panic call sites, all and reachable from ROOT
 //! mcu maths LIBM_PLUGIN MICROMATH_PLUGIN
@@ -11,6 +11,8 @@
 //! Exit status: 0 pass, 1 a budget is exceeded, 2 bad usage or unreadable
 //! input, 3 the target's outputs differ from the host's.
 
+use firmware::Law;
+use firmware::replay::Tape;
 use std::collections::BTreeMap;
 use std::process::ExitCode;
 use swarm_tests::budget::{self, Counts, Sections};
@@ -19,6 +21,16 @@ use swarm_tests::mcu;
 const EXIT_BUDGET: u8 = 1;
 const EXIT_USAGE: u8 = 2;
 const EXIT_MISMATCH: u8 = 3;
+
+/// The probe labels the 10 000-instruction budget applies to: 47 neighbours
+/// spread over the regular APF branch, and all inside r + margin, each with
+/// eq. (16) and with the VFO law.
+const STEP47_BUDGETED: [&str; 4] = [
+    "step47_spread",
+    "step47_inner",
+    "step47_spread_vfo",
+    "step47_inner_vfo",
+];
 
 fn read(path: &str) -> Result<String, ExitCode> {
     std::fs::read_to_string(path).map_err(|e| {
@@ -49,46 +61,66 @@ fn compare(args: &[String]) -> Result<ExitCode, ExitCode> {
     };
     let approx = args.iter().any(|a| a == "--approx");
     let log = read(log_path)?;
-    let tape_path = mcu::tape_path();
-    let tape = std::fs::read(&tape_path).map_err(|e| {
-        eprintln!("mcu: cannot read {}: {e}", tape_path.display());
-        ExitCode::from(EXIT_USAGE)
-    })?;
-    let (host, summary) = mcu::host_replay(&tape).map_err(|e| {
-        eprintln!("mcu: host replay failed: {e}");
-        ExitCode::from(EXIT_USAGE)
-    })?;
-    let target = mcu::parse_target_log(&log).map_err(|e| {
+    let mut targets = mcu::parse_target_log(&log).map_err(|e| {
         eprintln!("mcu: {log_path}: {e}");
         ExitCode::from(EXIT_USAGE)
     })?;
-    let c = mcu::compare(&host, &target);
-    let facts = mcu::tape_facts(&tape).unwrap_or_default();
-    println!(
-        "tape: robot {} of paper-sim2, {:.2} s, {} events, {} control steps, {} frames received, \
-         {:.2} neighbours in the avoidance region per step on average (max {})",
-        mcu::TAPE_ROBOT,
-        facts.seconds,
-        facts.events,
-        facts.control_steps,
-        facts.frames_in,
-        facts.mean_in_region,
-        facts.max_in_region
-    );
-    println!(
-        "host vs target: {} vs {} output records, {} differ ({} of them protocol records); \
-         {} control steps compared",
-        c.host_records, c.target_records, c.differing_records, c.differing_protocol_records, c.control_steps
-    );
-    println!(
-        "host vs target: largest wheel-speed difference {:e} rad/s ({} ulp); host digest {:#018x}",
-        c.max_abs_diff_radps, c.max_ulps, summary.digest
-    );
-    if let Some(d) = &c.first_difference {
-        println!("host vs target: first difference: {d}");
+    let mut all_identical = true;
+    for spec in &mcu::TAPES {
+        let tape_path = spec.path();
+        let tape = std::fs::read(&tape_path).map_err(|e| {
+            eprintln!("mcu: cannot read {}: {e}", tape_path.display());
+            ExitCode::from(EXIT_USAGE)
+        })?;
+        let (host, summary) = mcu::host_replay(&tape).map_err(|e| {
+            eprintln!("mcu: host replay of {} failed: {e}", tape_path.display());
+            ExitCode::from(EXIT_USAGE)
+        })?;
+        let name = spec.scenario;
+        let facts = mcu::tape_facts(&tape).unwrap_or_default();
+        let law = Tape::parse(&tape).map(|t| law_name(&t.header.params.law)).unwrap_or("?");
+        println!(
+            "tape {name}: robot {} of {name} ({law} law), {:.2} s, {} events, {} control steps, \
+             {} frames received, {:.2} neighbours in the avoidance region per step on average (max {})",
+            spec.robot,
+            facts.seconds,
+            facts.events,
+            facts.control_steps,
+            facts.frames_in,
+            facts.mean_in_region,
+            facts.max_in_region
+        );
+        let Some(target) = targets.remove(name) else {
+            all_identical = false;
+            println!("{name}: host vs target: the target log has no `R tape={name}` replay: MISSING");
+            continue;
+        };
+        let c = mcu::compare(&host, &target);
+        println!(
+            "{name}: host vs target: {} vs {} output records, {} differ ({} of them protocol records); \
+             {} control steps compared",
+            c.host_records, c.target_records, c.differing_records, c.differing_protocol_records, c.control_steps
+        );
+        println!(
+            "{name}: host vs target: largest wheel-speed difference {:e} rad/s ({} ulp); host digest {:#018x}",
+            c.max_abs_diff_radps, c.max_ulps, summary.digest
+        );
+        if let Some(d) = &c.first_difference {
+            println!("{name}: host vs target: first difference: {d}");
+        }
+        if c.identical() {
+            println!("{name}: host vs target: bit-identical");
+        } else {
+            all_identical = false;
+            println!("{name}: host vs target: differ");
+        }
     }
-    if c.identical() {
-        println!("host vs target: bit-identical");
+    for name in targets.keys() {
+        all_identical = false;
+        println!("{name}: the target replayed a tape the host does not know: UNEXPECTED");
+    }
+    if all_identical {
+        println!("host vs target: all {} tapes bit-identical", mcu::TAPES.len());
         Ok(ExitCode::SUCCESS)
     } else if approx {
         println!("host vs target: differ (expected for this build: --approx)");
@@ -96,6 +128,13 @@ fn compare(args: &[String]) -> Result<ExitCode, ExitCode> {
     } else {
         println!("host vs target: MISMATCH");
         Ok(ExitCode::from(EXIT_MISMATCH))
+    }
+}
+
+fn law_name(law: &Law) -> &'static str {
+    match law {
+        Law::Paper => "eq. (16)",
+        Law::Vfo(_) => "VFO",
     }
 }
 
@@ -197,7 +236,9 @@ fn budgets(args: &[String]) -> Result<ExitCode, ExitCode> {
             print_counts(label, c);
         }
     }
-    for label in ["step47_spread", "step47_inner"] {
+    // The budget holds for both tracking laws: the image benchmarks each
+    // layout once with each tape's parameters (`_vfo`: the VFO tape's).
+    for label in STEP47_BUDGETED {
         match counts.get(label) {
             Some(c) if !c.samples.is_empty() => {
                 let step_ok = c.max() <= budget::STEP47_MAX_INSNS;
@@ -215,20 +256,24 @@ fn budgets(args: &[String]) -> Result<ExitCode, ExitCode> {
             }
         }
     }
-    if let Some(c) = counts.get("step47_coincident") {
-        println!(
-            "control step, 47 neighbours on top of the robot (degenerate, not budgeted): max {} instructions",
-            c.max()
-        );
+    for label in ["step47_coincident", "step47_coincident_vfo"] {
+        if let Some(c) = counts.get(label) {
+            println!(
+                "control step, 47 neighbours on top of the robot ({label}, degenerate, not budgeted): max {} instructions",
+                c.max()
+            );
+        }
     }
-    if let Some(c) = counts.get("replay_step") {
-        println!(
-            "control step, paper-sim2 scenario mix (the tape's {} steps): mean {:.1}, p99 {}, max {} instructions",
-            c.samples.len(),
-            c.mean(),
-            c.percentile(99.0),
-            c.max()
-        );
+    for (label, tape) in [("replay_step", "paper-sim2"), ("replay_step_vfo", "fast-sim3")] {
+        if let Some(c) = counts.get(label) {
+            println!(
+                "control step, {tape} scenario mix ({label}, the tape's {} steps): mean {:.1}, p99 {}, max {} instructions",
+                c.samples.len(),
+                c.mean(),
+                c.percentile(99.0),
+                c.max()
+            );
+        }
     }
 
     let p = budget::panic_sites(&objdump, "mcu_control_step");
@@ -301,7 +346,16 @@ fn maths(args: &[String]) -> Result<ExitCode, ExitCode> {
     let (a, _) = budget::probe_counts(&read(libm_log)?);
     let (b, _) = budget::probe_counts(&read(micro_log)?);
     println!("maths: instructions on the Cortex-M4F (QEMU plugin), libm build vs micromath build:");
-    for label in ["exp", "sqrt", "step47_spread", "step47_inner", "replay_step"] {
+    for label in [
+        "exp",
+        "sqrt",
+        "step47_spread",
+        "step47_inner",
+        "step47_spread_vfo",
+        "step47_inner_vfo",
+        "replay_step",
+        "replay_step_vfo",
+    ] {
         if let (Some(x), Some(y)) = (a.get(label), b.get(label)) {
             println!(
                 "  {label:<14} libm mean {:>8.1} max {:>6}   micromath mean {:>8.1} max {:>6}",
