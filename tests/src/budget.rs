@@ -223,6 +223,8 @@ pub struct PanicSites {
     pub total: usize,
     /// Functions reachable from the root, the root included.
     pub reachable_functions: usize,
+    /// Their names (hash stripped), sorted.
+    pub reachable_names: Vec<String>,
     /// Branches to a panic entry point in functions reachable from the root:
     /// (function, panic entry).
     pub reachable: Vec<(String, String)>,
@@ -259,7 +261,14 @@ pub fn panic_sites(objdump: &str, root: &str) -> PanicSites {
         }
     }
     out.reachable_functions = seen.len();
+    out.reachable_names = seen.into_iter().collect();
     out
+}
+
+/// The first function of `names` whose name starts with `prefix`: how the
+/// report shows that a tracking law's code is in the step's call graph.
+pub fn first_with_prefix<'a>(names: &'a [String], prefix: &str) -> Option<&'a str> {
+    names.iter().map(String::as_str).find(|n| n.starts_with(prefix))
 }
 
 /// Largest relative error of `f` against `reference` over `xs`, skipping
@@ -316,6 +325,20 @@ mod tests {
         assert!(p.root_found);
         assert_eq!(p.total, 3);
         assert_eq!(p.reachable_functions, 3);
+        assert_eq!(
+            p.reachable_names,
+            [
+                "firmware::controller::Controller::step",
+                "libm::math::expf::expf",
+                "mcu_control_step"
+            ]
+        );
+        assert_eq!(
+            first_with_prefix(&p.reachable_names, "libm::"),
+            Some("libm::math::expf::expf")
+        );
+        // Swap::handle has panic sites but is not reachable from the step.
+        assert_eq!(first_with_prefix(&p.reachable_names, "protocol::"), None);
         assert_eq!(
             p.reachable,
             vec![(

@@ -49,8 +49,16 @@ fn host_replay_of_each_committed_tape_matches_its_end_event() {
         let facts = mcu::tape_facts(&tape).unwrap();
         println!("{}: {facts:?} {summary:?}", spec.scenario);
         assert_eq!(facts.control_steps as u32, summary.control_steps, "{}", spec.scenario);
-        assert!(facts.frames_in > 10, "{} exercises the protocol: {facts:?}", spec.scenario);
-        assert!(facts.max_in_region > 0, "{} exercises the APF: {facts:?}", spec.scenario);
+        assert!(
+            facts.frames_in > 10,
+            "{} exercises the protocol: {facts:?}",
+            spec.scenario
+        );
+        assert!(
+            facts.max_in_region > 0,
+            "{} exercises the APF: {facts:?}",
+            spec.scenario
+        );
     }
 }
 
@@ -64,7 +72,10 @@ fn the_tapes_cover_both_laws() {
     assert!(matches!(law(&mcu::FAST_SIM3), Law::Vfo(_)));
     let fast = std::fs::read(mcu::FAST_SIM3.path()).unwrap();
     let fast = Tape::parse(&fast).unwrap();
-    assert!(fast.header.platform.saturate, "fast-sim3 scales the wheels (eqs. 41-43)");
+    assert!(
+        fast.header.platform.saturate,
+        "fast-sim3 scales the wheels (eqs. 41-43)"
+    );
 }
 
 /// A target log as the image prints it: a banner, then per tape an `R` line,
@@ -83,8 +94,12 @@ fn target_log(tapes: &[(&str, &[Vec<u8>])]) -> String {
 
 #[test]
 fn a_target_log_is_split_by_tape_and_compared_record_by_record() {
-    let paper = mcu::host_replay(&std::fs::read(mcu::PAPER_SIM2.path()).unwrap()).unwrap().0;
-    let fast = mcu::host_replay(&std::fs::read(mcu::FAST_SIM3.path()).unwrap()).unwrap().0;
+    let paper = mcu::host_replay(&std::fs::read(mcu::PAPER_SIM2.path()).unwrap())
+        .unwrap()
+        .0;
+    let fast = mcu::host_replay(&std::fs::read(mcu::FAST_SIM3.path()).unwrap())
+        .unwrap()
+        .0;
     let target = mcu::parse_target_log(&target_log(&[("paper-sim2", &paper), ("fast-sim3", &fast)])).unwrap();
     assert_eq!(target.len(), 2);
     for (name, host) in [("paper-sim2", &paper), ("fast-sim3", &fast)] {

@@ -55,7 +55,7 @@ void qemu_plugin_outs(const char *string);
 EXPORT int qemu_plugin_version = PROBE_API_VERSION;
 
 /* ---- state ---- */
-#define MAX_ENDS 16
+#define MAX_ENDS 32
 
 struct end_probe {
     uint64_t addr;
@@ -139,8 +139,12 @@ EXPORT int qemu_plugin_install(qemu_plugin_id_t id, const qemu_info_t *info, int
         const char *a = argv[i];
         if (strncmp(a, "begin=", 6) == 0) {
             begin_addr = strtoull(a + 6, NULL, 0) & ~(uint64_t)1;
-        } else if (strncmp(a, "end=", 4) == 0 && n_ends < MAX_ENDS) {
+        } else if (strncmp(a, "end=", 4) == 0) {
             char *rest = NULL;
+            if (n_ends >= MAX_ENDS) {
+                fprintf(stderr, "insn_probe: more than %d end probes\n", MAX_ENDS);
+                return 1;
+            }
             struct end_probe *e = &ends[n_ends];
             e->addr = strtoull(a + 4, &rest, 0) & ~(uint64_t)1;
             if (rest == NULL || *rest != ':') {

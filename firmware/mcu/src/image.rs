@@ -3,14 +3,21 @@
 //! # What it prints (semihosting stdout), one fact a line
 //!
 //! ```text
-//! I maths=libm goals=64 tape_bytes=… robot_bytes=… sensors_bytes=…
-//! O <hex>                                       one postcard-encoded OutRecord, in order
-//! S events=… controls=… outputs=… digest=0x… expected_outputs=… expected_digest=0x… match=1
-//! B layout=spread step=0 in_region=47 frozen=1 fault=0   one benchmark step
-//! F case=pose_nan fault=1 expected=1 ok        a bad input, handled as a value
+//! I maths=libm goals=64 tapes=2 robot_bytes=… sensors_bytes=…
+//! R tape=paper-sim2 law=paper tape_bytes=…     the replay of one tape begins
+//! O <hex>                                       one postcard-encoded OutRecord of it, in order
+//! S tape=… events=… controls=… outputs=… digest=0x… expected_outputs=… expected_digest=0x… match=1
+//! B law=paper layout=spread step=0 in_region=47 frozen=1 fault=0   one benchmark step
+//! F law=paper case=pose_nan fault=1 expected=1 ok        a bad input, handled as a value
+//! (R, O…, S, B…, F… again for the next tape)
 //! K stack_used=… stack_region=…                 stack high-water mark, bytes
 //! END ok | END mismatch | END error <what> | END panic | END hardfault
 //! ```
+//!
+//! Each tape is replayed by an agent booted from its own header, so each runs
+//! with the tracking law it was recorded with (`ControlParams::law`): the
+//! step benchmark then runs once per law, and its probes carry the law in
+//! their name (`step47_spread` for eq. 16, `step47_spread_vfo` for VFO).
 //!
 //! # Instruction-count probes
 //!
@@ -27,7 +34,7 @@ use cortex_m_rt::{ExceptionFrame, entry, exception};
 use cortex_m_semihosting::{debug, hio};
 use firmware::agent::Robot;
 use firmware::replay::{CallRecord, Entry, Harness, Sink, Tape, TapeError};
-use firmware::{Fault, LeaderState, Output, Point, Pose, Sensors, math};
+use firmware::{Fault, Law, LeaderState, Output, Point, Pose, Sensors, math};
 use protocol::{Duration, Instant};
 
 /// Goal capacity of the agent on the MCU: paper-sim2 has 48 goals.
@@ -39,12 +46,21 @@ const BENCH_NEIGHBOURS: usize = 47;
 /// Steps timed per benchmark layout (the first one enters the freeze).
 const BENCH_STEPS: u64 = 4;
 
-const TAPE_LEN: usize = include_bytes!("../tape/paper-sim2.tape").len();
+const PAPER_SIM2_LEN: usize = include_bytes!("../tape/paper-sim2.tape").len();
+const FAST_SIM3_LEN: usize = include_bytes!("../tape/fast-sim3.tape").len();
 
 /// The recorded inputs, in their own linker section (`memory.x`): test data,
-/// kept apart from the product's flash budget.
+/// kept apart from the product's flash budget. Robot 5 of paper-sim2 (eq. 16).
 #[unsafe(link_section = ".tape")]
-static TAPE: [u8; TAPE_LEN] = *include_bytes!("../tape/paper-sim2.tape");
+static PAPER_SIM2: [u8; PAPER_SIM2_LEN] = *include_bytes!("../tape/paper-sim2.tape");
+
+/// Robot 24 of fast-sim3 (the VFO law, wheels scaled by eqs. 41-43).
+#[unsafe(link_section = ".tape")]
+static FAST_SIM3: [u8; FAST_SIM3_LEN] = *include_bytes!("../tape/fast-sim3.tape");
+
+/// The tapes, replayed in this order, by the names the host knows them by
+/// (`swarm_tests::mcu::TAPES`, which `mcu compare` matches to `R tape=` lines).
+static TAPES: [(&str, &[u8]); 2] = [("paper-sim2", &PAPER_SIM2), ("fast-sim3", &FAST_SIM3)];
 
 /// The backend of `firmware::math`, as built.
 const MATHS: &str = if cfg!(feature = "micromath") {
@@ -89,6 +105,35 @@ probe!(probe_end_sqrt, 8);
 probe!(probe_end_expm1, 9);
 probe!(probe_end_sin_cos, 10);
 probe!(probe_end_wrap_angle, 11);
+probe!(probe_end_replay_step_vfo, 12);
+probe!(probe_end_step47_spread_vfo, 13);
+probe!(probe_end_step47_inner_vfo, 14);
+probe!(probe_end_step47_coincident_vfo, 15);
+
+/// The tracking law of a tape's agent, as the probes and the log name it.
+#[derive(Clone, Copy)]
+enum LawKind {
+    /// Eq. (16).
+    Paper,
+    /// `firmware::vfo`.
+    Vfo,
+}
+
+impl LawKind {
+    fn of(law: &Law) -> Self {
+        match law {
+            Law::Paper => LawKind::Paper,
+            Law::Vfo(_) => LawKind::Vfo,
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            LawKind::Paper => "paper",
+            LawKind::Vfo => "vfo",
+        }
+    }
+}
 
 /// The step function: one control step of the agent (`Robot::control`, that
 /// is `Controller::step`, eqs. 3-16 and 41-43). Never inlined, so that the
@@ -182,9 +227,11 @@ impl Out {
 // ---------------------------------------------------------------- replay
 
 /// The image's side of the replay: outputs go out as `O <hex>` lines, and the
-/// control step is bracketed by probes.
+/// control step is bracketed by probes (`replay_step`, or `replay_step_vfo`
+/// for an agent on the VFO law).
 struct Mcu<'o> {
     out: &'o mut Out,
+    law: LawKind,
 }
 
 impl Sink for Mcu<'_> {
@@ -197,7 +244,10 @@ impl Harness<GOALS> for Mcu<'_> {
     fn control(&mut self, robot: &mut Robot<GOALS>, now: Instant, sensors: &Sensors) -> Output {
         probe_begin();
         let out = mcu_control_step(robot, now, sensors);
-        probe_end_replay_step();
+        match self.law {
+            LawKind::Paper => probe_end_replay_step(),
+            LawKind::Vfo => probe_end_replay_step_vfo(),
+        }
         out
     }
 }
@@ -247,11 +297,14 @@ impl Layout {
         }
     }
 
-    fn end_probe(self) {
-        match self {
-            Layout::Spread => probe_end_step47_spread(),
-            Layout::Inner => probe_end_step47_inner(),
-            Layout::Coincident => probe_end_step47_coincident(),
+    fn end_probe(self, law: LawKind) {
+        match (law, self) {
+            (LawKind::Paper, Layout::Spread) => probe_end_step47_spread(),
+            (LawKind::Paper, Layout::Inner) => probe_end_step47_inner(),
+            (LawKind::Paper, Layout::Coincident) => probe_end_step47_coincident(),
+            (LawKind::Vfo, Layout::Spread) => probe_end_step47_spread_vfo(),
+            (LawKind::Vfo, Layout::Inner) => probe_end_step47_inner_vfo(),
+            (LawKind::Vfo, Layout::Coincident) => probe_end_step47_coincident_vfo(),
         }
     }
 }
@@ -278,13 +331,14 @@ fn fault_code(f: Option<Fault>) -> u8 {
 }
 
 /// Times one control step with 47 neighbours in the avoidance region, for
-/// each layout, with the robot and leader of the tape's first tick. Not
-/// inlined, so that its robot does not share `run`'s stack frame with the
-/// replay's.
+/// each layout, with the robot, leader and parameters (the law among them) of
+/// the tape's first tick. Not inlined, so that its robot does not share
+/// `run`'s stack frame with the replay's.
 #[inline(never)]
 fn bench(tape: &Tape<'_>, out: &mut Out, robot: &mut Robot<GOALS>, sensors: &mut Sensors) -> Result<(), TapeError> {
     let (t0, pose, leader) = first_tick(tape);
     let params = tape.header.params;
+    let law = LawKind::of(&params.law);
     let floor_m = params.collision_radius_m + params.apf_inner_margin_m;
     let big_r = params.avoidance_radius_m;
     // The golden angle spreads the neighbours evenly around the robot.
@@ -316,9 +370,11 @@ fn bench(tape: &Tape<'_>, out: &mut Out, robot: &mut Robot<GOALS>, sensors: &mut
             let now = t0 + Duration::from_millis(10 * step);
             probe_begin();
             let o = mcu_control_step(black_box(&mut *robot), black_box(now), black_box(&*sensors));
-            layout.end_probe();
+            layout.end_probe(law);
             let o = black_box(o);
-            out.str("B layout=")
+            out.str("B law=")
+                .str(law.name())
+                .str(" layout=")
                 .str(layout.name())
                 .str(" step=")
                 .dec(step)
@@ -330,6 +386,10 @@ fn bench(tape: &Tape<'_>, out: &mut Out, robot: &mut Robot<GOALS>, sensors: &mut
                 .dec(o.fault.is_some() as u64)
                 .end();
         }
+    }
+    if matches!(law, LawKind::Vfo) {
+        // The probes and the maths below are the same for every tape.
+        return Ok(());
     }
     for _ in 0..4 {
         probe_begin();
@@ -365,8 +425,13 @@ fn bench(tape: &Tape<'_>, out: &mut Out, robot: &mut Robot<GOALS>, sensors: &mut
 // ---------------------------------------------------------------- bad inputs
 
 /// Bad inputs on the control path come back as values: each case must stop
-/// the wheels with the named fault, and none may panic. Returns false if one
-/// does not.
+/// the wheels with the named fault, or, where the law expects no fault, give
+/// finite wheel speeds (within the wheel limit if the platform saturates),
+/// and none may panic. Returns false if one does not.
+///
+/// The laws differ on a goal 3·10³⁸ m away: eq. (16)'s v = k1·E_x overflows
+/// in the wheel conversion (a `NonFiniteOutput` fault), while the VFO field is
+/// capped (V2) and the robot drives toward the goal (`firmware::vfo`).
 #[inline(never)]
 fn bad_inputs(
     tape: &Tape<'_>,
@@ -390,17 +455,18 @@ fn bad_inputs(
         omega_radps: f32::INFINITY,
         ..good_leader
     };
-    // (name, pose, leader, neighbour, expected `fault_code`)
+    // (name, pose, leader, neighbour, expected `fault_code` with eq. (16), with VFO)
     let cases = [
-        ("pose_nan", bad_pose, good_leader, None, 1u8),
+        ("pose_nan", bad_pose, good_leader, None, 1u8, 1u8),
         (
             "neighbour_nan",
             good_pose,
             good_leader,
             Some(Point { x_m: nan, y_m: 0.0 }),
             2,
+            2,
         ),
-        ("leader_inf", good_pose, bad_leader, None, 3),
+        ("leader_inf", good_pose, bad_leader, None, 3, 3),
         (
             "goal_3e38",
             Pose {
@@ -410,6 +476,7 @@ fn bad_inputs(
             good_leader,
             None,
             4,
+            0,
         ),
         (
             "neighbour_far",
@@ -417,10 +484,17 @@ fn bad_inputs(
             good_leader,
             Some(Point { x_m: 3e38, y_m: 3e38 }),
             0,
+            0,
         ),
     ];
+    let law = LawKind::of(&tape.header.params.law);
+    let platform = tape.header.platform;
     let mut all_ok = true;
-    for (name, pose, leader, neighbour, expected) in cases {
+    for (name, pose, leader, neighbour, expected_paper, expected_vfo) in cases {
+        let expected = match law {
+            LawKind::Paper => expected_paper,
+            LawKind::Vfo => expected_vfo,
+        };
         tape.header.reboot(robot)?;
         robot.begin_tick(Instant::ZERO, &pose, &leader);
         sensors.pose = pose;
@@ -430,10 +504,20 @@ fn bad_inputs(
         }
         let o = mcu_control_step(robot, Instant::ZERO, black_box(&*sensors));
         let code = fault_code(o.fault);
-        let stopped = o.fault.is_none() || (o.wheels.right_radps == 0.0 && o.wheels.left_radps == 0.0);
-        let ok = code == expected && stopped;
+        let w = o.wheels;
+        let sound = match o.fault {
+            Some(_) => w.right_radps == 0.0 && w.left_radps == 0.0,
+            None => {
+                w.right_radps.is_finite()
+                    && w.left_radps.is_finite()
+                    && (!platform.saturate || w.max_abs_radps() <= platform.wheel_speed_max_radps)
+            }
+        };
+        let ok = code == expected && sound;
         all_ok &= ok;
-        out.str("F case=")
+        out.str("F law=")
+            .str(law.name())
+            .str(" case=")
             .str(name)
             .str(" fault=")
             .dec(code as u64)
@@ -484,23 +568,49 @@ enum Verdict {
 }
 
 fn run(out: &mut Out) -> Result<Verdict, TapeError> {
-    let bytes: &[u8] = black_box(&TAPE[..]);
     out.str("I maths=")
         .str(MATHS)
         .str(" goals=")
         .dec(GOALS as u64)
-        .str(" tape_bytes=")
-        .dec(bytes.len() as u64)
+        .str(" tapes=")
+        .dec(TAPES.len() as u64)
         .str(" robot_bytes=")
         .dec(core::mem::size_of::<Robot<GOALS>>() as u64)
         .str(" sensors_bytes=")
         .dec(core::mem::size_of::<Sensors>() as u64)
         .end();
+    // Every tape runs to the end, so that each reports its figures; the
+    // verdict is the first that is not a pass.
+    let mut verdict = Verdict::Pass;
+    for (name, bytes) in TAPES.iter().copied() {
+        let v = run_tape(name, black_box(bytes), out)?;
+        if matches!(verdict, Verdict::Pass) {
+            verdict = v;
+        }
+    }
+    Ok(verdict)
+}
+
+/// Replays one tape, then runs the benchmark and the bad inputs with its
+/// agent. Not inlined: each tape's agent and sensors live in this frame, one
+/// tape at a time.
+#[inline(never)]
+fn run_tape(name: &str, bytes: &[u8], out: &mut Out) -> Result<Verdict, TapeError> {
     let tape = Tape::parse(bytes)?;
+    let law = LawKind::of(&tape.header.params.law);
+    out.str("R tape=")
+        .str(name)
+        .str(" law=")
+        .str(law.name())
+        .str(" tape_bytes=")
+        .dec(bytes.len() as u64)
+        .end();
     let mut sensors = Sensors::new(Pose::default());
     let mut robot: Robot<GOALS> = tape.header.boot()?;
-    let s = firmware::replay::replay(&tape, &mut robot, &mut sensors, &mut Mcu { out })?;
-    out.str("S events=")
+    let s = firmware::replay::replay(&tape, &mut robot, &mut sensors, &mut Mcu { out, law })?;
+    out.str("S tape=")
+        .str(name)
+        .str(" events=")
         .dec(s.events as u64)
         .str(" controls=")
         .dec(s.control_steps as u64)

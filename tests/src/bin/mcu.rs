@@ -22,15 +22,14 @@ const EXIT_BUDGET: u8 = 1;
 const EXIT_USAGE: u8 = 2;
 const EXIT_MISMATCH: u8 = 3;
 
+/// A function of each tracking law, by name prefix, that the panic analysis
+/// must find reachable from `mcu_control_step`.
+const LAW_CODE: [(&str, &str); 2] = [("eq. (16)", "firmware::tracking::control"), ("VFO", "firmware::vfo::")];
+
 /// The probe labels the 10 000-instruction budget applies to: 47 neighbours
 /// spread over the regular APF branch, and all inside r + margin, each with
 /// eq. (16) and with the VFO law.
-const STEP47_BUDGETED: [&str; 4] = [
-    "step47_spread",
-    "step47_inner",
-    "step47_spread_vfo",
-    "step47_inner_vfo",
-];
+const STEP47_BUDGETED: [&str; 4] = ["step47_spread", "step47_inner", "step47_spread_vfo", "step47_inner_vfo"];
 
 fn read(path: &str) -> Result<String, ExitCode> {
     std::fs::read_to_string(path).map_err(|e| {
@@ -78,7 +77,9 @@ fn compare(args: &[String]) -> Result<ExitCode, ExitCode> {
         })?;
         let name = spec.scenario;
         let facts = mcu::tape_facts(&tape).unwrap_or_default();
-        let law = Tape::parse(&tape).map(|t| law_name(&t.header.params.law)).unwrap_or("?");
+        let law = Tape::parse(&tape)
+            .map(|t| law_name(&t.header.params.law))
+            .unwrap_or("?");
         println!(
             "tape {name}: robot {} of {name} ({law} law), {:.2} s, {} events, {} control steps, \
              {} frames received, {:.2} neighbours in the avoidance region per step on average (max {})",
@@ -290,6 +291,18 @@ fn budgets(args: &[String]) -> Result<ExitCode, ExitCode> {
     );
     for (f, target) in &p.reachable {
         println!("  {f} -> {target}");
+    }
+    // The law is chosen at run time (`ControlParams::law`), so both laws'
+    // code must be in the step's call graph, or the panic check above would
+    // not cover it. If a change of inlining folds a law's functions into
+    // their caller, this fails and LAW_CODE needs another of its functions.
+    for (law, prefix) in LAW_CODE {
+        let found = budget::first_with_prefix(&p.reachable_names, prefix);
+        ok &= found.is_some();
+        println!(
+            "  the {law} law in the step's call graph: {}",
+            found.map_or_else(|| format!("no {prefix}* function: FAIL"), |f| format!("{f}: ok"))
+        );
     }
     println!("budgets: {}", if ok { "all met" } else { "EXCEEDED" });
     Ok(if ok {
