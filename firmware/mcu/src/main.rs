@@ -1,11 +1,13 @@
 //! The robot agent on a Cortex-M4F: the image run under QEMU (`mps2-an386`).
 //!
 //! Built for `thumbv7em-none-eabihf`, this is a bare-metal image that replays
-//! the tape embedded in it (one robot of paper-sim2, recorded on the host, see
-//! `firmware::replay`) through the real [`firmware::agent::Robot`], reports
-//! every output over semihosting, checks their digest against the host's and
-//! exits 0 only if they agree. It then times one controller step with 47
-//! neighbours in the avoidance region, and reports how deep the stack went.
+//! the tapes embedded in it (one robot of paper-sim2 on eq. (16), one of
+//! fast-sim3 on the VFO law, recorded on the host, see `firmware::replay`)
+//! through the real [`firmware::agent::Robot`], reports every output over
+//! semihosting, checks their digests against the host's and exits 0 only if
+//! they agree. With each tape's agent it then times one controller step with
+//! 47 neighbours in the avoidance region, and it reports how deep the stack
+//! went.
 //! The README next to this file says how to run it and what each figure means.
 //!
 //! Built for any other target, the crate is a stub that says so: that keeps

@@ -371,7 +371,7 @@ fn maths(args: &[String]) -> Result<ExitCode, ExitCode> {
     ] {
         if let (Some(x), Some(y)) = (a.get(label), b.get(label)) {
             println!(
-                "  {label:<14} libm mean {:>8.1} max {:>6}   micromath mean {:>8.1} max {:>6}",
+                "  {label:<18} libm mean {:>8.1} max {:>6}   micromath mean {:>8.1} max {:>6}",
                 x.mean(),
                 x.max(),
                 y.mean(),
