@@ -121,11 +121,14 @@ fn decode_all(data: &[u8]) {
         assert_eq!(&buf[..n], data, "fixed layout: decode then encode is the identity");
     }
     // No bytes without the key open as an authenticated frame.
-    let mut opener: Opener<3> = Opener::new(0x5A17, RobotId(2), &[0x42; 32], [RobotId(0), RobotId(1), RobotId(3)])
-        .expect("three peers fit");
+    let mut opener: Opener<3> =
+        Opener::new(0x5A17, RobotId(2), &[0x42; 32], [RobotId(0), RobotId(1), RobotId(3)]).expect("three peers fit");
     let mut out = [0u8; MAX_SEALED];
     let from = RobotId(u16::from(data.first().copied().unwrap_or(0) % 4));
-    assert!(opener.open(from, data, Some(0), &mut out).is_err(), "unauthenticated bytes accepted");
+    assert!(
+        opener.open(from, data, Some(0), &mut out).is_err(),
+        "unauthenticated bytes accepted"
+    );
 }
 
 // ----- target 2: one robot's Swap under arbitrary inputs -----
@@ -310,9 +313,11 @@ fn structured_frame(input: &mut Bytes) -> (RobotId, Vec<u8>) {
 // ----- target 3: the controller under arbitrary sensor inputs -----
 
 /// Feeds `Controller::step` arbitrary poses, neighbours, leader references
-/// and time steps, with saturation on or off. The first byte chooses between
-/// plausible inputs (metres and speeds a robot can meet, plus zeros and
-/// signed zeros) and arbitrary ones (any bit pattern, 1e37 m, f32::MAX).
+/// and time steps, with saturation on or off, under either tracking law. The
+/// first byte chooses between plausible inputs (metres and speeds a robot can
+/// meet, plus zeros and signed zeros) and arbitrary ones (any bit pattern,
+/// 1e37 m, f32::MAX) with its bit 0, saturation with bit 1 and the law with
+/// bit 2 (eq. 16, or the VFO law of `firmware::vfo`).
 ///
 /// Always: no panic; the wheel speeds sent to the motors and the scale are
 /// finite; a fault stops the wheels; with saturation on, |ω_R|, |ω_L| ≤
@@ -327,8 +332,13 @@ pub fn controller_step(data: &[u8]) {
     let mode = input.u8();
     let plausible = mode.is_multiple_of(2);
     let platform = Platform::paper(mode % 4 < 2);
-    let Ok(mut controller) = Controller::new(ControlParams::paper(), platform) else {
-        panic!("the paper's parameters are valid");
+    let params = if mode & 4 == 0 {
+        ControlParams::paper()
+    } else {
+        ControlParams::vfo()
+    };
+    let Ok(mut controller) = Controller::new(params, platform) else {
+        panic!("the shipped parameters are valid");
     };
     let omega_max = platform.wheel_speed_max_radps * (1.0 + 1e-6);
     let mut now = Instant::ZERO;
@@ -482,7 +492,10 @@ pub fn link_sequence(data: &[u8]) {
                 if let Ok(n) = ends[i].sealer.seal(ids[other], to_epoch, &plain, &mut out) {
                     let env = protocol::auth::Envelope::parse(&out[..n]).expect("a sealed frame parses");
                     assert!(used[i].insert(env.counter), "counter {} used twice", env.counter);
-                    assert!(env.counter < ends[i].flash.reserved, "counter beyond the durable reservation");
+                    assert!(
+                        env.counter < ends[i].flash.reserved,
+                        "counter beyond the durable reservation"
+                    );
                     sealed.insert(out[..n].to_vec(), plain.clone());
                     air.push((i, out[..n].to_vec(), plain, to_epoch));
                 }
