@@ -21,6 +21,7 @@ pub mod fleet;
 pub mod leader;
 pub mod metrics;
 pub mod network;
+pub mod outputs;
 pub mod plant;
 pub mod planted;
 pub mod report;
