@@ -1,11 +1,12 @@
 //! `host-sim`: run scenarios of the swarm in lockstep.
 
 use clap::{Parser, Subcommand, ValueEnum};
-use std::fs::{self, File};
-use std::io::{BufWriter, Write};
+use std::fs;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant as WallClock;
+use swarm_sim::outputs::RunDir;
 use swarm_sim::report::Summary;
 use swarm_sim::{Scenario, World};
 use swarm_udp::{OnFailure, ProcessFault, UdpConfig};
@@ -36,9 +37,12 @@ enum Command {
         /// Print nothing but errors.
         #[arg(long)]
         quiet: bool,
-        /// Do not draw the figures (fig-*.png, fig-*.svg) or write viewer.html.
+        /// Do not draw the figures (fig-*.png, fig-*.svg) or write viewer.html and run.mcap.
         #[arg(long)]
         no_figures: bool,
+        /// Allow a trace of more than 10^8 robot-rows (about 10 GB).
+        #[arg(long)]
+        allow_large_output: bool,
         /// Where the robot agents run: in this process, or each as its own
         /// `robot` process exchanging frames over UDP on 127.0.0.1.
         #[arg(long, value_enum, default_value_t = Transport::Inproc)]
@@ -236,9 +240,19 @@ fn main() -> ExitCode {
             out,
             quiet,
             no_figures,
+            allow_large_output,
             transport,
             udp,
-        } => run(&scenario, seed, out, quiet, no_figures, transport, &udp),
+        } => run(
+            &scenario,
+            seed,
+            out,
+            quiet,
+            no_figures,
+            allow_large_output,
+            transport,
+            &udp,
+        ),
         Command::Sweep {
             scenario,
             seeds,
@@ -263,57 +277,174 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e}");
-            ExitCode::from(2)
+            ExitCode::from(e.exit_code())
         }
     }
 }
 
-type AnyError = Box<dyn std::error::Error>;
+/// Why a command failed; each kind has its own exit status (listed in
+/// `--help`, the README and docs/outputs.md). The checkers' codes 10–17
+/// (`swarm_sim::dst::Failure::exit_code`) are returned as successes' codes:
+/// the run finished and wrote its outputs, and what it found is the verdict.
+#[derive(Debug)]
+enum Failure {
+    /// A bad flag, flag combination or request over a limit (2, as clap's own).
+    Usage(String),
+    /// A bad scenario file or key (3).
+    Scenario(String),
+    /// A robot process could not start, died or stopped answering (4).
+    Robot(String),
+    /// The run could not write its outputs: folder in use, disk full, ... (5).
+    Run(String),
+}
 
-/// A key from the operating system's random source, never from a seed.
+impl Failure {
+    fn exit_code(&self) -> u8 {
+        match self {
+            Failure::Usage(_) => 2,
+            Failure::Scenario(_) => 3,
+            Failure::Robot(_) => 4,
+            Failure::Run(_) => 5,
+        }
+    }
+}
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Failure::Usage(m) | Failure::Scenario(m) | Failure::Robot(m) | Failure::Run(m) => f.write_str(m),
+        }
+    }
+}
+
+impl From<swarm_sim::ScenarioError> for Failure {
+    fn from(e: swarm_sim::ScenarioError) -> Self {
+        Failure::Scenario(e.to_string())
+    }
+}
+
+impl From<swarm_sim::outputs::OutputError> for Failure {
+    fn from(e: swarm_sim::outputs::OutputError) -> Self {
+        Failure::Run(e.to_string())
+    }
+}
+
+impl From<swarm_udp::StartError> for Failure {
+    fn from(e: swarm_udp::StartError) -> Self {
+        use swarm_udp::StartError as S;
+        match e {
+            S::Scenario(e) => Failure::Scenario(e.to_string()),
+            S::Config(_) | S::RobotBinary(_) => Failure::Usage(e.to_string()),
+            S::BindWorld { .. } => Failure::Run(e.to_string()),
+            _ => Failure::Robot(e.to_string()),
+        }
+    }
+}
+
+/// Messages from code that returns plain strings are usage errors unless a
+/// caller says otherwise.
+impl From<String> for Failure {
+    fn from(m: String) -> Self {
+        Failure::Usage(m)
+    }
+}
+
+impl From<&str> for Failure {
+    fn from(m: &str) -> Self {
+        Failure::Usage(m.to_string())
+    }
+}
+
+fn run_err(e: impl std::fmt::Display) -> Failure {
+    Failure::Run(e.to_string())
+}
+
+type AnyError = Failure;
+
+/// A key from the operating system's random source, never from a seed. The
+/// file is created readable by its owner only (mode 0600 on Unix).
 fn keygen(file: &Path) -> Result<ExitCode, AnyError> {
-    use std::io::{Read, Write};
+    use std::io::Read;
     let mut key = [0u8; 32];
     std::fs::File::open("/dev/urandom")
         .and_then(|mut f| f.read_exact(&mut key))
-        .map_err(|e| format!("cannot read /dev/urandom for a key: {e}"))?;
+        .map_err(|e| run_err(format!("cannot read /dev/urandom for a key: {e}")))?;
     let hex: String = key.iter().map(|b| format!("{b:02x}")).collect();
-    let mut out = std::fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(file)
-        .map_err(|e| format!("cannot create {}: {e}", file.display()))?;
-    writeln!(out, "{hex}").map_err(|e| format!("cannot write {}: {e}", file.display()))?;
-    println!("wrote a new swarm key to {}", file.display());
+    let mut options = std::fs::OpenOptions::new();
+    options.write(true).create_new(true);
+    #[cfg(unix)]
+    std::os::unix::fs::OpenOptionsExt::mode(&mut options, 0o600);
+    let mut out = options.open(file).map_err(|e| {
+        let m = format!("cannot create {}: {e}", file.display());
+        if e.kind() == std::io::ErrorKind::AlreadyExists {
+            Failure::Usage(m)
+        } else {
+            Failure::Run(m)
+        }
+    })?;
+    writeln!(out, "{hex}")
+        .and_then(|()| out.sync_all())
+        .map_err(|e| run_err(format!("cannot write {}: {e}", file.display())))?;
+    println!(
+        "wrote a new swarm key to {} (readable by its owner only)",
+        file.display()
+    );
     Ok(ExitCode::SUCCESS)
+}
+
+/// Warns when a scenario's key file can be read by others than its owner.
+fn warn_if_key_readable(s: &Scenario) {
+    #[cfg(unix)]
+    if let swarm_sim::scenario::KeySource::File(p) = &s.security.source {
+        use std::os::unix::fs::PermissionsExt;
+        if let Ok(m) = std::fs::metadata(p)
+            && m.permissions().mode() & 0o077 != 0
+        {
+            eprintln!(
+                "warning: the swarm key file {} can be read by others (mode {:o}); `chmod 600` it",
+                p.display(),
+                m.permissions().mode() & 0o777
+            );
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = s;
 }
 
 fn load(path: &Path, seed: Option<u64>) -> Result<Scenario, AnyError> {
     let mut s = Scenario::load(path)?;
+    warn_if_key_readable(&s);
     if let Some(seed) = seed {
         s.seed = seed;
     }
     Ok(s)
 }
 
-/// A fresh folder under out/: out/<scenario>-seed<N>, then -2, -3, ...
-fn fresh_out_dir(s: &Scenario) -> PathBuf {
-    let base = PathBuf::from("out").join(format!("{}-seed{}", s.name, s.seed));
-    let mut dir = base.clone();
-    let mut k = 2;
-    while dir.exists() {
-        dir = PathBuf::from(format!("{}-{k}", base.display()));
-        k += 1;
-    }
-    dir
+/// Robot-rows of trace a run may write without `--allow-large-output`
+/// (about 100 bytes each: 10⁸ rows is about 10 GB).
+const TRACE_ROWS_MAX: u64 = 100_000_000;
+
+/// Trace size above which a run says how large its trace will be.
+const TRACE_BYTES_ANNOUNCE: u64 = 1_000_000_000;
+
+/// About how many bytes one trace row takes (measured on paper-sim1: 10.4 MB
+/// for 96 048 rows).
+const TRACE_ROW_BYTES: u64 = 108;
+
+/// The trace a run of `s` would write: rows and about how many bytes.
+fn projected_trace(s: &Scenario) -> (u64, u64) {
+    let rows = (s.steps() / s.trace_every_steps.max(1) + 1).saturating_mul(s.robots as u64);
+    (rows, rows.saturating_mul(TRACE_ROW_BYTES))
 }
 
+#[allow(clippy::too_many_arguments)]
 fn run(
     path: &Path,
     seed: Option<u64>,
     out: Option<PathBuf>,
     quiet: bool,
     no_figures: bool,
+    allow_large_output: bool,
     transport: Transport,
     udp: &UdpArgs,
 ) -> Result<ExitCode, AnyError> {
@@ -322,18 +453,69 @@ fn run(
         return Err("the --udp-*, --robot-* and --on-robot-failure flags need --transport udp".into());
     }
     if transport == Transport::Udp && s.adversary_rate_hz > 0.0 {
-        return Err("`adversary.rate_hz`: the simulated attacker runs with --transport inproc only".into());
+        return Err(Failure::Scenario(
+            "`adversary.rate_hz`: the simulated attacker runs with --transport inproc only".into(),
+        ));
+    }
+    let (rows, bytes) = projected_trace(&s);
+    if rows > TRACE_ROWS_MAX && !allow_large_output {
+        return Err(Failure::Usage(format!(
+            "this run would write {rows} trace rows (about {:.1} GB of trace.csv: sim.duration_s = {} s, swarm.robots = {}, sim.trace_period_s); the limit is {TRACE_ROWS_MAX} rows without --allow-large-output",
+            bytes as f64 / 1e9,
+            s.duration_s,
+            s.robots
+        )));
     }
     if !quiet {
         for w in &s.warnings {
             eprintln!("warning: {w}");
         }
+        if bytes > TRACE_BYTES_ANNOUNCE {
+            eprintln!(
+                "note: trace.csv will be about {:.1} GB ({rows} rows)",
+                bytes as f64 / 1e9
+            );
+        }
     }
-    let dir = out.unwrap_or_else(|| fresh_out_dir(&s));
-    fs::create_dir_all(&dir).map_err(|e| format!("cannot create output folder {}: {e}", dir.display()))?;
-    let trace_path = dir.join("trace.csv");
-    let file = File::create(&trace_path).map_err(|e| format!("cannot write {}: {e}", trace_path.display()))?;
-    let mut trace = BufWriter::new(file);
+    let mut dir = match out {
+        Some(d) => RunDir::open(&d)?,
+        None => RunDir::create_fresh(&PathBuf::from("out").join(format!("{}-seed{}", s.name, s.seed)))?,
+    };
+    match write_run(&mut dir, path, &s, quiet, no_figures, transport, udp) {
+        Ok((summary, breach)) => {
+            let summary_path = dir.path().join(swarm_sim::outputs::SUMMARY);
+            let files: Vec<String> = dir.files().iter().map(|f| f.name.clone()).collect();
+            dir.commit(swarm_sim::outputs::SUMMARY, &summary)?;
+            if !quiet {
+                print!("{}", summary.human());
+                println!("  wrote {} (vouching for {})", summary_path.display(), files.join(", "));
+            }
+            Ok(breach.map_or(ExitCode::SUCCESS, ExitCode::from))
+        }
+        Err(f) => {
+            let folder = dir.path().to_path_buf();
+            match dir.fail(&f.to_string()) {
+                Ok(record) => eprintln!("  (the run's outputs were removed; {} says why)", record.display()),
+                Err(e) => eprintln!("warning: {e} (the folder {} is not to be trusted)", folder.display()),
+            }
+            Err(f)
+        }
+    }
+}
+
+/// Everything of a run but its summary.json: the files go into `dir` one by
+/// one, each whole; returns the summary to commit and the exit code of the
+/// first checker breach, if any.
+fn write_run(
+    dir: &mut RunDir,
+    path: &Path,
+    s: &Scenario,
+    quiet: bool,
+    no_figures: bool,
+    transport: Transport,
+    udp: &UdpArgs,
+) -> Result<(Summary, Option<u8>), Failure> {
+    let mut trace = dir.create("trace.csv")?;
     let world = match transport {
         Transport::Inproc => World::new(s.clone())?,
         Transport::Udp => swarm_udp::fleet::world(s.clone(), &udp.config(path)?)?,
@@ -349,13 +531,22 @@ fn run(
             b.set_position(step);
         }
     };
-    let result = world.run_with_progress(Some(&mut trace), &mut progress)?;
+    let result = world.run_with_progress(Some(&mut trace), &mut progress);
     if let Some(b) = &pb {
         b.finish_and_clear();
     }
+    // The world stops with an I/O error for two reasons: the trace could not
+    // be written (the error names the file), or a robot process failed.
+    let result = result.map_err(|e| {
+        if trace.failed() {
+            Failure::Run(e.to_string())
+        } else {
+            Failure::Robot(e.to_string())
+        }
+    })?;
     let wall = start.elapsed().as_secs_f64();
-    trace.flush()?;
-    let events_path = dir.join("events.csv");
+    trace.finish()?;
+    dir.adopt("trace.csv")?;
     let mut events = String::from("t,kind,robot,peer,old_goal,new_goal\n");
     for e in &result.exchange.swaps {
         events += &format!(
@@ -363,48 +554,54 @@ fn run(
             e.t_s, e.robot, e.peer, e.old_goal, e.new_goal
         );
     }
-    fs::write(&events_path, events).map_err(|e| format!("cannot write {}: {e}", events_path.display()))?;
-    let summary = Summary::new(&s, &result, wall);
-    let summary_path = dir.join("summary.json");
-    fs::write(&summary_path, serde_json::to_string_pretty(&summary)? + "\n")
-        .map_err(|e| format!("cannot write {}: {e}", summary_path.display()))?;
+    dir.write("events.csv", events.as_bytes())?;
+    let mut summary = Summary::new(s, &result, wall);
     if let Some(t) = &result.transport {
-        let p = dir.join("transport.json");
-        fs::write(&p, serde_json::to_string_pretty(t)? + "\n")
-            .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
-        if !quiet && let Ok(t) = serde_json::from_value::<swarm_udp::TransportReport>(t.clone()) {
-            println!(
-                "  udp: {} robot processes, {} control requests, {} peer datagrams sent, {} dropped at the sockets, {} lost otherwise, {} robot failures; comparable to inproc: {}",
-                t.robot_processes,
-                t.requests,
-                t.peer_sent,
-                t.peer_dropped,
-                t.frames_missing,
-                t.failures.len(),
-                if t.comparable_to_inproc { "yes" } else { "no" }
-            );
+        dir.write(
+            "transport.json",
+            (serde_json::to_string_pretty(t).map_err(run_err)? + "\n").as_bytes(),
+        )?;
+        if let Ok(t) = serde_json::from_value::<swarm_udp::TransportReport>(t.clone()) {
+            // A robot carried dead (--on-robot-failure continue) is a result
+            // to read beside the figures, not only a line on stderr.
+            for f in &t.failures {
+                summary.warnings.push(format!(
+                    "robot {} failed at t = {:.2} s and was carried dead (motors off) to the end: {}",
+                    f.robot, f.t_s, f.what
+                ));
+            }
+            if !quiet {
+                println!(
+                    "  udp: {} robot processes, {} control requests, {} peer datagrams sent, {} dropped at the sockets, {} lost otherwise, {} robot failures; comparable to inproc: {}",
+                    t.robot_processes,
+                    t.requests,
+                    t.peer_sent,
+                    t.peer_dropped,
+                    t.frames_missing,
+                    t.failures.len(),
+                    if t.comparable_to_inproc { "yes" } else { "no" }
+                );
+            }
         }
-    }
-    if !quiet {
-        print!("{}", summary.human());
-        println!(
-            "  wrote {}, {} and {}",
-            summary_path.display(),
-            trace_path.display(),
-            events_path.display()
-        );
     }
     // Figures, viewer and MCAP are all derived from the files just written.
     if !no_figures {
-        let report = swarm_viz::figures::write_all(&dir, &s)?;
+        let report = swarm_viz::figures::write_all(dir.path(), s).map_err(run_err)?;
+        for f in &report.files {
+            if let Some(name) = f.file_name().and_then(|n| n.to_str()) {
+                dir.adopt(name)?;
+            }
+        }
         let mcap_path = dir.join("run.mcap");
-        swarm_viz::mcap_export::write_mcap(&dir, &mcap_path)?;
+        swarm_viz::mcap_export::write_mcap(dir.path(), &mcap_path).map_err(Failure::Run)?;
+        dir.adopt("run.mcap")?;
         if !quiet {
             println!("  {report}");
             println!("  wrote {} (open in Foxglove)", mcap_path.display());
         }
     }
-    Ok(ExitCode::SUCCESS)
+    let breach = result.exchange.breaches.iter().map(|b| b.exit_code()).min();
+    Ok((summary, breach))
 }
 
 fn bench(path: &Path, seed: Option<u64>, repeat: u32) -> Result<ExitCode, AnyError> {
@@ -413,7 +610,7 @@ fn bench(path: &Path, seed: Option<u64>, repeat: u32) -> Result<ExitCode, AnyErr
     for _ in 0..repeat.max(1) {
         let world = World::new(s.clone())?;
         let start = WallClock::now();
-        let r = world.run(None)?;
+        let r = world.run(None).map_err(|e| Failure::Robot(e.to_string()))?;
         times.push(start.elapsed().as_secs_f64());
         std::hint::black_box(r);
     }
@@ -453,6 +650,25 @@ fn progress_bar(len: u64, quiet: bool, what: &str) -> indicatif::ProgressBar {
     pb
 }
 
+/// Seeds one `sweep`, `compare` or `dst` may run: each seed's report is kept
+/// in memory (about a kilobyte), so this bounds the memory at about 1 GB.
+const SEEDS_MAX: u64 = 1_000_000;
+
+fn check_seeds(seeds: u64) -> Result<(), Failure> {
+    if seeds == 0 {
+        return Err("--seeds must be at least 1".into());
+    }
+    if seeds > SEEDS_MAX {
+        return Err(format!("--seeds {seeds} is over the limit of {SEEDS_MAX} (split it with --shard K/N)").into());
+    }
+    Ok(())
+}
+
+/// The version and source build id, as sweep results record it.
+fn build_version() -> String {
+    format!("{} build {:016x}", env!("CARGO_PKG_VERSION"), swarm_udp::build_id())
+}
+
 fn sweep(
     path: &Path,
     seeds: u64,
@@ -460,32 +676,42 @@ fn sweep(
     shard: Option<String>,
     quiet: bool,
 ) -> Result<ExitCode, AnyError> {
+    check_seeds(seeds)?;
     let s = load(path, None)?;
-    if seeds == 0 {
-        return Err("--seeds must be at least 1".into());
-    }
-    let (seed_list, file) = match &shard {
-        None => ((1..=seeds).collect::<Vec<u64>>(), "sweep.json".to_string()),
+    let (seed_list, file, shard) = match &shard {
+        None => ((1..=seeds).collect::<Vec<u64>>(), "sweep.json".to_string(), None),
         Some(text) => {
             let (k, n) = swarm_sim::sweep::parse_shard(text)?;
             (
                 swarm_sim::sweep::shard_seeds(seeds, k, n),
                 format!("sweep-shard-{k}-of-{n}.json"),
+                Some([k, n]),
             )
         }
     };
     if seed_list.is_empty() {
-        return Err("this shard has no seeds".into());
+        return Err("this shard has no seeds (--shard K/N with N larger than --seeds)".into());
     }
+    let bytes = fs::read(path).map_err(|e| Failure::Scenario(format!("cannot read {}: {e}", path.display())))?;
     let pb = progress_bar(seed_list.len() as u64, quiet, &s.name);
-    let r = swarm_sim::sweep::sweep_with_progress(&s, &seed_list, threads(), &|| pb.inc(1))?;
+    let mut r = swarm_sim::sweep::sweep_with_progress(&s, &seed_list, threads(), &|| pb.inc(1))?;
     pb.finish_and_clear();
+    r.origin = Some(swarm_sim::sweep::Origin {
+        scenario_sha256: swarm_sim::outputs::sha256_hex(&bytes),
+        robots: s.robots,
+        exchange: s.exchange.enabled,
+        version: build_version(),
+        seed_count: seeds,
+        shard,
+    });
     print!("{}", swarm_sim::sweep::table(&r));
     if let Some(dir) = out {
-        fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        // Shards of one sweep share a folder: each file is written whole, but
+        // the folder is not locked or cleaned.
+        fs::create_dir_all(&dir).map_err(|e| run_err(format!("cannot create {}: {e}", dir.display())))?;
         let p = dir.join(file);
-        fs::write(&p, serde_json::to_string_pretty(&r)? + "\n")
-            .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+        let body = serde_json::to_string_pretty(&r).map_err(run_err)? + "\n";
+        swarm_sim::outputs::write_atomic(&p, body.as_bytes())?;
         println!("  wrote {}", p.display());
     }
     Ok(ExitCode::SUCCESS)
@@ -497,42 +723,57 @@ fn merge(files: &[PathBuf], out: Option<PathBuf>) -> Result<ExitCode, AnyError> 
         let text = fs::read_to_string(f).map_err(|e| format!("cannot read {}: {e}", f.display()))?;
         let part: swarm_sim::sweep::SweepResult =
             serde_json::from_str(&text).map_err(|e| format!("{}: not a sweep result: {e}", f.display()))?;
-        parts.push(part);
+        parts.push((f.display().to_string(), part));
     }
     let r = swarm_sim::sweep::merge(parts)?;
     print!("{}", swarm_sim::sweep::table(&r));
     if let Some(dir) = out {
-        fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        fs::create_dir_all(&dir).map_err(|e| run_err(format!("cannot create {}: {e}", dir.display())))?;
         let p = dir.join("sweep.json");
-        fs::write(&p, serde_json::to_string_pretty(&r)? + "\n")
-            .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+        let body = serde_json::to_string_pretty(&r).map_err(run_err)? + "\n";
+        swarm_sim::outputs::write_atomic(&p, body.as_bytes())?;
         println!("  wrote {}", p.display());
     }
     Ok(ExitCode::SUCCESS)
 }
 
 fn compare(seeds: u64, out: Option<PathBuf>, scenarios: &Path) -> Result<ExitCode, AnyError> {
-    if seeds == 0 {
-        return Err("--seeds must be at least 1".into());
-    }
+    check_seeds(seeds)?;
+    let dir = out.unwrap_or_else(|| PathBuf::from("out").join("compare"));
+    // Locked and cleaned before the work, so a second compare into the same
+    // folder fails at once rather than after the runs.
+    let mut dir = RunDir::open(&dir)?;
     let pb = progress_bar(3 * seeds, false, "compare");
-    let c = swarm_sim::compare::compare_with_progress(scenarios, seeds, threads(), &|| pb.inc(1))?;
+    let c = match swarm_sim::compare::compare_with_progress(scenarios, seeds, threads(), &|| pb.inc(1)) {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = dir.fail(&e.to_string());
+            return Err(e.into());
+        }
+    };
     pb.finish_and_clear();
     let md = c.markdown();
     print!("{md}");
-    let dir = out.unwrap_or_else(|| PathBuf::from("out").join("compare"));
-    fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-    fs::write(dir.join("compare.md"), &md).map_err(|e| format!("cannot write compare.md: {e}"))?;
-    fs::write(dir.join("compare.json"), serde_json::to_string_pretty(&c)? + "\n")
-        .map_err(|e| format!("cannot write compare.json: {e}"))?;
-    swarm_viz::figures::compare_chart::write(&dir, &c)?;
+    dir.write("compare.md", md.as_bytes())?;
+    let chart = swarm_viz::figures::compare_chart::write(dir.path(), &c).map_err(run_err)?;
+    for f in &chart {
+        if let Some(name) = f.file_name().and_then(|n| n.to_str()) {
+            dir.adopt(name)?;
+        }
+    }
+    let folder = dir.path().to_path_buf();
+    // compare.json last: it is the folder's commit marker and names the rest.
+    dir.commit("compare.json", &c)?;
     println!(
         "\nwrote {} and {}",
-        dir.join("compare.md").display(),
-        dir.join("compare.json").display()
+        folder.join("compare.md").display(),
+        folder.join("compare.json").display()
     );
     Ok(ExitCode::SUCCESS)
 }
+
+/// Longest `dst --duration-s`: one simulated day per seed.
+const DST_DURATION_MAX_S: f64 = 86_400.0;
 
 fn dst(
     path: &Path,
@@ -545,11 +786,11 @@ fn dst(
     use std::sync::Mutex;
     use std::sync::atomic::{AtomicU64, Ordering};
     use swarm_sim::dst::{DstTotals, run_seed_planted};
-    if !duration_s.is_finite() || duration_s < 1.0 {
-        return Err("--duration-s must be at least 1".into());
+    if !duration_s.is_finite() || !(1.0..=DST_DURATION_MAX_S).contains(&duration_s) {
+        return Err(format!("--duration-s must be from 1 to {DST_DURATION_MAX_S} s, got {duration_s}").into());
     }
-    if seeds == 0 && one.is_none() {
-        return Err("--seeds must be at least 1".into());
+    if one.is_none() {
+        check_seeds(seeds)?;
     }
     let base = load(path, None)?;
     let seed_list: Vec<u64> = match one {
@@ -606,11 +847,11 @@ fn dst(
         );
     }
     if let Some(dir) = out {
-        fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        fs::create_dir_all(&dir).map_err(|e| run_err(format!("cannot create {}: {e}", dir.display())))?;
         let p = dir.join("dst.json");
         let body = serde_json::json!({ "totals": totals, "seeds": reports });
-        fs::write(&p, serde_json::to_string_pretty(&body)? + "\n")
-            .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+        let text = serde_json::to_string_pretty(&body).map_err(run_err)? + "\n";
+        swarm_sim::outputs::write_atomic(&p, text.as_bytes())?;
     }
     println!("{} ({:.1} s wall)", totals.line(), started.elapsed().as_secs_f64());
     let worst = reports.iter().flat_map(|r| r.failures.iter().map(|(f, _)| *f)).min();

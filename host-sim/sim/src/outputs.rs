@@ -190,9 +190,11 @@ impl RunDir {
                 // A summary from before the `files` list: the fixed names and figures.
                 _ => {
                     names.extend(LEGACY.iter().map(|s| s.to_string()));
-                    names.extend(self.listing()?.into_iter().filter(|n| {
-                        n.starts_with("fig-") && (n.ends_with(".png") || n.ends_with(".svg"))
-                    }));
+                    names.extend(
+                        self.listing()?
+                            .into_iter()
+                            .filter(|n| n.starts_with("fig-") && (n.ends_with(".png") || n.ends_with(".svg"))),
+                    );
                 }
             }
         }
@@ -339,7 +341,10 @@ fn sync_dir(dir: &Path) {
 
 /// `.name.partial` beside `path`.
 fn partial_path(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     path.with_file_name(format!(".{name}.partial"))
 }
 
@@ -387,7 +392,10 @@ impl PartialFile {
     /// Flushes, syncs and renames the file into place.
     pub fn finish(mut self) -> Result<(), OutputError> {
         let Some(w) = self.w.take() else {
-            return Err(OutputError(format!("cannot write {}: finished twice", self.path.display())));
+            return Err(OutputError(format!(
+                "cannot write {}: finished twice",
+                self.path.display()
+            )));
         };
         let f = w
             .into_inner()
@@ -427,6 +435,11 @@ impl Drop for PartialFile {
             let _ = fs::remove_file(&self.tmp);
         }
     }
+}
+
+/// SHA-256 of `bytes`, lower-case hex.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// Size and SHA-256 of `dir/name`.
@@ -491,11 +504,19 @@ pub fn verify(dir: &Path, marker: &str) -> Result<serde_json::Value, OutputError
         })?;
     for f in &files {
         if !is_plain_name(&f.name) {
-            return Err(OutputError(format!("{}: names `{}`, not a file of its folder", path.display(), f.name)));
+            return Err(OutputError(format!(
+                "{}: names `{}`, not a file of its folder",
+                path.display(),
+                f.name
+            )));
         }
         let p = dir.join(&f.name);
         if !p.exists() {
-            return Err(OutputError(format!("{} vouches for {}, which is missing", path.display(), p.display())));
+            return Err(OutputError(format!(
+                "{} vouches for {}, which is missing",
+                path.display(),
+                p.display()
+            )));
         }
         let now = digest(dir, &f.name)?;
         if now != *f {
@@ -562,7 +583,10 @@ mod tests {
         let d = scratch("lock");
         let first = RunDir::open(&d).unwrap();
         let e = RunDir::open(&d).unwrap_err().to_string();
-        assert!(e.contains("in use by another run") && e.contains(&format!("pid {}", std::process::id())), "{e}");
+        assert!(
+            e.contains("in use by another run") && e.contains(&format!("pid {}", std::process::id())),
+            "{e}"
+        );
         drop(first);
         RunDir::open(&d).unwrap();
     }

@@ -53,11 +53,32 @@ impl Spread {
     }
 }
 
+/// What a sweep result was made from, so that `merge` can refuse results
+/// that do not belong together.
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq, Eq)]
+pub struct Origin {
+    /// SHA-256 of the scenario file's bytes.
+    pub scenario_sha256: String,
+    /// `swarm.robots`.
+    pub robots: usize,
+    /// `exchange.enabled`.
+    pub exchange: bool,
+    /// The version and source build id of the binary that ran it.
+    pub version: String,
+    /// N of `--seeds N`: the whole sweep is seeds 1..=N.
+    pub seed_count: u64,
+    /// `--shard K/N`, as `[K, N]`; null for a whole sweep.
+    pub shard: Option<[u64; 2]>,
+}
+
 /// A scenario over seeds `first..first + count`.
 #[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct SweepResult {
     /// Scenario name.
     pub scenario: String,
+    /// What it was made from (`host-sim sweep` fills it in; null from the library).
+    #[serde(default)]
+    pub origin: Option<Origin>,
     /// Seeds run, in order.
     pub seeds: Vec<u64>,
     /// One summary per seed, in seed order.
@@ -143,26 +164,100 @@ pub fn parse_shard(text: &str) -> Result<(u64, u64), String> {
     Ok((k, n))
 }
 
-/// Combines shard results of one scenario into the result a single machine
-/// would have produced.
-pub fn merge(parts: Vec<SweepResult>) -> Result<SweepResult, String> {
-    let Some(first) = parts.first() else {
+/// Combines shard results of one sweep into the result a single machine
+/// would have produced. Each part comes with a label (its file name) for the
+/// errors. Refused, naming the parts: a part without its origin, parts of
+/// different scenario files, robot counts, exchange settings, binaries, seed
+/// counts or shard counts, and a shard that is missing or given twice.
+pub fn merge(parts: Vec<(String, SweepResult)>) -> Result<SweepResult, String> {
+    let Some((first_label, first)) = parts.first() else {
         return Err("nothing to merge".into());
     };
+    let origin_of = |label: &str, p: &SweepResult| {
+        p.origin.clone().ok_or_else(|| {
+            format!(
+                "{label}: has no `origin` (made by an older host-sim?), so it cannot be checked; run its sweep again"
+            )
+        })
+    };
+    let o0 = origin_of(first_label, first)?;
+    let n = o0.shard.map_or(1, |[_, n]| n);
+    let mut holder: Vec<Option<&str>> = vec![None; n as usize];
     let name = first.scenario.clone();
     let mut runs: Vec<Summary> = Vec::new();
-    for p in parts {
+    for (label, p) in &parts {
+        let o = origin_of(label, p)?;
+        let differ = |what: &str, a: String, b: String| {
+            format!("cannot merge {label} with {first_label}: {what} differs ({b} against {a})")
+        };
+        if o.scenario_sha256 != o0.scenario_sha256 {
+            return Err(differ(
+                "the scenario file's content (sha256)",
+                o0.scenario_sha256[..12.min(o0.scenario_sha256.len())].to_string(),
+                o.scenario_sha256[..12.min(o.scenario_sha256.len())].to_string(),
+            ));
+        }
+        if o.robots != o0.robots {
+            return Err(differ("swarm.robots", o0.robots.to_string(), o.robots.to_string()));
+        }
+        if o.exchange != o0.exchange {
+            return Err(differ(
+                "exchange.enabled",
+                o0.exchange.to_string(),
+                o.exchange.to_string(),
+            ));
+        }
+        if o.version != o0.version {
+            return Err(differ("the host-sim build", o0.version.clone(), o.version.clone()));
+        }
+        if o.seed_count != o0.seed_count {
+            return Err(differ("--seeds", o0.seed_count.to_string(), o.seed_count.to_string()));
+        }
+        let (k, this_n) = o.shard.map_or((1, 1), |[k, n]| (k, n));
+        if this_n != n {
+            return Err(differ(
+                "the shard count N of --shard K/N",
+                n.to_string(),
+                this_n.to_string(),
+            ));
+        }
+        if k == 0 || k > n {
+            return Err(format!("{label}: shard {k}/{n} is not a shard"));
+        }
+        if let Some(other) = holder[(k - 1) as usize] {
+            return Err(format!("shard {k}/{n} is given twice: {other} and {label}"));
+        }
+        holder[(k - 1) as usize] = Some(label.as_str());
         if p.scenario != name {
             return Err(format!("cannot merge scenario `{}` with `{name}`", p.scenario));
         }
-        runs.extend(p.runs);
+        let expected = shard_seeds(o.seed_count, k, n);
+        if p.seeds != expected || p.runs.iter().map(|r| r.seed).ne(expected.iter().copied()) {
+            return Err(format!(
+                "{label}: its seeds are not those of shard {k}/{n} of --seeds {}",
+                o.seed_count
+            ));
+        }
+        runs.extend(p.runs.iter().cloned());
+    }
+    let missing: Vec<String> = (1..=n)
+        .filter(|k| holder[(*k - 1) as usize].is_none())
+        .map(|k| format!("{k}/{n}"))
+        .collect();
+    if !missing.is_empty() {
+        return Err(format!(
+            "shard {} missing: every shard of the sweep is needed",
+            missing.join(", ")
+        ));
     }
     runs.sort_by_key(|r| r.seed);
     if let Some(w) = runs.windows(2).find(|w| w[0].seed == w[1].seed) {
         return Err(format!("seed {} appears in two shards", w[0].seed));
     }
     let seeds: Vec<u64> = runs.iter().map(|r| r.seed).collect();
-    Ok(summarise(&name, &seeds, runs))
+    let mut merged = summarise(&name, &seeds, runs);
+    merged.origin = Some(Origin { shard: None, ..o0 });
+    Ok(merged)
 }
 
 /// The table `host-sim sweep` and `host-sim merge` print.
@@ -200,6 +295,7 @@ fn summarise(scenario: &str, seeds: &[u64], runs: Vec<Summary>) -> SweepResult {
     let col = |f: fn(&Summary) -> Option<f64>| Spread::of(&runs.iter().map(f).collect::<Vec<_>>());
     SweepResult {
         scenario: scenario.to_string(),
+        origin: None,
         seeds: seeds.to_vec(),
         convergence_time_s: col(|s| s.convergence_time_s),
         coarse_convergence_time_s: col(|s| s.coarse_convergence_time_s),
@@ -242,13 +338,9 @@ mod tests {
         assert_eq!(all, (1..=10).collect::<Vec<_>>());
         assert_eq!(shard_seeds(10, 2, 3), [2, 5, 8]);
         let s = Scenario::parse("t", "[swarm]\nrobots = 5\n[sim]\nduration_s = 2.0\n").unwrap();
-        let whole = sweep(&s, &(1..=7).collect::<Vec<_>>(), 2).unwrap();
-        let parts: Vec<SweepResult> = (1..=3).map(|k| sweep(&s, &shard_seeds(7, k, 3), 1).unwrap()).collect();
-        // Through JSON, as the shards travel between machines.
-        let parts: Vec<SweepResult> = parts
-            .iter()
-            .map(|p| serde_json::from_str(&serde_json::to_string(p).unwrap()).unwrap())
-            .collect();
+        let mut whole = sweep(&s, &(1..=7).collect::<Vec<_>>(), 2).unwrap();
+        whole.origin = Some(origin(None));
+        let parts = shards(&s);
         let merged = merge(parts).unwrap();
         let strip = |r: &SweepResult| {
             let mut r = r.clone();
@@ -268,5 +360,70 @@ mod tests {
         assert!(parse_shard("2").unwrap_err().contains("K/N"));
         assert_eq!(parse_shard("2/5"), Ok((2, 5)));
         assert!(merge(vec![]).is_err());
+    }
+
+    fn origin(shard: Option<[u64; 2]>) -> Origin {
+        Origin {
+            scenario_sha256: "ab".repeat(32),
+            robots: 5,
+            exchange: false,
+            version: "0.1.0 build 1".into(),
+            seed_count: 7,
+            shard,
+        }
+    }
+
+    /// The three shards of seeds 1..=7, through JSON as they travel between machines.
+    fn shards(s: &Scenario) -> Vec<(String, SweepResult)> {
+        (1..=3)
+            .map(|k| {
+                let mut p = sweep(s, &shard_seeds(7, k, 3), 1).unwrap();
+                p.origin = Some(origin(Some([k, 3])));
+                let p = serde_json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();
+                (format!("sweep-shard-{k}-of-3.json"), p)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn test_merge_refuses_shards_that_do_not_belong_together() {
+        let s = Scenario::parse("t", "[swarm]\nrobots = 5\n[sim]\nduration_s = 1.0\n").unwrap();
+        let refused = |edit: &dyn Fn(&mut Vec<(String, SweepResult)>)| {
+            let mut parts = shards(&s);
+            edit(&mut parts);
+            merge(parts).unwrap_err()
+        };
+        let o = |p: &mut (String, SweepResult)| -> &mut Origin { p.1.origin.as_mut().unwrap() };
+        let e = refused(&|p| o(&mut p[1]).scenario_sha256 = "cd".repeat(32));
+        assert!(
+            e.contains("sweep-shard-2-of-3.json") && e.contains("scenario file's content"),
+            "{e}"
+        );
+        let e = refused(&|p| o(&mut p[2]).robots = 48);
+        assert!(e.contains("swarm.robots differs (48 against 5)"), "{e}");
+        let e = refused(&|p| o(&mut p[2]).exchange = true);
+        assert!(e.contains("exchange.enabled"), "{e}");
+        let e = refused(&|p| o(&mut p[0]).version = "0.2.0".into());
+        assert!(e.contains("host-sim build"), "{e}");
+        let e = refused(&|p| o(&mut p[1]).seed_count = 8);
+        assert!(e.contains("--seeds"), "{e}");
+        let e = refused(&|p| {
+            p.remove(1);
+        });
+        assert_eq!(e, "shard 2/3 missing: every shard of the sweep is needed");
+        let e = refused(&|p| {
+            let again = p[0].clone();
+            p.push((String::from("copy.json"), again.1));
+        });
+        assert!(
+            e.contains("shard 1/3 is given twice: sweep-shard-1-of-3.json and copy.json"),
+            "{e}"
+        );
+        let e = refused(&|p| p[1].1.origin = None);
+        assert!(e.contains("sweep-shard-2-of-3.json: has no `origin`"), "{e}");
+        let e = refused(&|p| {
+            p[1].1.runs.pop();
+        });
+        assert!(e.contains("not those of shard 2/3"), "{e}");
     }
 }

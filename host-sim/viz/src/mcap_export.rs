@@ -34,7 +34,14 @@ pub fn write_mcap(dir: &Path, out: &Path) -> Result<(), String> {
     } else {
         Vec::new()
     };
-    let file = fs::File::create(out).map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+    // Written under a temporary name and renamed when whole: a kill during
+    // the export leaves no footerless `run.mcap`.
+    let name = out
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = out.with_file_name(format!(".{name}.partial"));
+    let file = fs::File::create(&tmp).map_err(|e| format!("cannot write {}: {e}", out.display()))?;
     let err = |e: mcap::McapError| format!("{}: {e}", out.display());
     let mut w = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
@@ -108,6 +115,13 @@ pub fn write_mcap(dir: &Path, out: &Path) -> Result<(), String> {
         write(&mut w, events_ch, e.t_s, ev).map_err(err)?;
     }
     w.finish().map_err(err)?;
+    let file = w
+        .into_inner()
+        .into_inner()
+        .map_err(|e| format!("cannot write {}: {}", out.display(), e.error()))?;
+    file.sync_all()
+        .and_then(|()| fs::rename(&tmp, out))
+        .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
     Ok(())
 }
 

@@ -47,7 +47,7 @@ pub struct Written {
 pub fn write(dir: &Path, trace: &Trace, events: &[SwapEvent], info: &RunInfo) -> Result<Written, FigureError> {
     let (page, frames, stride) = page(trace, events, info);
     let path = dir.join("viewer.html");
-    std::fs::write(&path, &page).map_err(|e| FigureError::write(&path, e))?;
+    swarm_sim::outputs::write_atomic(&path, page.as_bytes()).map_err(|e| FigureError::write(&path, e))?;
     Ok(Written {
         path,
         bytes: page.len(),

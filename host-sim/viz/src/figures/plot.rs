@@ -157,7 +157,7 @@ impl Panel {
             root.present().map_err(|e| FigureError::draw(&png_path, e))?;
         }
         let png = encode_png(&rgb, (w, h)).map_err(|e| FigureError::draw(&png_path, e))?;
-        std::fs::write(&png_path, png).map_err(|e| FigureError::write(&png_path, e))?;
+        swarm_sim::outputs::write_atomic(&png_path, &png).map_err(|e| FigureError::write(&png_path, e))?;
 
         let mut svg = String::new();
         {
@@ -165,7 +165,7 @@ impl Panel {
             draw(&root, self).map_err(|e| FigureError::draw(&svg_path, e))?;
             root.present().map_err(|e| FigureError::draw(&svg_path, e))?;
         }
-        std::fs::write(&svg_path, svg).map_err(|e| FigureError::write(&svg_path, e))?;
+        swarm_sim::outputs::write_atomic(&svg_path, svg.as_bytes()).map_err(|e| FigureError::write(&svg_path, e))?;
         Ok([png_path, svg_path])
     }
 }
