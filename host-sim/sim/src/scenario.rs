@@ -48,13 +48,47 @@ fn err(key: &str, message: impl Into<String>) -> ScenarioError {
 }
 
 /// How goals are assigned to robots at t = 0: the paper's permutation P(0).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(untagged)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum AssignmentSpec {
     /// `"random"` (drawn from the seed) or `"identity"` (robot i gets goal i).
     Named(String),
     /// Explicit: entry i is the goal of robot i. Must be a permutation.
     Explicit(Vec<i64>),
+}
+
+/// By hand rather than `untagged`, so that a bad value is told what is
+/// expected in the file's terms, not in the name of this type.
+impl<'de> Deserialize<'de> for AssignmentSpec {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        const EXPECTED: &str = "\"random\", \"identity\" or a list of goal indices (whole numbers)";
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = AssignmentSpec;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str(EXPECTED)
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Self::Value, E> {
+                Ok(AssignmentSpec::Named(v.to_string()))
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<Self::Value, A::Error> {
+                let mut out = Vec::new();
+                while let Some(v) = seq.next_element::<toml::Value>()? {
+                    match v {
+                        toml::Value::Integer(g) => out.push(g),
+                        other => {
+                            return Err(serde::de::Error::custom(format!(
+                                "swarm.assignment must be {EXPECTED}; entry {} is a {}",
+                                out.len(),
+                                other.type_str()
+                            )));
+                        }
+                    }
+                }
+                Ok(AssignmentSpec::Explicit(out))
+            }
+        }
+        d.deserialize_any(V)
+    }
 }
 
 /// `[swarm]`.
@@ -431,6 +465,14 @@ impl Scenario {
     /// Parses and validates scenario text whose relative paths are taken
     /// from `dir`.
     pub fn parse_in(name: &str, text: &str, dir: Option<&Path>) -> Result<Self, ScenarioError> {
+        // An empty file is more likely a mistake than a wish for every
+        // default; an explicit `[swarm]` alone asks for the defaults.
+        if toml::from_str::<toml::Table>(text).is_ok_and(|t| t.is_empty()) {
+            return Err(err(
+                "",
+                format!("{name}: the scenario file is empty; write `[swarm]` alone in it to run every default"),
+            ));
+        }
         let file: ScenarioFile =
             toml::from_str(text).map_err(|e| err("", format!("{name}: {}", e.to_string().trim_end())))?;
         Self::from_file_in(name, file, dir)
@@ -448,6 +490,9 @@ impl Scenario {
         let robots = robots(&f.swarm)?;
         let goals = goals(&f.swarm, robots)?;
         let start = start(&f.swarm, robots)?;
+        if let Some(v) = &start {
+            overlapping_start(v, f.control.collision_radius_m)?;
+        }
         let (dt, trace_every_steps) = timing(&f.sim)?;
         let s = &f.swarm;
         finite_positive("swarm.start_half_width_m", s.start_half_width_m)?;
@@ -597,11 +642,16 @@ fn robots(s: &SwarmSection) -> Result<usize, ScenarioError> {
     if s.robots < 1 {
         return Err(err("swarm.robots", format!("must be at least 1, got {}", s.robots)));
     }
-    // Robot ids are u16 on the radio.
-    if s.robots > u16::MAX as i64 {
+    // The real cap: the goal table each simulated robot holds (robot ids
+    // are u16 on the radio, a looser bound).
+    let max = crate::boot::HOST_MAX_GOALS;
+    if s.robots > max as i64 {
         return Err(err(
             "swarm.robots",
-            format!("must be at most {}, got {}", u16::MAX, s.robots),
+            format!(
+                "must be at most {max} (the goal table of a simulated robot), got {}",
+                s.robots
+            ),
         ));
     }
     Ok(s.robots as usize)
@@ -618,16 +668,51 @@ fn goals(s: &SwarmSection, n: usize) -> Result<Vec<[f64; 2]>, ScenarioError> {
         if g.iter().flatten().any(|v| !v.is_finite()) {
             return Err(err("swarm.goals", "entries must be finite numbers"));
         }
+        if g.iter().flatten().any(|v| v.abs() > COORDINATE_MAX_M) {
+            return Err(err(
+                "swarm.goals",
+                format!("entries must be within ±{COORDINATE_MAX_M} m (positions are f32 on the robot)"),
+            ));
+        }
         return Ok(g.clone());
     }
     finite_positive("swarm.formation_radius_m", s.formation_radius_m)?;
     let r = s.formation_radius_m;
+    if r > COORDINATE_MAX_M {
+        return Err(err(
+            "swarm.formation_radius_m",
+            format!("must be at most {COORDINATE_MAX_M} m (positions are f32 on the robot), got {r}"),
+        ));
+    }
     Ok((0..n)
         .map(|i| {
             let a = 2.0 * std::f64::consts::PI * i as f64 / n as f64;
             [r * a.cos(), r * a.sin()]
         })
         .collect())
+}
+
+/// Largest coordinate a goal displacement may have: the robot holds positions
+/// in f32, whose step at 10 km is about 1 mm.
+const COORDINATE_MAX_M: f64 = 10_000.0;
+
+/// Explicit start poses closer than the collision radius r: two robots that
+/// overlap at t = 0 (where eq. (3) has no gradient) are refused.
+fn overlapping_start(start: &[[f64; 3]], r: f64) -> Result<(), ScenarioError> {
+    for i in 0..start.len() {
+        for j in i + 1..start.len() {
+            let d = (start[i][0] - start[j][0]).hypot(start[i][1] - start[j][1]);
+            if d < r {
+                return Err(err(
+                    "swarm.start",
+                    format!(
+                        "robots {i} and {j} start {d:.3} m apart, closer than control.collision_radius_m = {r} m: they overlap at t = 0"
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 fn start(s: &SwarmSection, n: usize) -> Result<Option<Vec<[f64; 3]>>, ScenarioError> {
@@ -860,7 +945,7 @@ mod tests {
 
     #[test]
     fn test_defaults_are_the_paper() {
-        let s = parse("").unwrap();
+        let s = parse("[swarm]\n").unwrap();
         assert_eq!(s.robots, 48);
         assert_eq!(s.control, ControlParams::paper());
         assert_eq!(s.dt, Duration::from_millis(10));
@@ -932,8 +1017,8 @@ mod tests {
         assert_eq!(s.security.key.key()[1], 0x01);
         // No key given: one derived from the seed, equal for equal seeds.
         let (a, b, c) = (
-            parse("").unwrap(),
-            parse("").unwrap(),
+            parse("[swarm]\n").unwrap(),
+            parse("[swarm]\n").unwrap(),
             parse("[swarm]\nseed = 2\n").unwrap(),
         );
         assert_eq!(a.security.source, KeySource::DerivedFromSeed);
@@ -1009,6 +1094,48 @@ mod tests {
         let s = parse("[swarm]\nrobots = 3\ngoals = [[0.0, 0.0], [1.0, 0.0], [5.0, 0.0]]\n").unwrap();
         assert_eq!(s.warnings.len(), 1);
         assert!(s.warnings[0].contains("Assumption 1"));
+    }
+
+    #[test]
+    fn test_empty_file_is_an_error_and_a_bare_section_runs_the_defaults() {
+        for text in ["", "\n  \n", "# only a comment\n"] {
+            let e = parse(text).unwrap_err().to_string();
+            assert!(e.contains("is empty") && e.contains("`[swarm]`"), "{text:?}: {e}");
+        }
+        assert_eq!(parse("[sim]\n").unwrap().robots, 48);
+    }
+
+    #[test]
+    fn test_limits_name_the_right_key_and_no_internal_type() {
+        let e = parse("[swarm]\nformation_radius_m = 1e39\n").unwrap_err();
+        assert_eq!(e.key, "swarm.formation_radius_m", "{e}");
+        let e = parse("[swarm]\nrobots = 2\ngoals = [[0.0, 0.0], [2e4, 0.0]]\n").unwrap_err();
+        assert_eq!(e.key, "swarm.goals", "{e}");
+        let e = parse("[swarm]\nrobots = 3\nassignment = [0.0, 1.0, 2.0]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("assignment") && e.contains("goal indices") && !e.contains("AssignmentSpec"),
+            "{e}"
+        );
+        let e = parse("[swarm]\nassignment = 3\n").unwrap_err().to_string();
+        assert!(e.contains("goal indices") && !e.contains("AssignmentSpec"), "{e}");
+        // The stated robot limit is the real one: the largest swarm builds.
+        let max = crate::boot::HOST_MAX_GOALS;
+        let e = parse(&format!("[swarm]\nrobots = {}\n", max + 1)).unwrap_err();
+        assert_eq!(e.key, "swarm.robots");
+        assert!(e.to_string().contains(&format!("at most {max}")), "{e}");
+        let s = parse(&format!("[swarm]\nrobots = {max}\nformation_radius_m = 200.0\nstart_half_width_m = 100.0\n[sim]\nduration_s = 0.01\n")).unwrap();
+        crate::World::new(s).unwrap();
+    }
+
+    #[test]
+    fn test_overlapping_start_poses_are_refused() {
+        let e =
+            parse("[swarm]\nrobots = 3\nstart = [[0.0, 0.0, 0.0], [4.0, 0.0, 0.0], [0.0, 0.0, 1.0]]\n").unwrap_err();
+        assert_eq!(e.key, "swarm.start");
+        assert!(e.to_string().contains("robots 0 and 2 start 0.000 m apart"), "{e}");
+        parse("[swarm]\nrobots = 2\nstart = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]\n").unwrap();
     }
 
     #[test]

@@ -393,7 +393,9 @@ mod tests {
             edit(&mut parts);
             merge(parts).unwrap_err()
         };
-        let o = |p: &mut (String, SweepResult)| -> &mut Origin { p.1.origin.as_mut().unwrap() };
+        fn o(p: &mut (String, SweepResult)) -> &mut Origin {
+            p.1.origin.as_mut().unwrap()
+        }
         let e = refused(&|p| o(&mut p[1]).scenario_sha256 = "cd".repeat(32));
         assert!(
             e.contains("sweep-shard-2-of-3.json") && e.contains("scenario file's content"),
