@@ -232,13 +232,24 @@ fn killed_robot_stops_the_run_with_its_name() {
         path(&o),
     ];
     let r = run_bounded(&dir, "run", &sc, &args, Duration::from_secs(60));
-    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert_eq!(r.code, Some(4), "a robot failure exits 4: {}", r.stderr);
     assert!(
         r.stderr.contains("robot 3's process") && r.stderr.contains("died") && r.stderr.contains("t = 5.00 s"),
         "{}",
         r.stderr
     );
     assert!(r.stderr.contains("--on-robot-failure stop"), "{}", r.stderr);
+    // The folder says the run failed, and holds nothing that looks like a result.
+    let failed = fs::read_to_string(o.join("FAILED.json")).unwrap();
+    assert!(failed.contains("robot 3's process"), "{failed}");
+    let mut left: Vec<String> = fs::read_dir(&o)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    left.sort();
+    assert_eq!(left, [".host-sim.lock", "FAILED.json"]);
+    let e = swarm_sim::outputs::verify(&o, "summary.json").unwrap_err().to_string();
+    assert!(e.contains("the run failed"), "{e}");
 }
 
 #[test]
@@ -269,7 +280,16 @@ fn killed_robot_is_carried_dead_when_asked() {
     assert_eq!(t["failures"][0]["robot"], 3, "{t}");
     assert_eq!(t["failures"][0]["t_s"], 5.0, "{t}");
     assert_eq!(t["robots_without_stats"], serde_json::json!([3]));
-    let s = json(&out.join("summary.json"));
+    let s = swarm_sim::outputs::verify(&out, "summary.json").unwrap();
+    // The dead robot is in the summary: which, when and why.
+    let w = s["warnings"].as_array().unwrap();
+    assert!(
+        w.iter().any(|w| {
+            let w = w.as_str().unwrap();
+            w.contains("robot 3 failed at t = 5.00 s") && w.contains("died")
+        }),
+        "{w:?}"
+    );
     assert_eq!(s["assignment_violations"], 0, "{}", s["first_violation"]);
     assert_eq!(s["proposition_violations"], 0, "{}", s["first_violation"]);
     // A dead robot's motors are off: it does not move after 5 s.
@@ -308,7 +328,7 @@ fn hung_robot_times_out_then_stops_or_is_carried_dead() {
         path(&oa),
     ];
     let r = run_bounded(&dir, "stop", &sc, &args, Duration::from_secs(60));
-    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert_eq!(r.code, Some(4), "{}", r.stderr);
     assert!(
         r.stderr.contains("robot 5's process") && r.stderr.contains("did not answer within 300 ms"),
         "{}",
@@ -336,6 +356,98 @@ fn hung_robot_times_out_then_stops_or_is_carried_dead() {
     assert!(started.elapsed() < Duration::from_secs(50));
 }
 
+/// Live robot processes that are children of `parent` (zombies, already
+/// dead, do not count).
+fn robot_children(parent: u32) -> Vec<u32> {
+    let Ok(entries) = fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|st| {
+                // pid (comm) state ppid ...
+                let rest = st.rsplit_once(')').map_or("", |(_, r)| r);
+                let f: Vec<&str> = rest.split_whitespace().collect();
+                f.first() != Some(&"Z") && f.get(1) == Some(&parent.to_string().as_str())
+            }) && fs::read(format!("/proc/{pid}/cmdline"))
+                .is_ok_and(|c| String::from_utf8_lossy(&c).contains("--world"))
+        })
+        .collect()
+}
+
+/// Whether `pid` is a live (not zombie) process.
+fn alive(pid: u32) -> bool {
+    fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|st| {
+        let rest = st.rsplit_once(')').map_or("", |(_, r)| r);
+        rest.split_whitespace().next() != Some("Z")
+    })
+}
+
+#[test]
+fn robots_die_with_a_world_killed_by_sigkill_or_sigterm() {
+    if !Path::new("/proc/self/stat").exists() {
+        return; // The check reads /proc.
+    }
+    let dir = scratch("orphans");
+    // Long enough that the world is still running when it is killed.
+    let sc = paper_sim2(&dir, 4, 3000.0);
+    for signal in ["-KILL", "-TERM"] {
+        let o = dir.join(format!("o{signal}"));
+        let mut world = Command::new(HOST_SIM)
+            .args([
+                "run",
+                path(&sc),
+                "--quiet",
+                "--no-figures",
+                "--transport",
+                "udp",
+                "--out",
+                path(&o),
+            ])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        // Wait for all four robots (bounded: a world that never starts them fails).
+        let started = Instant::now();
+        let robots = loop {
+            let r = robot_children(world.id());
+            if r.len() == 4 {
+                break r;
+            }
+            assert!(
+                started.elapsed() < Duration::from_secs(60),
+                "robots did not start: {r:?}"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        Command::new("kill")
+            .arg(signal)
+            .arg(world.id().to_string())
+            .status()
+            .unwrap();
+        world.wait().unwrap();
+        let killed = Instant::now();
+        while robots.iter().any(|&p| alive(p)) && killed.elapsed() < Duration::from_secs(1) {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let left: Vec<u32> = robots.iter().copied().filter(|&p| alive(p)).collect();
+        for p in &left {
+            let _ = Command::new("kill").arg("-9").arg(p.to_string()).status();
+        }
+        assert!(
+            left.is_empty(),
+            "kill {signal}: robot processes outlived their world by 1 s: {left:?}"
+        );
+        // And the folder says the run did not finish.
+        let e = swarm_sim::outputs::verify(&o, "summary.json").unwrap_err().to_string();
+        assert!(e.contains("was killed"), "{e}");
+    }
+}
+
 #[test]
 fn ports_in_use_are_clear_errors() {
     let dir = scratch("ports");
@@ -356,7 +468,8 @@ fn ports_in_use_are_clear_errors() {
         path(&oa),
     ];
     let r = run_bounded(&dir, "world", &sc, &args, Duration::from_secs(60));
-    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    // The world's own socket: a run failure (5), not a robot's.
+    assert_eq!(r.code, Some(5), "{}", r.stderr);
     assert!(
         r.stderr
             .contains(&format!("cannot bind the world's UDP socket 127.0.0.1:{p}")),
@@ -376,7 +489,7 @@ fn ports_in_use_are_clear_errors() {
         path(&ob),
     ];
     let r = run_bounded(&dir, "robot", &sc, &args, Duration::from_secs(60));
-    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert_eq!(r.code, Some(4), "{}", r.stderr);
     // Robot 2's port is the one we hold; the ports of robots 0 and 1 are
     // ephemeral ports that a concurrent test may happen to hold too, so the
     // robot named may be an earlier one, but the error must name the robot

@@ -112,7 +112,14 @@ impl Swarm {
                 .arg(scenario.seed.to_string())
                 .arg("--idle-exit-ms")
                 .arg(idle_exit.as_millis().to_string())
-                .stdin(Stdio::null())
+                // No orphans: the robot dies with this process, however it
+                // ends (`--parent-pid`: PR_SET_PDEATHSIG on Linux), and exits
+                // when the pipe on its stdin closes, which the kernel does
+                // when this process dies (the portable backstop). The pipe's
+                // write end lives in `child` until the robot is reaped.
+                .arg("--parent-pid")
+                .arg(std::process::id().to_string())
+                .stdin(Stdio::piped())
                 .stdout(Stdio::null())
                 .stderr(Stdio::inherit())
                 .spawn()
