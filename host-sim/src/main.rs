@@ -15,12 +15,22 @@ use swarm_udp::{OnFailure, ProcessFault, UdpConfig};
 #[command(
     name = "host-sim",
     version,
-    about = "Lockstep simulator for the Kowalczyk (2019) swarm firmware"
+    about = "Lockstep simulator for the Kowalczyk (2019) swarm firmware",
+    after_help = EXIT_STATUS
 )]
 struct Cli {
     #[command(subcommand)]
     command: Command,
 }
+
+/// The exit statuses, for `--help` (also in the README and docs/outputs.md).
+const EXIT_STATUS: &str = "Exit status:
+  0      success
+  2      usage error: a bad flag, flag combination or a request over a limit
+  3      scenario error: a bad scenario file or key (the error names the key)
+  4      robot failure: a robot process could not start, died or hung (--transport udp)
+  5      run failure: the outputs could not be written (folder in use, disk full, ...)
+  10-17  a checker found a breach (dst, and run: see docs/verification.md)";
 
 #[derive(Subcommand)]
 enum Command {

@@ -1,6 +1,6 @@
 //! The command line, run as a user would.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn bin() -> Command {
@@ -90,7 +90,7 @@ fn quiet_prints_nothing() {
 }
 
 #[test]
-fn bad_scenario_names_the_key_and_exits_2() {
+fn bad_scenario_names_the_key_and_exits_3() {
     let dir = scratch("bad");
     for (text, key) in [
         ("[control]\nk1 = -1.0\n", "control.k1"),
@@ -103,16 +103,18 @@ fn bad_scenario_names_the_key_and_exits_2() {
             .args(["run", sc.to_str().unwrap(), "--out", dir.join("o").to_str().unwrap()])
             .output()
             .unwrap();
-        assert_eq!(o.status.code(), Some(2), "{text}");
+        assert_eq!(o.status.code(), Some(3), "{text}");
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(err.contains(key), "{text}: {err}");
+        // Refused before any folder is made.
+        assert!(!dir.join("o").exists(), "{text}");
     }
 }
 
 #[test]
 fn missing_file_and_bad_flag_are_clear_errors() {
     let o = bin().args(["run", "/nonexistent/x.toml"]).output().unwrap();
-    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(o.status.code(), Some(3));
     assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent/x.toml"));
     let o = bin().args(["run", "x.toml", "--seed", "minus-one"]).output().unwrap();
     assert!(!o.status.success());
@@ -173,4 +175,283 @@ fn sharded_sweep_merges_to_the_single_machine_table() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--shard"));
+}
+
+fn run_args(sc: &Path, seed: &str, out: &Path, extra: &[&str]) -> Command {
+    let mut c = bin();
+    c.args([
+        "run",
+        sc.to_str().unwrap(),
+        "--quiet",
+        "--seed",
+        seed,
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .args(extra);
+    c
+}
+
+fn names(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    v.sort();
+    v
+}
+
+/// The files summary.json vouches for, with their digests.
+fn vouched(dir: &Path) -> serde_json::Value {
+    swarm_sim::outputs::verify(dir, "summary.json").unwrap()["files"].clone()
+}
+
+#[test]
+fn summary_vouches_for_every_file_with_size_and_sha256() {
+    let dir = scratch("vouch");
+    let sc = write_scenario(&dir, "[swarm]\nrobots = 4\n[sim]\nduration_s = 2.0\n");
+    let out = dir.join("o");
+    assert!(run_args(&sc, "3", &out, &[]).status().unwrap().success());
+    let files = vouched(&out);
+    let listed: Vec<&str> = files
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["name"].as_str().unwrap())
+        .collect();
+    // Everything in the folder but the marker and the lock is vouched for.
+    let mut on_disk = names(&out);
+    on_disk.retain(|n| n != "summary.json" && n != ".host-sim.lock");
+    assert_eq!(listed, on_disk);
+    assert!(listed.contains(&"run.mcap") && listed.contains(&"viewer.html") && listed.contains(&"trace.csv"));
+    // A second run of the seed writes the same bytes (the wall time aside).
+    let again = dir.join("again");
+    assert!(run_args(&sc, "3", &again, &[]).status().unwrap().success());
+    assert_eq!(vouched(&again), files);
+}
+
+#[test]
+fn rerun_removes_stale_outputs_but_not_the_users_files() {
+    let dir = scratch("rerun");
+    let sc = write_scenario(&dir, "[swarm]\nrobots = 4\n[sim]\nduration_s = 2.0\n");
+    let out = dir.join("o");
+    assert!(run_args(&sc, "1", &out, &[]).status().unwrap().success());
+    assert!(out.join("viewer.html").exists() && out.join("run.mcap").exists());
+    std::fs::write(out.join("my-notes.txt"), "mine").unwrap();
+    assert!(run_args(&sc, "2", &out, &["--no-figures"]).status().unwrap().success());
+    assert_eq!(
+        names(&out),
+        [
+            ".host-sim.lock",
+            "events.csv",
+            "my-notes.txt",
+            "summary.json",
+            "trace.csv"
+        ]
+    );
+    assert_eq!(swarm_sim::outputs::verify(&out, "summary.json").unwrap()["seed"], 2);
+}
+
+#[test]
+fn run_into_a_locked_folder_fails_at_once_naming_the_holder() {
+    let dir = scratch("locked");
+    let sc = write_scenario(&dir, "[swarm]\nrobots = 4\n[sim]\nduration_s = 2.0\n");
+    let out = dir.join("o");
+    // This test process holds the folder as a run would.
+    let held = swarm_sim::outputs::RunDir::open(&out).unwrap();
+    let o = run_args(&sc, "1", &out, &[]).output().unwrap();
+    assert_eq!(o.status.code(), Some(5));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("is in use by another run") && err.contains(&format!("pid {}", std::process::id())),
+        "{err}"
+    );
+    // The holder's folder is untouched by the refused run.
+    assert_eq!(names(&out), [".host-sim.lock", "INCOMPLETE.json"]);
+    drop(held);
+    assert!(run_args(&sc, "1", &out, &[]).status().unwrap().success());
+}
+
+#[test]
+fn parallel_runs_into_one_folder_never_mix() {
+    let dir = scratch("parallel");
+    let sc = write_scenario(&dir, "[swarm]\nrobots = 8\n[sim]\nduration_s = 60.0\n");
+    let out = dir.join("o");
+    let flags = ["--no-figures"];
+    let a = run_args(&sc, "1", &out, &flags)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let b = run_args(&sc, "2", &out, &flags).output().unwrap();
+    let a = a.wait_with_output().unwrap();
+    let codes = (a.status.code(), b.status.code());
+    // Either one was refused because the other held the folder, or they did
+    // not overlap; never both writing at once.
+    assert!(
+        matches!(codes, (Some(0), Some(0)) | (Some(0), Some(5)) | (Some(5), Some(0))),
+        "{codes:?}: {} {}",
+        String::from_utf8_lossy(&a.stderr),
+        String::from_utf8_lossy(&b.stderr)
+    );
+    let seed = swarm_sim::outputs::verify(&out, "summary.json").unwrap()["seed"]
+        .as_u64()
+        .unwrap();
+    // Whatever won, the folder is exactly that seed's run.
+    let alone = dir.join(format!("alone-{seed}"));
+    assert!(
+        run_args(&sc, &seed.to_string(), &alone, &flags)
+            .status()
+            .unwrap()
+            .success()
+    );
+    assert_eq!(vouched(&out), vouched(&alone));
+}
+
+#[test]
+fn parallel_runs_without_out_pick_distinct_folders() {
+    let dir = scratch("default-out");
+    let sc = write_scenario(&dir, "[swarm]\nrobots = 4\n[sim]\nduration_s = 2.0\n");
+    let spawn = || {
+        bin()
+            .current_dir(&dir)
+            .args(["run", sc.to_str().unwrap(), "--quiet", "--seed", "1", "--no-figures"])
+            .spawn()
+            .unwrap()
+    };
+    let kids: Vec<_> = (0..4).map(|_| spawn()).collect();
+    for k in kids {
+        assert!(k.wait_with_output().unwrap().status.success());
+    }
+    let got = names(&dir.join("out"));
+    assert_eq!(got, ["s-seed1", "s-seed1-2", "s-seed1-3", "s-seed1-4"]);
+    for d in got {
+        swarm_sim::outputs::verify(&dir.join("out").join(d), "summary.json").unwrap();
+    }
+}
+
+#[test]
+fn run_killed_mid_way_leaves_no_plausible_mix() {
+    let dir = scratch("killed");
+    let quick = write_scenario(&dir, "[swarm]\nrobots = 4\n[sim]\nduration_s = 2.0\n");
+    let out = dir.join("o");
+    assert!(run_args(&quick, "1", &out, &[]).status().unwrap().success());
+    // A long run into the same folder, killed once it is writing its trace.
+    let long = dir.join("long.toml");
+    std::fs::write(&long, "[swarm]\nrobots = 48\n[sim]\nduration_s = 5000.0\n").unwrap();
+    let mut child = run_args(&long, "2", &out, &[]).spawn().unwrap();
+    let partial = out.join(".trace.csv.partial");
+    while !std::fs::metadata(&partial).is_ok_and(|m| m.len() > 0) {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the long run ended before it was killed"
+        );
+        std::thread::yield_now();
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    // Nothing of seed 1 is left to be taken for seed 2's, and no summary.
+    let left = names(&out);
+    assert_eq!(
+        left,
+        [".host-sim.lock", ".trace.csv.partial", "INCOMPLETE.json"],
+        "{left:?}"
+    );
+    let e = swarm_sim::outputs::verify(&out, "summary.json")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("was killed"), "{e}");
+    // The next run cleans up after it.
+    assert!(
+        run_args(&quick, "3", &out, &["--no-figures"])
+            .status()
+            .unwrap()
+            .success()
+    );
+    assert_eq!(
+        names(&out),
+        [".host-sim.lock", "events.csv", "summary.json", "trace.csv"]
+    );
+}
+
+#[test]
+fn requests_over_a_limit_are_usage_errors_naming_the_flag_or_key() {
+    let dir = scratch("limits");
+    let sc = write_scenario(&dir, "[swarm]\nrobots = 4\n[sim]\nduration_s = 2.0\n");
+    let sc = sc.to_str().unwrap();
+    let long = dir.join("long.toml");
+    std::fs::write(&long, "[sim]\nduration_s = 1e6\n").unwrap();
+    let out = dir.join("o");
+    let cases: [(Vec<&str>, &str); 5] = [
+        (
+            vec!["sweep", sc, "--seeds", "18446744073709551615"],
+            "--seeds 18446744073709551615 is over the limit",
+        ),
+        (
+            vec!["dst", "--seeds", "1000000000000"],
+            "--seeds 1000000000000 is over the limit",
+        ),
+        (
+            vec!["dst", "--seeds", "2", "--duration-s", "1e9"],
+            "--duration-s must be from 1 to",
+        ),
+        (vec!["compare", "--seeds", "0"], "--seeds must be at least 1"),
+        (
+            vec!["run", long.to_str().unwrap(), "--out", out.to_str().unwrap()],
+            "sim.duration_s = 1000000 s",
+        ),
+    ];
+    for (args, message) in cases {
+        let o = bin().args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(message) && !err.contains("panicked"), "{args:?}: {err}");
+    }
+    assert!(!out.exists(), "refused before any folder is made");
+}
+
+#[test]
+fn help_lists_the_exit_statuses() {
+    let o = bin().arg("--help").output().unwrap();
+    let help = String::from_utf8_lossy(&o.stdout);
+    for line in [
+        "2      usage error",
+        "3      scenario error",
+        "4      robot failure",
+        "5      run failure",
+        "10-17",
+    ] {
+        assert!(help.contains(line), "{help}");
+    }
+}
+
+#[cfg(unix)]
+#[test]
+fn keygen_writes_a_key_only_its_owner_can_read() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = scratch("keygen");
+    let key = dir.join("swarm.key");
+    let o = bin().args(["keygen", key.to_str().unwrap()]).output().unwrap();
+    assert!(o.status.success());
+    assert_eq!(std::fs::metadata(&key).unwrap().permissions().mode() & 0o777, 0o600);
+    // Refuses to overwrite it.
+    let o = bin().args(["keygen", key.to_str().unwrap()]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    // A scenario naming a key file others can read gets a warning.
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o644)).unwrap();
+    let sc = write_scenario(
+        &dir,
+        "[swarm]\nrobots = 2\n[sim]\nduration_s = 0.5\n[security]\nkey_file = \"swarm.key\"\n",
+    );
+    let o = bin()
+        .args([
+            "run",
+            sc.to_str().unwrap(),
+            "--no-figures",
+            "--out",
+            dir.join("o").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("can be read by others (mode 644)"));
 }
