@@ -455,3 +455,114 @@ fn keygen_writes_a_key_only_its_owner_can_read() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stderr).contains("can be read by others (mode 644)"));
 }
+
+/// The table lines of a sweep or merge (without the `wrote` line).
+fn table_of(o: &std::process::Output) -> String {
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .filter(|l| !l.contains("wrote"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+#[test]
+fn cluster_recipe_shards_as_separate_processes_merge_to_the_single_machine_table() {
+    let dir = scratch("cluster");
+    let sc = write_scenario(&dir, "[swarm]\nrobots = 4\n[sim]\nduration_s = 2.0\n");
+    let recipe = Path::new(env!("CARGO_MANIFEST_DIR")).join("cluster");
+    let out = dir.join("shards");
+    let whole = table_of(
+        &bin()
+            .args(["sweep", sc.to_str().unwrap(), "--seeds", "7", "--quiet"])
+            .output()
+            .unwrap(),
+    );
+    // The job array's three tasks, at once, as Slurm would start them.
+    let tasks: Vec<_> = (1..=3)
+        .map(|k| {
+            Command::new("bash")
+                .arg(recipe.join("sweep-array.sh"))
+                .args([sc.to_str().unwrap(), "7", out.to_str().unwrap()])
+                .env("SLURM_ARRAY_TASK_ID", k.to_string())
+                .env("SLURM_ARRAY_TASK_COUNT", "3")
+                .env("HOST_SIM", env!("CARGO_BIN_EXE_host-sim"))
+                .stdout(std::process::Stdio::null())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for t in tasks {
+        assert!(t.wait_with_output().unwrap().status.success());
+    }
+    let merge = || {
+        Command::new("bash")
+            .arg(recipe.join("merge.sh"))
+            .args([out.to_str().unwrap(), "3"])
+            .env("HOST_SIM", env!("CARGO_BIN_EXE_host-sim"))
+            .output()
+            .unwrap()
+    };
+    assert_eq!(table_of(&merge()), whole);
+    assert!(out.join("merged").join("sweep.json").exists());
+    // With a task's shard lost, the merge step fails and names it.
+    std::fs::remove_file(out.join("sweep-shard-2-of-3.json")).unwrap();
+    let o = merge();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("shard 2/3 missing"));
+}
+
+#[test]
+fn merge_refuses_shards_of_different_swarms_with_the_same_file_name() {
+    let dir = scratch("bad-merge");
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    // Both files are named short.toml: 48 robots exchanging, 8 without.
+    let big = write_scenario(
+        &a,
+        "[swarm]\nrobots = 48\n[exchange]\nenabled = true\n[sim]\nduration_s = 0.5\n",
+    );
+    let small = write_scenario(&b, "[swarm]\nrobots = 8\n[sim]\nduration_s = 0.5\n");
+    let shard = |sc: &Path, k: &str, out: &Path| {
+        let short = sc.with_file_name("short.toml");
+        std::fs::rename(sc, &short).ok();
+        let o = bin()
+            .args([
+                "sweep",
+                short.to_str().unwrap(),
+                "--seeds",
+                "2",
+                "--shard",
+                k,
+                "--quiet",
+                "--out",
+            ])
+            .arg(out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    shard(&big, "1/2", &a);
+    shard(&small, "2/2", &b);
+    let o = bin()
+        .arg("merge")
+        .arg(a.join("sweep-shard-1-of-2.json"))
+        .arg(b.join("sweep-shard-2-of-2.json"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("sweep-shard-2-of-2.json") && err.contains("scenario file's content"),
+        "{err}"
+    );
+    // One shard of two: refused, naming the missing one.
+    let o = bin()
+        .arg("merge")
+        .arg(a.join("sweep-shard-1-of-2.json"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("shard 2/2 missing"));
+}
