@@ -67,6 +67,8 @@ fn sim2_run() -> &'static PathBuf {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let stdout = String::from_utf8_lossy(&o.stdout);
         assert!(stdout.contains("wrote 10 panels"), "{stdout}");
+        // Read only a folder whose summary vouches for its files.
+        swarm_sim::outputs::verify(&dir, "summary.json").unwrap_or_else(|e| panic!("{e}"));
         dir
     })
 }

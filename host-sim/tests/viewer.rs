@@ -31,6 +31,8 @@ fn sim2_run() -> &'static PathBuf {
             .output()
             .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        // Read only a folder whose summary vouches for its files.
+        swarm_sim::outputs::verify(&dir, "summary.json").unwrap_or_else(|e| panic!("{e}"));
         dir
     })
 }
