@@ -71,9 +71,11 @@
 //! request in between, since a robot answers a repeated request with its
 //! cached reply) and notices at once a robot process that exited. Then, per
 //! `--on-robot-failure`, it stops with an error naming the robot, or carries
-//! on with that robot dead (motors off, like `World::kill`). Robots exit on
-//! their own when the world has been silent for a while, so none outlives a
-//! world that crashed.
+//! on with that robot dead (motors off, like `World::kill`). No robot
+//! outlives its world: each is started with `--parent-pid` (the `robot`
+//! binary then sets `PR_SET_PDEATHSIG` on Linux) and exits when its stdin, a
+//! pipe the world holds, closes; failing both, when the world has been silent
+//! for a while.
 
 pub mod codec;
 pub mod fleet;
