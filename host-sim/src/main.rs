@@ -495,7 +495,7 @@ fn run(
         Ok((summary, breach)) => {
             let summary_path = dir.path().join(swarm_sim::outputs::SUMMARY);
             let files: Vec<String> = dir.files().iter().map(|f| f.name.clone()).collect();
-            dir.commit(swarm_sim::outputs::SUMMARY, &summary)?;
+            dir.commit(&summary)?;
             if !quiet {
                 print!("{}", summary.human());
                 println!("  wrote {} (vouching for {})", summary_path.display(), files.join(", "));
@@ -752,7 +752,7 @@ fn compare(seeds: u64, out: Option<PathBuf>, scenarios: &Path) -> Result<ExitCod
     let dir = out.unwrap_or_else(|| PathBuf::from("out").join("compare"));
     // Locked and cleaned before the work, so a second compare into the same
     // folder fails at once rather than after the runs.
-    let mut dir = RunDir::open(&dir)?;
+    let mut dir = RunDir::open_with_marker(&dir, "compare.json")?;
     let pb = progress_bar(3 * seeds, false, "compare");
     let c = match swarm_sim::compare::compare_with_progress(scenarios, seeds, threads(), &|| pb.inc(1)) {
         Ok(c) => c,
@@ -773,7 +773,7 @@ fn compare(seeds: u64, out: Option<PathBuf>, scenarios: &Path) -> Result<ExitCod
     }
     let folder = dir.path().to_path_buf();
     // compare.json last: it is the folder's commit marker and names the rest.
-    dir.commit("compare.json", &c)?;
+    dir.commit(&c)?;
     println!(
         "\nwrote {} and {}",
         folder.join("compare.md").display(),

@@ -81,6 +81,8 @@ pub struct RunDir {
     written: Vec<FileEntry>,
     /// Files of an earlier run still to be removed (kept in the record until gone).
     stale: Vec<String>,
+    /// The commit marker's name (`summary.json` for a run).
+    marker: &'static str,
 }
 
 /// The record kept in `INCOMPLETE.json` and `FAILED.json`.
@@ -99,10 +101,17 @@ struct Marker {
 }
 
 impl RunDir {
-    /// Creates `dir` if needed, locks it, and removes this tool's earlier outputs.
+    /// Creates `dir` if needed, locks it, and removes this tool's earlier
+    /// outputs; its commit marker is `summary.json`.
     pub fn open(dir: &Path) -> Result<RunDir, OutputError> {
+        Self::open_with_marker(dir, SUMMARY)
+    }
+
+    /// As [`RunDir::open`], for a folder whose commit marker is `marker`
+    /// (`compare.json` for `host-sim compare`).
+    pub fn open_with_marker(dir: &Path, marker: &'static str) -> Result<RunDir, OutputError> {
         fs::create_dir_all(dir).map_err(|e| io_err("create output folder", dir, e))?;
-        Self::lock_and_clean(dir)
+        Self::lock_and_clean(dir, marker)
     }
 
     /// A new folder `base`, or `base-2`, `base-3`, ...: the first that an
@@ -118,7 +127,7 @@ impl RunDir {
                 PathBuf::from(format!("{}-{k}", base.display()))
             };
             match fs::create_dir(&dir) {
-                Ok(()) => return Self::lock_and_clean(&dir),
+                Ok(()) => return Self::lock_and_clean(&dir, SUMMARY),
                 Err(e) if e.kind() == io::ErrorKind::AlreadyExists => continue,
                 Err(e) => return Err(io_err("create output folder", &dir, e)),
             }
@@ -129,7 +138,7 @@ impl RunDir {
         )))
     }
 
-    fn lock_and_clean(dir: &Path) -> Result<RunDir, OutputError> {
+    fn lock_and_clean(dir: &Path, marker: &'static str) -> Result<RunDir, OutputError> {
         let lock_path = dir.join(LOCK);
         let mut lock = OpenOptions::new()
             .read(true)
@@ -164,13 +173,13 @@ impl RunDir {
             _lock: lock,
             written: Vec::new(),
             stale: Vec::new(),
+            marker,
         };
         me.stale = me.earlier_outputs()?;
         // The record names what is still to go before anything goes, so a
         // crash half-way through the clean-up still leaves a marked folder.
         me.save_record()?;
-        let marker = dir.join(SUMMARY);
-        remove_if_there(&marker)?;
+        remove_if_there(&dir.join(marker))?;
         while let Some(name) = me.stale.pop() {
             remove_if_there(&dir.join(&name))?;
         }
@@ -183,12 +192,12 @@ impl RunDir {
     /// and records, and its own temporaries.
     fn earlier_outputs(&self) -> Result<Vec<String>, OutputError> {
         let mut names = Vec::new();
-        let marker = self.dir.join(SUMMARY);
+        let marker = self.dir.join(self.marker);
         if let Ok(text) = fs::read_to_string(&marker) {
             match serde_json::from_str::<Marker>(&text) {
                 Ok(Marker { files: Some(files) }) => names.extend(files.into_iter().map(|f| f.name)),
-                // A summary from before the `files` list: the fixed names and figures.
-                _ => {
+                // A marker from before the `files` list: the fixed names and figures.
+                _ if self.marker == SUMMARY => {
                     names.extend(LEGACY.iter().map(|s| s.to_string()));
                     names.extend(
                         self.listing()?
@@ -196,6 +205,7 @@ impl RunDir {
                             .filter(|n| n.starts_with("fig-") && (n.ends_with(".png") || n.ends_with(".svg"))),
                     );
                 }
+                _ => names.extend(["compare.md", "compare.png", "compare.svg"].map(String::from)),
             }
         }
         for record in [INCOMPLETE, FAILED] {
@@ -275,9 +285,11 @@ impl RunDir {
         &self.written
     }
 
-    /// Writes `marker` last: `body`'s JSON object with a `files` list of
-    /// everything recorded; then the run is complete and `INCOMPLETE.json` goes.
-    pub fn commit<T: Serialize>(self, marker: &str, body: &T) -> Result<PathBuf, OutputError> {
+    /// Writes the commit marker last: `body`'s JSON object with a `files`
+    /// list of everything recorded; then the run is complete and
+    /// `INCOMPLETE.json` goes.
+    pub fn commit<T: Serialize>(self, body: &T) -> Result<PathBuf, OutputError> {
+        let marker = self.marker;
         #[derive(Serialize)]
         struct Committed<'a, T: Serialize> {
             #[serde(flatten)]
@@ -562,7 +574,7 @@ mod tests {
         w.write_all(b"x,y\n").unwrap();
         w.finish().unwrap();
         run.adopt("b.csv").unwrap();
-        run.commit(SUMMARY, &serde_json::json!({"seed": 1})).unwrap();
+        run.commit(&serde_json::json!({"seed": 1})).unwrap();
         assert_eq!(names(&d), [".host-sim.lock", "a.csv", "b.csv", "summary.json"]);
         let v = verify(&d, SUMMARY).unwrap();
         assert_eq!(v["seed"], 1);
@@ -597,7 +609,7 @@ mod tests {
         let mut run = RunDir::open(&d).unwrap();
         run.write("viewer.html", b"old").unwrap();
         run.write("trace.csv", b"old").unwrap();
-        run.commit(SUMMARY, &serde_json::json!({})).unwrap();
+        run.commit(&serde_json::json!({})).unwrap();
         fs::write(d.join("notes.txt"), "mine").unwrap();
         fs::write(d.join(".trace.csv.partial"), "torn").unwrap();
         let run = RunDir::open(&d).unwrap();

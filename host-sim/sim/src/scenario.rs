@@ -522,7 +522,13 @@ impl Scenario {
             "sim.coarse_convergence_tolerance_m",
             f.sim.coarse_convergence_tolerance_m,
         )?;
-        let warnings = assumption1_warnings(&goals, f.control.avoidance_radius_m);
+        let mut warnings = assumption1_warnings(&goals, f.control.avoidance_radius_m);
+        if start.is_none() && sep < f.control.collision_radius_m {
+            warnings.push(format!(
+                "swarm.start_min_separation_m = {sep} m is below control.collision_radius_m = {} m: robots may start overlapping",
+                f.control.collision_radius_m
+            ));
+        }
         Ok(Scenario {
             name: name.to_string(),
             robots,
@@ -1136,6 +1142,12 @@ mod tests {
         assert_eq!(e.key, "swarm.start");
         assert!(e.to_string().contains("robots 0 and 2 start 0.000 m apart"), "{e}");
         parse("[swarm]\nrobots = 2\nstart = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]\n").unwrap();
+        let s = parse("[swarm]\nrobots = 2\nstart_min_separation_m = 0.0\n").unwrap();
+        assert!(
+            s.warnings.iter().any(|w| w.contains("may start overlapping")),
+            "{:?}",
+            s.warnings
+        );
     }
 
     #[test]

@@ -373,8 +373,11 @@ mod tests {
         }
     }
 
+    /// Labelled sweep results, as `merge` takes them.
+    type Parts = Vec<(String, SweepResult)>;
+
     /// The three shards of seeds 1..=7, through JSON as they travel between machines.
-    fn shards(s: &Scenario) -> Vec<(String, SweepResult)> {
+    fn shards(s: &Scenario) -> Parts {
         (1..=3)
             .map(|k| {
                 let mut p = sweep(s, &shard_seeds(7, k, 3), 1).unwrap();
@@ -388,7 +391,7 @@ mod tests {
     #[test]
     fn test_merge_refuses_shards_that_do_not_belong_together() {
         let s = Scenario::parse("t", "[swarm]\nrobots = 5\n[sim]\nduration_s = 1.0\n").unwrap();
-        let refused = |edit: &dyn Fn(&mut Vec<(String, SweepResult)>)| {
+        let refused = |edit: &dyn Fn(&mut Parts)| {
             let mut parts = shards(&s);
             edit(&mut parts);
             merge(parts).unwrap_err()
