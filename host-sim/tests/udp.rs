@@ -113,10 +113,15 @@ fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&fs::read_to_string(path).unwrap()).unwrap()
 }
 
-/// summary.json without its wall time, as text.
+/// summary.json without its wall time, as text; of the files it vouches
+/// for, only those both transports write (not udp's transport.json).
 fn summary_without_wall(dir: &Path) -> String {
-    let mut s = json(&dir.join("summary.json"));
-    s.as_object_mut().unwrap().remove("wall_time_s");
+    let mut s = swarm_sim::outputs::verify(dir, "summary.json").unwrap();
+    let o = s.as_object_mut().unwrap();
+    o.remove("wall_time_s");
+    if let Some(serde_json::Value::Array(files)) = o.get_mut("files") {
+        files.retain(|f| f["name"] != "transport.json");
+    }
     serde_json::to_string_pretty(&s).unwrap()
 }
 
