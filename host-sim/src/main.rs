@@ -30,7 +30,8 @@ const EXIT_STATUS: &str = "Exit status:
   3      scenario error: a bad scenario file or key (the error names the key)
   4      robot failure: a robot process could not start, died or hung (--transport udp)
   5      run failure: the outputs could not be written (folder in use, disk full, ...)
-  10-17  a checker found a breach (dst, and run: see docs/verification.md)";
+  10-17  a checker found a breach (dst, and run: see docs/verification.md)
+`host-sim verify DIR` exits 1 for a folder it cannot vouch for.";
 
 #[derive(Subcommand)]
 enum Command {
@@ -131,6 +132,13 @@ enum Command {
         /// with the exit code of the checker it trips.
         #[arg(long)]
         plant: Option<swarm_sim::planted::Planted>,
+    },
+    /// Check that a run folder is complete: its summary.json is there and
+    /// every file it names has the size and SHA-256 it says. Exits 0 if so,
+    /// 1 if not (saying why).
+    Verify {
+        /// The run folder (or a compare folder, whose marker is compare.json).
+        dir: PathBuf,
     },
     /// Time the simulation loop (no file output): median of repeated runs.
     Bench {
@@ -282,6 +290,7 @@ fn main() -> ExitCode {
         } => dst(&scenario, seeds, duration_s, seed, out, plant),
         Command::Bench { scenario, seed, repeat } => bench(&scenario, seed, repeat),
         Command::Keygen { file } => keygen(&file),
+        Command::Verify { dir } => Ok(verify(&dir)),
     };
     match result {
         Ok(code) => code,
@@ -370,6 +379,26 @@ fn run_err(e: impl std::fmt::Display) -> Failure {
 }
 
 type AnyError = Failure;
+
+/// `host-sim verify DIR`: 0 for a folder whose marker vouches for its files.
+fn verify(dir: &Path) -> ExitCode {
+    let marker = if dir.join("compare.json").exists() && !dir.join(swarm_sim::outputs::SUMMARY).exists() {
+        "compare.json"
+    } else {
+        swarm_sim::outputs::SUMMARY
+    };
+    match swarm_sim::outputs::verify(dir, marker) {
+        Ok(v) => {
+            let n = v["files"].as_array().map_or(0, Vec::len);
+            println!("{}: complete; {marker} vouches for {n} files", dir.display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("{e}");
+            ExitCode::FAILURE
+        }
+    }
+}
 
 /// A key from the operating system's random source, never from a seed. The
 /// file is created readable by its owner only (mode 0600 on Unix).

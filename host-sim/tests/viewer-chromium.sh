@@ -38,6 +38,8 @@ run="$out/run"
 
 cargo run --quiet --release -p host-sim -- run scenarios/paper-sim2.toml --quiet --out "$run" \
     || fail "host-sim run failed"
+# Read only a folder whose summary.json vouches for its files.
+cargo run --quiet --release -p host-sim -- verify "$run" || fail "$run is not a complete run"
 html="$run/viewer.html"
 [ -f "$html" ] || fail "$html was not written"
 bytes=$(wc -c <"$html")
