@@ -431,13 +431,20 @@ fn keygen(file: &Path) -> Result<ExitCode, AnyError> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// Warns when a scenario's key file can be read by others than its owner.
+/// The key `scenarios/simulation.key` holds: public on purpose, so it is
+/// no secret to keep from other users.
+const PUBLIC_SIMULATION_KEY: &str = include_str!("../../scenarios/simulation.key");
+
+/// Warns when a scenario's key file can be read by others than its owner
+/// (not for the shipped public simulation key).
 fn warn_if_key_readable(s: &Scenario) {
     #[cfg(unix)]
     if let swarm_sim::scenario::KeySource::File(p) = &s.security.source {
         use std::os::unix::fs::PermissionsExt;
+        let public = std::fs::read_to_string(p).is_ok_and(|k| k.trim() == PUBLIC_SIMULATION_KEY.trim());
         if let Ok(m) = std::fs::metadata(p)
             && m.permissions().mode() & 0o077 != 0
+            && !public
         {
             eprintln!(
                 "warning: the swarm key file {} can be read by others (mode {:o}); `chmod 600` it",
@@ -452,7 +459,6 @@ fn warn_if_key_readable(s: &Scenario) {
 
 fn load(path: &Path, seed: Option<u64>) -> Result<Scenario, AnyError> {
     let mut s = Scenario::load(path)?;
-    warn_if_key_readable(&s);
     if let Some(seed) = seed {
         s.seed = seed;
     }
@@ -506,6 +512,7 @@ fn run(
         )));
     }
     if !quiet {
+        warn_if_key_readable(&s);
         for w in &s.warnings {
             eprintln!("warning: {w}");
         }
@@ -717,6 +724,9 @@ fn sweep(
 ) -> Result<ExitCode, AnyError> {
     check_seeds(seeds)?;
     let s = load(path, None)?;
+    if !quiet {
+        warn_if_key_readable(&s);
+    }
     let (seed_list, file, shard) = match &shard {
         None => ((1..=seeds).collect::<Vec<u64>>(), "sweep.json".to_string(), None),
         Some(text) => {
