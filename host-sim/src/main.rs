@@ -51,7 +51,7 @@ enum Command {
         /// Do not draw the figures (fig-*.png, fig-*.svg) or write viewer.html and run.mcap.
         #[arg(long)]
         no_figures: bool,
-        /// Allow a trace of more than 10^8 robot-rows (about 10 GB).
+        /// Allow a trace of more than 10^8 robot-rows (about 8.5 GB).
         #[arg(long)]
         allow_large_output: bool,
         /// Where the robot agents run: in this process, or each as its own
@@ -466,19 +466,23 @@ fn load(path: &Path, seed: Option<u64>) -> Result<Scenario, AnyError> {
 }
 
 /// Robot-rows of trace a run may write without `--allow-large-output`
-/// (about 100 bytes each: 10⁸ rows is about 10 GB).
+/// (about 85 bytes each: 10⁸ rows is about 8.5 GB).
 const TRACE_ROWS_MAX: u64 = 100_000_000;
 
 /// Trace size above which a run says how large its trace will be.
 const TRACE_BYTES_ANNOUNCE: u64 = 1_000_000_000;
 
-/// About how many bytes one trace row takes (measured on paper-sim1: 10.4 MB
-/// for 96 048 rows).
-const TRACE_ROW_BYTES: u64 = 108;
+/// About how many bytes one trace row takes (measured on paper-sim1:
+/// 8 083 951 bytes for 96 000 rows).
+const TRACE_ROW_BYTES: u64 = 85;
 
 /// The trace a run of `s` would write: rows and about how many bytes.
 fn projected_trace(s: &Scenario) -> (u64, u64) {
-    let rows = (s.steps() / s.trace_every_steps.max(1) + 1).saturating_mul(s.robots as u64);
+    // One sample every `trace_every_steps` steps, from step 0.
+    let rows = s
+        .steps()
+        .div_ceil(s.trace_every_steps.max(1))
+        .saturating_mul(s.robots as u64);
     (rows, rows.saturating_mul(TRACE_ROW_BYTES))
 }
 
@@ -505,10 +509,11 @@ fn run(
     let (rows, bytes) = projected_trace(&s);
     if rows > TRACE_ROWS_MAX && !allow_large_output {
         return Err(Failure::Usage(format!(
-            "this run would write {rows} trace rows (about {:.1} GB of trace.csv: sim.duration_s = {} s, swarm.robots = {}, sim.trace_period_s); the limit is {TRACE_ROWS_MAX} rows without --allow-large-output",
+            "this run would write {rows} trace rows (about {:.1} GB of trace.csv: sim.duration_s = {} s, swarm.robots = {}, a sample every {} steps); the limit is {TRACE_ROWS_MAX} rows without --allow-large-output",
             bytes as f64 / 1e9,
             s.duration_s,
-            s.robots
+            s.robots,
+            s.trace_every_steps
         )));
     }
     if !quiet {
