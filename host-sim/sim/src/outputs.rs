@@ -618,6 +618,25 @@ mod tests {
     }
 
     #[test]
+    fn test_reopen_of_a_folder_from_before_the_files_list_removes_its_outputs() {
+        let d = scratch("legacy");
+        fs::create_dir_all(&d).unwrap();
+        for f in [
+            "summary.json",
+            "trace.csv",
+            "events.csv",
+            "viewer.html",
+            "run.mcap",
+            "fig-a-paths.png",
+        ] {
+            fs::write(d.join(f), "{}").unwrap();
+        }
+        fs::write(d.join("figures-notes.txt"), "mine").unwrap();
+        let _run = RunDir::open(&d).unwrap();
+        assert_eq!(names(&d), [".host-sim.lock", "INCOMPLETE.json", "figures-notes.txt"]);
+    }
+
+    #[test]
     fn test_killed_run_is_marked_and_its_files_go_on_the_next_open() {
         let d = scratch("killed");
         let mut run = RunDir::open(&d).unwrap();
