@@ -23,6 +23,7 @@ pub mod leader;
 pub mod limit;
 pub mod metrics;
 pub mod network;
+pub mod outputs;
 pub mod plant;
 pub mod planted;
 pub mod report;
