@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-step() { printf '\n==> %s\n' "$*"; }
+step() { printf '\n==> [%d s] %s\n' "$SECONDS" "$*"; }
 
 step "toolchain: thumbv7em-none-eabihf target, rustfmt, clippy"
 rustup target add thumbv7em-none-eabihf
@@ -43,3 +43,4 @@ cargo run --release -q -p host-sim -- dst --seeds 40 --duration-s 120 --scenario
 
 step "viewer in headless Chromium (installs chromium if missing)"
 ./host-sim/tests/viewer-chromium.sh
+printf '\n==> all checks passed in %d s\n' "$SECONDS"
