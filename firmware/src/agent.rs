@@ -36,8 +36,9 @@
 //! protocol only sees frames a swarm member sent, each at most once. The link
 //! has one durable record of its own besides the swap record (the sealer's
 //! epoch, written once per boot), and [`Robot::poll_persist`] hands out both
-//! as a [`Persist`]. Replay windows live in RAM: a reboot starts a new epoch,
-//! under which no frame sealed earlier verifies.
+//! as a [`Persist`]. Replay windows live in RAM: every boot draws a new salt
+//! from [`BootRecords::entropy`], under which no frame sealed earlier
+//! verifies, however old the flash it booted from.
 
 use crate::controller::{Controller, Output};
 use crate::link::SwarmKey;
@@ -160,7 +161,8 @@ pub struct Schedule {
     pub seed: u32,
 }
 
-/// Everything a robot reads back from flash at boot.
+/// Everything a robot boots from: the records it reads back from flash, and
+/// the fresh randomness of this boot.
 #[cfg_attr(
     feature = "serde",
     derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
@@ -171,14 +173,23 @@ pub struct BootRecords {
     pub swap: DurableRecord,
     /// The authenticated link's counter reservation (its epoch).
     pub sealer: SealerRecord,
+    /// Not from flash: 64 bits drawn at this boot from the MCU's hardware
+    /// RNG (the host draws them from the run's seed and the boot's number).
+    /// They salt the link's nonces and bind the frames sent to this robot,
+    /// so that a wiped or restored flash, which sets the records back, can
+    /// neither repeat a nonce nor let an old frame in (`protocol::auth`).
+    /// Never store it: a value read back from flash may be old.
+    pub entropy: u64,
 }
 
 impl BootRecords {
-    /// The records of a robot that never ran: it owns `goal`.
-    pub fn fresh(goal: GoalId) -> Self {
+    /// The records of a robot that never ran: it owns `goal`; `entropy` is
+    /// this boot's randomness.
+    pub fn fresh(goal: GoalId, entropy: u64) -> Self {
         BootRecords {
             swap: DurableRecord::new(goal),
             sealer: SealerRecord::FRESH,
+            entropy,
         }
     }
 }
@@ -353,7 +364,11 @@ impl<const GOALS: usize> Robot<GOALS> {
         now: Instant,
     ) -> Result<Self, AgentError> {
         let controller = Controller::new(params, platform).map_err(AgentError::Param)?;
-        let BootRecords { swap: record, sealer } = records;
+        let BootRecords {
+            swap: record,
+            sealer,
+            entropy,
+        } = records;
         if record.goal.index() >= formation.len() {
             return Err(AgentError::GoalOutOfRange);
         }
@@ -365,7 +380,7 @@ impl<const GOALS: usize> Robot<GOALS> {
             id,
             controller,
             swap: Swap::new(id, swap_config, record, now),
-            sealer: Sealer::new(key.swarm_id(), id, key.key(), sealer),
+            sealer: Sealer::new(key.swarm_id(), id, key.key(), sealer, entropy),
             // Every other id of the roster is a peer.
             opener: Opener::new(
                 key.swarm_id(),
@@ -395,7 +410,7 @@ impl<const GOALS: usize> Robot<GOALS> {
         }
         self.controller.reset();
         self.swap = Swap::new(self.id, self.swap_config, records.swap, now);
-        self.sealer.restart(records.sealer);
+        self.sealer.restart(records.sealer, records.entropy);
         self.opener.reset();
         self.seal_failures = 0;
         (self.rng, self.next_attempt) = first_draw(self.id, &self.schedule, now);
@@ -475,6 +490,12 @@ impl<const GOALS: usize> Robot<GOALS> {
         self.sealer.epoch()
     }
 
+    /// This robot's link salt (see `protocol::auth`): in the nonce of every
+    /// frame it seals, and what every frame sent to it is bound to.
+    pub fn link_salt(&self) -> u32 {
+        self.sealer.salt()
+    }
+
     /// The first broken internal invariant of the exchange, the sealer or
     /// the opener, in that order (see `protocol::InvariantError`): for
     /// simulators and tests to check after every step.
@@ -486,14 +507,19 @@ impl<const GOALS: usize> Robot<GOALS> {
 
     /// Step 2: one received frame, as it came off the air. It is opened by
     /// the link first; a rejected frame changes nothing but a counter (and,
-    /// when its tag fails, a notice due to its sender). A notice (an empty
-    /// authenticated frame) teaches the link the sender's epoch and ends there.
+    /// when its tag fails, a notice due to its sender). A notice teaches the
+    /// link the sender's salt and ends there. A sender whose counters went
+    /// back ([`OpenError::Rewound`]: its flash was wiped or restored) makes
+    /// the link start a new session, so that it can be heard again and no
+    /// frame sealed before is accepted (`protocol::auth`).
     pub fn handle_frame(&mut self, now: Instant, from: RobotId, frame: &[u8]) -> Result<(), RxError> {
         let mut plain = [0u8; MAX_SEALED];
-        let plaintext = self
-            .opener
-            .open(from, frame, self.sealer.epoch(), &mut plain)
-            .map_err(RxError::Auth)?;
+        let opened = self.opener.open(from, frame, self.sealer.session(), &mut plain);
+        if opened == Err(OpenError::Rewound) {
+            self.sealer.rotate();
+            self.opener.rotated();
+        }
+        let plaintext = opened.map_err(RxError::Auth)?;
         if plaintext.is_empty() {
             return Ok(());
         }
@@ -535,16 +561,22 @@ impl<const GOALS: usize> Robot<GOALS> {
             return None;
         }
         if let Some(peer) = self.opener.take_notice(now.micros) {
-            return self.seal(peer, &[], buf);
+            return match self.sealer.seal_notice(peer, self.opener.peer_salt(peer), buf) {
+                Ok(sealed) => Some((peer, sealed)),
+                Err(_) => {
+                    self.seal_failures = self.seal_failures.saturating_add(1);
+                    None
+                }
+            };
         }
         let mut plain = [0u8; MAX_PLAINTEXT];
         let (to, len) = self.swap.poll_transmit(now, &mut plain)?;
         self.seal(to, plain.get(..len)?, buf)
     }
 
-    /// Seals for `to`'s epoch as last heard from it.
+    /// Seals for `to`'s salt as last heard from it.
     fn seal(&mut self, to: RobotId, plaintext: &[u8], buf: &mut [u8]) -> Option<(RobotId, usize)> {
-        match self.sealer.seal(to, self.opener.peer_epoch(to), plaintext, buf) {
+        match self.sealer.seal(to, self.opener.peer_salt(to), plaintext, buf) {
             Ok(sealed) => Some((to, sealed)),
             Err(_) => {
                 // A buffer too small or exhausted counters: the frame is
@@ -676,6 +708,10 @@ mod tests {
     /// A test key; real keys come from each robot's configuration.
     const KEY: SwarmKey = SwarmKey::new(0x5A, [0x42; 32]);
 
+    /// The first boot's entropy in these tests (salts differ by robot id
+    /// anyway: the id is in every nonce).
+    const ENTROPY: u64 = 0xE17E_0001;
+
     fn formation() -> Formation<8> {
         Formation::new(&[Point { x_m: 0.0, y_m: 0.0 }, Point { x_m: 3.0, y_m: 0.0 }]).unwrap()
     }
@@ -709,7 +745,7 @@ mod tests {
     }
 
     fn robot(id: u16, goal: u16, enabled: bool) -> Robot<8> {
-        boot(id, 2, enabled, &KEY, BootRecords::fresh(GoalId(goal)), Instant::ZERO).unwrap()
+        boot(id, 2, enabled, &KEY, BootRecords::fresh(GoalId(goal), ENTROPY), Instant::ZERO).unwrap()
     }
 
     /// Robot 1's records after a reboot of `b`: its swap record, the next epoch.
@@ -719,6 +755,7 @@ mod tests {
             sealer: protocol::auth::SealerRecord {
                 reserved: protocol::auth::EPOCH_LEN,
             },
+            entropy: ENTROPY + 1,
         }
     }
 
@@ -792,7 +829,7 @@ mod tests {
 
     #[test]
     fn test_record_naming_unknown_goal_is_rejected() {
-        let r = boot(0, 2, true, &KEY, BootRecords::fresh(GoalId(5)), Instant::ZERO);
+        let r = boot(0, 2, true, &KEY, BootRecords::fresh(GoalId(5), ENTROPY), Instant::ZERO);
         assert_eq!(r.unwrap_err(), AgentError::GoalOutOfRange);
     }
 
@@ -891,13 +928,20 @@ mod tests {
         assert_eq!((a.owned_goal(), b.owned_goal()), (GoalId(1), GoalId(0)));
         assert!(!heard.is_empty());
         for f in &heard {
-            assert_eq!(f[0], protocol::auth::AUTH_VERSION, "every frame is an envelope");
+            assert!(
+                protocol::auth::Envelope::parse(f).is_some(),
+                "every frame is an envelope or a notice"
+            );
             assert!(f.len() <= protocol::wire::MAX_FRAME, "{} bytes", f.len());
             // No plaintext frame decodes from what is on the air.
             assert!(protocol::wire::decode(f).is_err());
         }
-        assert_eq!(a.auth_counters().bad_tag + b.auth_counters().bad_tag, 0);
-        assert!(a.auth_counters().accepted > 0 && b.auth_counters().accepted > 0);
+        // The first frames meet a robot whose salt the sender has not
+        // learned: refused, and answered with notices, never replays.
+        let (ca, cb) = (a.auth_counters(), b.auth_counters());
+        assert!(ca.notices_sent + cb.notices_sent >= 1, "{ca:?} {cb:?}");
+        assert_eq!(ca.replayed + cb.replayed + ca.rewound + cb.rewound, 0);
+        assert!(ca.accepted > 0 && cb.accepted > 0);
     }
 
     #[test]
@@ -905,15 +949,17 @@ mod tests {
         let (mut a, mut b) = (robot(0, 0, true), robot(1, 1, true));
         let heard = swap_once(&mut a, &mut b);
         let before = (a.owned_goal(), b.owned_goal(), *a.swap().record(), *b.swap().record());
+        let refused_before = |r: &Robot<8>| r.auth_counters().replayed + r.auth_counters().bad_tag;
+        let refused_at_start = refused_before(&a) + refused_before(&b);
         let now = Instant::from_millis(2000);
         for f in &heard {
             // Every old frame again, to both: replays, never accepted.
             for r in [&mut a, &mut b] {
                 let from = RobotId(1 - r.id().0);
-                if let Err(e) = r.handle_frame(now, from, f) {
-                    assert!(matches!(e, RxError::Auth(_)), "{e:?}");
-                } else {
-                    panic!("a replayed frame was accepted");
+                match r.handle_frame(now, from, f) {
+                    Err(e) => assert!(matches!(e, RxError::Auth(_)), "{e:?}"),
+                    // A notice is not bound to its receiver: it only teaches a salt.
+                    Ok(()) => assert!(protocol::auth::is_notice(f), "a replayed frame was accepted"),
                 }
             }
             // The same frame with one bit flipped: forged.
@@ -925,7 +971,12 @@ mod tests {
             let from = RobotId(1 - r.id().0);
             assert_eq!(r.handle_frame(now, from, &t), Err(RxError::Auth(OpenError::BadTag)));
         }
-        assert!(a.auth_counters().replayed + b.auth_counters().replayed >= heard.len() as u32);
+        // Every data frame was refused by its receiver (as a replay, or, for
+        // those once sealed before the salts were known, as a bad tag), and
+        // its flipped copy as a bad tag.
+        let data = heard.iter().filter(|f| !protocol::auth::is_notice(f)).count() as u32;
+        assert!(a.auth_counters().replayed + b.auth_counters().replayed > 0);
+        assert!(refused_before(&a) + refused_before(&b) - refused_at_start >= 2 * data);
         assert_eq!(
             before,
             (a.owned_goal(), b.owned_goal(), *a.swap().record(), *b.swap().record())
@@ -936,7 +987,7 @@ mod tests {
     fn test_a_robot_with_another_key_never_swaps() {
         let mut a = robot(0, 0, true);
         let other_key = SwarmKey::new(0x5A, [0x43; 32]);
-        let mut b = boot(1, 2, true, &other_key, BootRecords::fresh(GoalId(1)), Instant::ZERO).unwrap();
+        let mut b = boot(1, 2, true, &other_key, BootRecords::fresh(GoalId(1), ENTROPY), Instant::ZERO).unwrap();
         swap_once(&mut a, &mut b);
         assert_eq!((a.owned_goal(), b.owned_goal()), (GoalId(0), GoalId(1)));
         assert!(a.auth_counters().bad_tag > 0 && b.auth_counters().bad_tag > 0);
@@ -974,13 +1025,20 @@ mod tests {
             b.handle_persisted(token);
         }
         let now = Instant::from_millis(200);
-        let (_, len) = a.poll_transmit(now, &mut buf).expect("the held Propose goes out");
-        assert!(b.handle_frame(now, a.id(), &buf[..len]).is_ok());
+        let (to, len) = a.poll_transmit(now, &mut buf).expect("the held Propose goes out");
+        let env = protocol::auth::Envelope::parse(&buf[..len]).expect("an envelope");
+        assert_eq!((to, env.to, env.notice), (b.id(), b.id(), false));
+        // B has not learned A's salt yet: it answers with a notice.
+        assert_eq!(
+            b.handle_frame(now, a.id(), &buf[..len]),
+            Err(RxError::Auth(OpenError::BadTag))
+        );
+        assert!(b.poll_transmit(now, &mut buf).is_some_and(|(to, len)| to == a.id() && protocol::auth::is_notice(&buf[..len])));
     }
 
     #[test]
     fn test_a_roster_over_capacity_is_refused() {
-        let r = boot(0, 10, true, &KEY, BootRecords::fresh(GoalId(0)), Instant::ZERO);
+        let r = boot(0, 10, true, &KEY, BootRecords::fresh(GoalId(0), ENTROPY), Instant::ZERO);
         assert_eq!(r.unwrap_err(), AgentError::TooManyPeers);
     }
 
@@ -989,7 +1047,7 @@ mod tests {
         let (mut a, mut b) = (robot(0, 0, true), robot(1, 1, true));
         swap_once(&mut a, &mut b);
         assert_eq!((a.owned_goal(), b.owned_goal()), (GoalId(1), GoalId(0)));
-        // B reboots from its flash: new epoch, empty replay windows.
+        // B reboots from its flash: new epoch and salt, empty replay windows.
         let mut b = boot(1, 2, true, &KEY, rebooted_records(&b), Instant::from_millis(1000)).unwrap();
         // Robot 0 now stands on goal 0 and robot 1 on goal 1: a swap helps again.
         let leader = LeaderState::default();

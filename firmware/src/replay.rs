@@ -16,12 +16,13 @@
 //! byte slice with postcard's `take_from_bytes`, and a malformed one is a
 //! [`TapeError`] with the offset where decoding stopped.
 //!
-//! # Tape format (version 3)
+//! # Tape format (version 4)
 //!
 //! ```text
 //! "KWTP" TAPE_VERSION:u8                      magic and version, then postcard records:
 //! HeaderRecord                                robot, schedule, control, platform, swap
-//!                                             config, swarm key, boot time, boot records,
+//!                                             config, swarm key, boot time, boot records
+//!                                             (version 4: with the boot's entropy),
 //!                                             goal count
 //! Point × goal count                          the displacements d_m (eq. 29)
 //! Entry::Call(CallRecord) ...                 one per recorded call, in order; a
@@ -61,7 +62,7 @@ pub use crate::digest::{Digest, Emit};
 /// First bytes of every tape.
 pub const TAPE_MAGIC: [u8; 4] = *b"KWTP";
 /// Version byte after the magic. Bump it on any incompatible change.
-pub const TAPE_VERSION: u8 = 3;
+pub const TAPE_VERSION: u8 = 4;
 /// Largest encoded [`OutRecord`] (its postcard `MaxSize`).
 pub const OUT_RECORD_MAX: usize = OutRecord::POSTCARD_MAX_SIZE;
 /// Largest encoded tape [`Entry`] (a Control call's neighbours are records of their own).
@@ -858,7 +859,7 @@ mod tests {
             &SwapConfig::DEFAULT,
             &SwarmKey::new(3, [9; 32]),
             Instant::ZERO,
-            &BootRecords::fresh(GoalId(1)),
+            &BootRecords::fresh(GoalId(1), 0x0123_4567_89AB_CDEF),
             &goals,
         )
         .unwrap();
@@ -967,7 +968,7 @@ mod tests {
         }
         assert_eq!(Tape::parse(b"KWTP\x02").unwrap_err(), TapeError::NotATape);
         assert_eq!(Tape::parse(b"KWT").unwrap_err(), TapeError::NotATape);
-        assert_eq!(Tape::parse(b"KWTP\x03").unwrap_err(), TapeError::Truncated { at: 5 });
+        assert_eq!(Tape::parse(b"KWTP\x04").unwrap_err(), TapeError::Truncated { at: 5 });
         // An unknown entry variant.
         let mut b = header_bytes();
         let at = b.len();
@@ -979,7 +980,7 @@ mod tests {
     #[test]
     fn test_golden_header() {
         let b = header_bytes();
-        assert_eq!(&b[..5], b"KWTP\x03");
+        assert_eq!(&b[..5], b"KWTP\x04");
         assert_eq!(hex(&b[5..]), GOLDEN_HEADER, "{}", hex(&b[5..]));
     }
 
@@ -988,7 +989,8 @@ mod tests {
     /// platform radius base ω_max, saturate 00; swap n 02, retransmit
     /// d08603, attempts 04, query c09a0c; key: swarm 03, 32 × 09; boot 00;
     /// records: swap goal 01, next_seq 00, prepared/committed/applied None,
-    /// sealer reserved 00000000 (fixed width); goals 02; then the two Points
+    /// sealer reserved 00000000 (fixed width), entropy ef9bafcdf8acd19101
+/// (0x0123456789ABCDEF, a varint); goals 02; then the two Points
     /// (1, 0) and (-1, 0).
     const GOLDEN_HEADER: &str = concat!(
         "0001a08d060207",
@@ -1002,6 +1004,7 @@ mod tests {
         "00",
         "0100000000",
         "00000000",
+        "ef9bafcdf8acd19101",
         "02",
         "0000803f00000000",
         "000080bf00000000",
@@ -1239,6 +1242,7 @@ mod tests {
         let records = BootRecords {
             swap: record,
             sealer: SealerRecord { reserved: big },
+            entropy: u64::MAX,
         };
         write::header(
             &mut |b: &[u8]| out.extend_from_slice(b),

@@ -1,5 +1,6 @@
 //! Authenticated frames: Section 9's exchange must stay atomic and isolated
-//! when the radio is shared with someone who does not follow the protocol.
+//! when the radio is shared with someone who does not follow the protocol,
+//! and when a robot's flash is wiped or restored from an old image.
 //!
 //! The CRC of [`crate::wire`] catches noise, not intent: anyone with a radio
 //! can forge a `Decision { commit: true }` and hand a robot a goal another
@@ -9,57 +10,86 @@
 //! order it was sent:
 //!
 //! ```text
+//! data frame:
 //! [AUTH_VERSION] [swarm u16] [from u16] [to u16] [counter u32]   header, all LE
 //! [ChaCha20 of the plaintext wire frame]                           ≤ wire::MAX_FRAME_USED bytes
 //! [Poly1305 tag, 16 bytes]
-//! associated data: header ‖ receiver's epoch u16 LE (known to both ends, never sent)
+//! nonce:           swarm ‖ from ‖ counter ‖ sender's salt u32      (the salt is never sent here)
+//! associated data: header ‖ receiver's salt u32                    (known to both ends, never sent)
+//!
+//! notice:
+//! [NOTICE_VERSION] [swarm u16] [from u16] [to u16] [counter u32]
+//! [sender's salt u32] [receiver's salt as the sender knows it u32]  in clear, authenticated
+//! [Poly1305 tag, 16 bytes]                                          (empty ciphertext)
+//! nonce:           swarm ‖ from ‖ counter ‖ sender's salt
+//! associated data: the 19 bytes before the tag
 //! ```
 //!
 //! ChaCha20-Poly1305 (RFC 8439) under a per-swarm 32-byte key from the
 //! robot's configuration (never compiled into the firmware). The header is
 //! authenticated but not encrypted, so a receiver drops frames of another
-//! swarm or for another robot without any cryptography.
+//! swarm or for another robot without any cryptography. A data frame is as
+//! long as before the salts were added (64 bytes at most, the radio's frame):
+//! the salts travel only in notices, and each end remembers its peers'.
 //!
-//! # Nonces never repeat
+//! # A salt per boot: what a wiped or restored flash cannot undo
 //!
-//! The 96-bit nonce is `swarm ‖ from ‖ counter ‖ 0u32`, so it is unique for
-//! as long as no sender ever uses a counter twice, not even across reboots
-//! (a repeated ChaCha20-Poly1305 nonce leaks the XOR of two plaintexts and
-//! lets the Poly1305 key be recovered). [`Sealer`] makes that structural, as
-//! `Swap` does for its records: a counter is `epoch ‖ sequence` (16 bits
-//! each); the sealer uses only counters of an epoch that the host has
-//! reported durable ([`Sealer::poll_persist`]), and every boot starts a new
-//! epoch above the persisted one, abandoning the rest of the old one. One
-//! flash write per boot, plus one per [`EPOCH_LEN`] frames, and never a
-//! counter used twice.
+//! Every counter (`epoch ‖ sequence`, 16 bits each) is persisted before use
+//! ([`Sealer::poll_persist`]), so while flash only moves forward no counter
+//! is ever used twice. But flash does not always move forward: a full chip
+//! erase at re-flashing, a board replaced under the same identity, or an
+//! image restored from a backup sets the sealer back to an old record, and
+//! it would use its counters again under the same long-lived key (a repeated
+//! ChaCha20-Poly1305 nonce leaks the XOR of two plaintexts and the Poly1305
+//! key). And a receiver that lost its state must not accept a frame recorded
+//! before the loss. Both rest on one value the flash cannot hold: the
+//! robot's **salt**, 32 bits drawn afresh at every boot from the hardware
+//! RNG (the host draws it from the run's seed), never 0 ([`NO_SALT`]):
 //!
-//! # Replays never succeed, and receivers write nothing
+//! * **The sender's salt is in the nonce.** A sealer set back to an old
+//!   record uses old counters under a new salt, hence new nonces. Two boots
+//!   give the same nonce only if their 32-bit salts are equal *and* their
+//!   counters overlap: at most `n²/2³³` over `n` boots that lost their
+//!   flash (about 1 % at 10 000 wipes under one key; rotate the swarm key
+//!   long before that, or move to XChaCha20-Poly1305's 192-bit nonce).
+//! * **The receiver's salt is in the associated data.** A frame verifies only
+//!   for the salt its receiver had when it was sealed, so nothing sealed for
+//!   a robot before any reboot (wiped or not) verifies after it. A receiver
+//!   writes nothing about replays to flash, and needs none.
+//! * **Notices teach the salts.** A receiver that cannot verify a data frame
+//!   (unknown sender salt, or bound to an old salt of its own) owes its
+//!   sender a *notice* ([`Opener::take_notice`], at most one per
+//!   [`NOTICE_INTERVAL_US`] per peer): its own salt, and the salt it believes
+//!   the peer has. The peer learns the first, and answers with a notice of
+//!   its own when the second is wrong. A notice is authentic (sealed under
+//!   the key, with a counter of its sender) but deliberately not bound to
+//!   its receiver's salt: it is what binds the two ends in the first place.
+//!   A replayed old notice teaches a stale salt; the next data frame then
+//!   fails, and one more round of notices repairs it. It carries nothing for
+//!   `Swap` and is never accepted as a data frame (its own version byte).
+//!   So a reboot costs each peer one or two round trips.
 //!
-//! A receiver's *epoch* is the epoch of the counters it seals with. Every
-//! frame is authenticated together with the epoch its receiver had when the
-//! sender last heard from it (learned from the counter of any frame the
-//! receiver sent). [`Opener`] keeps, per peer, the lowest counter it may still
-//! accept (`floor`, in RAM only) and accepts a frame only if its counter is
-//! at least `floor` and its tag verifies under the receiver's *current*
-//! epoch: each frame at most once, and a sender's frames only in the order
-//! they were sent (a frame overtaken by a later one is dropped, and `Swap`
-//! retransmits). A receiver that reboots starts a new epoch, so no frame
-//! sealed for it before the reboot verifies again, however its floors were
-//! lost; nothing about replays is ever written to flash.
+//! # Each data frame at most once
 //!
-//! A sender that does not yet know the receiver's new epoch gets its frames
-//! refused as [`OpenError::BadTag`]; the receiver answers a member's refused
-//! frame with a *notice* (an authenticated frame with an empty plaintext,
-//! [`Opener::take_notice`], at most once per [`NOTICE_INTERVAL_US`] per
-//! peer), from which the sender learns the epoch, and its next
-//! retransmission is accepted. So a reboot costs each peer one round trip.
-//! A notice is authenticated for [`NOTICE_EPOCH`] instead of the receiver's
-//! epoch (both ends may have rebooted and each believe an old epoch of the
-//! other; a notice bound to a believed epoch could then never arrive). A
-//! replayed notice carries nothing for `Swap`, and epochs learned only ever
-//! go up, so the worst it does is cost one more notice.
+//! [`Opener`] keeps, per peer, the lowest counter it may still accept
+//! (`floor`, in RAM only): a data frame is accepted only if its tag verifies
+//! (under the peer's salt as last learned, and this robot's current salt)
+//! and its counter is at least `floor`, which then moves above it. Within
+//! one salt of the receiver, accepted counters from a peer only rise, so no
+//! frame is accepted twice; across the receiver's salts none verifies twice.
+//! A frame overtaken by a later one is dropped, and `Swap` retransmits.
 //!
-//! `Swap` no longer *needs* per-sender order for safety: the model checker
+//! A peer whose flash went back shows up with counters below the floor its
+//! earlier boot left, under a salt the floor was not set with
+//! ([`OpenError::Rewound`]). Lowering that floor would let the earlier
+//! boot's frames in again, so the receiver instead starts a new session of
+//! its own: [`Sealer::rotate`] draws its next salt (a bijection of the boot's
+//! entropy and a rotation count, so distinct within the boot) and
+//! [`Opener::rotated`] empties every floor. Every frame sealed for the old
+//! salt is then dead, and its peers learn the new one from notices. A
+//! replayed frame can force at most one rotation: the rotation kills it.
+//!
+//! `Swap` does not *need* per-sender order for safety: the model checker
 //! (tests/model.rs) once found that over a radio that duplicates and
 //! reorders without bound a participant that reboots prepares a finished
 //! exchange again from a late Propose and applies its late commit again;
@@ -68,45 +98,65 @@
 //! line of defence, and the authentication itself is what stops forged
 //! frames.
 //!
-//! # What the key does not give
+//! # What this does not give
 //!
-//! The key is the swarm's, not the robot's: it proves membership. A member
-//! that is itself compromised can impersonate any other member; per-robot
-//! keys (or signatures) would be needed against that. Frames are also
-//! encrypted, which costs nothing extra with this AEAD.
+//! * The key is the swarm's, not the robot's: it proves membership. A member
+//!   that is itself compromised can impersonate any other member; per-robot
+//!   keys (or signatures) would be needed against that.
+//! * The salt is only as good as the RNG: a robot whose RNG repeats after a
+//!   wipe reuses nonces (the simulator's planted `ConstantSalt` shows the
+//!   checker catching it). Salts need to be distinct, not secret.
+//! * Only the link survives a wipe. The goal exchange's own record
+//!   ([`crate::record`]) holds the goal the robot owns; a wiped or restored
+//!   swap record double-assigns goals, and recovering it needs a protocol of
+//!   its own (asking the peers), which is not here.
+//! * A receiver that rotates costs every peer a round of notices, like a
+//!   reboot; an attacker replaying recorded frames can cause at most one
+//!   rotation per frame sealed for the receiver's current salt.
 //!
 //! # Call order
 //!
 //! Boot the sealer from the record last read back from flash
-//! ([`SealerRecord::FRESH`] on first boot) and the opener from the roster.
-//! Then, after every call: drain the sealer's `poll_persist`, write, and
-//! report with `handle_persisted`; before draining `Swap::poll_transmit`,
-//! check [`Sealer::is_ready`] (a frame whose `seal` returns `NeedPersist` is
-//! lost, and `Swap` retransmits it); seal each frame for
-//! [`Opener::peer_epoch`] of its receiver; send [`Opener::take_notice`]'s
-//! notices; pass every received frame through [`Opener::open`] with
-//! [`Sealer::epoch`] and only a non-empty plaintext to `Swap::handle`.
+//! ([`SealerRecord::FRESH`] on first boot) and the boot's entropy, the opener
+//! from the roster. Then, after every call: drain the sealer's
+//! `poll_persist`, write, and report with `handle_persisted`; before draining
+//! `Swap::poll_transmit`, check [`Sealer::is_ready`] (a frame whose `seal`
+//! returns `NeedPersist` is lost, and `Swap` retransmits it); seal each frame
+//! for [`Opener::peer_salt`] of its receiver; seal [`Opener::take_notice`]'s
+//! notices with [`Sealer::seal_notice`]; pass every received frame through
+//! [`Opener::open`] with [`Sealer::session`], and only a non-empty plaintext
+//! to `Swap::handle`; on [`OpenError::Rewound`], rotate both halves.
 //!
 //! ```
-//! use protocol::auth::{Opener, Sealer, SealerRecord, MAX_SEALED};
+//! use protocol::auth::{Opener, Sealer, SealerRecord, MAX_SEALED, NOTICE_LEN, NO_SALT};
 //! use protocol::RobotId;
-//! // A test key. Real keys come from each robot's configuration.
+//! // A test key. Real keys come from each robot's configuration, entropy from its RNG.
 //! let key = [7u8; 32];
-//! let mut a = Sealer::new(9, RobotId(1), &key, SealerRecord::FRESH);
-//! let mut b = Sealer::new(9, RobotId(2), &key, SealerRecord::FRESH);
+//! let mut a = Sealer::new(9, RobotId(1), &key, SealerRecord::FRESH, 0x1111);
+//! let mut b = Sealer::new(9, RobotId(2), &key, SealerRecord::FRESH, 0x2222);
 //! for s in [&mut a, &mut b] {
 //!     let (token, _record) = s.poll_persist().unwrap();
 //!     // ... write the record to flash, then:
 //!     s.handle_persisted(token);
 //! }
-//! let mut opener: Opener<4> = Opener::new(9, RobotId(2), &key, [RobotId(1)]).unwrap();
-//! let mut frame = [0u8; MAX_SEALED];
-//! // Robot 1 has not heard from robot 2 yet: epoch 0, that of a fresh robot.
-//! let len = a.seal(RobotId(2), 0, b"plaintext wire frame", &mut frame).unwrap();
-//! let mut out = [0u8; MAX_SEALED];
-//! assert_eq!(opener.open(RobotId(1), &frame[..len], b.epoch(), &mut out).unwrap(), b"plaintext wire frame");
-//! // The same frame again is a replay.
-//! assert!(opener.open(RobotId(1), &frame[..len], b.epoch(), &mut out).is_err());
+//! let mut opener_a: Opener<4> = Opener::new(9, RobotId(1), &key, [RobotId(2)]).unwrap();
+//! let mut opener_b: Opener<4> = Opener::new(9, RobotId(2), &key, [RobotId(1)]).unwrap();
+//! let (mut frame, mut out) = ([0u8; MAX_SEALED], [0u8; MAX_SEALED]);
+//! // Robot 1 knows nothing of robot 2 yet: its first frame cannot verify...
+//! let len = a.seal(RobotId(2), NO_SALT, b"plaintext wire frame", &mut frame).unwrap();
+//! assert!(opener_b.open(RobotId(1), &frame[..len], b.session(), &mut out).is_err());
+//! // ... so robot 2 owes it a notice, and robot 1 answers with its own.
+//! assert_eq!(opener_b.take_notice(0), Some(RobotId(1)));
+//! let n = b.seal_notice(RobotId(1), opener_b.peer_salt(RobotId(1)), &mut frame).unwrap();
+//! assert_eq!(n, NOTICE_LEN);
+//! assert_eq!(opener_a.open(RobotId(2), &frame[..n], a.session(), &mut out).unwrap(), b"");
+//! assert_eq!(opener_a.take_notice(0), Some(RobotId(2)));
+//! let n = a.seal_notice(RobotId(2), opener_a.peer_salt(RobotId(2)), &mut frame).unwrap();
+//! assert_eq!(opener_b.open(RobotId(1), &frame[..n], b.session(), &mut out).unwrap(), b"");
+//! // Now both know both salts: the retransmission is accepted, once.
+//! let len = a.seal(RobotId(2), opener_a.peer_salt(RobotId(2)), b"plaintext wire frame", &mut frame).unwrap();
+//! assert_eq!(opener_b.open(RobotId(1), &frame[..len], b.session(), &mut out).unwrap(), b"plaintext wire frame");
+//! assert!(opener_b.open(RobotId(1), &frame[..len], b.session(), &mut out).is_err());
 //! ```
 
 use crate::codec;
@@ -119,9 +169,12 @@ use core::fmt;
 use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
-/// First byte of an authenticated frame; differs from
+/// First byte of an authenticated data frame; differs from
 /// [`wire::PROTOCOL_VERSION`], so the two kinds cannot be mistaken.
 pub const AUTH_VERSION: u8 = 0xA1;
+
+/// First byte of a notice (see the module documentation).
+pub const NOTICE_VERSION: u8 = 0xA2;
 
 /// Bytes of the authenticated header: version, swarm, from, to, counter.
 pub const HEADER_LEN: usize = 1 + 2 + 2 + 2 + 4;
@@ -138,8 +191,19 @@ pub const MAX_PLAINTEXT: usize = wire::MAX_FRAME_USED;
 /// Largest authenticated frame.
 pub const MAX_SEALED: usize = OVERHEAD + MAX_PLAINTEXT;
 
+/// Bytes a notice carries in clear after its header: the sender's salt and
+/// the receiver's salt as the sender knows it.
+pub const NOTICE_BODY_LEN: usize = 4 + 4;
+
+/// Bytes of a notice.
+pub const NOTICE_LEN: usize = HEADER_LEN + NOTICE_BODY_LEN + TAG_LEN;
+
 // Authenticated frames still fit the radio's 64-byte frame.
-const _: () = assert!(MAX_SEALED <= wire::MAX_FRAME);
+const _: () = assert!(MAX_SEALED <= wire::MAX_FRAME && NOTICE_LEN <= MAX_SEALED);
+
+/// The salt no robot ever has: what a robot seals with for a peer whose salt
+/// it has not learned (such a frame never verifies, and earns a notice).
+pub const NO_SALT: u32 = 0;
 
 /// Bits of a counter that number the frames within one epoch.
 pub const SEQUENCE_BITS: u32 = 16;
@@ -147,14 +211,14 @@ pub const SEQUENCE_BITS: u32 = 16;
 /// Counters of one epoch, reserved by one write of the sealer's record.
 pub const EPOCH_LEN: u32 = 1 << SEQUENCE_BITS;
 
-/// The epoch notices are authenticated for: never a sealer's epoch (the
-/// counters of epoch 0xFFFF are never used).
+/// The last epoch, never sealed with (kept free since the notices of the
+/// first link design were bound to it; its counters stay unused).
 pub const NOTICE_EPOCH: u16 = u16::MAX;
 
 /// Shortest time between two notices to the same peer.
 pub const NOTICE_INTERVAL_US: u64 = 50_000;
 
-const _: () = assert!(core::mem::size_of::<Window>() == 16);
+const _: () = assert!(core::mem::size_of::<Window>() == 20);
 
 /// First byte of an encoded [`SealerRecord`].
 pub const SEALER_RECORD_VERSION: u8 = 1;
@@ -166,6 +230,22 @@ pub const SEALER_RECORD_LEN: usize = codec::VERSION_LEN + SealerRecord::POSTCARD
 /// The epoch of a counter.
 pub const fn epoch_of(counter: u32) -> u16 {
     (counter >> SEQUENCE_BITS) as u16
+}
+
+/// Salt number `rotation` of a boot whose RNG gave `entropy`: murmur3's
+/// 32-bit finaliser (a bijection) of the folded entropy plus the rotation
+/// count, so the salts of one boot are distinct (for 2³² rotations), and
+/// those of two boots equal with probability 2⁻³². Never [`NO_SALT`]: the
+/// one rotation that would give it is skipped (the caller's count moves on).
+pub const fn salt_of(entropy: u64, rotation: u32) -> u32 {
+    let folded = (entropy ^ (entropy >> 32)) as u32;
+    let mut h = folded.wrapping_add(rotation);
+    h ^= h >> 16;
+    h = h.wrapping_mul(0x85eb_ca6b);
+    h ^= h >> 13;
+    h = h.wrapping_mul(0xc2b2_ae35);
+    h ^= h >> 16;
+    h
 }
 
 // ----- durable records -----
@@ -204,6 +284,7 @@ impl SealerRecord {
     }
 }
 
+
 /// More peers than an [`Opener`]'s capacity.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct TooManyPeers;
@@ -236,7 +317,8 @@ pub enum SealError {
 /// [`AuthCounters`]; a rejection changes nothing else (but a notice due).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum OpenError {
-    /// Shorter than an empty envelope, longer than [`MAX_SEALED`], or not [`AUTH_VERSION`].
+    /// Shorter than an empty envelope, longer than [`MAX_SEALED`], not
+    /// [`AUTH_VERSION`] or [`NOTICE_VERSION`], or a notice not [`NOTICE_LEN`] long.
     Malformed,
     /// Sealed for another swarm.
     WrongSwarm,
@@ -246,19 +328,25 @@ pub enum OpenError {
     SenderMismatch,
     /// The sender is not a known member.
     UnknownSender,
-    /// This robot has no durable epoch yet (its sealer's first record is
-    /// not persisted), so it cannot tell a replay from a new frame.
+    /// This robot has no durable counter yet (its sealer's first record is
+    /// not persisted), so it could not answer: data frames wait for it.
     NotReady,
-    /// The tag does not verify: forged, tampered with in flight, or sealed
-    /// for an earlier epoch of this robot. (They cannot be told apart
-    /// without the key; that is the point of the tag.) A notice is due to
-    /// the named sender.
+    /// The tag does not verify: forged, tampered with in flight, sealed for
+    /// an earlier salt of this robot, or under a salt of the sender this
+    /// robot has not learned. (They cannot be told apart without the key;
+    /// that is the point of the tag.) A notice is due to the named sender.
     BadTag,
     /// Authentic, but its counter is below the sender's floor: a replay, a
     /// duplicate, or a frame overtaken by a later one.
     Replayed,
     /// `out` is shorter than the plaintext.
     BufferTooSmall,
+    /// Authentic, below the sender's floor, and under a salt of the sender
+    /// other than the one the floor was set under: the sender's counters went
+    /// back (its flash was wiped or restored), or this is a frame of an
+    /// earlier boot of it. The caller must rotate ([`Sealer::rotate`],
+    /// [`Opener::rotated`]) for the sender to be heard again.
+    Rewound,
 }
 
 impl fmt::Display for SealError {
@@ -280,10 +368,11 @@ impl fmt::Display for OpenError {
             OpenError::NotForMe => "frame for another robot",
             OpenError::SenderMismatch => "header sender is not the link sender",
             OpenError::UnknownSender => "sender is not a member",
-            OpenError::NotReady => "no durable epoch yet: persist the sealer record first",
-            OpenError::BadTag => "forged, tampered or stale-epoch frame",
+            OpenError::NotReady => "no durable counter yet: persist the sealer record first",
+            OpenError::BadTag => "forged, tampered or stale-salt frame",
             OpenError::Replayed => "replayed or overtaken frame",
             OpenError::BufferTooSmall => "output buffer too small",
+            OpenError::Rewound => "sender's counters went back: rotate the session",
         })
     }
 }
@@ -308,7 +397,7 @@ pub struct AuthCounters {
     pub unknown_sender: u32,
     /// [`OpenError::NotReady`].
     pub not_ready: u32,
-    /// [`OpenError::BadTag`]: forged, tampered, or a stale epoch.
+    /// [`OpenError::BadTag`]: forged, tampered, or a stale salt.
     pub bad_tag: u32,
     /// [`OpenError::Replayed`].
     pub replayed: u32,
@@ -316,34 +405,48 @@ pub struct AuthCounters {
     pub buffer_too_small: u32,
     /// Notices handed out by [`Opener::take_notice`].
     pub notices_sent: u32,
+    /// [`OpenError::Rewound`].
+    pub rewound: u32,
 }
 
 /// Diagnostics of a [`Sealer`]. Every counter saturates.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct SealCounters {
-    /// Frames sealed.
+    /// Frames sealed (notices included).
     pub sealed: u32,
     /// `seal` calls refused with [`SealError::NeedPersist`].
     pub need_persist: u32,
     /// `handle_persisted` tokens that were not the latest record's.
     pub stale_persist_tokens: u32,
+    /// Sessions rotated ([`Sealer::rotate`]) since boot.
+    pub rotations: u32,
 }
 
 // ----- sealer -----
 
 /// The sending half: seals plaintext frames under per-sender counters that
-/// never repeat (see the module documentation for why and how).
+/// never repeat while flash moves forward, and under a per-boot salt so that
+/// they do not repeat when it does not (see the module documentation).
 ///
 /// * **Getters:** [`is_ready`](Self::is_ready), [`epoch`](Self::epoch),
+///   [`salt`](Self::salt), [`session`](Self::session),
 ///   [`available`](Self::available), [`record`](Self::record), [`counters`](Self::counters).
 /// * **Input:** [`handle_persisted`](Self::handle_persisted).
-/// * **Command:** [`seal`](Self::seal).
+/// * **Commands:** [`seal`](Self::seal), [`seal_notice`](Self::seal_notice),
+///   [`rotate`](Self::rotate).
 /// * **Output:** [`poll_persist`](Self::poll_persist).
 #[derive(Clone)]
 pub struct Sealer {
     swarm: u16,
     me: RobotId,
     cipher: ChaCha20Poly1305,
+    /// The boot's randomness, from which every salt of the boot is drawn.
+    entropy: u64,
+    /// Salts drawn since boot (the index of the current one, [`salt_of`]).
+    rotation: u32,
+    /// This boot's current salt: in every nonce, and what frames for this
+    /// robot are bound to. Never [`NO_SALT`].
+    salt: u32,
     /// The next counter to use.
     next: u32,
     /// Counters below this are covered by a durable reservation.
@@ -359,29 +462,39 @@ pub struct Sealer {
 
 impl Sealer {
     /// Boots from the durable `record` ([`SealerRecord::FRESH`] the first
-    /// time). Every counter below `record.reserved` may have been used before
-    /// the reboot, so the boot starts the first whole epoch at or above it,
-    /// and none is usable until that epoch is durable: the first
-    /// `poll_persist` hands it out at once.
-    pub fn new(swarm: u16, me: RobotId, key: &[u8; 32], record: SealerRecord) -> Self {
-        let start = align_up(record.reserved);
-        Sealer {
+    /// time) and `entropy`, fresh randomness of this boot (the MCU's RNG;
+    /// never a value stored in flash, which may be old). Every counter below
+    /// `record.reserved` may have been used before the reboot, so the boot
+    /// starts the first whole epoch at or above it, and none is usable until
+    /// that epoch is durable: the first `poll_persist` hands it out at once.
+    pub fn new(swarm: u16, me: RobotId, key: &[u8; 32], record: SealerRecord, entropy: u64) -> Self {
+        let mut s = Sealer {
             swarm,
             me,
             cipher: ChaCha20Poly1305::new(&Key::from(*key)),
-            next: start,
-            durable: start,
-            wanted: start.saturating_add(EPOCH_LEN),
+            entropy,
+            rotation: 0,
+            salt: NO_SALT,
+            next: 0,
+            durable: 0,
+            wanted: 0,
             version: 1,
             handed_out: 0,
             counters: SealCounters::default(),
-        }
+        };
+        s.restart(record, entropy);
+        s
     }
 
-    /// Boots again from `record`, as [`new`](Self::new) would, keeping the
-    /// key: for a robot that reboots in place rather than being built anew.
-    pub fn restart(&mut self, record: SealerRecord) {
+    /// Boots again from `record` and this boot's `entropy`, as
+    /// [`new`](Self::new) would, keeping the key: for a robot that reboots
+    /// in place rather than being built anew.
+    pub fn restart(&mut self, record: SealerRecord, entropy: u64) {
         let start = align_up(record.reserved);
+        self.entropy = entropy;
+        self.rotation = 0;
+        self.salt = salt_of(entropy, 0);
+        self.skip_no_salt();
         self.next = start;
         self.durable = start;
         self.wanted = start.saturating_add(EPOCH_LEN);
@@ -390,15 +503,44 @@ impl Sealer {
         self.counters = SealCounters::default();
     }
 
+    /// Starts a new session of this boot: the next salt ([`salt_of`]), so
+    /// that no frame sealed for this robot so far verifies any more
+    /// ([`OpenError::Rewound`] says when). Counters go on: the nonces of the
+    /// boot stay distinct whatever the salt.
+    pub fn rotate(&mut self) {
+        self.rotation = self.rotation.wrapping_add(1);
+        self.salt = salt_of(self.entropy, self.rotation);
+        self.skip_no_salt();
+        bump(&mut self.counters.rotations);
+    }
+
+    fn skip_no_salt(&mut self) {
+        // salt_of is a bijection: at most one rotation of the boot gives NO_SALT.
+        if self.salt == NO_SALT {
+            self.rotation = self.rotation.wrapping_add(1);
+            self.salt = salt_of(self.entropy, self.rotation);
+        }
+    }
+
     /// A counter is durable: [`seal`](Self::seal) will succeed (buffers permitting).
     pub fn is_ready(&self) -> bool {
         self.next < self.durable
     }
 
-    /// This robot's epoch (that of its next counter), once it is durable:
-    /// what its [`Opener`] must authenticate frames with.
+    /// This robot's epoch (that of its next counter), once it is durable.
     pub fn epoch(&self) -> Option<u16> {
         self.is_ready().then_some(epoch_of(self.next))
+    }
+
+    /// This robot's current salt (never [`NO_SALT`]).
+    pub fn salt(&self) -> u32 {
+        self.salt
+    }
+
+    /// The salt its [`Opener`] must authenticate frames with, once the
+    /// sealer can answer ([`is_ready`](Self::is_ready)).
+    pub fn session(&self) -> Option<u32> {
+        self.is_ready().then_some(self.salt)
     }
 
     /// How many frames can be sealed before the next write must be durable.
@@ -426,32 +568,21 @@ impl Sealer {
         }
     }
 
-    /// Seals `plaintext` (a [`wire`] frame, or empty for a notice) for `to`,
-    /// whose epoch is `to_epoch` as far as this robot knows
-    /// ([`Opener::peer_epoch`]), into `out` (use a `[u8; MAX_SEALED]`);
-    /// returns the frame's length. Uses one counter, only on success.
+    /// Seals `plaintext` (a [`wire`] frame) for `to`, whose salt is
+    /// `to_salt` as far as this robot knows ([`Opener::peer_salt`]), into
+    /// `out` (use a `[u8; MAX_SEALED]`); returns the frame's length. Uses
+    /// one counter, only on success.
     // One copy of the cipher in the image, not one per caller.
     #[inline(never)]
-    pub fn seal(&mut self, to: RobotId, to_epoch: u16, plaintext: &[u8], out: &mut [u8]) -> Result<usize, SealError> {
+    pub fn seal(&mut self, to: RobotId, to_salt: u32, plaintext: &[u8], out: &mut [u8]) -> Result<usize, SealError> {
         if plaintext.len() > MAX_PLAINTEXT {
             return Err(SealError::TooLong);
         }
         let len = OVERHEAD + plaintext.len();
         let frame = out.get_mut(..len).ok_or(SealError::BufferTooSmall)?;
-        if epoch_of(self.next) == NOTICE_EPOCH {
-            // The last epoch is reserved for the notices' associated data.
-            return Err(SealError::Exhausted);
-        }
-        if !self.is_ready() {
-            if self.durable == u32::MAX {
-                return Err(SealError::Exhausted);
-            }
-            bump(&mut self.counters.need_persist);
-            self.reserve_more();
-            return Err(SealError::NeedPersist);
-        }
-        let counter = self.next;
+        let counter = self.take_counter()?;
         let header = Header {
+            version: AUTH_VERSION,
             swarm: self.swarm,
             from: self.me,
             to,
@@ -462,26 +593,81 @@ impl Sealer {
         head.copy_from_slice(&header);
         let (body, tag_slot) = rest.split_at_mut(plaintext.len());
         body.copy_from_slice(plaintext);
-        let ad = associated(&header, ad_epoch(plaintext.len(), to_epoch));
+        let ad = associated(&header, to_salt);
         let tag = self
             .cipher
-            .encrypt_in_place_detached(&nonce(self.swarm, self.me, counter), &ad, body)
+            .encrypt_in_place_detached(&nonce(self.swarm, self.me, counter, self.salt), &ad, body)
             .map_err(|_| SealError::TooLong)?;
         tag_slot.copy_from_slice(tag.as_slice());
-        // The counter is spent only now that the frame exists.
+        self.spend(counter);
+        Ok(len)
+    }
+
+    /// Seals a notice for `to` into `out` (at least [`NOTICE_LEN`] bytes):
+    /// this robot's salt, and `to_salt`, `to`'s salt as far as this robot
+    /// knows. Returns [`NOTICE_LEN`]. Uses one counter, only on success.
+    #[inline(never)]
+    pub fn seal_notice(&mut self, to: RobotId, to_salt: u32, out: &mut [u8]) -> Result<usize, SealError> {
+        let frame = out.get_mut(..NOTICE_LEN).ok_or(SealError::BufferTooSmall)?;
+        let counter = self.take_counter()?;
+        let header = Header {
+            version: NOTICE_VERSION,
+            swarm: self.swarm,
+            from: self.me,
+            to,
+            counter,
+        }
+        .to_bytes();
+        let (clear, tag_slot) = frame.split_at_mut(HEADER_LEN + NOTICE_BODY_LEN);
+        let (head, salts) = clear.split_at_mut(HEADER_LEN);
+        head.copy_from_slice(&header);
+        let (mine, theirs) = salts.split_at_mut(4);
+        mine.copy_from_slice(&self.salt.to_le_bytes());
+        theirs.copy_from_slice(&to_salt.to_le_bytes());
+        let tag = self
+            .cipher
+            .encrypt_in_place_detached(&nonce(self.swarm, self.me, counter, self.salt), clear, &mut [])
+            .map_err(|_| SealError::TooLong)?;
+        tag_slot.copy_from_slice(tag.as_slice());
+        self.spend(counter);
+        Ok(NOTICE_LEN)
+    }
+
+    /// The counter to seal with, if one is durable; asks for more otherwise.
+    fn take_counter(&mut self) -> Result<u32, SealError> {
+        if epoch_of(self.next) == NOTICE_EPOCH {
+            // The last epoch is never used.
+            return Err(SealError::Exhausted);
+        }
+        if !self.is_ready() {
+            if self.durable == u32::MAX {
+                return Err(SealError::Exhausted);
+            }
+            bump(&mut self.counters.need_persist);
+            self.reserve_more();
+            return Err(SealError::NeedPersist);
+        }
+        Ok(self.next)
+    }
+
+    /// `counter` sealed a frame: it is spent only now that the frame exists.
+    fn spend(&mut self, counter: u32) {
         self.next = counter.saturating_add(1);
         bump(&mut self.counters.sealed);
         if self.available() < EPOCH_LEN / 2 {
             // Lazily ahead: the next epoch is durable before this one ends.
             self.reserve_more();
         }
-        Ok(len)
     }
 
     /// Checks the invariants every reachable state obeys (see
     /// [`InvariantError`]): for tests, simulators and fuzzers to call after
     /// every step. Returns the first broken one; never panics.
     pub fn check_invariants(&self) -> Result<(), InvariantError> {
+        // The salt is the boot's current one, and never the one no robot has.
+        if self.salt == NO_SALT || self.salt != salt_of(self.entropy, self.rotation) {
+            return Err(InvariantError::SealerSalt);
+        }
         // Only counters of a durable reservation are used, and the host is
         // asked for at most what it was asked for.
         if self.next > self.durable || self.durable > self.wanted {
@@ -554,6 +740,8 @@ impl fmt::Debug for Sealer {
             .field("wanted", &self.wanted)
             .field("version", &self.version)
             .field("handed_out", &self.handed_out)
+            .field("salt", &self.salt)
+            .field("rotation", &self.rotation)
             .field("counters", &self.counters)
             .finish()
     }
@@ -564,26 +752,45 @@ impl fmt::Debug for Sealer {
 /// One peer's acceptance state, in RAM only.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 struct Window {
-    id: RobotId,
     /// The lowest counter still acceptable: one above the highest accepted.
     floor: u32,
-    /// The peer's epoch, from the last frame accepted from it.
-    epoch: u16,
-    /// A refused frame named this peer: it may not know our epoch.
+    /// The peer's salt as last learned from its notices ([`NO_SALT`] until
+    /// then): its data frames verify under it, and ours for it are bound to it.
+    peer_salt: u32,
+    /// The peer's salt that the last accepted frame verified under
+    /// ([`NO_SALT`] while `floor` is 0): a frame below the floor under
+    /// another salt is [`OpenError::Rewound`], not a replay.
+    floor_salt: u32,
+    /// When the last notice to this peer was handed out, ms, wrapping.
+    notice_at_ms: u32,
+    id: RobotId,
+    /// The peer may not know our salt: a notice is due.
     notice_due: bool,
     /// A notice was ever handed out for this peer.
     noticed: bool,
-    /// When the last notice to this peer was handed out, ms, wrapping (a
-    /// u32 keeps the window at 16 bytes; 64 of them live in the agent).
-    notice_at_ms: u32,
+}
+
+impl Window {
+    fn empty(id: RobotId) -> Window {
+        Window {
+            floor: 0,
+            peer_salt: NO_SALT,
+            floor_salt: NO_SALT,
+            notice_at_ms: 0,
+            id,
+            notice_due: false,
+            noticed: false,
+        }
+    }
 }
 
 /// The receiving half: accepts only authentic frames of this swarm, for this
-/// robot's current epoch, from a known member, each once and in its sender's
-/// order (see the module documentation).
+/// robot's current salt, from a known member, each once and in its sender's
+/// order, and learns its peers' salts from their notices (see the module
+/// documentation).
 ///
-/// * **Getters:** [`floor`](Self::floor), [`peer_epoch`](Self::peer_epoch), [`counters`](Self::counters).
-/// * **Input:** [`open`](Self::open).
+/// * **Getters:** [`floor`](Self::floor), [`peer_salt`](Self::peer_salt), [`counters`](Self::counters).
+/// * **Inputs:** [`open`](Self::open), [`rotated`](Self::rotated).
 /// * **Output:** [`take_notice`](Self::take_notice).
 #[derive(Clone)]
 pub struct Opener<const PEERS: usize> {
@@ -596,7 +803,7 @@ pub struct Opener<const PEERS: usize> {
 
 impl<const PEERS: usize> Opener<PEERS> {
     /// An opener for robot `me` that knows `peers` (from configuration).
-    /// Its windows start empty after every boot: the receiver's new epoch,
+    /// Its windows start empty after every boot: the receiver's new salt,
     /// not a stored floor, keeps old frames out.
     pub fn new(
         swarm: u16,
@@ -606,16 +813,7 @@ impl<const PEERS: usize> Opener<PEERS> {
     ) -> Result<Self, TooManyPeers> {
         let mut windows = heapless::Vec::new();
         for id in peers {
-            windows
-                .push(Window {
-                    id,
-                    floor: 0,
-                    epoch: 0,
-                    notice_due: false,
-                    noticed: false,
-                    notice_at_ms: 0,
-                })
-                .map_err(|_| TooManyPeers)?;
+            windows.push(Window::empty(id)).map_err(|_| TooManyPeers)?;
         }
         Ok(Opener {
             swarm,
@@ -630,16 +828,20 @@ impl<const PEERS: usize> Opener<PEERS> {
     /// robot that reboots in place rather than being built anew.
     pub fn reset(&mut self) {
         for w in self.windows.iter_mut() {
-            *w = Window {
-                id: w.id,
-                floor: 0,
-                epoch: 0,
-                notice_due: false,
-                noticed: false,
-                notice_at_ms: 0,
-            };
+            *w = Window::empty(w.id);
         }
         self.counters = AuthCounters::default();
+    }
+
+    /// The sealer rotated to a new salt ([`Sealer::rotate`]): no frame sealed
+    /// for the old one verifies any more, so every floor starts again. The
+    /// peers' salts stay known; each peer learns ours from a notice when its
+    /// next frame, bound to the old salt, is refused.
+    pub fn rotated(&mut self) {
+        for w in self.windows.iter_mut() {
+            w.floor = 0;
+            w.floor_salt = NO_SALT;
+        }
     }
 
     /// Checks the invariants every reachable state obeys (see
@@ -647,11 +849,10 @@ impl<const PEERS: usize> Opener<PEERS> {
     /// every step. Returns the first broken one; never panics.
     pub fn check_invariants(&self) -> Result<(), InvariantError> {
         for (i, w) in self.windows.iter().enumerate() {
-            // Floors only rise, so the last accepted counter (floor - 1) is
-            // the highest, and the epoch learned is its epoch.
-            let last_epoch = w.floor.checked_sub(1).map_or(0, epoch_of);
-            if w.epoch != last_epoch {
-                return Err(InvariantError::WindowEpoch);
+            // A floor is set by an accepted frame, which verified under a
+            // learned salt; `rotated` clears both.
+            if (w.floor == 0) != (w.floor_salt == NO_SALT) {
+                return Err(InvariantError::WindowSalt);
             }
             if !w.noticed && w.notice_at_ms != 0 {
                 return Err(InvariantError::NoticeClock);
@@ -671,10 +872,10 @@ impl<const PEERS: usize> Opener<PEERS> {
         self.window(peer).map(|w| w.floor)
     }
 
-    /// `peer`'s epoch as far as this robot knows (0, a fresh robot's, until
-    /// it hears from it): what to seal frames for `peer` with.
-    pub fn peer_epoch(&self, peer: RobotId) -> u16 {
-        self.window(peer).map_or(0, |w| w.epoch)
+    /// `peer`'s salt as far as this robot knows ([`NO_SALT`] until it hears
+    /// a notice from it): what to seal frames for `peer` with.
+    pub fn peer_salt(&self, peer: RobotId) -> u32 {
+        self.window(peer).map_or(NO_SALT, |w| w.peer_salt)
     }
 
     /// Diagnostics.
@@ -686,11 +887,11 @@ impl<const PEERS: usize> Opener<PEERS> {
         self.windows.iter().find(|w| w.id == peer)
     }
 
-    /// A peer that should be sent a notice now (an empty sealed frame, so it
-    /// learns this robot's epoch): one whose frame was refused as
-    /// [`OpenError::BadTag`] and that got no notice in the last
-    /// [`NOTICE_INTERVAL_US`]. Bounded, so forged frames cannot make this
-    /// robot flood the radio.
+    /// A peer that should be sent a notice now ([`Sealer::seal_notice`], so
+    /// it learns this robot's salt): one whose data frame was refused as
+    /// [`OpenError::BadTag`], or whose notice showed it does not know our
+    /// salt, and that got no notice in the last [`NOTICE_INTERVAL_US`].
+    /// Bounded, so forged frames cannot make this robot flood the radio.
     pub fn take_notice(&mut self, now_us: u64) -> Option<RobotId> {
         let now_ms = (now_us / 1000) as u32;
         let interval_ms = (NOTICE_INTERVAL_US / 1000) as u32;
@@ -706,7 +907,7 @@ impl<const PEERS: usize> Opener<PEERS> {
     }
 
     /// Checks and decrypts one received frame; `from` is the link-layer
-    /// sender, `my_epoch` this robot's durable epoch ([`Sealer::epoch`]).
+    /// sender, `my_salt` this robot's session ([`Sealer::session`]).
     /// Returns the plaintext, written into `out`: a wire frame for
     /// `Swap::handle`, or empty for a notice. Checks run cheapest first, and
     /// the window moves only after the tag verified; any rejection changes
@@ -715,10 +916,14 @@ impl<const PEERS: usize> Opener<PEERS> {
         &mut self,
         from: RobotId,
         frame: &[u8],
-        my_epoch: Option<u16>,
+        my_salt: Option<u32>,
         out: &'a mut [u8],
     ) -> Result<&'a [u8], OpenError> {
-        let result = self.check(from, frame, my_epoch, out);
+        let result = if frame.first() == Some(&NOTICE_VERSION) {
+            self.check_notice(from, frame, my_salt)
+        } else {
+            self.check(from, frame, my_salt, out)
+        };
         let counter = match &result {
             Ok(_) => &mut self.counters.accepted,
             Err(e) => match e {
@@ -731,6 +936,7 @@ impl<const PEERS: usize> Opener<PEERS> {
                 OpenError::BadTag => &mut self.counters.bad_tag,
                 OpenError::Replayed => &mut self.counters.replayed,
                 OpenError::BufferTooSmall => &mut self.counters.buffer_too_small,
+                OpenError::Rewound => &mut self.counters.rewound,
             },
         };
         bump(counter);
@@ -738,20 +944,13 @@ impl<const PEERS: usize> Opener<PEERS> {
         out.get(..len).ok_or(OpenError::BufferTooSmall)
     }
 
-    // One copy of the cipher in the image, not one per caller.
-    #[inline(never)]
-    fn check(
-        &mut self,
-        from: RobotId,
-        frame: &[u8],
-        my_epoch: Option<u16>,
-        out: &mut [u8],
-    ) -> Result<usize, OpenError> {
-        if frame.len() < OVERHEAD || frame.len() > MAX_SEALED {
-            return Err(OpenError::Malformed);
-        }
+    /// The header checks every frame passes; returns it and its sender's window.
+    fn addressed(&self, from: RobotId, frame: &[u8], version: u8) -> Result<(Header, usize), OpenError> {
         let header_bytes = frame.get(..HEADER_LEN).ok_or(OpenError::Malformed)?;
         let header = Header::parse(header_bytes).ok_or(OpenError::Malformed)?;
+        if header.version != version {
+            return Err(OpenError::Malformed);
+        }
         if header.swarm != self.swarm {
             return Err(OpenError::WrongSwarm);
         }
@@ -766,13 +965,25 @@ impl<const PEERS: usize> Opener<PEERS> {
             .iter()
             .position(|w| w.id == from)
             .ok_or(OpenError::UnknownSender)?;
-        let my_epoch = my_epoch.ok_or(OpenError::NotReady)?;
-        let verified = decrypt(&self.cipher, self.swarm, from, header.counter, frame, my_epoch, out);
+        Ok((header, index))
+    }
+
+    // One copy of the cipher in the image, not one per caller.
+    #[inline(never)]
+    fn check(&mut self, from: RobotId, frame: &[u8], my_salt: Option<u32>, out: &mut [u8]) -> Result<usize, OpenError> {
+        if frame.len() < OVERHEAD || frame.len() > MAX_SEALED {
+            return Err(OpenError::Malformed);
+        }
+        let (header, index) = self.addressed(from, frame, AUTH_VERSION)?;
+        let my_salt = my_salt.ok_or(OpenError::NotReady)?;
         let window = self.windows.get_mut(index).ok_or(OpenError::UnknownSender)?;
+        let peer_salt = window.peer_salt;
+        let verified = decrypt(&self.cipher, self.swarm, from, header.counter, peer_salt, frame, my_salt, out);
         let body_len = match verified {
             Ok(len) => len,
             Err(OpenError::BadTag) => {
-                // Perhaps sealed for an epoch of ours the sender still believes in.
+                // Perhaps sealed for a salt of ours the sender still believes
+                // in, or under a salt of its own we have not learned.
                 window.notice_due = true;
                 return Err(OpenError::BadTag);
             }
@@ -782,14 +993,58 @@ impl<const PEERS: usize> Opener<PEERS> {
             if let Some(plain) = out.get_mut(..body_len) {
                 plain.fill(0);
             }
-            return Err(OpenError::Replayed);
+            // Under the salt the floor was set with, counters only rise: this
+            // is a replay. Under another, the sender went back in time.
+            return Err(if window.floor_salt == peer_salt {
+                OpenError::Replayed
+            } else {
+                OpenError::Rewound
+            });
         }
         // Accepted: never again, nor anything sent before it.
         window.floor = header.counter.saturating_add(1);
-        // Epochs only go up: a replayed old notice cannot lower it.
-        window.epoch = window.epoch.max(epoch_of(header.counter));
+        window.floor_salt = peer_salt;
         window.notice_due = false;
         Ok(body_len)
+    }
+
+    #[inline(never)]
+    fn check_notice(&mut self, from: RobotId, frame: &[u8], my_salt: Option<u32>) -> Result<usize, OpenError> {
+        if frame.len() != NOTICE_LEN {
+            return Err(OpenError::Malformed);
+        }
+        let (header, index) = self.addressed(from, frame, NOTICE_VERSION)?;
+        let (clear, tag_bytes) = frame
+            .split_at_checked(HEADER_LEN + NOTICE_BODY_LEN)
+            .ok_or(OpenError::Malformed)?;
+        let [s0, s1, s2, s3, b0, b1, b2, b3]: [u8; NOTICE_BODY_LEN] = clear
+            .get(HEADER_LEN..)
+            .and_then(|b| b.try_into().ok())
+            .ok_or(OpenError::Malformed)?;
+        let sender_salt = u32::from_le_bytes([s0, s1, s2, s3]);
+        let believed = u32::from_le_bytes([b0, b1, b2, b3]);
+        let tag_array: [u8; TAG_LEN] = tag_bytes.try_into().map_err(|_| OpenError::Malformed)?;
+        if self
+            .cipher
+            .decrypt_in_place_detached(
+                &nonce(self.swarm, from, header.counter, sender_salt),
+                clear,
+                &mut [],
+                &Tag::from(tag_array),
+            )
+            .is_err()
+        {
+            // No notice in answer to a forged one.
+            return Err(OpenError::BadTag);
+        }
+        let window = self.windows.get_mut(index).ok_or(OpenError::UnknownSender)?;
+        // Always learn: a stale salt (a replayed notice) costs one failed
+        // frame and one more round of notices, never an acceptance.
+        window.peer_salt = sender_salt;
+        // The peer does not know our session: tell it. If it does, a notice
+        // due from an earlier refused frame is not needed any more.
+        window.notice_due = my_salt != Some(believed);
+        Ok(0)
     }
 }
 
@@ -807,8 +1062,8 @@ impl<const PEERS: usize> fmt::Debug for Opener<PEERS> {
 
 // ----- monitor -----
 
-/// The clear header of an authenticated frame: anyone on the radio can read
-/// it (it is authenticated, not encrypted).
+/// The clear header of an authenticated frame or notice: anyone on the radio
+/// can read it (it is authenticated, not encrypted).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Envelope {
     /// Swarm id.
@@ -819,20 +1074,27 @@ pub struct Envelope {
     pub to: RobotId,
     /// The sender's counter.
     pub counter: u32,
+    /// A notice ([`NOTICE_VERSION`]) rather than a data frame.
+    pub notice: bool,
 }
 
 impl Envelope {
-    /// The header of `frame`, if it has the shape of an authenticated frame.
+    /// The header of `frame`, if it has the shape of an authenticated frame
+    /// or of a notice.
     pub fn parse(frame: &[u8]) -> Option<Envelope> {
-        if frame.len() < OVERHEAD || frame.len() > MAX_SEALED {
-            return None;
-        }
         let h = Header::parse(frame.get(..HEADER_LEN)?)?;
-        Some(Envelope {
+        let notice = h.version == NOTICE_VERSION;
+        let fits = if notice {
+            frame.len() == NOTICE_LEN
+        } else {
+            (OVERHEAD..=MAX_SEALED).contains(&frame.len())
+        };
+        fits.then_some(Envelope {
             swarm: h.swarm,
             from: h.from,
             to: h.to,
             counter: h.counter,
+            notice,
         })
     }
 }
@@ -856,14 +1118,23 @@ impl Monitor {
         }
     }
 
-    /// The header and plaintext of an authentic frame of this swarm, sealed
-    /// for receiver epoch `to_epoch`.
-    pub fn open<'a>(&self, frame: &[u8], to_epoch: u16, out: &'a mut [u8]) -> Result<(Envelope, &'a [u8]), OpenError> {
+    /// The header and plaintext of an authentic data frame of this swarm,
+    /// sealed under sender salt `from_salt` for receiver salt `to_salt`.
+    pub fn open<'a>(
+        &self,
+        frame: &[u8],
+        from_salt: u32,
+        to_salt: u32,
+        out: &'a mut [u8],
+    ) -> Result<(Envelope, &'a [u8]), OpenError> {
         let env = Envelope::parse(frame).ok_or(OpenError::Malformed)?;
+        if env.notice {
+            return Err(OpenError::Malformed);
+        }
         if env.swarm != self.swarm {
             return Err(OpenError::WrongSwarm);
         }
-        let len = decrypt(&self.cipher, env.swarm, env.from, env.counter, frame, to_epoch, out)?;
+        let len = decrypt(&self.cipher, env.swarm, env.from, env.counter, from_salt, frame, to_salt, out)?;
         let plain = out.get(..len).ok_or(OpenError::BufferTooSmall)?;
         Ok((env, plain))
     }
@@ -875,27 +1146,24 @@ impl fmt::Debug for Monitor {
     }
 }
 
-/// True if `frame` has the length of a notice: an envelope with an empty plaintext.
+/// True if `frame` has the shape of a notice (its version byte and length).
 pub fn is_notice(frame: &[u8]) -> bool {
-    frame.len() == OVERHEAD
+    frame.len() == NOTICE_LEN && frame.first() == Some(&NOTICE_VERSION)
 }
 
-/// The epoch a frame's tag binds: the receiver's, or [`NOTICE_EPOCH`] for a
-/// notice (empty plaintext; see the module doc).
-fn ad_epoch(plaintext_len: usize, to_epoch: u16) -> u16 {
-    if plaintext_len == 0 { NOTICE_EPOCH } else { to_epoch }
-}
-
-/// Verifies and decrypts `frame` (an envelope of `swarm`'s `from` with
-/// `counter`, sealed for receiver epoch `to_epoch`) into `out`; returns the
-/// plaintext's length. Nothing of a frame whose tag fails is left in `out`.
+/// Verifies and decrypts `frame` (a data frame of `swarm`'s `from` with
+/// `counter`, sealed under sender salt `from_salt` for receiver salt
+/// `to_salt`) into `out`; returns the plaintext's length. Nothing of a frame
+/// whose tag fails is left in `out`.
+#[allow(clippy::too_many_arguments)]
 fn decrypt(
     cipher: &ChaCha20Poly1305,
     swarm: u16,
     from: RobotId,
     counter: u32,
+    from_salt: u32,
     frame: &[u8],
-    to_epoch: u16,
+    to_salt: u32,
     out: &mut [u8],
 ) -> Result<usize, OpenError> {
     let (header_bytes, rest) = frame.split_at_checked(HEADER_LEN).ok_or(OpenError::Malformed)?;
@@ -904,9 +1172,9 @@ fn decrypt(
     let plain = out.get_mut(..body_len).ok_or(OpenError::BufferTooSmall)?;
     plain.copy_from_slice(body);
     let tag_array: [u8; TAG_LEN] = tag_bytes.try_into().map_err(|_| OpenError::Malformed)?;
-    let ad = associated_from(header_bytes, ad_epoch(body_len, to_epoch));
+    let ad = associated_from(header_bytes, to_salt);
     if cipher
-        .decrypt_in_place_detached(&nonce(swarm, from, counter), &ad, plain, &Tag::from(tag_array))
+        .decrypt_in_place_detached(&nonce(swarm, from, counter, from_salt), &ad, plain, &Tag::from(tag_array))
         .is_err()
     {
         plain.fill(0);
@@ -915,25 +1183,25 @@ fn decrypt(
     Ok(body_len)
 }
 
-/// Bytes of the associated data: the header and the receiver's epoch.
-const AD_LEN: usize = HEADER_LEN + 2;
+/// Bytes of a data frame's associated data: the header and the receiver's salt.
+const AD_LEN: usize = HEADER_LEN + 4;
 
-/// The associated data of a frame with this header, for receiver epoch `to_epoch`.
-fn associated(header: &[u8; HEADER_LEN], to_epoch: u16) -> [u8; AD_LEN] {
+/// The associated data of a data frame with this header, for receiver salt `to_salt`.
+fn associated(header: &[u8; HEADER_LEN], to_salt: u32) -> [u8; AD_LEN] {
     let mut ad = [0u8; AD_LEN];
-    let (head, epoch) = ad.split_at_mut(HEADER_LEN);
+    let (head, salt) = ad.split_at_mut(HEADER_LEN);
     head.copy_from_slice(header);
-    epoch.copy_from_slice(&to_epoch.to_le_bytes());
+    salt.copy_from_slice(&to_salt.to_le_bytes());
     ad
 }
 
 /// [`associated`] from header bytes already checked to be [`HEADER_LEN`] long.
-fn associated_from(header: &[u8], to_epoch: u16) -> [u8; AD_LEN] {
+fn associated_from(header: &[u8], to_salt: u32) -> [u8; AD_LEN] {
     let mut h = [0u8; HEADER_LEN];
     for (slot, b) in h.iter_mut().zip(header) {
         *slot = *b;
     }
-    associated(&h, to_epoch)
+    associated(&h, to_salt)
 }
 
 // ----- envelope -----
@@ -941,6 +1209,7 @@ fn associated_from(header: &[u8], to_epoch: u16) -> [u8; AD_LEN] {
 /// The authenticated header of a frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 struct Header {
+    version: u8,
     swarm: u16,
     from: RobotId,
     to: RobotId,
@@ -953,12 +1222,14 @@ impl Header {
         let [f0, f1] = self.from.0.to_le_bytes();
         let [t0, t1] = self.to.0.to_le_bytes();
         let [c0, c1, c2, c3] = self.counter.to_le_bytes();
-        [AUTH_VERSION, s0, s1, f0, f1, t0, t1, c0, c1, c2, c3]
+        [self.version, s0, s1, f0, f1, t0, t1, c0, c1, c2, c3]
     }
 
+    /// A header of either kind ([`AUTH_VERSION`] or [`NOTICE_VERSION`]).
     fn parse(bytes: &[u8]) -> Option<Header> {
         let [version, s0, s1, f0, f1, t0, t1, c0, c1, c2, c3]: [u8; HEADER_LEN] = bytes.try_into().ok()?;
-        (version == AUTH_VERSION).then_some(Header {
+        (version == AUTH_VERSION || version == NOTICE_VERSION).then_some(Header {
+            version,
             swarm: u16::from_le_bytes([s0, s1]),
             from: RobotId(u16::from_le_bytes([f0, f1])),
             to: RobotId(u16::from_le_bytes([t0, t1])),
@@ -967,14 +1238,16 @@ impl Header {
     }
 }
 
-/// `swarm ‖ from ‖ counter ‖ 0u32`, little-endian: unique per key while no
-/// sender repeats a counter. The swarm id keeps nonces apart even if two
-/// swarms were (wrongly) given the same key.
-fn nonce(swarm: u16, from: RobotId, counter: u32) -> Nonce {
+/// `swarm ‖ from ‖ counter ‖ sender's salt`, little-endian: unique per key
+/// while no sender repeats a counter within a salt (module documentation).
+/// The swarm id keeps nonces apart even if two swarms were (wrongly) given
+/// the same key.
+fn nonce(swarm: u16, from: RobotId, counter: u32, salt: u32) -> Nonce {
     let [s0, s1] = swarm.to_le_bytes();
     let [f0, f1] = from.0.to_le_bytes();
     let [c0, c1, c2, c3] = counter.to_le_bytes();
-    Nonce::from([s0, s1, f0, f1, c0, c1, c2, c3, 0, 0, 0, 0])
+    let [a0, a1, a2, a3] = salt.to_le_bytes();
+    Nonce::from([s0, s1, f0, f1, c0, c1, c2, c3, a0, a1, a2, a3])
 }
 
 fn bump(counter: &mut u32) {
@@ -1014,108 +1287,162 @@ mod tests {
 
     /// `me`'s sealer booted from `record`, its epoch durable.
     fn sealer_from(me: RobotId, record: SealerRecord) -> Sealer {
-        let mut s = Sealer::new(SWARM, me, &KEY, record);
+        let mut s = Sealer::new(SWARM, me, &KEY, record, ent(me, record));
         persist_sealer(&mut s).unwrap();
         s
     }
 
+    /// The entropy of `me`'s boot from `record` in these tests: a
+    /// different salt for every (robot, record).
+    const fn ent(me: RobotId, record: SealerRecord) -> u64 {
+        ((me.0 as u64) << 40) | record.reserved as u64
+    }
+
+    /// The salt of `me` booted fresh.
+    const fn salt(me: RobotId) -> u32 {
+        salt_of(ent(me, SealerRecord::FRESH), 0)
+    }
+
+    /// B's salt: what the tests' frames for B are bound to.
+    const B_SALT: u32 = salt(B);
+
     /// A's sealer, fresh, its first epoch durable.
     fn sealer_ready() -> Sealer {
-        let mut s = Sealer::new(SWARM, A, &KEY, SealerRecord::FRESH);
+        let mut s = Sealer::new(SWARM, A, &KEY, SealerRecord::FRESH, ent(A, SealerRecord::FRESH));
         assert_eq!(persist_sealer(&mut s), Some(SealerRecord { reserved: EPOCH_LEN }));
         s
     }
 
-    /// B's opener knowing A and C.
+    /// B's opener knowing A and C, and their fresh salts (as if it had
+    /// their notices).
     fn opener_ready() -> Opener<2> {
-        Opener::new(SWARM, B, &KEY, [A, C]).unwrap()
+        let mut o = Opener::new(SWARM, B, &KEY, [A, C]).unwrap();
+        learn(&mut o, A, salt(A));
+        learn(&mut o, C, salt(C));
+        o
     }
 
-    /// A frame from `s` to `to`, sealed for receiver epoch 0.
+    /// `o` learns `peer`'s salt, as from a notice.
+    fn learn<const P: usize>(o: &mut Opener<P>, peer: RobotId, salt: u32) {
+        let w = o.windows.iter_mut().find(|w| w.id == peer).unwrap();
+        w.peer_salt = salt;
+    }
+
+    /// A frame from `s` to `to`, sealed for B's salt.
     fn seal(s: &mut Sealer, to: RobotId) -> Vec<u8> {
-        seal_for(s, to, 0)
+        seal_for(s, to, B_SALT)
     }
 
-    fn seal_for(s: &mut Sealer, to: RobotId, epoch: u16) -> Vec<u8> {
+    fn seal_for(s: &mut Sealer, to: RobotId, salt: u32) -> Vec<u8> {
         let mut buf = [0u8; MAX_SEALED];
-        let len = s.seal(to, epoch, &PLAIN, &mut buf).unwrap();
+        let len = s.seal(to, salt, &PLAIN, &mut buf).unwrap();
         assert_eq!(s.check_invariants(), Ok(()), "{s:?}");
         buf[..len].to_vec()
     }
 
-    /// Opens at receiver epoch 0 (a fresh robot's).
+    fn notice_for(s: &mut Sealer, to: RobotId, salt: u32) -> Vec<u8> {
+        let mut buf = [0u8; MAX_SEALED];
+        let len = s.seal_notice(to, salt, &mut buf).unwrap();
+        assert_eq!(s.check_invariants(), Ok(()), "{s:?}");
+        buf[..len].to_vec()
+    }
+
+    /// Opens at B's salt.
     fn open<const P: usize>(o: &mut Opener<P>, from: RobotId, frame: &[u8]) -> Result<Vec<u8>, OpenError> {
-        open_at(o, from, frame, Some(0))
+        open_at(o, from, frame, Some(B_SALT))
     }
 
     fn open_at<const P: usize>(
         o: &mut Opener<P>,
         from: RobotId,
         frame: &[u8],
-        epoch: Option<u16>,
+        salt: Option<u32>,
     ) -> Result<Vec<u8>, OpenError> {
         let mut out = [0u8; MAX_SEALED];
-        let result = o.open(from, frame, epoch, &mut out).map(<[u8]>::to_vec);
+        let result = o.open(from, frame, salt, &mut out).map(<[u8]>::to_vec);
         assert_eq!(o.check_invariants(), Ok(()), "{o:?}");
         result
     }
 
-    /// What decides acceptance: each peer's floor and epoch.
-    fn state<const P: usize>(o: &Opener<P>) -> std::vec::Vec<(RobotId, u32, u16)> {
-        o.windows.iter().map(|w| (w.id, w.floor, w.epoch)).collect()
+    /// What decides acceptance: each peer's floor and salts.
+    fn state<const P: usize>(o: &Opener<P>) -> std::vec::Vec<(RobotId, u32, u32, u32)> {
+        o.windows.iter().map(|w| (w.id, w.floor, w.peer_salt, w.floor_salt)).collect()
     }
 
-    // The expected bytes were computed independently with Python's
-    // `cryptography` package (ChaCha20Poly1305, RFC 8439): nonce = swarm ‖
-    // from ‖ counter ‖ 0u32, associated data = header ‖ receiver epoch u16,
-    // all little-endian.
     #[rustfmt::skip]
-    const GOLDEN_COUNTER_0_EPOCH_0: [u8; 39] = [
+    const GOLDEN_DATA_A_TO_B_COUNTER_0: [u8; 39] = [
         0xA1, 0x17, 0x5A, 0x01, 0x00, 0x02, 0x00, 0x00, 0x00, 0x00, 0x00, // header
-        0x44, 0xC1, 0x41, 0xB9, 0x07, 0xC9, 0x3F, 0xA7, 0x52, 0x98, 0x68, 0x94, // ciphertext
-        0xB5, 0x23, 0xB3, 0x59, 0x69, 0x11, 0x3C, 0xDD, 0x85, 0x7F, 0xE4, 0x91, // tag
-        0x23, 0x2A, 0x83, 0xDE,
+        0xD2, 0x3C, 0x76, 0xFD, 0x88, 0x95, 0xCB, 0x1A, 0xE8, 0xDD, 0xD9, 0xD4, // ciphertext
+        0xB8, 0x1C, 0x19, 0x4F, 0xC7, 0x33, 0x13, 0x5D, 0x44, 0xAF, 0x78, 0x32, // tag
+        0x1E, 0x66, 0x8F, 0x7D,
     ];
     #[rustfmt::skip]
-    const GOLDEN_COUNTER_65536_EPOCH_3: [u8; 39] = [
-        0xA1, 0x17, 0x5A, 0x01, 0x00, 0x02, 0x00, 0x00, 0x00, 0x01, 0x00,
-        0x78, 0x5E, 0xFF, 0xB7, 0xCC, 0x8E, 0xE9, 0x17, 0xDB, 0xE8, 0x5E, 0x29,
-        0x8F, 0xD6, 0xA6, 0xC5, 0xED, 0x79, 0xD8, 0xE6, 0xD1, 0xD6, 0x4C, 0x72,
-        0x10, 0x41, 0x43, 0xFF,
+    const GOLDEN_NOTICE_A_TO_B_COUNTER_1: [u8; 35] = [
+        0xA2, 0x17, 0x5A, 0x01, 0x00, 0x02, 0x00, 0x01, 0x00, 0x00, 0x00, // header
+        0x5F, 0x31, 0x70, 0x45, // A's salt
+        0x66, 0xF1, 0x38, 0x19, // B's salt, as A knows it
+        0xED, 0x70, 0x2B, 0xA6, 0x18, 0x8F, 0x71, 0xB9, 0x31, 0x9A, 0x64, 0xBF, // tag
+        0xAC, 0xAF, 0xE4, 0xF9,
     ];
 
     #[test]
-    fn test_golden_first_frame_and_first_after_reboot() {
+    fn test_golden_data_frame_and_notice() {
+        assert_eq!((salt(A), B_SALT), (0x4570_315F, 0x1938_F166));
         let mut a = sealer_ready();
         assert_eq!(a.epoch(), Some(0));
-        assert_eq!(seal(&mut a, B), GOLDEN_COUNTER_0_EPOCH_0);
-        // Reboot from the durable record: the rest of the epoch is abandoned.
-        let mut a = sealer_from(A, a.record());
-        assert_eq!(a.epoch(), Some(1));
-        assert_eq!(seal_for(&mut a, B, 3), GOLDEN_COUNTER_65536_EPOCH_3);
-        let mut b = opener_ready();
-        assert_eq!(open(&mut b, A, &GOLDEN_COUNTER_0_EPOCH_0), Ok(PLAIN.to_vec()));
-        assert_eq!(b.peer_epoch(A), 0);
-        assert_eq!(
-            open_at(&mut b, A, &GOLDEN_COUNTER_65536_EPOCH_3, Some(3)),
-            Ok(PLAIN.to_vec())
-        );
-        assert_eq!(b.peer_epoch(A), 1, "learned from the counter");
+        assert_eq!(seal(&mut a, B), GOLDEN_DATA_A_TO_B_COUNTER_0);
+        assert_eq!(notice_for(&mut a, B, B_SALT), GOLDEN_NOTICE_A_TO_B_COUNTER_1);
+        let mut b: Opener<2> = Opener::new(SWARM, B, &KEY, [A, C]).unwrap();
+        // Before B knows A's salt, A's data frame cannot verify.
+        assert_eq!(open(&mut b, A, &GOLDEN_DATA_A_TO_B_COUNTER_0), Err(OpenError::BadTag));
+        assert_eq!(open(&mut b, A, &GOLDEN_NOTICE_A_TO_B_COUNTER_1), Ok(vec![]));
+        assert_eq!(b.peer_salt(A), salt(A), "learned from the notice");
+        assert_eq!(b.take_notice(0), None, "A knows B's salt: nothing to tell it");
+        assert_eq!(open(&mut b, A, &GOLDEN_DATA_A_TO_B_COUNTER_0), Ok(PLAIN.to_vec()));
+    }
+
+    /// The finding `link_sequence-crash-1d024bbd`: a frame sealed in another
+    /// life of the link (another execution, as a wiped flash makes it) under
+    /// the same key verified, because nothing in it was fresh. Now the same
+    /// counters under a new boot's entropy are different frames, and the old
+    /// frame does not verify at a receiver of another boot.
+    #[test]
+    fn test_wiped_sender_and_receiver_share_nothing_with_their_earlier_lives() {
+        let mut a1 = Sealer::new(SWARM, A, &KEY, SealerRecord::FRESH, 0xAAAA);
+        persist_sealer(&mut a1);
+        let b1_salt = salt_of(0xBBBB, 0);
+        let old = seal_for(&mut a1, B, b1_salt);
+        // Both flashes are wiped: the same records, new entropy.
+        let mut a2 = Sealer::new(SWARM, A, &KEY, SealerRecord::FRESH, 0xAAAB);
+        persist_sealer(&mut a2);
+        let b2_salt = salt_of(0xBBBC, 0);
+        assert_ne!(a1.salt(), a2.salt());
+        let new = seal_for(&mut a2, B, b1_salt);
+        assert_eq!(new[..HEADER_LEN], old[..HEADER_LEN], "the same counter again...");
+        assert_ne!(new[HEADER_LEN..], old[HEADER_LEN..], "...under another nonce");
+        // B's second life, knowing A's second salt: the old frame is refused
+        // whichever salt of A it is tried under.
+        let mut b2: Opener<2> = Opener::new(SWARM, B, &KEY, [A, C]).unwrap();
+        for peer_salt in [a2.salt(), a1.salt()] {
+            learn(&mut b2, A, peer_salt);
+            assert_eq!(open_at(&mut b2, A, &old, Some(b2_salt)), Err(OpenError::BadTag));
+        }
     }
 
     #[test]
     fn test_largest_frame_fits_the_radio() {
         std::println!("largest authenticated frame: {MAX_SEALED} bytes of {}", wire::MAX_FRAME);
-        const { assert!(MAX_SEALED <= 64) };
+        const { assert!(MAX_SEALED <= 64 && NOTICE_LEN <= MAX_SEALED) };
         let mut a = sealer_ready();
         let mut buf = [0u8; MAX_SEALED];
-        assert_eq!(a.seal(B, 0, &[0x55; MAX_PLAINTEXT], &mut buf), Ok(MAX_SEALED));
+        assert_eq!(a.seal(B, B_SALT, &[0x55; MAX_PLAINTEXT], &mut buf), Ok(MAX_SEALED));
         assert_eq!(
-            a.seal(B, 0, &[0x55; MAX_PLAINTEXT + 1], &mut buf),
+            a.seal(B, B_SALT, &[0x55; MAX_PLAINTEXT + 1], &mut buf),
             Err(SealError::TooLong)
         );
-        assert_eq!(a.seal(B, 0, &PLAIN, &mut buf[..20]), Err(SealError::BufferTooSmall));
-        assert_eq!(a.seal(B, 0, &[], &mut buf), Ok(OVERHEAD), "a notice");
+        assert_eq!(a.seal(B, B_SALT, &PLAIN, &mut buf[..20]), Err(SealError::BufferTooSmall));
+        assert_eq!(a.seal_notice(B, B_SALT, &mut buf), Ok(NOTICE_LEN), "a notice");
+        assert_eq!(a.seal_notice(B, B_SALT, &mut buf[..NOTICE_LEN - 1]), Err(SealError::BufferTooSmall));
         assert_eq!(a.counters().sealed, 2, "a refused seal uses no counter");
     }
 
@@ -1123,16 +1450,16 @@ mod tests {
 
     #[test]
     fn test_sealer_fresh_needs_persist_before_first_frame() {
-        let mut a = Sealer::new(SWARM, A, &KEY, SealerRecord::FRESH);
+        let mut a = Sealer::new(SWARM, A, &KEY, SealerRecord::FRESH, 1);
         let mut buf = [0u8; MAX_SEALED];
         assert!(!a.is_ready());
         assert_eq!(a.epoch(), None);
-        assert_eq!(a.seal(B, 0, &PLAIN, &mut buf), Err(SealError::NeedPersist));
+        assert_eq!(a.seal(B, B_SALT, &PLAIN, &mut buf), Err(SealError::NeedPersist));
         let (token, record) = a.poll_persist().unwrap();
         assert_eq!(record.reserved, EPOCH_LEN);
         assert_eq!(a.poll_persist(), None, "handed out once");
         assert_eq!(
-            a.seal(B, 0, &PLAIN, &mut buf),
+            a.seal(B, B_SALT, &PLAIN, &mut buf),
             Err(SealError::NeedPersist),
             "handed out is not durable"
         );
@@ -1141,7 +1468,7 @@ mod tests {
         assert!(!a.is_ready(), "a wrong token is not durable");
         a.handle_persisted(token);
         assert_eq!(a.available(), EPOCH_LEN);
-        assert!(a.seal(B, 0, &PLAIN, &mut buf).is_ok());
+        assert!(a.seal(B, B_SALT, &PLAIN, &mut buf).is_ok());
         assert_eq!(a.counters().need_persist, 2);
     }
 
@@ -1161,7 +1488,7 @@ mod tests {
                 a.next = epoch * EPOCH_LEN + from;
                 for i in 0..32 {
                     assert!(a.is_ready(), "blocked at frame {} of epoch {epoch}", from + i);
-                    a.seal(B, 0, &[], &mut buf).unwrap();
+                    a.seal(B, B_SALT, &[], &mut buf).unwrap();
                     writes += persist_sealer(&mut a).is_some() as u32;
                 }
             }
@@ -1188,10 +1515,10 @@ mod tests {
 
     #[test]
     fn test_sealer_exhausted_key() {
-        let mut a = Sealer::new(SWARM, A, &KEY, SealerRecord { reserved: u32::MAX });
+        let mut a = Sealer::new(SWARM, A, &KEY, SealerRecord { reserved: u32::MAX }, 1);
         persist_sealer(&mut a);
         let mut buf = [0u8; MAX_SEALED];
-        assert_eq!(a.seal(B, 0, &PLAIN, &mut buf), Err(SealError::Exhausted));
+        assert_eq!(a.seal(B, B_SALT, &PLAIN, &mut buf), Err(SealError::Exhausted));
     }
 
     #[test]
@@ -1204,14 +1531,15 @@ mod tests {
             rng % 100
         };
         let mut flash = SealerRecord::FRESH;
-        let mut a = Sealer::new(SWARM, A, &KEY, flash);
+        let mut boots = 0;
+        let mut a = Sealer::new(SWARM, A, &KEY, flash, boots);
         let mut pending: Option<(u32, SealerRecord)> = None;
         let mut used = std::collections::HashSet::new();
         let mut buf = [0u8; MAX_SEALED];
         for _ in 0..50_000 {
             match next() {
                 0..=59 => {
-                    if let Ok(len) = a.seal(B, 0, &PLAIN, &mut buf) {
+                    if let Ok(len) = a.seal(B, B_SALT, &PLAIN, &mut buf) {
                         let counter = u32::from_le_bytes(buf[7..11].try_into().unwrap());
                         assert!(used.insert(counter), "counter {counter} reused");
                         assert!(counter < flash.reserved, "used beyond the durable reservation");
@@ -1226,7 +1554,8 @@ mod tests {
                     }
                 }
                 _ => {
-                    a = Sealer::new(SWARM, A, &KEY, flash);
+                    boots += 1;
+                    a = Sealer::new(SWARM, A, &KEY, flash, boots);
                     pending = None;
                 }
             }
@@ -1261,12 +1590,12 @@ mod tests {
         let mut a = sealer_ready();
         let mut b = opener_ready();
         let good = seal(&mut a, B);
-        let mut other_swarm = Sealer::new(SWARM + 1, A, &KEY, SealerRecord::FRESH);
+        let mut other_swarm = Sealer::new(SWARM + 1, A, &KEY, SealerRecord::FRESH, 1);
         persist_sealer(&mut other_swarm);
         let mut to_c = sealer_ready();
-        let mut stranger = Sealer::new(SWARM, RobotId(9), &KEY, SealerRecord::FRESH);
+        let mut stranger = Sealer::new(SWARM, RobotId(9), &KEY, SealerRecord::FRESH, 1);
         persist_sealer(&mut stranger);
-        let mut wrong_key = Sealer::new(SWARM, A, &[0xEE; 32], SealerRecord::FRESH);
+        let mut wrong_key = Sealer::new(SWARM, A, &[0xEE; 32], SealerRecord::FRESH, 1);
         persist_sealer(&mut wrong_key);
         let mut flipped_body = good.clone();
         flipped_body[HEADER_LEN + 2] ^= 0x01;
@@ -1278,21 +1607,21 @@ mod tests {
         bad_version[0] = wire::PROTOCOL_VERSION;
         let other_epoch = seal_for(&mut a, B, 1);
         type Pick = fn(&AuthCounters) -> u32;
-        type Case = (RobotId, Vec<u8>, Option<u16>, OpenError, Pick);
+        type Case = (RobotId, Vec<u8>, Option<u32>, OpenError, Pick);
         let cases: Vec<Case> = vec![
-            (A, good[..OVERHEAD - 1].to_vec(), Some(0), OpenError::Malformed, |c| {
+            (A, good[..OVERHEAD - 1].to_vec(), Some(B_SALT), OpenError::Malformed, |c| {
                 c.malformed
             }),
-            (A, vec![0xA1; MAX_SEALED + 1], Some(0), OpenError::Malformed, |c| {
+            (A, vec![0xA1; MAX_SEALED + 1], Some(B_SALT), OpenError::Malformed, |c| {
                 c.malformed
             }),
-            (A, bad_version, Some(0), OpenError::Malformed, |c| c.malformed),
-            (A, PLAIN.to_vec(), Some(0), OpenError::Malformed, |c| c.malformed),
-            (A, seal(&mut other_swarm, B), Some(0), OpenError::WrongSwarm, |c| {
+            (A, bad_version, Some(B_SALT), OpenError::Malformed, |c| c.malformed),
+            (A, PLAIN.to_vec(), Some(B_SALT), OpenError::Malformed, |c| c.malformed),
+            (A, seal(&mut other_swarm, B), Some(B_SALT), OpenError::WrongSwarm, |c| {
                 c.wrong_swarm
             }),
-            (A, seal(&mut to_c, C), Some(0), OpenError::NotForMe, |c| c.not_for_me),
-            (C, good.clone(), Some(0), OpenError::SenderMismatch, |c| {
+            (A, seal(&mut to_c, C), Some(B_SALT), OpenError::NotForMe, |c| c.not_for_me),
+            (C, good.clone(), Some(B_SALT), OpenError::SenderMismatch, |c| {
                 c.sender_mismatch
             }),
             (
@@ -1303,11 +1632,11 @@ mod tests {
                 |c| c.unknown_sender,
             ),
             (A, good.clone(), None, OpenError::NotReady, |c| c.not_ready),
-            (A, seal(&mut wrong_key, B), Some(0), OpenError::BadTag, |c| c.bad_tag),
-            (A, flipped_body, Some(0), OpenError::BadTag, |c| c.bad_tag),
-            (A, flipped_tag, Some(0), OpenError::BadTag, |c| c.bad_tag),
-            (A, flipped_counter, Some(0), OpenError::BadTag, |c| c.bad_tag),
-            (A, other_epoch, Some(0), OpenError::BadTag, |c| c.bad_tag),
+            (A, seal(&mut wrong_key, B), Some(B_SALT), OpenError::BadTag, |c| c.bad_tag),
+            (A, flipped_body, Some(B_SALT), OpenError::BadTag, |c| c.bad_tag),
+            (A, flipped_tag, Some(B_SALT), OpenError::BadTag, |c| c.bad_tag),
+            (A, flipped_counter, Some(B_SALT), OpenError::BadTag, |c| c.bad_tag),
+            (A, other_epoch, Some(B_SALT), OpenError::BadTag, |c| c.bad_tag),
         ];
         for (from, frame, epoch, error, pick) in cases {
             let before = state(&b);
@@ -1318,7 +1647,7 @@ mod tests {
         }
         let mut small = [0u8; 4];
         let before = state(&b);
-        assert_eq!(b.open(A, &good, Some(0), &mut small), Err(OpenError::BufferTooSmall));
+        assert_eq!(b.open(A, &good, Some(B_SALT), &mut small), Err(OpenError::BufferTooSmall));
         assert_eq!((b.counters().buffer_too_small, state(&b)), (1, before));
         assert_eq!(b.counters().accepted, 0);
         // After all that, the genuine frame is still accepted.
@@ -1328,79 +1657,142 @@ mod tests {
     #[test]
     fn test_receiver_reboot_refuses_every_old_frame_and_costs_one_round_trip() {
         let mut a = sealer_ready();
-        let mut b_sealer = sealer_ready_as(B, SealerRecord::FRESH);
+        let mut b_sealer = sealer_from(B, SealerRecord::FRESH);
         let mut b = opener_ready();
         let mut a_opener: Opener<2> = Opener::new(SWARM, A, &KEY, [B, C]).unwrap();
+        learn(&mut a_opener, B, b_sealer.salt());
         let mut sent = Vec::new();
         for _ in 0..100 {
-            let f = seal_for(&mut a, B, a_opener.peer_epoch(B));
-            assert_eq!(open_at(&mut b, A, &f, b_sealer.epoch()), Ok(PLAIN.to_vec()));
+            let f = seal_for(&mut a, B, a_opener.peer_salt(B));
+            assert_eq!(open_at(&mut b, A, &f, b_sealer.session()), Ok(PLAIN.to_vec()));
             sent.push(f);
         }
-        // B reboots: its floors are gone, its epoch is new.
-        b_sealer = sealer_ready_as(B, b_sealer.record());
-        let mut b = opener_ready();
-        assert_eq!(b_sealer.epoch(), Some(1));
+        // B reboots: its floors and the salts it learned are gone, its salt is new.
+        b_sealer = sealer_from(B, b_sealer.record());
+        let mut b: Opener<2> = Opener::new(SWARM, B, &KEY, [A, C]).unwrap();
+        assert_ne!(b_sealer.salt(), B_SALT);
         for f in &sent {
+            learn(&mut b, A, a.salt());
             assert_eq!(
-                open_at(&mut b, A, f, b_sealer.epoch()),
+                open_at(&mut b, A, f, b_sealer.session()),
                 Err(OpenError::BadTag),
                 "a replay got in"
             );
         }
-        // A still seals for epoch 0: refused, and a notice is due to A, once.
-        let stale = seal_for(&mut a, B, a_opener.peer_epoch(B));
-        assert_eq!(open_at(&mut b, A, &stale, b_sealer.epoch()), Err(OpenError::BadTag));
+        learn(&mut b, A, NO_SALT);
+        let _ = b.take_notice(0);
+        // A still seals for B's old salt: refused, and a notice is due to A, once.
+        let stale = seal_for(&mut a, B, a_opener.peer_salt(B));
+        assert_eq!(open_at(&mut b, A, &stale, b_sealer.session()), Err(OpenError::BadTag));
         assert_eq!(b.take_notice(1_000_000), Some(A));
         assert_eq!(b.take_notice(1_000_000), None);
-        let mut notice = [0u8; MAX_SEALED];
-        let len = b_sealer.seal(A, b.peer_epoch(A), &[], &mut notice).unwrap();
-        assert_eq!(open_at(&mut a_opener, B, &notice[..len], a.epoch()), Ok(vec![]));
-        assert_eq!(a_opener.peer_epoch(B), 1);
-        // A's retransmission, sealed for the epoch it learned, is accepted.
-        let fresh = seal_for(&mut a, B, a_opener.peer_epoch(B));
-        assert_eq!(open_at(&mut b, A, &fresh, b_sealer.epoch()), Ok(PLAIN.to_vec()));
-    }
-
-    fn sealer_ready_as(me: RobotId, record: SealerRecord) -> Sealer {
-        sealer_from(me, record)
+        let notice = notice_for(&mut b_sealer, A, b.peer_salt(A));
+        assert_eq!(open_at(&mut a_opener, B, &notice, a.session()), Ok(vec![]));
+        assert_eq!(a_opener.peer_salt(B), b_sealer.salt());
+        // B did not know A's salt: A answers, and B learns it.
+        assert_eq!(a_opener.take_notice(1_000_000), Some(B));
+        let answer = notice_for(&mut a, B, a_opener.peer_salt(B));
+        assert_eq!(open_at(&mut b, A, &answer, b_sealer.session()), Ok(vec![]));
+        assert_eq!(b.take_notice(2_000_000), None, "both ends know both salts");
+        // A's retransmission, sealed for the salt it learned, is accepted.
+        let fresh = seal_for(&mut a, B, a_opener.peer_salt(B));
+        assert_eq!(open_at(&mut b, A, &fresh, b_sealer.session()), Ok(PLAIN.to_vec()));
     }
 
     #[test]
-    fn test_notices_arrive_when_both_ends_believe_old_epochs() {
-        // A at epoch 2 believes B is at 0; B at epoch 3 believes A is at 0.
-        let mut a = sealer_from(
-            A,
-            SealerRecord {
-                reserved: 2 * EPOCH_LEN,
-            },
-        );
-        let mut b = sealer_from(
-            B,
-            SealerRecord {
-                reserved: 3 * EPOCH_LEN,
-            },
-        );
+    fn test_notices_arrive_when_both_ends_believe_old_salts() {
+        // A and B each believe an old salt of the other.
+        let mut a = sealer_from(A, SealerRecord { reserved: 2 * EPOCH_LEN });
+        let mut b = sealer_from(B, SealerRecord { reserved: 3 * EPOCH_LEN });
         let mut a_open: Opener<2> = Opener::new(SWARM, A, &KEY, [B, C]).unwrap();
         let mut b_open = opener_ready();
-        let f = seal_for(&mut a, B, a_open.peer_epoch(B));
-        assert_eq!(open_at(&mut b_open, A, &f, b.epoch()), Err(OpenError::BadTag));
+        learn(&mut a_open, B, B_SALT);
+        let f = seal_for(&mut a, B, a_open.peer_salt(B));
+        assert_eq!(open_at(&mut b_open, A, &f, b.session()), Err(OpenError::BadTag));
         let to = b_open.take_notice(0).unwrap();
-        let mut notice = [0u8; MAX_SEALED];
-        let n = b.seal(to, b_open.peer_epoch(to), &[], &mut notice).unwrap();
-        // Sealed for A's epoch 0 as B believes it, yet A opens it.
-        assert_eq!(open_at(&mut a_open, B, &notice[..n], a.epoch()), Ok(vec![]));
-        assert_eq!(a_open.peer_epoch(B), 3);
-        let f = seal_for(&mut a, B, a_open.peer_epoch(B));
-        assert_eq!(open_at(&mut b_open, A, &f, b.epoch()), Ok(PLAIN.to_vec()));
-        assert_eq!(b_open.peer_epoch(A), 2, "and B learned A's");
-        // A replayed notice is refused, and could not lower what A knows.
-        assert_eq!(
-            open_at(&mut a_open, B, &notice[..n], a.epoch()),
-            Err(OpenError::Replayed)
-        );
-        assert_eq!(a_open.peer_epoch(B), 3);
+        let notice = notice_for(&mut b, to, b_open.peer_salt(to));
+        // Naming a salt of A that is not A's, yet A opens it, and answers.
+        assert_eq!(open_at(&mut a_open, B, &notice, a.session()), Ok(vec![]));
+        assert_eq!(a_open.peer_salt(B), b.salt());
+        assert_eq!(a_open.take_notice(0), Some(B));
+        let answer = notice_for(&mut a, B, a_open.peer_salt(B));
+        assert_eq!(open_at(&mut b_open, A, &answer, b.session()), Ok(vec![]));
+        assert_eq!(b_open.peer_salt(A), a.salt(), "and B learned A's");
+        let f = seal_for(&mut a, B, a_open.peer_salt(B));
+        assert_eq!(open_at(&mut b_open, A, &f, b.session()), Ok(PLAIN.to_vec()));
+        // A replayed notice is accepted (it is not bound to its receiver)
+        // and changes nothing here: it names what A knows already.
+        assert_eq!(open_at(&mut a_open, B, &notice, a.session()), Ok(vec![]));
+        assert_eq!(a_open.peer_salt(B), b.salt());
     }
+
+    #[test]
+    fn test_rewound_sender_is_refused_then_heard_after_a_rotation() {
+        // A is heard by B, then A's flash is wiped: its counters start again.
+        let mut a = sealer_ready();
+        let mut b_sealer = sealer_from(B, SealerRecord::FRESH);
+        let mut b = opener_ready();
+        let mut old = Vec::new();
+        for _ in 0..5 {
+            let f = seal(&mut a, B);
+            assert_eq!(open(&mut b, A, &f), Ok(PLAIN.to_vec()));
+            old.push(f);
+        }
+        let mut a2 = Sealer::new(SWARM, A, &KEY, SealerRecord::FRESH, 0x5EED);
+        persist_sealer(&mut a2);
+        learn(&mut b, A, a2.salt());
+        let f = seal(&mut a2, B);
+        assert_eq!(open(&mut b, A, &f), Err(OpenError::Rewound));
+        assert_eq!(b.counters().rewound, 1);
+        // B rotates: a new salt, every floor empty, the peers' salts kept.
+        b_sealer.rotate();
+        b.rotated();
+        assert_ne!(b_sealer.salt(), B_SALT);
+        assert_eq!(b_sealer.counters().rotations, 1);
+        assert_eq!(b.floor(A), Some(0));
+        assert_eq!(b_sealer.check_invariants(), Ok(()));
+        // Nothing sealed for the old salt gets in, neither life's.
+        learn(&mut b, A, a.salt());
+        for f in &old {
+            assert_eq!(open_at(&mut b, A, f, b_sealer.session()), Err(OpenError::BadTag));
+        }
+        learn(&mut b, A, a2.salt());
+        assert_eq!(open_at(&mut b, A, &f, b_sealer.session()), Err(OpenError::BadTag));
+        // A's new life, told the new salt, is heard from its first counters on.
+        let f = seal_for(&mut a2, B, b_sealer.salt());
+        assert_eq!(open_at(&mut b, A, &f, b_sealer.session()), Ok(PLAIN.to_vec()));
+        assert_eq!(
+            open_at(&mut b, A, &f, b_sealer.session()),
+            Err(OpenError::Replayed),
+            "and once only"
+        );
+    }
+
+    #[test]
+    fn test_rotations_of_one_boot_never_repeat_a_salt() {
+        let mut a = sealer_ready();
+        let mut seen = std::collections::BTreeSet::new();
+        assert!(seen.insert(a.salt()));
+        for _ in 0..10_000 {
+            a.rotate();
+            assert_ne!(a.salt(), NO_SALT);
+            assert!(seen.insert(a.salt()), "salt {} again", a.salt());
+            assert_eq!(a.check_invariants(), Ok(()));
+        }
+    }
+
+    #[test]
+    fn test_salt_never_none_even_where_the_bijection_gives_it() {
+        // fmix32 maps 0 to 0: a boot whose folded entropy is 0 skips it.
+        let s = Sealer::new(SWARM, A, &KEY, SealerRecord::FRESH, 0);
+        assert_eq!(salt_of(0, 0), NO_SALT);
+        assert_eq!(s.salt(), salt_of(0, 1));
+        assert_eq!(s.check_invariants(), Ok(()));
+    }
+
+
+
+
 
     #[test]
     fn test_the_last_epoch_is_never_sealed_with() {
@@ -1411,7 +1803,7 @@ mod tests {
             },
         );
         let mut buf = [0u8; MAX_SEALED];
-        assert_eq!(a.seal(B, 0, &PLAIN, &mut buf), Err(SealError::Exhausted));
+        assert_eq!(a.seal(B, B_SALT, &PLAIN, &mut buf), Err(SealError::Exhausted));
     }
 
     #[test]
@@ -1439,21 +1831,24 @@ mod tests {
         let frame = seal(&mut a, B);
         let m = Monitor::new(SWARM, &KEY);
         let mut out = [0u8; MAX_SEALED];
-        let (env, plain) = m.open(&frame, 0, &mut out).unwrap();
+        let (env, plain) = m.open(&frame, salt(A), B_SALT, &mut out).unwrap();
         assert_eq!((env.from, env.to, env.counter, plain), (A, B, 0, &PLAIN[..]));
         assert_eq!(Envelope::parse(&frame), Some(env));
         let mut t = frame.clone();
         t[HEADER_LEN] ^= 1;
-        assert_eq!(m.open(&t, 0, &mut out).map(|_| ()), Err(OpenError::BadTag));
-        assert_eq!(m.open(&frame, 1, &mut out).map(|_| ()), Err(OpenError::BadTag));
+        assert_eq!(m.open(&t, salt(A), B_SALT, &mut out).map(|_| ()), Err(OpenError::BadTag));
+        assert_eq!(m.open(&frame, salt(A), 1, &mut out).map(|_| ()), Err(OpenError::BadTag));
+        assert_eq!(m.open(&frame, 1, B_SALT, &mut out).map(|_| ()), Err(OpenError::BadTag));
         assert_eq!(
-            Monitor::new(SWARM ^ 1, &KEY).open(&frame, 0, &mut out).map(|_| ()),
+            Monitor::new(SWARM ^ 1, &KEY).open(&frame, salt(A), B_SALT, &mut out).map(|_| ()),
             Err(OpenError::WrongSwarm)
         );
         assert_eq!(
-            Monitor::new(SWARM, &[0; 32]).open(&frame, 0, &mut out).map(|_| ()),
+            Monitor::new(SWARM, &[0; 32]).open(&frame, salt(A), B_SALT, &mut out).map(|_| ()),
             Err(OpenError::BadTag)
         );
+        let notice = notice_for(&mut a, B, B_SALT);
+        assert_eq!(m.open(&notice, salt(A), B_SALT, &mut out).map(|_| ()), Err(OpenError::Malformed));
         assert_eq!(Envelope::parse(&PLAIN), None);
     }
 
@@ -1506,6 +1901,7 @@ mod tests {
             OpenError::BadTag,
             OpenError::Replayed,
             OpenError::BufferTooSmall,
+            OpenError::Rewound,
         ];
         // Distinct within each type (both have "output buffer too small").
         let seal: Vec<String> = seal_errors.iter().map(ToString::to_string).collect();
@@ -1523,7 +1919,7 @@ mod tests {
         let mut a = sealer_ready();
         seal(&mut a, B);
         let record = a.record();
-        a.restart(record);
+        a.restart(record, ent(A, record));
         assert_eq!(a.check_invariants(), Ok(()));
         assert!(!a.is_ready(), "nothing of the new epoch is durable yet");
         assert_eq!(a.counters(), &SealCounters::default());
@@ -1592,30 +1988,38 @@ mod tests {
         let mut b = opener_ready();
         let mut buf = [0u8; MAX_SEALED + 1];
         let plain = [0x55; MAX_PLAINTEXT];
-        assert_eq!(a.seal(B, 0, &plain, &mut buf), Ok(MAX_SEALED));
+        assert_eq!(a.seal(B, B_SALT, &plain, &mut buf), Ok(MAX_SEALED));
         assert_eq!(open(&mut b, A, &buf[..MAX_SEALED]), Ok(plain.to_vec()));
         assert_eq!(open(&mut b, A, &buf), Err(OpenError::Malformed), "one byte more");
     }
 
     #[test]
-    fn test_envelope_and_notice_are_told_by_length() {
+    fn test_envelope_and_notice_are_told_by_version_and_length() {
         let mut a = sealer_ready();
         let mut buf = [0u8; MAX_SEALED + 1];
-        let n = a.seal(B, 0, &[], &mut buf).unwrap();
-        assert!(is_notice(&buf[..n]));
+        let n = a.seal(B, B_SALT, &[], &mut buf).unwrap();
+        assert!(!is_notice(&buf[..n]), "an empty data frame is no notice");
         let env = Envelope::parse(&buf[..n]);
         let expected = Envelope {
             swarm: SWARM,
             from: A,
             to: B,
             counter: 0,
+            notice: false,
         };
         assert_eq!(env, Some(expected), "the shortest envelope");
         assert_eq!(Envelope::parse(&buf[..n - 1]), None, "shorter than an empty envelope");
-        let m = a.seal(B, 0, &[0x55; MAX_PLAINTEXT], &mut buf).unwrap();
+        let m = a.seal(B, B_SALT, &[0x55; MAX_PLAINTEXT], &mut buf).unwrap();
         assert!(!is_notice(&buf[..m]));
         assert_eq!(Envelope::parse(&buf[..m]).map(|e| e.counter), Some(1), "the longest");
         assert_eq!(Envelope::parse(&buf[..m + 1]), None, "longer than the largest frame");
+        let k = a.seal_notice(B, B_SALT, &mut buf).unwrap();
+        assert!(is_notice(&buf[..k]));
+        assert_eq!(Envelope::parse(&buf[..k]).map(|e| (e.counter, e.notice)), Some((2, true)));
+        assert_eq!(Envelope::parse(&buf[..k - 1]), None, "a notice has one length");
+        assert!(!is_notice(&buf[..k - 1]));
+        let mut b = opener_ready();
+        assert_eq!(open(&mut b, A, &buf[..k + 1]), Err(OpenError::Malformed));
     }
 
     /// A frame in A's name to B that no key sealed.
@@ -1636,25 +2040,38 @@ mod tests {
             },
         );
         let mut b = opener_ready();
+        learn(&mut b, A, a.salt());
         open(&mut b, A, &seal(&mut a, B)).unwrap();
         assert_eq!(open(&mut b, A, &forged_from_a()), Err(OpenError::BadTag));
         assert_eq!(b.take_notice(7_000), Some(A));
         assert_eq!(open(&mut b, A, &forged_from_a()), Err(OpenError::BadTag));
         b.reset();
         assert_eq!(b.check_invariants(), Ok(()));
-        assert_eq!(state(&b), [(A, 0, 0), (C, 0, 0)]);
+        assert_eq!(state(&b), [(A, 0, 0, 0), (C, 0, 0, 0)]);
         assert_eq!(b.counters(), &AuthCounters::default());
         assert_eq!(b.take_notice(8_000), None, "no notice due after a reset");
+    }
+
+    #[test]
+    fn test_forged_notice_teaches_nothing_and_earns_no_notice() {
+        let mut a = sealer_ready();
+        let mut b = opener_ready();
+        let mut forged = notice_for(&mut a, B, 0x1234);
+        forged[HEADER_LEN] ^= 1; // another salt of A
+        let before = state(&b);
+        assert_eq!(open(&mut b, A, &forged), Err(OpenError::BadTag));
+        assert_eq!(state(&b), before);
+        assert_eq!(b.take_notice(0), None);
     }
 
     // ----- invariants: each one can break, and says which -----
 
     #[test]
     fn test_sealer_invariants_hold_through_boot_persist_and_reboot() {
-        let mut a = Sealer::new(SWARM, A, &KEY, SealerRecord { reserved: 5 });
+        let mut a = Sealer::new(SWARM, A, &KEY, SealerRecord { reserved: 5 }, 1);
         assert_eq!(a.check_invariants(), Ok(()), "booted, nothing durable");
         persist_sealer(&mut a).unwrap();
-        a.restart(SealerRecord { reserved: u32::MAX - 3 });
+        a.restart(SealerRecord { reserved: u32::MAX - 3 }, 2);
         assert_eq!(a.check_invariants(), Ok(()), "booted into the saturated end");
         persist_sealer(&mut a);
     }
@@ -1730,27 +2147,39 @@ mod tests {
             },
         );
         let mut b = opener_ready();
+        open(&mut b, A, &notice_for(&mut a, B, 7)).unwrap();
+        assert_eq!(b.peer_salt(A), a.salt());
         open(&mut b, A, &seal(&mut a, B)).unwrap();
-        assert_eq!(b.peer_epoch(A), 3);
         assert_eq!(open(&mut b, C, &seal(&mut a, B)), Err(OpenError::SenderMismatch));
         b.take_notice(7_000);
         assert_eq!(b.check_invariants(), Ok(()));
     }
 
     #[test]
-    fn test_opener_window_epoch_not_its_last_counter_is_refused() {
+    fn test_opener_window_floor_without_its_salt_is_refused() {
         let mut b = opener_ready();
-        b.windows[0].epoch = 1;
+        b.windows[0].floor_salt = 1;
         assert_eq!(
             b.check_invariants(),
-            Err(InvariantError::WindowEpoch),
+            Err(InvariantError::WindowSalt),
             "nothing accepted yet"
         );
-        b.windows[0].floor = EPOCH_LEN + 1;
-        assert_eq!(b.check_invariants(), Ok(()), "counter 65536 was the last one");
-        b.windows[0].floor = EPOCH_LEN;
-        assert_eq!(b.check_invariants(), Err(InvariantError::WindowEpoch));
+        b.windows[0].floor = 1;
+        assert_eq!(b.check_invariants(), Ok(()), "counter 0 was accepted under salt 1");
+        b.windows[0].floor_salt = NO_SALT;
+        assert_eq!(b.check_invariants(), Err(InvariantError::WindowSalt));
     }
+
+    #[test]
+    fn test_sealer_salt_not_the_boots_is_refused() {
+        let mut a = sealer_ready();
+        a.salt ^= 1;
+        assert_eq!(a.check_invariants(), Err(InvariantError::SealerSalt));
+        a.salt = NO_SALT;
+        assert_eq!(a.check_invariants(), Err(InvariantError::SealerSalt));
+    }
+
+
 
     #[test]
     fn test_opener_notice_time_without_a_notice_is_refused() {
@@ -1774,11 +2203,11 @@ mod tests {
         fn prop_open_arbitrary_bytes_never_panics_nor_accepts(
             bytes in proptest::collection::vec(any::<u8>(), 0..80),
             from in 0u16..5,
-            epoch in proptest::option::of(0u16..4),
+            salt in proptest::option::of(prop_oneof![Just(B_SALT), any::<u32>()]),
         ) {
             let mut b = opener_ready();
             let before = state(&b);
-            prop_assert!(open_at(&mut b, RobotId(from), &bytes, epoch).is_err());
+            prop_assert!(open_at(&mut b, RobotId(from), &bytes, salt).is_err());
             prop_assert_eq!(state(&b), before);
         }
 

@@ -60,10 +60,11 @@ pub enum InvariantError {
     SealerSurplus,
     /// The sealer's persist tokens are out of order.
     SealerPersistOrder,
+    /// The sealer's salt is the one no robot has, or not its boot's current one.
+    SealerSalt,
     // ----- Opener -----
-    /// A window's epoch is not that of the last counter it accepted (or not
-    /// 0 before it accepted any).
-    WindowEpoch,
+    /// A window has a floor but no salt it was set under, or a salt but no floor.
+    WindowSalt,
     /// A window that never sent a notice has a notice time.
     NoticeClock,
     /// Two windows for one peer, or a window for this robot itself.
@@ -89,7 +90,8 @@ impl fmt::Display for InvariantError {
             InvariantError::SealerAlignment => "sealer: reservation not at an epoch boundary",
             InvariantError::SealerSurplus => "sealer: more durable counters unused than reserved ahead",
             InvariantError::SealerPersistOrder => "sealer: persist tokens out of order",
-            InvariantError::WindowEpoch => "opener: window epoch is not its last counter's",
+            InvariantError::SealerSalt => "sealer: salt is none, or not the boot's current one",
+            InvariantError::WindowSalt => "opener: window floor and its salt disagree",
             InvariantError::NoticeClock => "opener: notice time without a notice",
             InvariantError::DuplicateWindow => "opener: two windows for one peer, or one for itself",
         })
@@ -123,7 +125,8 @@ mod tests {
             E::SealerAlignment,
             E::SealerSurplus,
             E::SealerPersistOrder,
-            E::WindowEpoch,
+            E::SealerSalt,
+            E::WindowSalt,
             E::NoticeClock,
             E::DuplicateWindow,
         ];

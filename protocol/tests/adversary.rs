@@ -97,12 +97,13 @@ struct Node {
 }
 
 impl Node {
-    fn boot(id: RobotId, flash: Flash, now: Instant) -> Self {
+    /// Boots from `flash` with `entropy`, the boot's fresh randomness.
+    fn boot(id: RobotId, flash: Flash, now: Instant, entropy: u64) -> Self {
         Node {
             id,
             swap: Swap::new(id, CONFIG, flash.swap, now),
-            sealer: Sealer::new(SWARM, id, &KEY, flash.sealer),
-            // Replay windows live in RAM: a reboot's new epoch keeps old frames out.
+            sealer: Sealer::new(SWARM, id, &KEY, flash.sealer, entropy),
+            // Replay windows live in RAM: a reboot's new salt keeps old frames out.
             opener: Opener::new(SWARM, id, &KEY, IDS.iter().copied().filter(|&p| p != id)).unwrap(),
             flash,
         }
@@ -175,11 +176,11 @@ impl World {
                     swap: DurableRecord::new(GoalId(i as u16)),
                     sealer: SealerRecord::FRESH,
                 };
-                Node::boot(IDS[i], flash, Instant::ZERO)
+                Node::boot(IDS[i], flash, Instant::ZERO, seed ^ (i as u64) << 48)
             })
             .collect();
         // The adversary's own key and swarm: it can seal, just not as us.
-        let mut foreign = Sealer::new(SWARM ^ 1, IDS[0], &[0xAD; 32], SealerRecord::FRESH);
+        let mut foreign = Sealer::new(SWARM ^ 1, IDS[0], &[0xAD; 32], SealerRecord::FRESH, 0xAD);
         if let Some((token, _)) = foreign.poll_persist() {
             foreign.handle_persisted(token);
         }
@@ -223,8 +224,9 @@ impl World {
             swap: node.flash.swap,
             sealer: node.flash.sealer,
         };
-        self.nodes[i] = Node::boot(node.id, flash, self.now);
         self.tally.reboots += 1;
+        let entropy = self.seed ^ (i as u64) << 48 ^ self.tally.reboots.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        self.nodes[i] = Node::boot(node.id, flash, self.now, entropy);
     }
 
     /// Persist (sometimes late), then seal and send what `Swap` releases.
@@ -249,8 +251,8 @@ impl World {
             let Some(peer) = node.opener.take_notice(now.micros) else {
                 break;
             };
-            // A notice: the peer's frame was refused; it learns our epoch.
-            if let Ok(n) = node.sealer.seal(peer, node.opener.peer_epoch(peer), &[], &mut sealed) {
+            // A notice: the peer's frame was refused; it learns our salt.
+            if let Ok(n) = node.sealer.seal_notice(peer, node.opener.peer_salt(peer), &mut sealed) {
                 out.push((peer, sealed[..n].to_vec()));
             }
         }
@@ -261,7 +263,7 @@ impl World {
             // A frame the sealer refuses is lost; Swap retransmits.
             if let Ok(n) = node
                 .sealer
-                .seal(to, node.opener.peer_epoch(to), &plain[..len], &mut sealed)
+                .seal(to, node.opener.peer_salt(to), &plain[..len], &mut sealed)
             {
                 out.push((to, sealed[..n].to_vec()));
             }
@@ -302,10 +304,15 @@ impl World {
                 continue;
             };
             let mut out = [0u8; MAX_SEALED];
-            let epoch = self.nodes[i].sealer.epoch();
+            let session = self.nodes[i].sealer.session();
             let result = self.nodes[i]
                 .opener
-                .open(packet.link_from, &packet.bytes, epoch, &mut out);
+                .open(packet.link_from, &packet.bytes, session, &mut out);
+            if result == Err(protocol::auth::OpenError::Rewound) {
+                // The sender's counters went back: a new session (auth's module doc).
+                self.nodes[i].sealer.rotate();
+                self.nodes[i].opener.rotated();
+            }
             let Ok(plain) = result else {
                 // Rejected; the reason is counted by the opener.
                 continue;
@@ -315,7 +322,7 @@ impl World {
             assert!(is_genuine, "seed {}: accepted bytes no member sealed", self.seed);
             if plain.is_empty() {
                 // A notice: it carries nothing for Swap, and a replayed one
-                // only makes the receiver learn an epoch it already knows
+                // only makes the receiver learn a salt again
                 // (auth's module doc), so it is outside the at-most-once rule.
                 self.tally.notices_accepted += 1;
                 continue;
