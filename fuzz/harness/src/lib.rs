@@ -425,31 +425,70 @@ struct LinkEnd {
 const LINK_SWARM: u16 = 0x0B0B;
 const LINK_KEY: [u8; 32] = [0x5C; 32];
 
+/// Boots of the link in this process, over every execution: each boot's
+/// entropy is drawn from it, so that no two boots anywhere in a fuzzing run
+/// share a salt's source, as two boots of a robot do not share what its RNG
+/// gives. (libFuzzer carries bytes from one execution into the next; a frame
+/// of another execution then stands for a frame recorded before a wipe,
+/// under the same constant key: the finding `link_sequence-crash-1d024bbd`.)
+/// The salts themselves are 32 bits: two boots share one with probability
+/// 2⁻³², the bound `protocol::auth` states.
+static LINK_BOOTS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// The next boot's entropy: splitmix64 of the process's boot count.
+fn link_entropy() -> u64 {
+    let n = LINK_BOOTS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let mut z = n.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
 impl LinkEnd {
     fn boot(me: RobotId, peer: RobotId, flash: SealerRecord) -> Self {
         LinkEnd {
             me,
-            sealer: protocol::auth::Sealer::new(LINK_SWARM, me, &LINK_KEY, flash),
+            sealer: protocol::auth::Sealer::new(LINK_SWARM, me, &LINK_KEY, flash, link_entropy()),
             opener: Opener::new(LINK_SWARM, me, &LINK_KEY, [peer]).expect("one peer fits"),
             flash,
             pending: None,
         }
+    }
+
+    /// Opens `bytes` from `from` as the agent does: a sender whose counters
+    /// went back makes this end rotate its session.
+    fn open<'a>(
+        &mut self,
+        from: RobotId,
+        bytes: &[u8],
+        out: &'a mut [u8; MAX_SEALED],
+    ) -> Result<&'a [u8], protocol::auth::OpenError> {
+        let result = self.opener.open(from, bytes, self.sealer.session(), out);
+        if result == Err(protocol::auth::OpenError::Rewound) {
+            self.sealer.rotate();
+            self.opener.rotated();
+        }
+        result
     }
 }
 
 /// Two robots' links (`protocol::auth`) over a radio the fuzz bytes drive:
 /// seals, notices, deliveries of any frame ever sent (so duplicates, replays
 /// and reordering), bit flips, truncations, persists that come late or never,
-/// and reboots that keep only the last durable sealer record. Checks after
-/// every step:
+/// reboots that keep only the last durable sealer record, flash wiped, and
+/// flash restored from any image it ever held. Every boot draws fresh
+/// entropy ([`link_entropy`]). Checks after every step:
 ///
-/// * a sealer never uses a counter twice for one key, across reboots, and
-///   never one its durable record does not cover;
-/// * a frame the link accepts is byte for byte one a member sealed, with the
-///   plaintext it was sealed with;
-/// * no (sender, counter) carrying a plaintext is accepted twice by one
-///   receiver, across reboots (notices, empty, are outside this rule);
-/// * a frame sealed for an earlier epoch of the receiver is never accepted;
+/// * no (sender, salt, counter), that is no nonce under the key, seals two
+///   frames, across reboots, wipes and restores; and no counter is used that
+///   the durable record of the boot does not cover;
+/// * a data frame the link accepts is byte for byte one a member sealed in
+///   this execution, with the plaintext it was sealed with, for the salt its
+///   receiver has now; a notice accepted from arbitrary bytes (notices are not
+///   bound to their receiver, by design) is well formed and only teaches a
+///   salt;
+/// * no data frame is accepted twice by one receiver, across its reboots and
+///   wipes;
 /// * both ends' `Sealer::check_invariants` and `Opener::check_invariants` hold.
 pub fn link_sequence(data: &[u8]) {
     use std::collections::{BTreeMap, BTreeSet};
@@ -458,12 +497,15 @@ pub fn link_sequence(data: &[u8]) {
         LinkEnd::boot(ids[0], ids[1], SealerRecord::FRESH),
         LinkEnd::boot(ids[1], ids[0], SealerRecord::FRESH),
     ];
-    // Every frame sent: (sender index, bytes, plaintext, receiver epoch it was sealed for).
-    let mut air: Vec<(usize, Vec<u8>, Vec<u8>, u16)> = Vec::new();
-    let mut used: [BTreeSet<u32>; 2] = [BTreeSet::new(), BTreeSet::new()];
-    let mut accepted: [BTreeSet<u32>; 2] = [BTreeSet::new(), BTreeSet::new()];
-    let sealed: BTreeMap<Vec<u8>, Vec<u8>> = BTreeMap::new();
-    let mut sealed = sealed;
+    // Every frame sent: (sender index, bytes, plaintext, receiver salt it was sealed for).
+    let mut air: Vec<(usize, Vec<u8>, Vec<u8>, u32)> = Vec::new();
+    // Every nonce used: (salt, counter) per sender.
+    let mut used: [BTreeSet<(u32, u32)>; 2] = [BTreeSet::new(), BTreeSet::new()];
+    // Every data frame accepted, per receiver, over all its lives.
+    let mut accepted: [BTreeSet<Vec<u8>>; 2] = [BTreeSet::new(), BTreeSet::new()];
+    // Every image each flash held, for restores.
+    let mut images: [Vec<SealerRecord>; 2] = [vec![SealerRecord::FRESH], vec![SealerRecord::FRESH]];
+    let mut sealed: BTreeMap<Vec<u8>, Vec<u8>> = BTreeMap::new();
     let mut b = Bytes(data);
     let mut now_us = 0u64;
     let mut steps = 0;
@@ -474,17 +516,18 @@ pub fn link_sequence(data: &[u8]) {
         let other = 1 - i;
         match b.u8() % 8 {
             0 | 1 => {
-                // Seal a plaintext (or a notice) for the peer's epoch as known.
+                // Seal a plaintext for the peer's salt as known.
                 let len = usize::from(b.u8()) % (protocol::auth::MAX_PLAINTEXT + 1);
                 let plain: Vec<u8> = (0..len).map(|k| k as u8 ^ b.u8()).collect();
-                let to_epoch = ends[i].opener.peer_epoch(ids[other]);
+                let to_salt = ends[i].opener.peer_salt(ids[other]);
                 let mut out = [0u8; MAX_SEALED];
-                if let Ok(n) = ends[i].sealer.seal(ids[other], to_epoch, &plain, &mut out) {
+                if let Ok(n) = ends[i].sealer.seal(ids[other], to_salt, &plain, &mut out) {
                     let env = protocol::auth::Envelope::parse(&out[..n]).expect("a sealed frame parses");
-                    assert!(used[i].insert(env.counter), "counter {} used twice", env.counter);
+                    let nonce = (ends[i].sealer.salt(), env.counter);
+                    assert!(used[i].insert(nonce), "nonce {nonce:?} used twice");
                     assert!(env.counter < ends[i].flash.reserved, "counter beyond the durable reservation");
                     sealed.insert(out[..n].to_vec(), plain.clone());
-                    air.push((i, out[..n].to_vec(), plain, to_epoch));
+                    air.push((i, out[..n].to_vec(), plain, to_salt));
                 }
             }
             2 | 3 => {
@@ -503,16 +546,15 @@ pub fn link_sequence(data: &[u8]) {
                     _ => {}
                 }
                 let to = 1 - from;
-                let epoch = ends[to].sealer.epoch();
+                let session = ends[to].sealer.session();
                 let mut out = [0u8; MAX_SEALED];
-                if let Ok(plain) = ends[to].opener.open(ids[from], &bytes, epoch, &mut out) {
+                if let Ok(plain) = ends[to].open(ids[from], &bytes, &mut out) {
                     let original = sealed.get(&bytes).expect("accepted bytes no member sealed");
                     assert_eq!(plain, &original[..], "plaintext changed in flight");
-                    let env = protocol::auth::Envelope::parse(&bytes).expect("accepted frames parse");
-                    if !plain.is_empty() {
-                        assert!(accepted[to].insert(env.counter), "frame {} accepted twice", env.counter);
+                    if !protocol::auth::is_notice(&bytes) {
+                        assert!(accepted[to].insert(bytes.clone()), "a data frame accepted twice");
                         let sealed_for = air.iter().find(|(_, f, _, _)| *f == bytes).map(|a| a.3);
-                        assert_eq!(sealed_for, epoch, "accepted a frame sealed for another epoch");
+                        assert_eq!(sealed_for, session, "accepted a frame sealed for another salt");
                     }
                 }
             }
@@ -525,34 +567,45 @@ pub fn link_sequence(data: &[u8]) {
                     && let Some((token, record)) = ends[i].pending.take()
                 {
                     ends[i].flash = record;
+                    images[i].push(record);
                     ends[i].sealer.handle_persisted(token);
                 }
             }
             5 => {
                 if let Some(peer) = ends[i].opener.take_notice(now_us) {
                     let mut out = [0u8; MAX_SEALED];
-                    let to_epoch = ends[i].opener.peer_epoch(peer);
-                    if let Ok(n) = ends[i].sealer.seal(peer, to_epoch, &[], &mut out) {
+                    let to_salt = ends[i].opener.peer_salt(peer);
+                    if let Ok(n) = ends[i].sealer.seal_notice(peer, to_salt, &mut out) {
                         let env = protocol::auth::Envelope::parse(&out[..n]).expect("a notice parses");
-                        assert!(used[i].insert(env.counter), "counter {} used twice", env.counter);
+                        let nonce = (ends[i].sealer.salt(), env.counter);
+                        assert!(used[i].insert(nonce), "nonce {nonce:?} used twice");
                         sealed.insert(out[..n].to_vec(), Vec::new());
-                        air.push((i, out[..n].to_vec(), Vec::new(), to_epoch));
+                        air.push((i, out[..n].to_vec(), Vec::new(), to_salt));
                     }
                 }
             }
             6 => {
-                // Reboot: only the durable record survives.
-                let flash = ends[i].flash;
+                // Reboot: the durable record survives, or the flash was
+                // wiped, or restored from an image it once held.
+                let flash = match b.u8() % 4 {
+                    0 => SealerRecord::FRESH,
+                    1 => images[i][usize::from(b.u16()) % images[i].len()],
+                    _ => ends[i].flash,
+                };
                 ends[i] = LinkEnd::boot(ids[i], ids[other], flash);
             }
             _ => {
                 // Arbitrary bytes from the radio.
                 let len = usize::from(b.u8()) % 80;
                 let bytes = b.take(len).to_vec();
-                let epoch = ends[i].sealer.epoch();
                 let mut out = [0u8; MAX_SEALED];
-                if ends[i].opener.open(ids[other], &bytes, epoch, &mut out).is_ok() {
-                    assert!(sealed.contains_key(&bytes), "arbitrary bytes accepted");
+                if let Ok(plain) = ends[i].open(ids[other], &bytes, &mut out) {
+                    if protocol::auth::is_notice(&bytes) {
+                        assert!(plain.is_empty(), "a notice with a plaintext");
+                    } else {
+                        assert!(sealed.contains_key(&bytes), "arbitrary bytes accepted");
+                        assert!(accepted[i].insert(bytes.clone()), "a data frame accepted twice");
+                    }
                 }
             }
         }
