@@ -84,6 +84,12 @@ fires!(
     16,
     "LinkBreach"
 );
+fires!(
+    test_nonce_checker_fires_on_a_robot_whose_rng_repeats_after_a_wipe,
+    "constant-entropy",
+    18,
+    "NonceReuse"
+);
 
 #[test]
 fn test_shared_goal_checker_fires_on_a_robot_with_a_wrong_goal() {

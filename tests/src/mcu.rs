@@ -70,7 +70,7 @@ pub fn record_tape() -> Result<Vec<u8>, String> {
     // As `World::new` boots every robot: its swap record and fresh link records.
     let records = firmware::agent::BootRecords {
         swap: record,
-        ..firmware::agent::BootRecords::fresh(record.goal)
+        ..firmware::agent::BootRecords::fresh(record.goal, swarm_sim::boot::boot_entropy(s.seed, i, 0))
     };
     w.tap(i);
     let steps = (TAPE_SECONDS * 1e6 / s.dt.micros as f64).round() as u64;

@@ -22,7 +22,7 @@
 //! first delivery of a genuine frame the radio had lost (the attacker then
 //! only did the radio's job late; that is counted apart). The world also
 //! checks, for every frame of any origin, that no robot accepts the same
-//! (sender, counter) twice, across reboots.
+//! (sender, salt, counter) twice, across reboots.
 
 use protocol::auth::{Envelope, HEADER_LEN, Sealer, SealerRecord};
 use protocol::wire::{self, Header, Message, TxnId};
@@ -102,7 +102,7 @@ pub struct AdversaryTally {
     /// lost or delayed them), accepted once: not a success.
     pub late_deliveries: u64,
     /// Replayed notices accepted: they carry nothing for the protocol and
-    /// only re-teach an epoch; not a success.
+    /// only re-teach a salt; not a success.
     pub notice_replays: u64,
 }
 
@@ -161,8 +161,8 @@ impl Adversary {
             recent: VecDeque::with_capacity(RECENT),
             old: Vec::with_capacity(OLD),
             heard: 0,
-            own_same_swarm: ready(Sealer::new(swarm_id, RobotId(0), &key, SealerRecord::FRESH)),
-            own_other_swarm: ready(Sealer::new(swarm_id ^ 0x5a5a, RobotId(0), &key, SealerRecord::FRESH)),
+            own_same_swarm: ready(Sealer::new(swarm_id, RobotId(0), &key, SealerRecord::FRESH, seed)),
+            own_other_swarm: ready(Sealer::new(swarm_id ^ 0x5a5a, RobotId(0), &key, SealerRecord::FRESH, seed ^ 1)),
             tally: AdversaryTally::default(),
         }
     }
@@ -350,8 +350,9 @@ impl Adversary {
     }
 }
 
-/// The (receiver, sender, counter) that identifies an accepted frame, if
-/// `bytes` has the shape of an authenticated frame.
-pub fn frame_id(to: RobotId, bytes: &[u8]) -> Option<(u16, u16, u32)> {
-    Envelope::parse(bytes).map(|e| (to.0, e.from.0, e.counter))
+/// The (receiver, sender, sender's salt, counter) that identifies an
+/// accepted frame sealed under `salt`, if `bytes` has the shape of an
+/// authenticated frame.
+pub fn frame_id(to: RobotId, salt: u32, bytes: &[u8]) -> Option<(u16, u16, u32, u32)> {
+    Envelope::parse(bytes).map(|e| (to.0, e.from.0, salt, e.counter))
 }

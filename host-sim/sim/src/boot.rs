@@ -44,6 +44,21 @@ pub fn schedule_of(s: &Scenario) -> Schedule {
     }
 }
 
+/// The entropy of boot number `boot` (0 the first) of robot `i` in a run of
+/// `seed`: what the MCU's hardware RNG gives at that boot, drawn instead from
+/// the seed so that a run is reproducible (splitmix64 over the three). It
+/// salts the robot's link (`protocol::auth`), so every boot must get new bits.
+pub fn boot_entropy(seed: u64, i: usize, boot: u64) -> u64 {
+    let mut z = seed ^ 0x656e_7472_6f70_7921;
+    for word in [i as u64, boot] {
+        z = z.wrapping_add(word).wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+    }
+    z
+}
+
 /// Boots robot `i` of scenario `s` from `records` at `now`.
 pub fn boot(
     s: &Scenario,

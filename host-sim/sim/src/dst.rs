@@ -10,6 +10,14 @@
 //! - link partitions, one- or two-way, around random groups of robots, that
 //!   open at a random rate and heal after 0.5–10 s;
 //! - reboots (all state but flash lost) at a random per-robot rate;
+//! - flash that goes back in time, each at its own random per-robot rate: the
+//!   link's region wiped (a full chip erase at re-flashing) or restored from
+//!   an image it once held, then a reboot. Each boot draws new entropy (the
+//!   MCU's RNG; here from the seed). The nonce checker fails the seed if any
+//!   (key, nonce) seals two different frames, the at-most-once checker if a
+//!   link accepts a frame twice. (The swap record is left alone: a wiped one
+//!   double-assigns goals, which this design does not recover from; see
+//!   `protocol::auth`.)
 //! - crashes at durable writes: torn writes (power lost mid-write: the slot
 //!   holds a prefix) and crashes just after a write, before the robot learns it
 //!   finished (so "persist" and "send" are separated);
@@ -48,6 +56,7 @@
 
 use crate::adversary::{Adversary, AdversaryTally};
 use crate::checker::Breach;
+use crate::fleet::Rewind;
 use crate::planted::Planted;
 use crate::scenario::Scenario;
 use crate::time::Seconds;
@@ -87,6 +96,10 @@ pub struct FaultPlan {
     pub deaths: Vec<(usize, f64)>,
     /// Attacker attempts per second.
     pub attack_rate_hz: f64,
+    /// Link-flash wipes per robot per second.
+    pub wipe_rate_hz: f64,
+    /// Link-flash restores from an old image per robot per second.
+    pub restore_rate_hz: f64,
 }
 
 /// Faults injected in one run, by kind.
@@ -110,6 +123,10 @@ pub struct FaultCounts {
     pub crashes_after_write: u64,
     /// Permanent failures.
     pub permanent_failures: u64,
+    /// Link flash wiped, then rebooted.
+    pub flash_wipes: u64,
+    /// Link flash restored from an old image, then rebooted.
+    pub flash_restores: u64,
 }
 
 impl FaultCounts {
@@ -123,6 +140,8 @@ impl FaultCounts {
         self.torn_writes += o.torn_writes;
         self.crashes_after_write += o.crashes_after_write;
         self.permanent_failures += o.permanent_failures;
+        self.flash_wipes += o.flash_wipes;
+        self.flash_restores += o.flash_restores;
     }
 }
 
@@ -141,6 +160,11 @@ pub enum Failure {
     SharedGoal,
     /// Live robots did not converge.
     Convergence,
+    /// A robot sealed two different frames under one (key, nonce). Ordered
+    /// before [`Failure::LinkBreach`] (the exit code is that of the first
+    /// failure in this order): a repeated salt is a cause, and the frames
+    /// then accepted twice (a receiver whose salt repeats) its consequence.
+    NonceReuse,
     /// A robot's link accepted a frame twice, or an attacker's frame.
     LinkBreach,
     /// A robot's protocol state broke one of its own invariants
@@ -155,6 +179,7 @@ impl Failure {
             Breach::Ownership(_) => Failure::Assignment,
             Breach::Proposition(_) => Failure::Proposition,
             Breach::AtMostOnce(_) => Failure::LinkBreach,
+            Breach::Nonce(_) => Failure::NonceReuse,
         }
     }
 
@@ -169,6 +194,7 @@ impl Failure {
             Failure::Convergence => 15,
             Failure::LinkBreach => 16,
             Failure::Invariant => 17,
+            Failure::NonceReuse => 18,
         }
     }
 }
@@ -208,6 +234,8 @@ pub struct SeedReport {
     pub adversary: AdversaryTally,
     /// Frames a robot's link accepted twice (or that no member sealed).
     pub replays_accepted: u64,
+    /// Nonces that sealed two different frames.
+    pub nonce_reuses: u64,
 }
 
 /// Draws the fault plan of a seed.
@@ -234,6 +262,10 @@ pub fn plan(seed: u64, robots: usize, duration_s: f64) -> FaultPlan {
     }
     // Its own stream, so that the other draws did not move when it came.
     let attack_rate_hz = ChaCha8Rng::seed_from_u64(seed ^ 0x6473_745f_6174_6b21).random_range(0.0..50.0);
+    // Likewise: flash that goes back in time came later still.
+    let mut rewinds = ChaCha8Rng::seed_from_u64(seed ^ 0x6473_745f_7769_7065);
+    let wipe_rate_hz = rewinds.random_range(0.0..0.005);
+    let restore_rate_hz = rewinds.random_range(0.0..0.005);
     FaultPlan {
         loss,
         duplicate,
@@ -244,6 +276,8 @@ pub fn plan(seed: u64, robots: usize, duration_s: f64) -> FaultPlan {
         crash_after_write,
         deaths,
         attack_rate_hz,
+        wipe_rate_hz,
+        restore_rate_hz,
     }
 }
 
@@ -395,6 +429,8 @@ pub fn run_seed_planted(base: &Scenario, seed: u64, duration_s: f64, planted: Op
     });
     let x = world.exchange_stats().clone();
     faults.reboots = x.reboots;
+    faults.flash_wipes = x.flash_wipes;
+    faults.flash_restores = x.flash_restores;
     let result: RunResult = match world.run(None) {
         Ok(r) => r,
         Err(e) => {
@@ -453,6 +489,12 @@ pub fn run_seed_planted(base: &Scenario, seed: u64, duration_s: f64, planted: Op
             ),
         ));
     }
+    if x.nonce_reuses > 0 {
+        failures.push((
+            Failure::NonceReuse,
+            format!("{} nonces sealed two frames: {}", x.nonce_reuses, breach(Failure::NonceReuse)),
+        ));
+    }
     failures.sort_by_key(|(f, _)| *f);
     SeedReport {
         seed,
@@ -471,6 +513,7 @@ pub fn run_seed_planted(base: &Scenario, seed: u64, duration_s: f64, planted: Op
         sim_time_s: result.sim_time_s,
         adversary,
         replays_accepted: result.exchange.replays_accepted,
+        nonce_reuses: x.nonce_reuses,
     }
 }
 
@@ -492,6 +535,7 @@ fn empty_report(seed: u64, plan: FaultPlan, failures: Vec<(Failure, String)>) ->
         sim_time_s: 0.0,
         adversary: AdversaryTally::default(),
         replays_accepted: 0,
+        nonce_reuses: 0,
     }
 }
 
@@ -553,6 +597,19 @@ fn inject(
         let r = rng.random_range(0..n);
         if world.alive()[r] {
             world.reboot(r);
+        }
+    }
+    for (rate_hz, wipe) in [(plan.wipe_rate_hz, true), (plan.restore_rate_hz, false)] {
+        if rng.random_bool((rate_hz * dt_s * n as f64).clamp(0.0, 1.0)) {
+            let r = rng.random_range(0..n);
+            let how = if wipe {
+                Rewind::Wipe
+            } else {
+                Rewind::Restore(rng.random_range(0..usize::MAX))
+            };
+            if world.alive()[r] {
+                world.rewind_flash(r, how);
+            }
         }
     }
 }
@@ -660,6 +717,8 @@ pub struct DstTotals {
     pub adversary: AdversaryTally,
     /// Frames accepted twice, over all seeds (must be 0).
     pub replays_accepted: u64,
+    /// Nonces that sealed two frames, over all seeds (must be 0).
+    pub nonce_reuses: u64,
 }
 
 impl DstTotals {
@@ -686,6 +745,7 @@ impl DstTotals {
         self.stale_position_increases += r.stale_position_increases;
         self.adversary.add(&r.adversary);
         self.replays_accepted += r.replays_accepted;
+        self.nonce_reuses += r.nonce_reuses;
     }
 
     /// The one-line summary printed last.
@@ -693,7 +753,7 @@ impl DstTotals {
         let f = &self.faults;
         let violations: u64 = self.failures.iter().map(|(_, c)| c).sum();
         format!(
-            "dst: {} seeds, {:.0} s simulated; faults: lost {}, duplicated {}, delayed {}, partitions {} ({} frames cut), reboots {}, torn writes {}, crashes after write {}, permanent failures {}; violations: {} in {} seeds; max in doubt {:.2} s ({:.2} s after heal, bound {} s), {} blocked by a dead decider, {} live robots left out of the convergence check, longest healed phase to converge {:.1} s; {} swaps, {} raised the true error sum; adversary: {} attempts, {} successes, {} late deliveries of lost frames, {} frames accepted twice",
+            "dst: {} seeds, {:.0} s simulated; faults: lost {}, duplicated {}, delayed {}, partitions {} ({} frames cut), reboots {}, link flash wiped {} and restored {}, torn writes {}, crashes after write {}, permanent failures {}; violations: {} in {} seeds; max in doubt {:.2} s ({:.2} s after heal, bound {} s), {} blocked by a dead decider, {} live robots left out of the convergence check, longest healed phase to converge {:.1} s; {} swaps, {} raised the true error sum; adversary: {} attempts, {} successes, {} late deliveries of lost frames, {} frames accepted twice, {} nonces reused",
             self.seeds,
             self.sim_time_s,
             f.lost,
@@ -702,6 +762,8 @@ impl DstTotals {
             f.partitions,
             f.partitioned,
             f.reboots,
+            f.flash_wipes,
+            f.flash_restores,
             f.torn_writes,
             f.crashes_after_write,
             f.permanent_failures,
@@ -718,7 +780,8 @@ impl DstTotals {
             self.adversary.total(),
             self.adversary.successes,
             self.adversary.late_deliveries,
-            self.replays_accepted
+            self.replays_accepted,
+            self.nonce_reuses
         )
     }
 }

@@ -97,6 +97,9 @@ impl Slots {
 pub struct Flash {
     swap: Slots,
     sealer: Slots,
+    /// Every sealer record this flash held whole, oldest first: the images a
+    /// board can be restored from ([`Flash::restore_link`]).
+    sealer_images: Vec<SealerRecord>,
 }
 
 impl Flash {
@@ -125,6 +128,11 @@ impl Flash {
     /// bytes, as when power fails mid-write.
     pub fn write_torn(&mut self, record: &Persist, keep: usize) {
         let bytes = Self::bytes_of(record);
+        if let Persist::Sealer(r) = record
+            && keep >= bytes.len()
+        {
+            self.sealer_images.push(*r);
+        }
         match record {
             Persist::Swap(_) => self
                 .swap
@@ -140,13 +148,39 @@ impl Flash {
         self.swap.read()
     }
 
-    /// Everything a rebooting robot reads back; `None` if a record kind has
-    /// no valid slot (which two slots and whole first writes rule out).
-    pub fn boot_records(&self) -> Option<BootRecords> {
+    /// Everything a rebooting robot reads back, with `entropy`, the boot's
+    /// fresh randomness (never from flash); `None` if a record kind has no
+    /// valid slot (which two slots and whole first writes rule out).
+    pub fn boot_records(&self, entropy: u64) -> Option<BootRecords> {
         Some(BootRecords {
             swap: self.swap.read()?,
             sealer: self.sealer.read()?,
+            entropy,
         })
+    }
+
+    /// The link's region erased, as a full chip erase at re-flashing leaves
+    /// it: the firmware then boots its sealer from [`SealerRecord::FRESH`]
+    /// (modelled as that record written whole). Only the link's region: a
+    /// wiped swap record would double-assign goals, which no part of this
+    /// design recovers from (`protocol::auth`, "What this does not give").
+    pub fn wipe_link(&mut self) {
+        self.sealer = Slots::default();
+        self.write(&Persist::Sealer(SealerRecord::FRESH));
+    }
+
+    /// The link's region restored from image `k` (modulo their number) of
+    /// those it held, as a board restored from an old backup; the swap
+    /// record is kept, as in [`wipe_link`](Self::wipe_link). Returns the
+    /// record restored.
+    pub fn restore_link(&mut self, k: usize) -> SealerRecord {
+        let image = match self.sealer_images.len() {
+            0 => SealerRecord::FRESH,
+            n => self.sealer_images[k % n],
+        };
+        self.sealer = Slots::default();
+        self.write(&Persist::Sealer(image));
+        image
     }
 
     /// Records written so far, of every kind.
@@ -163,7 +197,7 @@ mod tests {
     type F = Flash;
 
     fn fresh(goal: u16) -> F {
-        F::with(&BootRecords::fresh(GoalId(goal)))
+        F::with(&BootRecords::fresh(GoalId(goal), 0))
     }
 
     fn swap(goal: u16) -> Persist {
@@ -208,17 +242,35 @@ mod tests {
     #[test]
     fn test_sealer_record_recovers_independently_of_the_swap_record() {
         let mut f = fresh(1);
-        let first = f.boot_records().unwrap();
+        let first = f.boot_records(0).unwrap();
         f.write(&Persist::Sealer(SealerRecord { reserved: 1 << 16 }));
         // A torn write of the sealer record keeps the previous one, and the
         // swap record is untouched by it.
         for keep in 0..SEALER_RECORD_LEN {
             let mut g = f.clone();
             g.write_torn(&Persist::Sealer(SealerRecord { reserved: 2 << 16 }), keep);
-            let b = g.boot_records().unwrap();
+            let b = g.boot_records(0).unwrap();
             assert_eq!(b.sealer, SealerRecord { reserved: 1 << 16 }, "keep {keep}");
             assert_eq!(b.swap, first.swap);
         }
         assert_eq!(f.writes(), 3);
+    }
+
+    #[test]
+    fn test_wipe_and_restore_set_only_the_link_back() {
+        let mut f = fresh(1);
+        f.write(&swap(2));
+        for k in 1..4 {
+            f.write(&Persist::Sealer(SealerRecord { reserved: k << 16 }));
+        }
+        // A torn write is no image to restore from.
+        f.write_torn(&Persist::Sealer(SealerRecord { reserved: 9 << 16 }), 3);
+        f.wipe_link();
+        let b = f.boot_records(7).unwrap();
+        assert_eq!((b.sealer, b.swap.goal, b.entropy), (SealerRecord::FRESH, GoalId(2), 7));
+        // Images: FRESH (first write), 1, 2, 3, then FRESH again (the wipe).
+        assert_eq!(f.restore_link(2), SealerRecord { reserved: 2 << 16 });
+        assert_eq!(f.boot_records(0).unwrap().sealer, SealerRecord { reserved: 2 << 16 });
+        assert_eq!(f.read().map(|r| r.goal), Some(GoalId(2)));
     }
 }

@@ -76,14 +76,14 @@ pub trait Sink {
     fn wrote(&mut self, i: usize, kind: RecordKind, record: Option<DurableRecord>);
     /// Robot `i` rebooted (a crash at a write).
     fn rebooted(&mut self, i: usize);
-    /// Robot `i` put `frame` on the air for `to`; the radio's send-order
-    /// numbers of the copies it made.
-    fn transmit(&mut self, i: usize, to: RobotId, frame: &[u8]) -> Range<u64>;
+    /// Robot `i` put `frame`, sealed under its link salt `salt`, on the air
+    /// for `to`; the radio's send-order numbers of the copies it made.
+    fn transmit(&mut self, i: usize, to: RobotId, frame: &[u8], salt: u32) -> Range<u64>;
     /// One protocol event of robot `i`.
     fn event(&mut self, i: usize, event: Event);
-    /// One delivery, with what became of it; `epoch` is the receiver's link
-    /// epoch right after it (what a frame sealed for it must be bound to).
-    fn received(&mut self, d: &Delivery, reception: Reception, epoch: u16);
+    /// One delivery, with what became of it; `salt` is the receiver's link
+    /// salt right after it (what a frame it accepted was bound to).
+    fn received(&mut self, d: &Delivery, reception: Reception, salt: u32);
     /// A remote robot's own count of what its link did (no writes in it).
     fn tally(&mut self, link: &crate::world::LinkStats, rejected: u64);
     /// Robot `i` failed for good (its process died): the world takes it off the floor.
@@ -142,11 +142,17 @@ pub trait Fleet {
     fn control(&mut self, view: &TickView, outputs: &mut [Output]) -> Result<(), FleetError>;
     /// The goal robot `i` durably owns, as its agent believes.
     fn owned_goal(&self, i: usize) -> GoalId;
-    /// Robot `i`'s current link epoch (0 before it has one).
-    fn link_epoch(&self, i: usize) -> u16;
-    /// Reboots robot `i` from its flash (everything else is lost). False if
-    /// this fleet cannot (a robot process owns its flash).
+    /// Robot `i`'s current link salt (`protocol::auth::NO_SALT` if unknown).
+    fn link_salt(&self, i: usize) -> u32;
+    /// Reboots robot `i` from its flash (everything else is lost), with the
+    /// fresh entropy of a new boot. False if this fleet cannot (a robot
+    /// process owns its flash).
     fn reboot(&mut self, i: usize, now: Instant) -> bool;
+    /// Sets robot `i`'s link flash back ([`Rewind`]) and reboots it. False if
+    /// this fleet cannot.
+    fn rewind_flash(&mut self, _i: usize, _how: Rewind, _now: Instant) -> bool {
+        false
+    }
     /// The agents, when they run in this process.
     fn agents(&self) -> Option<&[HostRobot]> {
         None
@@ -166,12 +172,24 @@ pub trait Fleet {
     }
 }
 
+/// How a robot's link flash goes back in time (the DST's faults).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rewind {
+    /// Erased, as by a full chip erase at re-flashing ([`Flash::wipe_link`]).
+    Wipe,
+    /// Restored from image `k` of those it held ([`Flash::restore_link`]).
+    Restore(usize),
+}
+
 /// The agents in this process, each with its own simulated flash.
 pub struct InProcess {
     scenario: Scenario,
     formation: Formation<HOST_MAX_GOALS>,
     robots: Vec<HostRobot>,
     flash: Vec<Flash>,
+    /// Boots of each robot so far (the first is 0): each draws its entropy
+    /// from the seed and this number ([`boot::boot_entropy`]).
+    boots: Vec<u64>,
     /// A deliberately broken robot, for the tests of the checkers.
     planted: Option<Planted>,
 }
@@ -182,8 +200,8 @@ impl InProcess {
         let formation = boot::formation_of(scenario)?;
         let flash: Vec<Flash> = boots.iter().map(Flash::with).collect();
         let mut robots = Vec::with_capacity(boots.len());
-        for (i, f) in flash.iter().enumerate() {
-            let rec = f.boot_records().ok_or_else(|| ScenarioError {
+        for (i, (f, b)) in flash.iter().zip(boots).enumerate() {
+            let rec = f.boot_records(b.entropy).ok_or_else(|| ScenarioError {
                 key: "swarm.robots".into(),
                 message: "initial record does not encode".into(),
             })?;
@@ -196,6 +214,7 @@ impl InProcess {
         Ok(InProcess {
             scenario: scenario.clone(),
             formation,
+            boots: vec![0; robots.len()],
             robots,
             flash,
             planted: None,
@@ -213,6 +232,8 @@ impl InProcess {
         };
         let mut io = Io {
             i,
+            // The salt changes only in handle_frame (a rotation), never in a drain.
+            salt: robot.link_salt(),
             flash,
             sink,
             corrupt,
@@ -224,6 +245,15 @@ impl InProcess {
             if self.reboot(i, now) {
                 sink.rebooted(i);
             }
+        }
+        // Planted: robot 0 is re-flashed (its link region wiped) after every
+        // 20 frames, and its RNG repeats itself at every boot.
+        if self.planted == Some(Planted::ConstantEntropy)
+            && i == 0
+            && self.robots.first().is_some_and(|r| r.seal_counters().sealed >= 20)
+            && self.rewind_flash(0, Rewind::Wipe, now)
+        {
+            sink.rebooted(0);
         }
         drained.did_work
     }
@@ -246,14 +276,14 @@ impl InProcess {
         };
         let before = (self.planted == Some(Planted::LinkRollback) && i == 0).then(|| r.clone());
         let result = r.handle_frame(now, d.from, d.bytes);
-        sink.received(d, Reception::Handled(result), r.link_epoch().unwrap_or(0));
+        sink.received(d, Reception::Handled(result), r.link_salt());
         if let Some(before) = before
             && result.is_ok()
             && !protocol::auth::is_notice(d.bytes)
         {
             *r = before;
             let again = r.handle_frame(now, d.from, d.bytes);
-            sink.received(d, Reception::Handled(again), r.link_epoch().unwrap_or(0));
+            sink.received(d, Reception::Handled(again), r.link_salt());
         }
     }
 
@@ -273,6 +303,8 @@ impl InProcess {
 /// The in-process drain's outputs, routed to the flash and the world.
 struct Io<'a> {
     i: usize,
+    /// The robot's link salt, which seals every frame of this drain.
+    salt: u32,
     flash: &'a mut Flash,
     sink: &'a mut dyn Sink,
     /// Under [`Planted::CorruptRecord`]: the goal every swap record is
@@ -308,7 +340,7 @@ impl DrainIo for Io<'_> {
     }
 
     fn transmit(&mut self, to: RobotId, frame: &[u8]) {
-        self.sink.transmit(self.i, to, frame);
+        self.sink.transmit(self.i, to, frame, self.salt);
     }
 
     fn event(&mut self, event: Event) {
@@ -389,12 +421,22 @@ impl Fleet for InProcess {
         self.robots.get(i).map_or(GoalId(u16::MAX), |r| r.owned_goal())
     }
 
-    fn link_epoch(&self, i: usize) -> u16 {
-        self.robots.get(i).and_then(|r| r.link_epoch()).unwrap_or(0)
+    fn link_salt(&self, i: usize) -> u32 {
+        self.robots.get(i).map_or(protocol::auth::NO_SALT, HostRobot::link_salt)
     }
 
     fn reboot(&mut self, i: usize, now: Instant) -> bool {
-        let Some(record) = self.flash.get(i).and_then(Flash::boot_records) else {
+        let Some(boots) = self.boots.get_mut(i) else {
+            return false;
+        };
+        *boots += 1;
+        let boot_no = match self.planted {
+            // A robot whose RNG gives the same bits at every boot.
+            Some(Planted::ConstantEntropy) if i == 0 => 0,
+            _ => *boots,
+        };
+        let entropy = boot::boot_entropy(self.scenario.seed, i, boot_no);
+        let Some(record) = self.flash.get(i).and_then(|f| f.boot_records(entropy)) else {
             return false;
         };
         match boot::boot(&self.scenario, &self.formation, i, record, now) {
@@ -406,6 +448,19 @@ impl Fleet for InProcess {
         }
     }
 
+    fn rewind_flash(&mut self, i: usize, how: Rewind, now: Instant) -> bool {
+        let Some(flash) = self.flash.get_mut(i) else {
+            return false;
+        };
+        match how {
+            Rewind::Wipe => flash.wipe_link(),
+            Rewind::Restore(k) => {
+                flash.restore_link(k);
+            }
+        }
+        self.reboot(i, now)
+    }
+
     fn agents(&self) -> Option<&[HostRobot]> {
         Some(&self.robots)
     }
@@ -415,7 +470,7 @@ impl Fleet for InProcess {
         if planted == Planted::WrongGoal {
             // Robot 0 reboots believing it owns robot 1's goal; its flash is unchanged.
             let (Some(mut records), Some(goal)) = (
-                self.flash.first().and_then(Flash::boot_records),
+                self.flash.first().and_then(|f| f.boot_records(boot::boot_entropy(self.scenario.seed, 0, 0))),
                 self.robots.get(1).map(HostRobot::owned_goal),
             ) else {
                 return false;

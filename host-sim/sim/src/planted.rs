@@ -34,11 +34,15 @@ pub enum Planted {
     /// Robot 0's RAM rolls back after every frame it accepts, and the frame
     /// is handed to it again: its link accepts a frame twice (exit 16).
     LinkRollback,
+    /// Robot 0's RNG gives the same bits at every boot, and its link flash is
+    /// wiped after every 20 frames (re-flashed): it seals different frames
+    /// under nonces it used before, which the nonce checker catches (exit 18).
+    ConstantEntropy,
 }
 
 impl Planted {
     /// Every planted fault, in the order of the exit codes they must give.
-    pub const ALL: [Planted; 7] = [
+    pub const ALL: [Planted; 8] = [
         Planted::CorruptRecord,
         Planted::MirroredPosition,
         Planted::Blind,
@@ -46,6 +50,7 @@ impl Planted {
         Planted::WrongGoal,
         Planted::StuckWheels,
         Planted::LinkRollback,
+        Planted::ConstantEntropy,
     ];
 
     /// Its name on the command line.
@@ -58,6 +63,7 @@ impl Planted {
             Planted::WrongGoal => "wrong-goal",
             Planted::StuckWheels => "stuck-wheels",
             Planted::LinkRollback => "link-rollback",
+            Planted::ConstantEntropy => "constant-entropy",
         }
     }
 }

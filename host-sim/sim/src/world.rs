@@ -16,7 +16,7 @@ use crate::adversary::{Adversary, AdversaryTally, Injection};
 use crate::checker::proposition::Commit;
 use crate::checker::{self, Breach, Checkers, Violation};
 use crate::flash::Flash;
-use crate::fleet::{Delivery, Fleet, FleetError, InProcess, Reception, RoundView, Sink, TickView};
+use crate::fleet::{Delivery, Fleet, FleetError, InProcess, Reception, Rewind, RoundView, Sink, TickView};
 use crate::metrics::{Figures, Metrics};
 use crate::network::{NetStats, Network};
 use crate::plant::{DiffDrive, PlantState};
@@ -98,6 +98,13 @@ pub struct ExchangeStats {
     /// Frames a robot's link accepted that it had accepted before (across
     /// reboots) or that no member sealed: must be 0.
     pub replays_accepted: u64,
+    /// Nonces under which a robot sealed a second, different frame (the
+    /// nonce checker, across wiped and restored flash): must be 0.
+    pub nonce_reuses: u64,
+    /// Robots whose link flash was wiped (the DST's fault), then rebooted.
+    pub flash_wipes: u64,
+    /// Robots whose link flash was restored from an old image, then rebooted.
+    pub flash_restores: u64,
     /// What the attacker tried, and what got through (must be nothing).
     pub adversary: Option<AdversaryTally>,
     /// Frames the protocol rejected (malformed, misaddressed, ...) after
@@ -138,12 +145,15 @@ pub struct LinkStats {
     pub replayed: u64,
     /// The receiver had no durable epoch yet (just booted).
     pub not_ready: u64,
-    /// Notices received: empty frames that told a robot a peer's new epoch.
+    /// Notices received: frames that told a robot a peer's salt.
     pub notices: u64,
     /// Durable writes of the swap record.
     pub swap_writes: u64,
     /// Durable writes of the sealer's counter reservation (its epoch).
     pub sealer_writes: u64,
+    /// Authentic, but from a sender whose counters went back (its flash was
+    /// wiped or restored): the receiver rotated its session.
+    pub rewound: u64,
 }
 
 impl LinkStats {
@@ -160,6 +170,7 @@ impl LinkStats {
                 OpenError::BadTag => &mut self.bad_tag,
                 OpenError::Replayed => &mut self.replayed,
                 OpenError::NotReady => &mut self.not_ready,
+                OpenError::Rewound => &mut self.rewound,
             },
         };
         *slot += 1;
@@ -180,6 +191,7 @@ impl LinkStats {
             (&mut self.notices, o.notices),
             (&mut self.swap_writes, o.swap_writes),
             (&mut self.sealer_writes, o.sealer_writes),
+            (&mut self.rewound, o.rewound),
         ];
         for (a, b) in pairs {
             *a = a.saturating_add(b);
@@ -196,6 +208,7 @@ impl LinkStats {
             + self.bad_tag
             + self.replayed
             + self.not_ready
+            + self.rewound
     }
 }
 
@@ -401,7 +414,11 @@ fn random_starts(s: &Scenario, rng: &mut ChaCha8Rng) -> Result<Vec<PlantState>, 
 /// The boot records every robot starts with, from the scenario's assignment.
 pub fn initial_boots(s: &Scenario) -> Result<(Vec<PlantState>, Vec<BootRecords>), ScenarioError> {
     let (plants, goal_of) = initial_state(s)?;
-    let boots = goal_of.iter().map(|&g| BootRecords::fresh(GoalId(g as u16))).collect();
+    let boots = goal_of
+        .iter()
+        .enumerate()
+        .map(|(i, &g)| BootRecords::fresh(GoalId(g as u16), crate::boot::boot_entropy(s.seed, i, 0)))
+        .collect();
     Ok((plants, boots))
 }
 
@@ -473,6 +490,19 @@ impl World {
     pub fn reboot(&mut self, i: usize) {
         if self.fleet.reboot(i, self.now()) {
             self.env.exchange.reboots += 1;
+        }
+    }
+
+    /// Sets robot `i`'s link flash back ([`Rewind`]: wiped, or restored from
+    /// an old image) and reboots it, with a new boot's entropy. A fleet whose
+    /// robots own their flash (processes) ignores it.
+    pub fn rewind_flash(&mut self, i: usize, how: Rewind) {
+        if self.fleet.rewind_flash(i, how, self.now()) {
+            self.env.exchange.reboots += 1;
+            match how {
+                Rewind::Wipe => self.env.exchange.flash_wipes += 1,
+                Rewind::Restore(_) => self.env.exchange.flash_restores += 1,
+            }
         }
     }
 
@@ -934,11 +964,15 @@ impl Env {
         [lx + d[0], ly + d[1]]
     }
 
-    /// The plaintext of frame `bytes` as its receiver (at link epoch `epoch`)
-    /// would open it, read by the key-holding monitor (the checker never
-    /// reaches into a robot).
-    fn monitor_open<'a>(&self, epoch: u16, bytes: &[u8], out: &'a mut [u8; MAX_SEALED]) -> Option<&'a [u8]> {
-        self.monitor.open(bytes, epoch, out).ok().map(|(_, plain)| plain)
+    /// The plaintext of frame `bytes` as its receiver (at link salt
+    /// `to_salt`) would open it, read by the key-holding monitor with the
+    /// salt its sender sealed it under (the checker never reaches into a robot).
+    fn monitor_open<'a>(&self, to_salt: u32, bytes: &[u8], out: &'a mut [u8; MAX_SEALED]) -> Option<&'a [u8]> {
+        let from_salt = self.checkers.nonce.salt_of(bytes)?;
+        self.monitor
+            .open(bytes, from_salt, to_salt, out)
+            .ok()
+            .map(|(_, plain)| plain)
     }
 
     /// The checkers, after every durable write of robot `i`: ownership is a
@@ -961,14 +995,14 @@ impl Env {
         self.exchange.max_in_doubt_s = self.checkers.in_doubt.max_s;
     }
 
-    /// The link accepted frame `d` at a receiver now at link epoch `epoch`:
+    /// The link accepted frame `d` at a receiver now at link salt `salt`:
     /// the vote it may carry, and the at-most-once and attacker checkers.
-    fn accepted(&mut self, d: &Delivery, epoch: u16) {
+    fn accepted(&mut self, d: &Delivery, salt: u32) {
         let (now, from, to, bytes) = (self.now, d.from, d.to, d.bytes);
         // If it is a Yes vote, the decider has it now (whoever put it on the
         // air); it decides on the first it receives.
         let mut plain = [0u8; MAX_SEALED];
-        let opened = self.monitor_open(epoch, bytes, &mut plain);
+        let opened = self.monitor_open(salt, bytes, &mut plain);
         // A tag that verifies under the swarm key: a member sealed it.
         let genuine = opened.is_some();
         if let Some((txn, position_m)) = opened.and_then(yes_vote) {
@@ -976,7 +1010,7 @@ impl Env {
         }
         if protocol::auth::is_notice(bytes) {
             // A notice carries nothing for the protocol; a replayed one only
-            // re-teaches an epoch (protocol::auth), so it is outside the
+            // re-teaches a salt (protocol::auth), so it is outside the
             // at-most-once check.
             self.exchange.link.notices += 1;
             if d.attack.is_some()
@@ -986,7 +1020,12 @@ impl Env {
             }
             return;
         }
-        let first = match self.checkers.at_most_once.accepted(now, from, to, bytes, d.attack) {
+        let sealed_under = self.checkers.nonce.salt_of(bytes);
+        let first = match self
+            .checkers
+            .at_most_once
+            .accepted(now, from, to, bytes, sealed_under, d.attack)
+        {
             Ok(()) => true,
             Err(b) => {
                 self.exchange.replays_accepted += 1;
@@ -1080,12 +1119,16 @@ impl Sink for Env {
         self.exchange.reboots += 1;
     }
 
-    fn transmit(&mut self, i: usize, to: RobotId, frame: &[u8]) -> Range<u64> {
+    fn transmit(&mut self, i: usize, to: RobotId, frame: &[u8], salt: u32) -> Range<u64> {
         let d = match (self.positions.get(i), self.positions.get(to.index())) {
             (Some(p), Some(q)) => ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt(),
             _ => f64::INFINITY,
         };
         let from = RobotId(i as u16);
+        if let Err(b) = self.checkers.nonce.sealed(self.now, from, salt, frame) {
+            self.exchange.nonce_reuses += 1;
+            self.checkers.note(Breach::Nonce(b));
+        }
         if let Some(a) = self.adversary.as_mut() {
             a.hear(from, to, frame);
         }
@@ -1098,7 +1141,7 @@ impl Sink for Env {
         self.on_event(i, event);
     }
 
-    fn received(&mut self, d: &Delivery, reception: Reception, epoch: u16) {
+    fn received(&mut self, d: &Delivery, reception: Reception, salt: u32) {
         let accepted = match reception {
             Reception::Handled(result) => {
                 self.exchange.link.count(&result);
@@ -1111,7 +1154,7 @@ impl Sink for Env {
             Reception::Refused | Reception::Missing => false,
         };
         if accepted {
-            self.accepted(d, epoch);
+            self.accepted(d, salt);
         }
     }
 

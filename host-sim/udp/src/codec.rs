@@ -208,6 +208,9 @@ pub struct Sent {
     /// False when the injected loss (`--udp-drop`) ate the datagram at the
     /// socket: the lockstep then does not make the receiver wait for it.
     pub on_air: bool,
+    /// The link salt the robot sealed it under (for the world's checkers:
+    /// the salt of a data frame is never on the air).
+    pub salt: u32,
 }
 
 /// Counters of one robot's socket, sent at shutdown.
@@ -440,16 +443,18 @@ mod tests {
                 tag: tag(0, 0, 1, 0),
                 frame: vec![9],
                 on_air: true,
+                salt: 0x0102_0304,
             }],
             events: vec![],
             output: zero_output(),
         });
-        // id, seq, owned goal, rejected 0; the link tally (12 zero varints);
-        // no missing and no refused tags; the rest as before the tally.
+        // id, seq, owned goal, rejected 0; the link tally (13 zero varints);
+        // no missing and no refused tags; the records; the frame sent with
+        // its salt (a varint); no events.
         let mut want = vec![1, 2, 1, 2, 3, 0];
-        want.extend([0; 12]);
+        want.extend([0; 13]);
         want.extend([0, 0]);
-        want.extend([1, 1, 4, 0, 0, 0, 0, 1, 5, 0, 0, 1, 0, 1, 9, 1, 0, 0, 0]);
+        want.extend([1, 1, 4, 0, 0, 0, 0, 1, 5, 0, 0, 1, 0, 1, 9, 1, 0x84, 0x86, 0x88, 0x08, 0, 0]);
         // 27 zero f32s of the output.
         want.extend([0; 27 * 4]);
         assert_eq!(round_trip(&reply), want);
@@ -634,6 +639,7 @@ mod tests {
                     tag: tag(u64::MAX, u16::MAX, u16::MAX, u16::MAX),
                     frame: vec![0xff; MAX_FRAME],
                     on_air: true,
+                    salt: u32::MAX,
                 };
                 256
             ],

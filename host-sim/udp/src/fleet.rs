@@ -40,8 +40,8 @@ pub struct UdpFleet {
     goals: Vec<GoalId>,
     /// Wheel output of each robot's latest reply.
     outputs: Vec<Output>,
-    /// Each robot's link epoch as seen in the counters of the frames it sent.
-    epochs: Vec<u16>,
+    /// Each robot's link salt, as its latest reply reported it with a frame.
+    salts: Vec<u32>,
     /// Robots that did work in the last phase (only they, and robots with
     /// frames due, are asked in the next round: any other would do nothing).
     did: Vec<bool>,
@@ -88,7 +88,8 @@ impl UdpFleet {
             sensing_range_m: scenario.sensing_range_m,
             goals: records.iter().map(|r| r.goal).collect(),
             outputs: vec![Output::default(); n],
-            epochs: vec![0; n],
+            // Each robot's first salt, from its boot's entropy, until its replies report it.
+            salts: boots.iter().map(|b| protocol::auth::salt_of(b.entropy, 0)).collect(),
             did: vec![false; n],
             retired: vec![false; n],
             round: 0,
@@ -161,12 +162,12 @@ impl UdpFleet {
             sink.wrote(i, RecordKind::Swap, rec);
         }
         for s in rep.sent {
-            // A robot's epoch, as a peer learns it: from its counters.
-            if let (Some(env), Some(e)) = (protocol::auth::Envelope::parse(&s.frame), self.epochs.get_mut(i)) {
-                *e = protocol::auth::epoch_of(env.counter);
+            // A robot's salt, as its reply reports it with each frame.
+            if let Some(e) = self.salts.get_mut(i) {
+                *e = s.salt;
             }
             let to = RobotId(s.to);
-            for seq in sink.transmit(i, to, &s.frame) {
+            for seq in sink.transmit(i, to, &s.frame, s.salt) {
                 self.tags.insert(
                     seq,
                     Carrier {
@@ -325,7 +326,11 @@ impl Fleet for UdpFleet {
             } else {
                 Reception::Accepted
             };
-            sink.received(d, reception, self.epochs.get(to).copied().unwrap_or(0));
+            sink.received(
+                d,
+                reception,
+                self.salts.get(to).copied().unwrap_or(protocol::auth::NO_SALT),
+            );
         }
         let busy = self.absorb_all(replies, sink);
         Ok(busy)
@@ -349,8 +354,8 @@ impl Fleet for UdpFleet {
         self.goals.get(i).copied().unwrap_or(GoalId(u16::MAX))
     }
 
-    fn link_epoch(&self, i: usize) -> u16 {
-        self.epochs.get(i).copied().unwrap_or(0)
+    fn link_salt(&self, i: usize) -> u32 {
+        self.salts.get(i).copied().unwrap_or(protocol::auth::NO_SALT)
     }
 
     fn reboot(&mut self, _i: usize, _now: Instant) -> bool {

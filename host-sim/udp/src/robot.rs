@@ -255,6 +255,9 @@ struct Agent {
 /// A robot process's drain outputs: its own flash, its socket, its reply.
 struct RobotIo<'a> {
     id: u16,
+    /// The link salt every frame of this drain is sealed under (it changes
+    /// only in handle_frame, never in a drain).
+    salt: u32,
     now: Instant,
     round: u16,
     /// Position of the next frame in this drain's transmit order.
@@ -295,6 +298,7 @@ impl DrainIo for RobotIo<'_> {
             tag,
             frame: frame.to_vec(),
             on_air,
+            salt: self.salt,
         });
     }
 
@@ -345,13 +349,14 @@ impl Agent {
         }
         let formation = boot::formation_of(s).map_err(RobotError::Scenario)?;
         // The link's records start fresh: a robot process boots once per run.
+        let entropy = boot::boot_entropy(s.seed, id as usize, 0);
         let fresh = BootRecords {
             swap: start.record,
-            ..BootRecords::fresh(start.record.goal)
+            ..BootRecords::fresh(start.record.goal, entropy)
         };
         let flash = HostFlash::with(&fresh);
         let record = flash
-            .boot_records()
+            .boot_records(entropy)
             .ok_or_else(|| RobotError::Boot("the initial record does not encode".into()))?;
         let robot = boot::boot(s, &formation, id as usize, record, Instant::ZERO)
             .map_err(|e| RobotError::Boot(e.to_string()))?;
@@ -455,6 +460,7 @@ impl Agent {
     fn drain(&mut self, round: u16, reply: &mut Reply, socket: &UdpSocket, stats: &mut RobotStats) {
         let mut io = RobotIo {
             id: self.id,
+            salt: self.robot.link_salt(),
             now: self.now,
             round,
             index: 0,

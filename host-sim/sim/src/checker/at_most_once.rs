@@ -1,6 +1,8 @@
 //! The at-most-once checker: no robot's link ever accepts the same frame
-//! (sender, counter) twice, across reboots, nor a frame that no member
-//! sealed. Notices carry nothing for the protocol and are outside the rule
+//! (sender, its salt, counter) twice, across reboots, wipes and restores of
+//! either end's flash, nor a frame that no member sealed. (A wiped sender
+//! uses its counters again under a new salt: those are new frames.) Notices
+//! carry nothing for the protocol and are outside the rule
 //! (`protocol::auth`).
 
 use crate::adversary::{Attack, frame_id};
@@ -23,24 +25,28 @@ pub struct Breach {
 /// Every frame a link accepted, over all boots.
 #[derive(Debug, Clone, Default)]
 pub struct AtMostOnce {
-    /// (receiver, sender, counter) of every accepted frame.
-    accepted: BTreeSet<(u16, u16, u32)>,
+    /// (receiver, sender, sender's salt, counter) of every accepted frame.
+    accepted: BTreeSet<(u16, u16, u32, u32)>,
     /// Frames accepted twice or unsealed.
     pub breaches: u64,
 }
 
 impl AtMostOnce {
-    /// Robot `to`'s link accepted `bytes` (not a notice). `Ok(())` for a
-    /// first acceptance.
+    /// Robot `to`'s link accepted `bytes` (not a notice), which a member
+    /// sealed under salt `salt` (`None`: no member sealed them). `Ok(())`
+    /// for a first acceptance.
     pub fn accepted(
         &mut self,
         t: Instant,
         from: RobotId,
         to: RobotId,
         bytes: &[u8],
+        salt: Option<u32>,
         attack: Option<Attack>,
     ) -> Result<(), Breach> {
-        let first = frame_id(to, bytes).is_some_and(|id| self.accepted.insert(id));
+        let first = salt
+            .and_then(|salt| frame_id(to, salt, bytes))
+            .is_some_and(|id| self.accepted.insert(id));
         if first {
             return Ok(());
         }

@@ -9,10 +9,13 @@
 //! - [`ownership`]: after every write, durable ownership is a permutation;
 //! - [`proposition`]: every commit lowered the cost it was decided on (eq. 39);
 //! - [`at_most_once`]: no link accepts a frame twice, or an unsealed one;
+//! - [`nonce`]: no (key, nonce) seals two different messages, across wiped
+//!   and restored flash;
 //! - [`in_doubt`]: how long robots stay prepared without an outcome.
 
 pub mod at_most_once;
 pub mod in_doubt;
+pub mod nonce;
 pub mod ownership;
 pub mod proposition;
 
@@ -29,6 +32,8 @@ pub enum Breach {
     Proposition(proposition::Breach),
     /// A link accepted a frame twice, or one no member sealed.
     AtMostOnce(at_most_once::Breach),
+    /// A robot sealed two different frames under one nonce.
+    Nonce(nonce::Breach),
 }
 
 impl Breach {
@@ -38,6 +43,7 @@ impl Breach {
             Breach::Ownership(_) => 10,
             Breach::Proposition(_) => 11,
             Breach::AtMostOnce(_) => 16,
+            Breach::Nonce(_) => 18,
         }
     }
 }
@@ -63,6 +69,11 @@ impl fmt::Display for Breach {
                 b.from.0,
                 b.attack.map_or(String::new(), |a| format!(" (attacker, {a:?})"))
             ),
+            Breach::Nonce(b) => write!(
+                f,
+                "t = {}: robot {} sealed a second, different frame under nonce (salt {:#010x}, counter {})",
+                b.t, b.robot.0, b.salt, b.counter
+            ),
         }
     }
 }
@@ -78,6 +89,8 @@ pub struct Checkers {
     pub at_most_once: at_most_once::AtMostOnce,
     /// In doubt.
     pub in_doubt: in_doubt::InDoubt,
+    /// Nonces.
+    pub nonce: nonce::Nonces,
     /// The first breach of each kind, in the order seen.
     pub breaches: Vec<Breach>,
 }

@@ -1,0 +1,115 @@
+//! The nonce checker: no (key, nonce) ever seals two different messages,
+//! across every reboot, wipe and restore of a robot's flash. The swarm has
+//! one key for the run, so a nonce is (sender, its salt, its counter)
+//! (`protocol::auth`): the world reports every frame a robot puts on the air
+//! with the salt its link sealed it under, and a second, different frame
+//! under the same nonce is a breach (ChaCha20-Poly1305 would then leak the
+//! XOR of the two plaintexts and the Poly1305 key).
+//!
+//! It also remembers which salt sealed each frame, so that the other
+//! checkers can open an accepted frame with the key (the salt is never on the
+//! air in a data frame).
+
+use protocol::auth::Envelope;
+use protocol::{Instant, RobotId};
+use std::collections::BTreeMap;
+use std::hash::{DefaultHasher, Hash, Hasher};
+
+/// A robot sealed two different frames under one nonce.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Breach {
+    /// When the second frame went on the air.
+    pub t: Instant,
+    /// The sender.
+    pub robot: RobotId,
+    /// The nonce: the sender's salt and counter.
+    pub salt: u32,
+    /// The counter.
+    pub counter: u32,
+}
+
+/// Every nonce used in a run, and the salt of every frame sealed.
+#[derive(Debug, Clone, Default)]
+pub struct Nonces {
+    /// (sender, salt, counter) → a hash of the frame sealed under it.
+    by_nonce: BTreeMap<(u16, u32, u32), u64>,
+    /// Every frame sealed → the salt it was sealed under.
+    salts: BTreeMap<Vec<u8>, u32>,
+    /// Nonces that sealed a second, different frame.
+    pub reuses: u64,
+}
+
+impl Nonces {
+    /// Robot `from` put `bytes` on the air, sealed under its salt `salt`.
+    /// `Ok(())` unless another frame was sealed under the same nonce.
+    pub fn sealed(&mut self, t: Instant, from: RobotId, salt: u32, bytes: &[u8]) -> Result<(), Breach> {
+        let Some(env) = Envelope::parse(bytes) else {
+            // Not an envelope: no nonce (the link never sends one).
+            return Ok(());
+        };
+        self.salts.insert(bytes.to_vec(), salt);
+        let mut h = DefaultHasher::new();
+        bytes.hash(&mut h);
+        let digest = h.finish();
+        let nonce = (from.0, salt, env.counter);
+        match self.by_nonce.insert(nonce, digest) {
+            Some(before) if before != digest => {
+                self.reuses += 1;
+                Err(Breach {
+                    t,
+                    robot: from,
+                    salt,
+                    counter: env.counter,
+                })
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// The salt `bytes` were sealed under, if a robot sealed them.
+    pub fn salt_of(&self, bytes: &[u8]) -> Option<u32> {
+        self.salts.get(bytes).copied()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::auth::{MAX_SEALED, Sealer, SealerRecord};
+
+    fn sealer(entropy: u64) -> Sealer {
+        let mut s = Sealer::new(1, RobotId(3), &[7; 32], SealerRecord::FRESH, entropy);
+        let (token, _) = s.poll_persist().unwrap();
+        s.handle_persisted(token);
+        s
+    }
+
+    fn frame(s: &mut Sealer, plain: &[u8]) -> Vec<u8> {
+        let mut buf = [0u8; MAX_SEALED];
+        let n = s.seal(RobotId(4), 9, plain, &mut buf).unwrap();
+        buf[..n].to_vec()
+    }
+
+    #[test]
+    fn test_a_wiped_sealer_with_a_new_salt_passes_and_with_the_old_one_fails() {
+        let mut n = Nonces::default();
+        let t = Instant::ZERO;
+        let mut first = sealer(1);
+        let f = frame(&mut first, b"one");
+        assert_eq!(n.sealed(t, RobotId(3), first.salt(), &f), Ok(()));
+        assert_eq!(n.salt_of(&f), Some(first.salt()));
+        // The same frame reported twice is one message.
+        assert_eq!(n.sealed(t, RobotId(3), first.salt(), &f), Ok(()));
+        // Wiped, new entropy: the same counter under a new nonce.
+        let mut second = sealer(2);
+        let g = frame(&mut second, b"two");
+        assert_eq!(n.sealed(t, RobotId(3), second.salt(), &g), Ok(()));
+        // Wiped, the same entropy: the same nonce seals another message.
+        let mut third = sealer(1);
+        let h = frame(&mut third, b"three");
+        let breach = n.sealed(t, RobotId(3), third.salt(), &h).unwrap_err();
+        assert_eq!((breach.robot, breach.salt, breach.counter), (RobotId(3), first.salt(), 0));
+        assert_eq!(n.reuses, 1);
+        assert_eq!(n.salt_of(b"not sealed"), None);
+    }
+}
