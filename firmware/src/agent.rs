@@ -745,7 +745,15 @@ mod tests {
     }
 
     fn robot(id: u16, goal: u16, enabled: bool) -> Robot<8> {
-        boot(id, 2, enabled, &KEY, BootRecords::fresh(GoalId(goal), ENTROPY), Instant::ZERO).unwrap()
+        boot(
+            id,
+            2,
+            enabled,
+            &KEY,
+            BootRecords::fresh(GoalId(goal), ENTROPY),
+            Instant::ZERO,
+        )
+        .unwrap()
     }
 
     /// Robot 1's records after a reboot of `b`: its swap record, the next epoch.
@@ -987,7 +995,15 @@ mod tests {
     fn test_a_robot_with_another_key_never_swaps() {
         let mut a = robot(0, 0, true);
         let other_key = SwarmKey::new(0x5A, [0x43; 32]);
-        let mut b = boot(1, 2, true, &other_key, BootRecords::fresh(GoalId(1), ENTROPY), Instant::ZERO).unwrap();
+        let mut b = boot(
+            1,
+            2,
+            true,
+            &other_key,
+            BootRecords::fresh(GoalId(1), ENTROPY),
+            Instant::ZERO,
+        )
+        .unwrap();
         swap_once(&mut a, &mut b);
         assert_eq!((a.owned_goal(), b.owned_goal()), (GoalId(0), GoalId(1)));
         assert!(a.auth_counters().bad_tag > 0 && b.auth_counters().bad_tag > 0);
@@ -1033,7 +1049,10 @@ mod tests {
             b.handle_frame(now, a.id(), &buf[..len]),
             Err(RxError::Auth(OpenError::BadTag))
         );
-        assert!(b.poll_transmit(now, &mut buf).is_some_and(|(to, len)| to == a.id() && protocol::auth::is_notice(&buf[..len])));
+        assert!(
+            b.poll_transmit(now, &mut buf)
+                .is_some_and(|(to, len)| to == a.id() && protocol::auth::is_notice(&buf[..len]))
+        );
     }
 
     #[test]

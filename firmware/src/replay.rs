@@ -990,7 +990,7 @@ mod tests {
     /// d08603, attempts 04, query c09a0c; key: swarm 03, 32 × 09; boot 00;
     /// records: swap goal 01, next_seq 00, prepared/committed/applied None,
     /// sealer reserved 00000000 (fixed width), entropy ef9bafcdf8acd19101
-/// (0x0123456789ABCDEF, a varint); goals 02; then the two Points
+    /// (0x0123456789ABCDEF, a varint); goals 02; then the two Points
     /// (1, 0) and (-1, 0).
     const GOLDEN_HEADER: &str = concat!(
         "0001a08d060207",

@@ -284,7 +284,6 @@ impl SealerRecord {
     }
 }
 
-
 /// More peers than an [`Opener`]'s capacity.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct TooManyPeers;
@@ -978,7 +977,16 @@ impl<const PEERS: usize> Opener<PEERS> {
         let my_salt = my_salt.ok_or(OpenError::NotReady)?;
         let window = self.windows.get_mut(index).ok_or(OpenError::UnknownSender)?;
         let peer_salt = window.peer_salt;
-        let verified = decrypt(&self.cipher, self.swarm, from, header.counter, peer_salt, frame, my_salt, out);
+        let verified = decrypt(
+            &self.cipher,
+            self.swarm,
+            from,
+            header.counter,
+            peer_salt,
+            frame,
+            my_salt,
+            out,
+        );
         let body_len = match verified {
             Ok(len) => len,
             Err(OpenError::BadTag) => {
@@ -1134,7 +1142,16 @@ impl Monitor {
         if env.swarm != self.swarm {
             return Err(OpenError::WrongSwarm);
         }
-        let len = decrypt(&self.cipher, env.swarm, env.from, env.counter, from_salt, frame, to_salt, out)?;
+        let len = decrypt(
+            &self.cipher,
+            env.swarm,
+            env.from,
+            env.counter,
+            from_salt,
+            frame,
+            to_salt,
+            out,
+        )?;
         let plain = out.get(..len).ok_or(OpenError::BufferTooSmall)?;
         Ok((env, plain))
     }
@@ -1174,7 +1191,12 @@ fn decrypt(
     let tag_array: [u8; TAG_LEN] = tag_bytes.try_into().map_err(|_| OpenError::Malformed)?;
     let ad = associated_from(header_bytes, to_salt);
     if cipher
-        .decrypt_in_place_detached(&nonce(swarm, from, counter, from_salt), &ad, plain, &Tag::from(tag_array))
+        .decrypt_in_place_detached(
+            &nonce(swarm, from, counter, from_salt),
+            &ad,
+            plain,
+            &Tag::from(tag_array),
+        )
         .is_err()
     {
         plain.fill(0);
@@ -1366,7 +1388,10 @@ mod tests {
 
     /// What decides acceptance: each peer's floor and salts.
     fn state<const P: usize>(o: &Opener<P>) -> std::vec::Vec<(RobotId, u32, u32, u32)> {
-        o.windows.iter().map(|w| (w.id, w.floor, w.peer_salt, w.floor_salt)).collect()
+        o.windows
+            .iter()
+            .map(|w| (w.id, w.floor, w.peer_salt, w.floor_salt))
+            .collect()
     }
 
     #[rustfmt::skip]
@@ -1440,9 +1465,15 @@ mod tests {
             a.seal(B, B_SALT, &[0x55; MAX_PLAINTEXT + 1], &mut buf),
             Err(SealError::TooLong)
         );
-        assert_eq!(a.seal(B, B_SALT, &PLAIN, &mut buf[..20]), Err(SealError::BufferTooSmall));
+        assert_eq!(
+            a.seal(B, B_SALT, &PLAIN, &mut buf[..20]),
+            Err(SealError::BufferTooSmall)
+        );
         assert_eq!(a.seal_notice(B, B_SALT, &mut buf), Ok(NOTICE_LEN), "a notice");
-        assert_eq!(a.seal_notice(B, B_SALT, &mut buf[..NOTICE_LEN - 1]), Err(SealError::BufferTooSmall));
+        assert_eq!(
+            a.seal_notice(B, B_SALT, &mut buf[..NOTICE_LEN - 1]),
+            Err(SealError::BufferTooSmall)
+        );
         assert_eq!(a.counters().sealed, 2, "a refused seal uses no counter");
     }
 
@@ -1609,9 +1640,13 @@ mod tests {
         type Pick = fn(&AuthCounters) -> u32;
         type Case = (RobotId, Vec<u8>, Option<u32>, OpenError, Pick);
         let cases: Vec<Case> = vec![
-            (A, good[..OVERHEAD - 1].to_vec(), Some(B_SALT), OpenError::Malformed, |c| {
-                c.malformed
-            }),
+            (
+                A,
+                good[..OVERHEAD - 1].to_vec(),
+                Some(B_SALT),
+                OpenError::Malformed,
+                |c| c.malformed,
+            ),
             (A, vec![0xA1; MAX_SEALED + 1], Some(B_SALT), OpenError::Malformed, |c| {
                 c.malformed
             }),
@@ -1620,7 +1655,9 @@ mod tests {
             (A, seal(&mut other_swarm, B), Some(B_SALT), OpenError::WrongSwarm, |c| {
                 c.wrong_swarm
             }),
-            (A, seal(&mut to_c, C), Some(B_SALT), OpenError::NotForMe, |c| c.not_for_me),
+            (A, seal(&mut to_c, C), Some(B_SALT), OpenError::NotForMe, |c| {
+                c.not_for_me
+            }),
             (C, good.clone(), Some(B_SALT), OpenError::SenderMismatch, |c| {
                 c.sender_mismatch
             }),
@@ -1632,7 +1669,9 @@ mod tests {
                 |c| c.unknown_sender,
             ),
             (A, good.clone(), None, OpenError::NotReady, |c| c.not_ready),
-            (A, seal(&mut wrong_key, B), Some(B_SALT), OpenError::BadTag, |c| c.bad_tag),
+            (A, seal(&mut wrong_key, B), Some(B_SALT), OpenError::BadTag, |c| {
+                c.bad_tag
+            }),
             (A, flipped_body, Some(B_SALT), OpenError::BadTag, |c| c.bad_tag),
             (A, flipped_tag, Some(B_SALT), OpenError::BadTag, |c| c.bad_tag),
             (A, flipped_counter, Some(B_SALT), OpenError::BadTag, |c| c.bad_tag),
@@ -1647,7 +1686,10 @@ mod tests {
         }
         let mut small = [0u8; 4];
         let before = state(&b);
-        assert_eq!(b.open(A, &good, Some(B_SALT), &mut small), Err(OpenError::BufferTooSmall));
+        assert_eq!(
+            b.open(A, &good, Some(B_SALT), &mut small),
+            Err(OpenError::BufferTooSmall)
+        );
         assert_eq!((b.counters().buffer_too_small, state(&b)), (1, before));
         assert_eq!(b.counters().accepted, 0);
         // After all that, the genuine frame is still accepted.
@@ -1702,8 +1744,18 @@ mod tests {
     #[test]
     fn test_notices_arrive_when_both_ends_believe_old_salts() {
         // A and B each believe an old salt of the other.
-        let mut a = sealer_from(A, SealerRecord { reserved: 2 * EPOCH_LEN });
-        let mut b = sealer_from(B, SealerRecord { reserved: 3 * EPOCH_LEN });
+        let mut a = sealer_from(
+            A,
+            SealerRecord {
+                reserved: 2 * EPOCH_LEN,
+            },
+        );
+        let mut b = sealer_from(
+            B,
+            SealerRecord {
+                reserved: 3 * EPOCH_LEN,
+            },
+        );
         let mut a_open: Opener<2> = Opener::new(SWARM, A, &KEY, [B, C]).unwrap();
         let mut b_open = opener_ready();
         learn(&mut a_open, B, B_SALT);
@@ -1790,10 +1842,6 @@ mod tests {
         assert_eq!(s.check_invariants(), Ok(()));
     }
 
-
-
-
-
     #[test]
     fn test_the_last_epoch_is_never_sealed_with() {
         let mut a = sealer_from(
@@ -1836,19 +1884,29 @@ mod tests {
         assert_eq!(Envelope::parse(&frame), Some(env));
         let mut t = frame.clone();
         t[HEADER_LEN] ^= 1;
-        assert_eq!(m.open(&t, salt(A), B_SALT, &mut out).map(|_| ()), Err(OpenError::BadTag));
+        assert_eq!(
+            m.open(&t, salt(A), B_SALT, &mut out).map(|_| ()),
+            Err(OpenError::BadTag)
+        );
         assert_eq!(m.open(&frame, salt(A), 1, &mut out).map(|_| ()), Err(OpenError::BadTag));
         assert_eq!(m.open(&frame, 1, B_SALT, &mut out).map(|_| ()), Err(OpenError::BadTag));
         assert_eq!(
-            Monitor::new(SWARM ^ 1, &KEY).open(&frame, salt(A), B_SALT, &mut out).map(|_| ()),
+            Monitor::new(SWARM ^ 1, &KEY)
+                .open(&frame, salt(A), B_SALT, &mut out)
+                .map(|_| ()),
             Err(OpenError::WrongSwarm)
         );
         assert_eq!(
-            Monitor::new(SWARM, &[0; 32]).open(&frame, salt(A), B_SALT, &mut out).map(|_| ()),
+            Monitor::new(SWARM, &[0; 32])
+                .open(&frame, salt(A), B_SALT, &mut out)
+                .map(|_| ()),
             Err(OpenError::BadTag)
         );
         let notice = notice_for(&mut a, B, B_SALT);
-        assert_eq!(m.open(&notice, salt(A), B_SALT, &mut out).map(|_| ()), Err(OpenError::Malformed));
+        assert_eq!(
+            m.open(&notice, salt(A), B_SALT, &mut out).map(|_| ()),
+            Err(OpenError::Malformed)
+        );
         assert_eq!(Envelope::parse(&PLAIN), None);
     }
 
@@ -2015,7 +2073,10 @@ mod tests {
         assert_eq!(Envelope::parse(&buf[..m + 1]), None, "longer than the largest frame");
         let k = a.seal_notice(B, B_SALT, &mut buf).unwrap();
         assert!(is_notice(&buf[..k]));
-        assert_eq!(Envelope::parse(&buf[..k]).map(|e| (e.counter, e.notice)), Some((2, true)));
+        assert_eq!(
+            Envelope::parse(&buf[..k]).map(|e| (e.counter, e.notice)),
+            Some((2, true))
+        );
         assert_eq!(Envelope::parse(&buf[..k - 1]), None, "a notice has one length");
         assert!(!is_notice(&buf[..k - 1]));
         let mut b = opener_ready();
@@ -2178,8 +2239,6 @@ mod tests {
         a.salt = NO_SALT;
         assert_eq!(a.check_invariants(), Err(InvariantError::SealerSalt));
     }
-
-
 
     #[test]
     fn test_opener_notice_time_without_a_notice_is_refused() {

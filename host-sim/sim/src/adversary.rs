@@ -162,7 +162,13 @@ impl Adversary {
             old: Vec::with_capacity(OLD),
             heard: 0,
             own_same_swarm: ready(Sealer::new(swarm_id, RobotId(0), &key, SealerRecord::FRESH, seed)),
-            own_other_swarm: ready(Sealer::new(swarm_id ^ 0x5a5a, RobotId(0), &key, SealerRecord::FRESH, seed ^ 1)),
+            own_other_swarm: ready(Sealer::new(
+                swarm_id ^ 0x5a5a,
+                RobotId(0),
+                &key,
+                SealerRecord::FRESH,
+                seed ^ 1,
+            )),
             tally: AdversaryTally::default(),
         }
     }

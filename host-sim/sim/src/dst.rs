@@ -492,7 +492,11 @@ pub fn run_seed_planted(base: &Scenario, seed: u64, duration_s: f64, planted: Op
     if x.nonce_reuses > 0 {
         failures.push((
             Failure::NonceReuse,
-            format!("{} nonces sealed two frames: {}", x.nonce_reuses, breach(Failure::NonceReuse)),
+            format!(
+                "{} nonces sealed two frames: {}",
+                x.nonce_reuses,
+                breach(Failure::NonceReuse)
+            ),
         ));
     }
     failures.sort_by_key(|(f, _)| *f);

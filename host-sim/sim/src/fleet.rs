@@ -470,7 +470,9 @@ impl Fleet for InProcess {
         if planted == Planted::WrongGoal {
             // Robot 0 reboots believing it owns robot 1's goal; its flash is unchanged.
             let (Some(mut records), Some(goal)) = (
-                self.flash.first().and_then(|f| f.boot_records(boot::boot_entropy(self.scenario.seed, 0, 0))),
+                self.flash
+                    .first()
+                    .and_then(|f| f.boot_records(boot::boot_entropy(self.scenario.seed, 0, 0))),
                 self.robots.get(1).map(HostRobot::owned_goal),
             ) else {
                 return false;

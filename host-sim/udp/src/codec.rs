@@ -454,7 +454,9 @@ mod tests {
         let mut want = vec![1, 2, 1, 2, 3, 0];
         want.extend([0; 13]);
         want.extend([0, 0]);
-        want.extend([1, 1, 4, 0, 0, 0, 0, 1, 5, 0, 0, 1, 0, 1, 9, 1, 0x84, 0x86, 0x88, 0x08, 0, 0]);
+        want.extend([
+            1, 1, 4, 0, 0, 0, 0, 1, 5, 0, 0, 1, 0, 1, 9, 1, 0x84, 0x86, 0x88, 0x08, 0, 0,
+        ]);
         // 27 zero f32s of the output.
         want.extend([0; 27 * 4]);
         assert_eq!(round_trip(&reply), want);

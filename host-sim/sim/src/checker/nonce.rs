@@ -108,7 +108,10 @@ mod tests {
         let mut third = sealer(1);
         let h = frame(&mut third, b"three");
         let breach = n.sealed(t, RobotId(3), third.salt(), &h).unwrap_err();
-        assert_eq!((breach.robot, breach.salt, breach.counter), (RobotId(3), first.salt(), 0));
+        assert_eq!(
+            (breach.robot, breach.salt, breach.counter),
+            (RobotId(3), first.salt(), 0)
+        );
         assert_eq!(n.reuses, 1);
         assert_eq!(n.salt_of(b"not sealed"), None);
     }
