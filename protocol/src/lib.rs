@@ -5,6 +5,7 @@
 //! * [`wire`]: postcard frames with a version byte and a CRC-32;
 //! * [`record`]: the durable record in flash and the goal-ownership rule;
 //! * [`swap`]: the sans-IO two-phase-commit state machine, [`swap::Swap`];
+//! * [`rtt`]: its timers from measured round trips (RFC 6298);
 //! * [`invariant`]: what [`swap::Swap`], [`auth::Sealer`] and
 //!   [`auth::Opener`] report when a check of their internal invariants fails;
 //! * [`auth`]: authenticated frames around the wire frames (Section 9's
@@ -36,6 +37,7 @@ pub mod criterion;
 pub mod ids;
 pub mod invariant;
 pub mod record;
+pub mod rtt;
 pub mod swap;
 pub mod time;
 pub mod wire;

@@ -45,6 +45,7 @@ use crate::criterion::swap_helps;
 use crate::ids::{GoalId, RobotId};
 use crate::invariant::InvariantError;
 use crate::record::{Applied, Committed, DurableRecord, Prepared};
+use crate::rtt::{MAX_QUERY, RttEstimator};
 use crate::time::{Duration, Instant};
 use crate::wire::{self, DecodeError, Header, Message, TxnId, Vote};
 use core::fmt;
@@ -58,11 +59,16 @@ pub struct SwapConfig {
     /// The exponent n of σ, eq. (40); 2 gives eq. (32), the one covered by
     /// Propositions 2 and 3.
     pub exponent_n: u8,
-    /// Interval between copies of a Propose, and of a Decision awaiting its Ack.
+    /// Interval between copies of a Propose, and of a Decision awaiting its
+    /// Ack, before any round trip was measured: the initial retransmission
+    /// timeout of [`crate::rtt::RttEstimator`], which then follows the
+    /// measured round trips (RFC 6298).
     pub retransmit: Duration,
     /// Propose copies sent before giving up (at least one is always sent).
     pub propose_attempts: u8,
-    /// Interval between Queries of a participant in doubt.
+    /// Interval between Queries of a participant in doubt, before any round
+    /// trip was measured; then it follows the retransmission timeout in the
+    /// ratio `query_interval / retransmit`, up to [`crate::rtt::MAX_QUERY`].
     pub query_interval: Duration,
 }
 
@@ -278,6 +284,10 @@ enum Proposal {
         peer: RobotId,
         /// Copies sent so far.
         sends: u8,
+        /// When the first copy left, µs, wrapping (an RTT sample when the
+        /// vote answers that only copy: Karn's rule). 32 bits keep `Swap`
+        /// in its budget; a round trip is far shorter than their 71 minutes.
+        first_sent_us: u32,
     },
 }
 
@@ -495,6 +505,9 @@ pub struct Swap {
     durable_goal: GoalId,
     proposal: Proposal,
     timers: Timers,
+    /// Round trips measured (per robot, see `crate::rtt`): the source of
+    /// every retransmission and query interval.
+    rtt: RttEstimator,
     /// Position this robot reports: in its Propose while collecting, in its
     /// Vote::Yes while prepared (the freshest, from the latest Propose of the
     /// prepared exchange). One slot serves both because a robot is never
@@ -513,7 +526,9 @@ pub struct Swap {
 }
 
 // The state machine fits its memory budget on every target, checked at compile time.
-const _: () = assert!(core::mem::size_of::<Swap>() <= 256);
+// 256 bytes until the round-trip estimator (12 bytes) and the first Propose's
+// send time (4) came in: 272 on x86-64.
+const _: () = assert!(core::mem::size_of::<Swap>() <= 272);
 
 impl Swap {
     /// Boots from the durable `record` (a fresh robot: `DurableRecord::new(goal)`).
@@ -543,6 +558,7 @@ impl Swap {
             durable_goal: record.goal,
             proposal: Proposal::Idle,
             timers,
+            rtt: RttEstimator::NEW,
             // Unknown until a Propose brings a view; a NaN position makes any
             // σ false, so it could never cause a swap.
             reported_position_m: [f32::NAN; 2],
@@ -558,6 +574,11 @@ impl Swap {
     /// This robot.
     pub fn me(&self) -> RobotId {
         self.me
+    }
+
+    /// The round-trip estimate every timer follows (`crate::rtt`).
+    pub fn rtt(&self) -> &RttEstimator {
+        &self.rtt
     }
 
     /// The latest record: what is durable, or what `poll_persist` hands out
@@ -686,7 +707,7 @@ impl Swap {
     fn collecting(&self) -> Option<(TxnId, RobotId, u8)> {
         match self.proposal {
             Proposal::Idle => None,
-            Proposal::Collecting { seq, peer, sends } => Some((TxnId { proposer: self.me, seq }, peer, sends)),
+            Proposal::Collecting { seq, peer, sends, .. } => Some((TxnId { proposer: self.me, seq }, peer, sends)),
         }
     }
 
@@ -719,6 +740,9 @@ impl Swap {
         if let Some((txn, peer, sends)) = self.collecting() {
             let exhausted = sends >= self.max_propose_sends();
             if exhausted && self.timers.is_due(Timer::Retransmit, now) {
+                // The last copy's timer expired too (RFC 6298 §5.5): the next
+                // exchange starts from the backed-off timeout.
+                self.rtt.on_timeout();
                 // Presumed abort: nothing durable to undo.
                 self.end_proposal(txn, peer, AbortReason::NoAnswer);
             }
@@ -763,7 +787,12 @@ impl Swap {
             ..self.record
         });
         let txn = TxnId { proposer: self.me, seq };
-        self.proposal = Proposal::Collecting { seq, peer, sends: 0 };
+        self.proposal = Proposal::Collecting {
+            seq,
+            peer,
+            sends: 0,
+            first_sent_us: now.micros as u32,
+        };
         self.reported_position_m = view.position_m;
         // Due at once; it actually leaves when the new next_seq is durable.
         self.timers.set(Timer::Retransmit, Some(now));
@@ -925,7 +954,7 @@ impl Swap {
         self.reported_position_m = view.position_m;
         self.reply(from, txn, nonce, ReplyKind::VoteYes);
         self.timers
-            .set(Timer::Query, Some(now + interval(self.config.query_interval)));
+            .set(Timer::Query, Some(now + interval(self.query_interval())));
     }
 
     fn on_decision(&mut self, now: Instant, txn: TxnId, commit: bool, nonce: u32) {
@@ -999,7 +1028,7 @@ impl Swap {
         // forgotten it. (`applied` is tested rather than `commit` so the timer
         // runs whenever there is something to confirm.)
         let confirm = self.record.applied.is_some();
-        let confirm_at = confirm.then(|| now + interval(self.config.query_interval));
+        let confirm_at = confirm.then(|| now + interval(self.query_interval()));
         self.timers.set(Timer::Query, confirm_at);
     }
 
@@ -1017,15 +1046,22 @@ impl Swap {
 
     fn on_vote(&mut self, now: Instant, from: RobotId, txn: TxnId, vote: Vote, view: &View) {
         match self.collecting() {
-            Some((mine, peer, _)) if mine == txn && peer == from => match vote {
-                Vote::Yes {
-                    position_m,
-                    goal,
-                    nonce,
-                } => self.decide(now, txn, peer, nonce, position_m, goal, view),
-                Vote::NoGain => self.end_proposal(txn, peer, AbortReason::NoGain),
-                Vote::Busy => self.end_proposal(txn, peer, AbortReason::PeerBusy),
-            },
+            Some((mine, peer, sends)) if mine == txn && peer == from => {
+                if let (1, Proposal::Collecting { first_sent_us, .. }) = (sends, self.proposal) {
+                    // Karn's rule: only the vote to a Propose sent once is a sample.
+                    let rtt_us = (now.micros as u32).wrapping_sub(first_sent_us);
+                    self.rtt.on_sample(Duration::from_micros(u64::from(rtt_us)));
+                }
+                match vote {
+                    Vote::Yes {
+                        position_m,
+                        goal,
+                        nonce,
+                    } => self.decide(now, txn, peer, nonce, position_m, goal, view),
+                    Vote::NoGain => self.end_proposal(txn, peer, AbortReason::NoGain),
+                    Vote::Busy => self.end_proposal(txn, peer, AbortReason::PeerBusy),
+                }
+            }
             _ => self.on_untracked_vote(from, txn, vote),
         }
     }
@@ -1234,18 +1270,40 @@ impl Swap {
 
     fn mark_sent(&mut self, now: Instant, source: Source) {
         match source {
-            Source::Decision => self.rearm(Timer::Retransmit, now, self.config.retransmit),
-            Source::Query => self.rearm(Timer::Query, now, self.config.query_interval),
+            Source::Decision => self.rearm(Timer::Retransmit, now, self.rto()),
+            Source::Query => self.rearm(Timer::Query, now, self.query_interval()),
             Source::Propose => {
-                if let Proposal::Collecting { sends, .. } = &mut self.proposal {
+                if let Proposal::Collecting {
+                    sends, first_sent_us, ..
+                } = &mut self.proposal
+                {
+                    if *sends == 0 {
+                        *first_sent_us = now.micros as u32;
+                    } else {
+                        // The last copy's timer expired unanswered (RFC 6298 §5.5).
+                        self.rtt.on_timeout();
+                    }
                     *sends = sends.saturating_add(1);
                 }
-                self.rearm(Timer::Retransmit, now, self.config.retransmit);
+                self.rearm(Timer::Retransmit, now, self.rto());
             }
             Source::Reply => {
                 self.replies.pop();
             }
         }
+    }
+
+    /// The in-doubt query interval: the configured one scaled as the
+    /// retransmission timeout is (`crate::rtt`).
+    fn query_interval(&self) -> Duration {
+        self.rtt
+            .scaled(self.config.retransmit, self.config.query_interval, MAX_QUERY)
+    }
+
+    /// The retransmission timeout (`crate::rtt`); the configured interval
+    /// until a round trip is measured.
+    fn rto(&self) -> Duration {
+        self.rtt.rto(self.config.retransmit)
     }
 
     fn rearm(&mut self, timer: Timer, now: Instant, period: Duration) {
@@ -1776,16 +1834,38 @@ mod tests {
         assert!(sent(&mut a, t(99)).is_empty());
         a.handle_timeout(t(100));
         assert_eq!(sent(&mut a, t(100)), [(B, propose_msg())]);
-        a.handle_timeout(t(200));
-        assert_eq!(sent(&mut a, t(200)), [(B, propose_msg())]);
-        // Three copies sent: the next deadline gives up.
+        // Each copy doubles the timeout (RFC 6298 §5.5): 100, then 200 ms.
         assert_eq!(a.poll_timeout(), Some(t(300)));
+        a.handle_timeout(t(299));
+        assert!(sent(&mut a, t(299)).is_empty());
         a.handle_timeout(t(300));
-        assert!(sent(&mut a, t(300)).is_empty());
+        assert_eq!(sent(&mut a, t(300)), [(B, propose_msg())]);
+        assert_eq!(a.rtt().backoff(), 2);
+        // Three copies sent: the next deadline, 400 ms on, gives up.
+        assert_eq!(a.poll_timeout(), Some(t(700)));
+        a.handle_timeout(t(700));
+        assert!(sent(&mut a, t(700)).is_empty());
+        // The backoff is kept for the next exchange (RFC 6298 §5.7).
+        assert_eq!(a.rtt().backoff(), 3);
         assert_eq!(events(&mut a), [aborted(TXN_A, B, AbortReason::NoAnswer)]);
         assert!(a.is_idle());
         assert_eq!(a.poll_timeout(), None);
         assert_eq!(a.poll_persist(), None, "presumed abort: nothing durable to undo");
+    }
+
+    #[test]
+    fn test_proposing_vote_to_a_retransmitted_propose_is_no_rtt_sample() {
+        // Karn's rule: the vote may answer either copy.
+        let mut a = swap_proposing();
+        a.handle_timeout(t(100));
+        assert_eq!(sent(&mut a, t(100)), [(B, propose_msg())]);
+        deliver(&mut a, t(150), B, yes_msg(), POS_A).unwrap();
+        assert_eq!((a.rtt().samples(), a.rtt().smoothed()), (0, None));
+        // A vote to a Propose sent once is one, whatever the vote.
+        let mut a = swap_proposing();
+        let no_gain = vote(TXN_A, Vote::NoGain);
+        deliver(&mut a, t(30), B, no_gain, POS_A).unwrap();
+        assert_eq!(a.rtt().smoothed(), Some(Duration::from_millis(30)));
     }
 
     #[test]
@@ -2132,11 +2212,14 @@ mod tests {
     #[test]
     fn test_committed_ack_lost_resends_decision_until_ack() {
         let mut a = swap_committed_awaiting_ack();
-        assert_eq!(a.poll_timeout(), Some(t(120)));
-        a.handle_timeout(t(120));
-        assert_eq!(sent(&mut a, t(120)), [(B, decision(TXN_A, true))]);
-        a.handle_timeout(t(220));
-        assert_eq!(sent(&mut a, t(220)), [(B, decision(TXN_A, true))]);
+        // The Propose, sent once at 0, was answered at 20 ms: SRTT 20,
+        // RTTVAR 10, RTO = 20 + 4 × 10 = 60 ms after the Decision left at 20.
+        assert_eq!(a.rtt().smoothed(), Some(Duration::from_millis(20)));
+        assert_eq!(a.poll_timeout(), Some(t(80)));
+        a.handle_timeout(t(80));
+        assert_eq!(sent(&mut a, t(80)), [(B, decision(TXN_A, true))]);
+        a.handle_timeout(t(140));
+        assert_eq!(sent(&mut a, t(140)), [(B, decision(TXN_A, true))]);
         deliver(&mut a, t(230), B, Message::Ack { txn: TXN_A, nonce: 0 }, POS_A).unwrap();
         let record = persist(&mut a).unwrap();
         assert_eq!((record.goal, record.committed), (G0, None));
@@ -2420,7 +2503,7 @@ mod tests {
     fn test_size_of_swap_fits_budget() {
         let size = core::mem::size_of::<Swap>();
         std::println!("size_of::<Swap>() = {size} bytes");
-        assert!(size <= 256, "Swap is {size} bytes");
+        assert!(size <= 272, "Swap is {size} bytes");
     }
 
     #[test]
@@ -2634,6 +2717,7 @@ mod tests {
             seq: 0,
             peer: A,
             sends: 1,
+            first_sent_us: 0,
         };
         broken(&a, InvariantError::ForeignRecord);
     }
@@ -2641,7 +2725,8 @@ mod tests {
     #[test]
     fn test_invariants_collecting_more_sends_than_attempts() {
         let mut a = swap_proposing();
-        for at in [100, 200] {
+        // Copies at 100 and 300 ms (the timeout doubles).
+        for at in [100, 300] {
             a.handle_timeout(t(at));
             assert_eq!(sent(&mut a, t(at)), [(B, propose_msg())]);
         }
@@ -2650,6 +2735,7 @@ mod tests {
             seq: 0,
             peer: B,
             sends: CONFIG.propose_attempts + 1,
+            first_sent_us: 0,
         };
         broken(&a, InvariantError::ProposeSends);
     }
