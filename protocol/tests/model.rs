@@ -71,7 +71,7 @@ use protocol::record::DurableRecord;
 use protocol::record::RECORD_MAX;
 use protocol::swap::{Event, GoalPositions, Swap, SwapConfig, View};
 use protocol::wire::{self, MAX_FRAME};
-use protocol::{Duration, GoalId, Instant, RobotId};
+use protocol::{GoalId, Instant, RobotId};
 use stateright::actor::{Actor, ActorModel, ActorModelState, Id, LossyNetwork, Network, Out, model_timeout};
 use stateright::{Checker, Expectation, HasDiscoveries, Model};
 use std::borrow::Cow;
@@ -81,13 +81,17 @@ use std::time::Instant as WallClock;
 
 /// Timers of one retransmission or query interval apart; small numbers keep
 /// the clock's range, and so the state space, small.
+// The timers follow measured round trips (`protocol::rtt`), never below
+// `rtt::MIN_RTO` (10 ms): the intervals and the clock bound are that floor, so
+// that a boot still fires its retransmission and query timers (a 1 ms clock
+// bound under a 10 ms floor would silently explore no timeout at all).
 const CONFIG: SwapConfig = SwapConfig {
     exponent_n: 2,
-    retransmit: Duration::from_millis(1),
+    retransmit: protocol::rtt::MIN_RTO,
     // The network duplicates every frame, which already delivers any number
     // of copies of a Propose; one copy, then give up at the next deadline.
     propose_attempts: 1,
-    query_interval: Duration::from_millis(1),
+    query_interval: protocol::rtt::MIN_RTO,
 };
 
 /// One model configuration.
@@ -685,7 +689,7 @@ const fn cfg(robots: usize, seq_budget: [u32; 3], crashes: u8) -> ModelCfg {
         seq_budget,
         radio: Radio::Authenticated,
         crashes,
-        clock_max_ms: 1,
+        clock_max_ms: protocol::rtt::MIN_RTO.micros / 1000,
         radio_step: true,
     }
 }
