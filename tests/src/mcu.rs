@@ -42,14 +42,15 @@ pub const PAPER_SIM2: TapeSpec = TapeSpec {
     seconds: 4.0,
 };
 
-/// Robot 24 of fast-sim3 over 4 s: the VFO law, goal exchange, the APF, and
+/// Robot 45 of fast-sim3 over 4 s: the VFO law, goal exchange, the APF, and
 /// wheels scaled to 48.6 rad/s (eqs. 41-43), which lowers the field's cap.
-/// Robot 5, as in paper-sim2, meets no neighbour within R in these 4 s; robot
-/// 24 has one or two in R for 243 of its 400 steps (frozen for as many),
-/// receives 87 frames, and its wheels saturate in 399 steps.
+/// Robot 45 has one or two neighbours within R for most of its 400 steps
+/// (0.83 on average, `tape_facts`) and receives 62 frames. (It was robot 24
+/// until the swap's timers followed measured round trips: the exchange then
+/// sends robot 24 elsewhere and it meets no one in these 4 s.)
 pub const FAST_SIM3: TapeSpec = TapeSpec {
     scenario: "fast-sim3",
-    robot: 24,
+    robot: 45,
     seconds: 4.0,
 };
 
@@ -106,7 +107,7 @@ pub fn record_tape(spec: &TapeSpec) -> Result<Vec<u8>, String> {
     // As `World::new` boots every robot: its swap record and fresh link records.
     let records = firmware::agent::BootRecords {
         swap: record,
-        ..firmware::agent::BootRecords::fresh(record.goal)
+        ..firmware::agent::BootRecords::fresh(record.goal, swarm_sim::boot::boot_entropy(s.seed, i, 0))
     };
     w.tap(i);
     let steps = (spec.seconds * 1e6 / s.dt.micros as f64).round() as u64;
