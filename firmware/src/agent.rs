@@ -7,16 +7,33 @@
 //!
 //! # Exchange schedule
 //!
-//! Every `period` (default 0.1 s) an idle robot proposes an exchange to one
-//! partner drawn uniformly at random from the other robots of the roster
-//! (ids `0..roster`). Robots know each other's addresses in advance
-//! (Section 7: "robots need to know the network addresses of other robots").
-//! A partner out of radio range simply never answers, and that attempt
-//! aborts after the protocol's retransmissions, costing only time. The
-//! first attempt is offset by a random fraction of the period so that robots
-//! do not all propose in the same tick. The random draws come from a small
-//! xorshift generator seeded from the robot id and a swarm seed; it is part of
-//! the agent, not of the protocol state machine, which has no randomness.
+//! Every `period` (default 0.1 s) an idle robot may propose one exchange.
+//! Robots know each other's addresses in advance (Section 7: "robots need to
+//! know the network addresses of other robots"); whom to ask is
+//! [`Schedule::partners`]:
+//!
+//! * [`Partners::Gain`] (the default of the simulator's scenarios): every
+//!   robot broadcasts a **beacon** (its position and owned goal, 41 bytes,
+//!   authenticated: `protocol::auth`) every `beacon_period` and at once when
+//!   its goal changes. A robot keeps the [`CANDIDATES`] peers heard most
+//!   worth asking: those of which it is the pair's designated proposer
+//!   ([`proposes_to`], so two robots never ask each other at once), ranked
+//!   by the gain of eq. (40) ([`protocol::criterion::gain`]) between what
+//!   they said and where it is now. Each period it proposes to the best one
+//!   whose gain exceeds `min_gain` and that it has not asked since its last
+//!   beacon, and to no one otherwise. A stale beacon costs at most a NoGain
+//!   abort: the responder and the decider evaluate σ afresh at their
+//!   instants (Section 9), so safety never rests on a beacon.
+//! * [`Partners::Random`] (the first design): one partner drawn uniformly
+//!   at random from the other robots of the roster (ids `0..roster`), every
+//!   period, beacons off. A partner out of radio range simply never
+//!   answers, and that attempt aborts after the protocol's retransmissions.
+//!
+//! The first attempt and the first beacon are offset by a random fraction of
+//! their periods so that robots do not all act in the same tick. The random
+//! draws come from a small xorshift generator seeded from the robot id, a
+//! swarm seed and (for the beacons) the boot's entropy; it is part of the
+//! agent, not of the protocol state machine, which has no randomness.
 //!
 //! # Call order, each control period
 //!
@@ -46,7 +63,8 @@ use crate::params::{ControlParams, ParamError, Platform};
 use crate::types::{LeaderState, Point, Pose, Reference, Sensors};
 use heapless::Vec;
 use protocol::auth::{
-    AuthCounters, MAX_PLAINTEXT, MAX_SEALED, OpenError, Opener, SEALER_RECORD_LEN, SealCounters, Sealer, SealerRecord,
+    AuthCounters, BEACON_BODY_LEN, MAX_PLAINTEXT, MAX_SEALED, OpenError, Opener, SEALER_RECORD_LEN, SealCounters,
+    Sealer, SealerRecord,
 };
 use protocol::record::{DurableRecord, RECORD_MAX};
 use protocol::swap::{Event, FrameError, GoalPositions, Swap, SwapConfig, View};
@@ -153,12 +171,98 @@ impl<const GOALS: usize> GoalPositions for GoalsAt<'_, GOALS> {
 pub struct Schedule {
     /// Propose at all (false in the paper's Simulation 1).
     pub enabled: bool,
-    /// One attempt per period when idle.
+    /// At most one attempt per period when idle.
     pub period: Duration,
     /// Robot ids are `0..roster`.
     pub roster: u16,
     /// Seed of the partner draws, shared by the swarm (each robot mixes in its id).
     pub seed: u32,
+    /// Whom to propose to.
+    pub partners: Partners,
+}
+
+/// How a robot chooses the partner of its next proposal (module documentation).
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Partners {
+    /// Uniformly at random from the roster; no beacons.
+    Random,
+    /// The best candidate heard in beacons, by the gain of eq. (40).
+    Gain(GainSchedule),
+}
+
+/// The beacons and the threshold of [`Partners::Gain`].
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GainSchedule {
+    /// Between two beacons of this robot (one more whenever its goal changes).
+    pub beacon_period: Duration,
+    /// A candidate heard longer ago than this is not asked.
+    pub max_age: Duration,
+    /// Propose only for an estimated gain of eq. (40) above this, in mⁿ
+    /// (m² for the paper's n = 2). It absorbs how far robots move between
+    /// a beacon and the proposal.
+    pub min_gain: f32,
+}
+
+impl GainSchedule {
+    /// Beacons every second, candidates up to 2.5 s old, any positive gain.
+    pub const DEFAULT: GainSchedule = GainSchedule {
+        beacon_period: Duration::from_millis(1000),
+        max_age: Duration::from_millis(2500),
+        min_gain: 0.0,
+    };
+}
+
+/// Candidates a robot keeps from the beacons it hears ([`Partners::Gain`]):
+/// the memory is this, not the roster.
+pub const CANDIDATES: usize = 8;
+
+/// Whether `me` is the one of the pair {me, peer} that proposes: the lower id
+/// when the ids' sum is even, the higher when it is odd, so that every robot
+/// proposes to about half its peers and two robots never propose to each
+/// other from the same beacons (which would abort both as crossed).
+pub fn proposes_to(me: RobotId, peer: RobotId) -> bool {
+    let even = (me.0 as u32 + peer.0 as u32) % 2 == 0;
+    me != peer && ((me.0 < peer.0) == even)
+}
+
+/// What a beacon said about one peer, and whether it was asked since.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Candidate {
+    peer: RobotId,
+    goal: GoalId,
+    position_m: [f32; 2],
+    heard_at: Instant,
+    asked: bool,
+}
+
+/// A beacon's body (`protocol::auth::BEACON_BODY_LEN` bytes): the sender's
+/// position (x, y as f32 LE, metres) and owned goal (u16 LE).
+fn beacon_body(position_m: [f32; 2], goal: GoalId) -> [u8; BEACON_BODY_LEN] {
+    let mut b = [0u8; BEACON_BODY_LEN];
+    let [x0, x1, x2, x3] = position_m[0].to_le_bytes();
+    let [y0, y1, y2, y3] = position_m[1].to_le_bytes();
+    let [g0, g1] = goal.0.to_le_bytes();
+    b.copy_from_slice(&[x0, x1, x2, x3, y0, y1, y2, y3, g0, g1]);
+    b
+}
+
+fn parse_beacon(b: &[u8; BEACON_BODY_LEN]) -> ([f32; 2], GoalId) {
+    let [x0, x1, x2, x3, y0, y1, y2, y3, g0, g1] = *b;
+    (
+        [
+            f32::from_le_bytes([x0, x1, x2, x3]),
+            f32::from_le_bytes([y0, y1, y2, y3]),
+        ],
+        GoalId(u16::from_le_bytes([g0, g1])),
+    )
 }
 
 /// Everything a robot boots from: the records it reads back from flash, and
@@ -312,6 +416,9 @@ pub enum RxError {
     Auth(OpenError),
     /// Authentic, but the protocol refused its plaintext.
     Frame(FrameError),
+    /// An authentic beacon with a position that is not finite or a goal
+    /// outside the formation: ignored.
+    Beacon,
 }
 
 impl core::fmt::Display for RxError {
@@ -319,6 +426,7 @@ impl core::fmt::Display for RxError {
         match self {
             RxError::Auth(e) => write!(f, "link: {e}"),
             RxError::Frame(e) => write!(f, "protocol: {e}"),
+            RxError::Beacon => f.write_str("beacon: position not finite or goal outside the formation"),
         }
     }
 }
@@ -343,6 +451,14 @@ pub struct Robot<const GOALS: usize> {
     swap_config: SwapConfig,
     next_attempt: Instant,
     rng: u32,
+    /// Peers worth asking, from their beacons ([`Partners::Gain`]).
+    candidates: Vec<Candidate, CANDIDATES>,
+    /// When the next periodic beacon is due.
+    next_beacon: Instant,
+    /// The goal the last beacon announced (`None`: none sent this boot).
+    beaconed_goal: Option<GoalId>,
+    /// A beacon waits for `poll_transmit`.
+    beacon_due: bool,
     /// The latest pose and leader, used to evaluate σ when frames arrive.
     position_m: [f32; 2],
     leader: LeaderState,
@@ -376,6 +492,7 @@ impl<const GOALS: usize> Robot<GOALS> {
             return Err(AgentError::BadRoster);
         }
         let (rng, first_attempt) = first_draw(id, &schedule, now);
+        let next_beacon = first_beacon(id, &schedule, entropy, now);
         Ok(Robot {
             id,
             controller,
@@ -395,6 +512,10 @@ impl<const GOALS: usize> Robot<GOALS> {
             next_attempt: first_attempt,
             swap_config,
             rng,
+            candidates: Vec::new(),
+            next_beacon,
+            beaconed_goal: None,
+            beacon_due: false,
             position_m: [f32::NAN, f32::NAN],
             leader: LeaderState::default(),
         })
@@ -414,6 +535,10 @@ impl<const GOALS: usize> Robot<GOALS> {
         self.opener.reset();
         self.seal_failures = 0;
         (self.rng, self.next_attempt) = first_draw(self.id, &self.schedule, now);
+        self.candidates.clear();
+        self.next_beacon = first_beacon(self.id, &self.schedule, records.entropy, now);
+        self.beaconed_goal = None;
+        self.beacon_due = false;
         self.position_m = [f32::NAN, f32::NAN];
         self.leader = LeaderState::default();
         Ok(())
@@ -447,16 +572,28 @@ impl<const GOALS: usize> Robot<GOALS> {
         if self.swap.poll_timeout().is_some_and(|t| t <= now) {
             self.swap.handle_timeout(now);
         }
-        if !self.schedule.enabled || now < self.next_attempt || !pose.is_finite() || !leader.is_finite() {
+        if !self.schedule.enabled || !pose.is_finite() || !leader.is_finite() {
+            return;
+        }
+        self.schedule_beacon(now);
+        if now < self.next_attempt {
             return;
         }
         self.next_attempt = now + self.schedule.period;
         if self.schedule.roster < 2 || !self.swap.is_idle() {
             return;
         }
-        let others = self.schedule.roster as u32 - 1;
-        let k = xorshift(&mut self.rng) % others;
-        let peer = RobotId(((self.id.0 as u32 + 1 + k) % self.schedule.roster as u32) as u16);
+        let peer = match self.schedule.partners {
+            Partners::Random => {
+                let others = self.schedule.roster as u32 - 1;
+                let k = xorshift(&mut self.rng) % others;
+                RobotId(((self.id.0 as u32 + 1 + k) % self.schedule.roster as u32) as u16)
+            }
+            Partners::Gain(g) => match self.best_candidate(now, &g) {
+                Some(peer) => peer,
+                None => return,
+            },
+        };
         let goals = GoalsAt {
             formation: &self.formation,
             leader: self.leader,
@@ -513,6 +650,10 @@ impl<const GOALS: usize> Robot<GOALS> {
     /// the link start a new session, so that it can be heard again and no
     /// frame sealed before is accepted (`protocol::auth`).
     pub fn handle_frame(&mut self, now: Instant, from: RobotId, frame: &[u8]) -> Result<(), RxError> {
+        if protocol::auth::is_beacon(frame) {
+            let body = self.opener.open_beacon(from, frame).map_err(RxError::Auth)?;
+            return self.heard_beacon(now, from, &body);
+        }
         let mut plain = [0u8; MAX_SEALED];
         let opened = self.opener.open(from, frame, self.sealer.session(), &mut plain);
         if opened == Err(OpenError::Rewound) {
@@ -523,6 +664,7 @@ impl<const GOALS: usize> Robot<GOALS> {
         if plaintext.is_empty() {
             return Ok(());
         }
+        self.heard_busy_propose(now, from, plaintext);
         let goals = GoalsAt {
             formation: &self.formation,
             leader: self.leader,
@@ -570,8 +712,11 @@ impl<const GOALS: usize> Robot<GOALS> {
             };
         }
         let mut plain = [0u8; MAX_PLAINTEXT];
-        let (to, len) = self.swap.poll_transmit(now, &mut plain)?;
-        self.seal(to, plain.get(..len)?, buf)
+        match self.swap.poll_transmit(now, &mut plain) {
+            Some((to, len)) => self.seal(to, plain.get(..len)?, buf),
+            // The exchange's frames first; the beacon when they are out.
+            None => self.poll_beacon(buf),
+        }
     }
 
     /// Seals for `to`'s salt as last heard from it.
@@ -657,6 +802,153 @@ impl<const GOALS: usize> Robot<GOALS> {
         d
     }
 
+    /// A beacon is due every `beacon_period`, and at once when the owned goal
+    /// changed since the last one (so that nobody keeps asking for a goal
+    /// this robot gave away).
+    fn schedule_beacon(&mut self, now: Instant) {
+        let Partners::Gain(g) = self.schedule.partners else {
+            return;
+        };
+        let moved_on = self.beaconed_goal.is_some_and(|goal| goal != self.owned_goal());
+        if now >= self.next_beacon || moved_on {
+            self.beacon_due = true;
+            self.next_beacon = now + g.beacon_period;
+        }
+    }
+
+    /// The estimated drop of criterion (40) if this robot and `c` exchanged
+    /// their goals, from `c`'s beacon and this robot's latest pose.
+    fn gain_with(&self, c: &Candidate) -> f32 {
+        let goals = GoalsAt {
+            formation: &self.formation,
+            leader: self.leader,
+        };
+        match (goals.goal_position_m(self.owned_goal()), goals.goal_position_m(c.goal)) {
+            (Some(mine), Some(theirs)) => {
+                protocol::criterion::gain(self.swap_config.exponent_n, self.position_m, mine, c.position_m, theirs)
+            }
+            _ => f32::NEG_INFINITY,
+        }
+    }
+
+    /// The candidate to ask now, marked asked: fresh, not asked since its
+    /// beacon, the largest estimated gain above `min_gain`.
+    fn best_candidate(&mut self, now: Instant, g: &GainSchedule) -> Option<RobotId> {
+        let mut best: Option<(usize, f32)> = None;
+        for (k, c) in self.candidates.iter().enumerate() {
+            if c.asked || now.saturating_since(c.heard_at) > g.max_age {
+                continue;
+            }
+            let gain = self.gain_with(c);
+            if gain > g.min_gain && best.is_none_or(|(_, b)| gain > b) {
+                best = Some((k, gain));
+            }
+        }
+        let c = self.candidates.get_mut(best?.0)?;
+        c.asked = true;
+        Some(c.peer)
+    }
+
+    /// Keeps what `from`'s beacon said if this robot proposes to it
+    /// ([`proposes_to`]) and it is among the [`CANDIDATES`] most worth asking.
+    fn heard_beacon(&mut self, now: Instant, from: RobotId, body: &[u8; BEACON_BODY_LEN]) -> Result<(), RxError> {
+        let (position_m, goal) = parse_beacon(body);
+        if !(position_m[0].is_finite() && position_m[1].is_finite()) || goal.index() >= self.formation.len() {
+            return Err(RxError::Beacon);
+        }
+        if proposes_to(self.id, from) {
+            self.keep_candidate(now, from, position_m, goal);
+        }
+        Ok(())
+    }
+
+    /// A Propose that arrives while this robot is busy with an exchange of
+    /// its own is answered Busy by the protocol; the proposer thought the
+    /// pair worth an exchange, so this robot keeps it as a candidate to ask
+    /// back once idle, whoever the pair's designated proposer is (if both
+    /// ask at once, the protocol lets the lower id's proposal win).
+    fn heard_busy_propose(&mut self, now: Instant, from: RobotId, plaintext: &[u8]) {
+        if self.swap.is_idle() {
+            return;
+        }
+        if let Ok((_, protocol::wire::Message::Propose { position_m, goal, .. })) = protocol::wire::decode(plaintext)
+            && position_m[0].is_finite()
+            && position_m[1].is_finite()
+            && goal.index() < self.formation.len()
+        {
+            self.keep_candidate(now, from, position_m, goal);
+        }
+    }
+
+    /// Keeps (`from`, at `position_m`, holding `goal`) if it is among the
+    /// [`CANDIDATES`] most worth asking: a fresher word from a kept peer
+    /// replaces the older, and a full table drops its stalest entry or, if
+    /// none is stale, its least promising one for a better one.
+    fn keep_candidate(&mut self, now: Instant, from: RobotId, position_m: [f32; 2], goal: GoalId) {
+        let Partners::Gain(g) = self.schedule.partners else {
+            return;
+        };
+        let fresh = Candidate {
+            peer: from,
+            goal,
+            position_m,
+            heard_at: now,
+            asked: false,
+        };
+        if let Some(c) = self.candidates.iter_mut().find(|c| c.peer == from) {
+            *c = fresh;
+            return;
+        }
+        if self.candidates.push(fresh).is_ok() {
+            return;
+        }
+        // Full: the stalest if it is too old, else the lowest estimated gain.
+        let score = |r: &Self, c: &Candidate| {
+            if now.saturating_since(c.heard_at) > g.max_age {
+                f32::NEG_INFINITY
+            } else {
+                r.gain_with(c)
+            }
+        };
+        let new_gain = self.gain_with(&fresh);
+        let worst = self
+            .candidates
+            .iter()
+            .enumerate()
+            .map(|(k, c)| (k, score(self, c)))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((k, worst_gain)) = worst
+            && new_gain > worst_gain
+            && let Some(slot) = self.candidates.get_mut(k)
+        {
+            *slot = fresh;
+        }
+    }
+
+    /// The beacon due, sealed into `buf`, if the pose is known.
+    fn poll_beacon(&mut self, buf: &mut [u8]) -> Option<(RobotId, usize)> {
+        if !self.beacon_due || !(self.position_m[0].is_finite() && self.position_m[1].is_finite()) {
+            return None;
+        }
+        self.beacon_due = false;
+        let goal = self.owned_goal();
+        match self.sealer.seal_beacon(&beacon_body(self.position_m, goal), buf) {
+            Ok(len) => {
+                self.beaconed_goal = Some(goal);
+                Some((RobotId::BROADCAST, len))
+            }
+            Err(_) => {
+                self.seal_failures = self.seal_failures.saturating_add(1);
+                None
+            }
+        }
+    }
+
+    /// Candidates kept from beacons, for diagnostics: (peer, goal, asked).
+    pub fn candidates(&self) -> impl Iterator<Item = (RobotId, GoalId, bool)> + '_ {
+        self.candidates.iter().map(|c| (c.peer, c.goal, c.asked))
+    }
+
     /// Step 3: one control step toward the durably owned goal.
     pub fn control(&mut self, now: Instant, sensors: &Sensors) -> Output {
         // The record's goal was range-checked at boot and every goal the
@@ -684,6 +976,22 @@ fn first_draw(id: RobotId, schedule: &Schedule, now: Instant) -> (u32, Instant) 
         0
     };
     (rng, now + Duration::from_micros(offset_us))
+}
+
+/// The first beacon: a random fraction of the beacon period after boot,
+/// drawn from this boot's entropy so that a swarm booted together spreads
+/// its beacons over the period.
+fn first_beacon(id: RobotId, schedule: &Schedule, entropy: u64, now: Instant) -> Instant {
+    let Partners::Gain(g) = schedule.partners else {
+        return now;
+    };
+    let mut rng = ((entropy ^ (entropy >> 32)) as u32 ^ (id.0 as u32).wrapping_mul(0x85EB_CA6B)) | 1;
+    let offset_us = if g.beacon_period.micros > 0 {
+        xorshift(&mut rng) as u64 % g.beacon_period.micros
+    } else {
+        0
+    };
+    now + Duration::from_micros(offset_us)
 }
 
 fn token_of(kind: RecordKind, token: u32) -> PersistToken {
@@ -730,6 +1038,7 @@ mod tests {
             period: Duration::from_millis(100),
             roster,
             seed: 7,
+            partners: Partners::Random,
         };
         Robot::new(
             RobotId(id),
@@ -817,6 +1126,195 @@ mod tests {
     /// Runs two robots with an ideal link until quiet; returns the frames sent.
     fn settle(a: &mut Robot<8>, b: &mut Robot<8>, now: Instant) -> usize {
         settle_heard(a, b, now).0
+    }
+
+    /// Robot `id` of a swarm of `roster` choosing partners by gain, with
+    /// goals 0..roster spread 3 m apart on the x axis.
+    fn gain_robot(id: u16, roster: u16, goal: u16) -> Robot<8> {
+        let goals: std::vec::Vec<Point> = (0..roster)
+            .map(|k| Point {
+                x_m: 3.0 * k as f32,
+                y_m: 0.0,
+            })
+            .collect();
+        Robot::new(
+            RobotId(id),
+            ControlParams::paper(),
+            Platform::paper(true),
+            Formation::new(&goals).unwrap(),
+            Schedule {
+                enabled: true,
+                period: Duration::from_millis(100),
+                roster,
+                seed: 7,
+                partners: Partners::Gain(GainSchedule::DEFAULT),
+            },
+            SwapConfig::DEFAULT,
+            &KEY,
+            BootRecords::fresh(GoalId(goal), ENTROPY + id as u64),
+            Instant::ZERO,
+        )
+        .unwrap()
+    }
+
+    /// What [`pump_all`] saw.
+    #[derive(Default, Debug)]
+    struct Heard {
+        data_frames: usize,
+        beacons: usize,
+        aborted: usize,
+        committed: usize,
+    }
+
+    /// Every frame robot `k` sends goes to everyone it names (all, for a
+    /// beacon); persists complete at once.
+    fn pump_all(robots: &mut [Robot<8>], now: Instant, heard: &mut Heard) {
+        for _ in 0..20 {
+            let mut quiet = true;
+            for k in 0..robots.len() {
+                while let Some((token, _)) = robots[k].poll_persist() {
+                    robots[k].handle_persisted(token);
+                }
+                let mut buf = [0u8; 64];
+                while let Some((to, len)) = robots[k].poll_transmit(now, &mut buf) {
+                    quiet = false;
+                    let from = robots[k].id();
+                    if to == RobotId::BROADCAST {
+                        heard.beacons += 1;
+                    } else if buf[0] == protocol::auth::AUTH_VERSION {
+                        heard.data_frames += 1;
+                    }
+                    for r in robots.iter_mut() {
+                        if r.id() != from && (to == RobotId::BROADCAST || to == r.id()) {
+                            let _ = r.handle_frame(now, from, &buf[..len]);
+                        }
+                    }
+                }
+                while let Some(e) = robots[k].poll_event() {
+                    match e {
+                        Event::Aborted { .. } => heard.aborted += 1,
+                        Event::Committed { .. } => heard.committed += 1,
+                        _ => {}
+                    }
+                }
+            }
+            if quiet {
+                break;
+            }
+        }
+    }
+
+    #[test]
+    fn test_every_pair_has_exactly_one_designated_proposer() {
+        for i in 0..40u16 {
+            assert!(!proposes_to(RobotId(i), RobotId(i)));
+            let mine = (0..40u16).filter(|&j| proposes_to(RobotId(i), RobotId(j))).count();
+            assert!((19..=20).contains(&mine), "robot {i} proposes to {mine} of 39");
+            for j in 0..40u16 {
+                if i != j {
+                    assert_ne!(proposes_to(RobotId(i), RobotId(j)), proposes_to(RobotId(j), RobotId(i)));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn test_gain_partners_swap_a_crossed_pair_from_beacons_alone() {
+        // Robots 0 and 2 (0 proposes: even sum) stand on each other's goals,
+        // robot 1 on its own; 0 and 2 know nothing of each other but beacons.
+        let mut robots = [gain_robot(0, 3, 2), gain_robot(1, 3, 1), gain_robot(2, 3, 0)];
+        let xs = [0.0, 3.0, 6.0];
+        let leader = LeaderState::default();
+        let mut heard = Heard::default();
+        for k in 0..300u64 {
+            let now = Instant::from_millis(10 * k);
+            for (r, x) in robots.iter_mut().zip(xs) {
+                r.begin_tick(now, &pose(x), &leader);
+            }
+            pump_all(&mut robots, now, &mut heard);
+        }
+        let goals: std::vec::Vec<u16> = robots.iter().map(|r| r.owned_goal().0).collect();
+        assert_eq!(goals, [0, 1, 2], "the crossed pair swapped, the third kept its goal");
+        // No proposal was wasted: every exchange proposed was made (each
+        // lowers criterion (32); robot 1 may take part on the way, since
+        // 0 <-> 1 helps too), and each side reports its commit.
+        assert_eq!(heard.aborted, 0, "{heard:?}");
+        assert!(heard.committed >= 2 && heard.committed % 2 == 0, "{heard:?}");
+        // One beacon a second each (3 s), and one more per goal change.
+        assert!(
+            heard.beacons >= 9 && heard.beacons <= 9 + heard.committed / 2 * 2,
+            "{heard:?}"
+        );
+    }
+
+    #[test]
+    fn test_gain_partners_never_propose_when_nothing_helps() {
+        let mut robots = [gain_robot(0, 3, 0), gain_robot(1, 3, 1), gain_robot(2, 3, 2)];
+        let leader = LeaderState::default();
+        let mut heard = Heard::default();
+        for k in 0..300u64 {
+            let now = Instant::from_millis(10 * k);
+            for (i, r) in robots.iter_mut().enumerate() {
+                r.begin_tick(now, &pose(3.0 * i as f32 + 0.2), &leader);
+            }
+            pump_all(&mut robots, now, &mut heard);
+        }
+        // Beacons only: not one data frame, so not one proposal.
+        assert_eq!(
+            (heard.data_frames, heard.aborted, heard.committed),
+            (0, 0, 0),
+            "{heard:?}"
+        );
+        assert!(heard.beacons >= 9, "{heard:?}");
+    }
+
+    #[test]
+    fn test_candidates_are_bounded_and_keep_the_most_promising() {
+        // Robot 0 of 8 goals at x = 0, 3, ..., 21 holds goal 7 (21 m away)
+        // while standing at 0; peers standing on their own goals gain it more
+        // the closer to robot 0 they stand. More peers than CANDIDATES beacon.
+        let roster = 8;
+        let mut me = gain_robot(0, roster, 7);
+        let now = Instant::from_millis(1);
+        me.begin_tick(now, &pose(0.0), &LeaderState::default());
+        let mut peers: std::vec::Vec<Robot<8>> = (1..roster).map(|id| gain_robot(id, roster, id)).collect();
+        let mut heard = 0;
+        for p in peers.iter_mut() {
+            let x = 3.0 * p.id().0 as f32;
+            p.begin_tick(Instant::from_millis(2000), &pose(x), &LeaderState::default());
+            let mut buf = [0u8; 64];
+            while let Some((token, _)) = p.poll_persist() {
+                p.handle_persisted(token);
+            }
+            while let Some((to, len)) = p.poll_transmit(now, &mut buf) {
+                if to == RobotId::BROADCAST {
+                    assert_eq!(me.handle_frame(now, p.id(), &buf[..len]), Ok(()));
+                    heard += 1;
+                }
+            }
+        }
+        assert_eq!(heard, roster as usize - 1);
+        let kept: std::vec::Vec<u16> = me.candidates().map(|(peer, _, _)| peer.0).collect();
+        assert!(kept.len() <= CANDIDATES);
+        // Only the peers robot 0 is the designated proposer for.
+        assert!(kept.iter().all(|&p| proposes_to(RobotId(0), RobotId(p))), "{kept:?}");
+        assert_eq!(kept, [2, 4, 6]);
+    }
+
+    #[test]
+    fn test_a_beacon_with_bad_data_changes_nothing() {
+        let mut a = gain_robot(0, 3, 0);
+        let mut b = gain_robot(2, 3, 2);
+        let now = Instant::from_millis(2000);
+        while let Some((token, _)) = b.poll_persist() {
+            b.handle_persisted(token);
+        }
+        for (pos, goal) in [([f32::NAN, 0.0], 1), ([0.0, f32::INFINITY], 1), ([0.0, 0.0], 9)] {
+            let mut buf = [0u8; 64];
+            let len = b.sealer.seal_beacon(&beacon_body(pos, GoalId(goal)), &mut buf).unwrap();
+            assert_eq!(a.handle_frame(now, b.id(), &buf[..len]), Err(RxError::Beacon));
+        }
+        assert_eq!(a.candidates().count(), 0);
     }
 
     #[test]

@@ -16,13 +16,14 @@
 //! byte slice with postcard's `take_from_bytes`, and a malformed one is a
 //! [`TapeError`] with the offset where decoding stopped.
 //!
-//! # Tape format (version 5)
+//! # Tape format (version 6)
 //!
 //! ```text
 //! "KWTP" TAPE_VERSION:u8                      magic and version, then postcard records:
 //! HeaderRecord                                robot, schedule, control, platform, swap
 //!                                             config, swarm key, boot time, boot records
-//!                                             (version 5: with the boot's entropy),
+//!                                             (version 5: with the boot's entropy; version 6: the
+//!                                             schedule says how partners are chosen),
 //!                                             goal count
 //! Point × goal count                          the displacements d_m (eq. 29)
 //! Entry::Call(CallRecord) ...                 one per recorded call, in order; a
@@ -45,6 +46,8 @@
 //! its own. Frames on a tape are sealed, exactly as they were on the air.
 
 use crate::agent::{AgentError, BootRecords, DrainIo, Formation, Persist, PersistOutcome, Robot, Schedule};
+#[cfg(test)]
+use crate::agent::{GainSchedule, Partners};
 use crate::controller::{Fault, Output};
 use crate::link::SwarmKey;
 use crate::neighbours::MAX_NEIGHBOURS;
@@ -62,7 +65,7 @@ pub use crate::digest::{Digest, Emit};
 /// First bytes of every tape.
 pub const TAPE_MAGIC: [u8; 4] = *b"KWTP";
 /// Version byte after the magic. Bump it on any incompatible change.
-pub const TAPE_VERSION: u8 = 5;
+pub const TAPE_VERSION: u8 = 6;
 /// Largest encoded [`OutRecord`] (its postcard `MaxSize`).
 pub const OUT_RECORD_MAX: usize = OutRecord::POSTCARD_MAX_SIZE;
 /// Largest encoded tape [`Entry`] (a Control call's neighbours are records of their own).
@@ -844,6 +847,7 @@ mod tests {
             period: Duration::from_millis(100),
             roster: 2,
             seed: 7,
+            partners: Partners::Random,
         }
     }
 
@@ -966,9 +970,9 @@ mod tests {
                 let _ = replay(&tape, &mut robot, &mut sensors, &mut Collect::default());
             }
         }
-        assert_eq!(Tape::parse(b"KWTP\x04").unwrap_err(), TapeError::NotATape);
+        assert_eq!(Tape::parse(b"KWTP\x05").unwrap_err(), TapeError::NotATape);
         assert_eq!(Tape::parse(b"KWT").unwrap_err(), TapeError::NotATape);
-        assert_eq!(Tape::parse(b"KWTP\x05").unwrap_err(), TapeError::Truncated { at: 5 });
+        assert_eq!(Tape::parse(b"KWTP\x06").unwrap_err(), TapeError::Truncated { at: 5 });
         // An unknown entry variant.
         let mut b = header_bytes();
         let at = b.len();
@@ -980,12 +984,12 @@ mod tests {
     #[test]
     fn test_golden_header() {
         let b = header_bytes();
-        assert_eq!(&b[..5], b"KWTP\x05");
+        assert_eq!(&b[..5], b"KWTP\x06");
         assert_eq!(hex(&b[5..]), GOLDEN_HEADER, "{}", hex(&b[5..]));
     }
 
     /// robot 00; schedule: enabled 01, period a08d06 (100 000 µs), roster 02,
-    /// seed 07; control k1 k2 k3 (f32 LE), t_u 80843d, r R v_t margin, law 00 (paper);
+    /// seed 07, partners 00 (random); control k1 k2 k3 (f32 LE), t_u 80843d, r R v_t margin, law 00 (paper);
     /// platform radius base ω_max, saturate 00; swap n 02, retransmit
     /// d08603, attempts 04, query c09a0c; key: swarm 03, 32 × 09; boot 00;
     /// records: swap goal 01, next_seq 00, prepared/committed/applied None,
@@ -993,7 +997,7 @@ mod tests {
     /// (0x0123456789ABCDEF, a varint); goals 02; then the two Points
     /// (1, 0) and (-1, 0).
     const GOLDEN_HEADER: &str = concat!(
-        "0001a08d060207",
+        "0001a08d06020700",
         "0000003f0000003f0000803f",
         "c0843d",
         "9a99993e9a99993f0ad7233c0ad7233c00",
@@ -1252,6 +1256,11 @@ mod tests {
                 period: Duration::from_micros(u64::MAX),
                 roster: u16::MAX,
                 seed: big,
+                partners: Partners::Gain(GainSchedule {
+                    beacon_period: Duration::from_micros(u64::MAX),
+                    max_age: Duration::from_micros(u64::MAX),
+                    min_gain: f32::MAX,
+                }),
             },
             &params,
             &Platform::paper(true),

@@ -23,7 +23,19 @@
 //! [Poly1305 tag, 16 bytes]                                          (empty ciphertext)
 //! nonce:           swarm ‖ from ‖ counter ‖ sender's salt
 //! associated data: the 19 bytes before the tag
+//!
+//! beacon (to every robot in range, `to` = RobotId::BROADCAST):
+//! [BEACON_VERSION] [swarm u16] [from u16] [0xFFFF u16] [counter u32]
+//! [sender's salt u32] [body, 10 bytes]                              in clear, authenticated
+//! [Poly1305 tag, 16 bytes]                                          (empty ciphertext)
+//! nonce:           swarm ‖ from ‖ counter ‖ sender's salt
+//! associated data: the 25 bytes before the tag
 //! ```
+//!
+//! A beacon ([`Sealer::seal_beacon`], [`Opener::open_beacon`]) tells whoever
+//! hears it something advisory (the agent: its position and goal, to rank
+//! partners): it is authentic, but no receiver's window tracks it, so a
+//! replayed one is accepted again. It never reaches `Swap`.
 //!
 //! ChaCha20-Poly1305 (RFC 8439) under a per-swarm 32-byte key from the
 //! robot's configuration (never compiled into the firmware). The header is
@@ -191,6 +203,16 @@ pub const MAX_PLAINTEXT: usize = wire::MAX_FRAME_USED;
 /// Largest authenticated frame.
 pub const MAX_SEALED: usize = OVERHEAD + MAX_PLAINTEXT;
 
+/// First byte of a beacon (see the module documentation).
+pub const BEACON_VERSION: u8 = 0xA3;
+
+/// Bytes a beacon carries for its user after the sender's salt (the agent
+/// puts its position and goal there).
+pub const BEACON_BODY_LEN: usize = 10;
+
+/// Bytes of a beacon: header, the sender's salt, body, tag.
+pub const BEACON_LEN: usize = HEADER_LEN + 4 + BEACON_BODY_LEN + TAG_LEN;
+
 /// Bytes a notice carries in clear after its header: the sender's salt and
 /// the receiver's salt as the sender knows it.
 pub const NOTICE_BODY_LEN: usize = 4 + 4;
@@ -199,7 +221,7 @@ pub const NOTICE_BODY_LEN: usize = 4 + 4;
 pub const NOTICE_LEN: usize = HEADER_LEN + NOTICE_BODY_LEN + TAG_LEN;
 
 // Authenticated frames still fit the radio's 64-byte frame.
-const _: () = assert!(MAX_SEALED <= wire::MAX_FRAME && NOTICE_LEN <= MAX_SEALED);
+const _: () = assert!(MAX_SEALED <= wire::MAX_FRAME && NOTICE_LEN <= MAX_SEALED && BEACON_LEN <= MAX_SEALED);
 
 /// The salt no robot ever has: what a robot seals with for a peer whose salt
 /// it has not learned (such a frame never verifies, and earns a notice).
@@ -632,6 +654,37 @@ impl Sealer {
         Ok(NOTICE_LEN)
     }
 
+    /// Seals a beacon for every robot in range ([`RobotId::BROADCAST`]) into
+    /// `out` (at least [`BEACON_LEN`] bytes): this robot's salt and `body`
+    /// in clear, authenticated. Returns [`BEACON_LEN`]. Uses one counter,
+    /// only on success, so its nonce is as unique as a data frame's.
+    #[inline(never)]
+    pub fn seal_beacon(&mut self, body: &[u8; BEACON_BODY_LEN], out: &mut [u8]) -> Result<usize, SealError> {
+        let frame = out.get_mut(..BEACON_LEN).ok_or(SealError::BufferTooSmall)?;
+        let counter = self.take_counter()?;
+        let header = Header {
+            version: BEACON_VERSION,
+            swarm: self.swarm,
+            from: self.me,
+            to: RobotId::BROADCAST,
+            counter,
+        }
+        .to_bytes();
+        let (clear, tag_slot) = frame.split_at_mut(BEACON_LEN - TAG_LEN);
+        let (head, rest) = clear.split_at_mut(HEADER_LEN);
+        head.copy_from_slice(&header);
+        let (salt, payload) = rest.split_at_mut(4);
+        salt.copy_from_slice(&self.salt.to_le_bytes());
+        payload.copy_from_slice(body);
+        let tag = self
+            .cipher
+            .encrypt_in_place_detached(&nonce(self.swarm, self.me, counter, self.salt), clear, &mut [])
+            .map_err(|_| SealError::TooLong)?;
+        tag_slot.copy_from_slice(tag.as_slice());
+        self.spend(counter);
+        Ok(BEACON_LEN)
+    }
+
     /// The counter to seal with, if one is durable; asks for more otherwise.
     fn take_counter(&mut self) -> Result<u32, SealError> {
         if epoch_of(self.next) == NOTICE_EPOCH {
@@ -943,6 +996,64 @@ impl<const PEERS: usize> Opener<PEERS> {
         out.get(..len).ok_or(OpenError::BufferTooSmall)
     }
 
+    /// Checks one received beacon ([`is_beacon`]) from link-layer sender
+    /// `from` and returns its body. A beacon is authentic (only a member can
+    /// seal one) but not bound to its receivers and kept in no replay window:
+    /// a replayed one only repeats what its sender once said, which the
+    /// agent uses to rank partners and never to decide (the decision
+    /// evaluates σ afresh, Section 9), so the worst it does is one exchange
+    /// proposed for no gain. It teaches the sender's salt to a receiver that
+    /// has none for it yet, which saves the first round of notices; a salt
+    /// already learned is left to notices, so a replayed old beacon cannot
+    /// unsettle a working link.
+    pub fn open_beacon(&mut self, from: RobotId, frame: &[u8]) -> Result<[u8; BEACON_BODY_LEN], OpenError> {
+        let result = self.check_beacon(from, frame);
+        let counter = match &result {
+            Ok(_) => &mut self.counters.accepted,
+            Err(OpenError::WrongSwarm) => &mut self.counters.wrong_swarm,
+            Err(OpenError::NotForMe) => &mut self.counters.not_for_me,
+            Err(OpenError::SenderMismatch) => &mut self.counters.sender_mismatch,
+            Err(OpenError::UnknownSender) => &mut self.counters.unknown_sender,
+            Err(OpenError::BadTag) => &mut self.counters.bad_tag,
+            Err(_) => &mut self.counters.malformed,
+        };
+        bump(counter);
+        result
+    }
+
+    #[inline(never)]
+    fn check_beacon(&mut self, from: RobotId, frame: &[u8]) -> Result<[u8; BEACON_BODY_LEN], OpenError> {
+        if frame.len() != BEACON_LEN {
+            return Err(OpenError::Malformed);
+        }
+        let (header, index) = self.addressed(from, frame, BEACON_VERSION)?;
+        let (clear, tag_bytes) = frame
+            .split_at_checked(BEACON_LEN - TAG_LEN)
+            .ok_or(OpenError::Malformed)?;
+        let rest = clear.get(HEADER_LEN..).ok_or(OpenError::Malformed)?;
+        let (salt_bytes, body_bytes) = rest.split_at_checked(4).ok_or(OpenError::Malformed)?;
+        let sender_salt = u32::from_le_bytes(salt_bytes.try_into().map_err(|_| OpenError::Malformed)?);
+        let body: [u8; BEACON_BODY_LEN] = body_bytes.try_into().map_err(|_| OpenError::Malformed)?;
+        let tag_array: [u8; TAG_LEN] = tag_bytes.try_into().map_err(|_| OpenError::Malformed)?;
+        if self
+            .cipher
+            .decrypt_in_place_detached(
+                &nonce(self.swarm, from, header.counter, sender_salt),
+                clear,
+                &mut [],
+                &Tag::from(tag_array),
+            )
+            .is_err()
+        {
+            return Err(OpenError::BadTag);
+        }
+        let window = self.windows.get_mut(index).ok_or(OpenError::UnknownSender)?;
+        if window.peer_salt == NO_SALT {
+            window.peer_salt = sender_salt;
+        }
+        Ok(body)
+    }
+
     /// The header checks every frame passes; returns it and its sender's window.
     fn addressed(&self, from: RobotId, frame: &[u8], version: u8) -> Result<(Header, usize), OpenError> {
         let header_bytes = frame.get(..HEADER_LEN).ok_or(OpenError::Malformed)?;
@@ -953,7 +1064,8 @@ impl<const PEERS: usize> Opener<PEERS> {
         if header.swarm != self.swarm {
             return Err(OpenError::WrongSwarm);
         }
-        if header.to != self.me {
+        // Only a beacon may be for everyone.
+        if header.to != self.me && !(version == BEACON_VERSION && header.to == RobotId::BROADCAST) {
             return Err(OpenError::NotForMe);
         }
         if header.from != from || from == self.me {
@@ -1084,6 +1196,8 @@ pub struct Envelope {
     pub counter: u32,
     /// A notice ([`NOTICE_VERSION`]) rather than a data frame.
     pub notice: bool,
+    /// A beacon ([`BEACON_VERSION`]) rather than a data frame.
+    pub beacon: bool,
 }
 
 impl Envelope {
@@ -1092,10 +1206,11 @@ impl Envelope {
     pub fn parse(frame: &[u8]) -> Option<Envelope> {
         let h = Header::parse(frame.get(..HEADER_LEN)?)?;
         let notice = h.version == NOTICE_VERSION;
-        let fits = if notice {
-            frame.len() == NOTICE_LEN
-        } else {
-            (OVERHEAD..=MAX_SEALED).contains(&frame.len())
+        let beacon = h.version == BEACON_VERSION;
+        let fits = match h.version {
+            NOTICE_VERSION => frame.len() == NOTICE_LEN,
+            BEACON_VERSION => frame.len() == BEACON_LEN,
+            _ => (OVERHEAD..=MAX_SEALED).contains(&frame.len()),
         };
         fits.then_some(Envelope {
             swarm: h.swarm,
@@ -1103,6 +1218,7 @@ impl Envelope {
             to: h.to,
             counter: h.counter,
             notice,
+            beacon,
         })
     }
 }
@@ -1136,7 +1252,7 @@ impl Monitor {
         out: &'a mut [u8],
     ) -> Result<(Envelope, &'a [u8]), OpenError> {
         let env = Envelope::parse(frame).ok_or(OpenError::Malformed)?;
-        if env.notice {
+        if env.notice || env.beacon {
             return Err(OpenError::Malformed);
         }
         if env.swarm != self.swarm {
@@ -1166,6 +1282,11 @@ impl fmt::Debug for Monitor {
 /// True if `frame` has the shape of a notice (its version byte and length).
 pub fn is_notice(frame: &[u8]) -> bool {
     frame.len() == NOTICE_LEN && frame.first() == Some(&NOTICE_VERSION)
+}
+
+/// True if `frame` has the shape of a beacon (its version byte and length).
+pub fn is_beacon(frame: &[u8]) -> bool {
+    frame.len() == BEACON_LEN && frame.first() == Some(&BEACON_VERSION)
 }
 
 /// Verifies and decrypts `frame` (a data frame of `swarm`'s `from` with
@@ -1247,10 +1368,10 @@ impl Header {
         [self.version, s0, s1, f0, f1, t0, t1, c0, c1, c2, c3]
     }
 
-    /// A header of either kind ([`AUTH_VERSION`] or [`NOTICE_VERSION`]).
+    /// A header of any kind ([`AUTH_VERSION`], [`NOTICE_VERSION`] or [`BEACON_VERSION`]).
     fn parse(bytes: &[u8]) -> Option<Header> {
         let [version, s0, s1, f0, f1, t0, t1, c0, c1, c2, c3]: [u8; HEADER_LEN] = bytes.try_into().ok()?;
-        (version == AUTH_VERSION || version == NOTICE_VERSION).then_some(Header {
+        matches!(version, AUTH_VERSION | NOTICE_VERSION | BEACON_VERSION).then_some(Header {
             version,
             swarm: u16::from_le_bytes([s0, s1]),
             from: RobotId(u16::from_le_bytes([f0, f1])),
@@ -1348,6 +1469,57 @@ mod tests {
     fn learn<const P: usize>(o: &mut Opener<P>, peer: RobotId, salt: u32) {
         let w = o.windows.iter_mut().find(|w| w.id == peer).unwrap();
         w.peer_salt = salt;
+    }
+
+    #[test]
+    fn test_a_beacon_is_authentic_for_everyone_and_nothing_else() {
+        let mut a = sealer_ready();
+        let body = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10];
+        let mut frame = [0u8; MAX_SEALED];
+        assert_eq!(a.seal_beacon(&body, &mut frame), Ok(BEACON_LEN));
+        let beacon = frame[..BEACON_LEN].to_vec();
+        assert!(is_beacon(&beacon) && !is_notice(&beacon));
+        let env = Envelope::parse(&beacon).unwrap();
+        assert!(env.beacon && !env.notice);
+        assert_eq!((env.from, env.to, env.counter), (A, RobotId::BROADCAST, 0));
+        // It took a counter: the next frame has the next one.
+        let next = seal_for(&mut a, B, B_SALT);
+        assert_eq!(Envelope::parse(&next).unwrap().counter, 1);
+        // Any robot of the swarm opens it, even one that never heard A, and
+        // learns A's salt from it.
+        let mut fresh = Opener::<2>::new(SWARM, B, &KEY, [A, C]).unwrap();
+        assert_eq!(fresh.peer_salt(A), NO_SALT);
+        assert_eq!(fresh.open_beacon(A, &beacon), Ok(body));
+        assert_eq!(fresh.peer_salt(A), a.salt());
+        // A salt already known is left alone.
+        let mut b = opener_ready();
+        learn(&mut b, A, 77);
+        assert_eq!(b.open_beacon(A, &beacon), Ok(body));
+        assert_eq!(b.peer_salt(A), 77);
+        // Every byte is covered by the tag.
+        for i in 0..BEACON_LEN {
+            let mut bad = beacon.clone();
+            bad[i] ^= 0x40;
+            assert!(b.open_beacon(A, &bad).is_err(), "byte {i} flipped was accepted");
+        }
+        assert_eq!(b.open_beacon(C, &beacon), Err(OpenError::SenderMismatch));
+        assert_eq!(b.open_beacon(A, &beacon[..BEACON_LEN - 1]), Err(OpenError::Malformed));
+        let mut other = Opener::<2>::new(SWARM ^ 1, B, &KEY, [A, C]).unwrap();
+        assert_eq!(other.open_beacon(A, &beacon), Err(OpenError::WrongSwarm));
+        // Not a data frame, and no data frame or notice is a beacon.
+        let mut out = [0u8; MAX_SEALED];
+        assert_eq!(b.open(A, &beacon, Some(B_SALT), &mut out), Err(OpenError::Malformed));
+        assert_eq!(b.open_beacon(A, &next), Err(OpenError::Malformed));
+        assert_eq!(
+            Monitor::new(SWARM, &KEY)
+                .open(&beacon, a.salt(), B_SALT, &mut out)
+                .map(|_| ()),
+            Err(OpenError::Malformed)
+        );
+        // Data frames and notices are never for everyone.
+        let mut to_all = seal_for(&mut a, RobotId::BROADCAST, B_SALT);
+        assert_eq!(b.open(A, &to_all, Some(B_SALT), &mut out), Err(OpenError::NotForMe));
+        to_all.clear();
     }
 
     /// A frame from `s` to `to`, sealed for B's salt.
@@ -2064,6 +2236,7 @@ mod tests {
             to: B,
             counter: 0,
             notice: false,
+            beacon: false,
         };
         assert_eq!(env, Some(expected), "the shortest envelope");
         assert_eq!(Envelope::parse(&buf[..n - 1]), None, "shorter than an empty envelope");

@@ -47,6 +47,27 @@ pub fn swap_helps(exponent_n: u8, pos_k: [f32; 2], goal_m: [f32; 2], pos_l: [f32
     sigma(exponent_n, p_mk, p_nl, p_nk, p_ml)
 }
 
+/// How much exchanging the goals would lower criterion (40): its left-hand
+/// side minus its right-hand side, in mⁿ, for robot `k` at `pos_k` holding
+/// goal `m` at `goal_m` and robot `l` at `pos_l` holding goal `n` at
+/// `goal_n`. Positive exactly when [`swap_helps`] is true for finite inputs;
+/// non-finite data gives negative infinity, never a candidate. Used to rank
+/// partners before proposing (`firmware::agent`); the decision itself is
+/// always [`swap_helps`] at its instant.
+pub fn gain(exponent_n: u8, pos_k: [f32; 2], goal_m: [f32; 2], pos_l: [f32; 2], goal_n: [f32; 2]) -> f32 {
+    let p_mk = difference(goal_m, pos_k);
+    let p_nl = difference(goal_n, pos_l);
+    let p_nk = difference(goal_n, pos_k);
+    let p_ml = difference(goal_m, pos_l);
+    if ![p_mk, p_nl, p_nk, p_ml].iter().all(|p| is_finite(*p)) {
+        return f32::NEG_INFINITY;
+    }
+    // Eq. (40): the current assignment's criterion (31) minus the exchanged one's (35).
+    let g = (norm_pow(p_mk, exponent_n) + norm_pow(p_nl, exponent_n))
+        - (norm_pow(p_nk, exponent_n) + norm_pow(p_ml, exponent_n));
+    if g.is_nan() { f32::NEG_INFINITY } else { g }
+}
+
 /// `a − b`, component-wise.
 fn difference(a: [f32; 2], b: [f32; 2]) -> [f32; 2] {
     let [ax, ay] = a;
@@ -86,6 +107,33 @@ mod tests {
     const FIG7_R2: [f32; 2] = [0.0, 2.0];
     const FIG7_G1: [f32; 2] = [2.0, 0.0];
     const FIG7_G2: [f32; 2] = [2.0, 2.0];
+
+    #[test]
+    fn test_gain_is_the_drop_of_eq40_and_agrees_with_sigma() {
+        // Fig. 7: both crossing paths are √8 long, both parallel ones 2.
+        assert_eq!(gain(2, FIG7_R1, FIG7_G2, FIG7_R2, FIG7_G1), 8.0 + 8.0 - 4.0 - 4.0);
+        assert_eq!(gain(2, FIG7_R1, FIG7_G1, FIG7_R2, FIG7_G2), -8.0);
+        let pts = [-3.0f32, -0.5, 0.0, 0.25, 2.0, 7.5];
+        for n in [1, 2, 3] {
+            for &a in &pts {
+                for &b in &pts {
+                    for &c in &pts {
+                        let (k, m, l, g) = ([a, b], [b, c], [c, a], [a + c, b]);
+                        assert_eq!(
+                            gain(n, k, m, l, g) > 0.0,
+                            swap_helps(n, k, m, l, g),
+                            "{n} {k:?} {m:?} {l:?} {g:?}"
+                        );
+                    }
+                }
+            }
+        }
+        assert_eq!(gain(2, [f32::NAN, 0.0], FIG7_G2, FIG7_R2, FIG7_G1), f32::NEG_INFINITY);
+        assert_eq!(
+            gain(255, [1e30, 0.0], [-1e30, 0.0], [1e30, 1.0], [-1e30, 1.0]),
+            f32::NEG_INFINITY
+        );
+    }
 
     #[test]
     fn test_fig7_crossing_assignment_swaps_for_n1_and_n2() {

@@ -17,6 +17,11 @@ pub struct RobotId(pub u16);
 pub struct GoalId(pub u16);
 
 impl RobotId {
+    /// The radio's broadcast address: a beacon (`auth::Sealer::seal_beacon`)
+    /// is sent to it, and no robot may have it as its id, so a roster holds
+    /// at most 65 535 robots (ids 0 to 65 534).
+    pub const BROADCAST: RobotId = RobotId(u16::MAX);
+
     /// The id as an index into per-robot tables.
     pub const fn index(self) -> usize {
         self.0 as usize

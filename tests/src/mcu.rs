@@ -42,15 +42,16 @@ pub const PAPER_SIM2: TapeSpec = TapeSpec {
     seconds: 4.0,
 };
 
-/// Robot 45 of fast-sim3 over 4 s: the VFO law, goal exchange, the APF, and
-/// wheels scaled to 48.6 rad/s (eqs. 41-43), which lowers the field's cap.
-/// Robot 45 has one or two neighbours within R for most of its 400 steps
-/// (0.83 on average, `tape_facts`) and receives 62 frames. (It was robot 24
-/// until the swap's timers followed measured round trips: the exchange then
-/// sends robot 24 elsewhere and it meets no one in these 4 s.)
+/// Robot 23 of fast-sim3 over 4 s: the VFO law, goal exchange with partners
+/// chosen from beacons, the APF, and wheels scaled to 48.6 rad/s (eqs.
+/// 41-43), which lowers the field's cap. Robot 23 has one or two neighbours
+/// within R for much of its 400 steps (0.58 on average, `tape_facts`) and
+/// receives 448 frames, most of them beacons. (The robot is picked so: as the
+/// exchange changes, so do the paths, and robots 24 and 45, picked before,
+/// now meet no one in these 4 s.)
 pub const FAST_SIM3: TapeSpec = TapeSpec {
     scenario: "fast-sim3",
-    robot: 45,
+    robot: 23,
     seconds: 4.0,
 };
 

@@ -54,7 +54,7 @@ const FAST_SIM3_LEN: usize = include_bytes!("../tape/fast-sim3.tape").len();
 #[unsafe(link_section = ".tape")]
 static PAPER_SIM2: [u8; PAPER_SIM2_LEN] = *include_bytes!("../tape/paper-sim2.tape");
 
-/// Robot 45 of fast-sim3 (the VFO law, wheels scaled by eqs. 41-43).
+/// Robot 23 of fast-sim3 (the VFO law, wheels scaled by eqs. 41-43).
 #[unsafe(link_section = ".tape")]
 static FAST_SIM3: [u8; FAST_SIM3_LEN] = *include_bytes!("../tape/fast-sim3.tape");
 

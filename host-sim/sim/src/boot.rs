@@ -41,6 +41,7 @@ pub fn schedule_of(s: &Scenario) -> Schedule {
         period: s.exchange.period,
         roster: s.robots as u16,
         seed: (s.seed as u32) ^ ((s.seed >> 32) as u32),
+        partners: s.exchange.partners,
     }
 }
 

@@ -72,6 +72,9 @@ pub struct NetStats {
     pub frames_partitioned: u64,
     /// Extra copies delivered.
     pub frames_duplicated: u64,
+    /// Of `frames_sent`, broadcast frames (beacons): each counts once sent,
+    /// and its fate (delivered, lost, out of range) once per receiver.
+    pub broadcasts: u64,
 }
 
 /// The simulated radio network.
@@ -131,6 +134,23 @@ impl Network {
     pub fn send(&mut self, now: Instant, from: RobotId, to: RobotId, bytes: &[u8], distance_m: f64) {
         self.stats.frames_sent += 1;
         self.stats.bytes_sent += bytes.len() as u64;
+        self.copy_to(now, from, to, bytes, distance_m);
+    }
+
+    /// Hands a broadcast frame to the radio at `now`: one frame on the air,
+    /// heard by each of `receivers` (id, distance at `now`) in range, each
+    /// copy lost, duplicated and delayed on its own draws, in the order given.
+    pub fn broadcast(&mut self, now: Instant, from: RobotId, bytes: &[u8], receivers: &[(RobotId, f64)]) {
+        self.stats.frames_sent += 1;
+        self.stats.bytes_sent += bytes.len() as u64;
+        self.stats.broadcasts += 1;
+        for &(to, distance_m) in receivers {
+            self.copy_to(now, from, to, bytes, distance_m);
+        }
+    }
+
+    /// One receiver's copy of a frame: range, partition, loss, duplication, delay.
+    fn copy_to(&mut self, now: Instant, from: RobotId, to: RobotId, bytes: &[u8], distance_m: f64) {
         if self.config.range_m.is_some_and(|r| distance_m > r) {
             self.stats.frames_out_of_range += 1;
             return;

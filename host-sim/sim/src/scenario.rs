@@ -9,6 +9,7 @@
 //! v_t and start area chosen in `scenarios/paper-sim1.toml`.
 
 use crate::sensing::SensingModel;
+use firmware::agent::{GainSchedule, Partners};
 use firmware::link::SwarmKey;
 use firmware::vfo::VfoGains;
 use firmware::{ControlParams, Law, Platform};
@@ -258,6 +259,17 @@ pub struct ExchangeSection {
     pub duplicate: f64,
     /// Radio range; robots farther apart cannot exchange. Absent: unlimited.
     pub range_m: Option<f64>,
+    /// Whom a robot proposes to: "gain" (the best candidate heard in
+    /// beacons, by eq. 40; `firmware::agent`) or "random" (uniformly drawn
+    /// from the roster, the first design).
+    pub partners: String,
+    /// "gain": seconds between two beacons of a robot.
+    pub beacon_period_s: f64,
+    /// "gain": a candidate heard longer ago than this is not asked.
+    pub beacon_max_age_s: f64,
+    /// "gain": propose only for an estimated drop of criterion (40) above
+    /// this, in mⁿ (m² for n = 2).
+    pub min_gain: f64,
 }
 
 impl Default for ExchangeSection {
@@ -274,6 +286,10 @@ impl Default for ExchangeSection {
             loss: 0.0,
             duplicate: 0.0,
             range_m: None,
+            partners: "gain".into(),
+            beacon_period_s: GainSchedule::DEFAULT.beacon_period.micros as f64 * 1e-6,
+            beacon_max_age_s: GainSchedule::DEFAULT.max_age.micros as f64 * 1e-6,
+            min_gain: GainSchedule::DEFAULT.min_gain as f64,
         }
     }
 }
@@ -289,6 +305,8 @@ pub struct Exchange {
     pub swap: protocol::swap::SwapConfig,
     /// The radio.
     pub net: crate::network::NetConfig,
+    /// Whom robots propose to.
+    pub partners: Partners,
 }
 
 /// `[security]`: the swarm's identity and key (Section 9 assumes encrypted
@@ -1028,7 +1046,30 @@ fn exchange(e: &ExchangeSection) -> Result<Exchange, ScenarioError> {
     if let Some(r) = e.range_m {
         finite_positive("exchange.range_m", r)?;
     }
+    let partners = match e.partners.as_str() {
+        "random" => Partners::Random,
+        "gain" => {
+            if !(e.min_gain.is_finite() && e.min_gain >= 0.0 && e.min_gain <= f32::MAX as f64) {
+                return Err(err(
+                    "exchange.min_gain",
+                    format!("must be a finite number of at least 0, got {}", e.min_gain),
+                ));
+            }
+            Partners::Gain(GainSchedule {
+                beacon_period: duration_of("exchange.beacon_period_s", e.beacon_period_s, false)?,
+                max_age: duration_of("exchange.beacon_max_age_s", e.beacon_max_age_s, false)?,
+                min_gain: e.min_gain as f32,
+            })
+        }
+        other => {
+            return Err(err(
+                "exchange.partners",
+                format!("must be \"gain\" or \"random\", got {other:?}"),
+            ));
+        }
+    };
     Ok(Exchange {
+        partners,
         enabled: e.enabled,
         period: duration_of("exchange.period_s", e.period_s, false)?,
         swap: protocol::swap::SwapConfig {
@@ -1149,6 +1190,11 @@ mod tests {
             ("[exchange]\nlatency_s = -1.0\n", "exchange.latency_s"),
             ("[exchange]\nrange_m = 0.0\n", "exchange.range_m"),
             ("[exchange]\npropose_attempts = 0\n", "exchange.propose_attempts"),
+            ("[exchange]\npartners = \"best\"\n", "exchange.partners"),
+            ("[exchange]\nbeacon_period_s = 0.0\n", "exchange.beacon_period_s"),
+            ("[exchange]\nbeacon_max_age_s = -1.0\n", "exchange.beacon_max_age_s"),
+            ("[exchange]\nmin_gain = nan\n", "exchange.min_gain"),
+            ("[exchange]\nmin_gain = -0.5\n", "exchange.min_gain"),
         ];
         for (text, key) in cases {
             let e = parse(text).unwrap_err();

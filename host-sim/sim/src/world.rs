@@ -149,6 +149,8 @@ pub struct LinkStats {
     pub not_ready: u64,
     /// Notices received: frames that told a robot a peer's salt.
     pub notices: u64,
+    /// Beacons received and opened (`firmware::agent`, partners by gain).
+    pub beacons: u64,
     /// Durable writes of the swap record.
     pub swap_writes: u64,
     /// Durable writes of the sealer's counter reservation (its epoch).
@@ -174,6 +176,7 @@ impl LinkStats {
                 OpenError::NotReady => &mut self.not_ready,
                 OpenError::Rewound => &mut self.rewound,
             },
+            Err(RxError::Beacon) => &mut self.malformed,
         };
         *slot += 1;
     }
@@ -191,6 +194,7 @@ impl LinkStats {
             (&mut self.replayed, o.replayed),
             (&mut self.not_ready, o.not_ready),
             (&mut self.notices, o.notices),
+            (&mut self.beacons, o.beacons),
             (&mut self.swap_writes, o.swap_writes),
             (&mut self.sealer_writes, o.sealer_writes),
             (&mut self.rewound, o.rewound),
@@ -1110,6 +1114,14 @@ impl World {
 }
 
 impl Env {
+    /// True distance between robots `i` and `j` this tick (infinite for an unknown id).
+    fn distance_m(&self, i: usize, j: usize) -> f64 {
+        match (self.positions.get(i), self.positions.get(j)) {
+            (Some(p), Some(q)) => ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt(),
+            _ => f64::INFINITY,
+        }
+    }
+
     /// Live position of goal `g` at `t_s` (eq. 29), f64.
     fn goal_position(&self, g: usize, t_s: f64) -> [f64; 2] {
         let (lx, ly, _) = self.scenario.leader.pose_at(t_s);
@@ -1171,6 +1183,12 @@ impl Env {
             {
                 adv.tally.notice_replays += 1;
             }
+            return;
+        }
+        if protocol::auth::is_beacon(bytes) {
+            // Likewise advisory: a replayed beacon repeats an old position
+            // and goal, which costs at most a NoGain abort (firmware::agent).
+            self.exchange.link.beacons += 1;
             return;
         }
         let sealed_under = self.checkers.nonce.salt_of(bytes);
@@ -1273,10 +1291,7 @@ impl Sink for Env {
     }
 
     fn transmit(&mut self, i: usize, to: RobotId, frame: &[u8], salt: u32) -> Range<u64> {
-        let d = match (self.positions.get(i), self.positions.get(to.index())) {
-            (Some(p), Some(q)) => ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt(),
-            _ => f64::INFINITY,
-        };
+        let d = self.distance_m(i, to.index());
         let from = RobotId(i as u16);
         if let Err(b) = self.checkers.nonce.sealed(self.now, from, salt, frame) {
             self.exchange.nonce_reuses += 1;
@@ -1286,7 +1301,16 @@ impl Sink for Env {
             a.hear(from, to, frame);
         }
         let first = self.network.next_seq();
-        self.network.send(self.now, from, to, frame, d);
+        if to == RobotId::BROADCAST {
+            // Everyone else on the floor hears it, in id order.
+            let receivers: Vec<(RobotId, f64)> = (0..self.positions.len())
+                .filter(|&j| j != i && self.alive.get(j).copied().unwrap_or(false))
+                .map(|j| (RobotId(j as u16), self.distance_m(i, j)))
+                .collect();
+            self.network.broadcast(self.now, from, frame, &receivers);
+        } else {
+            self.network.send(self.now, from, to, frame, d);
+        }
         first..self.network.next_seq()
     }
 

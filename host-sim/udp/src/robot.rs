@@ -308,9 +308,23 @@ impl DrainIo for RobotIo<'_> {
 }
 
 impl RobotIo<'_> {
-    /// One peer datagram onto the socket, unless the injected loss takes it.
-    /// False if it was not sent.
+    /// One peer datagram onto the socket (to every other robot for a
+    /// broadcast, each copy with its own injected loss), unless the injected
+    /// loss takes it. False if none was sent.
     fn send(&mut self, to: RobotId, tag: Tag, frame: &[u8]) -> bool {
+        if to != RobotId::BROADCAST {
+            return self.send_one(to, tag, frame);
+        }
+        let mut any = false;
+        for k in 0..self.peers.len() {
+            if k != self.id as usize {
+                any |= self.send_one(RobotId(k as u16), tag, frame);
+            }
+        }
+        any
+    }
+
+    fn send_one(&mut self, to: RobotId, tag: Tag, frame: &[u8]) -> bool {
         let Some(&addr) = self.peers.get(to.index()) else {
             // No such robot: the radio model loses it; nothing to send.
             return false;
@@ -442,7 +456,7 @@ impl Agent {
             let result = self.robot.handle_frame(self.now, RobotId(tag.from), &held.frame);
             reply.link.count(&result);
             match result {
-                Err(firmware::agent::RxError::Frame(_)) => reply.rejected += 1,
+                Err(firmware::agent::RxError::Frame(_) | firmware::agent::RxError::Beacon) => reply.rejected += 1,
                 Err(firmware::agent::RxError::Auth(_)) => reply.refused.push(*tag),
                 Ok(()) => {}
             }
