@@ -58,6 +58,9 @@ pub struct Summary {
     pub frames_sent: u64,
     /// Bytes handed to the radio.
     pub bytes_sent: u64,
+    /// Of `frames_sent`, broadcast frames (beacons of partners by gain),
+    /// each counted once however many robots heard it.
+    pub broadcasts_sent: u64,
     /// Durable writes after which ownership was not a permutation (must be 0).
     pub assignment_violations: u64,
     /// Committed swaps that did not lower the squared-error sum at the
@@ -118,6 +121,7 @@ impl Summary {
             swap_aborts: r.exchange.swap_aborts,
             frames_sent: r.net.frames_sent,
             bytes_sent: r.net.bytes_sent,
+            broadcasts_sent: r.net.broadcasts,
             assignment_violations: r.exchange.assignment_violations,
             proposition_violations: r.exchange.proposition_violations,
             stale_position_increases: r.exchange.stale_position_increases,

@@ -284,7 +284,8 @@ impl Fleet for UdpFleet {
                 self.frames_dropped += 1;
                 continue;
             }
-            if let Some(list) = deliver.get_mut(c.to) {
+            // The delivery's receiver: a broadcast's carrier names no one.
+            if let Some(list) = deliver.get_mut(d.to.index()) {
                 list.push(c.tag);
                 carried.push((k, c.tag));
             }

@@ -308,33 +308,37 @@ impl DrainIo for RobotIo<'_> {
 }
 
 impl RobotIo<'_> {
-    /// One peer datagram onto the socket (to every other robot for a
-    /// broadcast, each copy with its own injected loss), unless the injected
-    /// loss takes it. False if none was sent.
+    /// One frame onto the socket, unless the injected loss takes it: one
+    /// peer datagram, or for a broadcast one to every other robot (the loss
+    /// is drawn once per frame, as one transmission is lost or not). False
+    /// if it was not sent.
     fn send(&mut self, to: RobotId, tag: Tag, frame: &[u8]) -> bool {
-        if to != RobotId::BROADCAST {
-            return self.send_one(to, tag, frame);
-        }
-        let mut any = false;
-        for k in 0..self.peers.len() {
-            if k != self.id as usize {
-                any |= self.send_one(RobotId(k as u16), tag, frame);
-            }
-        }
-        any
-    }
-
-    fn send_one(&mut self, to: RobotId, tag: Tag, frame: &[u8]) -> bool {
-        let Some(&addr) = self.peers.get(to.index()) else {
+        if to != RobotId::BROADCAST && self.peers.get(to.index()).is_none() {
             // No such robot: the radio model loses it; nothing to send.
             return false;
-        };
+        }
         if let Some((rng, p)) = self.drops.as_mut()
             && rng.random_bool(*p)
         {
             self.stats.peer_dropped += 1;
             return false;
         }
+        if to != RobotId::BROADCAST {
+            self.send_one(to, tag, frame);
+            return true;
+        }
+        for k in 0..self.peers.len() {
+            if k != self.id as usize {
+                self.send_one(RobotId(k as u16), tag, frame);
+            }
+        }
+        true
+    }
+
+    fn send_one(&mut self, to: RobotId, tag: Tag, frame: &[u8]) {
+        let Some(&addr) = self.peers.get(to.index()) else {
+            return;
+        };
         let msg = PeerFrame {
             tag,
             frame: frame.to_vec(),
@@ -347,7 +351,6 @@ impl RobotIo<'_> {
             },
             Err(_) => self.stats.send_errors += 1,
         }
-        true
     }
 }
 
