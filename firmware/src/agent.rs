@@ -229,7 +229,7 @@ pub const CANDIDATES: usize = 8;
 /// proposes to about half its peers and two robots never propose to each
 /// other from the same beacons (which would abort both as crossed).
 pub fn proposes_to(me: RobotId, peer: RobotId) -> bool {
-    let even = (me.0 as u32 + peer.0 as u32) % 2 == 0;
+    let even = (me.0 as u32 + peer.0 as u32).is_multiple_of(2);
     me != peer && ((me.0 < peer.0) == even)
 }
 
@@ -927,7 +927,7 @@ impl<const GOALS: usize> Robot<GOALS> {
 
     /// The beacon due, sealed into `buf`, if the pose is known.
     fn poll_beacon(&mut self, buf: &mut [u8]) -> Option<(RobotId, usize)> {
-        if !self.beacon_due || !(self.position_m[0].is_finite() && self.position_m[1].is_finite()) {
+        if !(self.beacon_due && self.position_m[0].is_finite() && self.position_m[1].is_finite()) {
             return None;
         }
         self.beacon_due = false;
@@ -1194,7 +1194,6 @@ mod tests {
                     match e {
                         Event::Aborted { .. } => heard.aborted += 1,
                         Event::Committed { .. } => heard.committed += 1,
-                        _ => {}
                     }
                 }
             }

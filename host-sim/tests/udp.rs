@@ -178,8 +178,14 @@ fn udp_run_of_8_robots_equals_the_inproc_run() {
     // The frames really went over the sockets, one datagram each, and one
     // to each of the 7 others for a beacon (8 robots beacon every second).
     let s = json(&b.join("summary.json"));
-    let (sent, broadcasts) = (s["frames_sent"].as_u64().unwrap(), s["broadcasts_sent"].as_u64().unwrap());
-    assert!(broadcasts >= 8 * 59 && sent > broadcasts, "{sent} frames, {broadcasts} broadcasts");
+    let (sent, broadcasts) = (
+        s["frames_sent"].as_u64().unwrap(),
+        s["broadcasts_sent"].as_u64().unwrap(),
+    );
+    assert!(
+        broadcasts >= 8 * 59 && sent > broadcasts,
+        "{sent} frames, {broadcasts} broadcasts"
+    );
     let datagrams = sent - broadcasts + 7 * broadcasts;
     assert_eq!(t["peer_sent"], datagrams);
     assert_eq!(t["peer_received"], datagrams);
