@@ -41,9 +41,12 @@ pub const MIN_RTO: Duration = Duration::from_millis(10);
 /// The RTO's ceiling, backoff included.
 pub const MAX_RTO: Duration = Duration::from_millis(1000);
 
-/// The in-doubt query interval's ceiling (the DST's in-doubt bound after a
-/// heal is 2 s: one query interval plus a round trip must fit it).
-pub const MAX_QUERY: Duration = Duration::from_millis(1000);
+/// The in-doubt query interval's ceiling. The DST's in-doubt bound after a
+/// heal is 2 s, and a query may be lost to a salt its decider changed
+/// during the faults (its notice teaches the new one): two query intervals,
+/// a notice and a round trip must fit. At 1 s they did not (DST seed 25 of
+/// paper-sim3 was in doubt 2.74 s after the heal).
+pub const MAX_QUERY: Duration = Duration::from_millis(500);
 
 /// Doublings at most (2⁷ × 10 ms > [`MAX_RTO`] already).
 pub const MAX_BACKOFF: u8 = 7;

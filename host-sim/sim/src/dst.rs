@@ -68,8 +68,9 @@ use rand_chacha::ChaCha8Rng;
 use std::hash::{DefaultHasher, Hash, Hasher};
 
 /// The bound we state for the liveness phase: an exchange in doubt whose
-/// decider is alive resolves within this time after the faults heal (query
-/// interval 0.2 s, plus retransmissions and one round trip).
+/// decider is alive resolves within this time after the faults heal (a
+/// query at most every `protocol::rtt::MAX_QUERY` = 0.5 s, one of them
+/// perhaps lost to a salt the decider changed, its notice, one round trip).
 pub const IN_DOUBT_BOUND_S: f64 = 2.0;
 
 /// How long past `duration_s` the healed liveness phase may go on before the
