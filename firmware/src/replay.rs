@@ -988,7 +988,7 @@ mod tests {
     /// seed 07; control k1 k2 k3 (f32 LE), t_u 80843d, r R v_t margin, law 00 (paper);
     /// platform radius base ω_max, saturate 00; swap n 02, retransmit
     /// d08603, attempts 04, query c09a0c; key: swarm 03, 32 × 09; boot 00;
-    /// records: swap goal 01, next_seq 00, prepared/committed/applied None,
+    /// records: swap goal 01, seq_reserved 00, prepared/committed/applied None,
     /// sealer reserved 00000000 (fixed width), entropy ef9bafcdf8acd19101
     /// (0x0123456789ABCDEF, a varint); goals 02; then the two Points
     /// (1, 0) and (-1, 0).
@@ -1193,7 +1193,7 @@ mod tests {
         };
         let record = DurableRecord {
             goal: GoalId(u16::MAX),
-            next_seq: big,
+            seq_reserved: big,
             prepared: Some(Prepared {
                 txn: t,
                 decider: RobotId(u16::MAX),

@@ -24,8 +24,9 @@ pub enum InvariantError {
     /// Collecting votes while prepared or holding a commit: a robot is in
     /// one exchange of its own at a time, and only when in no other.
     CollectingWhileBusy,
-    /// A transaction seq or preparation nonce in use is not below
-    /// `next_seq`, so a later one could repeat it.
+    /// A transaction seq or preparation nonce in use is not below the
+    /// sequence counter, or the counter is past the durable reservation
+    /// `seq_reserved`, so a later one could repeat it.
     SeqNotAllocated,
     /// More Propose copies sent than `propose_attempts` allows.
     ProposeSends,
@@ -77,7 +78,9 @@ impl fmt::Display for InvariantError {
             InvariantError::PersistOrder => "swap: persist tokens out of order",
             InvariantError::DurableGoal => "swap: owned goal is not the durable goal",
             InvariantError::CollectingWhileBusy => "swap: collecting votes while prepared or committed",
-            InvariantError::SeqNotAllocated => "swap: a seq or nonce in use is not below next_seq",
+            InvariantError::SeqNotAllocated => {
+                "swap: a seq or nonce in use is not below the counter, or the counter is past seq_reserved"
+            }
             InvariantError::ProposeSends => "swap: more Propose copies than allowed",
             InvariantError::ReportedPosition => "swap: collecting with a non-finite position",
             InvariantError::RetransmitTimer => "swap: retransmit timer inconsistent with the exchange",

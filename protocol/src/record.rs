@@ -14,8 +14,10 @@
 //!   otherwise.
 //!
 //! The nonce binds an outcome to one *preparation*, not just to the
-//! transaction: a participant takes a fresh nonce from its own `next_seq`
-//! (persisted, so strictly increasing across reboots) every time it prepares,
+//! transaction: a participant takes a fresh nonce from its own sequence
+//! counter (strictly increasing across reboots: every value it hands out is
+//! below the durable `seq_reserved`, and a boot resumes at `seq_reserved`)
+//! every time it prepares,
 //! the decider records the nonce of the Vote::Yes it commits, and only a
 //! Decision carrying that nonce resolves that preparation. A delayed copy of
 //! an old Propose may prepare an exchange again (after a reboot lost the
@@ -58,11 +60,19 @@ pub const RECORD_MAX: usize = codec::VERSION_LEN + DurableRecord::POSTCARD_MAX_S
 pub struct DurableRecord {
     /// The goal this robot durably owns (its column of P, eq. 30).
     pub goal: GoalId,
-    /// Next transaction sequence number, and next preparation nonce: one
-    /// counter serves both. Persisted *before* a Propose with it (or a
-    /// Vote::Yes with it as nonce) is sent, so neither a transaction id nor a
-    /// nonce is ever reused, not even across reboots.
-    pub next_seq: u32,
+    /// End of the block of sequence numbers reserved so far: every
+    /// transaction seq and preparation nonce this robot ever used (one
+    /// counter serves both) is below it. `Swap` counts in RAM from here after
+    /// a boot and writes a new reservation (`SwapConfig::seq_block` further)
+    /// only when the counter reaches it, so a Propose costs a flash write
+    /// once per block rather than each time (as the link's sealer reserves
+    /// its epochs, `crate::auth::SealerRecord`). The reservation is durable
+    /// *before* a Propose with a seq under it (or a Vote::Yes with a nonce
+    /// under it) is sent, so neither a transaction id nor a nonce is ever
+    /// reused, not even across reboots. (Until encoding version 2 this was
+    /// the next seq itself; that is a reservation of zero numbers ahead, so
+    /// old records read the same way.)
+    pub seq_reserved: u32,
     /// Participant: voted yes and in doubt until the decider's outcome arrives.
     pub prepared: Option<Prepared>,
     /// Decider: commit decided (the single commit point), kept until the
@@ -96,8 +106,8 @@ pub struct Prepared {
     /// If the decider commits `txn`, this robot's goal becomes `take` (eq. 35);
     /// until the outcome is known, `goal` stays.
     pub take: GoalId,
-    /// This preparation's nonce: this robot's `next_seq` when it prepared
-    /// (and bumped it in the same write). Only an outcome carrying it
+    /// This preparation's nonce: this robot's sequence counter when it
+    /// prepared (under a reservation durable with this record). Only an outcome carrying it
     /// resolves this preparation.
     pub nonce: u32,
 }
@@ -122,7 +132,7 @@ impl DurableRecord {
     pub const fn new(goal: GoalId) -> Self {
         DurableRecord {
             goal,
-            next_seq: 0,
+            seq_reserved: 0,
             prepared: None,
             committed: None,
             applied: None,
@@ -155,7 +165,7 @@ mod tests {
         };
         DurableRecord {
             goal: GoalId(u16::MAX),
-            next_seq: u32::MAX,
+            seq_reserved: u32::MAX,
             prepared: Some(Prepared {
                 txn,
                 decider: RobotId(u16::MAX),
@@ -185,7 +195,7 @@ mod tests {
     fn test_record_golden_fresh() {
         let mut buf = [0u8; RECORD_MAX];
         let len = DurableRecord::new(GoalId(3)).encode(&mut buf).unwrap();
-        // version 2, goal 3, next_seq 0, three None tags, CRC-32 LE.
+        // version 2, goal 3, seq_reserved 0, three None tags, CRC-32 LE.
         assert_eq!(buf[..len], [0x02, 0x03, 0x00, 0x00, 0x00, 0x00, 0x78, 0x7A, 0xAA, 0xBB]);
     }
 

@@ -6,7 +6,7 @@
 //!
 //! ```text
 //!  proposer k (decider)                          responder l (participant)
-//!  persist next_seq ──▶ Propose{pos_k, m} ─────▶ σ (eq. 32/40) with its own pos_l, n
+//!  reserve seq ─────▶ Propose{pos_k, m} ─────▶ σ (eq. 32/40) with its own pos_l, n
 //!                                                 σ = 0: ◀── Vote::NoGain
 //!                                                 σ = 1: persist prepared{take m}
 //!  σ again at the decision instant  ◀──────────── Vote::Yes{pos_l, n}
@@ -22,13 +22,24 @@
 //! exchange never touches a newer one.
 //!
 //! Every outcome is moreover bound to one *preparation*: the participant
-//! takes a fresh nonce from its durable `next_seq` whenever it prepares, its
+//! takes a fresh nonce from its sequence counter whenever it prepares, its
 //! Vote::Yes carries it, the decider commits that nonce, and Decisions,
 //! Queries and Acks carry it. Only a Decision with the prepared nonce
 //! resolves a preparation, and a Query is answered with commit only for the
 //! committed nonce. So a delayed copy of an old Propose that prepares a
 //! finished exchange again (once a reboot lost the volatile guard) can never
 //! be resolved to commit, over a radio that duplicates and reorders.
+//!
+//! # Flash writes
+//!
+//! The record is written only where safety needs it: on preparing, on the
+//! commit point, and on each resolution (the participant's outcome, the
+//! decider's Ack, the participant forgetting its applied commit). Sequence
+//! numbers (transaction ids and nonces) come from a counter in RAM under a
+//! durable reservation, [`DurableRecord::seq_reserved`], extended by
+//! [`SwapConfig::seq_block`] only when used up; so a Propose, which most
+//! often ends in Vote::NoGain, costs a write once per block, and a formation
+//! that has converged (every σ = 0) writes almost never.
 //!
 //! # Departures from the paper
 //!
@@ -70,15 +81,23 @@ pub struct SwapConfig {
     /// trip was measured; then it follows the retransmission timeout in the
     /// ratio `query_interval / retransmit`, up to [`crate::rtt::MAX_QUERY`].
     pub query_interval: Duration,
+    /// Sequence numbers reserved per flash write (at least 1 is used): a
+    /// Propose writes the record only when the reservation is used up, and
+    /// a reboot skips what is left of it. Larger blocks mean fewer writes
+    /// but burn the u32 space faster across reboots: 2^16 gives one write
+    /// per 65 536 proposals and 65 536 boots, as the sealer's epochs do.
+    pub seq_block: u32,
 }
 
 impl SwapConfig {
-    /// n = 2 (eq. 32), 50 ms retransmission, 4 attempts, 200 ms queries.
+    /// n = 2 (eq. 32), 50 ms retransmission, 4 attempts, 200 ms queries,
+    /// 2^16 sequence numbers per reservation.
     pub const DEFAULT: SwapConfig = SwapConfig {
         exponent_n: 2,
         retransmit: Duration::from_millis(50),
         propose_attempts: 4,
         query_interval: Duration::from_millis(200),
+        seq_block: 1 << 16,
     };
 }
 
@@ -503,6 +522,9 @@ pub struct Swap {
     handed_out_version: u32,
     /// `record.goal` as of the last durable record.
     durable_goal: GoalId,
+    /// The next transaction seq or preparation nonce; at most
+    /// `record.seq_reserved`, and every one used is below it.
+    next_seq: u32,
     proposal: Proposal,
     timers: Timers,
     /// Round trips measured (per robot, see `crate::rtt`): the source of
@@ -527,8 +549,9 @@ pub struct Swap {
 
 // The state machine fits its memory budget on every target, checked at compile time.
 // 256 bytes until the round-trip estimator (12 bytes) and the first Propose's
-// send time (4) came in: 272 on x86-64.
-const _: () = assert!(core::mem::size_of::<Swap>() <= 272);
+// send time (4) came in; 272 until the sequence counter in RAM (4) and its
+// block size in the config (4) came in: 280 on x86-64.
+const _: () = assert!(core::mem::size_of::<Swap>() <= 280);
 
 impl Swap {
     /// Boots from the durable `record` (a fresh robot: `DurableRecord::new(goal)`).
@@ -540,7 +563,10 @@ impl Swap {
         // Mutant for the model checker (tests/model.rs), never on by default:
         // the transaction counter is lost at every reboot, so ids repeat.
         #[cfg(feature = "mutant-volatile-seq")]
-        let record = DurableRecord { next_seq: 0, ..record };
+        let record = DurableRecord {
+            seq_reserved: 0,
+            ..record
+        };
         let mut timers = Timers::NONE;
         if record.committed.is_some() {
             timers.set(Timer::Retransmit, Some(now));
@@ -556,6 +582,9 @@ impl Swap {
             persisted_version: 0,
             handed_out_version: 0,
             durable_goal: record.goal,
+            // What is left of the block reserved before the reboot is
+            // skipped: some of it may have been used.
+            next_seq: record.seq_reserved,
             proposal: Proposal::Idle,
             timers,
             rtt: RttEstimator::NEW,
@@ -625,6 +654,9 @@ impl Swap {
         if self.is_persisted() && self.durable_goal != r.goal {
             return Err(InvariantError::DurableGoal);
         }
+        if self.next_seq > r.seq_reserved {
+            return Err(InvariantError::SeqNotAllocated);
+        }
         let collecting = self.collecting();
         if let Some((txn, peer, sends)) = collecting {
             // `propose` needs `is_idle`, and neither preparing nor
@@ -632,7 +664,7 @@ impl Swap {
             if r.prepared.is_some() || r.committed.is_some() {
                 return Err(InvariantError::CollectingWhileBusy);
             }
-            if txn.seq >= r.next_seq {
+            if txn.seq >= self.next_seq {
                 return Err(InvariantError::SeqNotAllocated);
             }
             if peer == self.me {
@@ -650,7 +682,7 @@ impl Swap {
             if p.decider != p.txn.proposer || p.decider == self.me {
                 return Err(InvariantError::ForeignRecord);
             }
-            if p.nonce >= r.next_seq {
+            if p.nonce >= self.next_seq {
                 return Err(InvariantError::SeqNotAllocated);
             }
             // Preparing forgets the applied commit first (`participant_may_prepare`).
@@ -662,7 +694,7 @@ impl Swap {
             if c.txn.proposer != self.me || c.participant == self.me {
                 return Err(InvariantError::ForeignRecord);
             }
-            if c.txn.seq >= r.next_seq {
+            if c.txn.seq >= self.next_seq {
                 return Err(InvariantError::SeqNotAllocated);
             }
         }
@@ -671,7 +703,7 @@ impl Swap {
             if a.txn.proposer == self.me {
                 return Err(InvariantError::ForeignRecord);
             }
-            if a.nonce >= r.next_seq {
+            if a.nonce >= self.next_seq {
                 return Err(InvariantError::SeqNotAllocated);
             }
         }
@@ -765,8 +797,9 @@ impl Swap {
 
     /// Proposes a goal exchange to `peer` (Section 7: this robot is the i-th,
     /// sending its position and goal). Allocates the transaction id from the
-    /// record and bumps `next_seq`; the Propose leaves only after that record
-    /// is durable, so an id is never reused, not even across a reboot.
+    /// sequence counter, reserving a new block in the record when the last
+    /// one is used up; the Propose leaves only once a reservation covering
+    /// its id is durable, so an id is never reused, not even across a reboot.
     pub fn propose(&mut self, now: Instant, peer: RobotId, view: &View) -> Result<TxnId, ProposeError> {
         if peer == self.me {
             return Err(ProposeError::SelfPeer);
@@ -780,10 +813,11 @@ impl Swap {
         if !view.position_m.iter().all(|c| c.is_finite()) {
             return Err(ProposeError::BadPosition);
         }
-        let seq = self.record.next_seq;
-        let next_seq = seq.checked_add(1).ok_or(ProposeError::SeqExhausted)?;
+        let (seq, seq_reserved) = self.allocate_seq().ok_or(ProposeError::SeqExhausted)?;
+        self.next_seq = seq.wrapping_add(1);
+        // A no-op (no flash write) while the block lasts.
         self.write_record(DurableRecord {
-            next_seq,
+            seq_reserved,
             ..self.record
         });
         let txn = TxnId { proposer: self.me, seq };
@@ -794,7 +828,7 @@ impl Swap {
             first_sent_us: now.micros as u32,
         };
         self.reported_position_m = view.position_m;
-        // Due at once; it actually leaves when the new next_seq is durable.
+        // Due at once; it leaves as soon as the reservation is durable.
         self.timers.set(Timer::Retransmit, Some(now));
         Ok(txn)
     }
@@ -924,13 +958,13 @@ impl Swap {
             self.reply(from, txn, 0, ReplyKind::VoteNoGain);
             return;
         }
-        // A fresh nonce for this preparation, from the same durable counter
-        // as transaction ids: never reused, not even across reboots.
-        let nonce = self.record.next_seq;
-        let Some(next_seq) = nonce.checked_add(1) else {
+        // A fresh nonce for this preparation, from the same counter as
+        // transaction ids: never reused, not even across reboots.
+        let Some((nonce, seq_reserved)) = self.allocate_seq() else {
             self.reply(from, txn, 0, ReplyKind::VoteBusy);
             return;
         };
+        self.next_seq = nonce.wrapping_add(1);
         // Prepare before voting yes: the Yes leaves only once this is durable.
         let prepared = Prepared {
             txn,
@@ -940,7 +974,7 @@ impl Swap {
         };
         #[cfg(not(feature = "mutant-no-persist-prepared"))]
         self.write_record(DurableRecord {
-            next_seq,
+            seq_reserved,
             prepared: Some(prepared),
             ..self.record
         });
@@ -948,7 +982,7 @@ impl Swap {
         // prepared only in RAM, so the Yes leaves before flash holds it.
         #[cfg(feature = "mutant-no-persist-prepared")]
         {
-            self.record.next_seq = next_seq;
+            self.record.seq_reserved = seq_reserved;
             self.record.prepared = Some(prepared);
         }
         self.reported_position_m = view.position_m;
@@ -1332,6 +1366,21 @@ impl Swap {
 
     // ----- record and helpers -----
 
+    /// The next sequence number, and the reservation the record must hold
+    /// (durably, before the number leaves in a frame): the current one while
+    /// the block lasts, one `seq_block` further when it is used up. `None`
+    /// once the u32 space is exhausted.
+    fn allocate_seq(&self) -> Option<(u32, u32)> {
+        let seq = self.next_seq;
+        let after = seq.checked_add(1)?;
+        let reserved = if after <= self.record.seq_reserved {
+            self.record.seq_reserved
+        } else {
+            seq.saturating_add(self.config.seq_block.max(1))
+        };
+        Some((seq, reserved))
+    }
+
     fn write_record(&mut self, record: DurableRecord) {
         if record != self.record {
             self.record = record;
@@ -1431,6 +1480,9 @@ mod tests {
         retransmit: Duration::from_millis(100),
         propose_attempts: 3,
         query_interval: Duration::from_millis(200),
+        // One number per write, so every record below shows each number
+        // taken; `test_seq_block_*` cover larger blocks.
+        seq_block: 1,
     };
 
     const TXN_A: TxnId = TxnId { proposer: A, seq: 0 };
@@ -1531,7 +1583,7 @@ mod tests {
         }
     }
 
-    /// A Decision for B's first preparation (nonce 0, B's `next_seq` when it prepared).
+    /// A Decision for B's first preparation (nonce 0, B's counter when it prepared).
     fn decision(txn: TxnId, commit: bool) -> Message {
         Message::Decision { txn, commit, nonce: 0 }
     }
@@ -1561,7 +1613,7 @@ mod tests {
         let mut a = swap_a();
         let txn = a.propose(t(0), B, &view(POS_A)).unwrap();
         assert_eq!(txn, TXN_A);
-        assert_eq!(persist(&mut a).unwrap().next_seq, 1);
+        assert_eq!(persist(&mut a).unwrap().seq_reserved, 1);
         assert_eq!(sent(&mut a, t(0)), [(B, propose_msg())]);
         assert!(!a.is_idle());
         a
@@ -1674,7 +1726,7 @@ mod tests {
         assert!(sent(&mut a, t(5)).is_empty(), "a wrong token is not durable");
         assert_eq!(a.counters().stale_persist_tokens, 1);
         a.handle_persisted(token);
-        assert_eq!(record.next_seq, 1);
+        assert_eq!(record.seq_reserved, 1);
         assert_eq!(sent(&mut a, t(5)), [(B, propose_msg())]);
         assert_eq!(a.poll_timeout(), Some(t(105)));
     }
@@ -1688,7 +1740,7 @@ mod tests {
             Err(ProposeError::BadPosition)
         );
         let record = DurableRecord {
-            next_seq: u32::MAX,
+            seq_reserved: u32::MAX,
             ..DurableRecord::new(G1)
         };
         let mut full = booted(A, record, t(0));
@@ -2117,14 +2169,14 @@ mod tests {
         // B applied TXN_A (nonce 0), learned A forgot it, rebooted (losing
         // `last_resolved`); a late copy of A's Propose prepares TXN_A again.
         let record = DurableRecord {
-            next_seq: 1,
+            seq_reserved: 1,
             ..DurableRecord::new(G0)
         };
         let mut b = booted(B, record, t(0));
         deliver(&mut b, t(10), A, propose_msg(), POS_B).unwrap();
         let p = persist(&mut b).unwrap().prepared.unwrap();
         assert_eq!((p.txn, p.nonce), (TXN_A, 1), "a fresh nonce, never 0 again");
-        assert_eq!(b.record().next_seq, 2);
+        assert_eq!(b.record().seq_reserved, 2);
         // A late copy of A's old commit (nonce 0) is neither applied nor acked.
         deliver(&mut b, t(20), A, decision(TXN_A, true), POS_B).unwrap();
         assert_eq!(b.poll_persist(), None);
@@ -2169,8 +2221,8 @@ mod tests {
                 take: G1,
                 nonce: 0,
             }),
-            // Nonce 0 was taken from next_seq when B prepared.
-            next_seq: 1,
+            // Nonce 0 was taken from seq_reserved when B prepared.
+            seq_reserved: 1,
             ..DurableRecord::new(G0)
         };
         let mut b = booted(B, record, t(0));
@@ -2325,8 +2377,8 @@ mod tests {
         // the ownership rule give B the goal A holds.
         let record = DurableRecord {
             applied: Some(APPLIED_A),
-            // Nonce 0 was taken from next_seq when B prepared TXN_A.
-            next_seq: 1,
+            // Nonce 0 was taken from seq_reserved when B prepared TXN_A.
+            seq_reserved: 1,
             ..DurableRecord::new(G2)
         };
         let mut b = booted(B, record, t(0));
@@ -2503,7 +2555,7 @@ mod tests {
     fn test_size_of_swap_fits_budget() {
         let size = core::mem::size_of::<Swap>();
         std::println!("size_of::<Swap>() = {size} bytes");
-        assert!(size <= 272, "Swap is {size} bytes");
+        assert!(size <= 280, "Swap is {size} bytes");
     }
 
     #[test]
@@ -2704,9 +2756,9 @@ mod tests {
     }
 
     #[test]
-    fn test_invariants_collecting_seq_not_below_next_seq() {
+    fn test_invariants_collecting_seq_not_below_seq_reserved() {
         let mut a = swap_proposing();
-        a.record.next_seq = 0;
+        a.record.seq_reserved = 0;
         broken(&a, InvariantError::SeqNotAllocated);
     }
 
@@ -2766,9 +2818,9 @@ mod tests {
     }
 
     #[test]
-    fn test_invariants_prepared_nonce_not_below_next_seq() {
+    fn test_invariants_prepared_nonce_not_below_seq_reserved() {
         let mut b = swap_prepared();
-        b.record.next_seq = 0;
+        b.record.seq_reserved = 0;
         broken(&b, InvariantError::SeqNotAllocated);
     }
 
@@ -2794,12 +2846,12 @@ mod tests {
         a.record.committed = Some(Committed { participant: A, ..c });
         broken(&a, InvariantError::ForeignRecord);
         a.record.committed = Some(c);
-        a.record.next_seq = 0;
+        a.record.seq_reserved = 0;
         broken(&a, InvariantError::SeqNotAllocated);
     }
 
     #[test]
-    fn test_invariants_applied_own_txn_or_nonce_not_below_next_seq() {
+    fn test_invariants_applied_own_txn_or_nonce_not_below_seq_reserved() {
         let mut b = swap_applied();
         b.record.applied = Some(Applied {
             txn: TxnId { proposer: B, seq: 0 },
@@ -2807,7 +2859,7 @@ mod tests {
         });
         broken(&b, InvariantError::ForeignRecord);
         let mut b = swap_applied();
-        b.record.next_seq = 0;
+        b.record.seq_reserved = 0;
         broken(&b, InvariantError::SeqNotAllocated);
     }
 
@@ -2898,5 +2950,83 @@ mod tests {
                 events(&mut swap);
             }
         }
+    }
+
+    // ----- sequence blocks: a Propose writes flash once per block -----
+
+    fn swap_a_block(block: u32, record: DurableRecord) -> Swap {
+        let config = SwapConfig {
+            seq_block: block,
+            ..CONFIG
+        };
+        let a = Swap::new(A, config, record, t(0));
+        checked(&a);
+        a
+    }
+
+    /// Proposes to B at `at`, which answers NoGain; returns the record
+    /// written for the proposal, if any, and the txn.
+    fn propose_refused(a: &mut Swap, at: u64) -> (Option<DurableRecord>, TxnId) {
+        let txn = a.propose(t(at), B, &view(POS_A)).unwrap();
+        let written = persist(a);
+        assert_eq!(sent(a, t(at)).len(), 1, "the Propose leaves");
+        deliver(a, t(at + 1), B, vote(txn, Vote::NoGain), POS_A).unwrap();
+        assert!(a.is_idle());
+        assert_eq!(a.poll_persist(), None, "NoGain writes nothing");
+        (written, txn)
+    }
+
+    #[test]
+    fn test_seq_block_propose_without_commit_writes_once_per_block() {
+        let mut a = swap_a_block(4, DurableRecord::new(G1));
+        let mut writes = 0;
+        for k in 0..9u32 {
+            let (written, txn) = propose_refused(&mut a, u64::from(k) * 10);
+            assert_eq!(txn.seq, k, "ids are consecutive within a boot");
+            if let Some(r) = written {
+                writes += 1;
+                assert_eq!(r.seq_reserved, k + 4, "reserved at {k}");
+                assert_eq!(k % 4, 0, "a write only when a block is used up");
+            }
+        }
+        assert_eq!(writes, 3, "seqs 0, 4 and 8 each open a block");
+    }
+
+    #[test]
+    fn test_seq_block_reboot_resumes_past_the_reservation() {
+        let mut a = swap_a_block(4, DurableRecord::new(G1));
+        let (written, _) = propose_refused(&mut a, 0);
+        let durable = written.unwrap();
+        // Seq 1 is used in RAM only; a reboot must not hand it out again.
+        propose_refused(&mut a, 10);
+        let mut a = swap_a_block(4, durable);
+        let (written, txn) = propose_refused(&mut a, 20);
+        assert_eq!(txn.seq, 4, "the rest of the block is skipped");
+        assert_eq!(written.map(|r| r.seq_reserved), Some(8));
+    }
+
+    #[test]
+    fn test_seq_block_prepare_takes_its_nonce_under_the_reservation() {
+        let config = SwapConfig { seq_block: 4, ..CONFIG };
+        let mut b = Swap::new(B, config, DurableRecord::new(G0), t(0));
+        deliver(&mut b, t(0), A, propose_msg(), POS_B).unwrap();
+        let r = persist(&mut b).unwrap();
+        let p = r.prepared.unwrap();
+        // One write holds both the preparation and the block its nonce is from.
+        assert_eq!((p.nonce, r.seq_reserved), (0, 4));
+    }
+
+    #[test]
+    fn test_seq_block_exhausted_near_u32_max() {
+        let record = DurableRecord {
+            seq_reserved: u32::MAX - 1,
+            ..DurableRecord::new(G1)
+        };
+        let mut a = swap_a_block(1 << 16, record);
+        let (written, txn) = propose_refused(&mut a, 0);
+        assert_eq!(txn.seq, u32::MAX - 1);
+        assert_eq!(written.map(|r| r.seq_reserved), Some(u32::MAX), "saturates");
+        assert_eq!(a.propose(t(10), B, &view(POS_A)), Err(ProposeError::SeqExhausted));
+        assert_eq!(a.poll_persist(), None);
     }
 }

@@ -38,6 +38,7 @@ const CONFIG: SwapConfig = SwapConfig {
     retransmit: Duration::from_millis(50),
     propose_attempts: 4,
     query_interval: Duration::from_millis(200),
+    seq_block: 1 << 16,
 };
 const RUN_MS: u64 = 8_000;
 const STEP_MS: u64 = 5;
@@ -405,7 +406,7 @@ impl World {
                     proposer: from,
                     seq: self.rng.below(4) as u32,
                 };
-                // Nonces are small (a robot's `next_seq`); reuse seq for one.
+                // Nonces are small (a robot's sequence counter); reuse seq for one.
                 let msg = Message::Decision {
                     txn,
                     commit: true,

@@ -92,6 +92,10 @@ const CONFIG: SwapConfig = SwapConfig {
     // of copies of a Propose; one copy, then give up at the next deadline.
     propose_attempts: 1,
     query_interval: protocol::rtt::MIN_RTO,
+    // Two numbers per reservation: within the seq budget a robot both
+    // proposes under a durable reservation (no write) and reserves anew, and
+    // a reboot skips what is left of a block.
+    seq_block: 2,
 };
 
 /// One model configuration.
@@ -99,7 +103,7 @@ const CONFIG: SwapConfig = SwapConfig {
 struct ModelCfg {
     robots: usize,
     /// Proposals robot i+1 may make (counted by the model, across reboots;
-    /// `next_seq` also counts preparations, as their nonces).
+    /// `seq_reserved` also covers preparations, as their nonces).
     seq_budget: [u32; 3],
     /// The radio between robots.
     radio: Radio,
@@ -225,7 +229,7 @@ struct Host {
     boots: u8,
     saw_abort: bool,
     /// Proposals made this run (model bookkeeping, never seen by `Swap`), and
-    /// those whose `next_seq` reached flash: a reboot keeps only the latter,
+    /// those whose id a durable reservation covers: a reboot keeps only the latter,
     /// as an unpersisted proposal's id is used again.
     proposals: u32,
     durable_proposals: u32,
@@ -340,9 +344,9 @@ impl Robot {
         let swap = Swap::new(self.me, CONFIG, record, Instant::ZERO);
         // Proposals count against the budget; a robot whose transaction
         // counter went back (the `mutant-volatile-seq`) gets them back, as
-        // its own ids would let it. A no-op for the real `Swap`, whose
-        // `next_seq` counts every durable proposal (and preparation).
-        let proposals = proposals.min(swap.record().next_seq);
+        // its own ids would let it. A no-op for the real `Swap`, whose durable
+        // `seq_reserved` covers every durable proposal (and preparation).
+        let proposals = proposals.min(swap.record().seq_reserved);
         let mut host = Host {
             swap,
             now: Instant::ZERO,
@@ -464,8 +468,13 @@ impl Actor for Robot {
                 let now = host.now;
                 // A refusal (busy, awaiting an ack) is a valid outcome too.
                 let result = self.with_view(&host.swap.clone(), |view| host.swap.propose(now, peer, view));
-                if result.is_ok() {
+                if let Ok(txn) = result {
                     host.proposals += 1;
+                    // Under a reservation already durable, the id is as
+                    // good as persisted: no write is due for it.
+                    if txn.seq < host.durable.seq_reserved {
+                        host.durable_proposals = host.proposals;
+                    }
                 }
             }
         }
@@ -649,7 +658,7 @@ fn print_path(name: &str, path: stateright::Path<State, <ActorModel<Robot, Model
             .map(|r| {
                 format!(
                     "{{goal {} seq {} p {:?} c {:?} a {:?}}}",
-                    r.goal.0, r.next_seq, r.prepared, r.committed, r.applied
+                    r.goal.0, r.seq_reserved, r.prepared, r.committed, r.applied
                 )
             })
             .collect();

@@ -32,6 +32,9 @@ const CONFIG: SwapConfig = SwapConfig {
     retransmit: Duration::from_millis(50),
     propose_attempts: 4,
     query_interval: Duration::from_millis(200),
+    // Small, so the pair harness crosses many block boundaries and reboots
+    // skip parts of blocks.
+    seq_block: 3,
 };
 
 /// Virtual time of the safety phase.

@@ -153,6 +153,9 @@ pub fn swap_sequence(data: &[u8]) {
         retransmit: Duration::from_millis(u64::from(input.u8() % 100)),
         propose_attempts: input.u8() % 5,
         query_interval: Duration::from_millis(u64::from(input.u8() % 200)),
+        // Fixed (no input byte, so the corpus keeps its meaning); small, so
+        // runs cross block boundaries.
+        seq_block: 3,
     };
     let mut flash = DurableRecord::new(GoalId(u16::from(input.u8() % 4)));
     let mut now = Instant::ZERO;
@@ -272,7 +275,7 @@ fn structured_frame(input: &mut Bytes) -> (RobotId, Vec<u8>) {
     let position_m = [input.f32(), input.f32()];
     // The preparation nonce reuses the sequence byte rather than reading one
     // more, so the committed corpus keeps its meaning; ME's own nonces are
-    // small too (its `next_seq`), so matching ones are reached.
+    // small too (its sequence counter), so matching ones are reached.
     let nonce = txn.seq;
     let msg = match input.u8() % 7 {
         0 => Message::Propose { txn, position_m, goal },

@@ -1036,6 +1036,7 @@ fn exchange(e: &ExchangeSection) -> Result<Exchange, ScenarioError> {
             retransmit: duration_of("exchange.retransmit_s", e.retransmit_s, false)?,
             propose_attempts: e.propose_attempts as u8,
             query_interval: duration_of("exchange.query_interval_s", e.query_interval_s, false)?,
+            seq_block: protocol::swap::SwapConfig::DEFAULT.seq_block,
         },
         net: crate::network::NetConfig {
             latency: duration_of("exchange.latency_s", e.latency_s, true)?,
