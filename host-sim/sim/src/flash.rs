@@ -1,105 +1,309 @@
-//! A robot's simulated flash. Each durable record the agent keeps (the swap
-//! record, and the authenticated link's sealer record) has its
-//! own pair of slots, written alternately, each with a slot sequence number,
-//! so a torn write loses at most that record's newest version and recovery
-//! takes the newest slot that decodes (every record carries its own version
-//! byte and CRC-32, `protocol::record` and `protocol::auth`).
+//! A robot's simulated flash: the durable records the agent keeps (the swap
+//! record and the authenticated link's sealer record) in a
+//! [`sequential-storage`](sequential_storage) map, over a simulated NOR
+//! flash ([`NorFlash`]) that counts erases per page and into which the DST
+//! injects its torn writes and crashes.
+//!
+//! # Why this store
+//!
+//! Internal MCU flash is rated for about 10 000 erase cycles per page. A
+//! map appends each new version of a record to the open page, and erases a
+//! page only when every page is full (after moving the live records of the
+//! oldest page out of it), so one erase serves a page of writes rather than
+//! one write. The crate is built for power loss at any point of a write or
+//! an erase (every item carries a CRC, pages carry state words), and
+//! repairs what a cut left on the next access. Every record moreover keeps
+//! its own version byte and CRC-32 (`protocol::record`, `protocol::auth`),
+//! so a record is only ever taken whole.
+//!
+//! sequential-storage is async only (`embedded-storage-async`); the
+//! simulated flash never waits, so [`block_on`] polls each operation once.
+//! Only the host uses it: the firmware crate hands records out
+//! (`firmware::agent::Persist`) and stays free of any storage crate, so on
+//! the MCU the same map would run over the HAL's flash driver.
+//!
+//! # Layout
+//!
+//! [`PAGES`] pages of [`PAGE_BYTES`] with [`WORD_BYTES`]-byte program
+//! words, one map holding both records under the keys [`KEY_SWAP`] and
+//! [`KEY_SEALER`]: 2 × 2 KiB, the page size of STM32F1/F3/G4/L4-class
+//! internal flash. (An STM32F4's smallest sectors are 16 KiB, which only
+//! stretches the projection of [`FlashWear::lifetime_years`].)
 
+use core::future::Future;
+use core::pin::pin;
+use core::task::{Context, Poll, Waker};
+use embedded_storage_async::nor_flash::{self as nor, NorFlashError, NorFlashErrorKind};
 use firmware::agent::{BootRecords, Persist};
 use protocol::auth::{SEALER_RECORD_LEN, SealerRecord};
 use protocol::record::{DurableRecord, RECORD_MAX};
+use sequential_storage::cache::Cache;
+use sequential_storage::map::{MapConfig, MapStorage};
 
-/// A record that can live in a [`Slots`] pair.
-pub trait FlashRecord: Sized {
-    /// The bytes flash holds.
-    fn to_bytes(&self) -> Vec<u8>;
-    /// The record, if `bytes` are a whole valid encoding.
-    fn from_bytes(bytes: &[u8]) -> Option<Self>;
+/// Bytes per erasable page.
+pub const PAGE_BYTES: usize = 2048;
+/// Pages per robot given to the durable records.
+pub const PAGES: usize = 2;
+/// Bytes per program word: a write is of whole words, at word boundaries.
+pub const WORD_BYTES: usize = 4;
+/// Erase cycles per page the part is rated for.
+pub const RATED_ERASES: u64 = 10_000;
+/// Map key of the swap record.
+pub const KEY_SWAP: u8 = 0;
+/// Map key of the link's sealer record.
+pub const KEY_SEALER: u8 = 1;
+
+/// Budget units an erase costs in a torn operation: power lost with fewer
+/// left cuts the erase short (see [`NorFlash`]).
+const ERASE_UNITS: usize = 32;
+/// The map's scratch buffer: a key and the largest record, word-aligned.
+const BUF_BYTES: usize = 128;
+const _: () = assert!(1 + RECORD_MAX + WORD_BYTES <= BUF_BYTES && 1 + SEALER_RECORD_LEN + WORD_BYTES <= BUF_BYTES);
+
+/// Runs a future that never waits (every operation of [`NorFlash`] is
+/// ready at once) to completion.
+fn block_on<F: Future>(future: F) -> F::Output {
+    let mut future = pin!(future);
+    let mut cx = Context::from_waker(Waker::noop());
+    loop {
+        if let Poll::Ready(out) = future.as_mut().poll(&mut cx) {
+            return out;
+        }
+    }
 }
 
-impl FlashRecord for DurableRecord {
-    fn to_bytes(&self) -> Vec<u8> {
-        let mut buf = [0u8; RECORD_MAX];
-        let len = self.encode(&mut buf).unwrap_or(0);
-        buf[..len].to_vec()
-    }
+/// Why a simulated flash operation failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NorError {
+    /// Power failed during or before the operation.
+    PowerLost,
+    /// Outside the flash, or not at word/page boundaries.
+    Bounds,
+}
 
-    fn from_bytes(bytes: &[u8]) -> Option<Self> {
-        DurableRecord::decode(bytes).ok()
+impl NorFlashError for NorError {
+    fn kind(&self) -> NorFlashErrorKind {
+        match self {
+            NorError::PowerLost => NorFlashErrorKind::Other,
+            NorError::Bounds => NorFlashErrorKind::OutOfBounds,
+        }
     }
 }
 
-impl FlashRecord for SealerRecord {
-    fn to_bytes(&self) -> Vec<u8> {
-        let mut buf = [0u8; SEALER_RECORD_LEN];
-        let len = self.encode(&mut buf).unwrap_or(0);
-        buf[..len].to_vec()
-    }
-
-    fn from_bytes(bytes: &[u8]) -> Option<Self> {
-        SealerRecord::decode(bytes).ok()
-    }
-}
-
-/// One slot: sequence number and encoded record bytes.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-struct Slot {
-    seq: u32,
+/// A simulated NOR flash: erase sets a page to 0xFF, programming can only
+/// clear bits (the new content is `old & new`), and erases are counted per
+/// page.
+///
+/// A torn operation is modelled by a budget ([`NorFlash::cut_after`]):
+/// each programmed byte spends one unit and an erase [`ERASE_UNITS`]; the
+/// byte that finds the budget spent is not programmed, an erase that finds
+/// too little left is cut short (only the first part of the page is
+/// erased, the rest keeps its old bits), and from then on every operation
+/// fails with [`NorError::PowerLost`] until [`NorFlash::power_on`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NorFlash {
     bytes: Vec<u8>,
+    erases: Vec<u64>,
+    /// Units left before power fails; `None`: no failure coming.
+    budget: Option<usize>,
+    /// Units spent since the last [`NorFlash::power_on`].
+    spent: usize,
+    /// Bytes programmed over the flash's life (cut writes: those done).
+    programmed: u64,
+    powered: bool,
 }
 
-/// Two slots of one record kind.
-#[derive(Debug, Clone, Default)]
-pub struct Slots {
-    slots: [Slot; 2],
-    writes: u64,
+impl Default for NorFlash {
+    fn default() -> Self {
+        NorFlash {
+            bytes: vec![0xFF; PAGES * PAGE_BYTES],
+            erases: vec![0; PAGES],
+            budget: None,
+            spent: 0,
+            programmed: 0,
+            powered: true,
+        }
+    }
 }
 
-impl Slots {
-    /// Writes `bytes` to the slot that does not hold the newest valid
-    /// record, keeping only the first `keep` of them (`usize::MAX`: all), as
-    /// when power fails mid-write. `valid` says whether slot bytes decode.
-    fn write(&mut self, bytes: &[u8], keep: usize, valid: impl Fn(&[u8]) -> bool) {
-        // Never overwrite the newest record that is valid: after a torn write
-        // the torn slot is the one to reuse, whatever its sequence number.
-        let (target, seq) = match self.newest_valid(&valid) {
-            Some((k, seq)) => (1 - k, seq.wrapping_add(1)),
-            None => (0, self.slots.iter().map(|s| s.seq).max().unwrap_or(0).wrapping_add(1)),
-        };
-        self.slots[target] = Slot {
-            seq,
-            bytes: bytes[..bytes.len().min(keep)].to_vec(),
-        };
-        self.writes += 1;
+impl NorFlash {
+    /// Power back on (a reboot): operations succeed again, no cut pending.
+    pub fn power_on(&mut self) {
+        self.budget = None;
+        self.spent = 0;
+        self.powered = true;
     }
 
-    /// Index and sequence number of the newest slot whose bytes are valid.
-    fn newest_valid(&self, valid: &impl Fn(&[u8]) -> bool) -> Option<(usize, u32)> {
-        let mut best: Option<(usize, u32)> = None;
-        for (k, s) in self.slots.iter().enumerate() {
-            if valid(&s.bytes) && best.is_none_or(|(_, seq)| s.seq > seq) {
-                best = Some((k, s.seq));
+    /// Power fails once `units` more have been spent.
+    pub fn cut_after(&mut self, units: usize) {
+        self.budget = Some(units);
+    }
+
+    /// Erases of each page so far (a cut erase counts: it wore the page).
+    pub fn erases(&self) -> &[u64] {
+        &self.erases
+    }
+
+    /// Bytes programmed so far.
+    pub fn programmed(&self) -> u64 {
+        self.programmed
+    }
+
+    /// Spends `units`; the units granted before the budget ran out.
+    fn spend(&mut self, units: usize) -> usize {
+        let granted = match self.budget {
+            Some(left) => units.min(left),
+            None => units,
+        };
+        if let Some(left) = self.budget.as_mut() {
+            *left -= granted;
+        }
+        self.spent += granted;
+        if granted < units {
+            self.powered = false;
+        }
+        granted
+    }
+
+    fn range(&self, offset: u32, len: usize) -> Result<core::ops::Range<usize>, NorError> {
+        let start = offset as usize;
+        let end = start.checked_add(len).ok_or(NorError::Bounds)?;
+        if end > self.bytes.len() {
+            return Err(NorError::Bounds);
+        }
+        Ok(start..end)
+    }
+}
+
+impl nor::ErrorType for NorFlash {
+    type Error = NorError;
+}
+
+impl nor::ReadNorFlash for NorFlash {
+    const READ_SIZE: usize = 1;
+
+    async fn read(&mut self, offset: u32, bytes: &mut [u8]) -> Result<(), NorError> {
+        if !self.powered {
+            return Err(NorError::PowerLost);
+        }
+        let r = self.range(offset, bytes.len())?;
+        bytes.copy_from_slice(&self.bytes[r]);
+        Ok(())
+    }
+
+    fn capacity(&self) -> usize {
+        self.bytes.len()
+    }
+}
+
+impl nor::NorFlash for NorFlash {
+    const WRITE_SIZE: usize = WORD_BYTES;
+    const ERASE_SIZE: usize = PAGE_BYTES;
+
+    async fn erase(&mut self, from: u32, to: u32) -> Result<(), NorError> {
+        if !self.powered {
+            return Err(NorError::PowerLost);
+        }
+        let r = self.range(from, (to as usize).saturating_sub(from as usize))?;
+        if !r.start.is_multiple_of(PAGE_BYTES) || !r.end.is_multiple_of(PAGE_BYTES) {
+            return Err(NorError::Bounds);
+        }
+        for page in (r.start / PAGE_BYTES)..(r.end / PAGE_BYTES) {
+            let granted = self.spend(ERASE_UNITS);
+            self.erases[page] += 1;
+            let start = page * PAGE_BYTES;
+            let erased = PAGE_BYTES * granted / ERASE_UNITS;
+            self.bytes[start..start + erased].fill(0xFF);
+            if granted < ERASE_UNITS {
+                return Err(NorError::PowerLost);
             }
         }
-        best
+        Ok(())
     }
 
-    /// The newest record that decodes, as a rebooting robot reads it.
-    fn read<R: FlashRecord>(&self) -> Option<R> {
-        let valid = |b: &[u8]| R::from_bytes(b).is_some();
-        let (k, _) = self.newest_valid(&valid)?;
-        R::from_bytes(&self.slots[k].bytes)
+    async fn write(&mut self, offset: u32, bytes: &[u8]) -> Result<(), NorError> {
+        if !self.powered {
+            return Err(NorError::PowerLost);
+        }
+        let r = self.range(offset, bytes.len())?;
+        if !r.start.is_multiple_of(WORD_BYTES) || !bytes.len().is_multiple_of(WORD_BYTES) {
+            return Err(NorError::Bounds);
+        }
+        let granted = self.spend(bytes.len());
+        self.programmed += granted as u64;
+        for (cell, new) in self.bytes[r].iter_mut().zip(bytes).take(granted) {
+            *cell &= *new;
+        }
+        if granted < bytes.len() {
+            return Err(NorError::PowerLost);
+        }
+        Ok(())
     }
 }
 
-/// The durable storage of one robot: a slot pair per record kind.
+/// Wear of one robot's flash, for `summary.json`.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct FlashWear {
+    /// Swap records written (torn ones included).
+    pub swap_writes: u64,
+    /// Sealer records written (torn ones included).
+    pub sealer_writes: u64,
+    /// Erases of each page.
+    pub erases: Vec<u64>,
+    /// Bytes programmed (items, page states, migrations) since the robot
+    /// was provisioned.
+    pub bytes_programmed: u64,
+}
+
+impl FlashWear {
+    /// Erases of the most worn page.
+    pub fn max_page_erases(&self) -> u64 {
+        self.erases.iter().copied().max().unwrap_or(0)
+    }
+
+    /// Years until the most worn page reaches [`RATED_ERASES`], if this
+    /// wear over `duration_s` went on around the clock; `None` if no page
+    /// was erased (no bound from this run).
+    pub fn lifetime_years(&self, duration_s: f64) -> Option<f64> {
+        let per_s = self.max_page_erases() as f64 / duration_s;
+        (per_s > 0.0).then(|| RATED_ERASES as f64 / per_s / (365.25 * 86_400.0))
+    }
+}
+
+/// The durable storage of one robot.
 #[derive(Debug, Clone, Default)]
 pub struct Flash {
-    swap: Slots,
-    sealer: Slots,
+    nor: NorFlash,
+    swap_writes: u64,
+    sealer_writes: u64,
     /// Every sealer record this flash held whole, oldest first: the images a
     /// board can be restored from ([`Flash::restore_link`]).
     sealer_images: Vec<SealerRecord>,
+    /// Bytes programmed when the robot was provisioned ([`Flash::with`]),
+    /// left out of [`FlashWear::bytes_programmed`]: they are not part of
+    /// any run's rate.
+    provisioned_bytes: u64,
+}
+
+/// The map over the whole simulated flash. Uncached: the cache holds no
+/// state, so a map made for each operation is always in step with flash.
+fn map(
+    nor: &mut NorFlash,
+) -> MapStorage<
+    u8,
+    &mut NorFlash,
+    Cache<
+        sequential_storage::cache::Uncached,
+        sequential_storage::cache::Uncached,
+        sequential_storage::cache::Uncached,
+        u8,
+    >,
+> {
+    MapStorage::new(
+        nor,
+        const { MapConfig::new(0..(PAGES * PAGE_BYTES) as u32) },
+        Cache::new_uncached(),
+    )
 }
 
 impl Flash {
@@ -108,68 +312,91 @@ impl Flash {
         let mut f = Flash::default();
         f.write(&Persist::Swap(records.swap));
         f.write(&Persist::Sealer(records.sealer));
+        f.provisioned_bytes = f.nor.programmed();
         f
     }
 
     /// The encoding of `record`, as flash would hold it.
     pub fn bytes_of(record: &Persist) -> Vec<u8> {
         match record {
-            Persist::Swap(r) => r.to_bytes(),
-            Persist::Sealer(r) => r.to_bytes(),
+            Persist::Swap(r) => {
+                let mut buf = [0u8; RECORD_MAX];
+                let len = r.encode(&mut buf).unwrap_or(0);
+                buf[..len].to_vec()
+            }
+            Persist::Sealer(r) => {
+                let mut buf = [0u8; SEALER_RECORD_LEN];
+                let len = r.encode(&mut buf).unwrap_or(0);
+                buf[..len].to_vec()
+            }
         }
     }
 
-    /// Writes `record` to its older slot.
+    /// Writes `record` whole.
     pub fn write(&mut self, record: &Persist) {
         self.write_torn(record, usize::MAX);
     }
 
-    /// Writes `record` to its older slot, but keeps only its first `keep`
-    /// bytes, as when power fails mid-write.
+    /// Writes `record`, but power fails after `keep` of its `n` encoded
+    /// bytes (`keep >= n`: none, the write completes): the map's store is
+    /// cut after the same fraction `keep / n` of the flash work it does
+    /// (the bytes it programs, and any erase of a page it frees), measured
+    /// on a copy first, so every torn write really is cut, in the item or
+    /// in a page's migration or erase. Flash is powered back on after.
     pub fn write_torn(&mut self, record: &Persist, keep: usize) {
         let bytes = Self::bytes_of(record);
-        if let Persist::Sealer(r) = record
-            && keep >= bytes.len()
-        {
-            self.sealer_images.push(*r);
+        let key = match record {
+            Persist::Swap(_) => {
+                self.swap_writes += 1;
+                KEY_SWAP
+            }
+            Persist::Sealer(r) => {
+                self.sealer_writes += 1;
+                if keep >= bytes.len() {
+                    self.sealer_images.push(*r);
+                }
+                KEY_SEALER
+            }
+        };
+        if keep < bytes.len() {
+            let mut dry = self.nor.clone();
+            dry.power_on();
+            let _ = store(&mut dry, key, &bytes);
+            self.nor.cut_after(dry.spent * keep / bytes.len().max(1));
         }
-        match record {
-            Persist::Swap(_) => self
-                .swap
-                .write(&bytes, keep, |b| DurableRecord::from_bytes(b).is_some()),
-            Persist::Sealer(_) => self
-                .sealer
-                .write(&bytes, keep, |b| SealerRecord::from_bytes(b).is_some()),
-        }
+        // A store that fails leaves what the cut left; the next access
+        // repairs it (sequential-storage's auto-repair).
+        let _ = store(&mut self.nor, key, &bytes);
+        self.nor.power_on();
     }
 
     /// The newest swap record that decodes.
-    pub fn read(&self) -> Option<DurableRecord> {
-        self.swap.read()
+    pub fn read(&mut self) -> Option<DurableRecord> {
+        fetch(&mut self.nor, KEY_SWAP).and_then(|b| DurableRecord::decode(&b).ok())
     }
 
     /// Everything a rebooting robot reads back, with `entropy`, the boot's
-    /// fresh randomness (never from flash); `None` if a record kind has no
-    /// valid slot (which two slots and whole first writes rule out).
-    pub fn boot_records(&self, entropy: u64) -> Option<BootRecords> {
+    /// fresh randomness (never from flash); `None` if a record does not
+    /// read back (which the map's power-loss safety and whole first writes
+    /// rule out).
+    pub fn boot_records(&mut self, entropy: u64) -> Option<BootRecords> {
         Some(BootRecords {
-            swap: self.swap.read()?,
-            sealer: self.sealer.read()?,
+            swap: self.read()?,
+            sealer: fetch(&mut self.nor, KEY_SEALER).and_then(|b| SealerRecord::decode(&b).ok())?,
             entropy,
         })
     }
 
-    /// The link's region erased, as a full chip erase at re-flashing leaves
+    /// The link's record erased, as a full chip erase at re-flashing leaves
     /// it: the firmware then boots its sealer from [`SealerRecord::FRESH`]
-    /// (modelled as that record written whole). Only the link's region: a
+    /// (modelled as that record written whole). Only the link's record: a
     /// wiped swap record would double-assign goals, which no part of this
     /// design recovers from (`protocol::auth`, "What this does not give").
     pub fn wipe_link(&mut self) {
-        self.sealer = Slots::default();
         self.write(&Persist::Sealer(SealerRecord::FRESH));
     }
 
-    /// The link's region restored from image `k` (modulo their number) of
+    /// The link's record restored from image `k` (modulo their number) of
     /// those it held, as a board restored from an old backup; the swap
     /// record is kept, as in [`wipe_link`](Self::wipe_link). Returns the
     /// record restored.
@@ -178,20 +405,49 @@ impl Flash {
             0 => SealerRecord::FRESH,
             n => self.sealer_images[k % n],
         };
-        self.sealer = Slots::default();
         self.write(&Persist::Sealer(image));
         image
     }
 
     /// Records written so far, of every kind.
     pub fn writes(&self) -> u64 {
-        self.swap.writes + self.sealer.writes
+        self.swap_writes + self.sealer_writes
     }
+
+    /// Writes by kind and erases per page so far.
+    pub fn wear(&self) -> FlashWear {
+        FlashWear {
+            swap_writes: self.swap_writes,
+            sealer_writes: self.sealer_writes,
+            erases: self.nor.erases().to_vec(),
+            bytes_programmed: self.nor.programmed() - self.provisioned_bytes,
+        }
+    }
+
+    /// The simulated NOR flash underneath.
+    pub fn nor(&self) -> &NorFlash {
+        &self.nor
+    }
+}
+
+/// Stores `bytes` under `key` in the map over `nor`.
+fn store(nor: &mut NorFlash, key: u8, bytes: &[u8]) -> Result<(), sequential_storage::Error<NorError>> {
+    let mut buf = [0u8; BUF_BYTES];
+    block_on(map(nor).store_item(&mut buf, &key, &bytes))
+}
+
+/// The bytes stored under `key`, if any read back.
+fn fetch(nor: &mut NorFlash, key: u8) -> Option<Vec<u8>> {
+    let mut buf = [0u8; BUF_BYTES];
+    let mut m = map(nor);
+    let item = block_on(m.fetch_item::<&[u8]>(&mut buf, &key)).ok()??;
+    Some(item.to_vec())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use embedded_storage_async::nor_flash::NorFlash as _;
     use protocol::GoalId;
 
     type F = Flash;
@@ -205,11 +461,71 @@ mod tests {
     }
 
     #[test]
-    fn test_newest_slot_wins() {
+    fn test_newest_record_wins() {
         let mut f = fresh(1);
         f.write(&swap(2));
         f.write(&swap(3));
         assert_eq!(f.read().map(|r| r.goal), Some(GoalId(3)));
+    }
+
+    #[test]
+    fn test_erase_counter_hand_case() {
+        let mut nor = NorFlash::default();
+        block_on(nor.write(0, &[0x0F; 8])).unwrap();
+        block_on(nor.write(0, &[0xF1; 4])).unwrap();
+        assert_eq!(
+            nor.bytes[..5],
+            [0x01, 0x01, 0x01, 0x01, 0x0F],
+            "programming only clears bits"
+        );
+        block_on(nor.erase(0, PAGE_BYTES as u32)).unwrap();
+        block_on(nor.erase(0, 2 * PAGE_BYTES as u32)).unwrap();
+        assert_eq!(nor.erases(), [2, 1]);
+        assert!(nor.bytes.iter().all(|&b| b == 0xFF));
+        assert_eq!(
+            block_on(nor.write(2, &[0; 4])),
+            Err(NorError::Bounds),
+            "not word-aligned"
+        );
+        assert_eq!(block_on(nor.erase(1, 2048)), Err(NorError::Bounds), "not a page");
+        // A cut erase wears the page too, and erases only its first part.
+        block_on(nor.write(PAGE_BYTES as u32 - 4, &[0; 4])).unwrap();
+        nor.cut_after(ERASE_UNITS / 2);
+        assert_eq!(block_on(nor.erase(0, PAGE_BYTES as u32)), Err(NorError::PowerLost));
+        assert_eq!(nor.erases(), [3, 1]);
+        assert_eq!(nor.bytes[0], 0xFF);
+        assert_eq!(nor.bytes[PAGE_BYTES - 1], 0, "the second half kept its bits");
+        assert_eq!(
+            block_on(nor.write(0, &[0; 4])),
+            Err(NorError::PowerLost),
+            "until power on"
+        );
+        nor.power_on();
+        block_on(nor.write(0, &[0; 4])).unwrap();
+    }
+
+    #[test]
+    fn test_map_erases_once_per_page_of_writes() {
+        let mut f = fresh(0);
+        let n = 1000u64;
+        for k in 0..n {
+            f.write(&swap((k % 7) as u16));
+        }
+        let wear = f.wear();
+        assert_eq!((wear.swap_writes, wear.sealer_writes), (n + 1, 1));
+        // A fresh record is 10 bytes: with its key, the item header and word
+        // padding about 20 bytes, so a 2 KiB page takes about 100 writes.
+        let erases: u64 = wear.erases.iter().sum();
+        assert!((n / 150..=n / 60).contains(&erases), "{erases} erases for {n} writes");
+        assert!(
+            wear.erases.iter().all(|&e| e.abs_diff(erases / 2) <= 1),
+            "{wear:?} wears evenly"
+        );
+        assert_eq!(f.read().map(|r| r.goal), Some(GoalId(((n - 1) % 7) as u16)));
+        let years = wear.lifetime_years(1.0).unwrap();
+        let expect = RATED_ERASES as f64 / wear.max_page_erases() as f64 / (365.25 * 86_400.0);
+        assert!((years - expect).abs() < 1e-12);
+        assert_eq!(FlashWear::default().lifetime_years(1.0), None);
     }
 
     #[test]
@@ -224,19 +540,23 @@ mod tests {
     }
 
     #[test]
-    fn test_torn_write_recovers_the_previous_record() {
+    fn test_torn_write_leaves_the_previous_record_readable() {
+        // Torn at every fraction, at every fill level of the pages, so that
+        // cuts fall in items, in page migrations and in erases.
         let mut f = fresh(1);
-        f.write(&swap(2));
-        for keep in 0..RECORD_MAX {
+        let len = F::bytes_of(&swap(0)).len();
+        for k in 0..300u16 {
+            let goal = 2 + k % 50;
             let mut g = f.clone();
-            g.write_torn(&swap(3), keep);
-            let got = g.read().map(|r| r.goal);
-            assert!(got == Some(GoalId(2)) || got == Some(GoalId(3)), "keep {keep}: {got:?}");
+            g.write_torn(&swap(goal), usize::from(k) % len);
+            let got = g.boot_records(0).map(|b| (b.swap.goal, b.sealer));
+            assert_eq!(got, Some((f.read().unwrap().goal, SealerRecord::FRESH)), "write {k}");
+            // And the torn flash takes the next write.
+            g.write(&swap(goal));
+            assert_eq!(g.read().map(|r| r.goal), Some(GoalId(goal)));
+            f.write(&swap(goal));
         }
-        // A torn write that cut the record short is never taken.
-        let mut g = f.clone();
-        g.write_torn(&swap(3), 2);
-        assert_eq!(g.read().map(|r| r.goal), Some(GoalId(2)));
+        assert!(f.wear().max_page_erases() > 0, "the loop crossed pages");
     }
 
     #[test]

@@ -162,6 +162,11 @@ pub trait Fleet {
     fn plant(&mut self, _planted: Planted, _now: Instant) -> bool {
         false
     }
+    /// Each robot's flash wear (writes, erases per page), when its flash
+    /// is in this process.
+    fn flash_wear(&self) -> Option<Vec<crate::flash::FlashWear>> {
+        None
+    }
     /// Process id of robot `i`, when it runs as a process.
     fn pid(&self, _i: usize) -> Option<u32> {
         None
@@ -198,9 +203,9 @@ impl InProcess {
     /// Boots every robot of `scenario` from its fresh boot records at t = 0.
     pub fn boot(scenario: &Scenario, boots: &[BootRecords]) -> Result<Self, ScenarioError> {
         let formation = boot::formation_of(scenario)?;
-        let flash: Vec<Flash> = boots.iter().map(Flash::with).collect();
+        let mut flash: Vec<Flash> = boots.iter().map(Flash::with).collect();
         let mut robots = Vec::with_capacity(boots.len());
-        for (i, (f, b)) in flash.iter().zip(boots).enumerate() {
+        for (i, (f, b)) in flash.iter_mut().zip(boots).enumerate() {
             let rec = f.boot_records(b.entropy).ok_or_else(|| ScenarioError {
                 key: "swarm.robots".into(),
                 message: "initial record does not encode".into(),
@@ -265,7 +270,7 @@ impl InProcess {
         if self.planted == Some(Planted::DeafWhenPrepared)
             && self
                 .flash
-                .get(i)
+                .get_mut(i)
                 .and_then(Flash::read)
                 .is_some_and(|r| r.prepared.is_some())
         {
@@ -436,7 +441,7 @@ impl Fleet for InProcess {
             _ => *boots,
         };
         let entropy = boot::boot_entropy(self.scenario.seed, i, boot_no);
-        let Some(record) = self.flash.get(i).and_then(|f| f.boot_records(entropy)) else {
+        let Some(record) = self.flash.get_mut(i).and_then(|f| f.boot_records(entropy)) else {
             return false;
         };
         match boot::boot(&self.scenario, &self.formation, i, record, now) {
@@ -465,13 +470,17 @@ impl Fleet for InProcess {
         Some(&self.robots)
     }
 
+    fn flash_wear(&self) -> Option<Vec<crate::flash::FlashWear>> {
+        Some(self.flash.iter().map(Flash::wear).collect())
+    }
+
     fn plant(&mut self, planted: Planted, now: Instant) -> bool {
         self.planted = Some(planted);
         if planted == Planted::WrongGoal {
             // Robot 0 reboots believing it owns robot 1's goal; its flash is unchanged.
             let (Some(mut records), Some(goal)) = (
                 self.flash
-                    .first()
+                    .first_mut()
                     .and_then(|f| f.boot_records(boot::boot_entropy(self.scenario.seed, 0, 0))),
                 self.robots.get(1).map(HostRobot::owned_goal),
             ) else {

@@ -32,6 +32,7 @@ pub mod sensing;
 pub mod sweep;
 pub mod time;
 pub mod trace;
+pub mod wear;
 pub mod world;
 
 pub use scenario::{Scenario, ScenarioError};

@@ -86,6 +86,10 @@ pub struct Summary {
     pub convergence_tolerance_m: f64,
     /// Scenario warnings (e.g. Assumption 1).
     pub warnings: Vec<String>,
+    /// Flash wear: durable writes by kind, erases, projected lifetime
+    /// (`crate::wear`; null in summaries written before it).
+    #[serde(default)]
+    pub flash: Option<crate::wear::FlashReport>,
 }
 
 impl Summary {
@@ -136,6 +140,14 @@ impl Summary {
             faults: f.faults,
             convergence_tolerance_m: s.convergence_tolerance_m,
             warnings: s.warnings.clone(),
+            flash: Some(crate::wear::FlashReport::new(
+                r.sim_time_s,
+                s.robots,
+                &r.writes,
+                r.flash_wear.as_deref(),
+                r.exchange.goal_swaps,
+                f.convergence_time_s,
+            )),
         }
     }
 
@@ -202,6 +214,21 @@ impl Summary {
                 "  flash writes: {} swap records, {} sealer records (epochs)\n",
                 l.swap_writes, l.sealer_writes
             );
+            if let Some(w) = &self.flash {
+                let years = w
+                    .projected_lifetime_years
+                    .map_or("unbounded by this run".to_string(), |y| format!("{y:.1} years"));
+                out += &format!(
+                    "  flash wear: {:.2} writes per robot-hour, {} after convergence; {} erases; projected lifetime ({} x {} B pages, {} cycles): {}\n",
+                    w.writes_per_robot_hour,
+                    w.writes_after_convergence.map_or("-".to_string(), |n| n.to_string()),
+                    w.erases.map_or("-".to_string(), |n| n.to_string()),
+                    w.layout.pages_per_robot,
+                    w.layout.page_bytes,
+                    w.layout.rated_erases_per_page,
+                    years
+                );
+            }
             out += &format!(
                 "  checkers: {} assignment violations, {} proposition violations\n",
                 self.assignment_violations, self.proposition_violations

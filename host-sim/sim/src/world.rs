@@ -323,6 +323,8 @@ struct Env {
     /// The checkers, watching from outside.
     checkers: Checkers,
     exchange: ExchangeStats,
+    /// Every durable write, for the flash wear report (`crate::wear`).
+    writes: crate::wear::WriteLog,
 }
 
 /// The outcome of a run.
@@ -346,6 +348,10 @@ pub struct RunResult {
     /// The final assignment's Σd² over the optimal one's, at the initial
     /// positions and the goals at t = 0 (crate::limit).
     pub assignment_cost_ratio: Option<f64>,
+    /// Every durable write of the run.
+    pub writes: crate::wear::WriteLog,
+    /// Each robot's flash wear, when the flash is in this process.
+    pub flash_wear: Option<Vec<crate::flash::FlashWear>>,
 }
 
 /// The transaction and position a Yes vote's plaintext carries.
@@ -479,6 +485,7 @@ impl World {
             network: Network::new(scenario.exchange.net, scenario.seed),
             checkers: Checkers::new(n),
             exchange: ExchangeStats::default(),
+            writes: crate::wear::WriteLog::default(),
             scenario,
         };
         Ok(World {
@@ -1071,6 +1078,8 @@ impl World {
                 ..self.env.exchange.clone()
             },
             net: *self.env.network.stats(),
+            writes: self.env.writes.clone(),
+            flash_wear: self.fleet.flash_wear(),
             transport: self.fleet.finish(t_end),
             lower_bound,
             assignment_cost_ratio,
@@ -1256,6 +1265,7 @@ impl Sink for Env {
     }
 
     fn wrote(&mut self, i: usize, kind: RecordKind, record: Option<DurableRecord>) {
+        self.writes.push(self.t_s, i, kind);
         match kind {
             RecordKind::Swap => {
                 self.exchange.link.swap_writes += 1;

@@ -354,7 +354,7 @@ impl Agent {
             swap: start.record,
             ..BootRecords::fresh(start.record.goal, entropy)
         };
-        let flash = HostFlash::with(&fresh);
+        let mut flash = HostFlash::with(&fresh);
         let record = flash
             .boot_records(entropy)
             .ok_or_else(|| RobotError::Boot("the initial record does not encode".into()))?;
