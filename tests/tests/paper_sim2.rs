@@ -24,6 +24,32 @@ fn paper_sim2_converges_with_clean_checkers() {
     // Every frame went through the simulated radio as bytes.
     assert!(r.net.frames_sent > 1000 && r.net.bytes_sent > 10 * r.net.frames_sent);
     assert_eq!(r.exchange.frames_rejected, 0);
+    assert_flash_lasts(&r);
+}
+
+/// Issue 11, item 4: durable writes only where safety needs them. At most
+/// 3 swap-record writes per robot per committed swap it takes part in, plus
+/// one per boot (the first block of sequence numbers); the sealer's epoch
+/// once per boot; and the formation, once converged, writes nothing for the
+/// rest of the run (here about 110 s).
+fn assert_flash_lasts(r: &RunResult) {
+    let robots = r.flash_wear.as_ref().map_or(0, Vec::len) as u64;
+    assert!(robots > 0, "the flash is in this process");
+    let f = swarm_sim::wear::FlashReport::new(
+        r.sim_time_s,
+        robots as usize,
+        &r.writes,
+        r.flash_wear.as_deref(),
+        r.exchange.goal_swaps,
+        r.figures.convergence_time_s,
+    );
+    let swaps = r.exchange.goal_swaps;
+    assert!(f.writes.swap_record <= 3 * 2 * swaps + robots, "{f:?}");
+    assert_eq!(f.writes.sealer_record, robots, "one epoch per boot");
+    let t = r.figures.convergence_time_s.expect("converges");
+    assert!(r.sim_time_s - t > 60.0, "a long converged tail: {t}");
+    assert_eq!(f.writes_after_convergence, Some(0), "{f:?}");
+    assert!(f.projected_lifetime_years.is_some_and(|y| y > 0.0), "{f:?}");
 }
 
 #[test]
