@@ -122,6 +122,22 @@ fn summary_without_wall(dir: &Path) -> String {
     if let Some(serde_json::Value::Array(files)) = o.get_mut("files") {
         files.retain(|f| f["name"] != "transport.json");
     }
+    // What the flash itself says (erases, bytes programmed and what is
+    // projected from them) is known only where the flash is: null under
+    // udp, where each robot process owns its flash. The writes agree.
+    if let Some(serde_json::Value::Object(flash)) = o.get_mut("flash") {
+        for key in [
+            "erases",
+            "max_page_erases",
+            "max_robot_bytes_programmed",
+            "erases_per_page_per_robot_hour_mean",
+            "erases_per_page_per_robot_hour_max",
+            "projected_lifetime_years",
+            "bytes_per_robot_for_10_years",
+        ] {
+            flash.remove(key);
+        }
+    }
     serde_json::to_string_pretty(&s).unwrap()
 }
 
