@@ -45,8 +45,8 @@ pub const PAPER_SIM2: TapeSpec = TapeSpec {
 /// Robot 23 of fast-sim3 over 4 s: the VFO law, goal exchange with partners
 /// chosen from beacons, the APF, and wheels scaled to 48.6 rad/s (eqs.
 /// 41-43), which lowers the field's cap. Robot 23 has one or two neighbours
-/// within R for much of its 400 steps (0.58 on average, `tape_facts`) and
-/// receives 448 frames, most of them beacons. (The robot is picked so: as the
+/// within R for part of its 400 steps (0.27 on average, `tape_facts`) and
+/// receives 446 frames, most of them beacons. (The robot is picked so: as the
 /// exchange changes, so do the paths, and robots 24 and 45, picked before,
 /// now meet no one in these 4 s.)
 pub const FAST_SIM3: TapeSpec = TapeSpec {
