@@ -12,7 +12,9 @@
 //! processes); the world never asks which.
 
 pub mod adversary;
+pub mod attempts;
 pub mod boot;
+pub mod channel;
 pub mod checker;
 pub mod compare;
 pub mod dst;

@@ -10,6 +10,7 @@
 //! The network draws from its own seeded stream, so adding a fault knob does
 //! not change the robots' initial state.
 
+use crate::channel::{Admit, Channel, ChannelConfig, ChannelReport};
 use protocol::{Duration, Instant, RobotId};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -27,6 +28,9 @@ pub struct NetConfig {
     pub duplicate: f64,
     /// Robots farther apart than this cannot talk (None: no limit).
     pub range_m: Option<f64>,
+    /// A shared channel of finite capacity (crate::channel); None: the
+    /// paper's ideal radio, every frame on the air at once.
+    pub channel: Option<ChannelConfig>,
 }
 
 impl NetConfig {
@@ -37,6 +41,7 @@ impl NetConfig {
         loss: 0.0,
         duplicate: 0.0,
         range_m: None,
+        channel: None,
     };
 }
 
@@ -72,6 +77,9 @@ pub struct NetStats {
     pub frames_partitioned: u64,
     /// Extra copies delivered.
     pub frames_duplicated: u64,
+    /// Frames never transmitted: their sender's channel queue was full
+    /// (crate::channel; 0 without a channel).
+    pub frames_lost_to_capacity: u64,
 }
 
 /// The simulated radio network.
@@ -83,14 +91,23 @@ pub struct Network {
     in_flight: Vec<Packet>,
     next_seq: u64,
     stats: NetStats,
+    /// The shared medium, if the scenario has one (made once, at `new`).
+    channel: Option<Channel>,
 }
 
 impl Network {
     /// A network whose random draws come from `seed`.
     pub fn new(config: NetConfig, seed: u64) -> Self {
+        Self::with_robots(config, seed, 0)
+    }
+
+    /// As [`Network::new`], for `robots` robots (the channel's queues).
+    pub fn with_robots(config: NetConfig, seed: u64, robots: usize) -> Self {
         // A stream distinct from the world's draws (which use `seed` directly).
         let rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6e65_7477_6f72_6b21);
         Network {
+            // The channel draws nothing: the stream above is the same with it.
+            channel: config.channel.map(|c| Channel::new(c, robots, config.range_m)),
             config,
             blocked: Default::default(),
             rng,
@@ -105,7 +122,8 @@ impl Network {
         &self.config
     }
 
-    /// Replaces the knobs (e.g. when faults heal).
+    /// Replaces the knobs (e.g. when faults heal); the channel made at `new`
+    /// stays as it is.
     pub fn set_config(&mut self, config: NetConfig) {
         self.config = config;
     }
@@ -121,6 +139,18 @@ impl Network {
         self.next_seq
     }
 
+    /// Where the robots are now: who shares a medium with whom, with a range.
+    pub fn set_positions(&mut self, positions: &[[f64; 2]]) {
+        if let Some(c) = self.channel.as_mut() {
+            c.set_positions(positions);
+        }
+    }
+
+    /// The channel's figures up to `end` (None: the ideal radio).
+    pub fn channel_report(&self, end: Instant) -> Option<ChannelReport> {
+        self.channel.as_ref().map(|c| c.report(end))
+    }
+
     /// Frames not yet delivered.
     pub fn in_flight(&self) -> usize {
         self.in_flight.len()
@@ -131,6 +161,16 @@ impl Network {
     pub fn send(&mut self, now: Instant, from: RobotId, to: RobotId, bytes: &[u8], distance_m: f64) {
         self.stats.frames_sent += 1;
         self.stats.bytes_sent += bytes.len() as u64;
+        // The medium first, once per frame: it is on the air (or not) whoever
+        // hears it; range, partitions and loss happen at the receivers.
+        let on_air = match self.channel.as_mut().map(|c| c.admit(now, from, bytes.len())) {
+            Some(Admit::Lost) => {
+                self.stats.frames_lost_to_capacity += 1;
+                return;
+            }
+            Some(Admit::Sent { at }) => at,
+            None => now,
+        };
         if self.config.range_m.is_some_and(|r| distance_m > r) {
             self.stats.frames_out_of_range += 1;
             return;
@@ -155,7 +195,7 @@ impl Network {
             } else {
                 0
             };
-            let deliver_at = now + self.config.latency + Duration::from_micros(jitter);
+            let deliver_at = on_air + self.config.latency + Duration::from_micros(jitter);
             self.in_flight.push(Packet {
                 deliver_at,
                 seq: self.next_seq,
@@ -228,6 +268,7 @@ mod tests {
             loss: 0.0,
             duplicate: 0.0,
             range_m: Some(5.0),
+            channel: None,
         };
         let mut n = Network::new(cfg, 1);
         let t = Instant::ZERO;

@@ -1,5 +1,7 @@
 //! `summary.json` and the summary a person reads.
 
+use crate::attempts::{AbortCounts, RttPercentiles};
+use crate::channel::ChannelReport;
 use crate::scenario::KeySource;
 use crate::scenario::Scenario;
 use crate::world::{LinkStats, RunResult};
@@ -54,6 +56,26 @@ pub struct Summary {
     pub goal_swaps: u64,
     /// Exchanges that ended without a swap.
     pub swap_aborts: u64,
+    /// Proposals started: transactions whose first Propose went on the air
+    /// (crate::attempts).
+    #[serde(default)]
+    pub exchange_attempts: u64,
+    /// `swap_aborts` by `protocol::swap::AbortReason`, at the proposer (they
+    /// sum to `swap_aborts`).
+    #[serde(default)]
+    pub aborts_by_reason: AbortCounts,
+    /// Aborts at the participant, by reason (mostly `decider_aborted`).
+    #[serde(default)]
+    pub participant_aborts_by_reason: AbortCounts,
+    /// Propose → Vote round trips of Proposes sent once (Karn's rule, the
+    /// samples of the robots' RFC 6298 estimator), measured from the air;
+    /// null if none.
+    #[serde(default)]
+    pub rtt: Option<RttPercentiles>,
+    /// The shared channel (crate::channel): utilisation over 1 s windows and
+    /// frames lost to capacity; null with the ideal radio.
+    #[serde(default)]
+    pub channel: Option<ChannelReport>,
     /// Frames handed to the radio.
     pub frames_sent: u64,
     /// Bytes handed to the radio.
@@ -116,6 +138,11 @@ impl Summary {
             collisions: f.collisions,
             goal_swaps: r.exchange.goal_swaps,
             swap_aborts: r.exchange.swap_aborts,
+            exchange_attempts: r.exchange.attempts.started,
+            aborts_by_reason: r.exchange.attempts.aborts,
+            participant_aborts_by_reason: r.exchange.attempts.participant_aborts,
+            rtt: r.exchange.attempts.rtt(),
+            channel: r.channel,
             frames_sent: r.net.frames_sent,
             bytes_sent: r.net.bytes_sent,
             assignment_violations: r.exchange.assignment_violations,
@@ -186,6 +213,37 @@ impl Summary {
                 "  exchange: {} swaps, {} aborts, {} frames ({} bytes), longest in doubt {:.3} s\n",
                 self.goal_swaps, self.swap_aborts, self.frames_sent, self.bytes_sent, self.max_in_doubt_s
             );
+            let a = &self.aborts_by_reason;
+            out += &format!(
+                "  attempts: {} proposals; aborts: {} no gain, {} peer busy, {} no answer, {} crossed, {} no longer helps, {} unknown goal\n",
+                self.exchange_attempts,
+                a.no_gain,
+                a.peer_busy,
+                a.no_answer,
+                a.crossed,
+                a.no_longer_helps,
+                a.unknown_goal
+            );
+            if let Some(r) = &self.rtt {
+                out += &format!(
+                    "  round trip Propose→Vote ({} samples): p50 {:.1} ms, p90 {:.1} ms, p99 {:.1} ms, max {:.1} ms\n",
+                    r.samples,
+                    1e3 * r.p50_s,
+                    1e3 * r.p90_s,
+                    1e3 * r.p99_s,
+                    1e3 * r.max_s
+                );
+            }
+            if let Some(c) = &self.channel {
+                out += &format!(
+                    "  channel: utilisation mean {:.1} %, peak {:.1} % (1 s windows); {} frames lost to capacity, {} waited (longest {:.1} ms)\n",
+                    100.0 * c.mean_utilisation,
+                    100.0 * c.peak_utilisation,
+                    c.frames_lost_to_capacity,
+                    c.frames_queued,
+                    1e3 * c.max_wait_s
+                );
+            }
             let l = &self.link;
             out += &format!(
                 "  link ({} key): {} accepted ({} notices); refused {} replayed, {} bad tag, {} malformed, {} not ready, {} other\n",

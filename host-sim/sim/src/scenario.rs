@@ -258,6 +258,38 @@ pub struct ExchangeSection {
     pub duplicate: f64,
     /// Radio range; robots farther apart cannot exchange. Absent: unlimited.
     pub range_m: Option<f64>,
+    /// `[exchange.channel]`: a shared channel of finite capacity
+    /// (crate::channel). Absent: the paper's ideal radio.
+    pub channel: Option<ChannelSection>,
+}
+
+/// `[exchange.channel]`: the shared medium (crate::channel states the model).
+/// Every default is IEEE 802.15.4 at 2.4 GHz.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ChannelSection {
+    /// Bits per second on the air.
+    pub bit_rate_bps: i64,
+    /// PHY and MAC bytes around every frame (802.15.4: 4 preamble + 1 SFD
+    /// + 1 PHR + 9 MAC header + 2 FCS = 17).
+    pub overhead_bytes: i64,
+    /// The medium stays busy this long after every frame (802.15.4 LIFS:
+    /// 640 µs).
+    pub ifs_s: f64,
+    /// Frames a robot may hold waiting for the medium; the next is lost.
+    pub queue_frames: i64,
+}
+
+impl Default for ChannelSection {
+    fn default() -> Self {
+        let c = crate::channel::ChannelConfig::IEEE_802_15_4;
+        ChannelSection {
+            bit_rate_bps: i64::from(c.bit_rate_bps),
+            overhead_bytes: i64::from(c.overhead_bytes),
+            ifs_s: c.ifs.micros as f64 * 1e-6,
+            queue_frames: i64::from(c.queue_frames),
+        }
+    }
 }
 
 impl Default for ExchangeSection {
@@ -274,6 +306,7 @@ impl Default for ExchangeSection {
             loss: 0.0,
             duplicate: 0.0,
             range_m: None,
+            channel: None,
         }
     }
 }
@@ -1043,7 +1076,34 @@ fn exchange(e: &ExchangeSection) -> Result<Exchange, ScenarioError> {
             loss: probability("exchange.loss", e.loss)?,
             duplicate: probability("exchange.duplicate", e.duplicate)?,
             range_m: e.range_m,
+            channel: e.channel.as_ref().map(channel).transpose()?,
         },
+    })
+}
+
+fn channel(c: &ChannelSection) -> Result<crate::channel::ChannelConfig, ScenarioError> {
+    let whole = |key: &str, v: i64, lo: i64, hi: i64| {
+        if (lo..=hi).contains(&v) {
+            Ok(v)
+        } else {
+            Err(err(key, format!("must be an integer from {lo} to {hi}, got {v}")))
+        }
+    };
+    let bit_rate = whole("exchange.channel.bit_rate_bps", c.bit_rate_bps, 1_000, 1_000_000_000)?;
+    let overhead = whole("exchange.channel.overhead_bytes", c.overhead_bytes, 0, 1_000)?;
+    let queue = whole("exchange.channel.queue_frames", c.queue_frames, 1, 1_024)?;
+    finite("exchange.channel.ifs_s", c.ifs_s)?;
+    if !(0.0..=1.0).contains(&c.ifs_s) {
+        return Err(err(
+            "exchange.channel.ifs_s",
+            format!("must be from 0 to 1 s, got {}", c.ifs_s),
+        ));
+    }
+    Ok(crate::channel::ChannelConfig {
+        bit_rate_bps: bit_rate as u32,
+        overhead_bytes: overhead as u32,
+        ifs: Duration::from_micros((c.ifs_s * 1e6).round() as u64),
+        queue_frames: queue as u16,
     })
 }
 
@@ -1114,6 +1174,21 @@ mod tests {
     }
 
     #[test]
+    fn test_channel_is_off_by_default_and_802_15_4_when_asked() {
+        assert_eq!(
+            parse("[exchange]\nenabled = true\n").unwrap().exchange.net.channel,
+            None
+        );
+        let s = parse("[exchange.channel]\nbit_rate_bps = 250000\n").unwrap();
+        assert_eq!(
+            s.exchange.net.channel,
+            Some(crate::channel::ChannelConfig::IEEE_802_15_4)
+        );
+        let e = parse("[exchange.channel]\nbitrate = 1\n").unwrap_err();
+        assert!(e.to_string().contains("bitrate"), "{e}");
+    }
+
+    #[test]
     fn test_unknown_key_is_named() {
         let e = parse("[control]\nk4 = 1.0\n").unwrap_err();
         assert!(e.to_string().contains("k4"), "{e}");
@@ -1149,6 +1224,20 @@ mod tests {
             ("[exchange]\nlatency_s = -1.0\n", "exchange.latency_s"),
             ("[exchange]\nrange_m = 0.0\n", "exchange.range_m"),
             ("[exchange]\npropose_attempts = 0\n", "exchange.propose_attempts"),
+            (
+                "[exchange.channel]\nbit_rate_bps = 0\n",
+                "exchange.channel.bit_rate_bps",
+            ),
+            (
+                "[exchange.channel]\noverhead_bytes = -1\n",
+                "exchange.channel.overhead_bytes",
+            ),
+            (
+                "[exchange.channel]\nqueue_frames = 0\n",
+                "exchange.channel.queue_frames",
+            ),
+            ("[exchange.channel]\nifs_s = -0.001\n", "exchange.channel.ifs_s"),
+            ("[exchange.channel]\nifs_s = nan\n", "exchange.channel.ifs_s"),
         ];
         for (text, key) in cases {
             let e = parse(text).unwrap_err();

@@ -124,6 +124,8 @@ pub struct ExchangeStats {
     pub breaches: Vec<Breach>,
     /// Every committed swap, in order.
     pub swaps: Vec<SwapRecord>,
+    /// Proposals started, aborts by reason, round trips (crate::attempts).
+    pub attempts: crate::attempts::Attempts,
 }
 
 /// Frames received, by what the link (`firmware::link`) made of them.
@@ -320,6 +322,9 @@ struct Env {
     /// What each robot's flash holds, decoded after every write.
     records: Vec<Option<DurableRecord>>,
     network: Network,
+    /// Every link salt each robot has sealed or opened under, latest last
+    /// (to read the Proposes on the air, crate::attempts).
+    salts: Vec<Vec<u32>>,
     /// The checkers, watching from outside.
     checkers: Checkers,
     exchange: ExchangeStats,
@@ -338,6 +343,8 @@ pub struct RunResult {
     pub exchange: ExchangeStats,
     /// What the radio did.
     pub net: NetStats,
+    /// What the shared channel did (None: the ideal radio).
+    pub channel: Option<crate::channel::ChannelReport>,
     /// What the transport did, when it has something to say (robot processes).
     pub transport: Option<serde_json::Value>,
     /// The physical lower bound on convergence (crate::limit); None without a
@@ -476,7 +483,8 @@ impl World {
                 )
             }),
             records,
-            network: Network::new(scenario.exchange.net, scenario.seed),
+            network: Network::with_robots(scenario.exchange.net, scenario.seed, scenario.robots),
+            salts: Vec::new(),
             checkers: Checkers::new(n),
             exchange: ExchangeStats::default(),
             scenario,
@@ -836,6 +844,7 @@ impl World {
         let t_s = self.t_s();
         (self.env.now, self.env.t_s) = (now, t_s);
         self.sense();
+        self.env.network.set_positions(&self.env.positions);
         let leader = self.env.scenario.leader.state_at(t_s);
         if let Some((k, log)) = &mut self.tap
             && let Some(s) = self.sensors.get(*k)
@@ -1071,6 +1080,7 @@ impl World {
                 ..self.env.exchange.clone()
             },
             net: *self.env.network.stats(),
+            channel: self.env.network.channel_report(self.now()),
             transport: self.fleet.finish(t_end),
             lower_bound,
             assignment_cost_ratio,
@@ -1161,6 +1171,9 @@ impl Env {
         if let Some((txn, position_m)) = opened.and_then(yes_vote) {
             self.checkers.proposition.vote(txn, position_m);
         }
+        if let Some(Ok((_, Message::Vote { txn, .. }))) = opened.map(wire::decode) {
+            self.exchange.attempts.vote_accepted(now, to, (txn.proposer.0, txn.seq));
+        }
         if protocol::auth::is_notice(bytes) {
             // A notice carries nothing for the protocol; a replayed one only
             // re-teaches a salt (protocol::auth), so it is outside the
@@ -1194,6 +1207,45 @@ impl Env {
             } else {
                 adv.tally.successes += 1;
             }
+        }
+    }
+
+    /// Robot `i` is at link salt `salt` (kept if new).
+    fn learn_salt(&mut self, i: usize, salt: u32) {
+        if i >= self.salts.len() {
+            self.salts.resize(i + 1, Vec::new());
+        }
+        let known = &mut self.salts[i];
+        if known.last() != Some(&salt) {
+            known.retain(|&s| s != salt);
+            known.push(salt);
+        }
+    }
+
+    /// If `frame` (just sealed for `to`) is a Propose, a proposal is under
+    /// way. It was sealed for `to`'s salt as its sender knew it: the latest
+    /// salt `to` was seen at, else an older one, else none yet.
+    fn note_propose(&mut self, to: RobotId, frame: &[u8]) {
+        if protocol::auth::is_notice(frame) {
+            return;
+        }
+        let mut plain = [0u8; MAX_SEALED];
+        let candidates = self.salts.get(to.index()).map_or(&[][..], Vec::as_slice);
+        let txn = candidates
+            .iter()
+            .rev()
+            .copied()
+            .chain([protocol::auth::NO_SALT])
+            .find_map(
+                |to_salt| match self.monitor_open(to_salt, frame, &mut plain).map(wire::decode) {
+                    Some(Ok((_, Message::Propose { txn, .. }))) => Some(Some(txn)),
+                    Some(_) => Some(None),
+                    None => None,
+                },
+            )
+            .flatten();
+        if let Some(txn) = txn {
+            self.exchange.attempts.propose_sent(self.now, (txn.proposer.0, txn.seq));
         }
     }
 
@@ -1241,10 +1293,12 @@ impl Env {
                     self.checkers.note(Breach::Proposition(b));
                 }
             }
-            Event::Aborted { txn, .. } if txn.proposer.index() == i => {
+            Event::Aborted { txn, reason, .. } if txn.proposer.index() == i => {
                 self.exchange.swap_aborts += 1;
+                self.exchange.attempts.aborts.add(reason);
                 self.checkers.proposition.aborted((txn.proposer.0, txn.seq));
             }
+            Event::Aborted { reason, .. } => self.exchange.attempts.participant_aborts.add(reason),
             _ => {}
         }
     }
@@ -1285,6 +1339,8 @@ impl Sink for Env {
         if let Some(a) = self.adversary.as_mut() {
             a.hear(from, to, frame);
         }
+        self.learn_salt(i, salt);
+        self.note_propose(to, frame);
         let first = self.network.next_seq();
         self.network.send(self.now, from, to, frame, d);
         first..self.network.next_seq()
@@ -1306,6 +1362,7 @@ impl Sink for Env {
             Reception::Accepted => true,
             Reception::Refused | Reception::Missing => false,
         };
+        self.learn_salt(d.to.index(), salt);
         if accepted {
             self.accepted(d, salt);
         }
