@@ -30,7 +30,7 @@ const EXIT_STATUS: &str = "Exit status:
   3      scenario error: a bad scenario file or key (the error names the key)
   4      robot failure: a robot process could not start, died or hung (--transport udp)
   5      run failure: the outputs could not be written (folder in use, disk full, ...)
-  10-17  a checker found a breach (dst, and run: see docs/verification.md)
+  10-19  a checker found a breach (dst, and run: see docs/verification.md)
 `host-sim verify DIR` exits 1 for a folder it cannot vouch for.";
 
 #[derive(Subcommand)]
@@ -798,7 +798,11 @@ fn compare(seeds: u64, out: Option<PathBuf>, scenarios: &Path) -> Result<ExitCod
     // Locked and cleaned before the work, so a second compare into the same
     // folder fails at once rather than after the runs.
     let mut dir = RunDir::open_with_marker(&dir, "compare.json")?;
-    let pb = progress_bar((3 + swarm_sim::compare::BEYOND.len() as u64) * seeds, false, "compare");
+    let pb = progress_bar(
+        (3 + (swarm_sim::compare::BEYOND.len() + swarm_sim::compare::CHANNEL.len()) as u64) * seeds,
+        false,
+        "compare",
+    );
     let c = match swarm_sim::compare::compare_with_progress(scenarios, seeds, threads(), &|| pb.inc(1)) {
         Ok(c) => c,
         Err(e) => {
@@ -908,7 +912,21 @@ fn dst(
         let text = serde_json::to_string_pretty(&body).map_err(run_err)? + "\n";
         swarm_sim::outputs::write_atomic(&p, text.as_bytes())?;
     }
+    print!("{}", totals.progress_table());
+    let slow = totals.progress_failures();
+    for msg in &slow {
+        eprintln!("dst PROGRESS FAILED: {msg}");
+        eprintln!(
+            "  reproduce: host-sim dst --seeds {seeds} --duration-s {duration_s} --scenario {}",
+            path.display()
+        );
+    }
     println!("{} ({:.1} s wall)", totals.line(), started.elapsed().as_secs_f64());
-    let worst = reports.iter().flat_map(|r| r.failures.iter().map(|(f, _)| *f)).min();
+    let progress = (!slow.is_empty()).then_some(swarm_sim::dst::Failure::Progress);
+    let worst = reports
+        .iter()
+        .flat_map(|r| r.failures.iter().map(|(f, _)| *f))
+        .chain(progress)
+        .min();
     Ok(worst.map_or(ExitCode::SUCCESS, |f| ExitCode::from(f.exit_code())))
 }

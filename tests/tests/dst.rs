@@ -46,3 +46,26 @@ fn short_sweep_holds_every_invariant_and_injects_every_fault() {
     );
     assert!(f.torn_writes > 0 && f.crashes_after_write > 0, "{f:?}");
 }
+
+#[test]
+fn progress_check_fires_when_nothing_is_exchanged() {
+    // A planted no-progress case: the exchange off, so nothing can commit
+    // while the faults last; five copies of the seed make a band.
+    let mut base = shipped("paper-sim3");
+    base.exchange.enabled = false;
+    let r = run_seed(&base, 3, 4.0);
+    assert_eq!(r.commits_during_faults, 0);
+    assert!(
+        (r.robot_minutes_during_faults - 48.0 * 2.0 / 60.0).abs() < 1e-9,
+        "{}",
+        r.robot_minutes_during_faults
+    );
+    let mut totals = swarm_sim::dst::DstTotals::default();
+    for _ in 0..swarm_sim::dst::PROGRESS_MIN_SEEDS {
+        totals.add(&r);
+    }
+    let slow = totals.progress_failures();
+    assert_eq!(slow.len(), 1, "{slow:?}");
+    assert!(slow[0].contains("0 exchanges committed"), "{slow:?}");
+    assert!(totals.progress_table().contains("robot-min"));
+}

@@ -4,7 +4,7 @@
 //! leader) against the physical limit of each run (crate::limit).
 
 use crate::scenario::{Scenario, ScenarioError};
-use crate::sweep::{SweepResult, sweep_with_progress};
+use crate::sweep::{Spread, SweepResult, sweep_with_progress};
 use serde::Serialize;
 use std::path::Path;
 
@@ -29,6 +29,10 @@ const PAPER: [(&str, [&str; 3]); 8] = [
 /// The scenarios of the second table, after the paper's three.
 pub const BEYOND: [&str; 4] = ["fast-sim1", "fast-sim2", "fast-sim3", "still-sim3"];
 
+/// Scenarios swept only for the exchange table: the paper's radio replaced
+/// by a shared channel (crate::channel).
+pub const CHANNEL: [&str; 1] = ["paper-sim2-channel"];
+
 /// The comparison table.
 #[derive(Debug, Clone, Serialize)]
 pub struct Comparison {
@@ -42,6 +46,83 @@ pub struct Comparison {
     pub beyond: Vec<SweepResult>,
     /// Every scenario (the paper's three, then [`BEYOND`]) against its limit.
     pub limits: Vec<LimitRow>,
+    /// What the exchange tried, for every scenario with exchange.
+    pub exchange: Vec<ExchangeRow>,
+}
+
+/// One scenario's exchange: attempts, aborts by reason, round trips, and
+/// the channel if it has one. "median (min–max)" cells over the seeds;
+/// abort reasons are totals over the seeds.
+#[derive(Debug, Clone, Serialize)]
+pub struct ExchangeRow {
+    /// Scenario name.
+    pub scenario: String,
+    /// Proposals started.
+    pub attempts: String,
+    /// Committed swaps.
+    pub swaps: String,
+    /// Aborts at the proposer over all seeds, by reason:
+    /// no gain / peer busy / no answer / crossed / no longer helps / unknown goal.
+    pub aborts: String,
+    /// Round trip p50, p90, p99 and max, ms (medians over the seeds).
+    pub rtt_ms: String,
+    /// Mean and peak channel utilisation, % (medians), and frames lost to
+    /// capacity over all seeds; "ideal" without a channel.
+    pub channel: String,
+}
+
+impl ExchangeRow {
+    fn of(r: &SweepResult) -> Self {
+        let spread =
+            |f: &dyn Fn(&crate::report::Summary) -> Option<f64>| Spread::of(&r.runs.iter().map(f).collect::<Vec<_>>());
+        let mut a = crate::attempts::AbortCounts::default();
+        for s in &r.runs {
+            let b = &s.aborts_by_reason;
+            a.no_gain += b.no_gain;
+            a.peer_busy += b.peer_busy;
+            a.no_answer += b.no_answer;
+            a.crossed += b.crossed;
+            a.no_longer_helps += b.no_longer_helps;
+            a.unknown_goal += b.unknown_goal;
+        }
+        let ms = |f: fn(&crate::attempts::RttPercentiles) -> f64| {
+            spread(&|s| s.rtt.as_ref().map(|p| 1e3 * f(p)))
+                .median
+                .map_or("-".to_string(), |v| format!("{v:.0}"))
+        };
+        let channel = if r.runs.iter().any(|s| s.channel.is_some()) {
+            let lost: u64 = r
+                .runs
+                .iter()
+                .filter_map(|s| s.channel)
+                .map(|c| c.frames_lost_to_capacity)
+                .sum();
+            format!(
+                "{} / {}; {lost} lost",
+                spread(&|s| s.channel.map(|c| 100.0 * c.mean_utilisation)).cell(1),
+                spread(&|s| s.channel.map(|c| 100.0 * c.peak_utilisation)).cell(1)
+            )
+        } else {
+            "ideal".into()
+        };
+        ExchangeRow {
+            scenario: r.scenario.clone(),
+            attempts: spread(&|s| Some(s.exchange_attempts as f64)).cell(0),
+            swaps: r.goal_swaps.cell(0),
+            aborts: format!(
+                "{} / {} / {} / {} / {} / {}",
+                a.no_gain, a.peer_busy, a.no_answer, a.crossed, a.no_longer_helps, a.unknown_goal
+            ),
+            rtt_ms: format!(
+                "{} / {} / {} / {}",
+                ms(|p| p.p50_s),
+                ms(|p| p.p90_s),
+                ms(|p| p.p99_s),
+                ms(|p| p.max_s)
+            ),
+            channel,
+        }
+    }
 }
 
 /// One scenario against the physical limit: "median (min–max)" cells.
@@ -114,6 +195,14 @@ pub fn compare_with_progress(
         .collect::<Result<Vec<_>, _>>()?;
     let beyond = BEYOND.iter().map(|n| run(n)).collect::<Result<Vec<_>, _>>()?;
     let limits = sweeps.iter().chain(&beyond).map(LimitRow::of).collect();
+    let channel = CHANNEL.iter().map(|n| run(n)).collect::<Result<Vec<_>, _>>()?;
+    let exchange = sweeps
+        .iter()
+        .chain(&beyond)
+        .chain(&channel)
+        .filter(|r| r.runs.iter().any(|s| s.frames_sent > 0))
+        .map(ExchangeRow::of)
+        .collect();
     let measured: Vec<[String; 8]> = sweeps.iter().map(cells).collect();
     let rows = PAPER
         .iter()
@@ -130,6 +219,7 @@ pub fn compare_with_progress(
         rows,
         beyond,
         limits,
+        exchange,
     })
 }
 
@@ -177,6 +267,13 @@ impl Comparison {
                 r.assignment_cost_ratio,
                 r.collisions,
                 r.max_wheel_speed_radps
+            );
+        }
+        out += "\nThe exchange (docs/outputs.md): proposals started, swaps, aborts at the proposer summed over the seeds (no gain / peer busy / no answer / crossed / no longer helps / unknown goal), Propose→Vote round trips (medians over the seeds), and the shared channel (mean / peak utilisation over 1 s windows, %; frames lost to capacity).\n\n| scenario | attempts | swaps | aborts by reason | round trip p50 / p90 / p99 / max (ms) | channel |\n|---|---|---|---|---|---|\n";
+        for r in &self.exchange {
+            out += &format!(
+                "| {} | {} | {} | {} | {} | {} |\n",
+                r.scenario, r.attempts, r.swaps, r.aborts, r.rtt_ms, r.channel
             );
         }
         out

@@ -72,6 +72,70 @@ use std::hash::{DefaultHasher, Hash, Hasher};
 /// interval 0.2 s, plus retransmissions and one round trip).
 pub const IN_DOUBT_BOUND_S: f64 = 2.0;
 
+/// The progress we promise while faults last (issue 11, item 6): the seeds
+/// whose loss is at most [`PROGRESS_MAX_LOSS`] and whose mean one-way delay
+/// is at most [`PROGRESS_MAX_DELAY_S`] (every seed the plan draws), pooled
+/// by band of mean delay ([`DELAY_BANDS_S`]), commit at least this many
+/// exchanges per robot-minute of the fault phase (robots counted while
+/// alive): one commit per 50 robot-minutes.
+///
+/// Pooled, not per seed, because no per-seed bound above 0 holds: at
+/// 367bca9 (swap timers from measured round trips), 40 seeds of paper-sim3 committed 0 exchanges in the 48
+/// robot-minutes of faults of seeds 13 and 36, and fast-sim3 likewise
+/// (against about 110 in the same 60 s on the ideal radio). The slowest
+/// band measured 0.07 (paper-sim3) and 0.06 (fast-sim3) commits per
+/// robot-minute (150–300 ms), so 0.02 leaves a margin of 3
+/// (docs/verification.md).
+pub const PROGRESS_MIN_COMMITS_PER_ROBOT_MINUTE: f64 = 0.02;
+
+/// A band is held to the progress bound only with at least this many seeds
+/// (one seed's rate says little: see above).
+pub const PROGRESS_MIN_SEEDS: u64 = 5;
+
+/// Seeds lossier than this are not held to the progress bound.
+pub const PROGRESS_MAX_LOSS: f64 = 0.3;
+
+/// Seeds with a longer mean one-way delay are not held to the progress bound.
+pub const PROGRESS_MAX_DELAY_S: f64 = 0.3;
+
+/// The delay bands of the progress table: upper edges of mean one-way delay, s.
+pub const DELAY_BANDS_S: [f64; 3] = [0.05, 0.15, 0.3];
+
+/// The band of a mean one-way delay (0..=3; 3 is above 300 ms).
+pub fn delay_band(delay_mean_s: f64) -> usize {
+    DELAY_BANDS_S
+        .iter()
+        .position(|&edge| delay_mean_s < edge)
+        .unwrap_or(DELAY_BANDS_S.len())
+}
+
+/// The labels of the bands.
+pub const DELAY_BAND_LABELS: [&str; 4] = ["< 50 ms", "50-150 ms", "150-300 ms", "> 300 ms"];
+
+/// Whether a seed of this plan is held to the progress bound.
+pub fn held_to_progress(plan: &FaultPlan) -> bool {
+    plan.loss <= PROGRESS_MAX_LOSS && plan.delay_mean_s <= PROGRESS_MAX_DELAY_S
+}
+
+/// The progress verdict of one band of seeds: None if it kept committing
+/// (or has too few seeds to say).
+pub fn progress_failure(label: &str, band: &ProgressBand) -> Option<String> {
+    if band.seeds < PROGRESS_MIN_SEEDS || band.robot_minutes <= 0.0 {
+        return None;
+    }
+    let rate = band.commits as f64 / band.robot_minutes;
+    (rate < PROGRESS_MIN_COMMITS_PER_ROBOT_MINUTE).then(|| {
+        format!(
+            "mean delay {label}: {} exchanges committed in {:.1} robot-minutes of faults over {} seeds ({rate:.3} per robot-minute, bound {PROGRESS_MIN_COMMITS_PER_ROBOT_MINUTE}); slowest seed {} at {:.3}",
+            band.commits,
+            band.robot_minutes,
+            band.seeds,
+            band.min_seed.map_or("-".into(), |s| s.to_string()),
+            band.min_rate.unwrap_or(0.0)
+        )
+    })
+}
+
 /// How long past `duration_s` the healed liveness phase may go on before the
 /// live robots must be within 0.5 m of their goals.
 pub const LIVENESS_EXTRA_S: f64 = 120.0;
@@ -174,6 +238,10 @@ pub enum Failure {
     /// A robot's protocol state broke one of its own invariants
     /// (`Robot::check_invariants`, checked after every tick).
     Invariant,
+    /// Too few exchanges committed while the faults lasted, over a band of
+    /// seeds ([`PROGRESS_MIN_COMMITS_PER_ROBOT_MINUTE`], [`DstTotals::progress_failures`]).
+    /// Last: a seed that broke safety reports that first.
+    Progress,
 }
 
 impl Failure {
@@ -199,6 +267,7 @@ impl Failure {
             Failure::LinkBreach => 16,
             Failure::Invariant => 17,
             Failure::NonceReuse => 18,
+            Failure::Progress => 19,
         }
     }
 }
@@ -240,6 +309,25 @@ pub struct SeedReport {
     pub replays_accepted: u64,
     /// Nonces that sealed two different frames.
     pub nonce_reuses: u64,
+    /// Exchanges committed while the faults lasted (before the heal).
+    pub commits_during_faults: u64,
+    /// Robot-minutes of the fault phase, each robot counted while alive.
+    pub robot_minutes_during_faults: f64,
+    /// Proposals started over the whole run (crate::attempts).
+    pub exchange_attempts: u64,
+    /// Aborts at the proposer over the whole run, by reason.
+    pub aborts_by_reason: crate::attempts::AbortCounts,
+}
+
+impl SeedReport {
+    /// Committed exchanges per robot-minute of the fault phase.
+    pub fn commits_per_robot_minute(&self) -> f64 {
+        if self.robot_minutes_during_faults > 0.0 {
+            self.commits_during_faults as f64 / self.robot_minutes_during_faults
+        } else {
+            0.0
+        }
+    }
 }
 
 /// Draws the fault plan of a seed.
@@ -531,8 +619,24 @@ pub fn run_seed_planted(base: &Scenario, seed: u64, duration_s: f64, planted: Op
             ),
         ));
     }
+    // Progress while the faults lasted: commits before the heal, over the
+    // robot-minutes of the fault phase (a robot that died counts until it died).
+    let commits_during_faults = result.exchange.swaps.iter().filter(|w| w.t_s < heal_s).count() as u64;
+    let robot_minutes_during_faults = (0..n)
+        .map(|i| {
+            plan.deaths
+                .iter()
+                .find(|(r, _)| *r == i)
+                .map_or(heal_s, |(_, at)| at.min(heal_s))
+        })
+        .sum::<f64>()
+        / 60.0;
     failures.sort_by_key(|(f, _)| *f);
     SeedReport {
+        commits_during_faults,
+        robot_minutes_during_faults,
+        exchange_attempts: result.exchange.attempts.started,
+        aborts_by_reason: result.exchange.attempts.aborts,
         seed,
         plan,
         faults,
@@ -572,6 +676,10 @@ fn empty_report(seed: u64, plan: FaultPlan, failures: Vec<(Failure, String)>) ->
         adversary: AdversaryTally::default(),
         replays_accepted: 0,
         nonce_reuses: 0,
+        commits_during_faults: 0,
+        robot_minutes_during_faults: 0.0,
+        exchange_attempts: 0,
+        aborts_by_reason: Default::default(),
     }
 }
 
@@ -755,6 +863,23 @@ pub struct DstTotals {
     pub replays_accepted: u64,
     /// Nonces that sealed two frames, over all seeds (must be 0).
     pub nonce_reuses: u64,
+    /// Progress while faults lasted, by band of mean delay ([`DELAY_BANDS_S`]).
+    pub progress: [ProgressBand; 4],
+}
+
+/// Commits during the fault phase of the seeds in one band of mean delay.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct ProgressBand {
+    /// Seeds in the band.
+    pub seeds: u64,
+    /// Exchanges committed while faults lasted.
+    pub commits: u64,
+    /// Robot-minutes of faults.
+    pub robot_minutes: f64,
+    /// The slowest seed's commits per robot-minute (None: no seed).
+    pub min_rate: Option<f64>,
+    /// That seed.
+    pub min_seed: Option<u64>,
 }
 
 impl DstTotals {
@@ -782,6 +907,48 @@ impl DstTotals {
         self.adversary.add(&r.adversary);
         self.replays_accepted += r.replays_accepted;
         self.nonce_reuses += r.nonce_reuses;
+        if r.robot_minutes_during_faults > 0.0 && held_to_progress(&r.plan) {
+            let b = &mut self.progress[delay_band(r.plan.delay_mean_s)];
+            b.seeds += 1;
+            b.commits += r.commits_during_faults;
+            b.robot_minutes += r.robot_minutes_during_faults;
+            let rate = r.commits_per_robot_minute();
+            if b.min_rate.is_none_or(|m| rate < m) {
+                (b.min_rate, b.min_seed) = (Some(rate), Some(r.seed));
+            }
+        }
+    }
+
+    /// The bands that committed too little while the faults lasted.
+    pub fn progress_failures(&self) -> Vec<String> {
+        DELAY_BAND_LABELS
+            .iter()
+            .zip(&self.progress)
+            .filter_map(|(label, b)| progress_failure(label, b))
+            .collect()
+    }
+
+    /// Committed exchanges per robot-minute of faults, by band of mean delay.
+    pub fn progress_table(&self) -> String {
+        let mut out = format!(
+            "progress while faults last (commits per robot-minute of faults; bound {PROGRESS_MIN_COMMITS_PER_ROBOT_MINUTE} per band of at least {PROGRESS_MIN_SEEDS} seeds):\n  mean delay   seeds  commits  robot-min  rate   slowest seed\n"
+        );
+        for (label, b) in DELAY_BAND_LABELS.iter().zip(&self.progress) {
+            let rate = if b.robot_minutes > 0.0 {
+                format!("{:.2}", b.commits as f64 / b.robot_minutes)
+            } else {
+                "-".into()
+            };
+            let slowest = match (b.min_rate, b.min_seed) {
+                (Some(r), Some(s)) => format!("{r:.2} (seed {s})"),
+                _ => "-".into(),
+            };
+            out += &format!(
+                "  {label:<11}  {:>5}  {:>7}  {:>9.1}  {rate:>5}  {slowest}\n",
+                b.seeds, b.commits, b.robot_minutes
+            );
+        }
+        out
     }
 
     /// The one-line summary printed last.
@@ -819,5 +986,44 @@ impl DstTotals {
             self.replays_accepted,
             self.nonce_reuses
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn test_delay_bands_edges() {
+        assert_eq!(
+            [0.0, 0.049, 0.05, 0.149, 0.15, 0.299, 0.3, 0.31].map(delay_band),
+            [0, 0, 1, 1, 2, 2, 3, 3]
+        );
+    }
+
+    #[test]
+    fn test_progress_fires_on_a_band_that_commits_nothing() {
+        let stalled = ProgressBand {
+            seeds: PROGRESS_MIN_SEEDS,
+            commits: 0,
+            robot_minutes: 240.0,
+            min_rate: Some(0.0),
+            min_seed: Some(4),
+        };
+        let msg = progress_failure("50-150 ms", &stalled).unwrap();
+        assert!(
+            msg.contains("0 exchanges committed in 240.0 robot-minutes") && msg.contains("seed 4"),
+            "{msg}"
+        );
+        // One commit per 50 robot-minutes is the bound: 5 in 240 passes, 4 does not.
+        let five = ProgressBand { commits: 5, ..stalled };
+        assert_eq!(progress_failure("x", &five), None);
+        assert!(progress_failure("x", &ProgressBand { commits: 4, ..stalled }).is_some());
+        // Too few seeds to say.
+        let few = ProgressBand {
+            seeds: PROGRESS_MIN_SEEDS - 1,
+            ..stalled
+        };
+        assert_eq!(progress_failure("x", &few), None);
     }
 }
