@@ -418,7 +418,7 @@ fn help_lists_the_exit_statuses() {
         "3      scenario error",
         "4      robot failure",
         "5      run failure",
-        "10-17",
+        "10-19",
     ] {
         assert!(help.contains(line), "{help}");
     }
