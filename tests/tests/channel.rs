@@ -39,6 +39,10 @@ fn paper_sim2_channel_is_paper_sim2_on_a_busy_deterministic_medium() {
         // Aborts by reason sum to the aborts; every attempt ended or is open.
         assert_eq!(x.attempts.aborts.total(), x.swap_aborts);
         let ended = x.goal_swaps + x.swap_aborts;
-        assert!(x.attempts.started >= ended && x.attempts.started <= ended + 48, "{ended} of {}", x.attempts.started);
+        assert!(
+            x.attempts.started >= ended && x.attempts.started <= ended + 48,
+            "{ended} of {}",
+            x.attempts.started
+        );
     }
 }

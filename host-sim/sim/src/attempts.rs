@@ -86,7 +86,8 @@ impl RttPercentiles {
         v.sort_unstable();
         let rank = |p: f64| {
             let k = ((p / 100.0) * v.len() as f64).ceil() as usize;
-            v[k.clamp(1, v.len()) - 1] as f64 * 1e-6
+            // Divided, not multiplied by 1e-6: 50 000 µs is then exactly 0.05 s.
+            v[k.clamp(1, v.len()) - 1] as f64 / 1e6
         };
         Some(RttPercentiles {
             samples: v.len() as u64,
