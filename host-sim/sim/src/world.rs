@@ -124,6 +124,8 @@ pub struct ExchangeStats {
     pub breaches: Vec<Breach>,
     /// Every committed swap, in order.
     pub swaps: Vec<SwapRecord>,
+    /// Proposals started, aborts by reason, round trips (crate::attempts).
+    pub attempts: crate::attempts::Attempts,
 }
 
 /// Frames received, by what the link (`firmware::link`) made of them.
@@ -324,6 +326,9 @@ struct Env {
     /// What each robot's flash holds, decoded after every write.
     records: Vec<Option<DurableRecord>>,
     network: Network,
+    /// Every link salt each robot has sealed or opened under, latest last
+    /// (to read the Proposes on the air, crate::attempts).
+    salts: Vec<Vec<u32>>,
     /// The checkers, watching from outside.
     checkers: Checkers,
     exchange: ExchangeStats,
@@ -344,6 +349,8 @@ pub struct RunResult {
     pub exchange: ExchangeStats,
     /// What the radio did.
     pub net: NetStats,
+    /// What the shared channel did (None: the ideal radio).
+    pub channel: Option<crate::channel::ChannelReport>,
     /// What the transport did, when it has something to say (robot processes).
     pub transport: Option<serde_json::Value>,
     /// The physical lower bound on convergence (crate::limit); None without a
@@ -486,7 +493,8 @@ impl World {
                 )
             }),
             records,
-            network: Network::new(scenario.exchange.net, scenario.seed),
+            network: Network::with_robots(scenario.exchange.net, scenario.seed, scenario.robots),
+            salts: Vec::new(),
             checkers: Checkers::new(n),
             exchange: ExchangeStats::default(),
             writes: crate::wear::WriteLog::default(),
@@ -847,6 +855,7 @@ impl World {
         let t_s = self.t_s();
         (self.env.now, self.env.t_s) = (now, t_s);
         self.sense();
+        self.env.network.set_positions(&self.env.positions);
         let leader = self.env.scenario.leader.state_at(t_s);
         if let Some((k, log)) = &mut self.tap
             && let Some(s) = self.sensors.get(*k)
@@ -1084,6 +1093,7 @@ impl World {
             net: *self.env.network.stats(),
             writes: self.env.writes.clone(),
             flash_wear: self.fleet.flash_wear(),
+            channel: self.env.network.channel_report(self.now()),
             transport: self.fleet.finish(t_end),
             lower_bound,
             assignment_cost_ratio,
@@ -1182,6 +1192,9 @@ impl Env {
         if let Some((txn, position_m)) = opened.and_then(yes_vote) {
             self.checkers.proposition.vote(txn, position_m);
         }
+        if let Some(Ok((_, Message::Vote { txn, .. }))) = opened.map(wire::decode) {
+            self.exchange.attempts.vote_accepted(now, to, (txn.proposer.0, txn.seq));
+        }
         if protocol::auth::is_notice(bytes) {
             // A notice carries nothing for the protocol; a replayed one only
             // re-teaches a salt (protocol::auth), so it is outside the
@@ -1221,6 +1234,45 @@ impl Env {
             } else {
                 adv.tally.successes += 1;
             }
+        }
+    }
+
+    /// Robot `i` is at link salt `salt` (kept if new).
+    fn learn_salt(&mut self, i: usize, salt: u32) {
+        if i >= self.salts.len() {
+            self.salts.resize(i + 1, Vec::new());
+        }
+        let known = &mut self.salts[i];
+        if known.last() != Some(&salt) {
+            known.retain(|&s| s != salt);
+            known.push(salt);
+        }
+    }
+
+    /// If `frame` (just sealed for `to`) is a Propose, a proposal is under
+    /// way. It was sealed for `to`'s salt as its sender knew it: the latest
+    /// salt `to` was seen at, else an older one, else none yet.
+    fn note_propose(&mut self, to: RobotId, frame: &[u8]) {
+        if protocol::auth::is_notice(frame) {
+            return;
+        }
+        let mut plain = [0u8; MAX_SEALED];
+        let candidates = self.salts.get(to.index()).map_or(&[][..], Vec::as_slice);
+        let txn = candidates
+            .iter()
+            .rev()
+            .copied()
+            .chain([protocol::auth::NO_SALT])
+            .find_map(
+                |to_salt| match self.monitor_open(to_salt, frame, &mut plain).map(wire::decode) {
+                    Some(Ok((_, Message::Propose { txn, .. }))) => Some(Some(txn)),
+                    Some(_) => Some(None),
+                    None => None,
+                },
+            )
+            .flatten();
+        if let Some(txn) = txn {
+            self.exchange.attempts.propose_sent(self.now, (txn.proposer.0, txn.seq));
         }
     }
 
@@ -1268,10 +1320,12 @@ impl Env {
                     self.checkers.note(Breach::Proposition(b));
                 }
             }
-            Event::Aborted { txn, .. } if txn.proposer.index() == i => {
+            Event::Aborted { txn, reason, .. } if txn.proposer.index() == i => {
                 self.exchange.swap_aborts += 1;
+                self.exchange.attempts.aborts.add(reason);
                 self.checkers.proposition.aborted((txn.proposer.0, txn.seq));
             }
+            Event::Aborted { reason, .. } => self.exchange.attempts.participant_aborts.add(reason),
             _ => {}
         }
     }
@@ -1310,6 +1364,8 @@ impl Sink for Env {
         if let Some(a) = self.adversary.as_mut() {
             a.hear(from, to, frame);
         }
+        self.learn_salt(i, salt);
+        self.note_propose(to, frame);
         let first = self.network.next_seq();
         if to == RobotId::BROADCAST {
             // Everyone else on the floor hears it, in id order.
@@ -1340,6 +1396,7 @@ impl Sink for Env {
             Reception::Accepted => true,
             Reception::Refused | Reception::Missing => false,
         };
+        self.learn_salt(d.to.index(), salt);
         if accepted {
             self.accepted(d, salt);
         }
