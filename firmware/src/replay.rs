@@ -991,7 +991,7 @@ mod tests {
     /// robot 00; schedule: enabled 01, period a08d06 (100 000 µs), roster 02,
     /// seed 07, partners 00 (random); control k1 k2 k3 (f32 LE), t_u 80843d, r R v_t margin, law 00 (paper);
     /// platform radius base ω_max, saturate 00; swap n 02, retransmit
-    /// d08603, attempts 04, query c09a0c; key: swarm 03, 32 × 09; boot 00;
+    /// d08603, attempts 04, query c09a0c, seq_block 808004 (65 536); key: swarm 03, 32 × 09; boot 00;
     /// records: swap goal 01, seq_reserved 00, prepared/committed/applied None,
     /// sealer reserved 00000000 (fixed width), entropy ef9bafcdf8acd19101
     /// (0x0123456789ABCDEF, a varint); goals 02; then the two Points
@@ -1002,7 +1002,7 @@ mod tests {
         "c0843d",
         "9a99993e9a99993f0ad7233c0ad7233c00",
         "39b4483c508d173e6666424200",
-        "02d0860304c09a0c",
+        "02d0860304c09a0c808004",
         "03",
         "0909090909090909090909090909090909090909090909090909090909090909",
         "00",
