@@ -567,7 +567,12 @@ enum Verdict {
     BadInput,
 }
 
-fn run(out: &mut Out) -> Result<Verdict, TapeError> {
+/// Where the replays' agent and sensors live: a static (RAM), not the stack,
+/// so that the stack holds only what a control step and a frame need (the
+/// 8 KiB stack budget is for those; the agent's size is reported apart).
+type Slots = (Option<Robot<GOALS>>, Sensors);
+
+fn run(out: &mut Out, slots: &mut Slots) -> Result<Verdict, TapeError> {
     out.str("I maths=")
         .str(MATHS)
         .str(" goals=")
@@ -583,7 +588,7 @@ fn run(out: &mut Out) -> Result<Verdict, TapeError> {
     // verdict is the first that is not a pass.
     let mut verdict = Verdict::Pass;
     for (name, bytes) in TAPES.iter().copied() {
-        let v = run_tape(name, black_box(bytes), out)?;
+        let v = run_tape(name, black_box(bytes), out, slots)?;
         if matches!(verdict, Verdict::Pass) {
             verdict = v;
         }
@@ -595,7 +600,7 @@ fn run(out: &mut Out) -> Result<Verdict, TapeError> {
 /// agent. Not inlined: each tape's agent and sensors live in this frame, one
 /// tape at a time.
 #[inline(never)]
-fn run_tape(name: &str, bytes: &[u8], out: &mut Out) -> Result<Verdict, TapeError> {
+fn run_tape(name: &str, bytes: &[u8], out: &mut Out, slots: &mut Slots) -> Result<Verdict, TapeError> {
     let tape = Tape::parse(bytes)?;
     let law = LawKind::of(&tape.header.params.law);
     out.str("R tape=")
@@ -605,9 +610,13 @@ fn run_tape(name: &str, bytes: &[u8], out: &mut Out) -> Result<Verdict, TapeErro
         .str(" tape_bytes=")
         .dec(bytes.len() as u64)
         .end();
-    let mut sensors = Sensors::new(Pose::default());
-    let mut robot: Robot<GOALS> = tape.header.boot()?;
-    let s = firmware::replay::replay(&tape, &mut robot, &mut sensors, &mut Mcu { out, law })?;
+    let (slot, sensors) = slots;
+    *sensors = Sensors::new(Pose::default());
+    boot_into(&tape, slot)?;
+    let Some(robot) = slot.as_mut() else {
+        return Err(TapeError::NotATape);
+    };
+    let s = firmware::replay::replay(&tape, robot, sensors, &mut Mcu { out, law })?;
     out.str("S tape=")
         .str(name)
         .str(" events=")
@@ -627,8 +636,8 @@ fn run_tape(name: &str, bytes: &[u8], out: &mut Out) -> Result<Verdict, TapeErro
         .end();
     // The replay's robot and sensors are reused, so that no second agent
     // lives on the stack.
-    bench(&tape, out, &mut robot, &mut sensors)?;
-    Ok(if !bad_inputs(&tape, out, &mut robot, &mut sensors)? {
+    bench(&tape, out, robot, sensors)?;
+    Ok(if !bad_inputs(&tape, out, robot, sensors)? {
         Verdict::BadInput
     } else if s.matches() || !EXACT {
         Verdict::Pass
@@ -637,10 +646,23 @@ fn run_tape(name: &str, bytes: &[u8], out: &mut Out) -> Result<Verdict, TapeErro
     })
 }
 
+/// Boots the tape's agent into `slot`. Not inlined: the agent is built in
+/// this frame, which is gone before the replay's deep calls begin.
+#[inline(never)]
+fn boot_into(tape: &Tape<'_>, slot: &mut Option<Robot<GOALS>>) -> Result<(), TapeError> {
+    *slot = None;
+    *slot = Some(tape.header.boot()?);
+    Ok(())
+}
+
 #[entry]
 fn main() -> ! {
     let mut out = Out::new();
-    let ok = match run(&mut out) {
+    let Some(slots) = cortex_m::singleton!(: Slots = (None, Sensors::new(Pose::default()))) else {
+        out.str("END error the agent's static slot was taken").end();
+        exit(false)
+    };
+    let ok = match run(&mut out, slots) {
         Ok(Verdict::Pass) => {
             let (used, region) = stack_high_water();
             out.str("K stack_used=")
