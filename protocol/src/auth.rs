@@ -1021,6 +1021,27 @@ impl<const PEERS: usize> Opener<PEERS> {
         result
     }
 
+    /// Verifies the tag of a frame sent in clear (a notice or a beacon):
+    /// `clear` is everything before the tag, all of it associated data.
+    fn verify_clear(
+        &self,
+        from: RobotId,
+        counter: u32,
+        sender_salt: u32,
+        clear: &[u8],
+        tag_bytes: &[u8],
+    ) -> Result<(), OpenError> {
+        let tag_array: [u8; TAG_LEN] = tag_bytes.try_into().map_err(|_| OpenError::Malformed)?;
+        self.cipher
+            .decrypt_in_place_detached(
+                &nonce(self.swarm, from, counter, sender_salt),
+                clear,
+                &mut [],
+                &Tag::from(tag_array),
+            )
+            .map_err(|_| OpenError::BadTag)
+    }
+
     #[inline(never)]
     fn check_beacon(&mut self, from: RobotId, frame: &[u8]) -> Result<[u8; BEACON_BODY_LEN], OpenError> {
         if frame.len() != BEACON_LEN {
@@ -1034,19 +1055,7 @@ impl<const PEERS: usize> Opener<PEERS> {
         let (salt_bytes, body_bytes) = rest.split_at_checked(4).ok_or(OpenError::Malformed)?;
         let sender_salt = u32::from_le_bytes(salt_bytes.try_into().map_err(|_| OpenError::Malformed)?);
         let body: [u8; BEACON_BODY_LEN] = body_bytes.try_into().map_err(|_| OpenError::Malformed)?;
-        let tag_array: [u8; TAG_LEN] = tag_bytes.try_into().map_err(|_| OpenError::Malformed)?;
-        if self
-            .cipher
-            .decrypt_in_place_detached(
-                &nonce(self.swarm, from, header.counter, sender_salt),
-                clear,
-                &mut [],
-                &Tag::from(tag_array),
-            )
-            .is_err()
-        {
-            return Err(OpenError::BadTag);
-        }
+        self.verify_clear(from, header.counter, sender_salt, clear, tag_bytes)?;
         let window = self.windows.get_mut(index).ok_or(OpenError::UnknownSender)?;
         if window.peer_salt == NO_SALT {
             window.peer_salt = sender_salt;
@@ -1143,20 +1152,8 @@ impl<const PEERS: usize> Opener<PEERS> {
             .ok_or(OpenError::Malformed)?;
         let sender_salt = u32::from_le_bytes([s0, s1, s2, s3]);
         let believed = u32::from_le_bytes([b0, b1, b2, b3]);
-        let tag_array: [u8; TAG_LEN] = tag_bytes.try_into().map_err(|_| OpenError::Malformed)?;
-        if self
-            .cipher
-            .decrypt_in_place_detached(
-                &nonce(self.swarm, from, header.counter, sender_salt),
-                clear,
-                &mut [],
-                &Tag::from(tag_array),
-            )
-            .is_err()
-        {
-            // No notice in answer to a forged one.
-            return Err(OpenError::BadTag);
-        }
+        // No notice in answer to a forged one.
+        self.verify_clear(from, header.counter, sender_salt, clear, tag_bytes)?;
         let window = self.windows.get_mut(index).ok_or(OpenError::UnknownSender)?;
         // Always learn: a stale salt (a replayed notice) costs one failed
         // frame and one more round of notices, never an acceptance.
