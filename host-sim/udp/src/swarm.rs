@@ -280,6 +280,10 @@ impl Swarm {
         }
         let mut last_check = Instant::now();
         while !pending.is_empty() {
+            // A robot may send its last answer (a Bye) and exit at once: its
+            // death is only taken as a failure once the socket has been read
+            // empty, so an answer already queued is never lost to that race.
+            let mut drained = false;
             match self.socket.recv_from(&mut self.buf) {
                 Ok((len, src)) => {
                     let answer = match codec::decode::<ToWorld>(&self.buf[..len]) {
@@ -304,14 +308,14 @@ impl Swarm {
                         }
                     }
                 }
-                Err(e) if is_timeout(&e) => {}
+                Err(e) if is_timeout(&e) => drained = true,
                 // Other receive errors (e.g. an ICMP error surfacing) say nothing
                 // about a particular robot; the checks below still bound the wait.
                 Err(_) => self.counters.garbled_at_world += 1,
             }
             if last_check.elapsed() >= POLL {
                 last_check = Instant::now();
-                self.check(&mut pending, &mut out);
+                self.check(&mut pending, &mut out, drained);
             }
         }
         out.sort_by_key(|(robot, _)| *robot);
@@ -319,11 +323,19 @@ impl Swarm {
     }
 
     /// Fails pending requests of dead or silent robots; resends the others'.
-    fn check(&mut self, pending: &mut Vec<Pending>, out: &mut Vec<(usize, Result<Answer, RobotFailure>)>) {
+    /// A dead robot is failed only when the socket was just read `drained`
+    /// (its answer, if it sent one before exiting, would have been read).
+    fn check(
+        &mut self,
+        pending: &mut Vec<Pending>,
+        out: &mut Vec<(usize, Result<Answer, RobotFailure>)>,
+        drained: bool,
+    ) {
         let mut k = 0;
         while k < pending.len() {
             let robot = pending[k].robot;
-            let what = if let Some(status) = self.exit_status(robot) {
+            let exited = if drained { self.exit_status(robot) } else { None };
+            let what = if let Some(status) = exited {
                 Some(FailureKind::Exited(status))
             } else if pending[k].first_sent.elapsed() > self.robot_timeout {
                 Some(FailureKind::NoReply(self.robot_timeout))
