@@ -72,10 +72,52 @@ use protocol::wire::{EncodeError, MAX_FRAME};
 use protocol::{Duration, GoalId, Instant, RobotId};
 
 /// The formation: the displacement d_m of every goal from the leader (eq. 29),
-/// shared by all robots.
+/// shared by all robots. Either a table of up to `GOALS` displacements (any
+/// shape; the paper's circle, eq. 2) or a grid given by three numbers, which
+/// costs the same few bytes for 10 000 goals as for 4: a robot's memory does
+/// not grow with the swarm.
 #[derive(Clone, Debug)]
 pub struct Formation<const GOALS: usize> {
-    displacements: Vec<Point, GOALS>,
+    shape: Shape<GOALS>,
+}
+
+#[derive(Clone, Debug)]
+enum Shape<const GOALS: usize> {
+    Table(Vec<Point, GOALS>),
+    Grid(Grid),
+}
+
+/// `count` goals in rows of `columns`, `spacing_m` apart, centred on the
+/// leader: goal m is in column m mod columns and row ⌊m / columns⌋ (x along
+/// the columns, y along the rows; the last row may be short).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Grid {
+    count: u16,
+    columns: u16,
+    spacing_m: f32,
+}
+
+/// Largest displacement a goal may have, m: positions are f32 on the robot,
+/// whose step at 10 km is about 1 mm.
+pub const FORMATION_EXTENT_MAX_M: f32 = 10_000.0;
+
+impl Grid {
+    fn rows(&self) -> u16 {
+        self.count.div_ceil(self.columns)
+    }
+
+    /// Eq. (29)'s d_m for this shape.
+    fn displacement(&self, m: u16) -> Option<Point> {
+        if m >= self.count {
+            return None;
+        }
+        let (col, row) = (m % self.columns, m / self.columns);
+        let centre = |i: u16, n: u16| (f32::from(i) - f32::from(n.saturating_sub(1)) * 0.5) * self.spacing_m;
+        Some(Point {
+            x_m: centre(col, self.columns),
+            y_m: centre(row, self.rows()),
+        })
+    }
 }
 
 /// Why a formation or agent cannot be built.
@@ -91,8 +133,9 @@ pub enum AgentError {
     BadRoster,
     /// A controller parameter is invalid.
     Param(ParamError),
-    /// The roster has more peers than the link's capacity (`GOALS`).
-    TooManyPeers,
+    /// A grid formation with no goal or no column, or wider than
+    /// [`FORMATION_EXTENT_MAX_M`].
+    BadShape,
 }
 
 impl core::fmt::Display for AgentError {
@@ -103,7 +146,7 @@ impl core::fmt::Display for AgentError {
             AgentError::GoalOutOfRange => f.write_str("the durable record names a goal outside the formation"),
             AgentError::BadRoster => f.write_str("the roster must list at least one robot"),
             AgentError::Param(e) => write!(f, "{e}"),
-            AgentError::TooManyPeers => f.write_str("the roster has more peers than the agent's capacity"),
+            AgentError::BadShape => f.write_str("a grid formation needs goals, columns, and an extent within 10 km"),
         }
     }
 }
@@ -128,22 +171,55 @@ impl<const GOALS: usize> Formation<GOALS> {
             }
             v.push(d).map_err(|_| AgentError::TooManyGoals)?;
         }
-        Ok(Formation { displacements: v })
+        Ok(Formation { shape: Shape::Table(v) })
+    }
+
+    /// `count` goals on a grid of `columns` columns, `spacing_m` apart,
+    /// centred on the leader (goal m: column m mod columns, row
+    /// ⌊m / columns⌋). Any count up to 65 535, in a few bytes. Refused:
+    /// no goal or no column, a spacing that is not finite and positive, or
+    /// a goal farther than [`FORMATION_EXTENT_MAX_M`] on either axis.
+    pub fn grid(count: u16, columns: u16, spacing_m: f32) -> Result<Self, AgentError> {
+        if count == 0 || columns == 0 {
+            return Err(AgentError::BadShape);
+        }
+        if !(spacing_m.is_finite() && spacing_m > 0.0) {
+            return Err(AgentError::NonFiniteGoal);
+        }
+        let grid = Grid {
+            count,
+            columns: columns.min(count),
+            spacing_m,
+        };
+        // The corner goals are the farthest: goal 0 and the last of row 0.
+        let far = grid.rows().max(grid.columns);
+        if f32::from(far) * spacing_m * 0.5 > FORMATION_EXTENT_MAX_M {
+            return Err(AgentError::BadShape);
+        }
+        Ok(Formation {
+            shape: Shape::Grid(grid),
+        })
     }
 
     /// Number of goals.
     pub fn len(&self) -> usize {
-        self.displacements.len()
+        match &self.shape {
+            Shape::Table(v) => v.len(),
+            Shape::Grid(g) => usize::from(g.count),
+        }
     }
 
     /// True when there is no goal.
     pub fn is_empty(&self) -> bool {
-        self.displacements.is_empty()
+        self.len() == 0
     }
 
-    /// Displacement d_m of goal m.
+    /// Displacement d_m of goal m (eq. 29); `None` for a goal outside the formation.
     pub fn displacement(&self, goal: GoalId) -> Option<Point> {
-        self.displacements.get(goal.index()).copied()
+        match &self.shape {
+            Shape::Table(v) => v.get(goal.index()).copied(),
+            Shape::Grid(g) => g.displacement(goal.0),
+        }
     }
 }
 
@@ -223,6 +299,14 @@ impl GainSchedule {
 /// Candidates a robot keeps from the beacons it hears ([`Partners::Gain`]):
 /// the memory is this, not the roster.
 pub const CANDIDATES: usize = 8;
+
+/// Peers whose link state (replay window, learned salt) a robot holds at
+/// once, by default: more than a robot's radio neighbourhood at the paper's
+/// density, and more than the 47 peers of its 48-robot swarm, so the paper's
+/// runs never give one up. Beyond it the link gives up the least recently
+/// used window, rotating its session first when every window holds a floor
+/// (`protocol::auth`, "A bounded table of peers"). 24 bytes each.
+pub const LINK_PEERS: usize = 64;
 
 /// Whether `me` is the one of the pair {me, peer} that proposes: the lower id
 /// when the ids' sum is even, the higher when it is odd, so that every robot
@@ -437,12 +521,12 @@ impl core::error::Error for RxError {}
 
 /// One robot: controller, protocol, authenticated link, formation and schedule.
 #[derive(Clone, Debug)]
-pub struct Robot<const GOALS: usize> {
+pub struct Robot<const GOALS: usize, const PEERS: usize = LINK_PEERS> {
     id: RobotId,
     controller: Controller,
     swap: Swap,
     sealer: Sealer,
-    opener: Opener<GOALS>,
+    opener: Opener<PEERS>,
     /// Frames the protocol produced that could not be sealed (lost; the
     /// protocol retransmits).
     seal_failures: u32,
@@ -464,7 +548,7 @@ pub struct Robot<const GOALS: usize> {
     leader: LeaderState,
 }
 
-impl<const GOALS: usize> Robot<GOALS> {
+impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
     /// Boots a robot from its durable records (a fresh robot:
     /// [`BootRecords::fresh`]) with the swarm key of its configuration.
     #[allow(clippy::too_many_arguments)]
@@ -498,14 +582,9 @@ impl<const GOALS: usize> Robot<GOALS> {
             controller,
             swap: Swap::new(id, swap_config, record, now),
             sealer: Sealer::new(key.swarm_id(), id, key.key(), sealer, entropy),
-            // Every other id of the roster is a peer.
-            opener: Opener::new(
-                key.swarm_id(),
-                id,
-                key.key(),
-                (0..schedule.roster).map(RobotId).filter(|&p| p != id),
-            )
-            .map_err(|_| AgentError::TooManyPeers)?,
+            // Every other id of the roster is a peer; PEERS of them hold a
+            // window at a time.
+            opener: Opener::new(key.swarm_id(), id, key.key(), schedule.roster),
             seal_failures: 0,
             formation,
             schedule,
@@ -656,7 +735,7 @@ impl<const GOALS: usize> Robot<GOALS> {
         }
         let mut plain = [0u8; MAX_SEALED];
         let opened = self.opener.open(from, frame, self.sealer.session(), &mut plain);
-        if opened == Err(OpenError::Rewound) {
+        if matches!(opened, Err(OpenError::Rewound | OpenError::TableFull)) {
             self.sealer.rotate();
             self.opener.rotated();
         }
@@ -1553,9 +1632,79 @@ mod tests {
     }
 
     #[test]
-    fn test_a_roster_over_capacity_is_refused() {
-        let r = boot(0, 10, true, &KEY, BootRecords::fresh(GoalId(0), ENTROPY), Instant::ZERO);
-        assert_eq!(r.unwrap_err(), AgentError::TooManyPeers);
+    fn test_grid_formation_places_goals_in_rows_centred_on_the_leader() {
+        let g: Formation<1> = Formation::grid(5, 2, 1.5).unwrap();
+        let at = |m: u16| g.displacement(GoalId(m)).map(|p| (p.x_m, p.y_m));
+        // Three rows of two (the last short), 1.5 m apart, centred.
+        assert_eq!(g.len(), 5);
+        assert_eq!(at(0), Some((-0.75, -1.5)));
+        assert_eq!(at(1), Some((0.75, -1.5)));
+        assert_eq!(at(2), Some((-0.75, 0.0)));
+        assert_eq!(at(4), Some((-0.75, 1.5)));
+        assert_eq!(at(5), None);
+        // 10 000 goals in a formation of capacity 1: the grid holds no table.
+        let big: Formation<1> = Formation::grid(10_000, 100, 1.5).unwrap();
+        assert_eq!(
+            big.displacement(GoalId(9_999)).map(|p| (p.x_m, p.y_m)),
+            Some((74.25, 74.25))
+        );
+        // More columns than goals is one row.
+        let row: Formation<1> = Formation::grid(3, 10, 1.0).unwrap();
+        assert_eq!(row.displacement(GoalId(2)).map(|p| (p.x_m, p.y_m)), Some((1.0, 0.0)));
+        for (count, columns, spacing) in [(0, 1, 1.0), (1, 0, 1.0), (65_535, 1, 1.0)] {
+            assert_eq!(
+                Formation::<1>::grid(count, columns, spacing).unwrap_err(),
+                AgentError::BadShape
+            );
+        }
+        for spacing in [0.0, -1.0, f32::NAN, f32::INFINITY] {
+            assert_eq!(
+                Formation::<1>::grid(4, 2, spacing).unwrap_err(),
+                AgentError::NonFiniteGoal
+            );
+        }
+    }
+
+    #[test]
+    fn test_a_robot_of_a_10000_goal_grid_boots_on_any_goal_of_it() {
+        let boot_on = |goal: u16| {
+            Robot::<1>::new(
+                RobotId(9_999),
+                ControlParams::paper(),
+                Platform::paper(true),
+                Formation::grid(10_000, 100, 1.5).unwrap(),
+                Schedule {
+                    enabled: true,
+                    period: Duration::from_millis(100),
+                    roster: 10_000,
+                    seed: 7,
+                    partners: Partners::Gain(GainSchedule::DEFAULT),
+                },
+                SwapConfig::DEFAULT,
+                &KEY,
+                BootRecords::fresh(GoalId(goal), ENTROPY),
+                Instant::ZERO,
+            )
+        };
+        assert!(boot_on(9_999).is_ok());
+        assert_eq!(boot_on(10_000).unwrap_err(), AgentError::GoalOutOfRange);
+    }
+
+    #[test]
+    fn test_a_roster_far_larger_than_the_link_table_boots() {
+        // The link holds PEERS windows, whatever the roster (protocol::auth,
+        // "A bounded table of peers"); a robot of 65 535 boots like one of 2.
+        for roster in [10, 1_000, u16::MAX] {
+            let r = boot(
+                0,
+                roster,
+                true,
+                &KEY,
+                BootRecords::fresh(GoalId(0), ENTROPY),
+                Instant::ZERO,
+            );
+            assert!(r.is_ok(), "roster {roster}: {r:?}");
+        }
     }
 
     #[test]

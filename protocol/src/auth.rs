@@ -101,6 +101,28 @@
 //! salt is then dead, and its peers learn the new one from notices. A
 //! replayed frame can force at most one rotation: the rotation kills it.
 //!
+//! # A bounded table of peers
+//!
+//! The roster is a number (the ids below it are members), not a table:
+//! [`Opener`] holds a window for at most `PEERS` peers at a time, given out
+//! as frames arrive and kept sorted by id. A swarm of 10 000 robots then
+//! costs a robot `PEERS` windows of 24 bytes, not 10 000. A new peer takes a
+//! free window, or else the least recently used window whose floor is empty
+//! (no frame of the current session accepted from it): forgetting that one
+//! forgets a learned salt, which one more round of notices repairs, and no
+//! accepted counter, so nothing can be accepted twice. A window with a floor
+//! is never simply forgotten: the peer's next replay would find no floor.
+//! When every window has one, the new peer's frame is refused
+//! ([`OpenError::TableFull`]) and the caller rotates, as for
+//! [`OpenError::Rewound`]: every frame sealed for the old salt is dead, so
+//! every floor may start again, and every window becomes free to give up.
+//! The at-most-once argument above is unchanged; a rotation costs each
+//! active peer a round of notices. A beacon takes only a free window, so
+//! beacons of robots merely in range never push out a partner. A frame
+//! that forces a rotation need not be authentic (its window is needed to
+//! verify it), so a radio adversary can force rotations, as it could jam;
+//! it can never make a frame count twice.
+//!
 //! `Swap` does not *need* per-sender order for safety: the model checker
 //! (tests/model.rs) once found that over a radio that duplicates and
 //! reorders without bound a participant that reboots prepares a finished
@@ -137,7 +159,8 @@
 //! for [`Opener::peer_salt`] of its receiver; seal [`Opener::take_notice`]'s
 //! notices with [`Sealer::seal_notice`]; pass every received frame through
 //! [`Opener::open`] with [`Sealer::session`], and only a non-empty plaintext
-//! to `Swap::handle`; on [`OpenError::Rewound`], rotate both halves.
+//! to `Swap::handle`; on [`OpenError::Rewound`] or [`OpenError::TableFull`],
+//! rotate both halves.
 //!
 //! ```
 //! use protocol::auth::{Opener, Sealer, SealerRecord, MAX_SEALED, NOTICE_LEN, NO_SALT};
@@ -151,8 +174,8 @@
 //!     // ... write the record to flash, then:
 //!     s.handle_persisted(token);
 //! }
-//! let mut opener_a: Opener<4> = Opener::new(9, RobotId(1), &key, [RobotId(2)]).unwrap();
-//! let mut opener_b: Opener<4> = Opener::new(9, RobotId(2), &key, [RobotId(1)]).unwrap();
+//! let mut opener_a: Opener<4> = Opener::new(9, RobotId(1), &key, 3);
+//! let mut opener_b: Opener<4> = Opener::new(9, RobotId(2), &key, 3);
 //! let (mut frame, mut out) = ([0u8; MAX_SEALED], [0u8; MAX_SEALED]);
 //! // Robot 1 knows nothing of robot 2 yet: its first frame cannot verify...
 //! let len = a.seal(RobotId(2), NO_SALT, b"plaintext wire frame", &mut frame).unwrap();
@@ -240,7 +263,7 @@ pub const NOTICE_EPOCH: u16 = u16::MAX;
 /// Shortest time between two notices to the same peer.
 pub const NOTICE_INTERVAL_US: u64 = 50_000;
 
-const _: () = assert!(core::mem::size_of::<Window>() == 20);
+const _: () = assert!(core::mem::size_of::<Window>() == 24);
 
 /// First byte of an encoded [`SealerRecord`].
 pub const SEALER_RECORD_VERSION: u8 = 1;
@@ -306,18 +329,6 @@ impl SealerRecord {
     }
 }
 
-/// More peers than an [`Opener`]'s capacity.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct TooManyPeers;
-
-impl fmt::Display for TooManyPeers {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str("more peers than the opener's capacity")
-    }
-}
-
-impl core::error::Error for TooManyPeers {}
-
 // ----- errors and counters -----
 
 /// Why [`Sealer::seal`] produced no frame. The counter is consumed only on success.
@@ -368,6 +379,11 @@ pub enum OpenError {
     /// earlier boot of it. The caller must rotate ([`Sealer::rotate`],
     /// [`Opener::rotated`]) for the sender to be heard again.
     Rewound,
+    /// A member without a window, and every window holds a floor: the table
+    /// is full of peers heard from in this session. The caller must rotate
+    /// ([`Sealer::rotate`], [`Opener::rotated`]), which empties every floor,
+    /// for a window to be given up (see "A bounded table of peers").
+    TableFull,
 }
 
 impl fmt::Display for SealError {
@@ -394,6 +410,7 @@ impl fmt::Display for OpenError {
             OpenError::Replayed => "replayed or overtaken frame",
             OpenError::BufferTooSmall => "output buffer too small",
             OpenError::Rewound => "sender's counters went back: rotate the session",
+            OpenError::TableFull => "no window free for a new peer: rotate the session",
         })
     }
 }
@@ -428,6 +445,10 @@ pub struct AuthCounters {
     pub notices_sent: u32,
     /// [`OpenError::Rewound`].
     pub rewound: u32,
+    /// [`OpenError::TableFull`].
+    pub table_full: u32,
+    /// Windows given up for a new peer (their floor was empty).
+    pub evicted: u32,
 }
 
 /// Diagnostics of a [`Sealer`]. Every counter saturates.
@@ -815,6 +836,9 @@ struct Window {
     floor_salt: u32,
     /// When the last notice to this peer was handed out, ms, wrapping.
     notice_at_ms: u32,
+    /// The opener's use clock when this window was last admitted or moved:
+    /// the least recently used empty window is the one given up.
+    used: u32,
     id: RobotId,
     /// The peer may not know our salt: a notice is due.
     notice_due: bool,
@@ -829,6 +853,7 @@ impl Window {
             peer_salt: NO_SALT,
             floor_salt: NO_SALT,
             notice_at_ms: 0,
+            used: 0,
             id,
             notice_due: false,
             noticed: false,
@@ -839,7 +864,8 @@ impl Window {
 /// The receiving half: accepts only authentic frames of this swarm, for this
 /// robot's current salt, from a known member, each once and in its sender's
 /// order, and learns its peers' salts from their notices (see the module
-/// documentation).
+/// documentation). It holds a window for at most `PEERS` peers at a time,
+/// however large the roster (see "A bounded table of peers").
 ///
 /// * **Getters:** [`floor`](Self::floor), [`peer_salt`](Self::peer_salt), [`counters`](Self::counters).
 /// * **Inputs:** [`open`](Self::open), [`rotated`](Self::rotated).
@@ -849,40 +875,89 @@ pub struct Opener<const PEERS: usize> {
     swarm: u16,
     me: RobotId,
     cipher: ChaCha20Poly1305,
+    /// Sorted by id, at most one per peer, never one for `me`.
     windows: heapless::Vec<Window, PEERS>,
+    /// Members are the ids below this, but `me`.
+    roster: u16,
+    /// Ticks once per admission or accepted frame (wrapping): the windows' `used`.
+    clock: u32,
     counters: AuthCounters,
 }
 
 impl<const PEERS: usize> Opener<PEERS> {
-    /// An opener for robot `me` that knows `peers` (from configuration).
-    /// Its windows start empty after every boot: the receiver's new salt,
+    /// An opener for robot `me` of a swarm whose members are the ids below
+    /// `roster` (from configuration; [`RobotId::BROADCAST`] never is one).
+    /// It starts with no window after every boot: the receiver's new salt,
     /// not a stored floor, keeps old frames out.
-    pub fn new(
-        swarm: u16,
-        me: RobotId,
-        key: &[u8; 32],
-        peers: impl IntoIterator<Item = RobotId>,
-    ) -> Result<Self, TooManyPeers> {
-        let mut windows = heapless::Vec::new();
-        for id in peers {
-            windows.push(Window::empty(id)).map_err(|_| TooManyPeers)?;
-        }
-        Ok(Opener {
+    pub fn new(swarm: u16, me: RobotId, key: &[u8; 32], roster: u16) -> Self {
+        Opener {
             swarm,
             me,
             cipher: ChaCha20Poly1305::new(&Key::from(*key)),
-            windows,
+            windows: heapless::Vec::new(),
+            roster,
+            clock: 0,
             counters: AuthCounters::default(),
-        })
+        }
     }
 
     /// Forgets every window, as a reboot does (the roster stays): for a
     /// robot that reboots in place rather than being built anew.
     pub fn reset(&mut self) {
-        for w in self.windows.iter_mut() {
-            *w = Window::empty(w.id);
-        }
+        self.windows.clear();
+        self.clock = 0;
         self.counters = AuthCounters::default();
+    }
+
+    /// The peers that hold a window now (ascending ids): diagnostics.
+    pub fn peers(&self) -> impl Iterator<Item = RobotId> + '_ {
+        self.windows.iter().map(|w| w.id)
+    }
+
+    /// The index of `from`'s window; a member without one is given one.
+    /// A free slot is taken first, else (unless `free_only`) the least
+    /// recently used window whose floor is empty: forgetting it forgets no
+    /// accepted frame, only a learned salt (one more round of notices). A
+    /// window with a floor is given up only through a rotation
+    /// ([`OpenError::TableFull`]).
+    fn admit(&mut self, from: RobotId, free_only: bool) -> Result<usize, OpenError> {
+        if from.0 >= self.roster || from == self.me {
+            return Err(OpenError::UnknownSender);
+        }
+        self.clock = self.clock.wrapping_add(1);
+        let mut at = match self.windows.binary_search_by_key(&from, |w| w.id) {
+            Ok(i) => return Ok(i),
+            Err(at) => at,
+        };
+        if self.windows.is_full() {
+            if free_only {
+                return Err(OpenError::TableFull);
+            }
+            let victim = self
+                .windows
+                .iter()
+                .enumerate()
+                .filter(|(_, w)| w.floor == 0)
+                .min_by_key(|(_, w)| w.used)
+                .map(|(i, _)| i)
+                .ok_or(OpenError::TableFull)?;
+            self.windows.remove(victim);
+            bump(&mut self.counters.evicted);
+            if victim < at {
+                at -= 1;
+            }
+        }
+        let mut w = Window::empty(from);
+        w.used = self.clock;
+        self.windows.insert(at, w).map_err(|_| OpenError::TableFull)?;
+        Ok(at)
+    }
+
+    /// Marks window `index` as just used.
+    fn touch(&mut self, index: usize) {
+        if let Some(w) = self.windows.get_mut(index) {
+            w.used = self.clock;
+        }
     }
 
     /// The sealer rotated to a new salt ([`Sealer::rotate`]): no frame sealed
@@ -909,10 +984,10 @@ impl<const PEERS: usize> Opener<PEERS> {
             if !w.noticed && w.notice_at_ms != 0 {
                 return Err(InvariantError::NoticeClock);
             }
-            // A second window for a peer would never be used (`check`
-            // takes the first), and this robot's frames are never accepted.
-            let mut later = self.windows.iter().skip(i.saturating_add(1));
-            if w.id == self.me || later.any(|o| o.id == w.id) {
+            // Sorted by id (the lookup is a binary search), so no peer has two;
+            // this robot's frames are never accepted; only members have one.
+            let next = self.windows.get(i.saturating_add(1));
+            if w.id == self.me || w.id.0 >= self.roster || next.is_some_and(|o| o.id <= w.id) {
                 return Err(InvariantError::DuplicateWindow);
             }
         }
@@ -936,7 +1011,8 @@ impl<const PEERS: usize> Opener<PEERS> {
     }
 
     fn window(&self, peer: RobotId) -> Option<&Window> {
-        self.windows.iter().find(|w| w.id == peer)
+        let i = self.windows.binary_search_by_key(&peer, |w| w.id).ok()?;
+        self.windows.get(i)
     }
 
     /// A peer that should be sent a notice now ([`Sealer::seal_notice`], so
@@ -989,6 +1065,7 @@ impl<const PEERS: usize> Opener<PEERS> {
                 OpenError::Replayed => &mut self.counters.replayed,
                 OpenError::BufferTooSmall => &mut self.counters.buffer_too_small,
                 OpenError::Rewound => &mut self.counters.rewound,
+                OpenError::TableFull => &mut self.counters.table_full,
             },
         };
         bump(counter);
@@ -1047,7 +1124,7 @@ impl<const PEERS: usize> Opener<PEERS> {
         if frame.len() != BEACON_LEN {
             return Err(OpenError::Malformed);
         }
-        let (header, index) = self.addressed(from, frame, BEACON_VERSION)?;
+        let header = self.addressed(from, frame, BEACON_VERSION)?;
         let (clear, tag_bytes) = frame
             .split_at_checked(BEACON_LEN - TAG_LEN)
             .ok_or(OpenError::Malformed)?;
@@ -1056,15 +1133,24 @@ impl<const PEERS: usize> Opener<PEERS> {
         let sender_salt = u32::from_le_bytes(salt_bytes.try_into().map_err(|_| OpenError::Malformed)?);
         let body: [u8; BEACON_BODY_LEN] = body_bytes.try_into().map_err(|_| OpenError::Malformed)?;
         self.verify_clear(from, header.counter, sender_salt, clear, tag_bytes)?;
-        let window = self.windows.get_mut(index).ok_or(OpenError::UnknownSender)?;
-        if window.peer_salt == NO_SALT {
-            window.peer_salt = sender_salt;
+        // A beacon takes only a free window: every robot in range beacons,
+        // and it must not push out a peer this robot is talking to.
+        match self.admit(from, true) {
+            Ok(index) => {
+                if let Some(window) = self.windows.get_mut(index)
+                    && window.peer_salt == NO_SALT
+                {
+                    window.peer_salt = sender_salt;
+                }
+            }
+            Err(OpenError::TableFull) => {}
+            Err(e) => return Err(e),
         }
         Ok(body)
     }
 
-    /// The header checks every frame passes; returns it and its sender's window.
-    fn addressed(&self, from: RobotId, frame: &[u8], version: u8) -> Result<(Header, usize), OpenError> {
+    /// The header checks every frame passes, and membership; returns the header.
+    fn addressed(&self, from: RobotId, frame: &[u8], version: u8) -> Result<Header, OpenError> {
         let header_bytes = frame.get(..HEADER_LEN).ok_or(OpenError::Malformed)?;
         let header = Header::parse(header_bytes).ok_or(OpenError::Malformed)?;
         if header.version != version {
@@ -1080,12 +1166,10 @@ impl<const PEERS: usize> Opener<PEERS> {
         if header.from != from || from == self.me {
             return Err(OpenError::SenderMismatch);
         }
-        let index = self
-            .windows
-            .iter()
-            .position(|w| w.id == from)
-            .ok_or(OpenError::UnknownSender)?;
-        Ok((header, index))
+        if from.0 >= self.roster {
+            return Err(OpenError::UnknownSender);
+        }
+        Ok(header)
     }
 
     // One copy of the cipher in the image, not one per caller.
@@ -1094,8 +1178,11 @@ impl<const PEERS: usize> Opener<PEERS> {
         if frame.len() < OVERHEAD || frame.len() > MAX_SEALED {
             return Err(OpenError::Malformed);
         }
-        let (header, index) = self.addressed(from, frame, AUTH_VERSION)?;
+        let header = self.addressed(from, frame, AUTH_VERSION)?;
         let my_salt = my_salt.ok_or(OpenError::NotReady)?;
+        // Before the tag: the peer's salt, and the notice a refusal owes,
+        // are kept in the window. Only an empty window can be pushed out.
+        let index = self.admit(from, false)?;
         let window = self.windows.get_mut(index).ok_or(OpenError::UnknownSender)?;
         let peer_salt = window.peer_salt;
         let verified = decrypt(
@@ -1134,6 +1221,7 @@ impl<const PEERS: usize> Opener<PEERS> {
         window.floor = header.counter.saturating_add(1);
         window.floor_salt = peer_salt;
         window.notice_due = false;
+        self.touch(index);
         Ok(body_len)
     }
 
@@ -1142,7 +1230,7 @@ impl<const PEERS: usize> Opener<PEERS> {
         if frame.len() != NOTICE_LEN {
             return Err(OpenError::Malformed);
         }
-        let (header, index) = self.addressed(from, frame, NOTICE_VERSION)?;
+        let header = self.addressed(from, frame, NOTICE_VERSION)?;
         let (clear, tag_bytes) = frame
             .split_at_checked(HEADER_LEN + NOTICE_BODY_LEN)
             .ok_or(OpenError::Malformed)?;
@@ -1154,6 +1242,8 @@ impl<const PEERS: usize> Opener<PEERS> {
         let believed = u32::from_le_bytes([b0, b1, b2, b3]);
         // No notice in answer to a forged one.
         self.verify_clear(from, header.counter, sender_salt, clear, tag_bytes)?;
+        let index = self.admit(from, false)?;
+        self.touch(index);
         let window = self.windows.get_mut(index).ok_or(OpenError::UnknownSender)?;
         // Always learn: a stale salt (a replayed notice) costs one failed
         // frame and one more round of notices, never an acceptance.
@@ -1456,16 +1546,16 @@ mod tests {
     /// B's opener knowing A and C, and their fresh salts (as if it had
     /// their notices).
     fn opener_ready() -> Opener<2> {
-        let mut o = Opener::new(SWARM, B, &KEY, [A, C]).unwrap();
+        let mut o = Opener::new(SWARM, B, &KEY, 4);
         learn(&mut o, A, salt(A));
         learn(&mut o, C, salt(C));
         o
     }
 
-    /// `o` learns `peer`'s salt, as from a notice.
+    /// `o` learns `peer`'s salt, as from a notice (giving it a window).
     fn learn<const P: usize>(o: &mut Opener<P>, peer: RobotId, salt: u32) {
-        let w = o.windows.iter_mut().find(|w| w.id == peer).unwrap();
-        w.peer_salt = salt;
+        let i = o.admit(peer, false).unwrap();
+        o.windows[i].peer_salt = salt;
     }
 
     #[test]
@@ -1484,7 +1574,7 @@ mod tests {
         assert_eq!(Envelope::parse(&next).unwrap().counter, 1);
         // Any robot of the swarm opens it, even one that never heard A, and
         // learns A's salt from it.
-        let mut fresh = Opener::<2>::new(SWARM, B, &KEY, [A, C]).unwrap();
+        let mut fresh = Opener::<2>::new(SWARM, B, &KEY, 4);
         assert_eq!(fresh.peer_salt(A), NO_SALT);
         assert_eq!(fresh.open_beacon(A, &beacon), Ok(body));
         assert_eq!(fresh.peer_salt(A), a.salt());
@@ -1501,7 +1591,7 @@ mod tests {
         }
         assert_eq!(b.open_beacon(C, &beacon), Err(OpenError::SenderMismatch));
         assert_eq!(b.open_beacon(A, &beacon[..BEACON_LEN - 1]), Err(OpenError::Malformed));
-        let mut other = Opener::<2>::new(SWARM ^ 1, B, &KEY, [A, C]).unwrap();
+        let mut other = Opener::<2>::new(SWARM ^ 1, B, &KEY, 4);
         assert_eq!(other.open_beacon(A, &beacon), Err(OpenError::WrongSwarm));
         // Not a data frame, and no data frame or notice is a beacon.
         let mut out = [0u8; MAX_SEALED];
@@ -1586,7 +1676,7 @@ mod tests {
         assert_eq!(a.epoch(), Some(0));
         assert_eq!(seal(&mut a, B), GOLDEN_DATA_A_TO_B_COUNTER_0);
         assert_eq!(notice_for(&mut a, B, B_SALT), GOLDEN_NOTICE_A_TO_B_COUNTER_1);
-        let mut b: Opener<2> = Opener::new(SWARM, B, &KEY, [A, C]).unwrap();
+        let mut b: Opener<2> = Opener::new(SWARM, B, &KEY, 4);
         // Before B knows A's salt, A's data frame cannot verify.
         assert_eq!(open(&mut b, A, &GOLDEN_DATA_A_TO_B_COUNTER_0), Err(OpenError::BadTag));
         assert_eq!(open(&mut b, A, &GOLDEN_NOTICE_A_TO_B_COUNTER_1), Ok(vec![]));
@@ -1616,7 +1706,7 @@ mod tests {
         assert_ne!(new[HEADER_LEN..], old[HEADER_LEN..], "...under another nonce");
         // B's second life, knowing A's second salt: the old frame is refused
         // whichever salt of A it is tried under.
-        let mut b2: Opener<2> = Opener::new(SWARM, B, &KEY, [A, C]).unwrap();
+        let mut b2: Opener<2> = Opener::new(SWARM, B, &KEY, 4);
         for peer_salt in [a2.salt(), a1.salt()] {
             learn(&mut b2, A, peer_salt);
             assert_eq!(open_at(&mut b2, A, &old, Some(b2_salt)), Err(OpenError::BadTag));
@@ -1870,7 +1960,7 @@ mod tests {
         let mut a = sealer_ready();
         let mut b_sealer = sealer_from(B, SealerRecord::FRESH);
         let mut b = opener_ready();
-        let mut a_opener: Opener<2> = Opener::new(SWARM, A, &KEY, [B, C]).unwrap();
+        let mut a_opener: Opener<2> = Opener::new(SWARM, A, &KEY, 4);
         learn(&mut a_opener, B, b_sealer.salt());
         let mut sent = Vec::new();
         for _ in 0..100 {
@@ -1880,7 +1970,7 @@ mod tests {
         }
         // B reboots: its floors and the salts it learned are gone, its salt is new.
         b_sealer = sealer_from(B, b_sealer.record());
-        let mut b: Opener<2> = Opener::new(SWARM, B, &KEY, [A, C]).unwrap();
+        let mut b: Opener<2> = Opener::new(SWARM, B, &KEY, 4);
         assert_ne!(b_sealer.salt(), B_SALT);
         for f in &sent {
             learn(&mut b, A, a.salt());
@@ -1925,7 +2015,7 @@ mod tests {
                 reserved: 3 * EPOCH_LEN,
             },
         );
-        let mut a_open: Opener<2> = Opener::new(SWARM, A, &KEY, [B, C]).unwrap();
+        let mut a_open: Opener<2> = Opener::new(SWARM, A, &KEY, 4);
         let mut b_open = opener_ready();
         learn(&mut a_open, B, B_SALT);
         let f = seal_for(&mut a, B, a_open.peer_salt(B));
@@ -2106,8 +2196,66 @@ mod tests {
     }
 
     #[test]
-    fn test_opener_refuses_a_roster_over_capacity() {
-        assert_eq!(Opener::<1>::new(SWARM, B, &KEY, [A, C]).map(|_| ()), Err(TooManyPeers));
+    fn test_opener_gives_up_only_windows_without_a_floor() {
+        // B holds one window; its roster is 0..4.
+        let mut b: Opener<1> = Opener::new(SWARM, B, &KEY, 4);
+        let (mut a, mut c) = (sealer_ready(), sealer_from(C, SealerRecord::FRESH));
+        learn(&mut b, A, a.salt());
+        // A's window has no floor yet: C's notice may take it.
+        open(&mut b, C, &notice_for(&mut c, B, B_SALT)).unwrap();
+        assert_eq!(
+            (b.peers().collect::<std::vec::Vec<_>>(), b.counters().evicted),
+            (vec![C], 1)
+        );
+        assert_eq!(b.peer_salt(A), NO_SALT, "A's salt is forgotten, and is learned again");
+        open(&mut b, A, &notice_for(&mut a, B, B_SALT)).unwrap();
+        let first = seal(&mut a, B);
+        open(&mut b, A, &first).unwrap();
+        // Now A's window holds a floor: C is refused until B rotates.
+        let from_c = seal_for(&mut c, B, B_SALT);
+        assert_eq!(open(&mut b, C, &from_c), Err(OpenError::TableFull));
+        assert_eq!(
+            open(&mut b, C, &notice_for(&mut c, B, B_SALT)),
+            Err(OpenError::TableFull)
+        );
+        assert_eq!((b.counters().table_full, b.counters().evicted), (2, 2));
+        assert_eq!(b.peers().collect::<std::vec::Vec<_>>(), vec![A], "the floor is kept");
+        assert_eq!(open(&mut b, A, &first), Err(OpenError::Replayed));
+        // A rotation kills every frame sealed for B's old salt, so the floor may go.
+        let new_salt = B_SALT ^ 0x5555;
+        b.rotated();
+        assert_eq!(
+            open_at(&mut b, C, &from_c, Some(new_salt)),
+            Err(OpenError::BadTag),
+            "sealed for the old salt"
+        );
+        assert_eq!(b.peers().collect::<std::vec::Vec<_>>(), vec![C]);
+        // A's accepted frame never verifies again, window or not.
+        assert_eq!(open_at(&mut b, A, &first, Some(new_salt)), Err(OpenError::BadTag));
+        // Non-members never get a window.
+        assert_eq!(b.admit(RobotId(4), false), Err(OpenError::UnknownSender));
+        assert_eq!(b.admit(B, false), Err(OpenError::UnknownSender));
+    }
+
+    #[test]
+    fn test_beacon_takes_only_a_free_window() {
+        let mut b: Opener<1> = Opener::new(SWARM, B, &KEY, 4);
+        let (mut a, mut c) = (sealer_ready(), sealer_from(C, SealerRecord::FRESH));
+        let body = [3u8; BEACON_BODY_LEN];
+        let beacon = |s: &mut Sealer| {
+            let mut buf = [0u8; MAX_SEALED];
+            let len = s.seal_beacon(&body, &mut buf).unwrap();
+            buf[..len].to_vec()
+        };
+        assert_eq!(b.open_beacon(A, &beacon(&mut a)), Ok(body));
+        assert_eq!(b.peer_salt(A), a.salt());
+        // The table is full: C's beacon is still heard, but takes no window.
+        assert_eq!(b.open_beacon(C, &beacon(&mut c)), Ok(body));
+        assert_eq!(
+            (b.peers().collect::<std::vec::Vec<_>>(), b.counters().evicted),
+            (vec![A], 0)
+        );
+        assert_eq!(b.check_invariants(), Ok(()));
     }
 
     #[test]
@@ -2129,6 +2277,7 @@ mod tests {
             OpenError::Replayed,
             OpenError::BufferTooSmall,
             OpenError::Rewound,
+            OpenError::TableFull,
         ];
         // Distinct within each type (both have "output buffer too small").
         let seal: Vec<String> = seal_errors.iter().map(ToString::to_string).collect();
@@ -2138,7 +2287,6 @@ mod tests {
             assert_eq!(distinct.len(), texts.len(), "{texts:?}");
             assert!(texts.iter().all(|t| !t.is_empty()));
         }
-        assert_eq!(TooManyPeers.to_string(), "more peers than the opener's capacity");
     }
 
     #[test]
@@ -2278,7 +2426,7 @@ mod tests {
         assert_eq!(open(&mut b, A, &forged_from_a()), Err(OpenError::BadTag));
         b.reset();
         assert_eq!(b.check_invariants(), Ok(()));
-        assert_eq!(state(&b), [(A, 0, 0, 0), (C, 0, 0, 0)]);
+        assert_eq!(state(&b), [], "no window survives a reset");
         assert_eq!(b.counters(), &AuthCounters::default());
         assert_eq!(b.take_notice(8_000), None, "no notice due after a reset");
     }
@@ -2420,11 +2568,23 @@ mod tests {
     }
 
     #[test]
-    fn test_opener_duplicate_or_own_window_is_refused() {
-        let twice: Opener<2> = Opener::new(SWARM, B, &KEY, [A, A]).unwrap();
-        assert_eq!(twice.check_invariants(), Err(InvariantError::DuplicateWindow));
-        let own: Opener<2> = Opener::new(SWARM, B, &KEY, [A, B]).unwrap();
-        assert_eq!(own.check_invariants(), Err(InvariantError::DuplicateWindow));
+    fn test_opener_duplicate_unsorted_foreign_or_own_window_is_refused() {
+        let twice = |ids: [RobotId; 2]| {
+            let mut o: Opener<2> = Opener::new(SWARM, B, &KEY, 4);
+            for id in ids {
+                o.windows.push(Window::empty(id)).unwrap();
+            }
+            o.check_invariants()
+        };
+        assert_eq!(twice([A, C]), Ok(()));
+        assert_eq!(twice([A, A]), Err(InvariantError::DuplicateWindow));
+        assert_eq!(twice([C, A]), Err(InvariantError::DuplicateWindow), "unsorted");
+        assert_eq!(twice([A, B]), Err(InvariantError::DuplicateWindow), "its own");
+        assert_eq!(
+            twice([A, RobotId(4)]),
+            Err(InvariantError::DuplicateWindow),
+            "not a member"
+        );
     }
 
     proptest! {

@@ -40,6 +40,8 @@ const CONFIG: SwapConfig = SwapConfig {
     query_interval: Duration::from_millis(200),
     seq_block: 1 << 16,
 };
+/// Windows per robot, fewer than its peers.
+const WINDOWS: usize = 1;
 const RUN_MS: u64 = 8_000;
 const STEP_MS: u64 = 5;
 
@@ -93,7 +95,10 @@ struct Node {
     id: RobotId,
     swap: Swap,
     sealer: Sealer,
-    opener: Opener<2>,
+    /// One window for two peers: every change of partner gives up a
+    /// window, through a rotation when it holds a floor (auth's "A bounded
+    /// table of peers"), under the same adversary.
+    opener: Opener<WINDOWS>,
     flash: Flash,
 }
 
@@ -105,7 +110,7 @@ impl Node {
             swap: Swap::new(id, CONFIG, flash.swap, now),
             sealer: Sealer::new(SWARM, id, &KEY, flash.sealer, entropy),
             // Replay windows live in RAM: a reboot's new salt keeps old frames out.
-            opener: Opener::new(SWARM, id, &KEY, IDS.iter().copied().filter(|&p| p != id)).unwrap(),
+            opener: Opener::new(SWARM, id, &KEY, 4),
             flash,
         }
     }
@@ -148,6 +153,8 @@ struct Tally {
     late_deliveries: u64,
     genuine_accepted: u64,
     notices_accepted: u64,
+    /// Frames refused for want of a window (each followed by a rotation).
+    table_full: u64,
     commits: u64,
     reboots: u64,
     rejections: AuthCounters,
@@ -309,8 +316,13 @@ impl World {
             let result = self.nodes[i]
                 .opener
                 .open(packet.link_from, &packet.bytes, session, &mut out);
-            if result == Err(protocol::auth::OpenError::Rewound) {
-                // The sender's counters went back: a new session (auth's module doc).
+            self.tally.table_full += u64::from(result == Err(protocol::auth::OpenError::TableFull));
+            if matches!(
+                result,
+                Err(protocol::auth::OpenError::Rewound | protocol::auth::OpenError::TableFull)
+            ) {
+                // The sender's counters went back, or a new peer needs a
+                // window held by a floor: a new session (auth's module doc).
                 self.nodes[i].sealer.rotate();
                 self.nodes[i].opener.rotated();
             }
@@ -529,6 +541,7 @@ fn adversary_without_the_key_never_succeeds() {
         total.late_deliveries += t.late_deliveries;
         total.genuine_accepted += t.genuine_accepted;
         total.notices_accepted += t.notices_accepted;
+        total.table_full += t.table_full;
         total.commits += t.commits;
         total.reboots += t.reboots;
         add_counters(&mut total.rejections, &t.rejections);
@@ -540,8 +553,8 @@ fn adversary_without_the_key_never_succeeds() {
         total.successes, total.late_deliveries
     );
     println!(
-        "genuine frames accepted: {}, notices accepted: {}, commits: {}, reboots: {}",
-        total.genuine_accepted, total.notices_accepted, total.commits, total.reboots
+        "genuine frames accepted: {}, notices accepted: {}, commits: {}, reboots: {}, refused for want of a window (then rotated): {}",
+        total.genuine_accepted, total.notices_accepted, total.commits, total.reboots, total.table_full
     );
     println!(
         "receiver outcomes (each robot's last boot only): {:?}",
@@ -551,6 +564,7 @@ fn adversary_without_the_key_never_succeeds() {
     if std::env::var("ADV_SEED").is_err() {
         assert!(total.commits > 50, "too few commits: {}", total.commits);
         assert!(total.reboots > 20, "too few reboots: {}", total.reboots);
+        assert!(total.table_full > 50, "windows were rarely full: {}", total.table_full);
         for (kind, n) in &total.attempts {
             assert!(*n > 100, "{kind:?}: only {n} attempts");
         }

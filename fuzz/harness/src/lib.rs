@@ -122,7 +122,7 @@ fn decode_all(data: &[u8]) {
     }
     // No bytes without the key open as an authenticated frame.
     let mut opener: Opener<3> =
-        Opener::new(0x5A17, RobotId(2), &[0x42; 32], [RobotId(0), RobotId(1), RobotId(3)]).expect("three peers fit");
+        Opener::new(0x5A17, RobotId(2), &[0x42; 32], 4);
     let mut out = [0u8; MAX_SEALED];
     let from = RobotId(u16::from(data.first().copied().unwrap_or(0) % 4));
     assert!(
@@ -462,14 +462,14 @@ impl LinkEnd {
         LinkEnd {
             me,
             sealer: protocol::auth::Sealer::new(LINK_SWARM, me, &LINK_KEY, flash, link_entropy()),
-            opener: Opener::new(LINK_SWARM, me, &LINK_KEY, [peer]).expect("one peer fits"),
+            opener: Opener::new(LINK_SWARM, me, &LINK_KEY, me.0.max(peer.0) + 1),
             flash,
             pending: None,
         }
     }
 
     /// Opens `bytes` from `from` as the agent does: a sender whose counters
-    /// went back makes this end rotate its session.
+    /// went back, or a peer with no window free, makes this end rotate its session.
     fn open<'a>(
         &mut self,
         from: RobotId,
@@ -477,7 +477,10 @@ impl LinkEnd {
         out: &'a mut [u8; MAX_SEALED],
     ) -> Result<&'a [u8], protocol::auth::OpenError> {
         let result = self.opener.open(from, bytes, self.sealer.session(), out);
-        if result == Err(protocol::auth::OpenError::Rewound) {
+        if matches!(
+            result,
+            Err(protocol::auth::OpenError::Rewound | protocol::auth::OpenError::TableFull)
+        ) {
             self.sealer.rotate();
             self.opener.rotated();
         }

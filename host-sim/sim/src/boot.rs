@@ -28,6 +28,9 @@ pub fn displacements(scenario: &Scenario) -> Vec<Point> {
 
 /// The formation every robot of the scenario holds (eq. 29), in f32 as on the robot.
 pub fn formation_of(scenario: &Scenario) -> Result<Formation<HOST_MAX_GOALS>, ScenarioError> {
+    if let Some(grid) = &scenario.grid {
+        return grid.formation();
+    }
     Formation::new(&displacements(scenario)).map_err(|e| ScenarioError {
         key: "swarm.robots".into(),
         message: format!("{e} (at most {HOST_MAX_GOALS})"),

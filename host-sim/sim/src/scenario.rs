@@ -102,8 +102,18 @@ pub struct SwarmSection {
     pub robots: i64,
     /// Seed of every random draw of the run.
     pub seed: u64,
-    /// Goals on a circle of this radius around the leader (eq. 2), unless `goals` is given.
+    /// Goals on a circle of this radius around the leader (eq. 2), unless
+    /// `goals` is given or `formation = "grid"`.
     pub formation_radius_m: f64,
+    /// `"ring"` (the paper's circle, eq. 2; a goal table on every robot, at
+    /// most [`crate::boot::HOST_MAX_GOALS`] goals) or `"grid"` (rows of
+    /// `formation_columns`, `formation_spacing_m` apart, centred on the
+    /// leader; three numbers on every robot, any swarm size).
+    pub formation: String,
+    /// Distance between neighbouring goals of a grid, m (default 1.5).
+    pub formation_spacing_m: f64,
+    /// Columns of a grid (default ⌈√N⌉, a square).
+    pub formation_columns: Option<i64>,
     /// Explicit goal displacements [[d_x, d_y], ...], one per robot.
     pub goals: Option<Vec<[f64; 2]>>,
     /// Robots start uniformly in [−w, w]², this w.
@@ -443,6 +453,9 @@ impl Default for SwarmSection {
             robots: 48,
             seed: 1,
             formation_radius_m: 10.0,
+            formation: "ring".into(),
+            formation_spacing_m: 1.5,
+            formation_columns: None,
             goals: None,
             start_half_width_m: 10.0,
             start_min_separation_m: None,
@@ -531,6 +544,10 @@ pub struct Scenario {
     pub seed: u64,
     /// Goal displacements d_m, one per goal (eq. 29).
     pub goals: Vec<[f64; 2]>,
+    /// The goals are a grid (`swarm.formation = "grid"`): every robot holds
+    /// these numbers, not a table, and `goals` are the firmware's own
+    /// displacements of it.
+    pub grid: Option<GridShape>,
     /// Explicit start poses, or random.
     pub start: Option<Vec<[f64; 3]>>,
     /// Half width of the random start square.
@@ -618,7 +635,11 @@ impl Scenario {
         let top_speed_mps = top_speed(&f.platform, &platform)?;
         let sensing = sensing(&f.sensing, &f.platform, &f.sim)?;
         let robots = robots(&f.swarm)?;
-        let goals = goals(&f.swarm, robots)?;
+        let grid = grid_shape(&f.swarm, robots)?;
+        let goals = match &grid {
+            Some(g) => g.goals()?,
+            None => goals(&f.swarm, robots)?,
+        };
         let start = start(&f.swarm, robots)?;
         if let Some(v) = &start {
             overlapping_start(v, f.control.collision_radius_m)?;
@@ -652,7 +673,19 @@ impl Scenario {
             "sim.coarse_convergence_tolerance_m",
             f.sim.coarse_convergence_tolerance_m,
         )?;
-        let mut warnings = assumption1_warnings(&goals, f.control.avoidance_radius_m);
+        // A grid's closest goals are its spacing apart, checked in grid_shape.
+        let mut warnings = match &grid {
+            Some(_) => Vec::new(),
+            None => assumption1_warnings(&goals, f.control.avoidance_radius_m),
+        };
+        if let Some(g) = &grid
+            && f64::from(g.spacing_m) <= f.control.avoidance_radius_m
+        {
+            warnings.push(format!(
+                "Assumption 1 does not hold: swarm.formation_spacing_m = {} m is not above R = {} m; neighbouring robots will stay in each other's avoidance region",
+                g.spacing_m, f.control.avoidance_radius_m
+            ));
+        }
         if start.is_none() && sep < f.control.collision_radius_m {
             warnings.push(format!(
                 "swarm.start_min_separation_m = {sep} m is below control.collision_radius_m = {} m: robots may start overlapping",
@@ -665,6 +698,7 @@ impl Scenario {
             seed: s.seed,
             assignment: assignment(&s.assignment, robots)?,
             goals,
+            grid,
             start,
             start_half_width_m: s.start_half_width_m,
             start_min_separation_m: sep,
@@ -845,23 +879,112 @@ fn platform(p: &PlatformSection) -> Result<Platform, ScenarioError> {
     Ok(plat)
 }
 
+/// Largest swarm: robot ids are u16 on the radio, and u16::MAX is the
+/// broadcast address (`protocol::RobotId::BROADCAST`).
+pub const MAX_ROBOTS: usize = u16::MAX as usize;
+
 fn robots(s: &SwarmSection) -> Result<usize, ScenarioError> {
     if s.robots < 1 {
         return Err(err("swarm.robots", format!("must be at least 1, got {}", s.robots)));
     }
-    // The real cap: the goal table each simulated robot holds (robot ids
-    // are u16 on the radio, a looser bound).
-    let max = crate::boot::HOST_MAX_GOALS;
-    if s.robots > max as i64 {
+    if s.robots > MAX_ROBOTS as i64 {
         return Err(err(
             "swarm.robots",
             format!(
-                "must be at most {max} (the goal table of a simulated robot), got {}",
+                "must be at most {MAX_ROBOTS} (robot ids are 16-bit on the radio), got {}",
+                s.robots
+            ),
+        ));
+    }
+    // A goal table (a ring, or explicit goals) is held by every robot.
+    let table = crate::boot::HOST_MAX_GOALS;
+    if s.formation != "grid" && s.robots > table as i64 {
+        return Err(err(
+            "swarm.robots",
+            format!(
+                "is {}, but a ring or an explicit goal list is a table of at most {table} goals on every robot: use swarm.formation = \"grid\" for a larger swarm",
                 s.robots
             ),
         ));
     }
     Ok(s.robots as usize)
+}
+
+/// A grid formation (`swarm.formation = "grid"`), as every robot holds it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GridShape {
+    /// Goals.
+    pub count: u16,
+    /// Goals per row.
+    pub columns: u16,
+    /// Between neighbouring goals, m (f32 as on the robot).
+    pub spacing_m: f32,
+}
+
+impl GridShape {
+    /// The formation every robot holds.
+    pub fn formation<const GOALS: usize>(&self) -> Result<firmware::agent::Formation<GOALS>, ScenarioError> {
+        firmware::agent::Formation::grid(self.count, self.columns, self.spacing_m).map_err(|e| {
+            err(
+                "swarm.formation_spacing_m",
+                format!(
+                    "{e} (a grid of {} goals, {} columns, {} m apart)",
+                    self.count, self.columns, self.spacing_m
+                ),
+            )
+        })
+    }
+
+    /// The goals' displacements, exactly the firmware's.
+    fn goals(&self) -> Result<Vec<[f64; 2]>, ScenarioError> {
+        let f = self.formation::<1>()?;
+        Ok((0..self.count)
+            .filter_map(|m| f.displacement(protocol::GoalId(m)))
+            .map(|p| [f64::from(p.x_m), f64::from(p.y_m)])
+            .collect())
+    }
+}
+
+fn grid_shape(s: &SwarmSection, n: usize) -> Result<Option<GridShape>, ScenarioError> {
+    match s.formation.as_str() {
+        "ring" => {
+            if s.formation_columns.is_some() {
+                return Err(err(
+                    "swarm.formation_columns",
+                    "applies only to swarm.formation = \"grid\"",
+                ));
+            }
+            return Ok(None);
+        }
+        "grid" => {}
+        other => {
+            return Err(err(
+                "swarm.formation",
+                format!("must be \"ring\" or \"grid\", got {other:?}"),
+            ));
+        }
+    }
+    if s.goals.is_some() {
+        return Err(err("swarm.goals", "cannot be given with swarm.formation = \"grid\""));
+    }
+    finite_positive("swarm.formation_spacing_m", s.formation_spacing_m)?;
+    let columns = match s.formation_columns {
+        None => (n as f64).sqrt().ceil() as i64,
+        Some(c) if (1..=n as i64).contains(&c) => c,
+        Some(c) => {
+            return Err(err(
+                "swarm.formation_columns",
+                format!("must be from 1 to swarm.robots = {n}, got {c}"),
+            ));
+        }
+    };
+    let g = GridShape {
+        count: n as u16,
+        columns: columns as u16,
+        spacing_m: s.formation_spacing_m as f32,
+    };
+    g.formation::<1>()?;
+    Ok(Some(g))
 }
 
 fn goals(s: &SwarmSection, n: usize) -> Result<Vec<[f64; 2]>, ScenarioError> {
@@ -1419,6 +1542,58 @@ mod tests {
         assert!(e.to_string().contains(&format!("at most {max}")), "{e}");
         let s = parse(&format!("[swarm]\nrobots = {max}\nformation_radius_m = 200.0\nstart_half_width_m = 100.0\n[sim]\nduration_s = 0.01\n")).unwrap();
         crate::World::new(s).unwrap();
+        // A grid is three numbers on every robot: up to the radio's 65 535.
+        let grid = |n: usize| {
+            format!(
+                "[swarm]\nrobots = {n}\nformation = \"grid\"\nstart_half_width_m = 400.0\nstart_min_separation_m = 0.5\n"
+            )
+        };
+        let s = parse(&grid(MAX_ROBOTS)).unwrap();
+        assert_eq!((s.goals.len(), s.grid.map(|g| g.columns)), (MAX_ROBOTS, Some(256)));
+        let e = parse(&grid(MAX_ROBOTS + 1)).unwrap_err();
+        assert_eq!(e.key, "swarm.robots");
+        assert!(e.to_string().contains("at most 65535"), "{e}");
+    }
+
+    #[test]
+    fn test_grid_formation_is_the_firmwares_and_its_keys_are_checked() {
+        let s = parse("[swarm]\nrobots = 5\nformation = \"grid\"\nformation_columns = 2\nformation_spacing_m = 2.0\n")
+            .unwrap();
+        assert_eq!(
+            s.goals,
+            [[-1.0, -2.0], [1.0, -2.0], [-1.0, 0.0], [1.0, 0.0], [-1.0, 2.0]]
+        );
+        assert!(s.warnings.is_empty(), "{:?}", s.warnings);
+        let close = parse("[swarm]\nrobots = 4\nformation = \"grid\"\nformation_spacing_m = 1.0\n").unwrap();
+        assert!(
+            close.warnings.iter().any(|w| w.contains("Assumption 1")),
+            "{:?}",
+            close.warnings
+        );
+        for (text, key) in [
+            ("formation = \"square\"", "swarm.formation"),
+            ("formation = \"grid\"\nformation_columns = 0", "swarm.formation_columns"),
+            ("formation = \"grid\"\nformation_columns = 9", "swarm.formation_columns"),
+            ("formation_columns = 2", "swarm.formation_columns"),
+            (
+                "formation = \"grid\"\nformation_spacing_m = -1.0",
+                "swarm.formation_spacing_m",
+            ),
+            (
+                "formation = \"grid\"\nformation_spacing_m = 1e9",
+                "swarm.formation_spacing_m",
+            ),
+            (
+                "formation = \"grid\"\ngoals = [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0]]",
+                "swarm.goals",
+            ),
+        ] {
+            let e = parse(&format!("[swarm]\nrobots = 4\n{text}\n")).unwrap_err();
+            assert_eq!(e.key, key, "{text}: {e}");
+        }
+        // A ring past the goal table names the way out.
+        let e = parse("[swarm]\nrobots = 2000\n").unwrap_err();
+        assert!(e.to_string().contains("formation = \"grid\""), "{e}");
     }
 
     #[test]

@@ -160,6 +160,10 @@ pub struct LinkStats {
     /// Authentic, but from a sender whose counters went back (its flash was
     /// wiped or restored): the receiver rotated its session.
     pub rewound: u64,
+    /// From a peer without a window while every window held a floor: the
+    /// receiver rotated its session to give one up (`protocol::auth`, "A
+    /// bounded table of peers"; only beyond `firmware::agent::LINK_PEERS`).
+    pub table_full: u64,
 }
 
 impl LinkStats {
@@ -177,6 +181,7 @@ impl LinkStats {
                 OpenError::Replayed => &mut self.replayed,
                 OpenError::NotReady => &mut self.not_ready,
                 OpenError::Rewound => &mut self.rewound,
+                OpenError::TableFull => &mut self.table_full,
             },
             Err(RxError::Beacon) => &mut self.malformed,
         };
@@ -200,6 +205,7 @@ impl LinkStats {
             (&mut self.swap_writes, o.swap_writes),
             (&mut self.sealer_writes, o.sealer_writes),
             (&mut self.rewound, o.rewound),
+            (&mut self.table_full, o.table_full),
         ];
         for (a, b) in pairs {
             *a = a.saturating_add(b);
@@ -217,6 +223,7 @@ impl LinkStats {
             + self.replayed
             + self.not_ready
             + self.rewound
+            + self.table_full
     }
 }
 
