@@ -102,8 +102,12 @@ struct Grid {
 pub const FORMATION_EXTENT_MAX_M: f32 = 10_000.0;
 
 impl Grid {
+    /// Rows, the last perhaps short (0 for no column, which `grid` refuses;
+    /// checked division keeps a panic out of the image all the same).
     fn rows(&self) -> u16 {
-        self.count.div_ceil(self.columns)
+        let full = self.count.checked_div(self.columns).unwrap_or(0);
+        let short = self.count.checked_rem(self.columns).unwrap_or(0);
+        full.saturating_add(u16::from(short != 0))
     }
 
     /// Eq. (29)'s d_m for this shape.
@@ -111,7 +115,7 @@ impl Grid {
         if m >= self.count {
             return None;
         }
-        let (col, row) = (m % self.columns, m / self.columns);
+        let (col, row) = (m.checked_rem(self.columns)?, m.checked_div(self.columns)?);
         let centre = |i: u16, n: u16| (f32::from(i) - f32::from(n.saturating_sub(1)) * 0.5) * self.spacing_m;
         Some(Point {
             x_m: centre(col, self.columns),
