@@ -881,6 +881,9 @@ pub struct Opener<const PEERS: usize> {
     roster: u16,
     /// Ticks once per admission or accepted frame (wrapping): the windows' `used`.
     clock: u32,
+    /// False only when no window has a notice due, so that `take_notice`,
+    /// called before every transmit, need not scan the table.
+    maybe_due: bool,
     counters: AuthCounters,
 }
 
@@ -897,6 +900,7 @@ impl<const PEERS: usize> Opener<PEERS> {
             windows: heapless::Vec::new(),
             roster,
             clock: 0,
+            maybe_due: false,
             counters: AuthCounters::default(),
         }
     }
@@ -906,6 +910,7 @@ impl<const PEERS: usize> Opener<PEERS> {
     pub fn reset(&mut self) {
         self.windows.clear();
         self.clock = 0;
+        self.maybe_due = false;
         self.counters = AuthCounters::default();
     }
 
@@ -981,7 +986,8 @@ impl<const PEERS: usize> Opener<PEERS> {
             if (w.floor == 0) != (w.floor_salt == NO_SALT) {
                 return Err(InvariantError::WindowSalt);
             }
-            if !w.noticed && w.notice_at_ms != 0 {
+            // A notice due that `take_notice` would skip is never sent.
+            if (!w.noticed && w.notice_at_ms != 0) || (w.notice_due && !self.maybe_due) {
                 return Err(InvariantError::NoticeClock);
             }
             // Sorted by id (the lookup is a binary search), so no peer has two;
@@ -1021,12 +1027,19 @@ impl<const PEERS: usize> Opener<PEERS> {
     /// salt, and that got no notice in the last [`NOTICE_INTERVAL_US`].
     /// Bounded, so forged frames cannot make this robot flood the radio.
     pub fn take_notice(&mut self, now_us: u64) -> Option<RobotId> {
+        if !self.maybe_due {
+            return None;
+        }
         let now_ms = (now_us / 1000) as u32;
         let interval_ms = (NOTICE_INTERVAL_US / 1000) as u32;
-        let w = self
+        let found = self
             .windows
             .iter_mut()
-            .find(|w| w.notice_due && (!w.noticed || now_ms.wrapping_sub(w.notice_at_ms) >= interval_ms))?;
+            .find(|w| w.notice_due && (!w.noticed || now_ms.wrapping_sub(w.notice_at_ms) >= interval_ms));
+        let Some(w) = found else {
+            self.maybe_due = self.windows.iter().any(|w| w.notice_due);
+            return None;
+        };
         w.notice_due = false;
         w.noticed = true;
         w.notice_at_ms = now_ms;
@@ -1201,6 +1214,7 @@ impl<const PEERS: usize> Opener<PEERS> {
                 // Perhaps sealed for a salt of ours the sender still believes
                 // in, or under a salt of its own we have not learned.
                 window.notice_due = true;
+                self.maybe_due = true;
                 return Err(OpenError::BadTag);
             }
             Err(e) => return Err(e),
@@ -1251,6 +1265,7 @@ impl<const PEERS: usize> Opener<PEERS> {
         // The peer does not know our session: tell it. If it does, a notice
         // due from an earlier refused frame is not needed any more.
         window.notice_due = my_salt != Some(believed);
+        self.maybe_due |= my_salt != Some(believed);
         Ok(0)
     }
 }
@@ -2565,6 +2580,17 @@ mod tests {
         assert_eq!(b.check_invariants(), Err(InvariantError::NoticeClock));
         b.windows[1].noticed = true;
         assert_eq!(b.check_invariants(), Ok(()));
+        // A notice due that take_notice would skip.
+        b.windows[0].notice_due = true;
+        assert_eq!(b.check_invariants(), Err(InvariantError::NoticeClock));
+        b.maybe_due = true;
+        assert_eq!(b.check_invariants(), Ok(()));
+        assert_eq!(b.take_notice(1_000_000), Some(A));
+        assert_eq!(
+            (b.take_notice(2_000_000), b.maybe_due),
+            (None, false),
+            "no scan once none is due"
+        );
     }
 
     #[test]

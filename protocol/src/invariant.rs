@@ -66,7 +66,8 @@ pub enum InvariantError {
     // ----- Opener -----
     /// A window has a floor but no salt it was set under, or a salt but no floor.
     WindowSalt,
-    /// A window that never sent a notice has a notice time.
+    /// A window that never sent a notice has a notice time, or has a notice
+    /// due while the opener believes none is (it would never be sent).
     NoticeClock,
     /// Two windows for one peer, or a window for this robot itself.
     DuplicateWindow,
@@ -95,7 +96,7 @@ impl fmt::Display for InvariantError {
             InvariantError::SealerPersistOrder => "sealer: persist tokens out of order",
             InvariantError::SealerSalt => "sealer: salt is none, or not the boot's current one",
             InvariantError::WindowSalt => "opener: window floor and its salt disagree",
-            InvariantError::NoticeClock => "opener: notice time without a notice",
+            InvariantError::NoticeClock => "opener: notice time without a notice, or a notice due but hidden",
             InvariantError::DuplicateWindow => "opener: two windows for one peer, or one for itself",
         })
     }
