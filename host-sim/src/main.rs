@@ -138,8 +138,27 @@ enum Command {
     /// every file it names has the size and SHA-256 it says. Exits 0 if so,
     /// 1 if not (saying why).
     Verify {
-        /// The run folder (or a compare folder, whose marker is compare.json).
+        /// The run folder (or a compare or scale folder, whose markers are
+        /// compare.json and scale.json).
         dir: PathBuf,
+    },
+    /// The scale benchmark: the base scenario at each size (same density),
+    /// with the exchange on and off, one timed run each (no file output but
+    /// the table); prints wall time per simulated second and the fitted
+    /// slope over N ≥ 1000, and writes scale.json and scale.png/svg.
+    Scale {
+        /// Base scenario: a grid formation, so that any size is allowed.
+        #[arg(long, default_value = "scenarios/grid-10k.toml")]
+        base: PathBuf,
+        /// Swarm sizes, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "48,100,1000,3000,10000")]
+        sizes: Vec<usize>,
+        /// Simulated seconds per run.
+        #[arg(long, default_value_t = 2.0)]
+        duration_s: f64,
+        /// Output folder (default: out/scale).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Time the simulation loop (no file output): median of repeated runs.
     Bench {
@@ -290,6 +309,12 @@ fn main() -> ExitCode {
             plant,
         } => dst(&scenario, seeds, duration_s, seed, out, plant),
         Command::Bench { scenario, seed, repeat } => bench(&scenario, seed, repeat),
+        Command::Scale {
+            base,
+            sizes,
+            duration_s,
+            out,
+        } => scale(&base, &sizes, duration_s, out),
         Command::Keygen { file } => keygen(&file),
         Command::Verify { dir } => Ok(verify(&dir)),
     };
@@ -383,11 +408,12 @@ type AnyError = Failure;
 
 /// `host-sim verify DIR`: 0 for a folder whose marker vouches for its files.
 fn verify(dir: &Path) -> ExitCode {
-    let marker = if dir.join("compare.json").exists() && !dir.join(swarm_sim::outputs::SUMMARY).exists() {
-        "compare.json"
-    } else {
-        swarm_sim::outputs::SUMMARY
-    };
+    let summary = swarm_sim::outputs::SUMMARY;
+    // A run's summary, else a compare or scale folder's marker.
+    let marker = ["compare.json", "scale.json"]
+        .into_iter()
+        .find(|m| !dir.join(summary).exists() && dir.join(m).exists())
+        .unwrap_or(summary);
     match swarm_sim::outputs::verify(dir, marker) {
         Ok(v) => {
             let n = v["files"].as_array().map_or(0, Vec::len);
@@ -679,6 +705,97 @@ fn bench(path: &Path, seed: Option<u64>, repeat: u32) -> Result<ExitCode, AnyErr
         times.len(),
         times[0],
         times[times.len() - 1]
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Longest `scale --duration-s`, so a typo cannot start a day-long benchmark.
+const SCALE_DURATION_MAX_S: f64 = 3_600.0;
+
+fn scale(base: &Path, sizes: &[usize], duration_s: f64, out: Option<PathBuf>) -> Result<ExitCode, AnyError> {
+    use swarm_sim::scale::{ScaleRow, fitted_slope, scenario_at};
+    if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= SCALE_DURATION_MAX_S) {
+        return Err(
+            format!("--duration-s must be above 0 and at most {SCALE_DURATION_MAX_S}, got {duration_s}").into(),
+        );
+    }
+    if sizes.is_empty() || sizes.contains(&0) {
+        return Err("--sizes must list swarm sizes of at least 1".into());
+    }
+    let text = std::fs::read_to_string(base).map_err(|e| format!("cannot read {}: {e}", base.display()))?;
+    let name = base
+        .file_stem()
+        .map_or("scale".into(), |s| s.to_string_lossy().into_owned());
+    // Every scenario is checked before the first run.
+    let mut plan = Vec::new();
+    for &n in sizes {
+        for exchange in [false, true] {
+            plan.push(scenario_at(&name, &text, base.parent(), n, exchange, duration_s)?);
+        }
+    }
+    let dir = out.unwrap_or_else(|| PathBuf::from("out").join("scale"));
+    let mut dir = RunDir::open_with_marker(&dir, "scale.json")?;
+    println!("| robots | exchange | wall s per simulated s | real-time factor | swaps |");
+    println!("|---|---|---|---|---|");
+    let mut rows = Vec::new();
+    for s in plan {
+        let (robots, exchange) = (s.robots, s.exchange.enabled);
+        let world = World::new(s)?;
+        let start = WallClock::now();
+        let r = world.run(None).map_err(|e| Failure::Robot(e.to_string()))?;
+        let row = ScaleRow {
+            robots,
+            exchange,
+            simulated_s: duration_s,
+            wall_s: start.elapsed().as_secs_f64(),
+            swaps: r.exchange.swaps.len() as u64,
+        };
+        println!(
+            "| {} | {} | {:.4} | {:.2}x | {} |",
+            row.robots,
+            if exchange { "on" } else { "off" },
+            row.wall_per_simulated_s(),
+            row.real_time_factor(),
+            row.swaps
+        );
+        rows.push(row);
+    }
+    let slope = |exchange: bool| {
+        let big: Vec<&ScaleRow> = rows
+            .iter()
+            .filter(|r| r.exchange == exchange && r.robots >= 1000)
+            .collect();
+        fitted_slope(&big)
+    };
+    let (on, off) = (slope(true), slope(false));
+    let show = |s: Option<f64>| {
+        s.map_or("- (fewer than two sizes of at least 1000)".into(), |s| {
+            format!("{s:.2}")
+        })
+    };
+    println!(
+        "\nfitted slope of wall time against N over N >= 1000: exchange on {}, off {}",
+        show(on),
+        show(off)
+    );
+    let chart = swarm_viz::figures::scale_chart::write(dir.path(), &rows).map_err(run_err)?;
+    for f in &chart {
+        if let Some(name) = f.file_name().and_then(|n| n.to_str()) {
+            dir.adopt(name)?;
+        }
+    }
+    let folder = dir.path().to_path_buf();
+    let body = serde_json::json!({
+        "base": base.display().to_string(),
+        "duration_s": duration_s,
+        "rows": rows,
+        "slope_exchange_on": on,
+        "slope_exchange_off": off,
+    });
+    dir.commit(&body)?;
+    println!(
+        "wrote {} and scale.png/svg beside it",
+        folder.join("scale.json").display()
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -566,3 +566,56 @@ fn merge_refuses_shards_of_different_swarms_with_the_same_file_name() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("shard 2/2 missing"));
 }
+
+#[test]
+fn scale_times_each_size_both_ways_and_fits_the_slope() {
+    let dir = scratch("scale");
+    let base = dir.join("grid.toml");
+    let text = "[swarm]\nrobots = 16\nformation = \"grid\"\nstart_half_width_m = 4.0\nstart_min_separation_m = 0.6\n[exchange]\nenabled = true\nrange_m = 10.0\n[security]\nkey_file = \"k.key\"\n";
+    std::fs::write(&base, text).unwrap();
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/simulation.key"),
+        dir.join("k.key"),
+    )
+    .unwrap();
+    let out = dir.join("o");
+    let args = [
+        "--sizes",
+        "1000,1200",
+        "--duration-s",
+        "0.05",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let r = bin().arg("scale").arg("--base").arg(&base).args(args).output().unwrap();
+    let stdout = String::from_utf8_lossy(&r.stdout);
+    assert!(r.status.success(), "{stdout}{}", String::from_utf8_lossy(&r.stderr));
+    // A row per size and setting, and a slope for each setting.
+    for row in ["| 1000 | off |", "| 1000 | on |", "| 1200 | off |", "| 1200 | on |"] {
+        assert!(stdout.contains(row), "no `{row}` in {stdout}");
+    }
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("scale.json")).unwrap()).unwrap();
+    assert_eq!(json["rows"].as_array().map(Vec::len), Some(4));
+    assert!(
+        json["slope_exchange_on"].is_f64() && json["slope_exchange_off"].is_f64(),
+        "{json}"
+    );
+    assert!(json["rows"][0]["wall_s"].as_f64().is_some_and(|w| w > 0.0));
+    let v = bin().arg("verify").arg(&out).output().unwrap();
+    assert!(v.status.success(), "{}", String::from_utf8_lossy(&v.stderr));
+    // Bad requests name the flag.
+    for (flags, says) in [
+        (vec!["--sizes", "0"], "--sizes must list"),
+        (vec!["--duration-s", "1e9"], "--duration-s must be above 0"),
+    ] {
+        let r = bin()
+            .arg("scale")
+            .arg("--base")
+            .arg(&base)
+            .args(&flags)
+            .output()
+            .unwrap();
+        assert_eq!(r.status.code(), Some(2), "{flags:?}");
+        assert!(String::from_utf8_lossy(&r.stderr).contains(says), "{flags:?}");
+    }
+}

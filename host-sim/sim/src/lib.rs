@@ -29,6 +29,7 @@ pub mod outputs;
 pub mod plant;
 pub mod planted;
 pub mod report;
+pub mod scale;
 pub mod scenario;
 pub mod sensing;
 pub mod sweep;

@@ -268,6 +268,12 @@ impl Network {
         self.blocked.clear();
     }
 
+    /// Counts `copies` a broadcast's sender did not even list, because its
+    /// caller knew them to be out of range (the world's radio grid).
+    pub fn out_of_range(&mut self, copies: u64) {
+        self.stats.frames_out_of_range += copies;
+    }
+
     /// Drops every frame addressed to or sent by `robot` that is still in
     /// flight (used when a robot dies for good).
     pub fn forget(&mut self, robot: RobotId) {

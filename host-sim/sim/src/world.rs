@@ -317,8 +317,16 @@ struct Env {
     /// receive, and their body is taken off the floor (no longer sensed, so
     /// not an obstacle); their flash, and the goal it owns, remain.
     alive: Vec<bool>,
+    /// How many of `alive` are true.
+    alive_count: usize,
     /// True positions this tick (for radio range and the checkers).
     positions: Vec<[f64; 2]>,
+    /// With `exchange.range_m`: the live robots bucketed in cells of the
+    /// range, this tick, so that a broadcast visits the robots near its
+    /// sender, not the swarm (the others are out of range all the same).
+    radio_grid: Option<Grid>,
+    /// Scratch for the radio grid's candidates.
+    radio_near: Vec<usize>,
     /// Each robot's own pose as it sensed it this tick.
     sensed: Vec<Pose>,
     now: Instant,
@@ -485,7 +493,10 @@ impl World {
         );
         let env = Env {
             alive: vec![true; n],
+            alive_count: n,
             positions: plants.iter().map(|p| [p.x_m, p.y_m]).collect(),
+            radio_grid: None,
+            radio_near: Vec::new(),
             sensed: vec![Pose::default(); n],
             now: Instant::ZERO,
             t_s: 0.0,
@@ -863,6 +874,7 @@ impl World {
         (self.env.now, self.env.t_s) = (now, t_s);
         self.sense();
         self.env.network.set_positions(&self.env.positions);
+        self.env.build_radio_grid();
         let leader = self.env.scenario.leader.state_at(t_s);
         if let Some((k, log)) = &mut self.tap
             && let Some(s) = self.sensors.get(*k)
@@ -1141,6 +1153,40 @@ impl World {
 
 impl Env {
     /// True distance between robots `i` and `j` this tick (infinite for an unknown id).
+    /// The radio grid of this tick's live robots, if the radio has a range.
+    fn build_radio_grid(&mut self) {
+        let (alive, positions) = (&self.alive, &self.positions);
+        self.radio_grid = self.network.config().range_m.map(|range_m| {
+            let live = (0..positions.len()).filter(|&i| alive[i]);
+            Grid::build(range_m, live.map(|i| (i, positions[i])))
+        });
+    }
+
+    /// Who hears robot `i`'s broadcast: every other live robot, in id order,
+    /// with its distance. With a range, only the robots in the radio grid's
+    /// cells around `i` are listed; the rest are out of range whatever their
+    /// distance, and are counted so without being visited (the network
+    /// draws nothing for them, so the run is the same either way).
+    fn broadcast_receivers(&mut self, i: usize) -> Vec<(RobotId, f64)> {
+        let others = self.alive_count - usize::from(self.alive.get(i).copied().unwrap_or(false));
+        let Some(grid) = &self.radio_grid else {
+            return (0..self.positions.len())
+                .filter(|&j| j != i && self.alive.get(j).copied().unwrap_or(false))
+                .map(|j| (RobotId(j as u16), self.distance_m(i, j)))
+                .collect();
+        };
+        let mut near = std::mem::take(&mut self.radio_near);
+        grid.near(self.positions.get(i).copied().unwrap_or([f64::INFINITY; 2]), &mut near);
+        let receivers: Vec<(RobotId, f64)> = near
+            .iter()
+            .filter(|&&j| j != i && self.alive.get(j).copied().unwrap_or(false))
+            .map(|&j| (RobotId(j as u16), self.distance_m(i, j)))
+            .collect();
+        self.radio_near = near;
+        self.network.out_of_range((others - receivers.len()) as u64);
+        receivers
+    }
+
     fn distance_m(&self, i: usize, j: usize) -> f64 {
         match (self.positions.get(i), self.positions.get(j)) {
             (Some(p), Some(q)) => ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt(),
@@ -1375,11 +1421,7 @@ impl Sink for Env {
         self.note_propose(to, frame);
         let first = self.network.next_seq();
         if to == RobotId::BROADCAST {
-            // Everyone else on the floor hears it, in id order.
-            let receivers: Vec<(RobotId, f64)> = (0..self.positions.len())
-                .filter(|&j| j != i && self.alive.get(j).copied().unwrap_or(false))
-                .map(|j| (RobotId(j as u16), self.distance_m(i, j)))
-                .collect();
+            let receivers = self.broadcast_receivers(i);
             self.network.broadcast(self.now, from, frame, &receivers);
         } else {
             self.network.send(self.now, from, to, frame, d);
@@ -1416,6 +1458,7 @@ impl Sink for Env {
 
     fn failed(&mut self, i: usize) {
         if let Some(a) = self.alive.get_mut(i) {
+            self.alive_count -= usize::from(*a);
             *a = false;
             self.network.forget(RobotId(i as u16));
         }

@@ -32,6 +32,7 @@
 
 pub mod compare_chart;
 pub mod plot;
+pub mod scale_chart;
 pub use swarm_sim::trace;
 
 use plot::{Ink, Line, Mark, Panel, RefLine, padded_range};

@@ -1,0 +1,116 @@
+//! The scale benchmark's swarms (issue 14): one base scenario (by default
+//! `scenarios/grid-10k.toml`, a grid formation with a 10 m radio) taken to
+//! N robots at the same density, with the exchange on or off, and the slope
+//! of wall time against N on log-log axes.
+//!
+//! Only the swarm's size changes: the start square grows with the grid
+//! (its half width is the base's times √(N / N_base)), so every robot has
+//! as many neighbours in sensing and radio range at every N, and the cost
+//! per robot should stay flat. The timing itself is the caller's (the
+//! `host-sim scale` command): nothing here reads a clock, so every run is
+//! the same run at every repetition.
+
+use crate::scenario::{Scenario, ScenarioError, ScenarioFile};
+use std::path::Path;
+
+/// One size of the benchmark, timed.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ScaleRow {
+    /// Robots.
+    pub robots: usize,
+    /// Goal exchange on.
+    pub exchange: bool,
+    /// Simulated seconds.
+    pub simulated_s: f64,
+    /// Wall seconds the run took (the world's loop, no file output).
+    pub wall_s: f64,
+    /// Goal swaps committed.
+    pub swaps: u64,
+}
+
+impl ScaleRow {
+    /// Wall seconds per simulated second (the real-time factor's inverse).
+    pub fn wall_per_simulated_s(&self) -> f64 {
+        self.wall_s / self.simulated_s
+    }
+
+    /// Simulated seconds per wall second: above 1 is faster than real time.
+    pub fn real_time_factor(&self) -> f64 {
+        self.simulated_s / self.wall_s
+    }
+}
+
+/// The base scenario `text` (named `name`, relative paths from `dir`) with
+/// `robots` robots at the base's density, the exchange `exchange`, for
+/// `duration_s` simulated seconds.
+pub fn scenario_at(
+    name: &str,
+    text: &str,
+    dir: Option<&Path>,
+    robots: usize,
+    exchange: bool,
+    duration_s: f64,
+) -> Result<Scenario, ScenarioError> {
+    let mut file: ScenarioFile = toml::from_str(text).map_err(|e| ScenarioError {
+        key: String::new(),
+        message: format!("{name}: {}", e.to_string().trim_end()),
+    })?;
+    let base = file.swarm.robots.max(1) as f64;
+    file.swarm.start_half_width_m *= (robots as f64 / base).sqrt();
+    file.swarm.robots = robots as i64;
+    file.exchange.enabled = exchange;
+    file.sim.duration_s = duration_s;
+    Scenario::from_file_in(&format!("{name}-n{robots}"), file, dir)
+}
+
+/// The least-squares slope of ln(wall per simulated second) against ln(N)
+/// over `rows` (at least two distinct N); `None` otherwise.
+pub fn fitted_slope(rows: &[&ScaleRow]) -> Option<f64> {
+    let points: Vec<(f64, f64)> = rows
+        .iter()
+        .filter(|r| r.robots > 0 && r.wall_s > 0.0 && r.simulated_s > 0.0)
+        .map(|r| ((r.robots as f64).ln(), r.wall_per_simulated_s().ln()))
+        .collect();
+    let n = points.len() as f64;
+    let (mx, my) = (
+        points.iter().map(|p| p.0).sum::<f64>() / n,
+        points.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let sxx: f64 = points.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let sxy: f64 = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    (points.len() >= 2 && sxx > 0.0).then(|| sxy / sxx)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BASE: &str = "[swarm]\nrobots = 100\nformation = \"grid\"\nstart_half_width_m = 10.0\nstart_min_separation_m = 0.6\n[exchange]\nenabled = true\nrange_m = 10.0\n";
+
+    #[test]
+    fn test_scenario_at_keeps_the_density_and_sets_the_rest() {
+        let s = scenario_at("base", BASE, None, 400, false, 2.0).unwrap();
+        assert_eq!((s.robots, s.exchange.enabled, s.duration_s), (400, false, 2.0));
+        // Four times the robots on four times the floor.
+        assert_eq!(s.start_half_width_m, 20.0);
+        assert_eq!(s.name, "base-n400");
+        assert!(scenario_at("base", "[swarm\n", None, 4, true, 1.0).is_err());
+    }
+
+    #[test]
+    fn test_fitted_slope_recovers_a_power_law() {
+        let rows: Vec<ScaleRow> = [100usize, 1_000, 10_000]
+            .iter()
+            .map(|&n| ScaleRow {
+                robots: n,
+                exchange: true,
+                simulated_s: 2.0,
+                wall_s: 2.0 * 1e-4 * (n as f64).powf(1.3),
+                swaps: 0,
+            })
+            .collect();
+        let slope = fitted_slope(&rows.iter().collect::<Vec<_>>()).unwrap();
+        assert!((slope - 1.3).abs() < 1e-9, "{slope}");
+        assert_eq!(fitted_slope(&rows.iter().take(1).collect::<Vec<_>>()), None);
+    }
+}
