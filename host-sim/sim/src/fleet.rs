@@ -25,6 +25,12 @@
 //! ([`Sink::event`]), in that order.
 
 use crate::boot::{self, HOST_MAX_GOALS, HostRobot};
+
+/// Swarms of at least this many robots run their control steps in parallel.
+pub const PARALLEL_CONTROL_MIN: usize = 256;
+
+/// Robots a thread takes at a time (a step is a few microseconds).
+const PARALLEL_CONTROL_CHUNK: usize = 64;
 use crate::flash::Flash;
 use crate::planted::Planted;
 use crate::scenario::{Scenario, ScenarioError};
@@ -394,21 +400,22 @@ impl Fleet for InProcess {
         Ok(busy)
     }
 
+    /// Each robot's control step touches only that robot and its own
+    /// output, so large swarms step on every core (rayon) and the outputs
+    /// are the same for any number of threads; small ones step in a loop,
+    /// where handing work to threads would cost more than it saves.
     fn control(&mut self, view: &TickView, outputs: &mut [Output]) -> Result<(), FleetError> {
-        let mut blind = Sensors::new(Pose::default());
-        for (i, (r, o)) in self.robots.iter_mut().zip(outputs.iter_mut()).enumerate() {
+        let planted = self.planted;
+        let step = |i: usize, r: &mut HostRobot, o: &mut Output| {
             let Some(s) = view
                 .sensors
                 .get(i)
                 .filter(|_| view.alive.get(i).copied().unwrap_or(false))
             else {
-                continue;
+                return;
             };
-            *o = match self.planted {
-                Some(Planted::Blind) => {
-                    blind.pose = s.pose;
-                    r.control(view.now, &blind)
-                }
+            *o = match planted {
+                Some(Planted::Blind) => r.control(view.now, &Sensors::new(s.pose)),
                 Some(Planted::StuckWheels) if i == 0 => {
                     r.control(view.now, s);
                     Output {
@@ -418,6 +425,19 @@ impl Fleet for InProcess {
                 }
                 _ => r.control(view.now, s),
             };
+        };
+        if self.robots.len() >= PARALLEL_CONTROL_MIN {
+            use rayon::prelude::*;
+            self.robots
+                .par_iter_mut()
+                .zip(outputs.par_iter_mut())
+                .enumerate()
+                .with_min_len(PARALLEL_CONTROL_CHUNK)
+                .for_each(|(i, (r, o))| step(i, r, o));
+        } else {
+            for (i, (r, o)) in self.robots.iter_mut().zip(outputs.iter_mut()).enumerate() {
+                step(i, r, o);
+            }
         }
         Ok(())
     }

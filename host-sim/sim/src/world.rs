@@ -1236,18 +1236,6 @@ impl Env {
     /// the vote it may carry, and the at-most-once and attacker checkers.
     fn accepted(&mut self, d: &Delivery, salt: u32) {
         let (now, from, to, bytes) = (self.now, d.from, d.to, d.bytes);
-        // If it is a Yes vote, the decider has it now (whoever put it on the
-        // air); it decides on the first it receives.
-        let mut plain = [0u8; MAX_SEALED];
-        let opened = self.monitor_open(salt, bytes, &mut plain);
-        // A tag that verifies under the swarm key: a member sealed it.
-        let genuine = opened.is_some();
-        if let Some((txn, position_m)) = opened.and_then(yes_vote) {
-            self.checkers.proposition.vote(txn, position_m);
-        }
-        if let Some(Ok((_, Message::Vote { txn, .. }))) = opened.map(wire::decode) {
-            self.exchange.attempts.vote_accepted(now, to, (txn.proposer.0, txn.seq));
-        }
         if protocol::auth::is_notice(bytes) {
             // A notice carries nothing for the protocol; a replayed one only
             // re-teaches a salt (protocol::auth), so it is outside the
@@ -1263,8 +1251,21 @@ impl Env {
         if protocol::auth::is_beacon(bytes) {
             // Likewise advisory: a replayed beacon repeats an old position
             // and goal, which costs at most a NoGain abort (firmware::agent).
+            // The monitor reads data frames only, so it is not asked.
             self.exchange.link.beacons += 1;
             return;
+        }
+        // If it is a Yes vote, the decider has it now (whoever put it on the
+        // air); it decides on the first it receives.
+        let mut plain = [0u8; MAX_SEALED];
+        let opened = self.monitor_open(salt, bytes, &mut plain);
+        // A tag that verifies under the swarm key: a member sealed it.
+        let genuine = opened.is_some();
+        if let Some((txn, position_m)) = opened.and_then(yes_vote) {
+            self.checkers.proposition.vote(txn, position_m);
+        }
+        if let Some(Ok((_, Message::Vote { txn, .. }))) = opened.map(wire::decode) {
+            self.exchange.attempts.vote_accepted(now, to, (txn.proposer.0, txn.seq));
         }
         let sealed_under = self.checkers.nonce.salt_of(bytes);
         let first = match self

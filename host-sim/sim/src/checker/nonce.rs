@@ -33,7 +33,7 @@ pub struct Breach {
 pub struct Nonces {
     /// (sender, salt, counter) → a hash of the frame sealed under it.
     by_nonce: BTreeMap<(u16, u32, u32), u64>,
-    /// Every frame sealed → the salt it was sealed under.
+    /// Every data frame sealed → the salt it was sealed under.
     salts: BTreeMap<Vec<u8>, u32>,
     /// Nonces that sealed a second, different frame.
     pub reuses: u64,
@@ -47,7 +47,11 @@ impl Nonces {
             // Not an envelope: no nonce (the link never sends one).
             return Ok(());
         };
-        self.salts.insert(bytes.to_vec(), salt);
+        // Only data frames are ever looked up (the monitor reads nothing
+        // else), and beacons are most of what is sent in a large swarm.
+        if !env.notice && !env.beacon {
+            self.salts.insert(bytes.to_vec(), salt);
+        }
         let mut h = DefaultHasher::new();
         bytes.hash(&mut h);
         let digest = h.finish();

@@ -59,7 +59,7 @@ pub fn panel(rows: &[ScaleRow]) -> Panel {
         x_desc: "log10 robots".into(),
         y_desc: "log10 wall s per simulated s".into(),
         x_range: (x_lo - 0.1, x_hi + 0.1),
-        y_range: (y_lo - 0.3, y_hi + 0.3),
+        y_range: (y_lo - 0.3, y_hi + 0.9),
         equal_aspect: false,
         size_px: (960, 600),
         lines: vec![
