@@ -120,15 +120,25 @@ fn decode_all(data: &[u8]) {
         let n = record.encode(&mut buf).expect("re-encodes");
         assert_eq!(&buf[..n], data, "fixed layout: decode then encode is the identity");
     }
-    // No bytes without the key open as an authenticated frame.
-    let mut opener: Opener<3> =
-        Opener::new(0x5A17, RobotId(2), &[0x42; 32], 4);
+    // No bytes without the key open as an authenticated frame. One window
+    // for three peers: frames from several of them give windows up.
+    let mut opener: Opener<1> = Opener::new(0x5A17, RobotId(2), &[0x42; 32], 4);
     let mut out = [0u8; MAX_SEALED];
     let from = RobotId(u16::from(data.first().copied().unwrap_or(0) % 4));
     assert!(
         opener.open(from, data, Some(0), &mut out).is_err(),
         "unauthenticated bytes accepted"
     );
+    // The same bytes as a sequence of frames from several senders.
+    for chunk in data.chunks(48) {
+        let from = RobotId(u16::from(chunk.first().copied().unwrap_or(0) % 4));
+        let result = opener.open(from, chunk, Some(0), &mut out);
+        assert!(result.is_err(), "unauthenticated bytes accepted");
+        if result == Err(protocol::auth::OpenError::TableFull) {
+            opener.rotated();
+        }
+        assert_eq!(opener.check_invariants(), Ok(()));
+    }
 }
 
 // ----- target 2: one robot's Swap under arbitrary inputs -----

@@ -267,7 +267,9 @@ pub struct ExchangeSection {
     pub loss: f64,
     /// Frame duplication probability.
     pub duplicate: f64,
-    /// Radio range; robots farther apart cannot exchange. Absent: unlimited.
+    /// Radio range; robots farther apart cannot exchange. Absent: unlimited,
+    /// but for a swarm of more than [`LARGE_SWARM`] robots, which gets
+    /// [`LARGE_SWARM_RANGE_M`] (and a warning in the summary saying so).
     pub range_m: Option<f64>,
     /// Whom a robot proposes to: "gain" (the best candidate heard in
     /// beacons, by eq. 40; `firmware::agent`) or "random" (uniformly drawn
@@ -719,7 +721,16 @@ impl Scenario {
             trace_every_steps,
             convergence_tolerance_m: f.sim.convergence_tolerance_m,
             coarse_convergence_tolerance_m: f.sim.coarse_convergence_tolerance_m,
-            exchange: exchange(&f.exchange)?,
+            exchange: {
+                let mut x = exchange(&f.exchange)?;
+                if x.net.range_m.is_none()
+                    && let Some((range_m, warning)) = default_range(robots)
+                {
+                    x.net.range_m = Some(range_m);
+                    warnings.push(warning);
+                }
+                x
+            },
             security: security(&f.security, s.seed, dir)?,
             adversary_rate_hz: {
                 let r = f.adversary.rate_hz;
@@ -1186,6 +1197,27 @@ fn derived_key(seed: u64) -> [u8; 32] {
     key
 }
 
+/// Above this many robots an unset `exchange.range_m` is not unlimited.
+pub const LARGE_SWARM: usize = 1024;
+
+/// The radio range a large swarm gets when the scenario gives none, m: a
+/// low-power radio's, and what keeps a broadcast's cost bounded by its
+/// neighbourhood rather than the swarm.
+pub const LARGE_SWARM_RANGE_M: f64 = 10.0;
+
+/// The range a swarm of `robots` gets when `exchange.range_m` is not given,
+/// with the warning that says so.
+fn default_range(robots: usize) -> Option<(f64, String)> {
+    (robots > LARGE_SWARM).then(|| {
+        (
+            LARGE_SWARM_RANGE_M,
+            format!(
+                "exchange.range_m is not given: a swarm of {robots} robots (more than {LARGE_SWARM}) gets a radio range of {LARGE_SWARM_RANGE_M} m, not an unlimited one"
+            ),
+        )
+    })
+}
+
 fn exchange(e: &ExchangeSection) -> Result<Exchange, ScenarioError> {
     if !(1..=8).contains(&e.exponent_n) {
         return Err(err(
@@ -1553,6 +1585,25 @@ mod tests {
         let e = parse(&grid(MAX_ROBOTS + 1)).unwrap_err();
         assert_eq!(e.key, "swarm.robots");
         assert!(e.to_string().contains("at most 65535"), "{e}");
+    }
+
+    #[test]
+    fn test_a_large_swarm_without_a_radio_range_gets_one_and_is_told() {
+        let grid = |n: usize, range: &str| {
+            parse(&format!("[swarm]\nrobots = {n}\nformation = \"grid\"\nstart_half_width_m = 40.0\nstart_min_separation_m = 0.6\n[exchange]\n{range}\n")).unwrap()
+        };
+        let big = grid(LARGE_SWARM + 1, "");
+        assert_eq!(big.exchange.net.range_m, Some(LARGE_SWARM_RANGE_M));
+        assert!(
+            big.warnings.iter().any(|w| w.contains("exchange.range_m is not given")),
+            "{:?}",
+            big.warnings
+        );
+        let given = grid(LARGE_SWARM + 1, "range_m = 25.0");
+        assert_eq!(given.exchange.net.range_m, Some(25.0));
+        assert!(!given.warnings.iter().any(|w| w.contains("exchange.range_m")));
+        let small = grid(LARGE_SWARM, "");
+        assert_eq!(small.exchange.net.range_m, None, "unlimited, as the paper's radio");
     }
 
     #[test]
