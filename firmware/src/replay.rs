@@ -16,7 +16,7 @@
 //! byte slice with postcard's `take_from_bytes`, and a malformed one is a
 //! [`TapeError`] with the offset where decoding stopped.
 //!
-//! # Tape format (version 6)
+//! # Tape format (version 7)
 //!
 //! ```text
 //! "KWTP" TAPE_VERSION:u8                      magic and version, then postcard records:
@@ -24,8 +24,10 @@
 //!                                             config, swarm key, boot time, boot records
 //!                                             (version 5: with the boot's entropy; version 6: the
 //!                                             schedule says how partners are chosen),
-//!                                             goal count
-//! Point × goal count                          the displacements d_m (eq. 29)
+//!                                             goal count, grid (version 7: None, or the
+//!                                             columns and spacing of a grid formation)
+//! Point × goal count                          the displacements d_m (eq. 29); none
+//!                                             for a grid, which is its three numbers
 //! Entry::Call(CallRecord) ...                 one per recorded call, in order; a
 //!   Point × n                                 Control call (now, pose, n:u8) is followed
 //!                                             by its n neighbours, in insertion order
@@ -65,7 +67,7 @@ pub use crate::digest::{Digest, Emit};
 /// First bytes of every tape.
 pub const TAPE_MAGIC: [u8; 4] = *b"KWTP";
 /// Version byte after the magic. Bump it on any incompatible change.
-pub const TAPE_VERSION: u8 = 6;
+pub const TAPE_VERSION: u8 = 7;
 /// Largest encoded [`OutRecord`] (its postcard `MaxSize`).
 pub const OUT_RECORD_MAX: usize = OutRecord::POSTCARD_MAX_SIZE;
 /// Largest encoded tape [`Entry`] (a Control call's neighbours are records of their own).
@@ -134,6 +136,17 @@ struct HeaderRecord {
     boot: Instant,
     records: BootRecords,
     goals: u16,
+    grid: Option<GridRecord>,
+}
+
+/// A grid formation on a tape ([`Formation::grid`]): the goal count is the
+/// header's, and no displacement follows the header.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
+pub struct GridRecord {
+    /// Goals per row.
+    pub columns: u16,
+    /// Between neighbouring goals, m.
+    pub spacing_m: f32,
 }
 
 /// Decodes one `T` from the front of `bytes`, which start at tape offset `at`;
@@ -171,24 +184,40 @@ pub struct Header<'a> {
     pub key: SwarmKey,
     /// The durable records it booted from.
     pub records: BootRecords,
-    /// The goal displacements, `count` postcard `Point`s of [`GOAL_LEN`] bytes.
+    /// The goal displacements, `count` postcard `Point`s of [`GOAL_LEN`]
+    /// bytes (none for a grid).
     goals: &'a [u8],
+    goal_count: u16,
+    grid: Option<GridRecord>,
 }
 
 impl Header<'_> {
     /// Number of goals of the formation.
     pub fn goal_count(&self) -> usize {
-        self.goals.len() / GOAL_LEN
+        usize::from(self.goal_count)
+    }
+
+    /// The grid, if the formation is one.
+    pub fn grid(&self) -> Option<GridRecord> {
+        self.grid
     }
 
     /// Displacement d_m of goal `m` (eq. 29).
     pub fn goal(&self, m: usize) -> Option<Point> {
+        if let Some(g) = self.grid {
+            let m = u16::try_from(m).ok()?;
+            let grid: Formation<1> = Formation::grid(self.goal_count, g.columns, g.spacing_m).ok()?;
+            return grid.displacement(protocol::GoalId(m));
+        }
         let at = m.checked_mul(GOAL_LEN)?;
         postcard::from_bytes(self.goals.get(at..at.checked_add(GOAL_LEN)?)?).ok()
     }
 
-    /// The formation, if it fits `GOALS`.
+    /// The formation, if it fits `GOALS` (a grid always does).
     pub fn formation<const GOALS: usize>(&self) -> Result<Formation<GOALS>, TapeError> {
+        if let Some(g) = self.grid {
+            return Formation::grid(self.goal_count, g.columns, g.spacing_m).map_err(TapeError::Agent);
+        }
         // `parse` checked that every entry decodes; NaN would be refused anyway.
         let points = self.goals.chunks_exact(GOAL_LEN).map(|c| {
             postcard::from_bytes(c).unwrap_or(Point {
@@ -414,7 +443,11 @@ impl<'a> Tape<'a> {
         let mut at = magic.len();
         let (h, after_header) = take::<HeaderRecord>(rest, at)?;
         at += rest.len() - after_header.len();
-        let goals_len = GOAL_LEN * h.goals as usize;
+        let goals_len = if h.grid.is_some() {
+            0
+        } else {
+            GOAL_LEN * h.goals as usize
+        };
         let (goals, events) = after_header
             .split_at_checked(goals_len)
             .ok_or(TapeError::Truncated { at })?;
@@ -432,6 +465,8 @@ impl<'a> Tape<'a> {
                 key: h.key,
                 records: h.records,
                 goals,
+                goal_count: h.goals,
+                grid: h.grid,
             },
             events,
             events_at: at + goals_len,
@@ -505,7 +540,9 @@ impl Iterator for Events<'_> {
 pub mod write {
     use super::*;
 
-    /// The header. `goals` are the displacements d_m; `records` what the robot boots from.
+    /// The header. `goals` are the displacements d_m, or, for a grid
+    /// formation, empty, with `grid` and its `count` of goals; `records` what
+    /// the robot boots from.
     #[allow(clippy::too_many_arguments)]
     pub fn header(
         out: &mut impl Emit,
@@ -518,7 +555,11 @@ pub mod write {
         boot: Instant,
         records: &BootRecords,
         goals: &[Point],
+        grid: Option<(u16, GridRecord)>,
     ) -> Result<(), TapeError> {
+        if grid.is_some() && !goals.is_empty() {
+            return Err(TapeError::Encode);
+        }
         out.emit(&TAPE_MAGIC);
         out.emit(&[TAPE_VERSION]);
         let record = HeaderRecord {
@@ -530,7 +571,11 @@ pub mod write {
             key: *key,
             boot,
             records: *records,
-            goals: u16::try_from(goals.len()).map_err(|_| TapeError::TooLong)?,
+            goals: match grid {
+                Some((count, _)) => count,
+                None => u16::try_from(goals.len()).map_err(|_| TapeError::TooLong)?,
+            },
+            grid: grid.map(|(_, g)| g),
         };
         put(out, &record, &mut [0u8; HEADER_MAX])?;
         for g in goals {
@@ -865,6 +910,7 @@ mod tests {
             Instant::ZERO,
             &BootRecords::fresh(GoalId(1), 0x0123_4567_89AB_CDEF),
             &goals,
+            None,
         )
         .unwrap();
         t
@@ -970,9 +1016,9 @@ mod tests {
                 let _ = replay(&tape, &mut robot, &mut sensors, &mut Collect::default());
             }
         }
-        assert_eq!(Tape::parse(b"KWTP\x05").unwrap_err(), TapeError::NotATape);
+        assert_eq!(Tape::parse(b"KWTP\x06").unwrap_err(), TapeError::NotATape);
         assert_eq!(Tape::parse(b"KWT").unwrap_err(), TapeError::NotATape);
-        assert_eq!(Tape::parse(b"KWTP\x06").unwrap_err(), TapeError::Truncated { at: 5 });
+        assert_eq!(Tape::parse(b"KWTP\x07").unwrap_err(), TapeError::Truncated { at: 5 });
         // An unknown entry variant.
         let mut b = header_bytes();
         let at = b.len();
@@ -982,9 +1028,64 @@ mod tests {
     }
 
     #[test]
+    fn test_a_grid_header_carries_three_numbers_not_a_table() {
+        let mut t = StdVec::new();
+        let grid = GridRecord {
+            columns: 100,
+            spacing_m: 1.5,
+        };
+        write::header(
+            &mut |b: &[u8]| t.extend_from_slice(b),
+            RobotId(9_999),
+            &Schedule {
+                enabled: true,
+                period: Duration::from_millis(100),
+                roster: 10_000,
+                seed: 7,
+                partners: Partners::Random,
+            },
+            &ControlParams::paper(),
+            &Platform::paper(true),
+            &SwapConfig::DEFAULT,
+            &SwarmKey::new(3, [9; 32]),
+            Instant::ZERO,
+            &BootRecords::fresh(GoalId(9_999), 1),
+            &[],
+            Some((10_000, grid)),
+        )
+        .unwrap();
+        // The tail of the header: goals 10 000 (varint 904e), grid Some 01,
+        // columns 64 (100), spacing 1.5 f32 LE; nothing after it.
+        assert_eq!(hex(&t[t.len() - 8..]), "904e01640000c03f");
+        let tape = Tape::parse(&t).unwrap();
+        assert_eq!((tape.header.goal_count(), tape.header.grid()), (10_000, Some(grid)));
+        let last = tape.header.goal(9_999).unwrap();
+        assert_eq!((last.x_m, last.y_m), (74.25, 74.25));
+        assert_eq!(tape.header.goal(10_000), None);
+        // A robot of the 64-goal MCU image boots on the last goal of it.
+        let robot = tape.header.boot::<64>().unwrap();
+        assert_eq!(robot.owned_goal(), GoalId(9_999));
+        // Both a grid and points is refused.
+        let both = write::header(
+            &mut |_: &[u8]| {},
+            RobotId(0),
+            &tape.header.schedule,
+            &ControlParams::paper(),
+            &Platform::paper(true),
+            &SwapConfig::DEFAULT,
+            &SwarmKey::new(3, [9; 32]),
+            Instant::ZERO,
+            &BootRecords::fresh(GoalId(0), 1),
+            &[Point { x_m: 0.0, y_m: 0.0 }],
+            Some((1, grid)),
+        );
+        assert_eq!(both, Err(TapeError::Encode));
+    }
+
+    #[test]
     fn test_golden_header() {
         let b = header_bytes();
-        assert_eq!(&b[..5], b"KWTP\x06");
+        assert_eq!(&b[..5], b"KWTP\x07");
         assert_eq!(hex(&b[5..]), GOLDEN_HEADER, "{}", hex(&b[5..]));
     }
 
@@ -994,8 +1095,8 @@ mod tests {
     /// d08603, attempts 04, query c09a0c, seq_block 808004 (65 536); key: swarm 03, 32 × 09; boot 00;
     /// records: swap goal 01, seq_reserved 00, prepared/committed/applied None,
     /// sealer reserved 00000000 (fixed width), entropy ef9bafcdf8acd19101
-    /// (0x0123456789ABCDEF, a varint); goals 02; then the two Points
-    /// (1, 0) and (-1, 0).
+    /// (0x0123456789ABCDEF, a varint); goals 02, grid 00 (None); then the
+    /// two Points (1, 0) and (-1, 0).
     const GOLDEN_HEADER: &str = concat!(
         "0001a08d06020700",
         "0000003f0000003f0000803f",
@@ -1009,7 +1110,7 @@ mod tests {
         "0100000000",
         "00000000",
         "ef9bafcdf8acd19101",
-        "02",
+        "0200",
         "0000803f00000000",
         "000080bf00000000",
     );
@@ -1273,6 +1374,13 @@ mod tests {
             Instant::from_micros(u64::MAX),
             &records,
             &[],
+            Some((
+                u16::MAX,
+                GridRecord {
+                    columns: u16::MAX,
+                    spacing_m: f32::MAX,
+                },
+            )),
         )
         .unwrap();
         assert!(out.len() - 5 <= HEADER_MAX);

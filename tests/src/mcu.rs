@@ -55,8 +55,19 @@ pub const FAST_SIM3: TapeSpec = TapeSpec {
     seconds: 4.0,
 };
 
+/// Robot 5000 of grid-10k over 0.5 s: a swarm of 10 000 robots on a grid
+/// formation (three numbers on the robot, not a table) with a 10 m radio,
+/// on the same 64-goal image: what the robot holds does not grow with the
+/// swarm (`firmware::agent::Formation::grid`, the link's 64 windows). Half
+/// a second, because recording it runs all 10 000 robots on the host.
+pub const GRID_10K: TapeSpec = TapeSpec {
+    scenario: "grid-10k",
+    robot: 5_000,
+    seconds: 0.5,
+};
+
 /// Every tape the image replays, in the order it replays them.
-pub const TAPES: [TapeSpec; 2] = [PAPER_SIM2, FAST_SIM3];
+pub const TAPES: [TapeSpec; 3] = [PAPER_SIM2, FAST_SIM3, GRID_10K];
 
 impl TapeSpec {
     /// Where the committed tape lives.
@@ -119,7 +130,20 @@ pub fn record_tape(spec: &TapeSpec) -> Result<Vec<u8>, String> {
     }
     // As `swarm_sim::boot` builds every robot.
     let schedule = swarm_sim::boot::schedule_of(&s);
-    let goals = swarm_sim::boot::displacements(&s);
+    // A grid is its three numbers on the tape, as on the robot.
+    let (goals, grid) = match s.grid {
+        Some(g) => (
+            Vec::new(),
+            Some((
+                g.count,
+                replay::GridRecord {
+                    columns: g.columns,
+                    spacing_m: g.spacing_m,
+                },
+            )),
+        ),
+        None => (swarm_sim::boot::displacements(&s), None),
+    };
     let mut tape = Vec::new();
     let mut out = |b: &[u8]| tape.extend_from_slice(b);
     let e = |e: TapeError| e.to_string();
@@ -134,6 +158,7 @@ pub fn record_tape(spec: &TapeSpec) -> Result<Vec<u8>, String> {
         protocol::Instant::ZERO,
         &records,
         &goals,
+        grid,
     )
     .map_err(e)?;
     for ev in w.tapped() {

@@ -48,6 +48,7 @@ const BENCH_STEPS: u64 = 4;
 
 const PAPER_SIM2_LEN: usize = include_bytes!("../tape/paper-sim2.tape").len();
 const FAST_SIM3_LEN: usize = include_bytes!("../tape/fast-sim3.tape").len();
+const GRID_10K_LEN: usize = include_bytes!("../tape/grid-10k.tape").len();
 
 /// The recorded inputs, in their own linker section (`memory.x`): test data,
 /// kept apart from the product's flash budget. Robot 5 of paper-sim2 (eq. 16).
@@ -58,9 +59,18 @@ static PAPER_SIM2: [u8; PAPER_SIM2_LEN] = *include_bytes!("../tape/paper-sim2.ta
 #[unsafe(link_section = ".tape")]
 static FAST_SIM3: [u8; FAST_SIM3_LEN] = *include_bytes!("../tape/fast-sim3.tape");
 
+/// Robot 5000 of a 10 000-robot grid (a grid formation and a 10 m radio):
+/// the same agent, whose memory does not grow with the swarm.
+#[unsafe(link_section = ".tape")]
+static GRID_10K: [u8; GRID_10K_LEN] = *include_bytes!("../tape/grid-10k.tape");
+
 /// The tapes, replayed in this order, by the names the host knows them by
 /// (`swarm_tests::mcu::TAPES`, which `mcu compare` matches to `R tape=` lines).
-static TAPES: [(&str, &[u8]); 2] = [("paper-sim2", &PAPER_SIM2), ("fast-sim3", &FAST_SIM3)];
+static TAPES: [(&str, &[u8]); 3] = [
+    ("paper-sim2", &PAPER_SIM2),
+    ("fast-sim3", &FAST_SIM3),
+    ("grid-10k", &GRID_10K),
+];
 
 /// The backend of `firmware::math`, as built.
 const MATHS: &str = if cfg!(feature = "micromath") {

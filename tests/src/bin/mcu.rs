@@ -265,10 +265,13 @@ fn budgets(args: &[String]) -> Result<ExitCode, ExitCode> {
             );
         }
     }
-    for (label, tape) in [("replay_step", "paper-sim2"), ("replay_step_vfo", "fast-sim3")] {
+    for (label, tapes) in [
+        ("replay_step", "paper-sim2 and grid-10k"),
+        ("replay_step_vfo", "fast-sim3"),
+    ] {
         if let Some(c) = counts.get(label) {
             println!(
-                "control step, {tape} scenario mix ({label}, the tape's {} steps): mean {:.1}, p99 {}, max {} instructions",
+                "control step, {tapes} scenario mix ({label}, the tapes' {} steps): mean {:.1}, p99 {}, max {} instructions",
                 c.samples.len(),
                 c.mean(),
                 c.percentile(99.0),
