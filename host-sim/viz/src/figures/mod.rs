@@ -399,9 +399,28 @@ pub struct Distances {
     pub closest_pairs: Vec<(usize, usize, f64)>,
 }
 
+/// Above this many robots the distances come from a grid, not all pairs.
+const DISTANCES_ALL_PAIRS_MAX: usize = 256;
+
+/// Cells of that grid, m: pairs closer than this are all found.
+const DISTANCES_CELL_M: f64 = 3.0;
+
 impl Distances {
     /// From the positions at each trace sample (the trace has no distances).
+    /// Exact at any size: up to [`DISTANCES_ALL_PAIRS_MAX`] robots every
+    /// pair is measured at every sample; above it, a grid of
+    /// [`DISTANCES_CELL_M`] cells finds every pair closer than a cell, and
+    /// only a robot with no neighbour that close is measured against all
+    /// (so 10 000 robots need neither 10⁸ pair minima nor 10⁸ distances a
+    /// sample).
     pub fn new(trace: &Trace) -> Distances {
+        if trace.robots > DISTANCES_ALL_PAIRS_MAX {
+            return Self::by_grid(trace);
+        }
+        Self::all_pairs(trace)
+    }
+
+    fn all_pairs(trace: &Trace) -> Distances {
         let n = trace.robots;
         let frames = trace.frames();
         let mut nearest_m = vec![vec![f64::INFINITY; frames]; n];
@@ -421,19 +440,85 @@ impl Distances {
                 }
             }
         }
-        let mut pairs: Vec<(usize, usize, f64)> = (0..n)
+        let pairs: Vec<(usize, usize, f64)> = (0..n)
             .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
             .map(|(i, j)| (i, j, pair_min[i * n + j]))
             .collect();
-        // Ties broken by ids, so the choice is deterministic.
-        pairs.sort_by(|a, b| a.2.total_cmp(&b.2).then(a.0.cmp(&b.0)).then(a.1.cmp(&b.1)));
-        pairs.truncate(3);
         Distances {
             nearest_m,
             min_m,
-            closest_pairs: pairs,
+            closest_pairs: closest_three(pairs),
         }
     }
+
+    fn by_grid(trace: &Trace) -> Distances {
+        let n = trace.robots;
+        let frames = trace.frames();
+        let mut nearest_m = vec![vec![f64::INFINITY; frames]; n];
+        let mut min_m = vec![f64::INFINITY; frames];
+        // Only pairs that ever came within a cell can be among the closest
+        // three, unless fewer than three ever did (then see below).
+        let mut close: std::collections::BTreeMap<(usize, usize), f64> = std::collections::BTreeMap::new();
+        let mut near = Vec::new();
+        let dist = |f: usize, i: usize, j: usize| {
+            let (a, b) = (trace.at(f, i), trace.at(f, j));
+            (a.x_m - b.x_m).hypot(a.y_m - b.y_m)
+        };
+        for f in 0..frames {
+            let grid = swarm_sim::grid::Grid::build(
+                DISTANCES_CELL_M,
+                (0..n).map(|i| (i, [trace.at(f, i).x_m, trace.at(f, i).y_m])),
+            );
+            for i in 0..n {
+                let a = trace.at(f, i);
+                grid.near([a.x_m, a.y_m], &mut near);
+                let mut best = f64::INFINITY;
+                for &j in near.iter().filter(|&&j| j != i) {
+                    let d = dist(f, i, j);
+                    best = best.min(d);
+                    if d <= DISTANCES_CELL_M {
+                        let e = close.entry((i.min(j), i.max(j))).or_insert(f64::INFINITY);
+                        *e = e.min(d);
+                    }
+                }
+                // Every robot within a cell is a candidate; past that, the
+                // nearest may be anywhere.
+                if best > DISTANCES_CELL_M {
+                    best = (0..n).filter(|&j| j != i).map(|j| dist(f, i, j)).fold(best, f64::min);
+                }
+                nearest_m[i][f] = best;
+                min_m[f] = min_m[f].min(best);
+            }
+        }
+        let closest_pairs = if close.len() >= 3 {
+            closest_three(close.into_iter().map(|((i, j), d)| (i, j, d)).collect())
+        } else {
+            // A sparse swarm: every pair, one at a time, without a table.
+            let mut all = Vec::new();
+            for i in 0..n {
+                for j in i + 1..n {
+                    all.push((i, j, (0..frames).map(|f| dist(f, i, j)).fold(f64::INFINITY, f64::min)));
+                    if all.len() > 64 {
+                        all = closest_three(all);
+                    }
+                }
+            }
+            closest_three(all)
+        };
+        Distances {
+            nearest_m,
+            min_m,
+            closest_pairs,
+        }
+    }
+}
+
+/// The three pairs with the smallest distance; ties broken by ids, so the
+/// choice is deterministic.
+fn closest_three(mut pairs: Vec<(usize, usize, f64)>) -> Vec<(usize, usize, f64)> {
+    pairs.sort_by(|a, b| a.2.total_cmp(&b.2).then(a.0.cmp(&b.0)).then(a.1.cmp(&b.1)));
+    pairs.truncate(3);
+    pairs
 }
 
 /// Figs. 5h, 12h, 13e, with r dashed.
@@ -514,5 +599,69 @@ fn distance_panel(trace: &Trace, info: &RunInfo, head: &str) -> Panel {
         ],
         categories: Vec::new(),
         markers: Vec::new(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use swarm_sim::trace::Sample;
+
+    /// `robots` robots over `frames` frames, scattered: some close pairs,
+    /// some robots alone farther than a cell from anyone.
+    fn scattered(robots: usize, frames: usize) -> Trace {
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rnd = |scale: f64| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 * scale
+        };
+        let mut samples = Vec::new();
+        for _ in 0..frames {
+            for i in 0..robots {
+                // Every tenth robot far out, alone.
+                let spread = if i % 10 == 0 { 2_000.0 } else { 60.0 };
+                samples.push(Sample {
+                    x_m: rnd(spread),
+                    y_m: rnd(spread),
+                    theta_rad: 0.0,
+                    x_d_m: 0.0,
+                    y_d_m: 0.0,
+                    v_mps: 0.0,
+                    omega_radps: 0.0,
+                    omega_r_radps: 0.0,
+                    omega_l_radps: 0.0,
+                    frozen: false,
+                });
+            }
+        }
+        Trace {
+            robots,
+            t_s: (0..frames).map(|f| f as f64).collect(),
+            samples,
+        }
+    }
+
+    #[test]
+    fn test_distances_by_grid_are_the_all_pairs_distances() {
+        let t = scattered(DISTANCES_ALL_PAIRS_MAX + 44, 3);
+        let (grid, all) = (Distances::by_grid(&t), Distances::all_pairs(&t));
+        assert_eq!(grid, all);
+        assert_eq!(Distances::new(&t), grid);
+        // A sparse swarm, where fewer than three pairs ever come within a cell.
+        let sparse = Trace {
+            samples: t
+                .samples
+                .iter()
+                .map(|s| Sample {
+                    x_m: s.x_m * 100.0,
+                    y_m: s.y_m * 100.0,
+                    ..*s
+                })
+                .collect(),
+            ..t.clone()
+        };
+        assert_eq!(Distances::by_grid(&sparse), Distances::all_pairs(&sparse));
     }
 }
