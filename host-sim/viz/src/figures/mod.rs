@@ -469,7 +469,7 @@ impl Distances {
                 DISTANCES_CELL_M,
                 (0..n).map(|i| (i, [trace.at(f, i).x_m, trace.at(f, i).y_m])),
             );
-            for i in 0..n {
+            for (i, nearest) in nearest_m.iter_mut().enumerate() {
                 let a = trace.at(f, i);
                 grid.near([a.x_m, a.y_m], &mut near);
                 let mut best = f64::INFINITY;
@@ -486,7 +486,7 @@ impl Distances {
                 if best > DISTANCES_CELL_M {
                     best = (0..n).filter(|&j| j != i).map(|j| dist(f, i, j)).fold(best, f64::min);
                 }
-                nearest_m[i][f] = best;
+                nearest[f] = best;
                 min_m[f] = min_m[f].min(best);
             }
         }
