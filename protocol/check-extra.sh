@@ -9,9 +9,9 @@ cd "$(dirname "$0")/.."
 step() { printf '\n==> %s\n' "$*"; }
 started=$SECONDS
 
-step "model checking the real Swap (stateright): every configuration"
-cargo test -p protocol --release --test model -- --nocapture
-
+# The model check itself (tests/model.rs, every configuration) runs in
+# `cargo test --workspace --release`; here only its mutants, which need a
+# build of the protocol with a feature each.
 # Each deliberately broken variant must be caught: the test fails unless
 # the checker finds a counterexample to an always-property.
 for mutant in mutant-no-persist-prepared mutant-volatile-seq mutant-decision-ignores-txn; do

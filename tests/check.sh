@@ -28,8 +28,8 @@ if cargo tree -p swarm-sim -e normal --prefix none | grep -E '^(plotters|mcap|cl
   exit 1
 fi
 
-step "firmware and protocol unit tests in debug (integer overflow checks on)"
-cargo test -p firmware -p protocol --lib
+step "firmware and protocol unit tests in debug (integer overflow checks on; dependencies unoptimised, which halves this step's build)"
+cargo test -p firmware -p protocol --lib --config 'profile.dev.package."*".opt-level=0'
 
 step "tests (release: the 48-robot scenarios run in them)"
 cargo test --workspace --release

@@ -262,7 +262,7 @@ impl Summary {
             }
             let l = &self.link;
             out += &format!(
-                "  link ({} key): {} accepted ({} notices); refused {} replayed, {} bad tag, {} malformed, {} not ready, {} other\n",
+                "  link ({} key): {} accepted ({} notices); refused {} replayed, {} bad tag, {} malformed, {} not ready, {} other; {} rewound senders and {} for want of a window (each a session rotation)\n",
                 self.key_source,
                 l.accepted,
                 l.notices,
@@ -270,7 +270,9 @@ impl Summary {
                 l.bad_tag,
                 l.malformed,
                 l.not_ready,
-                l.wrong_swarm + l.not_for_me + l.sender_mismatch + l.unknown_sender
+                l.wrong_swarm + l.not_for_me + l.sender_mismatch + l.unknown_sender,
+                l.rewound,
+                l.table_full
             );
             out += &format!(
                 "  flash writes: {} swap records, {} sealer records (epochs)\n",
