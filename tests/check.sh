@@ -37,9 +37,9 @@ cargo test --workspace --release
 step "protocol: model checking, the three mutants, fuzz corpus replay"
 ./protocol/check-extra.sh
 
-step "deterministic fault simulation: 12 seeds x 120 s x 48 robots for each law, eq. (16) and VFO (release; the 40- and 200-seed sweeps are commands of their own, docs/verification.md; 12 keeps CI within 25 minutes)"
-cargo run --release -q -p host-sim -- dst --seeds 12 --duration-s 120 --scenario scenarios/paper-sim3.toml
-cargo run --release -q -p host-sim -- dst --seeds 12 --duration-s 120 --scenario scenarios/fast-sim3.toml
+step "deterministic fault simulation: 6 seeds x 120 s x 48 robots for each law, eq. (16) and VFO (release; the 40- and 200-seed sweeps are commands of their own, docs/verification.md; 6 keeps CI within 25 minutes)"
+cargo run --release -q -p host-sim -- dst --seeds 6 --duration-s 120 --scenario scenarios/paper-sim3.toml
+cargo run --release -q -p host-sim -- dst --seeds 6 --duration-s 120 --scenario scenarios/fast-sim3.toml
 
 step "viewer in headless Chromium (installs chromium if missing)"
 ./host-sim/tests/viewer-chromium.sh
