@@ -2253,6 +2253,18 @@ mod tests {
     }
 
     #[test]
+    fn test_the_window_given_up_is_the_least_recently_used() {
+        let mut b: Opener<2> = Opener::new(SWARM, B, &KEY, 5);
+        let (mut a, mut d) = (sealer_ready(), sealer_from(RobotId(4), SealerRecord::FRESH));
+        learn(&mut b, A, a.salt());
+        learn(&mut b, C, salt(C));
+        // A's notice makes A's window the most recently used: C's goes.
+        open(&mut b, A, &notice_for(&mut a, B, B_SALT)).unwrap();
+        open(&mut b, RobotId(4), &notice_for(&mut d, B, B_SALT)).unwrap();
+        assert_eq!(b.peers().collect::<std::vec::Vec<_>>(), vec![A, RobotId(4)]);
+    }
+
+    #[test]
     fn test_beacon_takes_only_a_free_window() {
         let mut b: Opener<1> = Opener::new(SWARM, B, &KEY, 4);
         let (mut a, mut c) = (sealer_ready(), sealer_from(C, SealerRecord::FRESH));
