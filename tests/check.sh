@@ -19,9 +19,6 @@ cargo clippy --workspace --all-targets -- -D warnings
 step "firmware and protocol cross-compile for the Cortex-M4F"
 cargo build -p firmware -p protocol --target thumbv7em-none-eabihf --release
 
-step "the firmware on its MCU: Cortex-M4F image under QEMU, host/target agreement, budgets"
-./firmware/mcu/check.sh
-
 step "the engine depends on no plotting or CLI crate"
 if cargo tree -p swarm-sim -e normal --prefix none | grep -E '^(plotters|mcap|clap|indicatif) '; then
   echo "swarm-sim must not depend on the crates above" >&2
@@ -34,13 +31,21 @@ cargo test -p firmware -p protocol --lib --config 'profile.dev.package."*".opt-l
 step "tests (release: the 48-robot scenarios run in them)"
 cargo test --workspace --release
 
+# The steps below use the binaries that build made (target/release/host-sim,
+# target/release/mcu): `cargo run -p host-sim` alone resolves features
+# differently from the workspace and would build them again (about 70 s each).
+bin="${CARGO_TARGET_DIR:-$PWD/target}/release"
+
+step "the firmware on its MCU: Cortex-M4F image under QEMU, host/target agreement, budgets"
+MCU_HOST_TOOL="$bin/mcu" ./firmware/mcu/check.sh
+
 step "protocol: model checking, the three mutants, fuzz corpus replay"
 ./protocol/check-extra.sh
 
 step "deterministic fault simulation: 6 seeds x 120 s x 48 robots for each law, eq. (16) and VFO (release; the 40- and 200-seed sweeps are commands of their own, docs/verification.md; 6 keeps CI within 25 minutes)"
-cargo run --release -q -p host-sim -- dst --seeds 6 --duration-s 120 --scenario scenarios/paper-sim3.toml
-cargo run --release -q -p host-sim -- dst --seeds 6 --duration-s 120 --scenario scenarios/fast-sim3.toml
+"$bin/host-sim" dst --seeds 6 --duration-s 120 --scenario scenarios/paper-sim3.toml
+"$bin/host-sim" dst --seeds 6 --duration-s 120 --scenario scenarios/fast-sim3.toml
 
 step "viewer in headless Chromium (installs chromium if missing)"
-./host-sim/tests/viewer-chromium.sh
+HOST_SIM="$bin/host-sim" ./host-sim/tests/viewer-chromium.sh
 printf '\n==> all checks passed in %d s\n' "$SECONDS"

@@ -92,8 +92,15 @@ grep -qx 'END ok' "$OUT/micromath.log" || fail "the micromath image did not repo
 grep -E '^(I|S|K|END)' "$OUT/libm.log"
 
 step "host and target agree (the same tape through the same agent on the host)"
-cargo build -q -p swarm-tests --release --bin mcu
-MCU="$CARGO_TARGET_DIR/release/mcu"
+# MCU_HOST_TOOL: the host side already built (tests/check.sh passes the one
+# `cargo test --workspace --release` built, so that it is not built twice).
+if [ -n "${MCU_HOST_TOOL:-}" ]; then
+    MCU="$MCU_HOST_TOOL"
+    [ -x "$MCU" ] || fail "MCU_HOST_TOOL=$MCU is not an executable"
+else
+    cargo build -q -p swarm-tests --release --bin mcu
+    MCU="$CARGO_TARGET_DIR/release/mcu"
+fi
 "$MCU" compare "$OUT/libm.log"
 echo "-- micromath image against the libm host (informative):"
 "$MCU" compare "$OUT/micromath.log" --approx

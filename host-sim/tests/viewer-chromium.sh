@@ -13,7 +13,8 @@
 #     path is printed at the end.
 #
 # Usage: host-sim/tests/viewer-chromium.sh            (from anywhere)
-# Env:   OUT (default out/viewer-test), CHROMIUM (default: chromium on PATH).
+# Env:   OUT (default out/viewer-test), CHROMIUM (default: chromium on PATH),
+#        HOST_SIM (a built host-sim binary; default: cargo run --release -p host-sim).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 
@@ -36,10 +37,14 @@ mkdir -p "$out"
 out="$(cd "$out" && pwd)"
 run="$out/run"
 
-cargo run --quiet --release -p host-sim -- run scenarios/paper-sim2.toml --quiet --out "$run" \
+host_sim() {
+    if [ -n "${HOST_SIM:-}" ]; then "$HOST_SIM" "$@"; else cargo run --quiet --release -p host-sim -- "$@"; fi
+}
+
+host_sim run scenarios/paper-sim2.toml --quiet --out "$run" \
     || fail "host-sim run failed"
 # Read only a folder whose summary.json vouches for its files.
-cargo run --quiet --release -p host-sim -- verify "$run" || fail "$run is not a complete run"
+host_sim verify "$run" || fail "$run is not a complete run"
 html="$run/viewer.html"
 [ -f "$html" ] || fail "$html was not written"
 bytes=$(wc -c <"$html")
