@@ -90,6 +90,12 @@ fires!(
     18,
     "NonceReuse"
 );
+fires!(
+    test_invariant_checker_fires_on_a_robot_booted_from_an_impossible_record,
+    "impossible-record",
+    17,
+    "Invariant"
+);
 
 #[test]
 fn test_shared_goal_checker_fires_on_a_robot_with_a_wrong_goal() {

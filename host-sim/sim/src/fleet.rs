@@ -36,8 +36,9 @@ use crate::planted::Planted;
 use crate::scenario::{Scenario, ScenarioError};
 use firmware::agent::{BootRecords, DrainIo, Formation, Persist, PersistOutcome, RecordKind, RxError};
 use firmware::{LeaderState, Output, Pose, Sensors};
-use protocol::record::DurableRecord;
+use protocol::record::{DurableRecord, Prepared};
 use protocol::swap::Event;
+use protocol::wire::TxnId;
 use protocol::{GoalId, Instant, RobotId};
 use std::fmt;
 use std::ops::Range;
@@ -496,21 +497,38 @@ impl Fleet for InProcess {
 
     fn plant(&mut self, planted: Planted, now: Instant) -> bool {
         self.planted = Some(planted);
+        if !matches!(planted, Planted::WrongGoal | Planted::ImpossibleRecord) {
+            return true;
+        }
+        // Robot 0 reboots from its records as they are, but for the change
+        // planted below; its flash is unchanged.
+        let (Some(mut records), Some(goal_of_1)) = (
+            self.flash
+                .first_mut()
+                .and_then(|f| f.boot_records(boot::boot_entropy(self.scenario.seed, 0, 0))),
+            self.robots.get(1).map(HostRobot::owned_goal),
+        ) else {
+            return false;
+        };
         if planted == Planted::WrongGoal {
-            // Robot 0 reboots believing it owns robot 1's goal; its flash is unchanged.
-            let (Some(mut records), Some(goal)) = (
-                self.flash
-                    .first_mut()
-                    .and_then(|f| f.boot_records(boot::boot_entropy(self.scenario.seed, 0, 0))),
-                self.robots.get(1).map(HostRobot::owned_goal),
-            ) else {
-                return false;
-            };
-            records.swap.goal = goal;
-            match boot::boot(&self.scenario, &self.formation, 0, records, now) {
-                Ok(r) => self.robots[0] = r,
-                Err(_) => return false,
-            }
+            // It believes it owns robot 1's goal.
+            records.swap.goal = goal_of_1;
+        } else {
+            // Prepared in an exchange that it decides itself, under a nonce
+            // it has reserved: only the rule that a participant's decider is
+            // another robot is broken.
+            let me = RobotId(0);
+            records.swap.seq_reserved = records.swap.seq_reserved.max(1);
+            records.swap.prepared = Some(Prepared {
+                txn: TxnId { proposer: me, seq: 0 },
+                decider: me,
+                take: records.swap.goal,
+                nonce: 0,
+            });
+        }
+        match boot::boot(&self.scenario, &self.formation, 0, records, now) {
+            Ok(r) => self.robots[0] = r,
+            Err(_) => return false,
         }
         true
     }

@@ -38,11 +38,17 @@ pub enum Planted {
     /// wiped after every 20 frames (re-flashed): it seals different frames
     /// under nonces it used before, which the nonce checker catches (exit 18).
     ConstantEntropy,
+    /// Robot 0 reboots from a swap record no firmware writes: prepared, as a
+    /// participant, in an exchange that it decides itself (as if its flash
+    /// region had been overwritten with a crafted image). No checker of the
+    /// swarm sees anything wrong (it owns its own goal, nobody else is
+    /// involved); its own state machine's invariants do (exit 17).
+    ImpossibleRecord,
 }
 
 impl Planted {
     /// Every planted fault, in the order of the exit codes they must give.
-    pub const ALL: [Planted; 8] = [
+    pub const ALL: [Planted; 9] = [
         Planted::CorruptRecord,
         Planted::MirroredPosition,
         Planted::Blind,
@@ -51,6 +57,7 @@ impl Planted {
         Planted::StuckWheels,
         Planted::LinkRollback,
         Planted::ConstantEntropy,
+        Planted::ImpossibleRecord,
     ];
 
     /// Its name on the command line.
@@ -64,6 +71,7 @@ impl Planted {
             Planted::StuckWheels => "stuck-wheels",
             Planted::LinkRollback => "link-rollback",
             Planted::ConstantEntropy => "constant-entropy",
+            Planted::ImpossibleRecord => "impossible-record",
         }
     }
 }
