@@ -106,7 +106,7 @@ fn kill_leftovers(scenario: &Path) {
 }
 
 fn fnv(bytes: &[u8]) -> u64 {
-    swarm_udp::fnv1a(bytes)
+    firmware::digest::Digest::of(bytes)
 }
 
 fn json(path: &Path) -> serde_json::Value {
@@ -645,8 +645,9 @@ fn udp_world_makes_the_same_firmware_calls() {
         remote.step();
         assert_eq!(remote.transport_stopped(), None);
     }
-    assert!(local.tapped().len() > 3 * s.steps() as usize);
-    assert!(local.tapped() == remote.tapped(), "the firmware calls differ");
+    let (calls_local, calls_remote) = (local.tapped().unwrap(), remote.tapped().unwrap());
+    assert!(calls_local.len() > 3 * s.steps() as usize);
+    assert!(calls_local == calls_remote, "the firmware calls differ");
     assert_eq!(local.goal_of(), remote.goal_of());
     assert_eq!(local.outputs(), remote.outputs());
     assert_eq!(local.records(), remote.records());

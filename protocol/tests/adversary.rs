@@ -22,6 +22,9 @@
 //! `ADV_SEED=7 cargo test -p protocol --release --test adversary -- --nocapture`
 //! reproduces one run; `ADV_SEEDS=N` runs seeds 1..=N (default 1000).
 
+mod common;
+
+use common::Rng;
 use protocol::auth::{AuthCounters, HEADER_LEN, MAX_SEALED, OVERHEAD, Opener, Sealer, SealerRecord};
 use protocol::record::DurableRecord;
 use protocol::swap::{Event, GoalPositions, Swap, SwapConfig, View};
@@ -44,28 +47,6 @@ const CONFIG: SwapConfig = SwapConfig {
 const WINDOWS: usize = 1;
 const RUN_MS: u64 = 8_000;
 const STEP_MS: u64 = 5;
-
-struct Rng(u64);
-
-impl Rng {
-    fn new(seed: u64) -> Self {
-        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
-    }
-    fn next_u64(&mut self) -> u64 {
-        let mut x = self.0;
-        x ^= x >> 12;
-        x ^= x << 25;
-        x ^= x >> 27;
-        self.0 = x;
-        x.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    fn below(&mut self, n: u64) -> u64 {
-        self.next_u64() % n.max(1)
-    }
-    fn chance(&mut self, p: f64) -> bool {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64 > 1.0 - p
-    }
-}
 
 /// Goals on a circle; a robot stands opposite its goal, so swaps always help
 /// and the adversary always has exchanges to interfere with.

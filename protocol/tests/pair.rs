@@ -16,6 +16,9 @@
 //! Run one seed: `PAIR_SEED=123 cargo test -p protocol --test pair -- --nocapture`.
 //! Run more seeds: `PAIR_SEEDS=5000 cargo test -p protocol --release --test pair`.
 
+mod common;
+
+use common::Rng;
 use protocol::record::DurableRecord;
 use protocol::swap::{AbortReason, Event, GoalPositions, Role, Swap, SwapConfig, View};
 use protocol::wire::MAX_FRAME;
@@ -45,43 +48,6 @@ const LIVENESS_MS: u64 = 30_000;
 const LATE_MS: u64 = 3_000;
 /// Longest virtual step, so random actions keep happening between wake-ups.
 const MAX_STEP_MS: u64 = 20;
-
-/// xorshift64*: tiny, deterministic, good enough to draw faults.
-struct Rng(u64);
-
-impl Rng {
-    fn new(seed: u64) -> Self {
-        // Never zero (xorshift's fixed point); mix the seed so 1, 2, 3 differ a lot.
-        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
-    }
-
-    fn next_u64(&mut self) -> u64 {
-        let mut x = self.0;
-        x ^= x >> 12;
-        x ^= x << 25;
-        x ^= x >> 27;
-        self.0 = x;
-        x.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-
-    /// Uniform in [0, 1).
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn chance(&mut self, p: f64) -> bool {
-        self.unit() < p
-    }
-
-    /// Uniform in [lo, hi].
-    fn range(&mut self, lo: u64, hi: u64) -> u64 {
-        lo + self.next_u64() % (hi - lo + 1)
-    }
-
-    fn between(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * self.unit() as f32
-    }
-}
 
 /// Fault rates of one run, all drawn from its seed.
 #[derive(Clone, Copy, Debug)]

@@ -11,13 +11,12 @@
 
 use crate::shipped;
 use firmware::agent::Robot;
-use firmware::replay::{self, CallRecord, Digest, Emit, Entry, Harness, OutRecord, Sink, Tape, TapeError, TapeEvent};
+use firmware::replay::{self, CallRecord, Digest, Emit, Entry, Harness, OutRecord, Sink, Tape, TapeError};
 use firmware::{Pose, Sensors, Wheels};
 use protocol::RobotId;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use swarm_sim::World;
-use swarm_sim::world::TapEvent;
 
 /// Goal capacity of the MCU image's agent (`Robot<MCU_GOALS>`).
 pub const MCU_GOALS: usize = 64;
@@ -161,20 +160,8 @@ pub fn record_tape(spec: &TapeSpec) -> Result<Vec<u8>, String> {
         grid,
     )
     .map_err(e)?;
-    for ev in w.tapped() {
-        let ev = match ev {
-            TapEvent::BeginTick { now, pose, leader } => TapeEvent::BeginTick {
-                now: *now,
-                pose: *pose,
-                leader: *leader,
-            },
-            TapEvent::Frame { now, from, bytes } => TapeEvent::frame(*now, *from, bytes).map_err(e)?,
-            TapEvent::Drain { now } => TapeEvent::Drain { now: *now },
-            TapEvent::Control { now, pose, neighbours } => {
-                TapeEvent::control(*now, *pose, neighbours.iter().copied()).map_err(e)?
-            }
-        };
-        replay::write::event(&mut out, &ev).map_err(e)?;
+    for ev in w.tapped().map_err(e)? {
+        replay::write::event(&mut out, ev).map_err(e)?;
     }
     // Provisional End so the tape parses; replaced below.
     let body_len = tape.len();

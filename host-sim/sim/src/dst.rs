@@ -62,10 +62,10 @@ use crate::scenario::Scenario;
 use crate::sensing::SensingModel;
 use crate::time::Seconds;
 use crate::world::{PersistFaults, RunResult, World};
+use firmware::digest::Digest;
 use protocol::{Duration, RobotId};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use std::hash::{DefaultHasher, Hash, Hasher};
 
 /// The bound we state for the liveness phase: an exchange in doubt whose
 /// decider is alive resolves within this time after the faults heal (a
@@ -459,7 +459,9 @@ pub fn run_seed_planted(base: &Scenario, seed: u64, duration_s: f64, planted: Op
     let steps = s.steps();
     let mut faults = FaultCounts::default();
     let mut partitions: Vec<Partition> = Vec::new();
-    let mut hasher = DefaultHasher::new();
+    // One digest on both sides (`firmware::digest`), stable across toolchains,
+    // unlike std's DefaultHasher, so a printed trace hash stays comparable.
+    let mut hasher = Digest::new();
     let mut healed = false;
     let mut sent_before_heal = 0u64;
     let mut in_doubt_at_heal: Vec<bool> = vec![false; n];
@@ -649,7 +651,7 @@ pub fn run_seed_planted(base: &Scenario, seed: u64, duration_s: f64, planted: Op
         stale_position_increases: result.exchange.stale_position_increases,
         final_max_error_m: final_err,
         excluded_from_convergence: excluded,
-        trace_hash: hasher.finish(),
+        trace_hash: hasher.0,
         liveness_s,
         sim_time_s: result.sim_time_s,
         adversary,
@@ -776,11 +778,11 @@ fn check_invariants(world: &World, t: f64, failures: &mut Vec<(Failure, String)>
     }
 }
 
-fn hash_step(world: &World, h: &mut DefaultHasher) {
+fn hash_step(world: &World, h: &mut Digest) {
     for p in world.plants() {
-        p.x_m.to_bits().hash(h);
-        p.y_m.to_bits().hash(h);
-        p.theta_rad.to_bits().hash(h);
+        for v in [p.x_m, p.y_m, p.theta_rad] {
+            *h = h.update(&v.to_bits().to_le_bytes());
+        }
     }
 }
 

@@ -24,7 +24,8 @@ use crate::plant::{DiffDrive, PlantState};
 use crate::scenario::{Assignment, Scenario, ScenarioError};
 use crate::sensing::Sensing;
 use firmware::agent::{BootRecords, Persist, RecordKind, RxError};
-use firmware::{Output, Point, Pose, Sensors};
+use firmware::replay::{TapeError, TapeEvent};
+use firmware::{Output, Pose, Sensors};
 use protocol::auth::{MAX_SEALED, Monitor, OpenError};
 use protocol::record::DurableRecord;
 use protocol::swap::{Event, Role};
@@ -227,44 +228,27 @@ impl LinkStats {
     }
 }
 
-/// One input to one robot's firmware, in the order the world made the calls:
-/// enough to replay that robot's agent elsewhere (for example on the MCU
-/// image) and compare its outputs.
-#[derive(Debug, Clone, PartialEq)]
-pub enum TapEvent {
-    /// `Robot::begin_tick(now, pose, leader)`.
-    BeginTick {
-        /// Time.
-        now: Instant,
-        /// Own pose as sensed.
-        pose: Pose,
-        /// Leader state.
-        leader: firmware::LeaderState,
-    },
-    /// `Robot::handle_frame(now, from, bytes)`.
-    Frame {
-        /// Time.
-        now: Instant,
-        /// Link-layer sender.
-        from: RobotId,
-        /// The frame.
-        bytes: Vec<u8>,
-    },
-    /// Drain: every `poll_persist` (each persisted at once), then every
-    /// `poll_transmit`, then every `poll_event`.
-    Drain {
-        /// Time.
-        now: Instant,
-    },
-    /// `Robot::control(now, sensors)`; `neighbours` are in insertion order.
-    Control {
-        /// Time.
-        now: Instant,
-        /// Own pose.
-        pose: Pose,
-        /// Sensed neighbour positions.
-        neighbours: Vec<Point>,
-    },
+/// The firmware calls made for one robot, in the order the world made them,
+/// as the tape holds them (`firmware::replay::TapeEvent`): enough to replay
+/// that robot's agent elsewhere (for example on the MCU image) and compare
+/// its outputs. The first call a tape cannot hold (a frame or a neighbour
+/// list too long) ends the recording, and says so.
+#[derive(Debug, Clone)]
+struct Tap {
+    robot: usize,
+    calls: Vec<TapeEvent>,
+    error: Option<TapeError>,
+}
+
+impl Tap {
+    fn push(&mut self, call: Result<TapeEvent, TapeError>) {
+        if self.error.is_none() {
+            match call {
+                Ok(c) => self.calls.push(c),
+                Err(e) => self.error = Some(e),
+            }
+        }
+    }
 }
 
 /// Crashes injected at durable writes (the deterministic-simulation faults
@@ -301,7 +285,7 @@ pub struct World {
     /// The last controller outputs, in id order.
     outputs: Vec<Output>,
     /// Robot whose inputs are being recorded, and the record.
-    tap: Option<(usize, Vec<TapEvent>)>,
+    tap: Option<Tap>,
     /// Why the run stopped, if the fleet could not go on.
     stopped: Option<String>,
     step: u64,
@@ -611,22 +595,32 @@ impl World {
         self.env.goal_position(g, self.t_s())
     }
 
-    /// Starts recording every firmware call made for robot `i` (see [`TapEvent`]).
+    /// Starts recording every firmware call made for robot `i`, as a tape
+    /// holds it (`firmware::replay::TapeEvent`).
     pub fn tap(&mut self, i: usize) {
-        self.tap = Some((i, Vec::new()));
+        self.tap = Some(Tap {
+            robot: i,
+            calls: Vec::new(),
+            error: None,
+        });
     }
 
-    /// The calls recorded so far by [`World::tap`].
-    pub fn tapped(&self) -> &[TapEvent] {
-        self.tap.as_ref().map_or(&[], |(_, log)| log.as_slice())
+    /// The calls recorded so far by [`World::tap`], or why a call could not
+    /// be recorded (the recording stopped there).
+    pub fn tapped(&self) -> Result<&[TapeEvent], TapeError> {
+        match &self.tap {
+            None => Ok(&[]),
+            Some(Tap { error: Some(e), .. }) => Err(*e),
+            Some(t) => Ok(&t.calls),
+        }
     }
 
     /// Records `event` if it is a call for the tapped robot `i`.
-    fn tape(&mut self, i: usize, event: impl FnOnce() -> TapEvent) {
-        if let Some((k, log)) = &mut self.tap
-            && *k == i
+    fn tape(&mut self, i: usize, event: impl FnOnce() -> Result<TapeEvent, TapeError>) {
+        if let Some(t) = &mut self.tap
+            && t.robot == i
         {
-            log.push(event());
+            t.push(event());
         }
     }
 
@@ -876,14 +870,14 @@ impl World {
         self.env.network.set_positions(&self.env.positions);
         self.env.build_radio_grid();
         let leader = self.env.scenario.leader.state_at(t_s);
-        if let Some((k, log)) = &mut self.tap
-            && let Some(s) = self.sensors.get(*k)
+        if let Some(t) = &mut self.tap
+            && let Some(s) = self.sensors.get(t.robot)
         {
-            log.push(TapEvent::BeginTick {
+            t.push(Ok(TapeEvent::BeginTick {
                 now,
                 pose: s.pose,
                 leader,
-            });
+            }));
         }
         // The attacker transmits once per tick, after the first drain, what it
         // heard before this tick.
@@ -956,11 +950,7 @@ impl World {
             );
             for d in &deliveries {
                 let (to, from, bytes) = (d.to.index(), d.from, d.bytes);
-                self.tape(to, || TapEvent::Frame {
-                    now,
-                    from,
-                    bytes: bytes.to_vec(),
-                });
+                self.tape(to, || TapeEvent::frame(now, from, bytes));
             }
             // As in-process before: the last round's deliveries are handled, not drained.
             let last = round + 1 == MAX_ROUNDS_PER_TICK;
@@ -983,10 +973,10 @@ impl World {
     /// Records a drain for the tapped robot, if it is alive (every live
     /// robot is drained in a round).
     fn tape_drains(&mut self, now: Instant) {
-        if let Some((k, log)) = &mut self.tap
-            && self.env.alive.get(*k).copied().unwrap_or(false)
+        if let Some(t) = &mut self.tap
+            && self.env.alive.get(t.robot).copied().unwrap_or(false)
         {
-            log.push(TapEvent::Drain { now });
+            t.push(Ok(TapeEvent::Drain { now }));
         }
     }
 
@@ -995,14 +985,10 @@ impl World {
         for i in 0..self.plants.len() {
             let pose = self.sensors[i].pose;
             let neighbours = &self.sensors[i].neighbours;
-            if let Some((k, log)) = &mut self.tap
-                && *k == i
+            if let Some(t) = &mut self.tap
+                && t.robot == i
             {
-                log.push(TapEvent::Control {
-                    now,
-                    pose,
-                    neighbours: neighbours.iter().collect(),
-                });
+                t.push(TapeEvent::control(now, pose, neighbours.iter()));
             }
             if !self.env.alive[i] {
                 // A dead robot's motors are off; it stays where it stopped.

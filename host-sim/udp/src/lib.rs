@@ -97,17 +97,7 @@ pub fn build_id() -> u64 {
 
 /// Hash of everything a scenario says, as loaded: world and robots must agree.
 pub fn scenario_fingerprint(s: &Scenario) -> u64 {
-    fnv1a(format!("{s:?}").as_bytes())
-}
-
-/// FNV-1a, 64 bit.
-pub fn fnv1a(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in bytes {
-        h ^= u64::from(*b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    h
+    firmware::digest::Digest::of(format!("{s:?}").as_bytes())
 }
 
 /// What the world does when a robot process dies or stops answering.

@@ -10,10 +10,10 @@
 //! checkers can open an accepted frame with the key (the salt is never on the
 //! air in a data frame).
 
+use firmware::digest::Digest;
 use protocol::auth::Envelope;
 use protocol::{Instant, RobotId};
 use std::collections::BTreeMap;
-use std::hash::{DefaultHasher, Hash, Hasher};
 
 /// A robot sealed two different frames under one nonce.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -52,9 +52,7 @@ impl Nonces {
         if !env.notice && !env.beacon {
             self.salts.insert(bytes.to_vec(), salt);
         }
-        let mut h = DefaultHasher::new();
-        bytes.hash(&mut h);
-        let digest = h.finish();
+        let digest = Digest::of(bytes);
         let nonce = (from.0, salt, env.counter);
         match self.by_nonce.insert(nonce, digest) {
             Some(before) if before != digest => {
