@@ -67,7 +67,7 @@ use protocol::auth::{
     Sealer, SealerRecord,
 };
 use protocol::record::{DurableRecord, RECORD_MAX};
-use protocol::swap::{Event, FrameError, GoalPositions, Swap, SwapConfig, View};
+use protocol::swap::{AbortReason, Event, FrameError, GoalPositions, Swap, SwapConfig, View};
 use protocol::wire::{EncodeError, MAX_FRAME};
 use protocol::{Duration, GoalId, Instant, RobotId};
 
@@ -289,14 +289,36 @@ pub struct GainSchedule {
     /// (m² for the paper's n = 2). It absorbs how far robots move between
     /// a beacon and the proposal.
     pub min_gain: f32,
+    /// The longest time between two periodic beacons of a settled robot.
+    /// After each periodic beacon sent within `settled_m` of its goal
+    /// point, its goal unchanged, the next one waits twice as long as the
+    /// last, up to this; any other beacon resets the interval to
+    /// `beacon_period` (Trickle's rule, RFC 6206: talk while things
+    /// change, go quiet while they hold). Equal to `beacon_period`: one
+    /// beacon a period, always.
+    pub beacon_period_max: Duration,
+    /// How near its goal point a robot must be for its beacons to slow
+    /// down, in m.
+    pub settled_m: f32,
+    /// Backoff after contention, on a shared channel: when this robot's own
+    /// attempt ends with the peer busy, no answer or crossed proposals, its
+    /// next proposal waits a random time between half and all of a backoff
+    /// that doubles with each such attempt in a row (from one `period`),
+    /// up to this; a commit or a NoGain (no contention) clears it.
+    /// `Duration::ZERO`: no backoff, one attempt a period.
+    pub backoff_max: Duration,
 }
 
 impl GainSchedule {
-    /// Beacons every second, candidates up to 2.5 s old, any positive gain.
+    /// Beacons every second, candidates up to 2.5 s old, any positive
+    /// gain, no backoff: the paper's radio, with room for every frame.
     pub const DEFAULT: GainSchedule = GainSchedule {
         beacon_period: Duration::from_millis(1000),
         max_age: Duration::from_millis(2500),
         min_gain: 0.0,
+        beacon_period_max: Duration::from_millis(1000),
+        settled_m: 0.0,
+        backoff_max: Duration::ZERO,
     };
 }
 
@@ -547,6 +569,11 @@ pub struct Robot<const GOALS: usize, const PEERS: usize = LINK_PEERS> {
     beaconed_goal: Option<GoalId>,
     /// A beacon waits for `poll_transmit`.
     beacon_due: bool,
+    /// From the last periodic beacon to the next ([`GainSchedule::beacon_period_max`]).
+    beacon_interval: Duration,
+    /// The wait added to the next proposal after contention
+    /// ([`GainSchedule::backoff_max`]); zero when there was none.
+    backoff: Duration,
     /// The latest pose and leader, used to evaluate σ when frames arrive.
     position_m: [f32; 2],
     leader: LeaderState,
@@ -599,6 +626,8 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
             next_beacon,
             beaconed_goal: None,
             beacon_due: false,
+            beacon_interval: beacon_period(&schedule),
+            backoff: Duration::ZERO,
             position_m: [f32::NAN, f32::NAN],
             leader: LeaderState::default(),
         })
@@ -622,6 +651,8 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
         self.next_beacon = first_beacon(self.id, &self.schedule, records.entropy, now);
         self.beaconed_goal = None;
         self.beacon_due = false;
+        self.beacon_interval = beacon_period(&self.schedule);
+        self.backoff = Duration::ZERO;
         self.position_m = [f32::NAN, f32::NAN];
         self.leader = LeaderState::default();
         Ok(())
@@ -817,7 +848,38 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
 
     /// The next protocol event (swap committed or aborted).
     pub fn poll_event(&mut self) -> Option<Event> {
-        self.swap.poll_event()
+        let event = self.swap.poll_event()?;
+        self.back_off(&event);
+        Some(event)
+    }
+
+    /// Widens or clears the backoff ([`GainSchedule::backoff_max`]) by how
+    /// an exchange ended, and pushes the next proposal back by the wait.
+    fn back_off(&mut self, event: &Event) {
+        let Partners::Gain(g) = self.schedule.partners else {
+            return;
+        };
+        if g.backoff_max.micros == 0 {
+            return;
+        }
+        match *event {
+            Event::Aborted { txn, reason, .. } if txn.proposer == self.id => match reason {
+                AbortReason::PeerBusy | AbortReason::NoAnswer | AbortReason::Crossed => {
+                    let doubled = self.backoff.micros.saturating_mul(2).max(self.schedule.period.micros);
+                    self.backoff = Duration::from_micros(doubled.min(g.backoff_max.micros));
+                    let half = self.backoff.micros / 2;
+                    let jitter = if half > 0 {
+                        xorshift(&mut self.rng) as u64 % half
+                    } else {
+                        0
+                    };
+                    self.next_attempt += Duration::from_micros(half + jitter);
+                }
+                _ => self.backoff = Duration::ZERO,
+            },
+            Event::Committed { .. } => self.backoff = Duration::ZERO,
+            Event::Aborted { .. } => {}
+        }
     }
 
     /// Step 2's outputs, in the one order every caller uses (the host's
@@ -895,8 +957,30 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
         let moved_on = self.beaconed_goal.is_some_and(|goal| goal != self.owned_goal());
         if now >= self.next_beacon || moved_on {
             self.beacon_due = true;
-            self.next_beacon = now + g.beacon_period;
+            let longer = self
+                .beacon_interval
+                .micros
+                .saturating_mul(2)
+                .min(g.beacon_period_max.micros);
+            self.beacon_interval = if !moved_on && self.beaconed_goal.is_some() && self.settled(&g) {
+                Duration::from_micros(longer.max(g.beacon_period.micros))
+            } else {
+                g.beacon_period
+            };
+            self.next_beacon = now + self.beacon_interval;
         }
+    }
+
+    /// Within `settled_m` of its goal point ([`GainSchedule::beacon_period_max`]).
+    fn settled(&self, g: &GainSchedule) -> bool {
+        let goals = GoalsAt {
+            formation: &self.formation,
+            leader: self.leader,
+        };
+        goals.goal_position_m(self.owned_goal()).is_some_and(|p| {
+            let (dx, dy) = (self.position_m[0] - p[0], self.position_m[1] - p[1]);
+            dx * dx + dy * dy <= g.settled_m * g.settled_m
+        })
     }
 
     /// The estimated drop of criterion (40) if this robot and `c` exchanged
@@ -1061,6 +1145,14 @@ fn first_draw(id: RobotId, schedule: &Schedule, now: Instant) -> (u32, Instant) 
     (rng, now + Duration::from_micros(offset_us))
 }
 
+/// The period of the first beacons ([`GainSchedule::beacon_period`]).
+fn beacon_period(schedule: &Schedule) -> Duration {
+    match schedule.partners {
+        Partners::Gain(g) => g.beacon_period,
+        Partners::Random => Duration::ZERO,
+    }
+}
+
 /// The first beacon: a random fraction of the beacon period after boot,
 /// drawn from this boot's entropy so that a swarm booted together spreads
 /// its beacons over the period.
@@ -1095,6 +1187,7 @@ fn xorshift(state: &mut u32) -> u32 {
 mod tests {
     use super::*;
     use protocol::swap::SwapConfig;
+    use protocol::wire::TxnId;
 
     /// A test key; real keys come from each robot's configuration.
     const KEY: SwarmKey = SwarmKey::new(0x5A, [0x42; 32]);
@@ -1348,6 +1441,113 @@ mod tests {
             "{heard:?}"
         );
         assert!(heard.beacons >= 9, "{heard:?}");
+    }
+
+    /// [`gain_robot`] with its own [`GainSchedule`].
+    fn paced_robot(id: u16, roster: u16, goal: u16, g: GainSchedule) -> Robot<8> {
+        let mut r = gain_robot(id, roster, goal);
+        r.schedule.partners = Partners::Gain(g);
+        r
+    }
+
+    /// Beacons sent by 3 robots standing `off_m` from their goals for 40 s.
+    fn beacons_in_40_s(g: GainSchedule, off_m: f32) -> usize {
+        let mut robots = [
+            paced_robot(0, 3, 0, g),
+            paced_robot(1, 3, 1, g),
+            paced_robot(2, 3, 2, g),
+        ];
+        let leader = LeaderState::default();
+        let mut heard = Heard::default();
+        for k in 0..4000u64 {
+            let now = Instant::from_millis(10 * k);
+            for (i, r) in robots.iter_mut().enumerate() {
+                r.begin_tick(now, &pose(3.0 * i as f32 + off_m), &leader);
+            }
+            pump_all(&mut robots, now, &mut heard);
+        }
+        assert_eq!(heard.data_frames, 0, "nothing helps, so nothing is proposed: {heard:?}");
+        heard.beacons
+    }
+
+    #[test]
+    fn test_a_settled_robot_beacons_ever_less_often_up_to_the_maximum() {
+        let g = GainSchedule {
+            beacon_period_max: Duration::from_millis(8000),
+            settled_m: 0.1,
+            ..GainSchedule::DEFAULT
+        };
+        // Settled: after the first beacon the intervals are 1, 2, 4, then
+        // 8 s: beacons near 0, 1, 3, 7, 15, 23, 31 and 39 s, 8 each.
+        let settled = beacons_in_40_s(g, 0.0);
+        assert!((3 * 7..=3 * 9).contains(&settled), "{settled} beacons");
+        // 0.5 m off their goals they are not settled: one a second.
+        let moving = beacons_in_40_s(g, 0.5);
+        assert!((3 * 39..=3 * 41).contains(&moving), "{moving} beacons");
+        // Without a longer maximum, settled robots keep one a second too.
+        assert_eq!(beacons_in_40_s(GainSchedule::DEFAULT, 0.0), moving);
+    }
+
+    #[test]
+    fn test_contention_backs_the_next_proposal_off_exponentially_and_a_commit_clears_it() {
+        let g = GainSchedule {
+            backoff_max: Duration::from_millis(800),
+            ..GainSchedule::DEFAULT
+        };
+        let mut r = paced_robot(0, 3, 0, g);
+        let mine = TxnId {
+            proposer: RobotId(0),
+            seq: 1,
+        };
+        let abort = |txn, reason| Event::Aborted {
+            txn,
+            peer: RobotId(1),
+            reason,
+        };
+        // Each contended attempt doubles the backoff from one period (0.1 s)
+        // up to 0.8 s, and pushes the next attempt back by half to all of it.
+        let reasons = [
+            AbortReason::PeerBusy,
+            AbortReason::NoAnswer,
+            AbortReason::Crossed,
+            AbortReason::PeerBusy,
+            AbortReason::PeerBusy,
+        ];
+        for (reason, backoff_ms) in reasons.into_iter().zip([100u64, 200, 400, 800, 800]) {
+            let before = r.next_attempt;
+            r.back_off(&abort(mine, reason));
+            assert_eq!(r.backoff, Duration::from_millis(backoff_ms), "{reason:?}");
+            let pushed_us = (r.next_attempt - before).micros;
+            assert!(
+                (backoff_ms * 500..backoff_ms * 1000).contains(&pushed_us),
+                "{pushed_us} µs"
+            );
+        }
+        // Someone else's exchange, aborted, is no contention of this robot's.
+        let theirs = TxnId {
+            proposer: RobotId(2),
+            seq: 1,
+        };
+        let before = r.next_attempt;
+        r.back_off(&abort(theirs, AbortReason::PeerBusy));
+        assert_eq!((r.backoff, r.next_attempt), (Duration::from_millis(800), before));
+        // A commit clears it; so does a NoGain (a wrong guess, not contention).
+        r.back_off(&Event::Committed {
+            txn: theirs,
+            peer: RobotId(2),
+            old_goal: GoalId(0),
+            new_goal: GoalId(2),
+            role: protocol::swap::Role::Participant,
+        });
+        assert_eq!(r.backoff, Duration::ZERO);
+        r.back_off(&abort(mine, AbortReason::PeerBusy));
+        r.back_off(&abort(mine, AbortReason::NoGain));
+        assert_eq!(r.backoff, Duration::ZERO);
+        // Off by default: one attempt a period whatever happens.
+        let mut plain = gain_robot(0, 3, 0);
+        let before = plain.next_attempt;
+        plain.back_off(&abort(mine, AbortReason::PeerBusy));
+        assert_eq!((plain.backoff, plain.next_attempt), (Duration::ZERO, before));
     }
 
     #[test]

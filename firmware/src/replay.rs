@@ -16,14 +16,15 @@
 //! byte slice with postcard's `take_from_bytes`, and a malformed one is a
 //! [`TapeError`] with the offset where decoding stopped.
 //!
-//! # Tape format (version 7)
+//! # Tape format (version 8)
 //!
 //! ```text
 //! "KWTP" TAPE_VERSION:u8                      magic and version, then postcard records:
 //! HeaderRecord                                robot, schedule, control, platform, swap
 //!                                             config, swarm key, boot time, boot records
 //!                                             (version 5: with the boot's entropy; version 6: the
-//!                                             schedule says how partners are chosen),
+//!                                             schedule says how partners are chosen; version 8:
+//!                                             with its beacon slow-down and backoff),
 //!                                             goal count, grid (version 7: None, or the
 //!                                             columns and spacing of a grid formation)
 //! Point × goal count                          the displacements d_m (eq. 29); none
@@ -67,7 +68,7 @@ pub use crate::digest::{Digest, Emit};
 /// First bytes of every tape.
 pub const TAPE_MAGIC: [u8; 4] = *b"KWTP";
 /// Version byte after the magic. Bump it on any incompatible change.
-pub const TAPE_VERSION: u8 = 7;
+pub const TAPE_VERSION: u8 = 8;
 /// Largest encoded [`OutRecord`] (its postcard `MaxSize`).
 pub const OUT_RECORD_MAX: usize = OutRecord::POSTCARD_MAX_SIZE;
 /// Largest encoded tape [`Entry`] (a Control call's neighbours are records of their own).
@@ -1016,9 +1017,9 @@ mod tests {
                 let _ = replay(&tape, &mut robot, &mut sensors, &mut Collect::default());
             }
         }
-        assert_eq!(Tape::parse(b"KWTP\x06").unwrap_err(), TapeError::NotATape);
+        assert_eq!(Tape::parse(b"KWTP\x07").unwrap_err(), TapeError::NotATape);
         assert_eq!(Tape::parse(b"KWT").unwrap_err(), TapeError::NotATape);
-        assert_eq!(Tape::parse(b"KWTP\x07").unwrap_err(), TapeError::Truncated { at: 5 });
+        assert_eq!(Tape::parse(b"KWTP\x08").unwrap_err(), TapeError::Truncated { at: 5 });
         // An unknown entry variant.
         let mut b = header_bytes();
         let at = b.len();
@@ -1085,7 +1086,7 @@ mod tests {
     #[test]
     fn test_golden_header() {
         let b = header_bytes();
-        assert_eq!(&b[..5], b"KWTP\x07");
+        assert_eq!(&b[..5], b"KWTP\x08");
         assert_eq!(hex(&b[5..]), GOLDEN_HEADER, "{}", hex(&b[5..]));
     }
 
@@ -1361,6 +1362,9 @@ mod tests {
                     beacon_period: Duration::from_micros(u64::MAX),
                     max_age: Duration::from_micros(u64::MAX),
                     min_gain: f32::MAX,
+                    beacon_period_max: Duration::from_micros(u64::MAX),
+                    settled_m: f32::MAX,
+                    backoff_max: Duration::from_micros(u64::MAX),
                 }),
             },
             &params,

@@ -25,9 +25,15 @@ fn paper_sim2_channel_is_paper_sim2_on_a_busy_deterministic_medium() {
     let c = a.channel.expect("a channel report");
     assert_eq!(Some(c), b.channel);
     assert_eq!(a.exchange.attempts, b.exchange.attempts);
-    // 48 robots proposing every 0.1 s fill 250 kbit/s.
-    assert!(c.peak_utilisation > 0.5 && c.peak_utilisation <= 1.0, "{c:?}");
     assert!(c.frames_queued > 0, "{c:?}");
+    // The ideal radio's schedule (48 robots proposing every 0.1 s, a beacon
+    // a second) fills 250 kbit/s and loses frames to capacity.
+    let mut unpaced = chan.clone();
+    unpaced.exchange.period = ideal.exchange.period;
+    unpaced.exchange.partners = ideal.exchange.partners;
+    unpaced.exchange.swap = ideal.exchange.swap;
+    let u = run(&unpaced, 3.0).channel.expect("a channel report");
+    assert!(u.peak_utilisation > 0.9 && u.frames_lost_to_capacity > 0, "{u:?}");
     // Round trips now take airtime; on the ideal radio they are 0.
     let rtt = a.exchange.attempts.rtt().unwrap();
     assert!(rtt.p50_s > 0.0, "{rtt:?}");
@@ -45,4 +51,14 @@ fn paper_sim2_channel_is_paper_sim2_on_a_busy_deterministic_medium() {
             x.attempts.started
         );
     }
+}
+
+#[test]
+fn paper_sim2_channel_paces_the_exchange_within_a_quarter_of_the_medium() {
+    // The start is the busy part: every robot beacons and wants to swap.
+    let r = run(&shipped("paper-sim2-channel"), 12.0);
+    let c = r.channel.expect("a channel report");
+    assert!(c.peak_utilisation <= 0.25, "{c:?}");
+    assert_eq!(c.frames_lost_to_capacity, 0, "{c:?}");
+    assert!(r.exchange.goal_swaps > 0, "no swap in 12 s");
 }

@@ -282,6 +282,15 @@ pub struct ExchangeSection {
     /// "gain": propose only for an estimated drop of criterion (40) above
     /// this, in mⁿ (m² for n = 2).
     pub min_gain: f64,
+    /// "gain": the longest time between two beacons of a robot settled at
+    /// its goal (the interval doubles up to it; `firmware::agent::GainSchedule`).
+    /// Absent: `beacon_period_s`, a fixed rate.
+    pub beacon_period_max_s: Option<f64>,
+    /// "gain": how near its goal point a robot is settled, in m.
+    pub beacon_settled_m: f64,
+    /// "gain": the longest backoff after contention (peer busy, no answer,
+    /// crossed), in s; 0: none.
+    pub backoff_max_s: f64,
     /// `[exchange.channel]`: a shared channel of finite capacity
     /// (crate::channel). Absent: the paper's ideal radio.
     pub channel: Option<ChannelSection>,
@@ -334,6 +343,9 @@ impl Default for ExchangeSection {
             beacon_period_s: GainSchedule::DEFAULT.beacon_period.micros as f64 * 1e-6,
             beacon_max_age_s: GainSchedule::DEFAULT.max_age.micros as f64 * 1e-6,
             min_gain: GainSchedule::DEFAULT.min_gain as f64,
+            beacon_period_max_s: None,
+            beacon_settled_m: GainSchedule::DEFAULT.settled_m as f64,
+            backoff_max_s: GainSchedule::DEFAULT.backoff_max.micros as f64 * 1e-6,
             channel: None,
         }
     }
@@ -1243,10 +1255,33 @@ fn exchange(e: &ExchangeSection) -> Result<Exchange, ScenarioError> {
                     format!("must be a finite number of at least 0, got {}", e.min_gain),
                 ));
             }
+            let beacon_period = duration_of("exchange.beacon_period_s", e.beacon_period_s, false)?;
+            let beacon_period_max = match e.beacon_period_max_s {
+                None => beacon_period,
+                Some(s) => {
+                    let max = duration_of("exchange.beacon_period_max_s", s, false)?;
+                    if max.micros < beacon_period.micros {
+                        return Err(err(
+                            "exchange.beacon_period_max_s",
+                            format!("must be at least beacon_period_s ({}), got {s}", e.beacon_period_s),
+                        ));
+                    }
+                    max
+                }
+            };
+            if !(e.beacon_settled_m.is_finite() && (0.0..=f32::MAX as f64).contains(&e.beacon_settled_m)) {
+                return Err(err(
+                    "exchange.beacon_settled_m",
+                    format!("must be a finite number of at least 0, got {}", e.beacon_settled_m),
+                ));
+            }
             Partners::Gain(GainSchedule {
-                beacon_period: duration_of("exchange.beacon_period_s", e.beacon_period_s, false)?,
+                beacon_period,
                 max_age: duration_of("exchange.beacon_max_age_s", e.beacon_max_age_s, false)?,
                 min_gain: e.min_gain as f32,
+                beacon_period_max,
+                settled_m: e.beacon_settled_m as f32,
+                backoff_max: duration_of("exchange.backoff_max_s", e.backoff_max_s, true)?,
             })
         }
         other => {
@@ -1426,6 +1461,12 @@ mod tests {
             ("[exchange]\nbeacon_max_age_s = -1.0\n", "exchange.beacon_max_age_s"),
             ("[exchange]\nmin_gain = nan\n", "exchange.min_gain"),
             ("[exchange]\nmin_gain = -0.5\n", "exchange.min_gain"),
+            (
+                "[exchange]\nbeacon_period_s = 2.0\nbeacon_period_max_s = 1.0\n",
+                "exchange.beacon_period_max_s",
+            ),
+            ("[exchange]\nbeacon_settled_m = -1.0\n", "exchange.beacon_settled_m"),
+            ("[exchange]\nbackoff_max_s = -0.1\n", "exchange.backoff_max_s"),
             (
                 "[exchange.channel]\nbit_rate_bps = 0\n",
                 "exchange.channel.bit_rate_bps",
