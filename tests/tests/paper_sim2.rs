@@ -31,7 +31,7 @@ fn paper_sim2_converges_with_clean_checkers() {
 /// 3 swap-record writes per robot per committed swap it takes part in, plus
 /// one per boot (the first block of sequence numbers); the sealer's epoch
 /// once per boot; and the formation, once converged, writes nothing for the
-/// rest of the run (here about 110 s).
+/// rest of the run (here about 110 s); and the flash lasts 10 years.
 fn assert_flash_lasts(r: &RunResult) {
     let robots = r.flash_wear.as_ref().map_or(0, Vec::len) as u64;
     assert!(robots > 0, "the flash is in this process");
@@ -49,7 +49,10 @@ fn assert_flash_lasts(r: &RunResult) {
     let t = r.figures.convergence_time_s.expect("converges");
     assert!(r.sim_time_s - t > 60.0, "a long converged tail: {t}");
     assert_eq!(f.writes_after_convergence, Some(0), "{f:?}");
-    assert!(f.projected_lifetime_years.is_some_and(|y| y > 0.0), "{f:?}");
+    // The target: 10 years of a 10 000-cycle part at this rate, kept up
+    // around the clock, on the store's stated layout.
+    assert_eq!((f.layout.pages_per_robot, f.layout.page_bytes), (64, 4096));
+    assert!(f.projected_lifetime_years.is_some_and(|y| y >= 10.0), "{f:?}");
 }
 
 #[test]

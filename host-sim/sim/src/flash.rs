@@ -26,9 +26,15 @@
 //!
 //! [`PAGES`] pages of [`PAGE_BYTES`] with [`WORD_BYTES`]-byte program
 //! words, one map holding both records under the keys [`KEY_SWAP`] and
-//! [`KEY_SEALER`]: 2 × 2 KiB, the page size of STM32F1/F3/G4/L4-class
-//! internal flash. (An STM32F4's smallest sectors are 16 KiB, which only
-//! stretches the projection of [`FlashWear::lifetime_years`].)
+//! [`KEY_SEALER`]: 64 × 4 KiB = 256 KiB, a quarter of an nRF52840's 1 MiB
+//! of internal flash (4 KiB pages, rated for 10 000 erase cycles). So much,
+//! for two records of a few dozen bytes, because wear is what the region is
+//! sized for: a map spreads its erases evenly over its pages, so a page's
+//! lifetime grows with the region, and paper-sim2's busiest robots, forming
+//! around the clock, need about 180 KiB for 10 years (`flash` in
+//! `summary.json`, `bytes_per_robot_for_10_years`). A page is held in
+//! memory only once it is programmed (an erased page reads as 0xFF without
+//! one), so 10 000 simulated robots cost a page or two each, not 256 KiB.
 
 use core::future::Future;
 use core::pin::pin;
@@ -41,9 +47,9 @@ use sequential_storage::cache::Cache;
 use sequential_storage::map::{MapConfig, MapStorage};
 
 /// Bytes per erasable page.
-pub const PAGE_BYTES: usize = 2048;
+pub const PAGE_BYTES: usize = 4096;
 /// Pages per robot given to the durable records.
-pub const PAGES: usize = 2;
+pub const PAGES: usize = 64;
 /// Bytes per program word: a write is of whole words, at word boundaries.
 pub const WORD_BYTES: usize = 4;
 /// Erase cycles per page the part is rated for.
@@ -102,7 +108,8 @@ impl NorFlashError for NorError {
 /// fails with [`NorError::PowerLost`] until [`NorFlash::power_on`].
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct NorFlash {
-    bytes: Vec<u8>,
+    /// Each page's bytes; `None`: erased, all 0xFF (not held in memory).
+    pages: Vec<Option<Box<[u8]>>>,
     erases: Vec<u64>,
     /// Units left before power fails; `None`: no failure coming.
     budget: Option<usize>,
@@ -115,18 +122,37 @@ pub struct NorFlash {
 
 impl Default for NorFlash {
     fn default() -> Self {
+        NorFlash::with_pages(PAGES)
+    }
+}
+
+impl NorFlash {
+    /// An erased flash of `pages` pages (tests use fewer than [`PAGES`], so
+    /// that a few writes fill them).
+    pub fn with_pages(pages: usize) -> Self {
         NorFlash {
-            bytes: vec![0xFF; PAGES * PAGE_BYTES],
-            erases: vec![0; PAGES],
+            pages: vec![None; pages],
+            erases: vec![0; pages],
             budget: None,
             spent: 0,
             programmed: 0,
             powered: true,
         }
     }
-}
 
-impl NorFlash {
+    /// The byte at `offset` (0xFF past the end, as erased flash reads).
+    pub fn byte(&self, offset: usize) -> u8 {
+        match self.pages.get(offset / PAGE_BYTES) {
+            Some(Some(page)) => page.get(offset % PAGE_BYTES).copied().unwrap_or(0xFF),
+            _ => 0xFF,
+        }
+    }
+
+    /// Pages held in memory (programmed since their last whole erase).
+    pub fn pages_held(&self) -> usize {
+        self.pages.iter().filter(|p| p.is_some()).count()
+    }
+
     /// Power back on (a reboot): operations succeed again, no cut pending.
     pub fn power_on(&mut self) {
         self.budget = None;
@@ -168,7 +194,7 @@ impl NorFlash {
     fn range(&self, offset: u32, len: usize) -> Result<core::ops::Range<usize>, NorError> {
         let start = offset as usize;
         let end = start.checked_add(len).ok_or(NorError::Bounds)?;
-        if end > self.bytes.len() {
+        if end > self.pages.len() * PAGE_BYTES {
             return Err(NorError::Bounds);
         }
         Ok(start..end)
@@ -187,12 +213,14 @@ impl nor::ReadNorFlash for NorFlash {
             return Err(NorError::PowerLost);
         }
         let r = self.range(offset, bytes.len())?;
-        bytes.copy_from_slice(&self.bytes[r]);
+        for (out, at) in bytes.iter_mut().zip(r) {
+            *out = self.byte(at);
+        }
         Ok(())
     }
 
     fn capacity(&self) -> usize {
-        self.bytes.len()
+        self.pages.len() * PAGE_BYTES
     }
 }
 
@@ -211,12 +239,15 @@ impl nor::NorFlash for NorFlash {
         for page in (r.start / PAGE_BYTES)..(r.end / PAGE_BYTES) {
             let granted = self.spend(ERASE_UNITS);
             self.erases[page] += 1;
-            let start = page * PAGE_BYTES;
             let erased = PAGE_BYTES * granted / ERASE_UNITS;
-            self.bytes[start..start + erased].fill(0xFF);
             if granted < ERASE_UNITS {
+                // Cut short: only the first part of the page is erased.
+                if let Some(Some(bytes)) = self.pages.get_mut(page) {
+                    bytes[..erased].fill(0xFF);
+                }
                 return Err(NorError::PowerLost);
             }
+            self.pages[page] = None;
         }
         Ok(())
     }
@@ -231,8 +262,9 @@ impl nor::NorFlash for NorFlash {
         }
         let granted = self.spend(bytes.len());
         self.programmed += granted as u64;
-        for (cell, new) in self.bytes[r].iter_mut().zip(bytes).take(granted) {
-            *cell &= *new;
+        for (at, new) in r.zip(bytes).take(granted) {
+            let page = self.pages[at / PAGE_BYTES].get_or_insert_with(|| vec![0xFF; PAGE_BYTES].into_boxed_slice());
+            page[at % PAGE_BYTES] &= *new;
         }
         if granted < bytes.len() {
             return Err(NorError::PowerLost);
@@ -299,17 +331,23 @@ fn map(
         u8,
     >,
 > {
-    MapStorage::new(
-        nor,
-        const { MapConfig::new(0..(PAGES * PAGE_BYTES) as u32) },
-        Cache::new_uncached(),
-    )
+    let end = (nor.pages.len() * PAGE_BYTES) as u32;
+    MapStorage::new(nor, MapConfig::new(0..end), Cache::new_uncached())
 }
 
 impl Flash {
     /// Flash holding `records` as their first writes.
     pub fn with(records: &BootRecords) -> Self {
-        let mut f = Flash::default();
+        Flash::with_pages(records, PAGES)
+    }
+
+    /// [`Flash::with`] on a flash of `pages` pages (tests: a small flash
+    /// fills, migrates and erases within a few hundred writes).
+    pub fn with_pages(records: &BootRecords, pages: usize) -> Self {
+        let mut f = Flash {
+            nor: NorFlash::with_pages(pages),
+            ..Flash::default()
+        };
         f.write(&Persist::Swap(records.swap));
         f.write(&Persist::Sealer(records.sealer));
         f.provisioned_bytes = f.nor.programmed();
@@ -452,8 +490,12 @@ mod tests {
 
     type F = Flash;
 
+    /// Pages of the tests' flash: few, so that a few hundred writes fill,
+    /// migrate and erase them.
+    const TEST_PAGES: usize = 2;
+
     fn fresh(goal: u16) -> F {
-        F::with(&BootRecords::fresh(GoalId(goal), 0))
+        F::with_pages(&BootRecords::fresh(GoalId(goal), 0), TEST_PAGES)
     }
 
     fn swap(goal: u16) -> Persist {
@@ -470,31 +512,38 @@ mod tests {
 
     #[test]
     fn test_erase_counter_hand_case() {
-        let mut nor = NorFlash::default();
+        let mut nor = NorFlash::with_pages(2);
+        assert_eq!(nor.pages_held(), 0, "erased pages are not held");
         block_on(nor.write(0, &[0x0F; 8])).unwrap();
         block_on(nor.write(0, &[0xF1; 4])).unwrap();
         assert_eq!(
-            nor.bytes[..5],
+            (0..5).map(|i| nor.byte(i)).collect::<Vec<_>>(),
             [0x01, 0x01, 0x01, 0x01, 0x0F],
             "programming only clears bits"
         );
+        assert_eq!(nor.pages_held(), 1);
         block_on(nor.erase(0, PAGE_BYTES as u32)).unwrap();
         block_on(nor.erase(0, 2 * PAGE_BYTES as u32)).unwrap();
         assert_eq!(nor.erases(), [2, 1]);
-        assert!(nor.bytes.iter().all(|&b| b == 0xFF));
+        assert!((0..2 * PAGE_BYTES).all(|i| nor.byte(i) == 0xFF));
+        assert_eq!(nor.pages_held(), 0, "a whole erase lets the page go");
         assert_eq!(
             block_on(nor.write(2, &[0; 4])),
             Err(NorError::Bounds),
             "not word-aligned"
         );
-        assert_eq!(block_on(nor.erase(1, 2048)), Err(NorError::Bounds), "not a page");
+        assert_eq!(
+            block_on(nor.erase(1, PAGE_BYTES as u32)),
+            Err(NorError::Bounds),
+            "not a page"
+        );
         // A cut erase wears the page too, and erases only its first part.
         block_on(nor.write(PAGE_BYTES as u32 - 4, &[0; 4])).unwrap();
         nor.cut_after(ERASE_UNITS / 2);
         assert_eq!(block_on(nor.erase(0, PAGE_BYTES as u32)), Err(NorError::PowerLost));
         assert_eq!(nor.erases(), [3, 1]);
-        assert_eq!(nor.bytes[0], 0xFF);
-        assert_eq!(nor.bytes[PAGE_BYTES - 1], 0, "the second half kept its bits");
+        assert_eq!(nor.byte(0), 0xFF);
+        assert_eq!(nor.byte(PAGE_BYTES - 1), 0, "the second half kept its bits");
         assert_eq!(
             block_on(nor.write(0, &[0; 4])),
             Err(NorError::PowerLost),
@@ -514,9 +563,9 @@ mod tests {
         let wear = f.wear();
         assert_eq!((wear.swap_writes, wear.sealer_writes), (n + 1, 1));
         // A fresh record is 10 bytes: with its key, the item header and word
-        // padding about 20 bytes, so a 2 KiB page takes about 100 writes.
+        // padding about 20 bytes, so a 4 KiB page takes about 200 writes.
         let erases: u64 = wear.erases.iter().sum();
-        assert!((n / 150..=n / 60).contains(&erases), "{erases} erases for {n} writes");
+        assert!((n / 300..=n / 120).contains(&erases), "{erases} erases for {n} writes");
         assert!(
             wear.erases.iter().all(|&e| e.abs_diff(erases / 2) <= 1),
             "{wear:?} wears evenly"
@@ -545,7 +594,7 @@ mod tests {
         // cuts fall in items, in page migrations and in erases.
         let mut f = fresh(1);
         let len = F::bytes_of(&swap(0)).len();
-        for k in 0..300u16 {
+        for k in 0..600u16 {
             let goal = 2 + k % 50;
             let mut g = f.clone();
             g.write_torn(&swap(goal), usize::from(k) % len);
