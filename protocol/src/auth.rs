@@ -2625,6 +2625,69 @@ mod tests {
         );
     }
 
+    #[test]
+    fn test_salts_of_entropies_one_bit_apart_differ() {
+        // The fold (XOR of the halves) and fmix32 are bijections, so two
+        // boots whose RNGs differ in one bit never share a salt. The bases set
+        // bits in both halves of the entropy and in both 16-bit halves of
+        // the fold, where an OR in place of an XOR would lose the flipped bit.
+        for base in [
+            0u64,
+            u64::MAX,
+            0x0000_0000_FFFF_0000,
+            0xFFFF_FFFF_0000_0000,
+            0x0123_4567_89AB_CDEF,
+        ] {
+            for bit in 0..64 {
+                assert_ne!(
+                    salt_of(base, 0),
+                    salt_of(base ^ (1 << bit), 0),
+                    "entropy {base:#x}, bit {bit}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn test_opener_frame_shorter_than_an_empty_envelope_is_malformed_and_takes_no_window() {
+        let mut a = sealer_ready();
+        let mut b: Opener<2> = Opener::new(SWARM, B, &KEY, 4);
+        let mut buf = [0u8; MAX_SEALED];
+        let n = a.seal(B, B_SALT, &[], &mut buf).unwrap();
+        assert_eq!(n, OVERHEAD);
+        // Its header is whole and names a member: it is refused on its
+        // length, before a window is given (which may push out a peer's).
+        assert_eq!(open(&mut b, A, &buf[..n - 1]), Err(OpenError::Malformed));
+        assert_eq!(b.peers().count(), 0);
+        // The empty envelope itself is a data frame (an empty plaintext).
+        learn(&mut b, A, a.salt());
+        assert_eq!(open(&mut b, A, &buf[..n]), Ok(vec![]));
+        assert_eq!(b.floor(A), Some(1));
+    }
+
+    #[test]
+    fn test_beacon_is_told_by_version_and_length() {
+        let mut a = sealer_ready();
+        let mut buf = [0u8; MAX_SEALED];
+        let n = a.seal_beacon(&[7; BEACON_BODY_LEN], &mut buf).unwrap();
+        let beacon = buf[..n].to_vec();
+        assert!(is_beacon(&beacon));
+        assert_eq!(Envelope::parse(&beacon).map(|e| e.beacon), Some(true));
+        // A beacon has one length: a byte short or long is none, although a
+        // data frame may be that long.
+        let mut long = beacon.clone();
+        long.push(0);
+        for other in [&beacon[..n - 1], &long[..]] {
+            assert!(!is_beacon(other), "{} bytes", other.len());
+            assert_eq!(Envelope::parse(other), None, "{} bytes", other.len());
+        }
+        // A data frame exactly as long as a beacon is not one.
+        let m = a.seal(B, B_SALT, &[0x55; BEACON_LEN - OVERHEAD], &mut buf).unwrap();
+        assert_eq!(m, BEACON_LEN);
+        assert!(!is_beacon(&buf[..m]));
+        assert_eq!(Envelope::parse(&buf[..m]).map(|e| e.beacon), Some(false));
+    }
+
     proptest! {
         #[test]
         fn prop_open_arbitrary_bytes_never_panics_nor_accepts(

@@ -238,4 +238,19 @@ mod tests {
         // RTO 11 ms → 44 ms.
         assert_eq!(quick.scaled(ms(50), ms(200), MAX_QUERY), ms(44));
     }
+
+    #[test]
+    fn test_samples_are_counted_and_the_variation_known_only_after_one() {
+        let mut e = RttEstimator::NEW;
+        assert_eq!((e.variation(), e.samples()), (None, 0));
+        // A timeout measures nothing (Karn's rule is the caller's).
+        e.on_timeout();
+        assert_eq!((e.variation(), e.samples()), (None, 0));
+        for n in 1..=3u16 {
+            e.on_sample(ms(20));
+            assert_eq!(e.samples(), n);
+        }
+        // 10 ms, then 3/4 of it twice (the error is 0).
+        assert_eq!(e.variation(), Some(Duration::from_micros(5_625)));
+    }
 }

@@ -3029,4 +3029,78 @@ mod tests {
         assert_eq!(a.propose(t(10), B, &view(POS_A)), Err(ProposeError::SeqExhausted));
         assert_eq!(a.poll_persist(), None);
     }
+
+    #[test]
+    fn test_seq_block_default_reserves_65536_numbers_per_write() {
+        // The documented default: one write per 2^16 proposals, as the
+        // sealer's epochs.
+        let mut a = Swap::new(A, SwapConfig::default(), DurableRecord::new(G1), t(0));
+        let (written, _) = propose_refused(&mut a, 0);
+        assert_eq!(written.map(|r| r.seq_reserved), Some(1 << 16));
+        let (written, txn) = propose_refused(&mut a, 10);
+        assert_eq!((written, txn.seq), (None, 1), "the block lasts");
+    }
+
+    #[test]
+    fn test_event_queue_counts_only_the_events_it_drops() {
+        let mut a = swap_a();
+        // Three proposals refused, their events not drained: the queue
+        // holds EVENT_CAPACITY (2), the third is dropped and counted.
+        let mut txns = Vec::new();
+        for (k, dropped) in [(0u64, 0), (1, 0), (2, 1)] {
+            txns.push(propose_refused(&mut a, k * 10).1);
+            assert_eq!(a.counters().dropped, dropped, "after proposal {k}");
+        }
+        let expected = [
+            aborted(txns[0], B, AbortReason::NoGain),
+            aborted(txns[1], B, AbortReason::NoGain),
+        ];
+        assert_eq!(events(&mut a), expected);
+    }
+
+    #[test]
+    fn test_proposing_no_copy_beyond_the_attempts_when_transmit_comes_first() {
+        // At the last copy's deadline the host may drain poll_transmit
+        // before it calls handle_timeout: the deadline only gives up, and
+        // sends nothing more (CONFIG: 3 attempts).
+        let mut a = swap_proposing();
+        for at in [100, 300] {
+            assert_eq!(sent(&mut a, t(at)), [(B, propose_msg())], "copy at {at} ms");
+        }
+        assert_eq!(a.poll_timeout(), Some(t(700)));
+        assert!(sent(&mut a, t(700)).is_empty(), "three copies were sent");
+        a.handle_timeout(t(700));
+        assert_eq!(events(&mut a), [aborted(TXN_A, B, AbortReason::NoAnswer)]);
+    }
+
+    #[test]
+    fn test_resolving_withdraws_only_the_yes_votes_of_its_preparation() {
+        // B below its own goal G0: exchanging with A at POS_A does not help.
+        const POS_B_AWAY: [f32; 2] = [2.0, -1.0];
+        // Three frames of A reach B before it drains poll_transmit (one
+        // radio burst). The first copy of TXN_A finds B away: NoGain. The
+        // second finds it at POS_B: it prepares and votes Yes. A newer
+        // Propose then proves TXN_A aborted (A gave up on it).
+        let mut b = swap_b();
+        deliver(&mut b, t(0), A, propose_msg(), POS_B_AWAY).unwrap();
+        deliver(&mut b, t(1), A, propose_msg(), POS_B).unwrap();
+        assert_eq!(b.in_doubt(), Some(TXN_A));
+        let txn_1 = TxnId { proposer: A, seq: 1 };
+        let newer = Message::Propose {
+            txn: txn_1,
+            position_m: POS_A,
+            goal: G1,
+        };
+        deliver(&mut b, t(2), A, newer, POS_B_AWAY).unwrap();
+        assert_eq!(b.in_doubt(), None);
+        persist(&mut b).unwrap();
+        // The Yes for the aborted preparation is withdrawn; the NoGain
+        // already given for TXN_A still leaves, in order.
+        let expected = [
+            (A, vote(TXN_A, Vote::NoGain)),
+            (A, Message::Ack { txn: TXN_A, nonce: 0 }),
+            (A, vote(txn_1, Vote::NoGain)),
+        ];
+        assert_eq!(sent(&mut b, t(2)), expected);
+    }
 }
