@@ -2,38 +2,77 @@
 //! O(N) per tick at bounded density instead of O(N²).
 //!
 //! Cells are squares of side `cell_m` ≥ the sensing range, so every robot
-//! within range of a point lies in the 3 × 3 cells around it. The grid is a
-//! vector of (cell, robot) sorted once per tick, and a query is three binary
-//! searches (one per column of cells): no hash map, so nothing depends on
-//! an iteration order, and the candidates come back sorted by robot id, the
-//! order in which the all-pairs scan it replaces inserted neighbours (the
-//! firmware's APF sums in insertion order, so the order is part of the
-//! result).
+//! within range of a point lies in the 3 × 3 cells around it. Cells go into
+//! a fixed number of buckets (about two per robot), a column of cells into
+//! consecutive buckets from a hash of the column, and the robots are
+//! counting-sorted into them: a build is O(N) and a query reads three runs
+//! of three buckets. There is no dense array over the floor (a robot far
+//! away costs nothing) and no hash map (nothing depends on an iteration
+//! order). Two cells may share a bucket; a query then also returns robots
+//! from farther away, which every caller filters by distance anyway. The candidates come
+//! back sorted by robot id, the order in which the all-pairs scan the grid
+//! replaces inserted neighbours (the firmware's APF sums in insertion order,
+//! so the order is part of the result).
 
 /// Robots bucketed by cell.
 #[derive(Clone, Debug, Default)]
 pub struct Grid {
     cell_m: f64,
-    /// (column, row, robot), sorted.
-    entries: Vec<(i64, i64, usize)>,
+    /// Buckets − 1 (the bucket count is a power of two).
+    mask: usize,
+    /// `ids[start[b]..start[b + 1]]` are the robots of bucket `b`.
+    start: Vec<usize>,
+    /// Robot ids, bucket by bucket, each bucket in the order given.
+    ids: Vec<usize>,
+    /// Scratch of [`Self::rebuild`]: (robot, bucket) in the order given.
+    keys: Vec<(usize, usize)>,
 }
 
 impl Grid {
     /// The grid of `points` (robot id, position) with cells of `cell_m`.
     pub fn build(cell_m: f64, points: impl Iterator<Item = (usize, [f64; 2])>) -> Self {
-        let cell_m = if cell_m.is_finite() && cell_m > 0.0 {
+        let mut g = Grid::default();
+        g.rebuild(cell_m, points);
+        g
+    }
+
+    /// [`Self::build`] into this grid's buffers, which stop allocating once
+    /// they have grown to the swarm's size.
+    pub fn rebuild(&mut self, cell_m: f64, points: impl Iterator<Item = (usize, [f64; 2])>) {
+        self.cell_m = if cell_m.is_finite() && cell_m > 0.0 {
             cell_m
         } else {
             1.0
         };
-        let mut entries: Vec<(i64, i64, usize)> = points
-            .map(|(i, p)| {
-                let (c, r) = Self::cell(cell_m, p);
-                (c, r, i)
-            })
-            .collect();
-        entries.sort_unstable();
-        Grid { cell_m, entries }
+        let (lo, _) = points.size_hint();
+        self.keys.clear();
+        self.keys.reserve(lo);
+        // The mask must be known to bucket a point, and the count only after
+        // the iterator ran: bucket by cell hash first, mask afterwards.
+        let cell_m = self.cell_m;
+        self.keys
+            .extend(points.map(|(i, p)| (i, Self::bucket(Self::cell(cell_m, p)))));
+        let buckets = (2 * self.keys.len()).next_power_of_two().max(16);
+        self.mask = buckets - 1;
+        self.start.clear();
+        self.start.resize(buckets + 1, 0);
+        for k in self.keys.iter_mut() {
+            k.1 &= self.mask;
+            if let Some(c) = self.start.get_mut(k.1 + 1) {
+                *c += 1;
+            }
+        }
+        for b in 0..buckets {
+            self.start[b + 1] += self.start[b];
+        }
+        // Counting sort, stable: `fill[b]` is where bucket b's next id goes.
+        let mut fill = self.start.clone();
+        self.ids.clear();
+        self.ids.resize(self.keys.len(), 0);
+        for &(i, b) in &self.keys {
+            self.ids[fill[b]] = i;
+            fill[b] += 1;
+        }
     }
 
     /// The cell of `p`; a non-finite coordinate saturates (such a robot has
@@ -42,25 +81,69 @@ impl Grid {
         ((p[0] / cell_m).floor() as i64, (p[1] / cell_m).floor() as i64)
     }
 
-    /// Every robot in the 3 × 3 cells around `p`, sorted by id, into `out`
-    /// (cleared first).
+    /// A cell's bucket before masking: a multiplicative hash of the column
+    /// (fixed constants, so every run buckets alike) plus the row, so that
+    /// the cells of a column lie in consecutive buckets.
+    fn bucket((c, r): (i64, i64)) -> usize {
+        let h = (c as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+        ((h ^ (h >> 29)).wrapping_add(r as u64)) as usize
+    }
+
+    /// Every robot in the 3 × 3 cells around `p` (and any others that share
+    /// their buckets), sorted by id, into `out` (cleared first).
     pub fn near(&self, p: [f64; 2], out: &mut Vec<usize>) {
+        self.near_unsorted(p, out);
+        if !out.is_sorted() {
+            out.sort_unstable();
+        }
+    }
+
+    /// [`Self::near`] in bucket order: for a caller that keeps only a few of
+    /// the candidates and sorts those (sorting all of them is most of a
+    /// query's cost).
+    pub fn near_unsorted(&self, p: [f64; 2], out: &mut Vec<usize>) {
         out.clear();
         let (c, r) = Self::cell(self.cell_m, p);
-        for col in [c.saturating_sub(1), c, c.saturating_add(1)] {
-            let lo = self
-                .entries
-                .partition_point(|&(ec, er, _)| (ec, er) < (col, r.saturating_sub(1)));
-            let hi = self
-                .entries
-                .partition_point(|&(ec, er, _)| (ec, er) <= (col, r.saturating_add(1)));
-            out.extend(self.entries.get(lo..hi).unwrap_or(&[]).iter().map(|e| e.2));
-            if col == i64::MAX {
-                break;
+        let first = [c.saturating_sub(1), c, c.saturating_add(1)]
+            .map(|col| Self::bucket((col, r.saturating_sub(1))) & self.mask);
+        // The three runs of three buckets, unless two of them overlap (two
+        // columns hashed within three buckets of each other, or a saturated
+        // column read twice): then bucket by bucket, each once.
+        let apart = |a: usize, b: usize| {
+            let d = a.wrapping_sub(b) & self.mask;
+            d >= 3 && d <= self.mask.saturating_sub(2)
+        };
+        if apart(first[0], first[1]) && apart(first[0], first[2]) && apart(first[1], first[2]) {
+            for b in first {
+                self.extend_buckets(b, 3, out);
+            }
+            return;
+        }
+        let mut seen = [usize::MAX; 9];
+        let mut n = 0;
+        for b in first.iter().flat_map(|&b| (0..3).map(move |k| (b + k) & self.mask)) {
+            if !seen[..n].contains(&b) {
+                seen[n] = b;
+                n += 1;
+                self.extend_buckets(b, 1, out);
             }
         }
-        out.sort_unstable();
-        out.dedup();
+    }
+
+    /// The robots of buckets `b .. b + count` (wrapping) into `out`.
+    fn extend_buckets(&self, b: usize, count: usize, out: &mut Vec<usize>) {
+        let end = b + count;
+        let buckets = self.mask + 1;
+        let runs = if end <= buckets {
+            [(b, end), (0, 0)]
+        } else {
+            [(b, buckets), (0, end - buckets)]
+        };
+        for (from, to) in runs {
+            if let (Some(&lo), Some(&hi)) = (self.start.get(from), self.start.get(to)) {
+                out.extend_from_slice(self.ids.get(lo..hi).unwrap_or(&[]));
+            }
+        }
     }
 }
 

@@ -91,6 +91,27 @@ impl Metrics {
         }
     }
 
+    /// [`Self::pair`] from the squared distance, taking the square root only
+    /// when the pair could set the closest approach or collide: most pairs
+    /// cannot, and the root is most of a pair's cost. The margin keeps the
+    /// test conservative under rounding, so the result is `pair`'s exactly
+    /// (a NaN distance, which `pair` ignores, is skipped).
+    #[inline]
+    pub fn pair_squared(&mut self, i: usize, j: usize, distance2_m2: f64) {
+        if distance2_m2 <= self.pair_threshold_m2() {
+            self.pair(i, j, distance2_m2.sqrt());
+        }
+    }
+
+    /// The squared distance above which a pair changes nothing: a caller
+    /// scanning many pairs may hold it and call [`Self::pair`] only below it
+    /// (refreshing it after each call), as [`Self::pair_squared`] does.
+    #[inline]
+    pub fn pair_threshold_m2(&self) -> f64 {
+        let t = self.min_pair_distance_m.max(self.collision_radius_m);
+        t * t * (1.0 + 1e-9)
+    }
+
     /// The closest approach so far (+∞ before any pair was measured).
     pub fn min_pair_distance_m(&self) -> f64 {
         self.min_pair_distance_m
@@ -194,6 +215,25 @@ mod tests {
         let f = m.figures(1.0);
         assert_eq!(f.collisions, 1);
         assert_eq!(f.min_pair_distance_m, 0.1);
+    }
+
+    #[test]
+    fn test_pair_squared_records_what_pair_records() {
+        // Squared distances around both thresholds (r = 0.3 m, and the
+        // closest approach so far) and far away, in an order that moves the
+        // closest approach down past r and then tries to undercut it by ulps.
+        let d2s = [25.0, 0.0961, 0.09, f64::from_bits(0.09f64.to_bits() + 1), 0.0081, 0.01, 0.01];
+        let (mut a, mut b) = (Metrics::new(9, 0.3, 0.05, 0.5), Metrics::new(9, 0.3, 0.05, 0.5));
+        let mut last = 0.0f64;
+        for (k, d2) in d2s.iter().chain(&[f64::from_bits(0.0081f64.to_bits() - 1)]).enumerate() {
+            a.pair(k, k + 1, d2.sqrt());
+            b.pair_squared(k, k + 1, *d2);
+            let (fa, fb) = (a.figures(1.0), b.figures(1.0));
+            assert_eq!(fa.collisions, fb.collisions, "after {d2}");
+            assert_eq!(fa.min_pair_distance_m.to_bits(), fb.min_pair_distance_m.to_bits());
+            last = fb.min_pair_distance_m;
+        }
+        assert!(last < 0.09, "{last}");
     }
 
     #[test]

@@ -47,6 +47,12 @@ pub type HostFlash = Flash;
 /// livelocked protocol cannot hang the simulation; counted if ever hit).
 pub const MAX_ROUNDS_PER_TICK: usize = 64;
 
+/// Up to this many robots, sensing scans every pair instead of building the
+/// grid: below it the grid's build and queries cost more than the pairs they
+/// skip (paper-sim1's 48 robots sit within a few cells of each other). Both
+/// visit the pairs in the same order, so the run is the same either way.
+const ALL_PAIRS_MAX_ROBOTS: usize = 128;
+
 impl PersistFaults {
     /// Decides the fate of one write: `Some(bytes kept)` for a crash (all
     /// bytes kept: crash after the write), `None` for a normal write.
@@ -282,6 +288,8 @@ pub struct World {
     sensing: Sensing,
     /// Scratch for the grid's candidates (kept to avoid an allocation a tick).
     near: Vec<usize>,
+    /// The sensing grid, rebuilt every tick into the same buffers.
+    sense_grid: Grid,
     /// The last controller outputs, in id order.
     outputs: Vec<Output>,
     /// Robot whose inputs are being recorded, and the record.
@@ -508,6 +516,7 @@ impl World {
             sensors: plants.iter().map(|_| Sensors::new(Pose::default())).collect(),
             sensing: Sensing::new(env.scenario.sensing, env.scenario.seed, n),
             near: Vec::new(),
+            sense_grid: Grid::default(),
             outputs: vec![Output::default(); n],
             plants,
             tap: None,
@@ -725,31 +734,63 @@ impl World {
         // it and it takes no part in the distance checks (see `kill`).
         let alive = &self.env.alive;
         let plants = &self.plants;
-        let grid = Grid::build(
-            self.cell_m(),
-            (0..n)
-                .filter(|&i| alive[i])
-                .map(|i| (i, [plants[i].x_m, plants[i].y_m])),
-        );
-        let mut near = std::mem::take(&mut self.near);
+        let small = n <= ALL_PAIRS_MAX_ROBOTS;
+        let mut grid = std::mem::take(&mut self.sense_grid);
+        if !small {
+            grid.rebuild(
+                self.cell_m(),
+                (0..n)
+                    .filter(|&i| alive[i])
+                    .map(|i| (i, [plants[i].x_m, plants[i].y_m])),
+            );
+        }
+        // Each pair once, from its lower id: robot i learns its higher
+        // neighbours j now, and j learns i now too. Robots are visited in
+        // ascending id, so every robot hears of its lower neighbours in
+        // ascending order before its own turn adds the higher ones, sorted:
+        // the ascending order the all-pairs scan inserted neighbours in.
+        let (mut near, mut sensed) = (std::mem::take(&mut self.near), Vec::new());
         for i in (0..n).filter(|&i| alive[i]) {
             let a = self.plants[i];
-            grid.near([a.x_m, a.y_m], &mut near);
-            let pa = self.sensors[i].pose.position();
-            // Ascending j: the order the all-pairs scan inserted neighbours in.
-            for &j in near.iter().filter(|&&j| j != i) {
-                let b = self.plants[j];
-                let d2 = (a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2);
-                if j > i {
-                    self.metrics.pair(i, j, d2.sqrt());
+            sensed.clear();
+            let metrics = &mut self.metrics;
+            let mut threshold_m2 = metrics.pair_threshold_m2();
+            let mut visit = |j: usize, b: &PlantState| {
+                let (dx, dy) = (a.x_m - b.x_m, a.y_m - b.y_m);
+                let d2 = dx * dx + dy * dy;
+                if d2 <= threshold_m2 {
+                    metrics.pair(i, j, d2.sqrt());
+                    threshold_m2 = metrics.pair_threshold_m2();
                 }
                 if d2 <= range2 {
-                    let pb = self.sensors[j].pose.position();
-                    self.sensors[i].neighbours.insert(pa, pb);
+                    sensed.push(j);
                 }
+            };
+            if small {
+                let later = plants.get(i + 1..).unwrap_or(&[]).iter();
+                let live = alive.get(i + 1..).unwrap_or(&[]);
+                for (k, (b, &l)) in later.zip(live).enumerate() {
+                    if l {
+                        visit(i + 1 + k, b);
+                    }
+                }
+            } else {
+                grid.near_unsorted([a.x_m, a.y_m], &mut near);
+                for &j in near.iter().filter(|&&j| j > i) {
+                    if let Some(b) = plants.get(j) {
+                        visit(j, b);
+                    }
+                }
+                sensed.sort_unstable();
+            }
+            let pa = self.sensors[i].pose.position();
+            for &j in &sensed {
+                let pb = self.sensors[j].pose.position();
+                self.sensors[i].neighbours.insert(pa, pb);
+                self.sensors[j].neighbours.insert(pb, pa);
             }
         }
-        self.near = near;
+        (self.near, self.sense_grid) = (near, grid);
         self.exact_min_pair_distance();
     }
 
@@ -773,7 +814,7 @@ impl World {
                 let (a, b) = (self.plants[i], self.plants[j]);
                 let d2 = (a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2);
                 if d2.sqrt() > self.cell_m() {
-                    self.metrics.pair(i, j, d2.sqrt());
+                    self.metrics.pair_squared(i, j, d2);
                 }
             }
         }
@@ -804,7 +845,7 @@ impl World {
             for &j in near.iter().filter(|&&j| j > i) {
                 let b = self.plants[j];
                 self.metrics
-                    .pair(i, j, ((a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2)).sqrt());
+                    .pair_squared(i, j, (a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2));
             }
         }
         self.exact_min_pair_distance();
