@@ -1489,6 +1489,83 @@ mod tests {
     }
 
     #[test]
+    fn test_settled_means_within_settled_m_of_the_goal_point_in_both_axes() {
+        let g = GainSchedule {
+            beacon_period_max: Duration::from_millis(8000),
+            settled_m: 0.1,
+            ..GainSchedule::DEFAULT
+        };
+        // Robot 1 owns goal 1, 3 m ahead of a leader standing at (0, 2):
+        // its goal point is (3, 2) on the floor, off both axes.
+        let leader = LeaderState {
+            y_m: 2.0,
+            ..LeaderState::default()
+        };
+        let cases = [
+            (0.0, 0.0, true),
+            (0.08, 0.0, true),
+            (0.0, -0.08, true),
+            (0.06, 0.06, true),
+            (0.12, 0.0, false),
+            (0.0, 0.12, false),
+            (0.08, 0.08, false),
+        ];
+        for (dx, dy, settled) in cases {
+            let mut r = paced_robot(1, 3, 1, g);
+            let at = Pose {
+                x_m: 3.0 + dx,
+                y_m: 2.0 + dy,
+                theta_rad: 0.0,
+            };
+            r.begin_tick(Instant::from_millis(10), &at, &leader);
+            assert_eq!(r.settled(&g), settled, "{dx} m, {dy} m off");
+        }
+    }
+
+    #[test]
+    fn test_backoff_jitter_spreads_over_the_second_half_of_the_backoff() {
+        // At the 0.8 s maximum every contended attempt waits 0.4 s plus a
+        // jitter drawn over [0, 0.4 s): twenty draws must not all be zero,
+        // nor all crowd the bottom of the range.
+        let g = GainSchedule {
+            backoff_max: Duration::from_millis(800),
+            ..GainSchedule::DEFAULT
+        };
+        let mut r = paced_robot(0, 3, 0, g);
+        let mine = TxnId {
+            proposer: RobotId(0),
+            seq: 1,
+        };
+        let busy = Event::Aborted {
+            txn: mine,
+            peer: RobotId(1),
+            reason: AbortReason::PeerBusy,
+        };
+        let mut jitters_us = std::vec::Vec::new();
+        for _ in 0..24 {
+            let before = r.next_attempt;
+            r.back_off(&busy);
+            jitters_us.push((r.next_attempt - before).micros - r.backoff.micros / 2);
+        }
+        let at_max = &jitters_us[4..];
+        assert_eq!(r.backoff, Duration::from_millis(800));
+        assert!(at_max.iter().all(|&j| j < 400_000), "{at_max:?}");
+        assert!(at_max.iter().any(|&j| j > 200_000), "{at_max:?}");
+        assert!(at_max.iter().any(|&j| j < 200_000), "{at_max:?}");
+        // A backoff of 1 µs has no half to draw a jitter over (and no
+        // remainder by zero).
+        let tiny = GainSchedule {
+            backoff_max: Duration::from_micros(1),
+            ..GainSchedule::DEFAULT
+        };
+        let mut r = paced_robot(0, 3, 0, tiny);
+        r.schedule.period = Duration::from_micros(1);
+        let before = r.next_attempt;
+        r.back_off(&busy);
+        assert_eq!((r.backoff, r.next_attempt), (Duration::from_micros(1), before));
+    }
+
+    #[test]
     fn test_contention_backs_the_next_proposal_off_exponentially_and_a_commit_clears_it() {
         let g = GainSchedule {
             backoff_max: Duration::from_millis(800),

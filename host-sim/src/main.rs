@@ -505,11 +505,12 @@ const TRACE_ROW_BYTES: u64 = 85;
 
 /// The trace a run of `s` would write: rows and about how many bytes.
 fn projected_trace(s: &Scenario) -> (u64, u64) {
-    // One sample every `trace_every_steps` steps, from step 0.
+    // One sample every `trace_every_steps` steps, from step 0, of every
+    // `trace_robot_stride`-th robot from robot 0.
     let rows = s
         .steps()
         .div_ceil(s.trace_every_steps.max(1))
-        .saturating_mul(s.robots as u64);
+        .saturating_mul(s.robots.div_ceil(s.trace_robot_stride.max(1)) as u64);
     (rows, rows.saturating_mul(TRACE_ROW_BYTES))
 }
 

@@ -72,6 +72,32 @@ fn run_writes_summary_and_trace() {
 }
 
 #[test]
+fn run_traces_every_kth_robot_and_draws_from_that_trace() {
+    // 10 robots, every 4th traced: ids 0, 4, 8 in every frame; the figures,
+    // the viewer and the MCAP file are made from that trace.
+    let dir = scratch("stride");
+    let sc = write_scenario(
+        &dir,
+        "[swarm]\nrobots = 10\n[sim]\nduration_s = 1.0\ntrace_robot_stride = 4\n",
+    );
+    let out = dir.join("out");
+    let o = bin()
+        .args(["run", sc.to_str().unwrap(), "--quiet", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let trace = swarm_sim::trace::Trace::load(&out.join("trace.csv")).unwrap();
+    assert_eq!(trace.ids, vec![0, 4, 8]);
+    assert_eq!((trace.robots, trace.frames()), (3, 10));
+    for name in ["viewer.html", "run.mcap", "fig-a-paths.png"] {
+        assert!(out.join(name).is_file(), "{name} missing");
+    }
+    let mcap = std::fs::read(out.join("run.mcap")).unwrap();
+    assert!(mcap.windows(14).any(|w| w == b"/robot_08/pose"));
+    assert!(!mcap.windows(14).any(|w| w == b"/robot_01/pose"));
+}
+
+#[test]
 fn quiet_prints_nothing() {
     let dir = scratch("quiet");
     let sc = write_scenario(&dir, "[swarm]\nrobots = 2\n[sim]\nduration_s = 0.5\n");

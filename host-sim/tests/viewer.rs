@@ -151,6 +151,7 @@ fn long_runs_are_decimated_under_5_mb() {
         .collect();
     let trace = Trace {
         robots,
+        ids: (0..robots).collect(),
         t_s: (0..frames).map(|f| f as f64 * 0.1).collect(),
         samples,
     };

@@ -222,7 +222,15 @@ mod tests {
         // Squared distances around both thresholds (r = 0.3 m, and the
         // closest approach so far) and far away, in an order that moves the
         // closest approach down past r and then tries to undercut it by ulps.
-        let d2s = [25.0, 0.0961, 0.09, f64::from_bits(0.09f64.to_bits() + 1), 0.0081, 0.01, 0.01];
+        let d2s = [
+            25.0,
+            0.0961,
+            0.09,
+            f64::from_bits(0.09f64.to_bits() + 1),
+            0.0081,
+            0.01,
+            0.01,
+        ];
         let (mut a, mut b) = (Metrics::new(9, 0.3, 0.05, 0.5), Metrics::new(9, 0.3, 0.05, 0.5));
         let mut last = 0.0f64;
         for (k, d2) in d2s.iter().chain(&[f64::from_bits(0.0081f64.to_bits() - 1)]).enumerate() {

@@ -237,6 +237,8 @@ pub struct SimSection {
     pub dt_s: f64,
     /// Trace sample period (a multiple of dt_s).
     pub trace_period_s: f64,
+    /// Trace every this many robots: ids 0, k, 2k, … (1: every robot).
+    pub trace_robot_stride: i64,
     /// Position error under which a robot counts as converged.
     pub convergence_tolerance_m: f64,
     /// The same for `coarse_convergence_time_s`.
@@ -530,6 +532,7 @@ impl Default for SimSection {
             duration_s: 200.0,
             dt_s: 0.01,
             trace_period_s: 0.1,
+            trace_robot_stride: 1,
             convergence_tolerance_m: 0.05,
             coarse_convergence_tolerance_m: 0.5,
         }
@@ -589,6 +592,8 @@ pub struct Scenario {
     pub dt: Duration,
     /// Trace every this many control steps.
     pub trace_every_steps: u64,
+    /// Trace robots 0, k, 2k, … for this k ≥ 1 (`sim.trace_robot_stride`).
+    pub trace_robot_stride: usize,
     /// Fine convergence tolerance.
     pub convergence_tolerance_m: f64,
     /// Coarse convergence tolerance.
@@ -731,6 +736,7 @@ impl Scenario {
             duration_s: f.sim.duration_s,
             dt,
             trace_every_steps,
+            trace_robot_stride: robot_stride(f.sim.trace_robot_stride)?,
             convergence_tolerance_m: f.sim.convergence_tolerance_m,
             coarse_convergence_tolerance_m: f.sim.coarse_convergence_tolerance_m,
             exchange: {
@@ -769,6 +775,18 @@ fn finite(key: &str, v: f64) -> Result<(), ScenarioError> {
         Ok(())
     } else {
         Err(err(key, "must be a finite number"))
+    }
+}
+
+/// `sim.trace_robot_stride`: a whole number from 1 to 65 535 (a stride past
+/// the swarm's size traces robot 0 alone).
+fn robot_stride(k: i64) -> Result<usize, ScenarioError> {
+    match usize::try_from(k) {
+        Ok(k @ 1..=65_535) => Ok(k),
+        _ => Err(err(
+            "sim.trace_robot_stride",
+            format!("must be a whole number from 1 to 65535, got {k}"),
+        )),
     }
 }
 
@@ -1446,6 +1464,9 @@ mod tests {
             ("[swarm]\nrobots = 2\ngoals = [[0.0, 0.0]]\n", "swarm.goals"),
             ("[sim]\ndt_s = 0.0\n", "sim.dt_s"),
             ("[sim]\ntrace_period_s = 0.015\n", "sim.trace_period_s"),
+            ("[sim]\ntrace_robot_stride = 0\n", "sim.trace_robot_stride"),
+            ("[sim]\ntrace_robot_stride = -3\n", "sim.trace_robot_stride"),
+            ("[sim]\ntrace_robot_stride = 65536\n", "sim.trace_robot_stride"),
             ("[sim]\nduration_s = -1.0\n", "sim.duration_s"),
             ("[platform]\nwheel_radius_m = 0.0\n", "platform.wheel_radius_m"),
             ("[leader]\nv_mps = inf\n", "leader.v_mps"),

@@ -2,8 +2,9 @@
 //! `host-sim run` writes them (see `World::run` and `main.rs`).
 //!
 //! The reader is strict: the header must be exactly the one written, every
-//! row must have every column, rows come grouped by time with robot ids
-//! 0..N in order, and every frame has the same N. Anything else is a
+//! row must have every column, rows come grouped by time with robot ids in
+//! ascending order from 0 (all of 0..N, or every k-th with
+//! `sim.trace_robot_stride = k`), and every frame has the same ids. Anything else is a
 //! [`ReadError`] naming the file, the line and the column, never a panic:
 //! figures and the viewer are made from these files, so a hand-edited or cut
 //! file must fail in a way a person can act on.
@@ -67,8 +68,12 @@ pub struct Sample {
 /// A whole `trace.csv`: `frames × robots` samples, frame-major.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trace {
-    /// N.
+    /// Robots traced: N, or ⌈N / k⌉ with `sim.trace_robot_stride = k`.
+    /// Every index named `id` below is a position among them (0..robots);
+    /// [`Trace::ids`] gives each its robot id.
     pub robots: usize,
+    /// The robot id of each traced position, ascending from 0.
+    pub ids: Vec<usize>,
     /// The time of each frame.
     pub t_s: Vec<f64>,
     /// `samples[frame * robots + id]`.
@@ -76,6 +81,12 @@ pub struct Trace {
 }
 
 impl Trace {
+    /// Every robot of the run is traced (no `sim.trace_robot_stride`): each
+    /// position is its robot's id.
+    pub fn has_every_robot(&self) -> bool {
+        self.ids.iter().enumerate().all(|(k, &id)| k == id)
+    }
+
     /// Number of frames (trace samples per robot).
     pub fn frames(&self) -> usize {
         self.t_s.len()
@@ -112,6 +123,7 @@ impl Trace {
         // Robots in the frame being read; the first complete frame fixes N.
         let mut in_frame = 0usize;
         let mut robots: Option<usize> = None;
+        let mut ids: Vec<usize> = Vec::new();
         let mut last_line = 1;
         for (line, row) in lines {
             last_line = line;
@@ -155,7 +167,9 @@ impl Trace {
                 "1" => true,
                 other => return Err(fail(line, format!("column `freeze`: expected 0 or 1, found `{other}`"))),
             };
-            // Rows are grouped by time with ids 0, 1, ... N-1: id 0 opens a frame.
+            // Rows are grouped by time, robot 0 first: id 0 opens a frame. The
+            // first frame fixes the traced ids (ascending: every robot, or
+            // every k-th with `sim.trace_robot_stride`); every frame repeats them.
             if id == 0 {
                 if let Some(&prev) = t_s.last() {
                     if robots.is_none() {
@@ -182,11 +196,21 @@ impl Trace {
             } else if t_s.is_empty() {
                 return Err(fail(line, format!("first row has robot id {id}, expected 0")));
             }
-            if id != in_frame {
-                return Err(fail(line, format!("robot id {id} out of order, expected {in_frame}")));
-            }
-            if let Some(n) = robots.filter(|n| id >= *n) {
-                return Err(fail(line, format!("robot id {id} but earlier frames have {n} robots")));
+            if let Some(n) = robots {
+                match ids.get(in_frame) {
+                    None => return Err(fail(line, format!("robot id {id} but earlier frames have {n} robots"))),
+                    Some(&expected) if id != expected => {
+                        return Err(fail(line, format!("robot id {id} out of order, expected {expected}")));
+                    }
+                    Some(_) => {}
+                }
+            } else if let Some(&last) = ids.last().filter(|&&last| id <= last) {
+                return Err(fail(
+                    line,
+                    format!("robot id {id} out of order, expected more than {last}"),
+                ));
+            } else {
+                ids.push(id);
             }
             if t != *t_s.last().unwrap_or(&t) {
                 return Err(fail(
@@ -218,7 +242,12 @@ impl Trace {
                 format!("last frame has {in_frame} robots, earlier frames have {robots} (file cut short?)"),
             ));
         }
-        Ok(Trace { robots, t_s, samples })
+        Ok(Trace {
+            robots,
+            ids,
+            t_s,
+            samples,
+        })
     }
 }
 
@@ -344,6 +373,7 @@ mod tests {
         );
         let t = Trace::parse(p(), &text).unwrap();
         assert_eq!(t.robots, 2);
+        assert!(t.has_every_robot());
         assert_eq!(t.frames(), 2);
         assert_eq!(t.t_s, vec![0.0, 0.1]);
         assert_eq!(t.at(1, 1).omega_l_radps, 7.0);
@@ -386,8 +416,37 @@ mod tests {
     }
 
     #[test]
+    fn test_trace_of_every_third_robot_keeps_its_ids() {
+        let text = format!(
+            "{TRACE_HEADER}\n{}{}{}{}{}{}",
+            row(0.0, 0),
+            row(0.0, 3),
+            row(0.0, 6),
+            row(0.1, 0),
+            row(0.1, 3),
+            row(0.1, 6)
+        );
+        let t = Trace::parse(p(), &text).unwrap();
+        assert_eq!((t.robots, t.frames()), (3, 2));
+        assert_eq!(t.ids, vec![0, 3, 6]);
+        assert!(!t.has_every_robot());
+        // A later frame must repeat the first frame's ids.
+        let text = format!(
+            "{TRACE_HEADER}\n{}{}{}{}",
+            row(0.0, 0),
+            row(0.0, 3),
+            row(0.1, 0),
+            row(0.1, 2)
+        );
+        let e = Trace::parse(p(), &text).unwrap_err();
+        assert!(e.message.contains("robot id 2 out of order, expected 3"), "{e}");
+    }
+
+    #[test]
     fn test_trace_ids_out_of_order() {
-        let text = format!("{TRACE_HEADER}\n{}{}", row(0.0, 0), row(0.0, 2));
+        let text = format!("{TRACE_HEADER}\n{}{}{}", row(0.0, 0), row(0.0, 2), row(0.0, 1));
+        assert!(Trace::parse(p(), &text).unwrap_err().message.contains("out of order"));
+        let text = format!("{TRACE_HEADER}\n{}{}{}", row(0.0, 0), row(0.0, 1), row(0.0, 1));
         assert!(Trace::parse(p(), &text).unwrap_err().message.contains("out of order"));
         let text = format!("{TRACE_HEADER}\n{}", row(0.0, 1));
         assert!(Trace::parse(p(), &text).unwrap_err().message.contains("expected 0"));

@@ -1065,9 +1065,11 @@ impl World {
         checker::check_permutation(&self.env.records, self.env.scenario.goals.len())
     }
 
-    /// One trace row per robot for the current outputs, at the time they were computed.
+    /// One trace row per traced robot (every `sim.trace_robot_stride`-th)
+    /// for the current outputs, at the time they were computed.
     fn write_trace(&self, t_s: f64, before: &[PlantState], out: &mut dyn Write) -> io::Result<()> {
-        for (i, (p, o)) in before.iter().zip(&self.outputs).enumerate() {
+        let stride = self.env.scenario.trace_robot_stride.max(1);
+        for (i, (p, o)) in before.iter().zip(&self.outputs).enumerate().step_by(stride) {
             writeln!(
                 out,
                 "{t_s:.2},{i},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.4},{:.4},{}",

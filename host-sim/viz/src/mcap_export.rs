@@ -72,8 +72,8 @@ pub fn write_mcap(dir: &Path, out: &Path) -> Result<(), String> {
         w.write_to_known_channel(&header, body.as_bytes())
     };
     for (frame, &t_s) in trace.t_s.iter().enumerate() {
-        for id in 0..trace.robots {
-            let r = trace.at(frame, id);
+        for (k, &id) in trace.ids.iter().enumerate() {
+            let r = trace.at(frame, k);
             let (pose_ch, twist_ch) = match channels.get(&id) {
                 Some(c) => *c,
                 None => {

@@ -91,14 +91,17 @@ pub fn page(trace: &Trace, events: &[SwapEvent], info: &RunInfo) -> (String, usi
         }
     }
     let t: Vec<f64> = kept.iter().map(|&f| (trace.t_s[f] * 1000.0).round() / 1000.0).collect();
+    // The page draws robots by their position in the trace: a swap is kept
+    // when both its robots were traced, and named by those positions.
+    let at = |id: usize| trace.ids.binary_search(&id).ok();
     let swaps: Vec<[serde_json::Value; 5]> = events
         .iter()
-        .filter(|e| e.robot < n && e.peer < n)
-        .map(|e| {
+        .filter_map(|e| Some((e, at(e.robot)?, at(e.peer)?)))
+        .map(|(e, robot, peer)| {
             [
                 json!(e.t_s),
-                json!(e.robot),
-                json!(e.peer),
+                json!(robot),
+                json!(peer),
                 json!(e.old_goal),
                 json!(e.new_goal),
             ]
@@ -178,6 +181,46 @@ mod tests {
         assert_eq!(stride(2000, 48), 1);
         assert_eq!(stride(20_000, 48), 4);
         assert!(20_000usize.div_ceil(stride(20_000, 48)) * 48 <= MAX_ROBOT_FRAMES);
+    }
+
+    #[test]
+    fn test_swaps_of_a_trace_of_every_third_robot_name_trace_positions() {
+        let sample = swarm_sim::trace::Sample {
+            x_m: 0.0,
+            y_m: 0.0,
+            theta_rad: 0.0,
+            x_d_m: 0.0,
+            y_d_m: 0.0,
+            v_mps: 0.0,
+            omega_radps: 0.0,
+            omega_r_radps: 0.0,
+            omega_l_radps: 0.0,
+            frozen: false,
+        };
+        let trace = Trace {
+            robots: 3,
+            ids: vec![0, 3, 6],
+            t_s: vec![0.0],
+            samples: vec![sample; 3],
+        };
+        let swap = |robot, peer| SwapEvent {
+            t_s: 0.0,
+            robot,
+            peer,
+            old_goal: 1,
+            new_goal: 2,
+        };
+        let info = RunInfo {
+            scenario: "s".into(),
+            seed: 1,
+            collision_radius_m: 0.3,
+            avoidance_radius_m: 1.2,
+            wheel_speed_max_radps: 48.6,
+            saturate: false,
+        };
+        // Robots 3 and 6 are positions 1 and 2; robot 4 was not traced.
+        let (page, _, _) = page(&trace, &[swap(3, 6), swap(3, 4), swap(6, 0)], &info);
+        assert!(page.contains(r#""swaps":[[0.0,1,2,1,2],[0.0,2,0,1,2]]"#), "{page}");
     }
 
     #[test]

@@ -202,11 +202,23 @@ fn id_list(ids: &[usize]) -> String {
     ids.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(", ")
 }
 
-/// "robots 0, 16, 32" in black, "other 45 robots" in grey (if there are others).
-fn robots_legend(n: usize, highlight: &[usize]) -> Vec<(String, Mark)> {
-    let mut out = vec![(format!("robots {}", id_list(highlight)), Mark::Line(Ink::Black))];
+/// "robots 0, 16, 32" in black, "other 45 robots" in grey (if there are
+/// others), by robot id: `highlight` holds positions in the trace, which
+/// differ from ids in a trace of every k-th robot ("traced" then).
+fn robots_legend(trace: &Trace, highlight: &[usize]) -> Vec<(String, Mark)> {
+    let named: Vec<usize> = highlight
+        .iter()
+        .map(|&k| trace.ids.get(k).copied().unwrap_or(k))
+        .collect();
+    let mut out = vec![(format!("robots {}", id_list(&named)), Mark::Line(Ink::Black))];
+    let n = trace.robots;
     if n > highlight.len() {
-        out.push((format!("other {} robots", n - highlight.len()), Mark::Line(Ink::Grey)));
+        let other = if trace.has_every_robot() {
+            "other"
+        } else {
+            "other traced"
+        };
+        out.push((format!("{other} {} robots", n - highlight.len()), Mark::Line(Ink::Grey)));
     }
     out
 }
@@ -228,7 +240,7 @@ pub fn panels(trace: &Trace, info: &RunInfo, highlight: &[usize]) -> Vec<Panel> 
         .collect();
     let ink = |id: usize| if is_black(id) { Ink::Black } else { Ink::Grey };
     let head = format!("{}, seed {}", info.scenario, info.seed);
-    let robots_legend = robots_legend(n, highlight);
+    let robots_legend = robots_legend(trace, highlight);
     let t_range = (trace.t_s[0], *trace.t_s.last().unwrap_or(&trace.t_s[0]));
     let t_range = if t_range.1 > t_range.0 {
         t_range
@@ -381,7 +393,7 @@ fn freeze_panel(trace: &Trace, head: &str, order: &[usize], ink: &dyn Fn(usize) 
         size_px: (960, 760),
         lines,
         ref_lines: Vec::new(),
-        legend: robots_legend(n, highlight),
+        legend: robots_legend(trace, highlight),
         categories: Vec::new(),
         markers: Vec::new(),
     }
@@ -564,7 +576,10 @@ fn distance_panel(trace: &Trace, info: &RunInfo, head: &str) -> Panel {
     let pairs = d
         .closest_pairs
         .iter()
-        .map(|(i, j, m)| format!("{i}–{j} ({m:.2} m)"))
+        .map(|&(i, j, m)| {
+            let id = |k: usize| trace.ids.get(k).copied().unwrap_or(k);
+            format!("{}–{} ({m:.2} m)", id(i), id(j))
+        })
         .collect::<Vec<_>>()
         .join(", ");
     let n = trace.robots;
@@ -572,7 +587,11 @@ fn distance_panel(trace: &Trace, info: &RunInfo, head: &str) -> Panel {
     let t_range = (t[0], t.last().copied().unwrap_or(t[0] + 1.0));
     Panel {
         stem: "fig-h-distances".into(),
-        title: format!("{head}: (h) distances between robots"),
+        title: if trace.has_every_robot() {
+            format!("{head}: (h) distances between robots")
+        } else {
+            format!("{head}: (h) distances between the traced robots")
+        },
         x_desc: "t [s]".into(),
         y_desc: "distance [m]".into(),
         x_range: if t_range.1 > t_range.0 {
@@ -638,6 +657,7 @@ mod tests {
         }
         Trace {
             robots,
+            ids: (0..robots).collect(),
             t_s: (0..frames).map(|f| f as f64).collect(),
             samples,
         }
