@@ -117,11 +117,11 @@ fn run_on(threads: usize, s: &Scenario) -> (Vec<u8>, RunResult) {
 }
 
 #[test]
-fn control_on_one_or_two_threads_gives_the_same_run_byte_for_byte() {
+fn sensing_and_control_on_one_or_two_threads_give_the_same_run_byte_for_byte() {
     let s = grid(400, 3.0);
     assert!(
-        s.robots >= swarm_sim::fleet::PARALLEL_CONTROL_MIN,
-        "the parallel path runs"
+        s.robots >= swarm_sim::fleet::PARALLEL_CONTROL_MIN && s.robots >= swarm_sim::world::PARALLEL_SENSE_MIN,
+        "the parallel paths run"
     );
     let (one, r1) = run_on(1, &s);
     let (two, r2) = run_on(2, &s);

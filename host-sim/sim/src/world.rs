@@ -53,6 +53,13 @@ pub const MAX_ROUNDS_PER_TICK: usize = 64;
 /// visit the pairs in the same order, so the run is the same either way.
 const ALL_PAIRS_MAX_ROBOTS: usize = 128;
 
+/// From this many robots the sensing search runs on every core, as the
+/// control steps do ([`crate::fleet::PARALLEL_CONTROL_MIN`]).
+pub const PARALLEL_SENSE_MIN: usize = crate::fleet::PARALLEL_CONTROL_MIN;
+
+/// Robots per rayon task of the sensing search.
+const PARALLEL_SENSE_CHUNK: usize = 64;
+
 impl PersistFaults {
     /// Decides the fate of one write: `Some(bytes kept)` for a crash (all
     /// bytes kept: crash after the write), `None` for a normal write.
@@ -749,45 +756,49 @@ impl World {
         // ascending id, so every robot hears of its lower neighbours in
         // ascending order before its own turn adds the higher ones, sorted:
         // the ascending order the all-pairs scan inserted neighbours in.
-        let (mut near, mut sensed) = (std::mem::take(&mut self.near), Vec::new());
-        for i in (0..n).filter(|&i| alive[i]) {
-            let a = self.plants[i];
-            sensed.clear();
-            let metrics = &mut self.metrics;
-            let mut threshold_m2 = metrics.pair_threshold_m2();
-            let mut visit = |j: usize, b: &PlantState| {
-                let (dx, dy) = (a.x_m - b.x_m, a.y_m - b.y_m);
-                let d2 = dx * dx + dy * dy;
-                if d2 <= threshold_m2 {
-                    metrics.pair(i, j, d2.sqrt());
-                    threshold_m2 = metrics.pair_threshold_m2();
-                }
-                if d2 <= range2 {
-                    sensed.push(j);
-                }
-            };
-            if small {
-                let later = plants.get(i + 1..).unwrap_or(&[]).iter();
-                let live = alive.get(i + 1..).unwrap_or(&[]);
-                for (k, (b, &l)) in later.zip(live).enumerate() {
-                    if l {
-                        visit(i + 1 + k, b);
+        let mut near = std::mem::take(&mut self.near);
+        let mut higher = HigherPairs::default();
+        if small {
+            for i in (0..n).filter(|&i| alive[i]) {
+                higher.clear();
+                let threshold_m2 = self.metrics.pair_threshold_m2();
+                let later = plants
+                    .get(i + 1..)
+                    .unwrap_or(&[])
+                    .iter()
+                    .zip(alive.get(i + 1..).unwrap_or(&[]));
+                for (k, (b, &live)) in later.enumerate() {
+                    if live {
+                        higher.visit(&plants[i], i + 1 + k, b, threshold_m2, range2);
                     }
                 }
-            } else {
-                grid.near_unsorted([a.x_m, a.y_m], &mut near);
-                for &j in near.iter().filter(|&&j| j > i) {
-                    if let Some(b) = plants.get(j) {
-                        visit(j, b);
-                    }
-                }
-                sensed.sort_unstable();
+                higher.apply(i, &mut self.metrics, &mut self.sensors);
             }
-            let pa = self.sensors[i].pose.position();
-            for &j in &sensed {
-                let pb = self.sensors[j].pose.position();
-                self.sensors[i].neighbours.insert(pa, pb);
-                self.sensors[j].neighbours.insert(pb, pa);
+        } else if n < PARALLEL_SENSE_MIN {
+            for i in (0..n).filter(|&i| alive[i]) {
+                let threshold_m2 = self.metrics.pair_threshold_m2();
+                higher.find(&grid, plants, i, threshold_m2, range2, &mut near);
+                higher.apply(i, &mut self.metrics, &mut self.sensors);
+            }
+        } else {
+            // The search, the bulk of the work, on every core; the results
+            // are applied in id order, so the run does not depend on the
+            // number of threads. The threshold of the tick's start is never
+            // below a later one, so no pair the metrics need is left out.
+            use rayon::prelude::*;
+            let threshold_m2 = self.metrics.pair_threshold_m2();
+            let found: Vec<(usize, HigherPairs)> = (0..n)
+                .into_par_iter()
+                .with_min_len(PARALLEL_SENSE_CHUNK)
+                .filter(|&i| alive[i])
+                .map_init(Vec::new, |near, i| {
+                    let mut h = HigherPairs::default();
+                    h.find(&grid, plants, i, threshold_m2, range2, near);
+                    (i, h)
+                })
+                .collect();
+            for (i, h) in &found {
+                h.apply(*i, &mut self.metrics, &mut self.sensors);
             }
         }
         (self.near, self.sense_grid) = (near, grid);
@@ -1177,6 +1188,82 @@ impl World {
             .map(|g| self.env.goal_position(g, 0.0))
             .collect();
         crate::limit::assignment_cost_ratio(&self.start_positions(), &goals, &self.goal_of())
+    }
+}
+
+/// One robot's pairs with the robots of higher id near it, for
+/// [`World::sense`]: the ones within sensing range, ascending, and the
+/// distances the metrics may need (at or under their threshold).
+#[derive(Debug, Default)]
+struct HigherPairs {
+    /// Robots within sensing range, ascending once [`Self::find`] is done.
+    sensed: Vec<usize>,
+    /// (robot, squared distance) at or under the metrics' threshold.
+    measured: Vec<(usize, f64)>,
+}
+
+impl HigherPairs {
+    fn clear(&mut self) {
+        self.sensed.clear();
+        self.measured.clear();
+    }
+
+    /// Robot `j` at `b` seen from robot i at `a`.
+    #[inline]
+    fn visit(&mut self, a: &PlantState, j: usize, b: &PlantState, threshold_m2: f64, range2_m2: f64) {
+        let (dx, dy) = (a.x_m - b.x_m, a.y_m - b.y_m);
+        let d2 = dx * dx + dy * dy;
+        if d2 <= threshold_m2 {
+            self.measured.push((j, d2));
+        }
+        if d2 <= range2_m2 {
+            self.sensed.push(j);
+        }
+    }
+
+    /// Robot i's higher pairs from the grid's candidates around it.
+    fn find(
+        &mut self,
+        grid: &Grid,
+        plants: &[PlantState],
+        i: usize,
+        threshold_m2: f64,
+        range2_m2: f64,
+        near: &mut Vec<usize>,
+    ) {
+        self.clear();
+        let Some(a) = plants.get(i) else {
+            return;
+        };
+        grid.near_unsorted([a.x_m, a.y_m], near);
+        for &j in near.iter().filter(|&&j| j > i) {
+            if let Some(b) = plants.get(j) {
+                self.visit(a, j, b, threshold_m2, range2_m2);
+            }
+        }
+        self.sensed.sort_unstable();
+    }
+
+    /// Into the metrics (exactly as if every pair were offered) and both
+    /// robots' neighbour sets.
+    fn apply(&self, i: usize, metrics: &mut Metrics, sensors: &mut [Sensors]) {
+        for &(j, d2) in &self.measured {
+            metrics.pair_squared(i, j, d2);
+        }
+        let Some(pa) = sensors.get(i).map(|s| s.pose.position()) else {
+            return;
+        };
+        for &j in &self.sensed {
+            let Some(pb) = sensors.get(j).map(|s| s.pose.position()) else {
+                continue;
+            };
+            if let Some(s) = sensors.get_mut(i) {
+                s.neighbours.insert(pa, pb);
+            }
+            if let Some(s) = sensors.get_mut(j) {
+                s.neighbours.insert(pb, pa);
+            }
+        }
     }
 }
 
