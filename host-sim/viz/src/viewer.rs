@@ -111,6 +111,7 @@ pub fn page(trace: &Trace, events: &[SwapEvent], info: &RunInfo) -> (String, usi
         "scenario": info.scenario,
         "seed": info.seed,
         "robots": n,
+        "ids": trace.ids,
         "frames": kept.len(),
         "trace_frames": trace.frames(),
         "stride": stride,
@@ -221,6 +222,8 @@ mod tests {
         // Robots 3 and 6 are positions 1 and 2; robot 4 was not traced.
         let (page, _, _) = page(&trace, &[swap(3, 6), swap(3, 4), swap(6, 0)], &info);
         assert!(page.contains(r#""swaps":[[0.0,1,2,1,2],[0.0,2,0,1,2]]"#), "{page}");
+        // The page labels robots by these ids, not by their positions.
+        assert!(page.contains(r#""ids":[0,3,6]"#), "{page}");
     }
 
     #[test]
