@@ -160,6 +160,19 @@ pub enum AbortReason {
     DeciderAborted,
 }
 
+impl AbortReason {
+    /// Every reason, in declaration (and so wire) order.
+    pub const ALL: [AbortReason; 7] = [
+        AbortReason::NoGain,
+        AbortReason::PeerBusy,
+        AbortReason::NoAnswer,
+        AbortReason::Crossed,
+        AbortReason::NoLongerHelps,
+        AbortReason::UnknownGoal,
+        AbortReason::DeciderAborted,
+    ];
+}
+
 /// Something the application should know. Released by [`Swap::poll_event`]
 /// only once the record it follows from is durable.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
@@ -1459,6 +1472,25 @@ mod tests {
     use super::*;
     use crate::wire::MAX_FRAME;
     use proptest::prelude::*;
+
+    #[test]
+    fn test_abort_reason_all_is_every_reason_in_wire_order() {
+        for (k, r) in AbortReason::ALL.into_iter().enumerate() {
+            // Exhaustive: a new reason fails to compile here until it is listed.
+            let declared = match r {
+                AbortReason::NoGain => 0,
+                AbortReason::PeerBusy => 1,
+                AbortReason::NoAnswer => 2,
+                AbortReason::Crossed => 3,
+                AbortReason::NoLongerHelps => 4,
+                AbortReason::UnknownGoal => 5,
+                AbortReason::DeciderAborted => 6,
+            };
+            assert_eq!(declared, k, "{r:?}");
+            let mut buf = [0u8; 1];
+            assert_eq!(postcard::to_slice(&r, &mut buf).unwrap(), [k as u8], "{r:?}");
+        }
+    }
 
     const A: RobotId = RobotId(1);
     const B: RobotId = RobotId(2);

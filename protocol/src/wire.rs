@@ -302,63 +302,41 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn test_golden_vote_no_gain() {
-        let expected = [
-            0x02, 0x01, 0xAC, 0x02, 0x01, 0x01, 0xC8, 0x01, 0x01, 0x5D, 0xAC, 0xEA, 0xBD,
-        ];
-        assert_golden(
-            Message::Vote {
-                txn: TXN,
-                vote: Vote::NoGain,
-            },
-            &expected,
-        );
-    }
-
-    #[test]
-    fn test_golden_vote_busy() {
-        let expected = [
-            0x02, 0x01, 0xAC, 0x02, 0x01, 0x01, 0xC8, 0x01, 0x02, 0xE7, 0xFD, 0xE3, 0x24,
-        ];
-        assert_golden(
-            Message::Vote {
-                txn: TXN,
-                vote: Vote::Busy,
-            },
-            &expected,
-        );
-    }
-
-    #[test]
-    fn test_golden_decision_commit() {
+    fn test_golden_vote_no_gain_and_busy() {
+        // Votes without a payload: only the variant index (and the crc) differ.
         #[rustfmt::skip]
-        let expected = [
-            0x02, 0x01, 0xAC, 0x02, 0x02, 0x01, 0xC8, 0x01, // .., Decision, txn
-            0x01, 0x83, 0x01, // commit, nonce
-            0x4C, 0x82, 0xED, 0xC7, // crc
+        let cases = [
+            (Vote::NoGain, [0x02, 0x01, 0xAC, 0x02, 0x01, 0x01, 0xC8, 0x01, 0x01, 0x5D, 0xAC, 0xEA, 0xBD]),
+            (Vote::Busy, [0x02, 0x01, 0xAC, 0x02, 0x01, 0x01, 0xC8, 0x01, 0x02, 0xE7, 0xFD, 0xE3, 0x24]),
         ];
-        let msg = Message::Decision {
-            txn: TXN,
-            commit: true,
-            nonce: NONCE,
-        };
-        assert_golden(msg, &expected);
+        for (vote, expected) in cases {
+            assert_golden(Message::Vote { txn: TXN, vote }, &expected);
+        }
     }
 
     #[test]
-    fn test_golden_decision_abort() {
+    fn test_golden_decision_commit_and_abort() {
         #[rustfmt::skip]
-        let expected = [
-            0x02, 0x01, 0xAC, 0x02, 0x02, 0x01, 0xC8, 0x01, // .., Decision, txn
-            0x00, 0x83, 0x01, // abort, nonce
-            0x7B, 0xE8, 0x2F, 0xC6, // crc
+        let cases = [
+            (true, [
+                0x02, 0x01, 0xAC, 0x02, 0x02, 0x01, 0xC8, 0x01, // .., Decision, txn
+                0x01, 0x83, 0x01, // commit, nonce
+                0x4C, 0x82, 0xED, 0xC7, // crc
+            ]),
+            (false, [
+                0x02, 0x01, 0xAC, 0x02, 0x02, 0x01, 0xC8, 0x01, // .., Decision, txn
+                0x00, 0x83, 0x01, // abort, nonce
+                0x7B, 0xE8, 0x2F, 0xC6, // crc
+            ]),
         ];
-        let msg = Message::Decision {
-            txn: TXN,
-            commit: false,
-            nonce: NONCE,
-        };
-        assert_golden(msg, &expected);
+        for (commit, expected) in cases {
+            let msg = Message::Decision {
+                txn: TXN,
+                commit,
+                nonce: NONCE,
+            };
+            assert_golden(msg, &expected);
+        }
     }
 
     #[test]

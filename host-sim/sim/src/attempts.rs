@@ -169,16 +169,9 @@ mod tests {
     #[test]
     fn test_abort_counts_sum_to_the_aborts() {
         let mut c = AbortCounts::default();
-        let reasons = [
-            AbortReason::NoGain,
-            AbortReason::PeerBusy,
-            AbortReason::NoAnswer,
-            AbortReason::Crossed,
-            AbortReason::NoLongerHelps,
-            AbortReason::UnknownGoal,
-            AbortReason::DeciderAborted,
-            AbortReason::NoGain,
-        ];
+        // Every reason once, and one twice.
+        let mut reasons = [AbortReason::NoGain; 8];
+        reasons[..7].copy_from_slice(&AbortReason::ALL);
         for r in reasons {
             c.add(r);
         }

@@ -514,15 +514,7 @@ mod tests {
                 role,
             });
         }
-        for reason in [
-            AbortReason::NoGain,
-            AbortReason::PeerBusy,
-            AbortReason::NoAnswer,
-            AbortReason::Crossed,
-            AbortReason::NoLongerHelps,
-            AbortReason::UnknownGoal,
-            AbortReason::DeciderAborted,
-        ] {
+        for reason in AbortReason::ALL {
             events.push(Event::Aborted {
                 txn,
                 peer: RobotId(1),
