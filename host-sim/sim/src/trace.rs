@@ -104,8 +104,7 @@ impl Trace {
             line,
             message,
         };
-        let mut lines = text.lines().enumerate().map(|(k, l)| (k + 1, l.trim_end_matches('\r')));
-        check_header(path, lines.next(), TRACE_HEADER)?;
+        let lines = body(path, text, TRACE_HEADER)?;
         let columns: Vec<&str> = TRACE_HEADER.split(',').collect();
         let mut t_s: Vec<f64> = Vec::new();
         let mut samples = Vec::new();
@@ -115,20 +114,9 @@ impl Trace {
         let mut last_line = 1;
         for (line, row) in lines {
             last_line = line;
-            if row.is_empty() {
+            let Some(fields) = split_row(path, line, row, TRACE_HEADER)? else {
                 continue;
-            }
-            let fields: Vec<&str> = row.split(',').collect();
-            if fields.len() != columns.len() {
-                return Err(fail(
-                    line,
-                    format!(
-                        "expected {} columns ({TRACE_HEADER}), found {}",
-                        columns.len(),
-                        fields.len()
-                    ),
-                ));
-            }
+            };
             let num = |k: usize| -> Result<f64, ReadError> {
                 let v: f64 = fields[k].trim().parse().map_err(|_| {
                     fail(
@@ -250,25 +238,13 @@ pub fn parse_events(path: &Path, text: &str) -> Result<Vec<SwapEvent>, ReadError
         line,
         message,
     };
-    let mut lines = text.lines().enumerate().map(|(k, l)| (k + 1, l.trim_end_matches('\r')));
-    check_header(path, lines.next(), EVENTS_HEADER)?;
+    let lines = body(path, text, EVENTS_HEADER)?;
     let columns: Vec<&str> = EVENTS_HEADER.split(',').collect();
     let mut out = Vec::new();
     for (line, row) in lines {
-        if row.is_empty() {
+        let Some(fields) = split_row(path, line, row, EVENTS_HEADER)? else {
             continue;
-        }
-        let fields: Vec<&str> = row.split(',').collect();
-        if fields.len() != columns.len() {
-            return Err(fail(
-                line,
-                format!(
-                    "expected {} columns ({EVENTS_HEADER}), found {}",
-                    columns.len(),
-                    fields.len()
-                ),
-            ));
-        }
+        };
         if fields[1] != "swap" {
             // Other kinds may be appended later; the viewer only flashes swaps.
             continue;
@@ -303,6 +279,33 @@ fn read(path: &Path) -> Result<String, ReadError> {
         line: 0,
         message: format!("cannot read: {e}"),
     })
+}
+
+/// The lines of `text` after its header, numbered from 1 and without a
+/// trailing `\r`; an error unless the header is `header`.
+fn body<'a>(path: &Path, text: &'a str, header: &str) -> Result<impl Iterator<Item = (usize, &'a str)>, ReadError> {
+    let mut lines = text.lines().enumerate().map(|(k, l)| (k + 1, l.trim_end_matches('\r')));
+    check_header(path, lines.next(), header)?;
+    Ok(lines)
+}
+
+/// The fields of data row `row` (at `line`) of a file whose header is
+/// `header`: `None` for an empty row, an error if it has the wrong number
+/// of columns.
+fn split_row<'a>(path: &Path, line: usize, row: &'a str, header: &str) -> Result<Option<Vec<&'a str>>, ReadError> {
+    if row.is_empty() {
+        return Ok(None);
+    }
+    let fields: Vec<&str> = row.split(',').collect();
+    let columns = header.split(',').count();
+    if fields.len() != columns {
+        return Err(ReadError {
+            path: path.to_path_buf(),
+            line,
+            message: format!("expected {columns} columns ({header}), found {}", fields.len()),
+        });
+    }
+    Ok(Some(fields))
 }
 
 fn check_header(path: &Path, first: Option<(usize, &str)>, expected: &str) -> Result<(), ReadError> {
