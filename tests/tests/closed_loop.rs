@@ -16,6 +16,24 @@ fn errors(p: &PlantState, goal: [f64; 2], theta_l: f64) -> [f64; 3] {
     [c * px + s * py, -s * px + c * py, eth]
 }
 
+/// What the controller is given at time `t`: the true plant pose (no
+/// neighbours) and the leader with goal displacement `d`, in f32.
+fn inputs(plant: &PlantState, leader: &Leader, t: f64, d: [f64; 2]) -> (Sensors, Reference) {
+    let sensors = Sensors::new(Pose {
+        x_m: plant.x_m as f32,
+        y_m: plant.y_m as f32,
+        theta_rad: plant.theta_rad as f32,
+    });
+    let reference = Reference {
+        leader: leader.state_at(t),
+        displacement: Point {
+            x_m: d[0] as f32,
+            y_m: d[1] as f32,
+        },
+    };
+    (sensors, reference)
+}
+
 #[test]
 fn free_space_robot_converges_to_moving_reference() {
     // The result the controller comes from (de Wit et al.): one robot, no
@@ -38,18 +56,7 @@ fn free_space_robot_converges_to_moving_reference() {
     let mut last_err = [0.0; 3];
     for k in 0..30_000u64 {
         let t = k as f64 * dt_s;
-        let sensors = Sensors::new(Pose {
-            x_m: plant.x_m as f32,
-            y_m: plant.y_m as f32,
-            theta_rad: plant.theta_rad as f32,
-        });
-        let reference = Reference {
-            leader: leader.state_at(t),
-            displacement: Point {
-                x_m: d[0] as f32,
-                y_m: d[1] as f32,
-            },
-        };
+        let (sensors, reference) = inputs(&plant, &leader, t, d);
         let out = ctl.step(Instant::from_micros(k * 10_000), &sensors, &reference);
         assert!(out.fault.is_none() && !out.frozen);
         plant.advance(out.applied.v_mps as f64, out.applied.omega_radps as f64, dt_s);
@@ -90,18 +97,7 @@ fn closed_loop_reproduces_error_dynamics_eq7() {
         let t = k as f64 * dt_s;
         let (lx, ly, lth) = leader.pose_at(t);
         let e0 = errors(&plant, [lx + d[0], ly + d[1]], lth);
-        let sensors = Sensors::new(Pose {
-            x_m: plant.x_m as f32,
-            y_m: plant.y_m as f32,
-            theta_rad: plant.theta_rad as f32,
-        });
-        let reference = Reference {
-            leader: leader.state_at(t),
-            displacement: Point {
-                x_m: d[0] as f32,
-                y_m: d[1] as f32,
-            },
-        };
+        let (sensors, reference) = inputs(&plant, &leader, t, d);
         let out = ctl.step(Instant::from_micros(k * 100), &sensors, &reference);
         let (v, w) = (out.applied.v_mps as f64, out.applied.omega_radps as f64);
         plant.advance(v, w, dt_s);
