@@ -166,7 +166,7 @@ impl Controller {
         // The applied motion is checked too: finite wheel speeds near f32::MAX
         // can still overflow in their sum (found by the controller fuzz target).
         let applied = wheels::to_unicycle(scaled, &self.platform);
-        if !scaled.is_finite() || !scale.is_finite() || !applied.v_mps.is_finite() || !applied.omega_radps.is_finite() {
+        if !scaled.is_finite() || !scale.is_finite() || !applied.is_finite() {
             return self.stopped(Fault::NonFiniteOutput);
         }
         Output {

@@ -3,66 +3,94 @@
 use crate::neighbours::Neighbours;
 use nalgebra::Vector2;
 
-/// A robot's pose in the global frame, the state q_i of eq. (1).
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-)]
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Pose {
-    /// x_i, metres.
-    pub x_m: f32,
-    /// y_i, metres.
-    pub y_m: f32,
-    /// θ_i, radians.
-    pub theta_rad: f32,
+/// Defines the plain-data structs below (every field a number or another of
+/// them), each with the same derives (serde and postcard's `MaxSize` with the
+/// `serde` feature: the tape and wire layout is the fields in order) and an
+/// `is_finite` that is true when every field is finite.
+macro_rules! plain_data {
+    ($(
+        $(#[$doc:meta])*
+        pub struct $name:ident {
+            $($(#[$field_doc:meta])* pub $field:ident: $ty:ty,)*
+        }
+    )*) => {$(
+        $(#[$doc])*
+        #[cfg_attr(
+            feature = "serde",
+            derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+        )]
+        #[derive(Clone, Copy, Debug, Default, PartialEq)]
+        pub struct $name {
+            $($(#[$field_doc])* pub $field: $ty,)*
+        }
+
+        impl $name {
+            /// True when every component is finite.
+            pub fn is_finite(&self) -> bool {
+                true $(&& self.$field.is_finite())*
+            }
+        }
+    )*};
 }
 
-/// A position in the global frame.
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-)]
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Point {
-    /// x, metres.
-    pub x_m: f32,
-    /// y, metres.
-    pub y_m: f32,
-}
+plain_data! {
+    /// A robot's pose in the global frame, the state q_i of eq. (1).
+    pub struct Pose {
+        /// x_i, metres.
+        pub x_m: f32,
+        /// y_i, metres.
+        pub y_m: f32,
+        /// θ_i, radians.
+        pub theta_rad: f32,
+    }
 
-/// The virtual leader: its position and heading and the velocities [v_l ω_l]
-/// the formation should imitate (Section 2).
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-)]
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct LeaderState {
-    /// x_l, metres.
-    pub x_m: f32,
-    /// y_l, metres.
-    pub y_m: f32,
-    /// θ_l, radians.
-    pub theta_rad: f32,
-    /// v_l, metres per second.
-    pub v_mps: f32,
-    /// ω_l, radians per second.
-    pub omega_radps: f32,
-}
+    /// A position in the global frame.
+    pub struct Point {
+        /// x, metres.
+        pub x_m: f32,
+        /// y, metres.
+        pub y_m: f32,
+    }
 
-/// What the robot tracks: the shared leader and the displacement of the goal
-/// it owns, [d_ix d_iy] of eq. (2).
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-)]
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Reference {
-    /// The virtual leader, as of this control step.
-    pub leader: LeaderState,
-    /// Displacement of this robot's goal from the leader, metres.
-    pub displacement: Point,
+    /// The virtual leader: its position and heading and the velocities [v_l ω_l]
+    /// the formation should imitate (Section 2).
+    pub struct LeaderState {
+        /// x_l, metres.
+        pub x_m: f32,
+        /// y_l, metres.
+        pub y_m: f32,
+        /// θ_l, radians.
+        pub theta_rad: f32,
+        /// v_l, metres per second.
+        pub v_mps: f32,
+        /// ω_l, radians per second.
+        pub omega_radps: f32,
+    }
+
+    /// What the robot tracks: the shared leader and the displacement of the goal
+    /// it owns, [d_ix d_iy] of eq. (2).
+    pub struct Reference {
+        /// The virtual leader, as of this control step.
+        pub leader: LeaderState,
+        /// Displacement of this robot's goal from the leader, metres.
+        pub displacement: Point,
+    }
+
+    /// Unicycle controls u_i = [v_i ω_i] of eq. (1).
+    pub struct Unicycle {
+        /// Linear velocity v, metres per second.
+        pub v_mps: f32,
+        /// Angular velocity ω, radians per second.
+        pub omega_radps: f32,
+    }
+
+    /// Right and left wheel angular velocities ω_R, ω_L (Section 11).
+    pub struct Wheels {
+        /// ω_R, radians per second.
+        pub right_radps: f32,
+        /// ω_L, radians per second.
+        pub left_radps: f32,
+    }
 }
 
 /// What a robot senses in one control period: its own pose (for example from
@@ -75,32 +103,6 @@ pub struct Sensors {
     pub neighbours: Neighbours,
 }
 
-/// Unicycle controls u_i = [v_i ω_i] of eq. (1).
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-)]
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Unicycle {
-    /// Linear velocity v, metres per second.
-    pub v_mps: f32,
-    /// Angular velocity ω, radians per second.
-    pub omega_radps: f32,
-}
-
-/// Right and left wheel angular velocities ω_R, ω_L (Section 11).
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-)]
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Wheels {
-    /// ω_R, radians per second.
-    pub right_radps: f32,
-    /// ω_L, radians per second.
-    pub left_radps: f32,
-}
-
 impl Pose {
     /// The position part of the pose.
     pub fn position(&self) -> Point {
@@ -109,33 +111,12 @@ impl Pose {
             y_m: self.y_m,
         }
     }
-
-    /// True when every component is a finite number.
-    pub fn is_finite(&self) -> bool {
-        self.x_m.is_finite() && self.y_m.is_finite() && self.theta_rad.is_finite()
-    }
 }
 
 impl Point {
     /// As a nalgebra vector.
     pub fn vector(&self) -> Vector2<f32> {
         Vector2::new(self.x_m, self.y_m)
-    }
-
-    /// True when both coordinates are finite.
-    pub fn is_finite(&self) -> bool {
-        self.x_m.is_finite() && self.y_m.is_finite()
-    }
-}
-
-impl LeaderState {
-    /// True when every component is finite.
-    pub fn is_finite(&self) -> bool {
-        self.x_m.is_finite()
-            && self.y_m.is_finite()
-            && self.theta_rad.is_finite()
-            && self.v_mps.is_finite()
-            && self.omega_radps.is_finite()
     }
 }
 
@@ -156,11 +137,6 @@ impl Reference {
             y_m: self.leader.y_m + self.displacement.y_m,
         }
     }
-
-    /// True when every component is finite.
-    pub fn is_finite(&self) -> bool {
-        self.leader.is_finite() && self.displacement.is_finite()
-    }
 }
 
 impl Sensors {
@@ -179,11 +155,6 @@ impl Wheels {
         let r = libm::fabsf(self.right_radps);
         let l = libm::fabsf(self.left_radps);
         if r > l { r } else { l }
-    }
-
-    /// True when both speeds are finite.
-    pub fn is_finite(&self) -> bool {
-        self.right_radps.is_finite() && self.left_radps.is_finite()
     }
 }
 
