@@ -252,47 +252,68 @@ impl Header<'_> {
     }
 }
 
-/// One recorded firmware call, owned: the host records these as it makes the
-/// calls (`world.rs`'s tap) and [`write::event`] puts them on the tape. The
-/// replay never builds one: it reads a [`CallRecord`] and the neighbours
-/// after it.
-// Owned and heap-free by design (the host pushes these), so a Control event
-// carries its neighbour list inline.
-#[allow(clippy::large_enum_variant)]
-#[derive(Clone, Debug, PartialEq)]
-pub enum TapeEvent {
-    /// `Robot::begin_tick(now, pose, leader)`.
-    BeginTick {
-        /// Time.
-        now: Instant,
-        /// Own pose.
-        pose: Pose,
-        /// Leader state.
-        leader: LeaderState,
-    },
-    /// `Robot::handle_frame(now, from, bytes)`.
-    Frame {
-        /// Time.
-        now: Instant,
-        /// Link-layer sender.
-        from: RobotId,
-        /// The frame, as it came off the air (at most a radio frame).
-        bytes: Vec<u8, MAX_FRAME>,
-    },
-    /// `Robot::drain(now, ..)`: persist, transmit, events.
-    Drain {
-        /// Time.
-        now: Instant,
-    },
-    /// `Robot::control(now, sensors)`.
-    Control {
-        /// Time.
-        now: Instant,
-        /// Own pose.
-        pose: Pose,
-        /// Neighbour positions, in insertion order.
-        neighbours: Vec<Point, MAX_NEIGHBOURS>,
-    },
+/// Defines [`TapeEvent`] and [`CallRecord`] with the same calls, in the same
+/// order (a [`CallRecord`]'s variant index on the tape is its call's): only
+/// their `Control` variants differ.
+macro_rules! recorded_calls {
+    (
+        $(#[$meta:meta])*
+        pub enum $name:ident {
+            $(#[$control_doc:meta])*
+            Control { $($control:tt)* },
+        }
+    ) => {
+        $(#[$meta])*
+        pub enum $name {
+            /// `Robot::begin_tick(now, pose, leader)`.
+            BeginTick {
+                /// Time.
+                now: Instant,
+                /// Own pose.
+                pose: Pose,
+                /// Leader state.
+                leader: LeaderState,
+            },
+            /// `Robot::handle_frame(now, from, bytes)`.
+            Frame {
+                /// Time.
+                now: Instant,
+                /// Link-layer sender.
+                from: RobotId,
+                /// The frame, as it came off the air (at most a radio frame).
+                bytes: Vec<u8, MAX_FRAME>,
+            },
+            /// `Robot::drain(now, ..)`: persist, transmit, events.
+            Drain {
+                /// Time.
+                now: Instant,
+            },
+            $(#[$control_doc])*
+            Control { $($control)* },
+        }
+    };
+}
+
+recorded_calls! {
+    /// One recorded firmware call, owned: the host records these as it makes the
+    /// calls (`world.rs`'s tap) and [`write::event`] puts them on the tape. The
+    /// replay never builds one: it reads a [`CallRecord`] and the neighbours
+    /// after it.
+    // Owned and heap-free by design (the host pushes these), so a Control event
+    // carries its neighbour list inline.
+    #[allow(clippy::large_enum_variant)]
+    #[derive(Clone, Debug, PartialEq)]
+    pub enum TapeEvent {
+        /// `Robot::control(now, sensors)`.
+        Control {
+            /// Time.
+            now: Instant,
+            /// Own pose.
+            pose: Pose,
+            /// Neighbour positions, in insertion order.
+            neighbours: Vec<Point, MAX_NEIGHBOURS>,
+        },
+    }
 }
 
 impl TapeEvent {
@@ -338,45 +359,24 @@ pub fn fill_sensors(pose: Pose, neighbours: impl IntoIterator<Item = Point>, sen
     }
 }
 
-/// A recorded call as it is on the tape: a [`TapeEvent`], except that a
-/// Control call carries only its neighbour count; the `n` neighbours follow
-/// it as `Point` records ([`Events::neighbours`]). The variants are
-/// append-only, in [`TapeEvent`]'s order.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
-pub enum CallRecord {
-    /// `Robot::begin_tick(now, pose, leader)`.
-    BeginTick {
-        /// Time.
-        now: Instant,
-        /// Own pose.
-        pose: Pose,
-        /// Leader state.
-        leader: LeaderState,
-    },
-    /// `Robot::handle_frame(now, from, bytes)`.
-    Frame {
-        /// Time.
-        now: Instant,
-        /// Link-layer sender.
-        from: RobotId,
-        /// The frame, as it came off the air (at most a radio frame).
-        bytes: Vec<u8, MAX_FRAME>,
-    },
-    /// `Robot::drain(now, ..)`.
-    Drain {
-        /// Time.
-        now: Instant,
-    },
-    /// `Robot::control(now, sensors)`; `n` (at most [`MAX_NEIGHBOURS`])
-    /// neighbour `Point`s follow.
-    Control {
-        /// Time.
-        now: Instant,
-        /// Own pose.
-        pose: Pose,
-        /// Number of neighbours after this record.
-        n: u8,
-    },
+recorded_calls! {
+    /// A recorded call as it is on the tape: a [`TapeEvent`], except that a
+    /// Control call carries only its neighbour count; the `n` neighbours follow
+    /// it as `Point` records ([`Events::neighbours`]). The variants are
+    /// append-only, in [`TapeEvent`]'s order.
+    #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
+    pub enum CallRecord {
+        /// `Robot::control(now, sensors)`; `n` (at most [`MAX_NEIGHBOURS`])
+        /// neighbour `Point`s follow.
+        Control {
+            /// Time.
+            now: Instant,
+            /// Own pose.
+            pose: Pose,
+            /// Number of neighbours after this record.
+            n: u8,
+        },
+    }
 }
 
 /// The neighbours after a Control record: `Point`s of [`GOAL_LEN`] bytes,
