@@ -242,71 +242,61 @@ impl<const GOALS: usize> GoalPositions for GoalsAt<'_, GOALS> {
     }
 }
 
-/// When and with whom a robot proposes exchanges.
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-)]
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Schedule {
-    /// Propose at all (false in the paper's Simulation 1).
-    pub enabled: bool,
-    /// At most one attempt per period when idle.
-    pub period: Duration,
-    /// Robot ids are `0..roster`.
-    pub roster: u16,
-    /// Seed of the partner draws, shared by the swarm (each robot mixes in its id).
-    pub seed: u32,
-    /// Whom to propose to.
-    pub partners: Partners,
-}
+carried! {
+    /// When and with whom a robot proposes exchanges.
+    #[derive(Clone, Copy, Debug, PartialEq)]
+    pub struct Schedule {
+        /// Propose at all (false in the paper's Simulation 1).
+        pub enabled: bool,
+        /// At most one attempt per period when idle.
+        pub period: Duration,
+        /// Robot ids are `0..roster`.
+        pub roster: u16,
+        /// Seed of the partner draws, shared by the swarm (each robot mixes in its id).
+        pub seed: u32,
+        /// Whom to propose to.
+        pub partners: Partners,
+    }
 
-/// How a robot chooses the partner of its next proposal (module documentation).
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-)]
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Partners {
-    /// Uniformly at random from the roster; no beacons.
-    Random,
-    /// The best candidate heard in beacons, by the gain of eq. (40).
-    Gain(GainSchedule),
-}
+    /// How a robot chooses the partner of its next proposal (module documentation).
+    #[derive(Clone, Copy, Debug, PartialEq)]
+    pub enum Partners {
+        /// Uniformly at random from the roster; no beacons.
+        Random,
+        /// The best candidate heard in beacons, by the gain of eq. (40).
+        Gain(GainSchedule),
+    }
 
-/// The beacons and the threshold of [`Partners::Gain`].
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-)]
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct GainSchedule {
-    /// Between two beacons of this robot (one more whenever its goal changes).
-    pub beacon_period: Duration,
-    /// A candidate heard longer ago than this is not asked.
-    pub max_age: Duration,
-    /// Propose only for an estimated gain of eq. (40) above this, in mⁿ
-    /// (m² for the paper's n = 2). It absorbs how far robots move between
-    /// a beacon and the proposal.
-    pub min_gain: f32,
-    /// The longest time between two periodic beacons of a settled robot.
-    /// After each periodic beacon sent within `settled_m` of its goal
-    /// point, its goal unchanged, the next one waits twice as long as the
-    /// last, up to this; any other beacon resets the interval to
-    /// `beacon_period` (Trickle's rule, RFC 6206: talk while things
-    /// change, go quiet while they hold). Equal to `beacon_period`: one
-    /// beacon a period, always.
-    pub beacon_period_max: Duration,
-    /// How near its goal point a robot must be for its beacons to slow
-    /// down, in m.
-    pub settled_m: f32,
-    /// Backoff after contention, on a shared channel: when this robot's own
-    /// attempt ends with the peer busy, no answer or crossed proposals, its
-    /// next proposal waits a random time between half and all of a backoff
-    /// that doubles with each such attempt in a row (from one `period`),
-    /// up to this; a commit or a NoGain (no contention) clears it.
-    /// `Duration::ZERO`: no backoff, one attempt a period.
-    pub backoff_max: Duration,
+    /// The beacons and the threshold of [`Partners::Gain`].
+    #[derive(Clone, Copy, Debug, PartialEq)]
+    pub struct GainSchedule {
+        /// Between two beacons of this robot (one more whenever its goal changes).
+        pub beacon_period: Duration,
+        /// A candidate heard longer ago than this is not asked.
+        pub max_age: Duration,
+        /// Propose only for an estimated gain of eq. (40) above this, in mⁿ
+        /// (m² for the paper's n = 2). It absorbs how far robots move between
+        /// a beacon and the proposal.
+        pub min_gain: f32,
+        /// The longest time between two periodic beacons of a settled robot.
+        /// After each periodic beacon sent within `settled_m` of its goal
+        /// point, its goal unchanged, the next one waits twice as long as the
+        /// last, up to this; any other beacon resets the interval to
+        /// `beacon_period` (Trickle's rule, RFC 6206: talk while things
+        /// change, go quiet while they hold). Equal to `beacon_period`: one
+        /// beacon a period, always.
+        pub beacon_period_max: Duration,
+        /// How near its goal point a robot must be for its beacons to slow
+        /// down, in m.
+        pub settled_m: f32,
+        /// Backoff after contention, on a shared channel: when this robot's own
+        /// attempt ends with the peer busy, no answer or crossed proposals, its
+        /// next proposal waits a random time between half and all of a backoff
+        /// that doubles with each such attempt in a row (from one `period`),
+        /// up to this; a commit or a NoGain (no contention) clears it.
+        /// `Duration::ZERO`: no backoff, one attempt a period.
+        pub backoff_max: Duration,
+    }
 }
 
 impl GainSchedule {
@@ -375,25 +365,23 @@ fn parse_beacon(b: &[u8; BEACON_BODY_LEN]) -> ([f32; 2], GoalId) {
     )
 }
 
-/// Everything a robot boots from: the records it reads back from flash, and
-/// the fresh randomness of this boot.
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct BootRecords {
-    /// The goal exchange's record (owned goal, transaction state).
-    pub swap: DurableRecord,
-    /// The authenticated link's counter reservation (its epoch).
-    pub sealer: SealerRecord,
-    /// Not from flash: 64 bits drawn at this boot from the MCU's hardware
-    /// RNG (the host draws them from the run's seed and the boot's number).
-    /// They salt the link's nonces and bind the frames sent to this robot,
-    /// so that a wiped or restored flash, which sets the records back, can
-    /// neither repeat a nonce nor let an old frame in (`protocol::auth`).
-    /// Never store it: a value read back from flash may be old.
-    pub entropy: u64,
+carried! {
+    /// Everything a robot boots from: the records it reads back from flash, and
+    /// the fresh randomness of this boot.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    pub struct BootRecords {
+        /// The goal exchange's record (owned goal, transaction state).
+        pub swap: DurableRecord,
+        /// The authenticated link's counter reservation (its epoch).
+        pub sealer: SealerRecord,
+        /// Not from flash: 64 bits drawn at this boot from the MCU's hardware
+        /// RNG (the host draws them from the run's seed and the boot's number).
+        /// They salt the link's nonces and bind the frames sent to this robot,
+        /// so that a wiped or restored flash, which sets the records back, can
+        /// neither repeat a nonce nor let an old frame in (`protocol::auth`).
+        /// Never store it: a value read back from flash may be old.
+        pub entropy: u64,
+    }
 }
 
 impl BootRecords {
@@ -408,32 +396,26 @@ impl BootRecords {
     }
 }
 
-/// Which durable record a [`Persist`] is, so the host keeps each in its own
-/// storage (each is replaced whole by its next write).
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub enum RecordKind {
-    /// [`DurableRecord`].
-    Swap,
-    /// [`SealerRecord`].
-    Sealer,
-}
+carried! {
+    /// Which durable record a [`Persist`] is, so the host keeps each in its own
+    /// storage (each is replaced whole by its next write).
+    #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+    pub enum RecordKind {
+        /// [`DurableRecord`].
+        Swap,
+        /// [`SealerRecord`].
+        Sealer,
+    }
 
-/// A record to write to flash; report it with [`Robot::handle_persisted`]
-/// and its [`PersistToken`] once it is durable.
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Persist {
-    /// The goal exchange's record.
-    Swap(DurableRecord),
-    /// The sealer's counter reservation.
-    Sealer(SealerRecord),
+    /// A record to write to flash; report it with [`Robot::handle_persisted`]
+    /// and its [`PersistToken`] once it is durable.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    pub enum Persist {
+        /// The goal exchange's record.
+        Swap(DurableRecord),
+        /// The sealer's counter reservation.
+        Sealer(SealerRecord),
+    }
 }
 
 /// Largest encoded [`Persist`].
@@ -463,17 +445,15 @@ impl Persist {
     }
 }
 
-/// Names one handed-out record for [`Robot::handle_persisted`].
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct PersistToken {
-    /// Which record.
-    pub kind: RecordKind,
-    /// The token of that record's state machine.
-    pub token: u32,
+carried! {
+    /// Names one handed-out record for [`Robot::handle_persisted`].
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    pub struct PersistToken {
+        /// Which record.
+        pub kind: RecordKind,
+        /// The token of that record's state machine.
+        pub token: u32,
+    }
 }
 
 /// Bound on the records one [`Robot::drain`] persists. Each durable write
@@ -1304,6 +1284,16 @@ mod tests {
         settle_heard(a, b, now).0
     }
 
+    /// Starts tick `k` (10 ms apart) with robot `a` at x = `xa` and `b` at
+    /// x = `xb`, the leader standing at the origin; returns its time.
+    fn tick(a: &mut Robot<8>, b: &mut Robot<8>, k: u64, (xa, xb): (f32, f32)) -> Instant {
+        let now = Instant::from_millis(10 * k);
+        let leader = LeaderState::default();
+        a.begin_tick(now, &pose(xa), &leader);
+        b.begin_tick(now, &pose(xb), &leader);
+        now
+    }
+
     /// Robot `id` of a swarm of `roster` choosing partners by gain, with
     /// goals 0..roster spread 3 m apart on the x axis.
     fn gain_robot(id: u16, roster: u16, goal: u16) -> Robot<8> {
@@ -1624,11 +1614,8 @@ mod tests {
     #[test]
     fn test_disabled_schedule_never_sends() {
         let (mut a, mut b) = (robot(0, 0, false), robot(1, 1, false));
-        let leader = LeaderState::default();
         for k in 0..100u64 {
-            let now = Instant::from_millis(10 * k);
-            a.begin_tick(now, &pose(3.0), &leader);
-            b.begin_tick(now, &pose(0.0), &leader);
+            let now = tick(&mut a, &mut b, k, (3.0, 0.0));
             assert_eq!(settle(&mut a, &mut b, now), 0);
         }
         assert_eq!((a.owned_goal(), b.owned_goal()), (GoalId(0), GoalId(1)));
@@ -1638,12 +1625,9 @@ mod tests {
     fn test_swap_happens_when_it_helps_and_controller_follows() {
         // Robot 0 stands on goal 1 and robot 1 on goal 0: criterion (32) says swap.
         let (mut a, mut b) = (robot(0, 0, true), robot(1, 1, true));
-        let leader = LeaderState::default();
         let mut swapped_at = None;
         for k in 0..100u64 {
-            let now = Instant::from_millis(10 * k);
-            a.begin_tick(now, &pose(3.0), &leader);
-            b.begin_tick(now, &pose(0.0), &leader);
+            let now = tick(&mut a, &mut b, k, (3.0, 0.0));
             settle(&mut a, &mut b, now);
             if a.owned_goal() == GoalId(1) && swapped_at.is_none() {
                 swapped_at = Some(k);
@@ -1662,11 +1646,8 @@ mod tests {
     #[test]
     fn test_no_swap_when_it_does_not_help() {
         let (mut a, mut b) = (robot(0, 0, true), robot(1, 1, true));
-        let leader = LeaderState::default();
         for k in 0..100u64 {
-            let now = Instant::from_millis(10 * k);
-            a.begin_tick(now, &pose(0.1), &leader);
-            b.begin_tick(now, &pose(2.9), &leader);
+            let now = tick(&mut a, &mut b, k, (0.1, 2.9));
             settle(&mut a, &mut b, now);
         }
         assert_eq!((a.owned_goal(), b.owned_goal()), (GoalId(0), GoalId(1)));
@@ -1698,12 +1679,9 @@ mod tests {
     /// Robot 0 on goal 1 and robot 1 on goal 0 (a swap helps); returns the
     /// frames robot 0 sent while they swapped.
     fn swap_once(a: &mut Robot<8>, b: &mut Robot<8>) -> std::vec::Vec<std::vec::Vec<u8>> {
-        let leader = LeaderState::default();
         let mut heard = std::vec::Vec::new();
         for k in 0..100u64 {
-            let now = Instant::from_millis(10 * k);
-            a.begin_tick(now, &pose(3.0), &leader);
-            b.begin_tick(now, &pose(0.0), &leader);
+            let now = tick(a, b, k, (3.0, 0.0));
             heard.extend(settle_heard(a, b, now).1);
         }
         heard
@@ -1919,12 +1897,9 @@ mod tests {
         // B reboots from its flash: new epoch and salt, empty replay windows.
         let mut b = boot(1, 2, true, &KEY, rebooted_records(&b), Instant::from_millis(1000)).unwrap();
         // Robot 0 now stands on goal 0 and robot 1 on goal 1: a swap helps again.
-        let leader = LeaderState::default();
         let mut swapped = None;
         for k in 100..200u64 {
-            let now = Instant::from_millis(10 * k);
-            a.begin_tick(now, &pose(0.0), &leader);
-            b.begin_tick(now, &pose(3.0), &leader);
+            let now = tick(&mut a, &mut b, k, (0.0, 3.0));
             settle(&mut a, &mut b, now);
             if a.owned_goal() == GoalId(0) && swapped.is_none() {
                 swapped = Some(k);
@@ -1998,12 +1973,9 @@ mod tests {
     #[test]
     fn test_drain_persists_then_transmits_then_releases_events() {
         let (mut a, mut b) = (robot(0, 0, true), robot(1, 1, true));
-        let leader = LeaderState::default();
         let (mut saw_all_three, mut committed) = (false, false);
         for k in 0..100u64 {
-            let now = Instant::from_millis(10 * k);
-            a.begin_tick(now, &pose(3.0), &leader);
-            b.begin_tick(now, &pose(0.0), &leader);
+            let now = tick(&mut a, &mut b, k, (3.0, 0.0));
             for _ in 0..20 {
                 let (mut la, mut lb) = (Log::default(), Log::default());
                 let (da, db) = (a.drain(now, &mut la), b.drain(now, &mut lb));

@@ -23,21 +23,19 @@ use core::fmt;
 use nalgebra::Vector2;
 use protocol::Instant;
 
-/// Why a step stopped the wheels.
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Fault {
-    /// The robot's own pose had a NaN or infinite component.
-    NonFinitePose,
-    /// A sensed neighbour position had a NaN or infinite component.
-    NonFiniteNeighbour,
-    /// The leader reference or goal displacement was not finite.
-    NonFiniteReference,
-    /// The computed command was not finite (overflow); never sent to motors.
-    NonFiniteOutput,
+carried! {
+    /// Why a step stopped the wheels.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    pub enum Fault {
+        /// The robot's own pose had a NaN or infinite component.
+        NonFinitePose,
+        /// A sensed neighbour position had a NaN or infinite component.
+        NonFiniteNeighbour,
+        /// The leader reference or goal displacement was not finite.
+        NonFiniteReference,
+        /// The computed command was not finite (overflow); never sent to motors.
+        NonFiniteOutput,
+    }
 }
 
 impl fmt::Display for Fault {
@@ -269,6 +267,14 @@ mod tests {
         Controller::new(ControlParams::paper(), Platform::paper(saturate)).unwrap()
     }
 
+    /// One step of `c` (at t = 0) from `s` towards `r` is the fault `fault`,
+    /// with the wheels stopped.
+    fn assert_stops_with(c: &mut Controller, s: &Sensors, r: &Reference, fault: Fault) {
+        let out = c.step(Instant::ZERO, s, r);
+        assert_eq!(out.fault, Some(fault));
+        assert_eq!(out.wheels, Wheels::default());
+    }
+
     fn sensors_at(x: f32, y: f32, theta: f32, neighbours: &[(f32, f32)]) -> Sensors {
         let mut s = Sensors::new(Pose {
             x_m: x,
@@ -299,9 +305,7 @@ mod tests {
         let mut c = ctl(true);
         for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
             let s = sensors_at(bad, 0.0, 0.0, &[]);
-            let out = c.step(Instant::ZERO, &s, &Reference::fixed_goal(1.0, 1.0));
-            assert_eq!(out.fault, Some(Fault::NonFinitePose));
-            assert_eq!(out.wheels, Wheels::default());
+            assert_stops_with(&mut c, &s, &Reference::fixed_goal(1.0, 1.0), Fault::NonFinitePose);
             let s = sensors_at(0.0, 0.0, bad, &[]);
             assert_eq!(
                 c.step(Instant::ZERO, &s, &Reference::fixed_goal(1.0, 1.0)).fault,
@@ -340,9 +344,7 @@ mod tests {
     fn test_non_finite_neighbour_stops_wheels() {
         let mut c = ctl(true);
         let s = sensors_at(0.0, 0.0, 0.0, &[(1.0, 0.0), (f32::NAN, 0.5)]);
-        let out = c.step(Instant::ZERO, &s, &Reference::fixed_goal(1.0, 1.0));
-        assert_eq!(out.fault, Some(Fault::NonFiniteNeighbour));
-        assert_eq!(out.wheels, Wheels::default());
+        assert_stops_with(&mut c, &s, &Reference::fixed_goal(1.0, 1.0), Fault::NonFiniteNeighbour);
     }
 
     #[test]
@@ -351,9 +353,7 @@ mod tests {
         let s = sensors_at(0.0, 0.0, 0.0, &[]);
         let mut r = Reference::fixed_goal(1.0, 1.0);
         r.leader.omega_radps = f32::NAN;
-        let out = c.step(Instant::ZERO, &s, &r);
-        assert_eq!(out.fault, Some(Fault::NonFiniteReference));
-        assert_eq!(out.wheels, Wheels::default());
+        assert_stops_with(&mut c, &s, &r, Fault::NonFiniteReference);
         let mut r = Reference::fixed_goal(1.0, 1.0);
         r.displacement.x_m = f32::INFINITY;
         assert_eq!(c.step(Instant::ZERO, &s, &r).fault, Some(Fault::NonFiniteReference));
@@ -378,9 +378,7 @@ mod tests {
             ),
         ];
         for (s, r, fault) in cases {
-            let out = c.step(Instant::ZERO, &s, &r);
-            assert_eq!(out.fault, Some(fault));
-            assert_eq!(out.wheels, Wheels::default());
+            assert_stops_with(&mut c, &s, &r, fault);
         }
         // A goal 3e38 m away is no fault for this law: the field is capped,
         // so the robot drives toward it within the wheel limit.
@@ -420,9 +418,7 @@ mod tests {
         // A goal 1e38 m away overflows v = k1·e_x·(1/ρ) in the wheel conversion.
         let mut c = ctl(false);
         let s = sensors_at(0.0, 0.0, 0.0, &[]);
-        let out = c.step(Instant::ZERO, &s, &Reference::fixed_goal(3e38, 0.0));
-        assert_eq!(out.fault, Some(Fault::NonFiniteOutput));
-        assert_eq!(out.wheels, Wheels::default());
+        assert_stops_with(&mut c, &s, &Reference::fixed_goal(3e38, 0.0), Fault::NonFiniteOutput);
     }
 
     #[test]
@@ -530,21 +526,11 @@ mod tests {
         // both wheels v/ρ = 2e38 rad/s, finite, but ρ·(ω_R + ω_L)/2 overflows
         // in the sum, while ρ·(ω_R − ω_L)/b = 0 stays finite: only the applied
         // speed is not finite.
-        let mut c = ctl(false);
-        let s = sensors_at(0.0, 0.0, 0.0, &[]);
-        let r = Reference::fixed_goal(4.9e36, 0.0);
-        let w = wheels::from_unicycle(
-            Unicycle {
-                v_mps: 0.5 * 4.9e36,
-                omega_radps: 0.0,
-            },
-            c.platform(),
-        );
-        let applied = wheels::to_unicycle(w, c.platform());
-        assert!(w.is_finite() && !applied.v_mps.is_finite() && applied.omega_radps.is_finite());
-        let out = c.step(Instant::ZERO, &s, &r);
-        assert_eq!(out.fault, Some(Fault::NonFiniteOutput));
-        assert_eq!(out.wheels, Wheels::default());
+        let command = Unicycle {
+            v_mps: 0.5 * 4.9e36,
+            omega_radps: 0.0,
+        };
+        assert_overflow_of_applied_is_a_fault((4.9e36, 0.0), command, (false, true));
     }
 
     #[test]
@@ -553,21 +539,26 @@ mod tests {
         // raised to v_t (Assumption 3); the wheels ±ω·b/(2ρ) ≈ ±2e38 rad/s are
         // finite and sum to 0, but their difference overflows: only the
         // applied turn rate is not finite.
+        let command = Unicycle {
+            v_mps: 0.01,
+            omega_radps: 0.5 * 6.6e37,
+        };
+        assert_overflow_of_applied_is_a_fault((0.0, 6.6e37), command, (true, false));
+    }
+
+    /// A fixed goal at `goal` for which the law commands `command`: its
+    /// wheels are finite, the motion they apply is finite in (v, ω) as
+    /// `finite` says, and the step is a [`Fault::NonFiniteOutput`] with the
+    /// wheels stopped.
+    fn assert_overflow_of_applied_is_a_fault(goal: (f32, f32), command: Unicycle, finite: (bool, bool)) {
         let mut c = ctl(false);
         let s = sensors_at(0.0, 0.0, 0.0, &[]);
-        let r = Reference::fixed_goal(0.0, 6.6e37);
-        let w = wheels::from_unicycle(
-            Unicycle {
-                v_mps: 0.01,
-                omega_radps: 0.5 * 6.6e37,
-            },
-            c.platform(),
-        );
+        let r = Reference::fixed_goal(goal.0, goal.1);
+        let w = wheels::from_unicycle(command, c.platform());
         let applied = wheels::to_unicycle(w, c.platform());
-        assert!(w.is_finite() && applied.v_mps.is_finite() && !applied.omega_radps.is_finite());
-        let out = c.step(Instant::ZERO, &s, &r);
-        assert_eq!(out.fault, Some(Fault::NonFiniteOutput));
-        assert_eq!(out.wheels, Wheels::default());
+        assert!(w.is_finite());
+        assert_eq!((applied.v_mps.is_finite(), applied.omega_radps.is_finite()), finite);
+        assert_stops_with(&mut c, &s, &r, Fault::NonFiniteOutput);
     }
 
     #[test]

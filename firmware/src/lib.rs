@@ -61,6 +61,22 @@
 )]
 #![warn(missing_docs)]
 
+/// Gives each item inside the derives of the types the host carries
+/// (parameters, records, tapes): with the `serde` feature, serde's
+/// `Serialize` and `Deserialize` and postcard's `MaxSize`, the layout being
+/// the fields in order. Each item keeps its own `#[derive]` for the rest.
+macro_rules! carried {
+    ($($item:item)*) => {
+        $(
+            #[cfg_attr(
+                feature = "serde",
+                derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
+            )]
+            $item
+        )*
+    };
+}
+
 pub mod agent;
 pub mod apf;
 pub mod controller;

@@ -5,64 +5,54 @@ use crate::vfo::VfoGains;
 use core::fmt;
 use protocol::Duration;
 
-/// Which tracking law steers the robot.
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-)]
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Law {
-    /// Eq. (16) with gains k1, k2, k3 and Assumption 3 ([`crate::tracking`]).
-    Paper,
-    /// Vector-field orientation on the APF-corrected error ([`crate::vfo`]).
-    Vfo(VfoGains),
-}
+carried! {
+    /// Which tracking law steers the robot.
+    #[derive(Clone, Copy, Debug, PartialEq)]
+    pub enum Law {
+        /// Eq. (16) with gains k1, k2, k3 and Assumption 3 ([`crate::tracking`]).
+        Paper,
+        /// Vector-field orientation on the APF-corrected error ([`crate::vfo`]).
+        Vfo(VfoGains),
+    }
 
-/// Controller parameters (Sections 2 and 4).
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-)]
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ControlParams {
-    /// k1 of eq. (16): gain on the longitudinal correction E_x.
-    pub k1: f32,
-    /// k2 of eq. (16): gain on the lateral correction E_y.
-    pub k2: f32,
-    /// k3 of eq. (16): gain on the orientation error e_θ.
-    pub k3: f32,
-    /// t_u of Assumption 2: refresh period of a frozen reference.
-    pub refresh_period: Duration,
-    /// r of eq. (3): collision radius, metres.
-    pub collision_radius_m: f32,
-    /// R of eq. (3): avoidance radius, metres; R > r.
-    pub avoidance_radius_m: f32,
-    /// v_t of Assumption 3: minimum linear speed, metres per second.
-    pub min_speed_mps: f32,
-    /// Where eq. (3) leaves the implementation a choice: for l < r + margin the
-    /// APF gradient is held at its value at l = r + margin. See [`crate::apf`].
-    pub apf_inner_margin_m: f32,
-    /// The tracking law; [`Law::Paper`] in the paper's scenarios.
-    pub law: Law,
-}
+    /// Controller parameters (Sections 2 and 4).
+    #[derive(Clone, Copy, Debug, PartialEq)]
+    pub struct ControlParams {
+        /// k1 of eq. (16): gain on the longitudinal correction E_x.
+        pub k1: f32,
+        /// k2 of eq. (16): gain on the lateral correction E_y.
+        pub k2: f32,
+        /// k3 of eq. (16): gain on the orientation error e_θ.
+        pub k3: f32,
+        /// t_u of Assumption 2: refresh period of a frozen reference.
+        pub refresh_period: Duration,
+        /// r of eq. (3): collision radius, metres.
+        pub collision_radius_m: f32,
+        /// R of eq. (3): avoidance radius, metres; R > r.
+        pub avoidance_radius_m: f32,
+        /// v_t of Assumption 3: minimum linear speed, metres per second.
+        pub min_speed_mps: f32,
+        /// Where eq. (3) leaves the implementation a choice: for l < r + margin the
+        /// APF gradient is held at its value at l = r + margin. See [`crate::apf`].
+        pub apf_inner_margin_m: f32,
+        /// The tracking law; [`Law::Paper`] in the paper's scenarios.
+        pub law: Law,
+    }
 
-/// The differential-drive platform (Section 11).
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-)]
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Platform {
-    /// Wheel radius, metres. The paper gives a wheel *diameter* of 0.0245 m, so
-    /// the radius is 0.01225 m; reading 0.0245 m as the radius would double the
-    /// platform's top speed (v = r·ω).
-    pub wheel_radius_m: f32,
-    /// Distance between the wheels, metres.
-    pub wheel_base_m: f32,
-    /// ω_max of eq. (42): largest wheel angular speed, radians per second.
-    pub wheel_speed_max_radps: f32,
-    /// Apply the scaling of eqs. (41)–(43). Off in the paper's Simulations 1 and 2.
-    pub saturate: bool,
+    /// The differential-drive platform (Section 11).
+    #[derive(Clone, Copy, Debug, PartialEq)]
+    pub struct Platform {
+        /// Wheel radius, metres. The paper gives a wheel *diameter* of 0.0245 m, so
+        /// the radius is 0.01225 m; reading 0.0245 m as the radius would double the
+        /// platform's top speed (v = r·ω).
+        pub wheel_radius_m: f32,
+        /// Distance between the wheels, metres.
+        pub wheel_base_m: f32,
+        /// ω_max of eq. (42): largest wheel angular speed, radians per second.
+        pub wheel_speed_max_radps: f32,
+        /// Apply the scaling of eqs. (41)–(43). Off in the paper's Simulations 1 and 2.
+        pub saturate: bool,
+    }
 }
 
 /// A parameter that cannot be used, named.

@@ -44,19 +44,17 @@ pub fn sgn_leader(v_l_mps: f32) -> f32 {
     if v_l_mps < 0.0 { -1.0 } else { 1.0 }
 }
 
-/// The two parts of eq. (16), kept apart so plots and tests can see them.
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-)]
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct ControlTerms {
-    /// The tracking part: v_l cos e_θ + k1 e_x and ω_l + k2 sgn(v_l) e_y + k3 e_θ.
-    pub tracking: Unicycle,
-    /// The repulsion part: k1 Σ∂V/∂e_x and k2 sgn(v_l) Σ∂V/∂e_y.
-    pub repulsion: Unicycle,
-    /// Their sum, eq. (16) itself, before Assumption 3.
-    pub total: Unicycle,
+carried! {
+    /// The two parts of eq. (16), kept apart so plots and tests can see them.
+    #[derive(Clone, Copy, Debug, Default, PartialEq)]
+    pub struct ControlTerms {
+        /// The tracking part: v_l cos e_θ + k1 e_x and ω_l + k2 sgn(v_l) e_y + k3 e_θ.
+        pub tracking: Unicycle,
+        /// The repulsion part: k1 Σ∂V/∂e_x and k2 sgn(v_l) Σ∂V/∂e_y.
+        pub repulsion: Unicycle,
+        /// Their sum, eq. (16) itself, before Assumption 3.
+        pub total: Unicycle,
+    }
 }
 
 /// Gains of eq. (16).

@@ -4,9 +4,8 @@ use crate::neighbours::Neighbours;
 use nalgebra::Vector2;
 
 /// Defines the plain-data structs below (every field a number or another of
-/// them), each with the same derives (serde and postcard's `MaxSize` with the
-/// `serde` feature: the tape and wire layout is the fields in order) and an
-/// `is_finite` that is true when every field is finite.
+/// them), each `carried!` with the same derives, and an `is_finite` that is
+/// true when every field is finite.
 macro_rules! plain_data {
     ($(
         $(#[$doc:meta])*
@@ -14,14 +13,12 @@ macro_rules! plain_data {
             $($(#[$field_doc:meta])* pub $field:ident: $ty:ty,)*
         }
     )*) => {$(
-        $(#[$doc])*
-        #[cfg_attr(
-            feature = "serde",
-            derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-        )]
-        #[derive(Clone, Copy, Debug, Default, PartialEq)]
-        pub struct $name {
-            $($(#[$field_doc])* pub $field: $ty,)*
+        carried! {
+            $(#[$doc])*
+            #[derive(Clone, Copy, Debug, Default, PartialEq)]
+            pub struct $name {
+                $($(#[$field_doc])* pub $field: $ty,)*
+            }
         }
 
         impl $name {

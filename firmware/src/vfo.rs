@@ -73,23 +73,21 @@ use crate::tracking::{ControlTerms, Errors};
 use crate::types::Unicycle;
 use nalgebra::Vector2;
 
-/// Gains and limits of the VFO law.
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize, postcard::experimental::max_size::MaxSize)
-)]
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct VfoGains {
-    /// k_p of (V1): the rate of the position error, 1/s.
-    pub k_p: f32,
-    /// k_a of (V4): the rate of the heading error, 1/s; larger than k_p.
-    pub k_a: f32,
-    /// v_cap of (V2): the largest speed the field asks for, m/s. The
-    /// controller lowers it to the platform's top speed when the wheels
-    /// saturate.
-    pub speed_cap_mps: f32,
-    /// h_gate of (V4): below this |h| the turn fades out, m/s.
-    pub heading_gate_mps: f32,
+carried! {
+    /// Gains and limits of the VFO law.
+    #[derive(Clone, Copy, Debug, PartialEq)]
+    pub struct VfoGains {
+        /// k_p of (V1): the rate of the position error, 1/s.
+        pub k_p: f32,
+        /// k_a of (V4): the rate of the heading error, 1/s; larger than k_p.
+        pub k_a: f32,
+        /// v_cap of (V2): the largest speed the field asks for, m/s. The
+        /// controller lowers it to the platform's top speed when the wheels
+        /// saturate.
+        pub speed_cap_mps: f32,
+        /// h_gate of (V4): below this |h| the turn fades out, m/s.
+        pub heading_gate_mps: f32,
+    }
 }
 
 impl VfoGains {
