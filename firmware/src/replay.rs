@@ -252,19 +252,21 @@ impl Header<'_> {
     }
 }
 
-/// Defines [`TapeEvent`] and [`CallRecord`] with the same calls, in the same
-/// order (a [`CallRecord`]'s variant index on the tape is its call's): only
-/// their `Control` variants differ.
+/// Defines [`TapeEvent`], [`CallRecord`] and the replay loop's `Step` with
+/// the same calls, in the same order (a [`CallRecord`]'s variant index on the
+/// tape is its call's): only their `Control` variants, and what follows it,
+/// differ.
 macro_rules! recorded_calls {
     (
         $(#[$meta:meta])*
-        pub enum $name:ident {
+        $vis:vis enum $name:ident {
             $(#[$control_doc:meta])*
             Control { $($control:tt)* },
+            $($rest:tt)*
         }
     ) => {
         $(#[$meta])*
-        pub enum $name {
+        $vis enum $name {
             /// `Robot::begin_tick(now, pose, leader)`.
             BeginTick {
                 /// Time.
@@ -290,6 +292,7 @@ macro_rules! recorded_calls {
             },
             $(#[$control_doc])*
             Control { $($control)* },
+            $($rest)*
         }
     };
 }
@@ -730,27 +733,18 @@ impl Summary {
     }
 }
 
-/// One entry, reduced to what the replay loop needs once the sensors are
-/// loaded.
-enum Step {
-    BeginTick {
-        now: Instant,
-        pose: Pose,
-        leader: LeaderState,
-    },
-    Frame {
-        now: Instant,
-        from: RobotId,
-        bytes: Vec<u8, MAX_FRAME>,
-    },
-    Drain {
-        now: Instant,
-    },
-    /// The sensors hold the recorded pose and neighbours.
-    Control {
-        now: Instant,
-    },
-    End(End),
+recorded_calls! {
+    /// One entry, reduced to what the replay loop needs once the sensors are
+    /// loaded.
+    enum Step {
+        /// The sensors hold the recorded pose and neighbours.
+        Control {
+            /// Time.
+            now: Instant,
+        },
+        /// The end of the tape.
+        End(End),
+    }
 }
 
 /// Decodes the next entry; a Control call's pose and neighbours go straight
