@@ -95,12 +95,17 @@ mod tests {
 
     const T_U: Duration = Duration::from_millis(1000);
 
+    /// An update at `now` (`t_s` seconds) outside the region: the output is
+    /// the live leader, and `f` is not frozen.
+    fn assert_live_after_update(f: &mut Freeze, now: Instant, t_s: f32) {
+        let out = f.update(now, false, &leader_at(t_s), T_U);
+        assert_eq!(out, leader_at(t_s));
+        assert!(!f.is_frozen());
+    }
+
     #[test]
     fn test_live_outside_region() {
-        let mut f = Freeze::Live;
-        let out = f.update(Instant::from_millis(500), false, &leader_at(0.5), T_U);
-        assert_eq!(out, leader_at(0.5));
-        assert!(!f.is_frozen());
+        assert_live_after_update(&mut Freeze::Live, Instant::from_millis(500), 0.5);
     }
 
     #[test]
@@ -124,9 +129,7 @@ mod tests {
     fn test_leaving_region_updates_at_once() {
         let mut f = Freeze::Live;
         f.update(Instant::from_millis(0), true, &leader_at(0.0), T_U);
-        let out = f.update(Instant::from_millis(10), false, &leader_at(0.01), T_U);
-        assert_eq!(out, leader_at(0.01));
-        assert!(!f.is_frozen());
+        assert_live_after_update(&mut f, Instant::from_millis(10), 0.01);
     }
 
     #[test]

@@ -45,29 +45,19 @@ pub fn scale(w: Wheels, s: f32) -> Wheels {
 mod tests {
     use super::*;
 
+    /// The wheel speeds for v = `v_mps`, ω = `omega_radps` on `p`.
+    fn wheels_for(v_mps: f32, omega_radps: f32, p: &Platform) -> Wheels {
+        from_unicycle(Unicycle { v_mps, omega_radps }, p)
+    }
+
     #[test]
     fn test_kinematics_round_trip_by_hand() {
         let p = Platform::paper(false);
         // Pure rotation at 1 rad/s: wheels ±(0.074/0.01225).
-        let w = from_unicycle(
-            Unicycle {
-                v_mps: 0.0,
-                omega_radps: 1.0,
-            },
-            &p,
-        );
+        let w = wheels_for(0.0, 1.0, &p);
         assert!((w.right_radps - 0.074 / 0.01225).abs() < 1e-4);
         assert!((w.left_radps + 0.074 / 0.01225).abs() < 1e-4);
-        let u = to_unicycle(
-            from_unicycle(
-                Unicycle {
-                    v_mps: 0.3,
-                    omega_radps: -0.7,
-                },
-                &p,
-            ),
-            &p,
-        );
+        let u = to_unicycle(wheels_for(0.3, -0.7, &p), &p);
         assert!((u.v_mps - 0.3).abs() < 1e-6 && (u.omega_radps + 0.7).abs() < 1e-5);
     }
 
@@ -81,13 +71,7 @@ mod tests {
             (0.59, 0.0),
             (1000.0, 1000.0),
         ] {
-            let raw = from_unicycle(
-                Unicycle {
-                    v_mps: v,
-                    omega_radps: w,
-                },
-                &p,
-            );
+            let raw = wheels_for(v, w, &p);
             let s = scale_factor(raw, &p);
             let out = scale(raw, s);
             assert!(out.max_abs_radps() <= 48.6 * (1.0 + 1e-6), "v={v} w={w}: {out:?}");
@@ -108,21 +92,9 @@ mod tests {
     #[test]
     fn test_no_scaling_below_limit_or_when_disabled() {
         let p = Platform::paper(true);
-        let raw = from_unicycle(
-            Unicycle {
-                v_mps: 0.1,
-                omega_radps: 0.1,
-            },
-            &p,
-        );
+        let raw = wheels_for(0.1, 0.1, &p);
         assert_eq!(scale_factor(raw, &p), 1.0);
-        let fast = from_unicycle(
-            Unicycle {
-                v_mps: 5.0,
-                omega_radps: 0.0,
-            },
-            &p,
-        );
+        let fast = wheels_for(5.0, 0.0, &p);
         assert_eq!(scale_factor(fast, &Platform::paper(false)), 1.0);
         // Top speed of the paper's platform: ω_max·ρ = 48.6 × 0.01225 ≈ 0.595 m/s.
         let top = to_unicycle(scale(fast, scale_factor(fast, &p)), &p);
