@@ -164,6 +164,15 @@ mod tests {
         Duration::from_millis(v)
     }
 
+    /// A new estimator given these round trips, in milliseconds, in order.
+    fn after(samples_ms: &[u64]) -> RttEstimator {
+        let mut e = RttEstimator::NEW;
+        for &s in samples_ms {
+            e.on_sample(ms(s));
+        }
+        e
+    }
+
     #[test]
     fn test_rto_is_the_initial_value_before_any_sample() {
         let e = RttEstimator::NEW;
@@ -172,8 +181,7 @@ mod tests {
 
     #[test]
     fn test_first_sample_sets_srtt_and_half_variation_rfc6298_2_2() {
-        let mut e = RttEstimator::NEW;
-        e.on_sample(ms(200));
+        let e = after(&[200]);
         assert_eq!((e.smoothed(), e.variation()), (Some(ms(200)), Some(ms(100))));
         // 200 + 4 × 100.
         assert_eq!(e.rto(ms(50)), ms(600));
@@ -181,9 +189,7 @@ mod tests {
 
     #[test]
     fn test_later_samples_smooth_by_one_eighth_and_one_quarter_rfc6298_2_3() {
-        let mut e = RttEstimator::NEW;
-        e.on_sample(ms(200));
-        e.on_sample(ms(120));
+        let e = after(&[200, 120]);
         // RTTVAR = 3/4·100 + 1/4·|200 − 120| = 95; SRTT = 7/8·200 + 1/8·120 = 190.
         assert_eq!((e.smoothed(), e.variation()), (Some(ms(190)), Some(ms(95))));
         assert_eq!(e.rto(ms(50)), ms(570));
@@ -191,10 +197,7 @@ mod tests {
 
     #[test]
     fn test_variation_floor_is_the_granularity() {
-        let mut e = RttEstimator::NEW;
-        for _ in 0..100 {
-            e.on_sample(ms(30));
-        }
+        let e = after(&[30; 100]);
         // RTTVAR decays to 0: RTO = SRTT + G.
         assert_eq!(e.rto(ms(50)), ms(40));
     }
