@@ -711,19 +711,25 @@ const fn cfg(robots: usize, seq_budget: [u32; 3], crashes: u8) -> ModelCfg {
 mod correct {
     use super::*;
 
+    /// Checks `cfg`: prints the counterexample to each property that has
+    /// one, then asserts that every property holds.
+    fn assert_all_hold(cfg: ModelCfg) {
+        let checker = check(cfg, false);
+        for property in [OWNERSHIP, TRACKS_DURABLE, INVARIANTS] {
+            if let Some(path) = checker.discovery(property) {
+                print_path(property, path);
+            }
+        }
+        checker.assert_properties();
+    }
+
     /// The real `Swap` over the authenticated radio: every property holds in
     /// every configuration, and both outcomes are reachable.
     #[test]
     fn model_authenticated_radio_all_configurations() {
         for (name, cfg) in CONFIGS {
             println!("{name}:");
-            let checker = check(cfg, false);
-            for property in [OWNERSHIP, TRACKS_DURABLE, INVARIANTS] {
-                if let Some(path) = checker.discovery(property) {
-                    print_path(property, path);
-                }
-            }
-            checker.assert_properties();
+            assert_all_hold(cfg);
         }
     }
 
@@ -742,13 +748,7 @@ mod correct {
             radio_step: false,
             ..cfg(2, [1, 1, 0], 1)
         };
-        let checker = check(cfg, false);
-        for property in [OWNERSHIP, TRACKS_DURABLE, INVARIANTS] {
-            if let Some(path) = checker.discovery(property) {
-                print_path(property, path);
-            }
-        }
-        checker.assert_properties();
+        assert_all_hold(cfg);
     }
 
     /// Explores the configuration given by MODEL_* variables (see `cfg_from_env`).
