@@ -27,6 +27,17 @@ pub struct ReadError {
     pub message: String,
 }
 
+impl ReadError {
+    /// An error at `line` of `path`.
+    fn at(path: &Path, line: usize, message: String) -> Self {
+        ReadError {
+            path: path.to_path_buf(),
+            line,
+            message,
+        }
+    }
+}
+
 impl fmt::Display for ReadError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         if self.line == 0 {
@@ -99,11 +110,7 @@ impl Trace {
 
     /// Parses the text of a trace file; `path` is only used in errors.
     pub fn parse(path: &Path, text: &str) -> Result<Trace, ReadError> {
-        let fail = |line: usize, message: String| ReadError {
-            path: path.to_path_buf(),
-            line,
-            message,
-        };
+        let fail = |line: usize, message: String| ReadError::at(path, line, message);
         let lines = body(path, text, TRACE_HEADER)?;
         let columns: Vec<&str> = TRACE_HEADER.split(',').collect();
         let mut t_s: Vec<f64> = Vec::new();
@@ -233,11 +240,7 @@ pub fn load_events(path: &Path) -> Result<Vec<SwapEvent>, ReadError> {
 
 /// Parses the text of an events file; `path` is only used in errors.
 pub fn parse_events(path: &Path, text: &str) -> Result<Vec<SwapEvent>, ReadError> {
-    let fail = |line: usize, message: String| ReadError {
-        path: path.to_path_buf(),
-        line,
-        message,
-    };
+    let fail = |line: usize, message: String| ReadError::at(path, line, message);
     let lines = body(path, text, EVENTS_HEADER)?;
     let columns: Vec<&str> = EVENTS_HEADER.split(',').collect();
     let mut out = Vec::new();
@@ -274,11 +277,7 @@ pub fn parse_events(path: &Path, text: &str) -> Result<Vec<SwapEvent>, ReadError
 }
 
 fn read(path: &Path) -> Result<String, ReadError> {
-    std::fs::read_to_string(path).map_err(|e| ReadError {
-        path: path.to_path_buf(),
-        line: 0,
-        message: format!("cannot read: {e}"),
-    })
+    std::fs::read_to_string(path).map_err(|e| ReadError::at(path, 0, format!("cannot read: {e}")))
 }
 
 /// The lines of `text` after its header, numbered from 1 and without a
@@ -299,11 +298,8 @@ fn split_row<'a>(path: &Path, line: usize, row: &'a str, header: &str) -> Result
     let fields: Vec<&str> = row.split(',').collect();
     let columns = header.split(',').count();
     if fields.len() != columns {
-        return Err(ReadError {
-            path: path.to_path_buf(),
-            line,
-            message: format!("expected {columns} columns ({header}), found {}", fields.len()),
-        });
+        let message = format!("expected {columns} columns ({header}), found {}", fields.len());
+        return Err(ReadError::at(path, line, message));
     }
     Ok(Some(fields))
 }
@@ -311,16 +307,12 @@ fn split_row<'a>(path: &Path, line: usize, row: &'a str, header: &str) -> Result
 fn check_header(path: &Path, first: Option<(usize, &str)>, expected: &str) -> Result<(), ReadError> {
     match first {
         Some((_, h)) if h == expected => Ok(()),
-        Some((line, h)) => Err(ReadError {
-            path: path.to_path_buf(),
+        Some((line, h)) => Err(ReadError::at(
+            path,
             line,
-            message: format!("header is `{h}`, expected `{expected}`"),
-        }),
-        None => Err(ReadError {
-            path: path.to_path_buf(),
-            line: 0,
-            message: "file is empty (no header)".into(),
-        }),
+            format!("header is `{h}`, expected `{expected}`"),
+        )),
+        None => Err(ReadError::at(path, 0, "file is empty (no header)".into())),
     }
 }
 
