@@ -1391,6 +1391,12 @@ mod tests {
         Scenario::parse("t", text)
     }
 
+    /// Parsing `text` fails with a message that names `what`.
+    fn assert_error_names(text: &str, what: &str) {
+        let e = parse(text).unwrap_err();
+        assert!(e.to_string().contains(what), "{e}");
+    }
+
     #[test]
     fn test_defaults_are_the_paper() {
         let s = parse("[swarm]\n").unwrap();
@@ -1416,16 +1422,13 @@ mod tests {
             s.exchange.net.channel,
             Some(crate::channel::ChannelConfig::IEEE_802_15_4)
         );
-        let e = parse("[exchange.channel]\nbitrate = 1\n").unwrap_err();
-        assert!(e.to_string().contains("bitrate"), "{e}");
+        assert_error_names("[exchange.channel]\nbitrate = 1\n", "bitrate");
     }
 
     #[test]
     fn test_unknown_key_is_named() {
-        let e = parse("[control]\nk4 = 1.0\n").unwrap_err();
-        assert!(e.to_string().contains("k4"), "{e}");
-        let e = parse("[swram]\nrobots = 3\n").unwrap_err();
-        assert!(e.to_string().contains("swram"), "{e}");
+        assert_error_names("[control]\nk4 = 1.0\n", "k4");
+        assert_error_names("[swram]\nrobots = 3\n", "swram");
     }
 
     #[test]
@@ -1567,14 +1570,12 @@ mod tests {
             assert_eq!(e.key, key, "{text}: {e}");
             assert!(e.to_string().contains(what), "{text}: {e}");
         }
-        let e = parse("[security]\nkey = \"x\"\n").unwrap_err();
-        assert!(e.to_string().contains("key"), "{e}");
+        assert_error_names("[security]\nkey = \"x\"\n", "key");
     }
 
     #[test]
     fn test_wrong_type_names_the_key() {
-        let e = parse("[platform]\nsaturate = 3\n").unwrap_err();
-        assert!(e.to_string().contains("saturate"), "{e}");
+        assert_error_names("[platform]\nsaturate = 3\n", "saturate");
     }
 
     #[test]
@@ -1684,8 +1685,7 @@ mod tests {
             assert_eq!(e.key, key, "{text}: {e}");
         }
         // A ring past the goal table names the way out.
-        let e = parse("[swarm]\nrobots = 2000\n").unwrap_err();
-        assert!(e.to_string().contains("formation = \"grid\""), "{e}");
+        assert_error_names("[swarm]\nrobots = 2000\n", "formation = \"grid\"");
     }
 
     #[test]

@@ -296,30 +296,24 @@ mod tests {
         // At the commit point: the decider's record switches, and with it the
         // participant's resolved goal.
         let mut decider = DurableRecord::new(GoalId(1));
-        decider.committed = Some(Committed {
+        let commit = Committed {
             txn,
             participant: RobotId(1),
             gave: GoalId(0),
             nonce: 7,
-        });
+        };
+        decider.committed = Some(commit);
         assert_eq!(resolve(&[Some(decider), Some(participant)]), [Some(1), Some(0)]);
         assert!(check_permutation(&[Some(decider), Some(participant)], 2).is_empty());
         // A commit record for a different transaction does not count.
         decider.committed = Some(Committed {
             txn: TxnId { seq: 5, ..txn },
-            participant: RobotId(1),
-            gave: GoalId(0),
-            nonce: 7,
+            ..commit
         });
         assert!(!check_permutation(&[Some(decider), Some(participant)], 2).is_empty());
         // Nor does a commit of the same transaction but another preparation
         // (an earlier one, whose outcome a stale frame might carry).
-        decider.committed = Some(Committed {
-            txn,
-            participant: RobotId(1),
-            gave: GoalId(0),
-            nonce: 6,
-        });
+        decider.committed = Some(Committed { nonce: 6, ..commit });
         assert_eq!(resolve(&[Some(decider), Some(participant)]), [Some(1), Some(1)]);
         assert!(!check_permutation(&[Some(decider), Some(participant)], 2).is_empty());
     }
