@@ -1,17 +1,13 @@
 //! The command line, run as a user would.
 
+mod support;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_host-sim"))
-}
+use support::{bin, run};
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("host-sim-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    support::scratch("cli", name)
 }
 
 fn write_scenario(dir: &std::path::Path, text: &str) -> PathBuf {
@@ -25,17 +21,7 @@ fn run_writes_summary_and_trace() {
     let dir = scratch("ok");
     let sc = write_scenario(&dir, "[swarm]\nrobots = 4\n[sim]\nduration_s = 2.0\n");
     let out = dir.join("out");
-    let o = bin()
-        .args([
-            "run",
-            sc.to_str().unwrap(),
-            "--seed",
-            "7",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let o = run(&sc, &["--seed", "7"], &out).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("collisions"), "{stdout}");
@@ -75,16 +61,7 @@ fn run_writes_summary_and_trace() {
 fn quiet_prints_nothing() {
     let dir = scratch("quiet");
     let sc = write_scenario(&dir, "[swarm]\nrobots = 2\n[sim]\nduration_s = 0.5\n");
-    let o = bin()
-        .args([
-            "run",
-            sc.to_str().unwrap(),
-            "--quiet",
-            "--out",
-            dir.join("o").to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let o = run(&sc, &["--quiet"], &dir.join("o")).output().unwrap();
     assert!(o.status.success());
     assert!(o.stdout.is_empty() && o.stderr.is_empty());
 }
@@ -99,10 +76,7 @@ fn bad_scenario_names_the_key_and_exits_3() {
         ("[control]\navoidance_radius_m = 0.1\n", "control.avoidance_radius_m"),
     ] {
         let sc = write_scenario(&dir, text);
-        let o = bin()
-            .args(["run", sc.to_str().unwrap(), "--out", dir.join("o").to_str().unwrap()])
-            .output()
-            .unwrap();
+        let o = run(&sc, &[], &dir.join("o")).output().unwrap();
         assert_eq!(o.status.code(), Some(3), "{text}");
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(err.contains(key), "{text}: {err}");
@@ -125,34 +99,11 @@ fn missing_file_and_bad_flag_are_clear_errors() {
 fn sharded_sweep_merges_to_the_single_machine_table() {
     let dir = scratch("shard");
     let sc = write_scenario(&dir, "[swarm]\nrobots = 4\n[sim]\nduration_s = 2.0\n");
-    let table = |o: std::process::Output| {
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        String::from_utf8_lossy(&o.stdout)
-            .lines()
-            .filter(|l| !l.contains("wrote"))
-            .collect::<Vec<_>>()
-            .join("\n")
-    };
-    let whole = table(
-        bin()
-            .args(["sweep", sc.to_str().unwrap(), "--seeds", "5", "--quiet"])
-            .output()
-            .unwrap(),
-    );
+    let table = |o: std::process::Output| table_of(&o);
+    let whole = table(sweep(&sc, "5", &[]).output().unwrap());
     let out = dir.join("shards");
     for k in ["1/2", "2/2"] {
-        let o = bin()
-            .args([
-                "sweep",
-                sc.to_str().unwrap(),
-                "--seeds",
-                "5",
-                "--shard",
-                k,
-                "--quiet",
-                "--out",
-                out.to_str().unwrap(),
-            ])
+        let o = sweep(&sc, "5", &["--shard", k, "--out", out.to_str().unwrap()])
             .output()
             .unwrap();
         assert!(o.status.success());
@@ -177,18 +128,16 @@ fn sharded_sweep_merges_to_the_single_machine_table() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("--shard"));
 }
 
-fn run_args(sc: &Path, seed: &str, out: &Path, extra: &[&str]) -> Command {
+/// `host-sim sweep <scenario> --seeds <seeds> --quiet <flags…>`, ready to be run.
+fn sweep(sc: &Path, seeds: &str, flags: &[&str]) -> Command {
     let mut c = bin();
-    c.args([
-        "run",
-        sc.to_str().unwrap(),
-        "--quiet",
-        "--seed",
-        seed,
-        "--out",
-        out.to_str().unwrap(),
-    ])
-    .args(extra);
+    c.arg("sweep").arg(sc).args(["--seeds", seeds, "--quiet"]).args(flags);
+    c
+}
+
+fn run_args(sc: &Path, seed: &str, out: &Path, extra: &[&str]) -> Command {
+    let mut c = run(sc, &["--quiet", "--seed", seed], out);
+    c.args(extra);
     c
 }
 
@@ -442,16 +391,7 @@ fn keygen_writes_a_key_only_its_owner_can_read() {
         &dir,
         "[swarm]\nrobots = 2\n[sim]\nduration_s = 0.5\n[security]\nkey_file = \"swarm.key\"\n",
     );
-    let o = bin()
-        .args([
-            "run",
-            sc.to_str().unwrap(),
-            "--no-figures",
-            "--out",
-            dir.join("o").to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let o = run(&sc, &["--no-figures"], &dir.join("o")).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stderr).contains("can be read by others (mode 644)"));
 }
@@ -472,12 +412,7 @@ fn cluster_recipe_shards_as_separate_processes_merge_to_the_single_machine_table
     let sc = write_scenario(&dir, "[swarm]\nrobots = 4\n[sim]\nduration_s = 2.0\n");
     let recipe = Path::new(env!("CARGO_MANIFEST_DIR")).join("cluster");
     let out = dir.join("shards");
-    let whole = table_of(
-        &bin()
-            .args(["sweep", sc.to_str().unwrap(), "--seeds", "7", "--quiet"])
-            .output()
-            .unwrap(),
-    );
+    let whole = table_of(&sweep(&sc, "7", &[]).output().unwrap());
     // The job array's three tasks, at once, as Slurm would start them.
     let tasks: Vec<_> = (1..=3)
         .map(|k| {
@@ -527,20 +462,7 @@ fn merge_refuses_shards_of_different_swarms_with_the_same_file_name() {
     let shard = |sc: &Path, k: &str, out: &Path| {
         let short = sc.with_file_name("short.toml");
         std::fs::rename(sc, &short).ok();
-        let o = bin()
-            .args([
-                "sweep",
-                short.to_str().unwrap(),
-                "--seeds",
-                "2",
-                "--shard",
-                k,
-                "--quiet",
-                "--out",
-            ])
-            .arg(out)
-            .output()
-            .unwrap();
+        let o = sweep(&short, "2", &["--shard", k, "--out"]).arg(out).output().unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
     shard(&big, "1/2", &a);

@@ -1,8 +1,10 @@
 //! The figures `host-sim run` draws, checked on a real paper-sim2 run.
 
+mod support;
+
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::OnceLock;
+use support::root;
 use swarm_sim::Scenario;
 use swarm_sim::trace::Trace;
 use swarm_viz::figures::{FigureError, RunInfo, write_all, write_figures};
@@ -43,15 +45,8 @@ const PANELS: [(&str, (u32, u32), &[&str]); 10] = [
     ),
 ];
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("host-sim-figures-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    support::scratch("figures", name)
 }
 
 /// One 200 s, 48-robot paper-sim2 run through the command line, shared by the tests.
@@ -59,12 +54,7 @@ fn sim2_run() -> &'static PathBuf {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
         let dir = scratch("sim2").join("run");
-        let o = Command::new(env!("CARGO_BIN_EXE_host-sim"))
-            .current_dir(root())
-            .args(["run", "scenarios/paper-sim2.toml", "--out", dir.to_str().unwrap()])
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let o = support::paper_sim2(&[], &dir);
         let stdout = String::from_utf8_lossy(&o.stdout);
         assert!(stdout.contains("wrote 10 panels"), "{stdout}");
         // Read only a folder whose summary vouches for its files.
@@ -138,18 +128,7 @@ fn figures_are_deterministic_and_fast() {
 #[test]
 fn no_figures_skips_figures_and_viewer() {
     let dir = scratch("nofig");
-    let o = Command::new(env!("CARGO_BIN_EXE_host-sim"))
-        .current_dir(root())
-        .args([
-            "run",
-            "scenarios/paper-sim2.toml",
-            "--no-figures",
-            "--out",
-            dir.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    support::paper_sim2(&["--no-figures"], &dir);
     let names: Vec<String> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())

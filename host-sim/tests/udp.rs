@@ -2,6 +2,8 @@
 //! on loopback. Every run here is bounded in time, and every test checks that
 //! no robot process outlives its world.
 
+mod support;
+
 use std::fs;
 use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
@@ -14,10 +16,7 @@ const HOST_SIM: &str = env!("CARGO_BIN_EXE_host-sim");
 const ROBOT: &str = env!("CARGO_BIN_EXE_robot");
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("host-sim-udp-{}-{name}", std::process::id()));
-    let _ = fs::remove_dir_all(&dir);
-    fs::create_dir_all(&dir).unwrap();
-    dir
+    support::scratch("udp", name)
 }
 
 /// paper-sim2 with `robots` robots for `duration_s`, written into `dir`.
@@ -81,22 +80,33 @@ fn run_bounded(dir: &Path, name: &str, scenario: &Path, args: &[&str], limit: Du
     }
 }
 
-/// Robot processes whose command line names this (test-unique) scenario file.
-fn leftover_robots(scenario: &Path) -> Vec<u32> {
-    let needle = scenario.to_string_lossy().into_owned();
+/// The processes (in /proc; none without it) for which `keep` holds.
+fn processes(keep: impl Fn(u32) -> bool) -> Vec<u32> {
     let Ok(entries) = fs::read_dir("/proc") else {
         return Vec::new();
     };
     entries
         .flatten()
         .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
-        .filter(|pid| {
-            fs::read(format!("/proc/{pid}/cmdline")).is_ok_and(|c| {
-                let c = String::from_utf8_lossy(&c).replace('\0', " ");
-                c.contains("--world") && c.contains(&needle)
-            })
-        })
+        .filter(|&pid| keep(pid))
         .collect()
+}
+
+/// The fields of `/proc/<pid>/stat` after `pid (comm)`: state, ppid, ...
+fn stat_after_comm(pid: u32) -> Option<String> {
+    let st = fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    Some(st.rsplit_once(')').map_or("", |(_, r)| r).to_owned())
+}
+
+/// Robot processes whose command line names this (test-unique) scenario file.
+fn leftover_robots(scenario: &Path) -> Vec<u32> {
+    let needle = scenario.to_string_lossy().into_owned();
+    processes(|pid| {
+        fs::read(format!("/proc/{pid}/cmdline")).is_ok_and(|c| {
+            let c = String::from_utf8_lossy(&c).replace('\0', " ");
+            c.contains("--world") && c.contains(&needle)
+        })
+    })
 }
 
 fn kill_leftovers(scenario: &Path) {
@@ -161,19 +171,28 @@ fn path(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
+/// The arguments of a quiet run without figures: `flags`, then `--out out`.
+fn quiet_run<'a>(flags: &[&'a str], out: &'a Path) -> Vec<&'a str> {
+    let mut a = vec!["--quiet", "--no-figures"];
+    a.extend_from_slice(flags);
+    a.extend(["--out", path(out)]);
+    a
+}
+
+/// The same over UDP: `--transport udp`, then `flags`.
+fn udp_run<'a>(flags: &[&'a str], out: &'a Path) -> Vec<&'a str> {
+    let mut a = vec!["--transport", "udp"];
+    a.extend_from_slice(flags);
+    quiet_run(&a, out)
+}
+
 /// Runs the same `robots`-robot paper-sim2 scenario in process and over UDP,
 /// asserts both succeed with the same result; gives the UDP run's folder and stdout.
 fn inproc_equals_udp(name: &str, robots: usize, duration_s: f64, limit: Duration) -> (PathBuf, String) {
     let dir = scratch(name);
     let sc = paper_sim2(&dir, robots, duration_s);
     let (a, b) = (dir.join("inproc"), dir.join("udp"));
-    let r = run_bounded(
-        &dir,
-        "inproc",
-        &sc,
-        &["--quiet", "--no-figures", "--out", path(&a)],
-        limit,
-    );
+    let r = run_bounded(&dir, "inproc", &sc, &quiet_run(&[], &a), limit);
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     let args = ["--no-figures", "--transport", "udp", "--out", path(&b)];
     let r = run_bounded(&dir, "udp", &sc, &args, limit);
@@ -217,16 +236,7 @@ fn udp_with_drops_at_the_sockets_converges_without_violations() {
     let dir = scratch("drop");
     let sc = paper_sim2(&dir, 8, 120.0);
     let out = dir.join("out");
-    let args = [
-        "--quiet",
-        "--no-figures",
-        "--transport",
-        "udp",
-        "--udp-drop",
-        "0.2",
-        "--out",
-        path(&out),
-    ];
+    let args = udp_run(&["--udp-drop", "0.2"], &out);
     let r = run_bounded(&dir, "drop", &sc, &args, Duration::from_secs(240));
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     let s = json(&out.join("summary.json"));
@@ -251,16 +261,7 @@ fn killed_robot_stops_the_run_with_its_name() {
     let dir = scratch("kill-stop");
     let sc = paper_sim2(&dir, 8, 30.0);
     let o = dir.join("o");
-    let args = [
-        "--quiet",
-        "--no-figures",
-        "--transport",
-        "udp",
-        "--udp-kill",
-        "3@5.0",
-        "--out",
-        path(&o),
-    ];
+    let args = udp_run(&["--udp-kill", "3@5.0"], &o);
     let r = run_bounded(&dir, "run", &sc, &args, Duration::from_secs(60));
     assert_eq!(r.code, Some(4), "a robot failure exits 4: {}", r.stderr);
     assert!(
@@ -287,18 +288,7 @@ fn killed_robot_is_carried_dead_when_asked() {
     let dir = scratch("kill-continue");
     let sc = paper_sim2(&dir, 8, 20.0);
     let out = dir.join("o");
-    let args = [
-        "--quiet",
-        "--no-figures",
-        "--transport",
-        "udp",
-        "--udp-kill",
-        "3@5.0",
-        "--on-robot-failure",
-        "continue",
-        "--out",
-        path(&out),
-    ];
+    let args = udp_run(&["--udp-kill", "3@5.0", "--on-robot-failure", "continue"], &out);
     let r = run_bounded(&dir, "run", &sc, &args, Duration::from_secs(60));
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     assert!(
@@ -345,18 +335,7 @@ fn hung_robot_times_out_then_stops_or_is_carried_dead() {
     let sc = paper_sim2(&dir, 8, 6.0);
     let started = Instant::now();
     let (oa, ob) = (dir.join("a"), dir.join("b"));
-    let args = [
-        "--quiet",
-        "--no-figures",
-        "--transport",
-        "udp",
-        "--udp-hang",
-        "5@2.0",
-        "--robot-timeout-ms",
-        "300",
-        "--out",
-        path(&oa),
-    ];
+    let args = udp_run(&["--udp-hang", "5@2.0", "--robot-timeout-ms", "300"], &oa);
     let r = run_bounded(&dir, "stop", &sc, &args, Duration::from_secs(60));
     assert_eq!(r.code, Some(4), "{}", r.stderr);
     assert!(
@@ -364,20 +343,17 @@ fn hung_robot_times_out_then_stops_or_is_carried_dead() {
         "{}",
         r.stderr
     );
-    let args = [
-        "--quiet",
-        "--no-figures",
-        "--transport",
-        "udp",
-        "--udp-hang",
-        "5@2.0",
-        "--robot-timeout-ms",
-        "300",
-        "--on-robot-failure",
-        "continue",
-        "--out",
-        path(&ob),
-    ];
+    let args = udp_run(
+        &[
+            "--udp-hang",
+            "5@2.0",
+            "--robot-timeout-ms",
+            "300",
+            "--on-robot-failure",
+            "continue",
+        ],
+        &ob,
+    );
     let r = run_bounded(&dir, "continue", &sc, &args, Duration::from_secs(60));
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     let t = json(&dir.join("b").join("transport.json"));
@@ -389,30 +365,17 @@ fn hung_robot_times_out_then_stops_or_is_carried_dead() {
 /// Live robot processes that are children of `parent` (zombies, already
 /// dead, do not count).
 fn robot_children(parent: u32) -> Vec<u32> {
-    let Ok(entries) = fs::read_dir("/proc") else {
-        return Vec::new();
-    };
-    entries
-        .flatten()
-        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
-        .filter(|pid| {
-            fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|st| {
-                // pid (comm) state ppid ...
-                let rest = st.rsplit_once(')').map_or("", |(_, r)| r);
-                let f: Vec<&str> = rest.split_whitespace().collect();
-                f.first() != Some(&"Z") && f.get(1) == Some(&parent.to_string().as_str())
-            }) && fs::read(format!("/proc/{pid}/cmdline"))
-                .is_ok_and(|c| String::from_utf8_lossy(&c).contains("--world"))
-        })
-        .collect()
+    processes(|pid| {
+        stat_after_comm(pid).is_some_and(|rest| {
+            let f: Vec<&str> = rest.split_whitespace().collect();
+            f.first() != Some(&"Z") && f.get(1) == Some(&parent.to_string().as_str())
+        }) && fs::read(format!("/proc/{pid}/cmdline")).is_ok_and(|c| String::from_utf8_lossy(&c).contains("--world"))
+    })
 }
 
 /// Whether `pid` is a live (not zombie) process.
 fn alive(pid: u32) -> bool {
-    fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|st| {
-        let rest = st.rsplit_once(')').map_or("", |(_, r)| r);
-        rest.split_whitespace().next() != Some("Z")
-    })
+    stat_after_comm(pid).is_some_and(|rest| rest.split_whitespace().next() != Some("Z"))
 }
 
 #[test]
@@ -426,16 +389,9 @@ fn robots_die_with_a_world_killed_by_sigkill_or_sigterm() {
     for signal in ["-KILL", "-TERM"] {
         let o = dir.join(format!("o{signal}"));
         let mut world = Command::new(HOST_SIM)
-            .args([
-                "run",
-                path(&sc),
-                "--quiet",
-                "--no-figures",
-                "--transport",
-                "udp",
-                "--out",
-                path(&o),
-            ])
+            .arg("run")
+            .arg(&sc)
+            .args(udp_run(&[], &o))
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::null())
@@ -487,16 +443,7 @@ fn ports_in_use_are_clear_errors() {
     let p = taken.local_addr().unwrap().port();
     let base = p.to_string();
     let (oa, ob) = (dir.join("a"), dir.join("b"));
-    let args = [
-        "--quiet",
-        "--no-figures",
-        "--transport",
-        "udp",
-        "--udp-base-port",
-        &base,
-        "--out",
-        path(&oa),
-    ];
+    let args = udp_run(&["--udp-base-port", &base], &oa);
     let r = run_bounded(&dir, "world", &sc, &args, Duration::from_secs(60));
     // The world's own socket: a run failure (5), not a robot's.
     assert_eq!(r.code, Some(5), "{}", r.stderr);
@@ -508,16 +455,7 @@ fn ports_in_use_are_clear_errors() {
     );
     // Robot 2's port (base + 1 + 2) taken.
     let base = (p - 3).to_string();
-    let args = [
-        "--quiet",
-        "--no-figures",
-        "--transport",
-        "udp",
-        "--udp-base-port",
-        &base,
-        "--out",
-        path(&ob),
-    ];
+    let args = udp_run(&["--udp-base-port", &base], &ob);
     let r = run_bounded(&dir, "robot", &sc, &args, Duration::from_secs(60));
     assert_eq!(r.code, Some(4), "{}", r.stderr);
     // Robot 2's port is the one we hold; the ports of robots 0 and 1 are
@@ -542,13 +480,7 @@ fn garbled_and_foreign_datagrams_change_nothing() {
     let sc = paper_sim2(&dir, 4, 10.0);
     let (a, b) = (dir.join("inproc"), dir.join("udp"));
     let limit = Duration::from_secs(120);
-    let r = run_bounded(
-        &dir,
-        "inproc",
-        &sc,
-        &["--quiet", "--no-figures", "--out", path(&a)],
-        limit,
-    );
+    let r = run_bounded(&dir, "inproc", &sc, &quiet_run(&[], &a), limit);
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     let base = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -581,16 +513,8 @@ fn garbled_and_foreign_datagrams_change_nothing() {
             }
         })
     };
-    let args = [
-        "--quiet",
-        "--no-figures",
-        "--transport",
-        "udp",
-        "--udp-base-port",
-        &base.to_string(),
-        "--out",
-        path(&b),
-    ];
+    let port = base.to_string();
+    let args = udp_run(&["--udp-base-port", &port], &b);
     let r = run_bounded(&dir, "udp", &sc, &args, limit);
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     noise.join().unwrap();
@@ -619,9 +543,7 @@ fn udp_flags_are_checked() {
             "no robot binary at /nonexistent/robot",
         ),
     ] {
-        let mut a = args.clone();
-        a.extend(["--quiet", "--no-figures", "--out", path(&o)]);
-        let r = run_bounded(&dir, "flags", &sc, &a, Duration::from_secs(30));
+        let r = run_bounded(&dir, "flags", &sc, &quiet_run(&args, &o), Duration::from_secs(30));
         assert_ne!(r.code, Some(0), "{args:?}");
         assert!(r.stderr.contains(expect), "{args:?}: {}", r.stderr);
     }

@@ -5,32 +5,19 @@
 //! installs Chromium when it is missing; here a missing browser only skips
 //! the browser part.
 
+mod support;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 use swarm_sim::trace::Trace;
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
 
 fn sim2_run() -> &'static PathBuf {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
         let dir = std::env::temp_dir().join(format!("host-sim-viewer-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        let o = Command::new(env!("CARGO_BIN_EXE_host-sim"))
-            .current_dir(root())
-            .args([
-                "run",
-                "scenarios/paper-sim2.toml",
-                "--quiet",
-                "--out",
-                dir.to_str().unwrap(),
-            ])
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        support::paper_sim2(&["--quiet"], &dir);
         // Read only a folder whose summary vouches for its files.
         swarm_sim::outputs::verify(&dir, "summary.json").unwrap_or_else(|e| panic!("{e}"));
         dir
