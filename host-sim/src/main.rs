@@ -36,31 +36,7 @@ const EXIT_STATUS: &str = "Exit status:
 #[derive(Subcommand)]
 enum Command {
     /// Run one scenario; write summary.json, trace.csv and events.csv.
-    Run {
-        /// Scenario TOML file, e.g. scenarios/paper-sim1.toml.
-        scenario: PathBuf,
-        /// Override swarm.seed.
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Output folder (default: a new folder under out/).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Print nothing but errors.
-        #[arg(long)]
-        quiet: bool,
-        /// Do not draw the figures (fig-*.png, fig-*.svg) or write viewer.html and run.mcap.
-        #[arg(long)]
-        no_figures: bool,
-        /// Allow a trace of more than 10^8 robot-rows (about 8.5 GB).
-        #[arg(long)]
-        allow_large_output: bool,
-        /// Where the robot agents run: in this process, or each as its own
-        /// `robot` process exchanging frames over UDP on 127.0.0.1.
-        #[arg(long, value_enum, default_value_t = Transport::Inproc)]
-        transport: Transport,
-        #[command(flatten)]
-        udp: UdpArgs,
-    },
+    Run(RunArgs),
     /// Write a new random 256-bit swarm key (64 hex digits) to FILE, for a
     /// scenario's `[security] key_file`. Refuses to overwrite a file.
     Keygen {
@@ -189,6 +165,34 @@ enum FailurePolicy {
     Continue,
 }
 
+/// The arguments of `host-sim run`.
+#[derive(clap::Args)]
+struct RunArgs {
+    /// Scenario TOML file, e.g. scenarios/paper-sim1.toml.
+    scenario: PathBuf,
+    /// Override swarm.seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Output folder (default: a new folder under out/).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print nothing but errors.
+    #[arg(long)]
+    quiet: bool,
+    /// Do not draw the figures (fig-*.png, fig-*.svg) or write viewer.html and run.mcap.
+    #[arg(long)]
+    no_figures: bool,
+    /// Allow a trace of more than 10^8 robot-rows (about 8.5 GB).
+    #[arg(long)]
+    allow_large_output: bool,
+    /// Where the robot agents run: in this process, or each as its own
+    /// `robot` process exchanging frames over UDP on 127.0.0.1.
+    #[arg(long, value_enum, default_value_t = Transport::Inproc)]
+    transport: Transport,
+    #[command(flatten)]
+    udp: UdpArgs,
+}
+
 /// The flags of `--transport udp`.
 #[derive(clap::Args)]
 struct UdpArgs {
@@ -272,25 +276,7 @@ impl UdpArgs {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Run {
-            scenario,
-            seed,
-            out,
-            quiet,
-            no_figures,
-            allow_large_output,
-            transport,
-            udp,
-        } => run(
-            &scenario,
-            seed,
-            out,
-            quiet,
-            no_figures,
-            allow_large_output,
-            transport,
-            &udp,
-        ),
+        Command::Run(args) => run(args),
         Command::Sweep {
             scenario,
             seeds,
@@ -513,17 +499,18 @@ fn projected_trace(s: &Scenario) -> (u64, u64) {
     (rows, rows.saturating_mul(TRACE_ROW_BYTES))
 }
 
-#[allow(clippy::too_many_arguments)]
-fn run(
-    path: &Path,
-    seed: Option<u64>,
-    out: Option<PathBuf>,
-    quiet: bool,
-    no_figures: bool,
-    allow_large_output: bool,
-    transport: Transport,
-    udp: &UdpArgs,
-) -> Result<ExitCode, AnyError> {
+fn run(args: RunArgs) -> Result<ExitCode, AnyError> {
+    let RunArgs {
+        scenario,
+        seed,
+        out,
+        quiet,
+        no_figures,
+        allow_large_output,
+        transport,
+        udp,
+    } = args;
+    let (path, udp) = (scenario.as_path(), &udp);
     let s = load(path, seed)?;
     if transport == Transport::Inproc && udp.any() {
         return Err("the --udp-*, --robot-* and --on-robot-failure flags need --transport udp".into());
