@@ -203,6 +203,17 @@ fn id_list(ids: &[usize]) -> String {
 }
 
 /// "robots 0, 16, 32" in black, "other 45 robots" in grey (if there are others).
+/// The time axis over samples at `t_s` (not empty): first to last, or one
+/// second from the first when there is only one time.
+fn time_range(t_s: &[f64]) -> (f64, f64) {
+    let (first, last) = (t_s[0], t_s[t_s.len() - 1]);
+    if last > first {
+        (first, last)
+    } else {
+        (first, first + 1.0)
+    }
+}
+
 fn robots_legend(n: usize, highlight: &[usize]) -> Vec<(String, Mark)> {
     let mut out = vec![(format!("robots {}", id_list(highlight)), Mark::Line(Ink::Black))];
     if n > highlight.len() {
@@ -229,12 +240,7 @@ pub fn panels(trace: &Trace, info: &RunInfo, highlight: &[usize]) -> Vec<Panel> 
     let ink = |id: usize| if is_black(id) { Ink::Black } else { Ink::Grey };
     let head = format!("{}, seed {}", info.scenario, info.seed);
     let robots_legend = robots_legend(n, highlight);
-    let t_range = (trace.t_s[0], *trace.t_s.last().unwrap_or(&trace.t_s[0]));
-    let t_range = if t_range.1 > t_range.0 {
-        t_range
-    } else {
-        (t_range.0, t_range.0 + 1.0)
-    };
+    let t_range = time_range(&trace.t_s);
 
     let time_series = |stem: &str, title: &str, y_desc: &str, value: &dyn Fn(&trace::Sample) -> f64| {
         let lines: Vec<Line> = order
@@ -365,17 +371,12 @@ fn freeze_panel(trace: &Trace, head: &str, order: &[usize], ink: &dyn Fn(usize) 
             Line { points, ink: ink(id) }
         })
         .collect();
-    let t_range = (trace.t_s[0], trace.t_s.last().copied().unwrap_or(trace.t_s[0] + 1.0));
     Panel {
         stem: "fig-g-freeze".into(),
         title: format!("{head}: (g) 'freeze' signals (Assumption 2)"),
         x_desc: "t [s]".into(),
         y_desc: "robot id (step up = frozen)".into(),
-        x_range: if t_range.1 > t_range.0 {
-            t_range
-        } else {
-            (t_range.0, t_range.0 + 1.0)
-        },
+        x_range: time_range(&trace.t_s),
         y_range: (-0.5, n as f64 + 0.5),
         equal_aspect: false,
         size_px: (960, 760),
@@ -569,17 +570,12 @@ fn distance_panel(trace: &Trace, info: &RunInfo, head: &str) -> Panel {
         .join(", ");
     let n = trace.robots;
     let r = info.collision_radius_m;
-    let t_range = (t[0], t.last().copied().unwrap_or(t[0] + 1.0));
     Panel {
         stem: "fig-h-distances".into(),
         title: format!("{head}: (h) distances between robots"),
         x_desc: "t [s]".into(),
         y_desc: "distance [m]".into(),
-        x_range: if t_range.1 > t_range.0 {
-            t_range
-        } else {
-            (t_range.0, t_range.0 + 1.0)
-        },
+        x_range: time_range(t),
         y_range: (0.0, 1.05 * y_hi),
         equal_aspect: false,
         size_px: TIME_SERIES_PX,
