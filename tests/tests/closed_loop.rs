@@ -2,10 +2,8 @@
 
 use firmware::{ControlParams, Controller, Platform, Point, Pose, Reference, Sensors};
 use protocol::Instant;
-use swarm_sim::World;
 use swarm_sim::leader::Leader;
 use swarm_sim::plant::PlantState;
-use swarm_tests::inline;
 
 /// Tracking errors (5), (6) computed in f64 from the true plant state.
 fn errors(p: &PlantState, goal: [f64; 2], theta_l: f64) -> [f64; 3] {
@@ -132,23 +130,8 @@ fn head_on(saturate: bool) -> swarm_sim::RunResult {
     // Two robots driven straight at each other along one line: each one's
     // goal is behind the other. Both share the leader's heading (+x), so
     // robot 0 drives forward and robot 1 reverses into it (v = k1·e_x < 0).
-    let text = format!(
-        r#"
-[swarm]
-robots = 2
-goals = [[5.0, 0.0], [-5.0, 0.0]]
-start = [[-5.0, 0.0, 0.0], [5.0, 0.0, 0.0]]
-assignment = "identity"
-[leader]
-v_mps = 0.1
-omega_radps = 0.0
-[platform]
-saturate = {saturate}
-[sim]
-duration_s = 120.0
-"#
-    );
-    World::new(inline(&text)).unwrap().run(None).unwrap()
+    let tables = format!("[platform]\nsaturate = {saturate}\n[sim]\nduration_s = 120.0\n");
+    swarm_tests::head_on(0.0, 0.0, &tables)
 }
 
 #[test]
@@ -171,19 +154,7 @@ fn head_on_robots_never_come_within_r() {
 fn head_on_with_offset_passes_and_converges() {
     // Slightly offset lanes: the robots get past each other and then track
     // their goals, which move with the leader.
-    let text = r#"
-[swarm]
-robots = 2
-goals = [[5.0, 0.2], [-5.0, -0.2]]
-start = [[-5.0, 0.2, 0.0], [5.0, -0.2, 0.0]]
-assignment = "identity"
-[leader]
-v_mps = 0.1
-omega_radps = 0.0
-[sim]
-duration_s = 200.0
-"#;
-    let r = World::new(inline(text)).unwrap().run(None).unwrap();
+    let r = swarm_tests::head_on(0.2, 0.0, "[sim]\nduration_s = 200.0\n");
     assert_eq!(r.figures.collisions, 0);
     assert!(r.figures.min_pair_distance_m > 0.3);
     assert!(r.figures.coarse_convergence_time_s.is_some(), "{:?}", r.figures);

@@ -5,10 +5,8 @@
 
 use firmware::{ControlParams, Controller, Law, Platform, Point, Pose, Reference, Sensors};
 use protocol::{Duration, Instant};
-use swarm_sim::World;
 use swarm_sim::leader::Leader;
 use swarm_sim::plant::PlantState;
-use swarm_tests::inline;
 
 const DT_S: f64 = 0.01;
 
@@ -196,26 +194,11 @@ fn vfo_converges_while_the_reference_is_frozen() {
     assert!(e < 0.01, "corrected error while frozen after 30 s: {e}");
 }
 
+// Robot 1 faces robot 0, about -x: 3.14159 rad as the scenario always said.
+#[allow(clippy::approx_constant)]
 fn head_on(law: &str, offset_m: f64, saturate: bool) -> swarm_sim::RunResult {
-    let text = format!(
-        r#"
-[swarm]
-robots = 2
-goals = [[5.0, {offset_m}], [-5.0, -{offset_m}]]
-start = [[-5.0, {offset_m}, 0.0], [5.0, -{offset_m}, 3.14159]]
-assignment = "identity"
-[leader]
-v_mps = 0.1
-omega_radps = 0.0
-[control]
-law = "{law}"
-[platform]
-saturate = {saturate}
-[sim]
-duration_s = 120.0
-"#
-    );
-    World::new(inline(&text)).unwrap().run(None).unwrap()
+    let tables = format!("[control]\nlaw = \"{law}\"\n[platform]\nsaturate = {saturate}\n[sim]\nduration_s = 120.0\n");
+    swarm_tests::head_on(offset_m, 3.14159, &tables)
 }
 
 #[test]
