@@ -160,6 +160,13 @@ fn verdict(ok: bool) -> &'static str {
     if ok { "ok" } else { "OVER BUDGET" }
 }
 
+/// The verdict on `used` against the budget `max`; clears `ok` if over it.
+fn within(ok: &mut bool, used: u64, max: u64) -> &'static str {
+    let fits = used <= max;
+    *ok &= fits;
+    verdict(fits)
+}
+
 fn kib(bytes: u64) -> f64 {
     bytes as f64 / 1024.0
 }
@@ -185,13 +192,11 @@ fn budgets(args: &[String]) -> Result<ExitCode, ExitCode> {
     let mut ok = true;
 
     let flash = sections.flash_bytes();
-    let flash_ok = flash <= budget::FLASH_MAX_BYTES;
-    ok &= flash_ok;
     println!(
         "flash (.vector_table+.text+.rodata+.data): {flash} B = {:.1} KiB of {} KiB: {}",
         kib(flash),
         budget::FLASH_MAX_BYTES / 1024,
-        verdict(flash_ok)
+        within(&mut ok, flash, budget::FLASH_MAX_BYTES)
     );
     println!(
         "  (.text {} B, .rodata {} B; the recorded tape, test data in its own region: {} B)",
@@ -200,12 +205,10 @@ fn budgets(args: &[String]) -> Result<ExitCode, ExitCode> {
         sections.tape_bytes()
     );
     let ram = sections.static_ram_bytes();
-    let ram_ok = ram <= budget::STATIC_RAM_MAX_BYTES;
-    ok &= ram_ok;
     println!(
         "static RAM (.data+.bss+.uninit): {ram} B of {} KiB: {}",
         budget::STATIC_RAM_MAX_BYTES / 1024,
-        verdict(ram_ok)
+        within(&mut ok, ram, budget::STATIC_RAM_MAX_BYTES)
     );
     let alloc = budget::allocator_symbols(&nm);
     ok &= alloc.is_empty();
@@ -216,12 +219,10 @@ fn budgets(args: &[String]) -> Result<ExitCode, ExitCode> {
     );
     match budget::stack_used(&log) {
         Some((used, region)) => {
-            let stack_ok = used <= budget::STACK_MAX_BYTES;
-            ok &= stack_ok;
             println!(
                 "stack high-water (painted {region} B, scanned after the run): {used} B of {} KiB: {}",
                 budget::STACK_MAX_BYTES / 1024,
-                verdict(stack_ok)
+                within(&mut ok, used, budget::STACK_MAX_BYTES)
             );
         }
         None => {
@@ -242,13 +243,11 @@ fn budgets(args: &[String]) -> Result<ExitCode, ExitCode> {
     for label in STEP47_BUDGETED {
         match counts.get(label) {
             Some(c) if !c.samples.is_empty() => {
-                let step_ok = c.max() <= budget::STEP47_MAX_INSNS;
-                ok &= step_ok;
                 println!(
                     "control step, 47 neighbours in the avoidance region ({label}): max {} instructions of {}: {}",
                     c.max(),
                     budget::STEP47_MAX_INSNS,
-                    verdict(step_ok)
+                    within(&mut ok, c.max(), budget::STEP47_MAX_INSNS)
                 );
             }
             _ => {
