@@ -499,21 +499,10 @@ fn add_counters(r: &mut AuthCounters, c: &AuthCounters) {
     r.notices_sent += c.notices_sent;
 }
 
-fn seeds() -> Vec<u64> {
-    if let Ok(seed) = std::env::var("ADV_SEED") {
-        return vec![seed.parse().expect("ADV_SEED is a number")];
-    }
-    let count = std::env::var("ADV_SEEDS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(1000);
-    (1..=count).collect()
-}
-
 #[test]
 fn adversary_without_the_key_never_succeeds() {
     let mut total = Tally::default();
-    for seed in seeds() {
+    for seed in common::seeds("ADV", 1000) {
         let t = World::run(seed);
         for (kind, n) in t.attempts {
             *total.attempts.entry(kind).or_default() += n;

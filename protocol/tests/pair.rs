@@ -413,21 +413,16 @@ fn is_permutation(owned: [GoalId; 2]) -> bool {
     owned == [G0, G1] || owned == [G1, G0]
 }
 
-fn seeds() -> Vec<u64> {
-    if let Ok(seed) = std::env::var("PAIR_SEED") {
-        return vec![seed.parse().expect("PAIR_SEED is a number")];
-    }
-    let count = std::env::var("PAIR_SEEDS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(2000);
-    (1..=count).collect()
+/// Whether the two robots with these records, each resolved against the
+/// other's, own the two goals between them.
+fn resolved_is_permutation(a: &DurableRecord, b: &DurableRecord) -> bool {
+    is_permutation([resolve(a, b), resolve(b, a)])
 }
 
 #[test]
 fn pair_many_seeds_keep_ownership_a_permutation_and_settle() {
     let mut total = Stats::default();
-    for seed in seeds() {
+    for seed in common::seeds("PAIR", 2000) {
         let stats = Pair::run(seed);
         if std::env::var("PAIR_SEED").is_ok() {
             println!("seed {seed}: {stats:?}");
@@ -500,10 +495,7 @@ fn checker_rejects_broken_ownership() {
     };
     // Participant that forgot it was prepared: both own G0.
     let forgot = DurableRecord::new(G0);
-    assert!(!is_permutation([
-        resolve(&decider, &forgot),
-        resolve(&forgot, &decider)
-    ]));
+    assert!(!resolved_is_permutation(&decider, &forgot));
     // Participant prepared in the committed exchange: it owns G1, a permutation.
     let prepared = DurableRecord {
         prepared: Some(protocol::record::Prepared {
@@ -514,26 +506,17 @@ fn checker_rejects_broken_ownership() {
         }),
         ..DurableRecord::new(G0)
     };
-    assert!(is_permutation([
-        resolve(&decider, &prepared),
-        resolve(&prepared, &decider)
-    ]));
+    assert!(resolved_is_permutation(&decider, &prepared));
     // The same participant before the decider commits: it keeps G0, the decider G1.
     let undecided = DurableRecord {
         committed: None,
         goal: G1,
         ..decider
     };
-    assert!(is_permutation([
-        resolve(&undecided, &prepared),
-        resolve(&prepared, &undecided)
-    ]));
+    assert!(resolved_is_permutation(&undecided, &prepared));
     let both_g1 = DurableRecord {
         goal: G1,
         ..DurableRecord::new(G1)
     };
-    assert!(!is_permutation([
-        resolve(&both_g1, &both_g1),
-        resolve(&both_g1, &both_g1)
-    ]));
+    assert!(!resolved_is_permutation(&both_g1, &both_g1));
 }

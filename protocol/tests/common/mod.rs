@@ -1,6 +1,6 @@
 //! What the protocol's integration tests share: the one PRNG they draw
-//! faults and actions from (each test binary compiles this module and may
-//! use only part of it).
+//! faults and actions from, and the seeds they run (each test binary
+//! compiles this module and may use only part of it).
 #![allow(dead_code)]
 
 /// xorshift64*: tiny, deterministic, good enough to draw faults.
@@ -45,4 +45,17 @@ impl Rng {
     pub fn between(&mut self, lo: f32, hi: f32) -> f32 {
         lo + (hi - lo) * self.unit() as f32
     }
+}
+
+/// The seeds to run: the one in `{prefix}_SEED` if set, else 1 to the number
+/// in `{prefix}_SEEDS` (`default` without it).
+pub fn seeds(prefix: &str, default: u64) -> Vec<u64> {
+    if let Ok(seed) = std::env::var(format!("{prefix}_SEED")) {
+        return vec![seed.parse().unwrap_or_else(|_| panic!("{prefix}_SEED is a number"))];
+    }
+    let count = std::env::var(format!("{prefix}_SEEDS"))
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default);
+    (1..=count).collect()
 }
