@@ -203,17 +203,6 @@ fn id_list(ids: &[usize]) -> String {
 }
 
 /// "robots 0, 16, 32" in black, "other 45 robots" in grey (if there are others).
-/// The time axis over samples at `t_s` (not empty): first to last, or one
-/// second from the first when there is only one time.
-fn time_range(t_s: &[f64]) -> (f64, f64) {
-    let (first, last) = (t_s[0], t_s[t_s.len() - 1]);
-    if last > first {
-        (first, last)
-    } else {
-        (first, first + 1.0)
-    }
-}
-
 fn robots_legend(n: usize, highlight: &[usize]) -> Vec<(String, Mark)> {
     let mut out = vec![(format!("robots {}", id_list(highlight)), Mark::Line(Ink::Black))];
     if n > highlight.len() {
@@ -511,6 +500,17 @@ impl Distances {
             min_m,
             closest_pairs,
         }
+    }
+}
+
+/// The time axis over samples at `t_s` (not empty): first to last, or one
+/// second from the first when there is only one time.
+fn time_range(t_s: &[f64]) -> (f64, f64) {
+    let (first, last) = (t_s[0], t_s[t_s.len() - 1]);
+    if last > first {
+        (first, last)
+    } else {
+        (first, first + 1.0)
     }
 }
 
