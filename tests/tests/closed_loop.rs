@@ -2,10 +2,8 @@
 
 use firmware::{ControlParams, Controller, Platform, Point, Pose, Reference, Sensors};
 use protocol::Instant;
-use swarm_sim::World;
 use swarm_sim::leader::Leader;
 use swarm_sim::plant::PlantState;
-use swarm_tests::inline;
 
 /// Tracking errors (5), (6) computed in f64 from the true plant state.
 fn errors(p: &PlantState, goal: [f64; 2], theta_l: f64) -> [f64; 3] {
@@ -14,6 +12,24 @@ fn errors(p: &PlantState, goal: [f64; 2], theta_l: f64) -> [f64; 3] {
     let mut eth = theta_l - p.theta_rad;
     eth -= (2.0 * std::f64::consts::PI) * (eth / (2.0 * std::f64::consts::PI)).round();
     [c * px + s * py, -s * px + c * py, eth]
+}
+
+/// What the controller is given at time `t`: the true plant pose (no
+/// neighbours) and the leader with goal displacement `d`, in f32.
+fn inputs(plant: &PlantState, leader: &Leader, t: f64, d: [f64; 2]) -> (Sensors, Reference) {
+    let sensors = Sensors::new(Pose {
+        x_m: plant.x_m as f32,
+        y_m: plant.y_m as f32,
+        theta_rad: plant.theta_rad as f32,
+    });
+    let reference = Reference {
+        leader: leader.state_at(t),
+        displacement: Point {
+            x_m: d[0] as f32,
+            y_m: d[1] as f32,
+        },
+    };
+    (sensors, reference)
 }
 
 #[test]
@@ -38,18 +54,7 @@ fn free_space_robot_converges_to_moving_reference() {
     let mut last_err = [0.0; 3];
     for k in 0..30_000u64 {
         let t = k as f64 * dt_s;
-        let sensors = Sensors::new(Pose {
-            x_m: plant.x_m as f32,
-            y_m: plant.y_m as f32,
-            theta_rad: plant.theta_rad as f32,
-        });
-        let reference = Reference {
-            leader: leader.state_at(t),
-            displacement: Point {
-                x_m: d[0] as f32,
-                y_m: d[1] as f32,
-            },
-        };
+        let (sensors, reference) = inputs(&plant, &leader, t, d);
         let out = ctl.step(Instant::from_micros(k * 10_000), &sensors, &reference);
         assert!(out.fault.is_none() && !out.frozen);
         plant.advance(out.applied.v_mps as f64, out.applied.omega_radps as f64, dt_s);
@@ -90,18 +95,7 @@ fn closed_loop_reproduces_error_dynamics_eq7() {
         let t = k as f64 * dt_s;
         let (lx, ly, lth) = leader.pose_at(t);
         let e0 = errors(&plant, [lx + d[0], ly + d[1]], lth);
-        let sensors = Sensors::new(Pose {
-            x_m: plant.x_m as f32,
-            y_m: plant.y_m as f32,
-            theta_rad: plant.theta_rad as f32,
-        });
-        let reference = Reference {
-            leader: leader.state_at(t),
-            displacement: Point {
-                x_m: d[0] as f32,
-                y_m: d[1] as f32,
-            },
-        };
+        let (sensors, reference) = inputs(&plant, &leader, t, d);
         let out = ctl.step(Instant::from_micros(k * 100), &sensors, &reference);
         let (v, w) = (out.applied.v_mps as f64, out.applied.omega_radps as f64);
         plant.advance(v, w, dt_s);
@@ -136,23 +130,8 @@ fn head_on(saturate: bool) -> swarm_sim::RunResult {
     // Two robots driven straight at each other along one line: each one's
     // goal is behind the other. Both share the leader's heading (+x), so
     // robot 0 drives forward and robot 1 reverses into it (v = k1·e_x < 0).
-    let text = format!(
-        r#"
-[swarm]
-robots = 2
-goals = [[5.0, 0.0], [-5.0, 0.0]]
-start = [[-5.0, 0.0, 0.0], [5.0, 0.0, 0.0]]
-assignment = "identity"
-[leader]
-v_mps = 0.1
-omega_radps = 0.0
-[platform]
-saturate = {saturate}
-[sim]
-duration_s = 120.0
-"#
-    );
-    World::new(inline(&text)).unwrap().run(None).unwrap()
+    let tables = format!("[platform]\nsaturate = {saturate}\n[sim]\nduration_s = 120.0\n");
+    swarm_tests::head_on(0.0, 0.0, &tables)
 }
 
 #[test]
@@ -175,19 +154,7 @@ fn head_on_robots_never_come_within_r() {
 fn head_on_with_offset_passes_and_converges() {
     // Slightly offset lanes: the robots get past each other and then track
     // their goals, which move with the leader.
-    let text = r#"
-[swarm]
-robots = 2
-goals = [[5.0, 0.2], [-5.0, -0.2]]
-start = [[-5.0, 0.2, 0.0], [5.0, -0.2, 0.0]]
-assignment = "identity"
-[leader]
-v_mps = 0.1
-omega_radps = 0.0
-[sim]
-duration_s = 200.0
-"#;
-    let r = World::new(inline(text)).unwrap().run(None).unwrap();
+    let r = swarm_tests::head_on(0.2, 0.0, "[sim]\nduration_s = 200.0\n");
     assert_eq!(r.figures.collisions, 0);
     assert!(r.figures.min_pair_distance_m > 0.3);
     assert!(r.figures.coarse_convergence_time_s.is_some(), "{:?}", r.figures);
