@@ -1479,7 +1479,7 @@ mod tests {
     }
 
     #[test]
-    fn test_settled_means_within_settled_m_of_the_goal_point_in_both_axes() {
+    fn test_settled_means_within_settled_m_of_the_goal_point_off_both_axes() {
         let g = GainSchedule {
             beacon_period_max: Duration::from_millis(8000),
             settled_m: 0.1,

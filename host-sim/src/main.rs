@@ -524,10 +524,11 @@ fn run(args: RunArgs) -> Result<ExitCode, AnyError> {
     let (rows, bytes) = projected_trace(&s);
     if rows > TRACE_ROWS_MAX && !allow_large_output {
         return Err(Failure::Usage(format!(
-            "this run would write {rows} trace rows (about {:.1} GB of trace.csv: sim.duration_s = {} s, swarm.robots = {}, a sample every {} steps); the limit is {TRACE_ROWS_MAX} rows without --allow-large-output",
+            "this run would write {rows} trace rows (about {:.1} GB of trace.csv: sim.duration_s = {} s, swarm.robots = {}, every {} robot(s), a sample every {} steps); the limit is {TRACE_ROWS_MAX} rows without --allow-large-output (or trace fewer: a larger sim.trace_period_s or sim.trace_robot_stride)",
             bytes as f64 / 1e9,
             s.duration_s,
             s.robots,
+            s.trace_robot_stride,
             s.trace_every_steps
         )));
     }

@@ -3,16 +3,17 @@
 //!
 //! Cells are squares of side `cell_m` ≥ the sensing range, so every robot
 //! within range of a point lies in the 3 × 3 cells around it. Cells go into
-//! a fixed number of buckets (about two per robot), a column of cells into
-//! consecutive buckets from a hash of the column, and the robots are
-//! counting-sorted into them: a build is O(N) and a query reads three runs
-//! of three buckets. There is no dense array over the floor (a robot far
-//! away costs nothing) and no hash map (nothing depends on an iteration
-//! order). Two cells may share a bucket; a query then also returns robots
-//! from farther away, which every caller filters by distance anyway. The candidates come
-//! back sorted by robot id, the order in which the all-pairs scan the grid
-//! replaces inserted neighbours (the firmware's APF sums in insertion order,
-//! so the order is part of the result).
+//! a fixed number of buckets (two to four per robot, at least 16), a column
+//! of cells into consecutive buckets from a hash of the column, and the
+//! robots are counting-sorted into them: a build is O(N) and a query reads
+//! three runs of three buckets. There is no dense array over the floor (a
+//! robot far away costs nothing) and no hash map (nothing depends on an
+//! iteration order). Two cells may share a bucket; a query then also
+//! returns robots from farther away, which every caller filters by distance
+//! anyway. [`Grid::near`]'s candidates come back sorted by robot id, the
+//! order in which the all-pairs scan the grid replaces inserted neighbours
+//! (the firmware's APF sums in insertion order, so the order is part of the
+//! result).
 
 /// Robots bucketed by cell.
 #[derive(Clone, Debug, Default)]
@@ -26,6 +27,8 @@ pub struct Grid {
     ids: Vec<usize>,
     /// Scratch of [`Self::rebuild`]: (robot, bucket) in the order given.
     keys: Vec<(usize, usize)>,
+    /// Scratch of [`Self::rebuild`]: the next free slot of each bucket.
+    fill: Vec<usize>,
 }
 
 impl Grid {
@@ -66,12 +69,12 @@ impl Grid {
             self.start[b + 1] += self.start[b];
         }
         // Counting sort, stable: `fill[b]` is where bucket b's next id goes.
-        let mut fill = self.start.clone();
+        self.fill.clone_from(&self.start);
         self.ids.clear();
         self.ids.resize(self.keys.len(), 0);
         for &(i, b) in &self.keys {
-            self.ids[fill[b]] = i;
-            fill[b] += 1;
+            self.ids[self.fill[b]] = i;
+            self.fill[b] += 1;
         }
     }
 

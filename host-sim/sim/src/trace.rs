@@ -199,13 +199,24 @@ impl Trace {
                     }
                     Some(_) => {}
                 }
-            } else if let Some(&last) = ids.last().filter(|&&last| id <= last) {
-                return Err(fail(
-                    line,
-                    format!("robot id {id} out of order, expected more than {last}"),
-                ));
             } else {
-                ids.push(id);
+                // The writer traces 0, k, 2k, …: the second row fixes k.
+                let expected = match ids.as_slice() {
+                    [_, k, ..] => Some(ids.len() * k),
+                    _ => None,
+                };
+                match (expected, ids.last()) {
+                    (Some(e), _) if id != e => {
+                        return Err(fail(line, format!("robot id {id} out of order, expected {e}")));
+                    }
+                    (None, Some(&last)) if id <= last => {
+                        return Err(fail(
+                            line,
+                            format!("robot id {id} out of order, expected more than {last}"),
+                        ));
+                    }
+                    _ => ids.push(id),
+                }
             }
             if t != *t_s.last().unwrap_or(&t) {
                 return Err(fail(
@@ -443,6 +454,11 @@ mod tests {
         assert!(Trace::parse(p(), &text).unwrap_err().message.contains("out of order"));
         let text = format!("{TRACE_HEADER}\n{}{}{}", row(0.0, 0), row(0.0, 1), row(0.0, 1));
         assert!(Trace::parse(p(), &text).unwrap_err().message.contains("out of order"));
+        // A row missing from the first frame: ids 0, 1, 3 are no stride.
+        let text = format!("{TRACE_HEADER}\n{}{}{}", row(0.0, 0), row(0.0, 1), row(0.0, 3));
+        let e = Trace::parse(p(), &text).unwrap_err();
+        assert!(e.message.contains("robot id 3 out of order, expected 2"), "{e}");
+        assert_eq!(e.line, 4);
         let text = format!("{TRACE_HEADER}\n{}", row(0.0, 1));
         assert!(Trace::parse(p(), &text).unwrap_err().message.contains("expected 0"));
     }

@@ -812,8 +812,8 @@ impl World {
         s.sensing_range_m.max(f64::from(s.control.collision_radius_m)).max(1e-3)
     }
 
-    /// The grid reports only pairs within a cell of each other. The closest
-    /// approach stays exact: while no pair has ever come that close, every
+    /// The grid reports only (a superset of) the pairs within a cell of each
+    /// other. The closest approach stays exact: while no pair has ever come that close, every
     /// pair is measured (an O(N²) tick, only early in sparse runs).
     fn exact_min_pair_distance(&mut self) {
         if self.metrics.min_pair_distance_m() <= self.cell_m() {
@@ -1279,10 +1279,11 @@ impl Env {
     }
 
     /// Who hears robot `i`'s broadcast: every other live robot, in id order,
-    /// with its distance. With a range, only the robots in the radio grid's
-    /// cells around `i` are listed; the rest are out of range whatever their
-    /// distance, and are counted so without being visited (the network
-    /// draws nothing for them, so the run is the same either way).
+    /// with its distance. With a range, only the robots within it are listed
+    /// (found among the radio grid's candidates around `i`); the rest are
+    /// counted out of range here, whether or not the frame gets on the air,
+    /// so the count does not depend on the grid (the network draws nothing
+    /// for a robot out of range, so the run is the same either way).
     fn broadcast_receivers(&mut self, i: usize) -> Vec<(RobotId, f64)> {
         let others = self.alive_count - usize::from(self.alive.get(i).copied().unwrap_or(false));
         let Some(grid) = &self.radio_grid else {
@@ -1291,12 +1292,15 @@ impl Env {
                 .map(|j| (RobotId(j as u16), self.distance_m(i, j)))
                 .collect();
         };
+        let range_m = self.network.config().range_m.unwrap_or(f64::INFINITY);
         let mut near = std::mem::take(&mut self.radio_near);
         grid.near(self.positions.get(i).copied().unwrap_or([f64::INFINITY; 2]), &mut near);
         let receivers: Vec<(RobotId, f64)> = near
             .iter()
             .filter(|&&j| j != i && self.alive.get(j).copied().unwrap_or(false))
             .map(|&j| (RobotId(j as u16), self.distance_m(i, j)))
+            // The network's own test: only `distance > range` is out of range.
+            .filter(|&(_, d)| d <= range_m || d.is_nan())
             .collect();
         self.radio_near = near;
         self.network.out_of_range((others - receivers.len()) as u64);

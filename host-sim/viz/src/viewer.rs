@@ -2,14 +2,18 @@
 //!
 //! The page is `assets/viewer.html` with the run packed into a JSON block;
 //! it fetches nothing, so it opens from disk with no network. It draws every
-//! robot (blue, red while frozen, Assumption 2) with its trail, its goal and a
-//! link to it, and flashes each committed swap from `events.csv`. Controls: a
-//! time slider, play/pause and speed; `?t=SECONDS` or `?frame=N` open it at a
-//! given moment (`?play=1`, `?speed=X` too).
+//! traced robot (all of them, or every k-th with `sim.trace_robot_stride`;
+//! blue, red while frozen, Assumption 2) with its trail, its goal and a link
+//! to it, and flashes each committed swap between two traced robots from
+//! `events.csv`. Controls: a time slider, play/pause and speed, trail, follow
+//! the swarm, robot ids, swap flashes; `?t=SECONDS` or `?frame=N` open it at
+//! a given moment (`?play=1`, `?speed=X`, `?follow=0`, `?swaps=0`, `?ids=1`
+//! too).
 //!
 //! For tests, `#status` carries the drawn state in data attributes:
 //! `data-frame`, `data-frames`, `data-t` (two decimals), `data-robots` (disks
-//! drawn), `data-frozen`, `data-flashing`, `data-playing`.
+//! drawn), `data-frozen`, `data-flashing` (swaps within their 1.5 s, drawn
+//! or not), `data-playing`.
 //!
 //! Packing: positions and goals as little-endian i16 in units of `scale_m`
 //! (1 mm unless the run spans more than ±32 m), heading wrapped to [−π, π]

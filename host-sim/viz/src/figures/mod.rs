@@ -376,7 +376,11 @@ fn freeze_panel(trace: &Trace, head: &str, order: &[usize], ink: &dyn Fn(usize) 
         stem: "fig-g-freeze".into(),
         title: format!("{head}: (g) 'freeze' signals (Assumption 2)"),
         x_desc: "t [s]".into(),
-        y_desc: "robot id (step up = frozen)".into(),
+        y_desc: if trace.has_every_robot() {
+            "robot id (step up = frozen)".into()
+        } else {
+            "traced robot, in id order (step up = frozen)".into()
+        },
         x_range: time_range(&trace.t_s),
         y_range: (-0.5, n as f64 + 0.5),
         equal_aspect: false,
