@@ -16,7 +16,7 @@
 //! byte slice with postcard's `take_from_bytes`, and a malformed one is a
 //! [`TapeError`] with the offset where decoding stopped.
 //!
-//! # Tape format (version 8)
+//! # Tape format (version 9)
 //!
 //! ```text
 //! "KWTP" TAPE_VERSION:u8                      magic and version, then postcard records:
@@ -24,7 +24,8 @@
 //!                                             config, swarm key, boot time, boot records
 //!                                             (version 5: with the boot's entropy; version 6: the
 //!                                             schedule says how partners are chosen; version 8:
-//!                                             with its beacon slow-down and backoff),
+//!                                             with its beacon slow-down and backoff; version 9:
+//!                                             swap records of record version 3),
 //!                                             goal count, grid (version 7: None, or the
 //!                                             columns and spacing of a grid formation)
 //! Point × goal count                          the displacements d_m (eq. 29); none
@@ -68,7 +69,7 @@ pub use crate::digest::{Digest, Emit};
 /// First bytes of every tape.
 pub const TAPE_MAGIC: [u8; 4] = *b"KWTP";
 /// Version byte after the magic. Bump it on any incompatible change.
-pub const TAPE_VERSION: u8 = 8;
+pub const TAPE_VERSION: u8 = 9;
 /// Largest encoded [`OutRecord`] (its postcard `MaxSize`).
 pub const OUT_RECORD_MAX: usize = OutRecord::POSTCARD_MAX_SIZE;
 /// Largest encoded tape [`Entry`] (a Control call's neighbours are records of their own).
@@ -1306,7 +1307,6 @@ mod tests {
                 gave: GoalId(u16::MAX),
                 nonce: big,
             }),
-            applied: Some(protocol::record::Applied { txn: t, nonce: big }),
         };
         let mut buf = [0u8; OUT_RECORD_MAX];
         let persist = OutRecord::Persist(Persist::Swap(record))

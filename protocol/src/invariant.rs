@@ -35,13 +35,10 @@ pub enum InvariantError {
     /// The retransmit timer is armed but nothing is collected or committed,
     /// or something is and the timer is not armed.
     RetransmitTimer,
-    /// The query timer is armed but nothing is prepared or applied, or
-    /// something is and the timer is not armed.
+    /// The query timer is armed but nothing is prepared, or something is
+    /// and the timer is not armed.
     QueryTimer,
-    /// Prepared in one exchange while an applied commit awaits confirmation:
-    /// a robot prepares only once its last applied commit is forgotten.
-    PreparedWhileApplied,
-    /// An exchange being collected, prepared, committed or applied whose
+    /// An exchange being collected, prepared or committed whose
     /// robots are not the right ones (the decider is the proposer, the
     /// other robot is not this one).
     ForeignRecord,
@@ -86,7 +83,6 @@ impl fmt::Display for InvariantError {
             InvariantError::ReportedPosition => "swap: collecting with a non-finite position",
             InvariantError::RetransmitTimer => "swap: retransmit timer inconsistent with the exchange",
             InvariantError::QueryTimer => "swap: query timer inconsistent with the record",
-            InvariantError::PreparedWhileApplied => "swap: prepared while an applied commit is unconfirmed",
             InvariantError::ForeignRecord => "swap: an exchange in the record names the wrong robots",
             InvariantError::UnpreparedVote => "swap: a queued yes vote for a preparation not held",
             InvariantError::SealerOrder => "sealer: next counter beyond the durable reservation",
@@ -121,7 +117,6 @@ mod tests {
             E::ReportedPosition,
             E::RetransmitTimer,
             E::QueryTimer,
-            E::PreparedWhileApplied,
             E::ForeignRecord,
             E::UnpreparedVote,
             E::SealerOrder,

@@ -49,7 +49,12 @@ use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
 /// First byte of an encoded record. Bump it on any incompatible change.
-pub const RECORD_VERSION: u8 = 2;
+/// Version 3 dropped version 2's `applied` field (see
+/// [`DurableRecord::decode`], which still reads version 2).
+pub const RECORD_VERSION: u8 = 3;
+
+/// The version of records that carried a participant's `applied` commit.
+const RECORD_VERSION_APPLIED: u8 = 2;
 
 /// Bytes needed to encode any record: version, body at its `MaxSize`, CRC.
 pub const RECORD_MAX: usize = codec::VERSION_LEN + DurableRecord::POSTCARD_MAX_SIZE + codec::CHECKSUM_LEN;
@@ -78,22 +83,6 @@ pub struct DurableRecord {
     /// Decider: commit decided (the single commit point), kept until the
     /// participant's Ack.
     pub committed: Option<Committed>,
-    /// Participant: the last commit this robot applied, kept until its decider
-    /// is known to have forgotten it (it answers a Query with abort, or sends
-    /// a newer Propose). While set, a delayed copy of that exchange's Propose
-    /// is not prepared a second time, and a copy of its commit Decision is
-    /// acknowledged again. Not part of the ownership rule (the nonce is what
-    /// makes a second preparation harmless).
-    pub applied: Option<Applied>,
-}
-
-/// A participant's applied commit, awaiting confirmation that the decider forgot it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
-pub struct Applied {
-    /// The exchange.
-    pub txn: TxnId,
-    /// The nonce of the preparation the commit resolved.
-    pub nonce: u32,
 }
 
 /// A participant's prepared exchange.
@@ -135,7 +124,6 @@ impl DurableRecord {
             seq_reserved: 0,
             prepared: None,
             committed: None,
-            applied: None,
         }
     }
 
@@ -144,12 +132,54 @@ impl DurableRecord {
         codec::seal(RECORD_VERSION, self, buf)
     }
 
-    /// Decodes a record written by [`DurableRecord::encode`]. Never panics.
+    /// Decodes a record written by [`DurableRecord::encode`], or by a
+    /// firmware of record version 2. Never panics.
+    ///
+    /// A version 2 record may hold an `applied` commit: the participant's
+    /// guard, kept until it learned that its decider had forgotten the
+    /// commit. It is dropped here. That is safe, because the guard was never
+    /// part of the ownership rule. The participant now acknowledges a commit
+    /// Decision that matches no preparation (`Swap`'s `on_decision` says why
+    /// that is true).
     pub fn decode(bytes: &[u8]) -> Result<Self, DecodeError> {
+        if bytes.len() > RECORD_VERSION_APPLIED_MAX {
+            return Err(DecodeError::TooLong);
+        }
+        if bytes.first() == Some(&RECORD_VERSION_APPLIED) {
+            let old: RecordWithApplied = codec::open(RECORD_VERSION_APPLIED, bytes)?;
+            return Ok(old.record());
+        }
         if bytes.len() > RECORD_MAX {
             return Err(DecodeError::TooLong);
         }
         codec::open(RECORD_VERSION, bytes)
+    }
+}
+
+/// Bytes of the longest version 2 record.
+const RECORD_VERSION_APPLIED_MAX: usize =
+    codec::VERSION_LEN + RecordWithApplied::POSTCARD_MAX_SIZE + codec::CHECKSUM_LEN;
+
+/// The layout of record version 2, for reading records that firmware wrote.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
+struct RecordWithApplied {
+    goal: GoalId,
+    seq_reserved: u32,
+    prepared: Option<Prepared>,
+    committed: Option<Committed>,
+    /// The exchange and nonce of the last commit applied as participant.
+    applied: Option<(TxnId, u32)>,
+}
+
+impl RecordWithApplied {
+    /// The record without its `applied` guard.
+    fn record(self) -> DurableRecord {
+        DurableRecord {
+            goal: self.goal,
+            seq_reserved: self.seq_reserved,
+            prepared: self.prepared,
+            committed: self.committed,
+        }
     }
 }
 
@@ -178,7 +208,6 @@ mod tests {
                 gave: GoalId(u16::MAX),
                 nonce: u32::MAX,
             }),
-            applied: Some(Applied { txn, nonce: u32::MAX }),
         }
     }
 
@@ -195,8 +224,31 @@ mod tests {
     fn test_record_golden_fresh() {
         let mut buf = [0u8; RECORD_MAX];
         let len = DurableRecord::new(GoalId(3)).encode(&mut buf).unwrap();
-        // version 2, goal 3, seq_reserved 0, three None tags, CRC-32 LE.
-        assert_eq!(buf[..len], [0x02, 0x03, 0x00, 0x00, 0x00, 0x00, 0x78, 0x7A, 0xAA, 0xBB]);
+        // version 3, goal 3, seq_reserved 0, two None tags, CRC-32 LE.
+        assert_eq!(buf[..len], [0x03, 0x03, 0x00, 0x00, 0x00, 0x23, 0x22, 0x37, 0x93]);
+    }
+
+    #[test]
+    fn test_record_version_2_reads_without_its_applied_guard() {
+        // The golden fresh record of version 2 (goal 3, three None tags).
+        let fresh = [0x02, 0x03, 0x00, 0x00, 0x00, 0x00, 0x78, 0x7A, 0xAA, 0xBB];
+        assert_eq!(DurableRecord::decode(&fresh), Ok(DurableRecord::new(GoalId(3))));
+        // A full version 2 record: every field but `applied` survives.
+        let full = full_record();
+        let old = RecordWithApplied {
+            goal: full.goal,
+            seq_reserved: full.seq_reserved,
+            prepared: full.prepared,
+            committed: full.committed,
+            applied: Some((TxnId { proposer: RobotId(u16::MAX), seq: u32::MAX }, u32::MAX)),
+        };
+        let mut buf = [0u8; RECORD_VERSION_APPLIED_MAX];
+        let len = codec::seal(RECORD_VERSION_APPLIED, &old, &mut buf).unwrap();
+        assert_eq!(len, RECORD_VERSION_APPLIED_MAX);
+        assert_eq!(DurableRecord::decode(&buf[..len]), Ok(full));
+        for cut in 0..len {
+            assert!(DurableRecord::decode(&buf[..cut]).is_err(), "torn at {cut}");
+        }
     }
 
     #[test]

@@ -21,6 +21,12 @@
 //! matched on the full [`TxnId`] and the peer, so a stale frame of an older
 //! exchange never touches a newer one.
 //!
+//! The participant keeps nothing of an exchange once it has applied the
+//! outcome: it is free for the next exchange, with any proposer, as soon as
+//! its goal is durable. A later copy of the commit Decision, which matches no
+//! preparation any more, is acknowledged again and never applied
+//! (`on_decision` argues why that is true).
+//!
 //! Every outcome is moreover bound to one *preparation*: the participant
 //! takes a fresh nonce from its sequence counter whenever it prepares, its
 //! Vote::Yes carries it, the decider commits that nonce, and Decisions,
@@ -34,7 +40,7 @@
 //!
 //! The record is written only where safety needs it: on preparing, on the
 //! commit point, and on each resolution (the participant's outcome, the
-//! decider's Ack, the participant forgetting its applied commit). Sequence
+//! decider's Ack). Sequence
 //! numbers (transaction ids and nonces) come from a counter in RAM under a
 //! durable reservation, [`DurableRecord::seq_reserved`], extended by
 //! [`SwapConfig::seq_block`] only when used up; so a Propose, which most
@@ -55,7 +61,7 @@
 use crate::criterion::swap_helps;
 use crate::ids::{GoalId, RobotId};
 use crate::invariant::InvariantError;
-use crate::record::{Applied, Committed, DurableRecord, Prepared};
+use crate::record::{Committed, DurableRecord, Prepared};
 use crate::rtt::{MAX_QUERY, RttEstimator};
 use crate::time::{Duration, Instant};
 use crate::wire::{self, DecodeError, Header, Message, TxnId, Vote};
@@ -331,8 +337,7 @@ enum Timer {
     /// while holding a commit. Never both: a decider with a commit never
     /// proposes.
     Retransmit,
-    /// The participant's: Query while prepared, or while an applied commit
-    /// awaits confirmation that the decider forgot it.
+    /// The participant's: Query while prepared.
     Query,
 }
 
@@ -584,7 +589,7 @@ impl Swap {
         if record.committed.is_some() {
             timers.set(Timer::Retransmit, Some(now));
         }
-        if record.prepared.is_some() || record.applied.is_some() {
+        if record.prepared.is_some() {
             timers.set(Timer::Query, Some(now));
         }
         Swap {
@@ -698,10 +703,6 @@ impl Swap {
             if p.nonce >= self.next_seq {
                 return Err(InvariantError::SeqNotAllocated);
             }
-            // Preparing forgets the applied commit first (`participant_may_prepare`).
-            if r.applied.is_some() {
-                return Err(InvariantError::PreparedWhileApplied);
-            }
         }
         if let Some(c) = r.committed {
             if c.txn.proposer != self.me || c.participant == self.me {
@@ -711,21 +712,12 @@ impl Swap {
                 return Err(InvariantError::SeqNotAllocated);
             }
         }
-        if let Some(a) = r.applied {
-            // A robot never resolves its own exchange as participant.
-            if a.txn.proposer == self.me {
-                return Err(InvariantError::ForeignRecord);
-            }
-            if a.nonce >= self.next_seq {
-                return Err(InvariantError::SeqNotAllocated);
-            }
-        }
         // Timers as data: armed exactly while a periodic message may be due.
         let retransmits = collecting.is_some() || r.committed.is_some();
         if self.timers.get(Timer::Retransmit).is_some() != retransmits {
             return Err(InvariantError::RetransmitTimer);
         }
-        let queries = r.prepared.is_some() || r.applied.is_some();
+        let queries = r.prepared.is_some();
         if self.timers.get(Timer::Query).is_some() != queries {
             return Err(InvariantError::QueryTimer);
         }
@@ -771,7 +763,7 @@ impl Swap {
         match msg {
             Message::Propose { txn, position_m, goal } => self.on_propose(now, from, txn, position_m, goal, view),
             Message::Vote { txn, vote } => self.on_vote(now, from, txn, vote, view),
-            Message::Decision { txn, commit, nonce } => self.on_decision(now, txn, commit, nonce),
+            Message::Decision { txn, commit, nonce } => self.on_decision(txn, commit, nonce),
             Message::Query { txn, nonce } => self.on_query(from, txn, nonce),
             Message::Ack { txn, nonce } => self.on_ack(from, txn, nonce),
         }
@@ -896,7 +888,7 @@ impl Swap {
     // ----- responder (participant) -----
 
     fn on_propose(&mut self, now: Instant, from: RobotId, txn: TxnId, position_m: [f32; 2], goal: GoalId, view: &View) {
-        if !self.participant_may_prepare(now, from, txn, view) {
+        if !self.participant_may_prepare(from, txn, view) {
             return;
         }
         if let Some((mine, peer, _)) = self.collecting() {
@@ -914,7 +906,7 @@ impl Swap {
 
     /// Settles what an earlier exchange implies for a new Propose; `false`
     /// when the Propose has been fully answered (or ignored) here.
-    fn participant_may_prepare(&mut self, now: Instant, from: RobotId, txn: TxnId, view: &View) -> bool {
+    fn participant_may_prepare(&mut self, from: RobotId, txn: TxnId, view: &View) -> bool {
         if let Some(p) = self.record.prepared {
             if p.txn == txn {
                 // Our Vote::Yes was lost or is slow: vote again, freshest position.
@@ -930,18 +922,7 @@ impl Swap {
             // A newer Propose from our decider proves it holds no commit of
             // p.txn (it never proposes while holding one, and we never acked
             // p.txn): p.txn is aborted for good.
-            self.resolve_prepared(now, p, false);
-        }
-        if let Some(Applied { txn: applied, .. }) = self.record.applied {
-            if !is_newer_from_same_proposer(txn, applied) {
-                // Never prepare again while the decider may still hold the
-                // commit of `applied`: the ownership rule would then give us
-                // the goal the decider owns.
-                self.refuse_or_ignore(from, txn, applied);
-                return false;
-            }
-            // Same argument: the decider dropped its commit record of `applied`.
-            self.forget_applied();
+            self.resolve_prepared(p, false);
         }
         let r = self.last_resolved;
         if r.proposer != self.me && r.proposer == txn.proposer && txn.seq <= r.seq {
@@ -1004,7 +985,7 @@ impl Swap {
             .set(Timer::Query, Some(now + interval(self.query_interval())));
     }
 
-    fn on_decision(&mut self, now: Instant, txn: TxnId, commit: bool, nonce: u32) {
+    fn on_decision(&mut self, txn: TxnId, commit: bool, nonce: u32) {
         // Matched on the full transaction id and the preparation's nonce: a
         // stale Decision of an older exchange with the same decider, or of an
         // earlier preparation of this very exchange, must never resolve the
@@ -1016,27 +997,28 @@ impl Swap {
         #[cfg(feature = "mutant-decision-ignores-txn")]
         let same = |p: &Prepared| p.decider == txn.proposer;
         if let Some(p) = self.record.prepared.filter(same) {
-            self.resolve_prepared(now, p, commit);
+            self.resolve_prepared(p, commit);
             return;
         }
-        let applied = self.record.applied == Some(Applied { txn, nonce });
-        if commit && applied {
-            // Already applied: acknowledge again, never apply.
+        if commit {
+            // A commit of a preparation this robot does not hold: it applied
+            // it already, and its Ack was lost or is slow. Acknowledge again,
+            // never apply. That is the only way to get here: the decider
+            // commits only the nonce of a Vote::Yes, which leaves only once
+            // its preparation is durable, and that preparation ends only in
+            // this commit (the decider never sends abort for a commit it
+            // holds, nor proposes again while holding one, and a reboot keeps
+            // the preparation). So the Ack is true, and the decider may
+            // forget its commit.
             bump(&mut self.counters.duplicates);
             self.reply(txn.proposer, txn, nonce, ReplyKind::Ack);
-        } else if !commit && applied {
-            // Presumed abort for an exchange we applied as committed: the
-            // decider has forgotten it, after our Ack. It never sends abort
-            // for an exchange while it may still commit it, and never holds
-            // that commit again, so the guard is no longer needed.
-            self.forget_applied();
         } else {
             bump(&mut self.counters.stale);
         }
     }
 
     /// Applies the decider's outcome for the prepared exchange `p`.
-    fn resolve_prepared(&mut self, now: Instant, p: Prepared, commit: bool) {
+    fn resolve_prepared(&mut self, p: Prepared, commit: bool) {
         let old_goal = self.record.goal;
         let mut record = DurableRecord {
             prepared: None,
@@ -1045,10 +1027,6 @@ impl Swap {
         let event = if commit {
             // Eq. (33)/(35): this robot now tracks the decider's former goal.
             record.goal = p.take;
-            record.applied = Some(Applied {
-                txn: p.txn,
-                nonce: p.nonce,
-            });
             let role = Role::Participant;
             Event::Committed {
                 txn: p.txn,
@@ -1071,22 +1049,9 @@ impl Swap {
             .retain(|r| !(r.kind == ReplyKind::VoteYes && r.txn(me) == p.txn));
         self.reply(p.decider, p.txn, p.nonce, ReplyKind::Ack);
         self.emit(event);
-        // After a commit, keep asking until the decider is known to have
-        // forgotten it. (`applied` is tested rather than `commit` so the timer
-        // runs whenever there is something to confirm.)
-        let confirm = self.record.applied.is_some();
-        let confirm_at = confirm.then(|| now + interval(self.query_interval()));
-        self.timers.set(Timer::Query, confirm_at);
-    }
-
-    fn forget_applied(&mut self) {
-        self.write_record(DurableRecord {
-            applied: None,
-            ..self.record
-        });
-        if self.record.prepared.is_none() {
-            self.timers.set(Timer::Query, None);
-        }
+        // Nothing is left to ask: a lost Ack is answered by the decider's
+        // next Decision copy.
+        self.timers.set(Timer::Query, None);
     }
 
     // ----- proposer (decider) -----
@@ -1267,11 +1232,7 @@ impl Swap {
         if !self.timers.is_due(Timer::Query, now) {
             return None;
         }
-        let (txn, nonce) = match (self.record.prepared, self.record.applied) {
-            (Some(p), _) => (p.txn, p.nonce),
-            (None, Some(a)) => (a.txn, a.nonce),
-            (None, None) => return None,
-        };
+        let Prepared { txn, nonce, .. } = self.record.prepared?;
         Some((txn.proposer, Message::Query { txn, nonce }, Source::Query))
     }
 
@@ -1525,8 +1486,6 @@ mod tests {
         take: G1,
         nonce: 0,
     };
-    /// B's commit of TXN_A, applied with B's first nonce.
-    const APPLIED_A: Applied = Applied { txn: TXN_A, nonce: 0 };
 
     fn t(ms: u64) -> Instant {
         Instant::from_millis(ms)
@@ -1714,10 +1673,7 @@ mod tests {
         deliver(&mut b, t(30), A, decision(TXN_A, true), POS_B).unwrap();
         assert!(sent(&mut b, t(30)).is_empty(), "no Ack before the outcome is durable");
         let record = persist(&mut b).unwrap();
-        assert_eq!(
-            (record.goal, record.prepared, record.applied),
-            (G1, None, Some(APPLIED_A))
-        );
+        assert_eq!((record.goal, record.prepared), (G1, None));
         assert_eq!(sent(&mut b, t(30)), [(A, Message::Ack { txn: TXN_A, nonce: 0 })]);
         let role = Role::Participant;
         let committed = Event::Committed {
@@ -1729,6 +1685,7 @@ mod tests {
         };
         assert_eq!(events(&mut b), [committed]);
         assert_eq!(b.in_doubt(), None);
+        assert_eq!(b.poll_timeout(), None, "nothing left to ask");
         b
     }
 
@@ -1836,15 +1793,19 @@ mod tests {
     }
 
     #[test]
-    fn test_idle_commit_for_unknown_txn_is_ignored_never_applied() {
+    fn test_idle_commit_for_unknown_preparation_is_acked_never_applied() {
         let mut b = swap_b();
         deliver(&mut b, t(0), A, decision(TXN_A, true), POS_B).unwrap();
         assert_eq!(b.poll_persist(), None);
         assert_eq!(b.record().goal, G0);
-        // Not applied and not acked: only an applied commit is acked again.
-        assert!(sent(&mut b, t(0)).is_empty());
-        assert_eq!(b.counters().stale, 1);
+        // A commit of a preparation B does not hold was applied already
+        // (`on_decision`): acked again, never applied.
+        assert_eq!(sent(&mut b, t(0)), [(A, Message::Ack { txn: TXN_A, nonce: 0 })]);
+        assert_eq!(b.counters().duplicates, 1);
+        assert!(events(&mut b).is_empty());
+        // An abort of it is stale: nothing to do.
         deliver(&mut b, t(0), A, decision(TXN_A, false), POS_B).unwrap();
+        assert_eq!(b.counters().stale, 1);
         assert!(sent(&mut b, t(0)).is_empty());
         assert!(events(&mut b).is_empty());
     }
@@ -2153,7 +2114,7 @@ mod tests {
         deliver(&mut b, t(420), A, decision(TXN_A, false), POS_B).unwrap();
         assert!(sent(&mut b, t(420)).is_empty());
         let record = persist(&mut b).unwrap();
-        assert_eq!((record.goal, record.prepared, record.applied), (G0, None, None));
+        assert_eq!((record.goal, record.prepared), (G0, None));
         assert_eq!(sent(&mut b, t(420)), [(A, Message::Ack { txn: TXN_A, nonce: 0 })]);
         assert_eq!(events(&mut b), [aborted(TXN_A, A, AbortReason::DeciderAborted)]);
         assert_eq!(b.poll_timeout(), None, "no more queries");
@@ -2164,13 +2125,18 @@ mod tests {
     fn test_prepared_decision_for_other_txn_is_never_applied() {
         let mut b = swap_prepared();
         let other = TxnId { proposer: A, seq: 7 };
-        // A commit we are not prepared in (nor applied): ignored, never applied.
+        // A commit we are not prepared in: acked (it was applied before),
+        // never applied; an abort of it is ignored.
         deliver(&mut b, t(20), A, decision(other, true), POS_B).unwrap();
         deliver(&mut b, t(20), A, decision(other, false), POS_B).unwrap();
         let txn_c = TxnId { proposer: C, seq: 0 };
         deliver(&mut b, t(20), C, decision(txn_c, true), POS_B).unwrap();
         assert_eq!(b.poll_persist(), None);
-        assert!(sent(&mut b, t(20)).is_empty());
+        let acks = [
+            (A, Message::Ack { txn: other, nonce: 0 }),
+            (C, Message::Ack { txn: txn_c, nonce: 0 }),
+        ];
+        assert_eq!(sent(&mut b, t(20)), acks);
         assert_eq!(b.in_doubt(), Some(TXN_A));
         assert_eq!(b.record().goal, G0);
     }
@@ -2189,7 +2155,8 @@ mod tests {
             deliver(&mut b, t(20), A, msg, POS_B).unwrap();
         }
         assert_eq!(b.poll_persist(), None);
-        assert!(sent(&mut b, t(20)).is_empty());
+        // The commit of nonce 9 was of an earlier preparation, applied then.
+        assert_eq!(sent(&mut b, t(20)), [(A, Message::Ack { txn: TXN_A, nonce: 9 })]);
         assert!(events(&mut b).is_empty());
         assert_eq!(b.in_doubt(), Some(TXN_A));
         assert_eq!(b.record().goal, G0);
@@ -2209,10 +2176,12 @@ mod tests {
         let p = persist(&mut b).unwrap().prepared.unwrap();
         assert_eq!((p.txn, p.nonce), (TXN_A, 1), "a fresh nonce, never 0 again");
         assert_eq!(b.record().seq_reserved, 2);
-        // A late copy of A's old commit (nonce 0) is neither applied nor acked.
+        // A late copy of A's old commit (nonce 0) is acked (B applied it
+        // before the reboot), never applied to the new preparation.
         deliver(&mut b, t(20), A, decision(TXN_A, true), POS_B).unwrap();
         assert_eq!(b.poll_persist(), None);
         assert_eq!(b.record().goal, G0);
+        assert_eq!(b.in_doubt(), Some(TXN_A));
         // A knows no commit of (TXN_A, 1): presumed abort releases B.
         let mut a = swap_a();
         deliver(&mut a, t(30), B, Message::Query { txn: TXN_A, nonce: 1 }, POS_A).unwrap();
@@ -2389,7 +2358,7 @@ mod tests {
         assert_eq!(sent(&mut a, t(40)), [(B, decision(TXN_A, false))]);
     }
 
-    // ----- applied, awaiting confirmation that the decider forgot -----
+    // ----- applied: nothing kept, free for the next exchange -----
 
     #[test]
     fn test_applied_duplicate_decision_reacks_never_reapplies() {
@@ -2402,63 +2371,70 @@ mod tests {
     }
 
     #[test]
-    fn test_applied_stale_propose_never_prepares_again() {
-        // The hazard this guard exists for: A still holds the commit of TXN_A
-        // (B's Acks lost) and a delayed copy of A's Propose reaches B after B
-        // went back to a goal other than G1. Preparing TXN_A again would make
-        // the ownership rule give B the goal A holds.
-        let record = DurableRecord {
-            applied: Some(APPLIED_A),
-            // Nonce 0 was taken from seq_reserved when B prepared TXN_A.
-            seq_reserved: 1,
-            ..DurableRecord::new(G2)
-        };
-        let mut b = booted(B, record, t(0));
-        sent(&mut b, t(0));
-        deliver(&mut b, t(10), A, propose_msg(), [2.0, 2.0]).unwrap();
+    fn test_applied_stale_propose_is_ignored_until_a_reboot() {
+        let mut b = swap_applied();
+        // A delayed copy of the finished exchange's Propose: ignored.
+        deliver(&mut b, t(40), A, propose_msg(), POS_B).unwrap();
         assert_eq!(b.poll_persist(), None);
-        assert!(sent(&mut b, t(10)).is_empty());
-        assert_eq!(b.record().prepared, None);
+        assert!(sent(&mut b, t(40)).is_empty());
         assert_eq!(b.counters().stale, 1);
     }
 
     #[test]
-    fn test_applied_is_busy_for_others_until_confirmed() {
+    fn test_applied_stale_propose_after_reboot_prepares_a_nonce_never_committed() {
+        // A still holds the commit of (TXN_A, nonce 0) (B's Acks lost) and
+        // B, rebooted and on another goal, prepares a delayed copy of A's
+        // Propose again: under nonce 1, which A never committed, so the
+        // ownership rule gives B its own goal, and A's answer is abort.
+        let record = DurableRecord {
+            seq_reserved: 1,
+            ..DurableRecord::new(G2)
+        };
+        let mut b = booted(B, record, t(0));
+        deliver(&mut b, t(10), A, propose_msg(), [-1.0, -1.0]).unwrap();
+        let p = persist(&mut b).unwrap().prepared.unwrap();
+        assert_eq!((p.txn, p.nonce), (TXN_A, 1));
+        let mut a = swap_committed_awaiting_ack();
+        let yes = Message::Vote {
+            txn: TXN_A,
+            vote: Vote::Yes {
+                position_m: [-1.0, -1.0],
+                goal: G2,
+                nonce: 1,
+            },
+        };
+        deliver(&mut a, t(40), B, yes, POS_A).unwrap();
+        let abort = Message::Decision {
+            txn: TXN_A,
+            commit: false,
+            nonce: 1,
+        };
+        assert_eq!(sent(&mut a, t(40)), [(B, abort)]);
+        assert_eq!(a.record().committed.map(|c| c.nonce), Some(0));
+    }
+
+    #[test]
+    fn test_applied_prepares_for_another_proposer_at_once() {
         let mut b = swap_applied();
         let txn_c = TxnId { proposer: C, seq: 0 };
+        // C holds G2 at B's side of the floor and stands where G1 is.
         let msg = Message::Propose {
             txn: txn_c,
-            position_m: [1.0, 1.0],
+            position_m: [1.0, 0.0],
             goal: G2,
         };
-        deliver(&mut b, t(40), C, msg, POS_B).unwrap();
-        assert_eq!(sent(&mut b, t(40)), [(C, vote(txn_c, Vote::Busy))]);
-        // Proposing is allowed: it never prepares.
-        assert!(b.is_idle());
+        deliver(&mut b, t(40), C, msg, [1.0, 1.0]).unwrap();
+        let record = persist(&mut b).unwrap();
+        assert_eq!(record.prepared.map(|p| (p.txn, p.decider, p.take)), Some((txn_c, C, G2)));
+        assert!(matches!(sent(&mut b, t(40))[..], [(C, Message::Vote { vote: Vote::Yes { .. }, .. })]));
+        // A's late Decision copy is still acked, and leaves C's preparation alone.
+        deliver(&mut b, t(50), A, decision(TXN_A, true), [1.0, 1.0]).unwrap();
+        assert_eq!(sent(&mut b, t(50)), [(A, Message::Ack { txn: TXN_A, nonce: 0 })]);
+        assert_eq!(b.in_doubt(), Some(txn_c));
     }
 
     #[test]
-    fn test_applied_confirmation_query_then_abort_clears_guard() {
-        let mut b = swap_applied();
-        assert_eq!(b.poll_timeout(), Some(t(230)));
-        b.handle_timeout(t(230));
-        assert_eq!(sent(&mut b, t(230)), [(A, Message::Query { txn: TXN_A, nonce: 0 })]);
-        // A still holds the commit (the Ack was lost): commit again, B acks again.
-        deliver(&mut b, t(240), A, decision(TXN_A, true), POS_B).unwrap();
-        assert_eq!(sent(&mut b, t(240)), [(A, Message::Ack { txn: TXN_A, nonce: 0 })]);
-        b.handle_timeout(t(430));
-        assert_eq!(sent(&mut b, t(430)), [(A, Message::Query { txn: TXN_A, nonce: 0 })]);
-        // A forgot it: presumed abort.
-        deliver(&mut b, t(440), A, decision(TXN_A, false), POS_B).unwrap();
-        assert_eq!(persist(&mut b).unwrap().applied, None);
-        assert!(sent(&mut b, t(1000)).is_empty());
-        assert_eq!(b.poll_timeout(), None);
-        assert_eq!(b.record().goal, G1);
-        assert!(events(&mut b).is_empty());
-    }
-
-    #[test]
-    fn test_applied_newer_propose_is_decider_reply_clears_guard() {
+    fn test_applied_newer_propose_from_the_decider_prepares() {
         let mut b = swap_applied();
         let txn1 = TxnId { proposer: A, seq: 1 };
         // A (now on G0, at B's old side) proposes again; σ favours swapping back.
@@ -2469,7 +2445,6 @@ mod tests {
         };
         deliver(&mut b, t(50), A, msg, POS_A).unwrap();
         let record = persist(&mut b).unwrap();
-        assert_eq!(record.applied, None);
         assert_eq!(record.prepared.map(|p| p.txn), Some(txn1));
     }
 
@@ -2566,10 +2541,13 @@ mod tests {
     }
 
     #[test]
-    fn test_reboot_applied_resumes_confirmation() {
+    fn test_reboot_applied_is_idle() {
         let b = swap_applied();
         let mut b = reboot(B, *b.record(), t(50));
-        assert_eq!(sent(&mut b, t(50)), [(A, Message::Query { txn: TXN_A, nonce: 0 })]);
+        assert!(sent(&mut b, t(50)).is_empty());
+        assert_eq!(b.poll_timeout(), None);
+        assert!(b.is_idle());
+        assert_eq!(b.owned_goal(), G1);
     }
 
     #[test]
@@ -2857,16 +2835,6 @@ mod tests {
     }
 
     #[test]
-    fn test_invariants_prepared_while_applied() {
-        let mut b = swap_prepared();
-        b.record.applied = Some(Applied {
-            txn: TxnId { proposer: C, seq: 4 },
-            nonce: 0,
-        });
-        broken(&b, InvariantError::PreparedWhileApplied);
-    }
-
-    #[test]
     fn test_invariants_committed_foreign_txn_or_self_participant() {
         let mut a = swap_committed_awaiting_ack();
         let c = a.record.committed.unwrap();
@@ -2883,19 +2851,6 @@ mod tests {
     }
 
     #[test]
-    fn test_invariants_applied_own_txn_or_nonce_not_below_seq_reserved() {
-        let mut b = swap_applied();
-        b.record.applied = Some(Applied {
-            txn: TxnId { proposer: B, seq: 0 },
-            nonce: 0,
-        });
-        broken(&b, InvariantError::ForeignRecord);
-        let mut b = swap_applied();
-        b.record.seq_reserved = 0;
-        broken(&b, InvariantError::SeqNotAllocated);
-    }
-
-    #[test]
     fn test_invariants_retransmit_timer_iff_collecting_or_committed() {
         let mut a = swap_proposing();
         a.timers.set(Timer::Retransmit, None);
@@ -2909,12 +2864,12 @@ mod tests {
     }
 
     #[test]
-    fn test_invariants_query_timer_iff_prepared_or_applied() {
+    fn test_invariants_query_timer_iff_prepared() {
         let mut b = swap_prepared();
         b.timers.set(Timer::Query, None);
         broken(&b, InvariantError::QueryTimer);
         let mut b = swap_applied();
-        b.timers.set(Timer::Query, None);
+        b.timers.set(Timer::Query, Some(t(5)));
         broken(&b, InvariantError::QueryTimer);
         let mut b = swap_b();
         b.timers.set(Timer::Query, Some(t(5)));

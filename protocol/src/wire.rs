@@ -124,7 +124,7 @@ pub enum Message {
     Query {
         /// The exchange asked about.
         txn: TxnId,
-        /// The participant's preparation (or applied commit) asked about.
+        /// The participant's preparation asked about.
         nonce: u32,
     },
     /// The participant has durably applied the outcome; the decider may forget it.

@@ -657,8 +657,8 @@ fn print_path(name: &str, path: stateright::Path<State, <ActorModel<Robot, Model
             .iter()
             .map(|r| {
                 format!(
-                    "{{goal {} seq {} p {:?} c {:?} a {:?}}}",
-                    r.goal.0, r.seq_reserved, r.prepared, r.committed, r.applied
+                    "{{goal {} seq {} p {:?} c {:?}}}",
+                    r.goal.0, r.seq_reserved, r.prepared, r.committed
                 )
             })
             .collect();

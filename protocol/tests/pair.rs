@@ -360,7 +360,7 @@ impl Pair {
             && self
                 .nodes
                 .iter()
-                .all(|n| n.unpersisted.is_none() && n.swap.is_idle() && n.swap.record().applied.is_none())
+                .all(|n| n.unpersisted.is_none() && n.swap.is_idle())
     }
 
     fn run(seed: u64) -> Stats {

@@ -41,16 +41,17 @@ pub const PAPER_SIM2: TapeSpec = TapeSpec {
     seconds: 4.0,
 };
 
-/// Robot 23 of fast-sim3 over 4 s: the VFO law, goal exchange with partners
+/// Robot 28 of fast-sim3 over 4 s: the VFO law, goal exchange with partners
 /// chosen from beacons, the APF, and wheels scaled to 48.6 rad/s (eqs.
-/// 41-43), which lowers the field's cap. Robot 23 has one or two neighbours
-/// within R for part of its 400 steps (0.27 on average, `tape_facts`) and
-/// receives 446 frames, most of them beacons. (The robot is picked so: as the
-/// exchange changes, so do the paths, and robots 24 and 45, picked before,
-/// now meet no one in these 4 s.)
+/// 41-43), which lowers the field's cap. Robot 28 has neighbours within R for
+/// part of its 400 steps (`tape_facts` prints how many) and receives a few
+/// hundred frames, most of them beacons. (The robot is picked so: as the
+/// exchange changes, so do the paths. Robots 24, 45 and 23, picked before,
+/// now meet no one in these 4 s; 23 stopped when participants became free
+/// for the next exchange as soon as they apply a commit, record version 3.)
 pub const FAST_SIM3: TapeSpec = TapeSpec {
     scenario: "fast-sim3",
-    robot: 23,
+    robot: 28,
     seconds: 4.0,
 };
 

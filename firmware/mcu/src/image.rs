@@ -55,7 +55,7 @@ const GRID_10K_LEN: usize = include_bytes!("../tape/grid-10k.tape").len();
 #[unsafe(link_section = ".tape")]
 static PAPER_SIM2: [u8; PAPER_SIM2_LEN] = *include_bytes!("../tape/paper-sim2.tape");
 
-/// Robot 23 of fast-sim3 (the VFO law, wheels scaled by eqs. 41-43).
+/// Robot 28 of fast-sim3 (the VFO law, wheels scaled by eqs. 41-43).
 #[unsafe(link_section = ".tape")]
 static FAST_SIM3: [u8; FAST_SIM3_LEN] = *include_bytes!("../tape/fast-sim3.tape");
 
