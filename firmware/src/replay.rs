@@ -1012,9 +1012,9 @@ mod tests {
                 let _ = replay(&tape, &mut robot, &mut sensors, &mut Collect::default());
             }
         }
-        assert_eq!(Tape::parse(b"KWTP\x07").unwrap_err(), TapeError::NotATape);
+        assert_eq!(Tape::parse(b"KWTP\x08").unwrap_err(), TapeError::NotATape);
         assert_eq!(Tape::parse(b"KWT").unwrap_err(), TapeError::NotATape);
-        assert_eq!(Tape::parse(b"KWTP\x08").unwrap_err(), TapeError::Truncated { at: 5 });
+        assert_eq!(Tape::parse(b"KWTP\x09").unwrap_err(), TapeError::Truncated { at: 5 });
         // An unknown entry variant.
         let mut b = header_bytes();
         let at = b.len();
@@ -1081,7 +1081,7 @@ mod tests {
     #[test]
     fn test_golden_header() {
         let b = header_bytes();
-        assert_eq!(&b[..5], b"KWTP\x08");
+        assert_eq!(&b[..5], b"KWTP\x09");
         assert_eq!(hex(&b[5..]), GOLDEN_HEADER, "{}", hex(&b[5..]));
     }
 
@@ -1089,7 +1089,7 @@ mod tests {
     /// seed 07, partners 00 (random); control k1 k2 k3 (f32 LE), t_u 80843d, r R v_t margin, law 00 (paper);
     /// platform radius base ω_max, saturate 00; swap n 02, retransmit
     /// d08603, attempts 04, query c09a0c, seq_block 808004 (65 536); key: swarm 03, 32 × 09; boot 00;
-    /// records: swap goal 01, seq_reserved 00, prepared/committed/applied None,
+    /// records: swap goal 01, seq_reserved 00, prepared/committed None,
     /// sealer reserved 00000000 (fixed width), entropy ef9bafcdf8acd19101
     /// (0x0123456789ABCDEF, a varint); goals 02, grid 00 (None); then the
     /// two Points (1, 0) and (-1, 0).
@@ -1103,7 +1103,7 @@ mod tests {
         "03",
         "0909090909090909090909090909090909090909090909090909090909090909",
         "00",
-        "0100000000",
+        "01000000",
         "00000000",
         "ef9bafcdf8acd19101",
         "0200",
@@ -1243,7 +1243,7 @@ mod tests {
                 "000103000000000000000000",
             ),
             (OutRecord::FrameResult { accepted: true }, "0101"),
-            (OutRecord::Persist(Persist::Swap(record)), "020003000101c8010104090000"),
+            (OutRecord::Persist(Persist::Swap(record)), "020003000101c80101040900"),
             (
                 OutRecord::Persist(Persist::Sealer(SealerRecord { reserved: 1 << 16 })),
                 "020100000100",
