@@ -240,7 +240,13 @@ mod tests {
             seq_reserved: full.seq_reserved,
             prepared: full.prepared,
             committed: full.committed,
-            applied: Some((TxnId { proposer: RobotId(u16::MAX), seq: u32::MAX }, u32::MAX)),
+            applied: Some((
+                TxnId {
+                    proposer: RobotId(u16::MAX),
+                    seq: u32::MAX,
+                },
+                u32::MAX,
+            )),
         };
         let mut buf = [0u8; RECORD_VERSION_APPLIED_MAX];
         let len = codec::seal(RECORD_VERSION_APPLIED, &old, &mut buf).unwrap();

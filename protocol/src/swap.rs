@@ -2425,8 +2425,20 @@ mod tests {
         };
         deliver(&mut b, t(40), C, msg, [1.0, 1.0]).unwrap();
         let record = persist(&mut b).unwrap();
-        assert_eq!(record.prepared.map(|p| (p.txn, p.decider, p.take)), Some((txn_c, C, G2)));
-        assert!(matches!(sent(&mut b, t(40))[..], [(C, Message::Vote { vote: Vote::Yes { .. }, .. })]));
+        assert_eq!(
+            record.prepared.map(|p| (p.txn, p.decider, p.take)),
+            Some((txn_c, C, G2))
+        );
+        assert!(matches!(
+            sent(&mut b, t(40))[..],
+            [(
+                C,
+                Message::Vote {
+                    vote: Vote::Yes { .. },
+                    ..
+                }
+            )]
+        ));
         // A's late Decision copy is still acked, and leaves C's preparation alone.
         deliver(&mut b, t(50), A, decision(TXN_A, true), [1.0, 1.0]).unwrap();
         assert_eq!(sent(&mut b, t(50)), [(A, Message::Ack { txn: TXN_A, nonce: 0 })]);

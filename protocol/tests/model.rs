@@ -684,12 +684,14 @@ fn print_path(name: &str, path: stateright::Path<State, <ActorModel<Robot, Model
 
 /// The configurations checked, each to completion. Bounds were chosen so the
 /// whole set runs in well under a minute on two cores.
-const CONFIGS: [(&str, ModelCfg); 5] = [
+const CONFIGS: [(&str, ModelCfg); 6] = [
     ("2 robots, each proposes once, 1 crash", cfg(2, [1, 1, 0], 1)),
     ("2 robots, each proposes twice, no crash", cfg(2, [2, 2, 0], 0)),
     ("2 robots, one proposer, 2 crashes", cfg(2, [1, 0, 0], 2)),
     ("3 robots, two proposers, no crash", cfg(3, [1, 1, 0], 0)),
     ("3 robots, one proposer, 1 crash", cfg(3, [1, 0, 0], 1)),
+    // Two exchanges in a row, to the same robot or to each of the others.
+    ("3 robots, one proposer twice, 1 crash", cfg(3, [2, 0, 0], 1)),
 ];
 
 const fn cfg(robots: usize, seq_budget: [u32; 3], crashes: u8) -> ModelCfg {

@@ -356,11 +356,7 @@ impl Pair {
     }
 
     fn quiescent(&self) -> bool {
-        self.wire.is_empty()
-            && self
-                .nodes
-                .iter()
-                .all(|n| n.unpersisted.is_none() && n.swap.is_idle())
+        self.wire.is_empty() && self.nodes.iter().all(|n| n.unpersisted.is_none() && n.swap.is_idle())
     }
 
     fn run(seed: u64) -> Stats {

@@ -223,19 +223,22 @@ pub enum Failure {
     Proposition,
     /// Two robots came within r.
     Collision,
+    /// A robot sealed two different frames under one (key, nonce). Ordered
+    /// before [`Failure::LinkBreach`] and the liveness failures (the exit
+    /// code is that of the first failure in this order): a repeated salt is
+    /// a cause, and the frames then accepted twice (a receiver whose salt
+    /// repeats) its consequence, as are exchanges left in doubt when the
+    /// receivers refuse that robot's later frames as replays (seeds 1, 2, 4
+    /// and 6 of `--plant constant-entropy` on paper-sim3 report both).
+    NonceReuse,
+    /// A robot's link accepted a frame twice, or an attacker's frame.
+    LinkBreach,
     /// An exchange in doubt (decider alive) outlived the stated bound after healing.
     InDoubt,
     /// Two live robots tracked the same goal after the liveness phase settled.
     SharedGoal,
     /// Live robots did not converge.
     Convergence,
-    /// A robot sealed two different frames under one (key, nonce). Ordered
-    /// before [`Failure::LinkBreach`] (the exit code is that of the first
-    /// failure in this order): a repeated salt is a cause, and the frames
-    /// then accepted twice (a receiver whose salt repeats) its consequence.
-    NonceReuse,
-    /// A robot's link accepted a frame twice, or an attacker's frame.
-    LinkBreach,
     /// A robot's protocol state broke one of its own invariants
     /// (`Robot::check_invariants`, checked after every tick).
     Invariant,
