@@ -796,7 +796,7 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
         if !self.sealer.is_ready() {
             return None;
         }
-        if let Some(peer) = self.opener.take_notice(now.micros) {
+        if let Some(peer) = self.opener.take_notice(now.as_micros()) {
             return match self.sealer.seal_notice(peer, self.opener.peer_salt(peer), buf) {
                 Ok(sealed) => Some((peer, sealed)),
                 Err(_) => {
@@ -839,15 +839,19 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
         let Partners::Gain(g) = self.schedule.partners else {
             return;
         };
-        if g.backoff_max.micros == 0 {
+        if g.backoff_max.as_micros() == 0 {
             return;
         }
         match *event {
             Event::Aborted { txn, reason, .. } if txn.proposer == self.id => match reason {
                 AbortReason::PeerBusy | AbortReason::NoAnswer | AbortReason::Crossed => {
-                    let doubled = self.backoff.micros.saturating_mul(2).max(self.schedule.period.micros);
-                    self.backoff = Duration::from_micros(doubled.min(g.backoff_max.micros));
-                    let half = self.backoff.micros / 2;
+                    let doubled = self
+                        .backoff
+                        .as_micros()
+                        .saturating_mul(2)
+                        .max(self.schedule.period.as_micros());
+                    self.backoff = Duration::from_micros(doubled.min(g.backoff_max.as_micros()));
+                    let half = self.backoff.as_micros() / 2;
                     let jitter = if half > 0 {
                         xorshift(&mut self.rng) as u64 % half
                     } else {
@@ -939,11 +943,11 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
             self.beacon_due = true;
             let longer = self
                 .beacon_interval
-                .micros
+                .as_micros()
                 .saturating_mul(2)
-                .min(g.beacon_period_max.micros);
+                .min(g.beacon_period_max.as_micros());
             self.beacon_interval = if !moved_on && self.beaconed_goal.is_some() && self.settled(&g) {
-                Duration::from_micros(longer.max(g.beacon_period.micros))
+                Duration::from_micros(longer.max(g.beacon_period.as_micros()))
             } else {
                 g.beacon_period
             };
@@ -1117,8 +1121,8 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
 /// fraction of the period so that robots do not all propose in one tick.
 fn first_draw(id: RobotId, schedule: &Schedule, now: Instant) -> (u32, Instant) {
     let mut rng = (schedule.seed ^ (id.0 as u32).wrapping_mul(0x9E37_79B9)) | 1;
-    let offset_us = if schedule.period.micros > 0 {
-        xorshift(&mut rng) as u64 % schedule.period.micros
+    let offset_us = if schedule.period.as_micros() > 0 {
+        xorshift(&mut rng) as u64 % schedule.period.as_micros()
     } else {
         0
     };
@@ -1141,8 +1145,8 @@ fn first_beacon(id: RobotId, schedule: &Schedule, entropy: u64, now: Instant) ->
         return now;
     };
     let mut rng = ((entropy ^ (entropy >> 32)) as u32 ^ (id.0 as u32).wrapping_mul(0x85EB_CA6B)) | 1;
-    let offset_us = if g.beacon_period.micros > 0 {
-        xorshift(&mut rng) as u64 % g.beacon_period.micros
+    let offset_us = if g.beacon_period.as_micros() > 0 {
+        xorshift(&mut rng) as u64 % g.beacon_period.as_micros()
     } else {
         0
     };
@@ -1535,7 +1539,7 @@ mod tests {
         for _ in 0..24 {
             let before = r.next_attempt;
             r.back_off(&busy);
-            jitters_us.push((r.next_attempt - before).micros - r.backoff.micros / 2);
+            jitters_us.push((r.next_attempt - before).as_micros() - r.backoff.as_micros() / 2);
         }
         let at_max = &jitters_us[4..];
         assert_eq!(r.backoff, Duration::from_millis(800));
@@ -1584,7 +1588,7 @@ mod tests {
             let before = r.next_attempt;
             r.back_off(&abort(mine, reason));
             assert_eq!(r.backoff, Duration::from_millis(backoff_ms), "{reason:?}");
-            let pushed_us = (r.next_attempt - before).micros;
+            let pushed_us = (r.next_attempt - before).as_micros();
             assert!(
                 (backoff_ms * 500..backoff_ms * 1000).contains(&pushed_us),
                 "{pushed_us} µs"

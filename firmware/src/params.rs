@@ -118,7 +118,7 @@ impl ControlParams {
         positive("k1", self.k1)?;
         positive("k2", self.k2)?;
         positive("k3", self.k3)?;
-        if self.refresh_period.micros == 0 {
+        if self.refresh_period.as_micros() == 0 {
             return Err(ParamError {
                 param: "refresh_period",
                 reason: "must be positive",

@@ -78,7 +78,7 @@ impl RttEstimator {
     /// One valid round trip (Karn's rule is the caller's: never from a
     /// retransmitted message). Resets the backoff (RFC 6298 §5.7).
     pub fn on_sample(&mut self, rtt: Duration) {
-        let r = rtt.micros.min(u64::from(u32::MAX)) as u32;
+        let r = rtt.as_micros().min(u64::from(u32::MAX)) as u32;
         if self.samples == 0 {
             // §2.2.
             self.srtt_us = r;
@@ -102,9 +102,9 @@ impl RttEstimator {
     /// `initial` before any sample, clamped, doubled per backoff, clamped.
     pub fn rto(&self, initial: Duration) -> Duration {
         let base = if self.samples == 0 {
-            initial.micros
+            initial.as_micros()
         } else {
-            let var = (4 * u64::from(self.rttvar_us)).max(MIN_RTO.micros);
+            let var = (4 * u64::from(self.rttvar_us)).max(MIN_RTO.as_micros());
             u64::from(self.srtt_us) + var
         };
         let base = u64::from(clamp_us(base));
@@ -115,9 +115,11 @@ impl RttEstimator {
     /// [[`MIN_RTO`], `ceiling`]: how the in-doubt query interval follows the
     /// round trips (its configured value is its initial value).
     pub fn scaled(&self, initial_rto: Duration, value: Duration, ceiling: Duration) -> Duration {
-        let initial_us = u64::from(clamp_us(initial_rto.micros));
-        let scaled = u128::from(value.micros) * u128::from(self.rto(initial_rto).micros) / u128::from(initial_us);
-        let us = (scaled.min(u128::from(u64::MAX)) as u64).clamp(MIN_RTO.micros, ceiling.micros.max(MIN_RTO.micros));
+        let initial_us = u64::from(clamp_us(initial_rto.as_micros()));
+        let scaled =
+            u128::from(value.as_micros()) * u128::from(self.rto(initial_rto).as_micros()) / u128::from(initial_us);
+        let us = (scaled.min(u128::from(u64::MAX)) as u64)
+            .clamp(MIN_RTO.as_micros(), ceiling.as_micros().max(MIN_RTO.as_micros()));
         Duration::from_micros(us)
     }
 
@@ -144,8 +146,8 @@ impl RttEstimator {
 
 /// `us` within [[`MIN_RTO`], [`MAX_RTO`]], as u32 µs.
 const fn clamp_us(us: u64) -> u32 {
-    let lo = MIN_RTO.micros;
-    let hi = MAX_RTO.micros;
+    let lo = MIN_RTO.as_micros();
+    let hi = MAX_RTO.as_micros();
     let c = if us < lo {
         lo
     } else if us > hi {
@@ -207,7 +209,7 @@ mod tests {
         let mut e = RttEstimator::NEW;
         let mut seen = Vec::new();
         for _ in 0..10 {
-            seen.push(e.rto(ms(50)).micros / 1000);
+            seen.push(e.rto(ms(50)).as_micros() / 1000);
             e.on_timeout();
         }
         assert_eq!(seen, [50, 100, 200, 400, 800, 1000, 1000, 1000, 1000, 1000]);

@@ -347,7 +347,7 @@ impl Deadline {
 
     fn new(at: Option<Instant>) -> Self {
         // An armed deadline saturates one µs short of NEVER.
-        at.map_or(Deadline::NEVER, |at| Deadline(at.micros.min(u64::MAX - 1)))
+        at.map_or(Deadline::NEVER, |at| Deadline(at.as_micros().min(u64::MAX - 1)))
     }
 
     fn get(self) -> Option<Instant> {
@@ -838,7 +838,7 @@ impl Swap {
             seq,
             peer,
             sends: 0,
-            first_sent_us: now.micros as u32,
+            first_sent_us: now.as_micros() as u32,
         };
         self.reported_position_m = view.position_m;
         // Due at once; it leaves as soon as the reservation is durable.
@@ -1096,7 +1096,7 @@ impl Swap {
             Some((mine, peer, sends)) if mine == txn && peer == from => {
                 if let (1, Proposal::Collecting { first_sent_us, .. }) = (sends, self.proposal) {
                     // Karn's rule: only the vote to a Propose sent once is a sample.
-                    let rtt_us = (now.micros as u32).wrapping_sub(first_sent_us);
+                    let rtt_us = (now.as_micros() as u32).wrapping_sub(first_sent_us);
                     self.rtt.on_sample(Duration::from_micros(u64::from(rtt_us)));
                 }
                 match vote {
@@ -1325,7 +1325,7 @@ impl Swap {
                 } = &mut self.proposal
                 {
                     if *sends == 0 {
-                        *first_sent_us = now.micros as u32;
+                        *first_sent_us = now.as_micros() as u32;
                     } else {
                         // The last copy's timer expired unanswered (RFC 6298 §5.5).
                         self.rtt.on_timeout();

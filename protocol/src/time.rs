@@ -12,15 +12,17 @@ use serde::{Deserialize, Serialize};
 /// start of a simulated run).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, MaxSize)]
 pub struct Instant {
-    /// Microseconds since the epoch.
-    pub micros: u64,
+    /// Microseconds since the epoch (private: read it with
+    /// [`as_micros`](Self::as_micros)).
+    micros: u64,
 }
 
 /// A span of time in microseconds.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, MaxSize)]
 pub struct Duration {
-    /// Length in microseconds.
-    pub micros: u64,
+    /// Length in microseconds (private: read it with
+    /// [`as_micros`](Self::as_micros)).
+    micros: u64,
 }
 
 impl Instant {
@@ -37,6 +39,11 @@ impl Instant {
         Instant {
             micros: millis.saturating_mul(1000),
         }
+    }
+
+    /// Microseconds since the epoch.
+    pub const fn as_micros(self) -> u64 {
+        self.micros
     }
 
     /// Seconds since the epoch, for control maths and reports.
@@ -66,6 +73,11 @@ impl Duration {
         Duration {
             micros: millis.saturating_mul(1000),
         }
+    }
+
+    /// Length in microseconds.
+    pub const fn as_micros(self) -> u64 {
+        self.micros
     }
 
     /// A duration from seconds, rounded to the microsecond. Negative or

@@ -698,7 +698,7 @@ const fn cfg(robots: usize, seq_budget: [u32; 3], crashes: u8) -> ModelCfg {
         seq_budget,
         radio: Radio::Authenticated,
         crashes,
-        clock_max_ms: protocol::rtt::MIN_RTO.micros / 1000,
+        clock_max_ms: protocol::rtt::MIN_RTO.as_micros() / 1000,
         radio_step: true,
     }
 }

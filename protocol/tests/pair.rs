@@ -376,7 +376,7 @@ impl Pair {
             assert!(pair.now < deadline, "did not settle\n{}", pair.describe());
             pair.step();
         }
-        pair.stats.max_liveness_ms = (pair.now - healed_at).micros / 1000;
+        pair.stats.max_liveness_ms = (pair.now - healed_at).as_micros() / 1000;
         // Once settled, flash says the same as the state machines, and nobody
         // is left in doubt or holding a commit.
         for node in &pair.nodes {

@@ -121,7 +121,7 @@ pub fn record_tape(spec: &TapeSpec) -> Result<Vec<u8>, String> {
         ..firmware::agent::BootRecords::fresh(record.goal, swarm_sim::boot::boot_entropy(s.seed, i, 0))
     };
     w.tap(i);
-    let steps = (spec.seconds * 1e6 / s.dt.micros as f64).round() as u64;
+    let steps = (spec.seconds * 1e6 / s.dt.as_micros() as f64).round() as u64;
     let mut world_wheels: Vec<Wheels> = Vec::new();
     for _ in 0..steps {
         w.step();
@@ -234,7 +234,7 @@ pub fn tape_facts(bytes: &[u8]) -> Result<TapeFacts, TapeError> {
                     .count();
                 f.max_in_region = f.max_in_region.max(k);
                 in_region_sum += k;
-                last_us = now.micros;
+                last_us = now.as_micros();
             }
             Entry::Call(CallRecord::Frame { .. }) => f.frames_in += 1,
             Entry::End(_) => break,

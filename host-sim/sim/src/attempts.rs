@@ -151,7 +151,7 @@ impl Attempts {
             p.answered = true;
             // Karn's rule, as the robot's estimator applies it.
             if p.copies == 1 {
-                self.rtt_us.push((now - p.first_sent).micros);
+                self.rtt_us.push((now - p.first_sent).as_micros());
             }
         }
     }

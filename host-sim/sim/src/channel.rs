@@ -239,12 +239,12 @@ impl Channel {
                 })
                 .collect(),
         };
-        let w_us = WINDOW.micros;
-        let mut t = start.micros;
-        while t < until.micros {
+        let w_us = WINDOW.as_micros();
+        let mut t = start.as_micros();
+        while t < until.as_micros() {
             let w = (t / w_us) as usize;
             let edge = (w as u64 + 1) * w_us;
-            let piece = until.micros.min(edge) - t;
+            let piece = until.as_micros().min(edge) - t;
             if self.busy_us.len() <= w {
                 self.busy_us.resize(w + 1, Vec::new());
             }
@@ -262,11 +262,11 @@ impl Channel {
     /// The utilisation of every 1 s window from 0 to `end` (the last one
     /// shorter if `end` is not a whole second).
     pub fn utilisation(&self, end: Instant) -> Vec<f64> {
-        let w_us = WINDOW.micros;
-        let windows = end.micros.div_ceil(w_us) as usize;
+        let w_us = WINDOW.as_micros();
+        let windows = end.as_micros().div_ceil(w_us) as usize;
         (0..windows)
             .map(|w| {
-                let len = end.micros.min((w as u64 + 1) * w_us) - w as u64 * w_us;
+                let len = end.as_micros().min((w as u64 + 1) * w_us) - w as u64 * w_us;
                 let busiest = self
                     .busy_us
                     .get(w)

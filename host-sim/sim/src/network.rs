@@ -220,8 +220,8 @@ impl Network {
             1
         };
         for _ in 0..copies {
-            let jitter = if self.config.jitter.micros > 0 {
-                self.rng.random_range(0..=self.config.jitter.micros)
+            let jitter = if self.config.jitter.as_micros() > 0 {
+                self.rng.random_range(0..=self.config.jitter.as_micros())
             } else {
                 0
             };

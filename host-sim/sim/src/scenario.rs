@@ -9,6 +9,7 @@
 //! v_t and start area chosen in `scenarios/paper-sim1.toml`.
 
 use crate::sensing::SensingModel;
+use crate::time::Seconds;
 use firmware::agent::{GainSchedule, Partners};
 use firmware::link::SwarmKey;
 use firmware::vfo::VfoGains;
@@ -321,7 +322,7 @@ impl Default for ChannelSection {
         ChannelSection {
             bit_rate_bps: i64::from(c.bit_rate_bps),
             overhead_bytes: i64::from(c.overhead_bytes),
-            ifs_s: c.ifs.micros as f64 * 1e-6,
+            ifs_s: c.ifs.as_secs_f64(),
             queue_frames: i64::from(c.queue_frames),
         }
     }
@@ -342,12 +343,12 @@ impl Default for ExchangeSection {
             duplicate: 0.0,
             range_m: None,
             partners: "gain".into(),
-            beacon_period_s: GainSchedule::DEFAULT.beacon_period.micros as f64 * 1e-6,
-            beacon_max_age_s: GainSchedule::DEFAULT.max_age.micros as f64 * 1e-6,
+            beacon_period_s: GainSchedule::DEFAULT.beacon_period.as_secs_f64(),
+            beacon_max_age_s: GainSchedule::DEFAULT.max_age.as_secs_f64(),
             min_gain: GainSchedule::DEFAULT.min_gain as f64,
             beacon_period_max_s: None,
             beacon_settled_m: GainSchedule::DEFAULT.settled_m as f64,
-            backoff_max_s: GainSchedule::DEFAULT.backoff_max.micros as f64 * 1e-6,
+            backoff_max_s: GainSchedule::DEFAULT.backoff_max.as_secs_f64(),
             channel: None,
         }
     }
@@ -766,7 +767,7 @@ impl Scenario {
 
     /// Number of control steps in the run.
     pub fn steps(&self) -> u64 {
-        (self.duration_s * 1e6 / self.dt.micros as f64).round() as u64
+        (self.duration_s * 1e6 / self.dt.as_micros() as f64).round() as u64
     }
 }
 
@@ -1278,7 +1279,7 @@ fn exchange(e: &ExchangeSection) -> Result<Exchange, ScenarioError> {
                 None => beacon_period,
                 Some(s) => {
                     let max = duration_of("exchange.beacon_period_max_s", s, false)?;
-                    if max.micros < beacon_period.micros {
+                    if max.as_micros() < beacon_period.as_micros() {
                         return Err(err(
                             "exchange.beacon_period_max_s",
                             format!("must be at least beacon_period_s ({}), got {s}", e.beacon_period_s),

@@ -12,12 +12,12 @@ pub trait Seconds {
 
 impl Seconds for Instant {
     fn as_secs_f64(&self) -> f64 {
-        self.micros as f64 * 1e-6
+        self.as_micros() as f64 * 1e-6
     }
 }
 
 impl Seconds for Duration {
     fn as_secs_f64(&self) -> f64 {
-        self.micros as f64 * 1e-6
+        self.as_micros() as f64 * 1e-6
     }
 }

@@ -677,7 +677,7 @@ impl World {
 
     /// Current simulated time.
     pub fn now(&self) -> Instant {
-        Instant::from_micros(self.step * self.env.scenario.dt.micros)
+        Instant::from_micros(self.step * self.env.scenario.dt.as_micros())
     }
 
     fn t_s(&self) -> f64 {

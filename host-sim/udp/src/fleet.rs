@@ -249,7 +249,7 @@ impl Fleet for UdpFleet {
             .filter(|&i| self.live(view.alive, i))
             .map(|i| {
                 let tick = Tick {
-                    now_us: view.now.micros,
+                    now_us: view.now.as_micros(),
                     pose: view.sensors[i].pose,
                     leader: *view.leader,
                     neighbours: self.offered(view, i),
@@ -298,7 +298,7 @@ impl Fleet for UdpFleet {
             .filter(|(i, d)| self.live(alive, *i) && ((drain && self.did[*i]) || !d.is_empty()))
             .map(|(i, deliver)| {
                 let r = Round {
-                    now_us: now.micros,
+                    now_us: now.as_micros(),
                     round,
                     deliver,
                     drain,

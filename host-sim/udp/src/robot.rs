@@ -286,7 +286,7 @@ impl DrainIo for RobotIo<'_> {
 
     fn transmit(&mut self, to: RobotId, frame: &[u8]) {
         let tag = Tag {
-            now_us: self.now.micros,
+            now_us: self.now.as_micros(),
             round: self.round,
             from: self.id,
             index: self.index,

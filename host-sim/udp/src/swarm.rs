@@ -136,7 +136,7 @@ impl Swarm {
         let ports: Vec<u16> = swarm.procs.iter().map(|p| p.addr.map_or(0, |a| a.port())).collect();
         let net = scenario.exchange.net;
         // A datagram is kept as long as the radio model may still deliver it.
-        let keep_us = net.latency.micros + net.jitter.micros + 2 * scenario.dt.micros;
+        let keep_us = net.latency.as_micros() + net.jitter.as_micros() + 2 * scenario.dt.as_micros();
         let batch = (0..n)
             .map(|i| {
                 let hang = cfg
