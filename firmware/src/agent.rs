@@ -796,7 +796,7 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
         if !self.sealer.is_ready() {
             return None;
         }
-        if let Some(peer) = self.opener.take_notice(now.as_micros()) {
+        if let Some(peer) = self.opener.take_notice(now) {
             return match self.sealer.seal_notice(peer, self.opener.peer_salt(peer), buf) {
                 Ok(sealed) => Some((peer, sealed)),
                 Err(_) => {

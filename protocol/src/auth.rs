@@ -71,7 +71,7 @@
 //! * **Notices teach the salts.** A receiver that cannot verify a data frame
 //!   (unknown sender salt, or bound to an old salt of its own) owes its
 //!   sender a *notice* ([`Opener::take_notice`], at most one per
-//!   [`NOTICE_INTERVAL_US`] per peer): its own salt, and the salt it believes
+//!   [`NOTICE_INTERVAL`] per peer): its own salt, and the salt it believes
 //!   the peer has. The peer learns the first, and answers with a notice of
 //!   its own when the second is wrong. A notice is authentic (sealed under
 //!   the key, with a counter of its sender) but deliberately not bound to
@@ -164,7 +164,7 @@
 //!
 //! ```
 //! use protocol::auth::{Opener, Sealer, SealerRecord, MAX_SEALED, NOTICE_LEN, NO_SALT};
-//! use protocol::RobotId;
+//! use protocol::{Instant, RobotId};
 //! // A test key. Real keys come from each robot's configuration, entropy from its RNG.
 //! let key = [7u8; 32];
 //! let mut a = Sealer::new(9, RobotId(1), &key, SealerRecord::FRESH, 0x1111);
@@ -181,11 +181,11 @@
 //! let len = a.seal(RobotId(2), NO_SALT, b"plaintext wire frame", &mut frame).unwrap();
 //! assert!(opener_b.open(RobotId(1), &frame[..len], b.session(), &mut out).is_err());
 //! // ... so robot 2 owes it a notice, and robot 1 answers with its own.
-//! assert_eq!(opener_b.take_notice(0), Some(RobotId(1)));
+//! assert_eq!(opener_b.take_notice(Instant::ZERO), Some(RobotId(1)));
 //! let n = b.seal_notice(RobotId(1), opener_b.peer_salt(RobotId(1)), &mut frame).unwrap();
 //! assert_eq!(n, NOTICE_LEN);
 //! assert_eq!(opener_a.open(RobotId(2), &frame[..n], a.session(), &mut out).unwrap(), b"");
-//! assert_eq!(opener_a.take_notice(0), Some(RobotId(2)));
+//! assert_eq!(opener_a.take_notice(Instant::ZERO), Some(RobotId(2)));
 //! let n = a.seal_notice(RobotId(2), opener_a.peer_salt(RobotId(2)), &mut frame).unwrap();
 //! assert_eq!(opener_b.open(RobotId(1), &frame[..n], b.session(), &mut out).unwrap(), b"");
 //! // Now both know both salts: the retransmission is accepted, once.
@@ -197,6 +197,7 @@
 use crate::codec;
 use crate::ids::RobotId;
 use crate::invariant::InvariantError;
+use crate::time::{Duration, Instant};
 use crate::wire;
 use chacha20poly1305::aead::AeadInPlace;
 use chacha20poly1305::{ChaCha20Poly1305, Key, KeyInit, Nonce, Tag};
@@ -261,7 +262,7 @@ pub const EPOCH_LEN: u32 = 1 << SEQUENCE_BITS;
 pub const NOTICE_EPOCH: u16 = u16::MAX;
 
 /// Shortest time between two notices to the same peer.
-pub const NOTICE_INTERVAL_US: u64 = 50_000;
+pub const NOTICE_INTERVAL: Duration = Duration::from_millis(50);
 
 const _: () = assert!(core::mem::size_of::<Window>() == 24);
 
@@ -1024,14 +1025,14 @@ impl<const PEERS: usize> Opener<PEERS> {
     /// A peer that should be sent a notice now ([`Sealer::seal_notice`], so
     /// it learns this robot's salt): one whose data frame was refused as
     /// [`OpenError::BadTag`], or whose notice showed it does not know our
-    /// salt, and that got no notice in the last [`NOTICE_INTERVAL_US`].
+    /// salt, and that got no notice in the last [`NOTICE_INTERVAL`].
     /// Bounded, so forged frames cannot make this robot flood the radio.
-    pub fn take_notice(&mut self, now_us: u64) -> Option<RobotId> {
+    pub fn take_notice(&mut self, now: Instant) -> Option<RobotId> {
         if !self.maybe_due {
             return None;
         }
-        let now_ms = (now_us / 1000) as u32;
-        let interval_ms = (NOTICE_INTERVAL_US / 1000) as u32;
+        let now_ms = (now.as_micros() / 1000) as u32;
+        let interval_ms = (NOTICE_INTERVAL.as_micros() / 1000) as u32;
         let found = self
             .windows
             .iter_mut()
@@ -1696,7 +1697,11 @@ mod tests {
         assert_eq!(open(&mut b, A, &GOLDEN_DATA_A_TO_B_COUNTER_0), Err(OpenError::BadTag));
         assert_eq!(open(&mut b, A, &GOLDEN_NOTICE_A_TO_B_COUNTER_1), Ok(vec![]));
         assert_eq!(b.peer_salt(A), salt(A), "learned from the notice");
-        assert_eq!(b.take_notice(0), None, "A knows B's salt: nothing to tell it");
+        assert_eq!(
+            b.take_notice(Instant::ZERO),
+            None,
+            "A knows B's salt: nothing to tell it"
+        );
         assert_eq!(open(&mut b, A, &GOLDEN_DATA_A_TO_B_COUNTER_0), Ok(PLAIN.to_vec()));
     }
 
@@ -1996,20 +2001,24 @@ mod tests {
             );
         }
         learn(&mut b, A, NO_SALT);
-        let _ = b.take_notice(0);
+        let _ = b.take_notice(Instant::ZERO);
         // A still seals for B's old salt: refused, and a notice is due to A, once.
         let stale = seal_for(&mut a, B, a_opener.peer_salt(B));
         assert_eq!(open_at(&mut b, A, &stale, b_sealer.session()), Err(OpenError::BadTag));
-        assert_eq!(b.take_notice(1_000_000), Some(A));
-        assert_eq!(b.take_notice(1_000_000), None);
+        assert_eq!(b.take_notice(Instant::from_micros(1_000_000)), Some(A));
+        assert_eq!(b.take_notice(Instant::from_micros(1_000_000)), None);
         let notice = notice_for(&mut b_sealer, A, b.peer_salt(A));
         assert_eq!(open_at(&mut a_opener, B, &notice, a.session()), Ok(vec![]));
         assert_eq!(a_opener.peer_salt(B), b_sealer.salt());
         // B did not know A's salt: A answers, and B learns it.
-        assert_eq!(a_opener.take_notice(1_000_000), Some(B));
+        assert_eq!(a_opener.take_notice(Instant::from_micros(1_000_000)), Some(B));
         let answer = notice_for(&mut a, B, a_opener.peer_salt(B));
         assert_eq!(open_at(&mut b, A, &answer, b_sealer.session()), Ok(vec![]));
-        assert_eq!(b.take_notice(2_000_000), None, "both ends know both salts");
+        assert_eq!(
+            b.take_notice(Instant::from_micros(2_000_000)),
+            None,
+            "both ends know both salts"
+        );
         // A's retransmission, sealed for the salt it learned, is accepted.
         let fresh = seal_for(&mut a, B, a_opener.peer_salt(B));
         assert_eq!(open_at(&mut b, A, &fresh, b_sealer.session()), Ok(PLAIN.to_vec()));
@@ -2035,12 +2044,12 @@ mod tests {
         learn(&mut a_open, B, B_SALT);
         let f = seal_for(&mut a, B, a_open.peer_salt(B));
         assert_eq!(open_at(&mut b_open, A, &f, b.session()), Err(OpenError::BadTag));
-        let to = b_open.take_notice(0).unwrap();
+        let to = b_open.take_notice(Instant::ZERO).unwrap();
         let notice = notice_for(&mut b, to, b_open.peer_salt(to));
         // Naming a salt of A that is not A's, yet A opens it, and answers.
         assert_eq!(open_at(&mut a_open, B, &notice, a.session()), Ok(vec![]));
         assert_eq!(a_open.peer_salt(B), b.salt());
-        assert_eq!(a_open.take_notice(0), Some(B));
+        assert_eq!(a_open.take_notice(Instant::ZERO), Some(B));
         let answer = notice_for(&mut a, B, a_open.peer_salt(B));
         assert_eq!(open_at(&mut b_open, A, &answer, b.session()), Ok(vec![]));
         assert_eq!(b_open.peer_salt(A), a.salt(), "and B learned A's");
@@ -2139,12 +2148,16 @@ mod tests {
         for k in 0..100u64 {
             // An attacker's frames in A's name, 1000 a second.
             assert_eq!(open(&mut b, A, &forged), Err(OpenError::BadTag));
-            notices += b.take_notice(k * 1_000).is_some() as u32;
+            notices += b.take_notice(Instant::from_micros(k * 1_000)).is_some() as u32;
         }
-        // 100 ms of forgeries, one notice per NOTICE_INTERVAL_US.
-        assert_eq!(notices, (100_000 / NOTICE_INTERVAL_US) as u32);
-        assert_eq!(b.take_notice(10_000_000), Some(A));
-        assert_eq!(b.take_notice(20_000_000), None, "no frame refused since");
+        // 100 ms of forgeries, one notice per NOTICE_INTERVAL.
+        assert_eq!(notices, (100_000 / NOTICE_INTERVAL.as_micros()) as u32);
+        assert_eq!(b.take_notice(Instant::from_micros(10_000_000)), Some(A));
+        assert_eq!(
+            b.take_notice(Instant::from_micros(20_000_000)),
+            None,
+            "no frame refused since"
+        );
     }
 
     #[test]
@@ -2449,13 +2462,17 @@ mod tests {
         learn(&mut b, A, a.salt());
         open(&mut b, A, &seal(&mut a, B)).unwrap();
         assert_eq!(open(&mut b, A, &forged_from_a()), Err(OpenError::BadTag));
-        assert_eq!(b.take_notice(7_000), Some(A));
+        assert_eq!(b.take_notice(Instant::from_micros(7_000)), Some(A));
         assert_eq!(open(&mut b, A, &forged_from_a()), Err(OpenError::BadTag));
         b.reset();
         assert_eq!(b.check_invariants(), Ok(()));
         assert_eq!(state(&b), [], "no window survives a reset");
         assert_eq!(b.counters(), &AuthCounters::default());
-        assert_eq!(b.take_notice(8_000), None, "no notice due after a reset");
+        assert_eq!(
+            b.take_notice(Instant::from_micros(8_000)),
+            None,
+            "no notice due after a reset"
+        );
     }
 
     #[test]
@@ -2467,7 +2484,7 @@ mod tests {
         let before = state(&b);
         assert_eq!(open(&mut b, A, &forged), Err(OpenError::BadTag));
         assert_eq!(state(&b), before);
-        assert_eq!(b.take_notice(0), None);
+        assert_eq!(b.take_notice(Instant::ZERO), None);
     }
 
     // ----- invariants: each one can break, and says which -----
@@ -2557,7 +2574,7 @@ mod tests {
         assert_eq!(b.peer_salt(A), a.salt());
         open(&mut b, A, &seal(&mut a, B)).unwrap();
         assert_eq!(open(&mut b, C, &seal(&mut a, B)), Err(OpenError::SenderMismatch));
-        b.take_notice(7_000);
+        b.take_notice(Instant::from_micros(7_000));
         assert_eq!(b.check_invariants(), Ok(()));
     }
 
@@ -2597,9 +2614,9 @@ mod tests {
         assert_eq!(b.check_invariants(), Err(InvariantError::NoticeClock));
         b.maybe_due = true;
         assert_eq!(b.check_invariants(), Ok(()));
-        assert_eq!(b.take_notice(1_000_000), Some(A));
+        assert_eq!(b.take_notice(Instant::from_micros(1_000_000)), Some(A));
         assert_eq!(
-            (b.take_notice(2_000_000), b.maybe_due),
+            (b.take_notice(Instant::from_micros(2_000_000)), b.maybe_due),
             (None, false),
             "no scan once none is due"
         );

@@ -237,7 +237,7 @@ impl World {
         let mut sealed = [0u8; MAX_SEALED];
         let mut out = Vec::new();
         while node.sealer.is_ready() {
-            let Some(peer) = node.opener.take_notice(now.as_micros()) else {
+            let Some(peer) = node.opener.take_notice(now) else {
                 break;
             };
             // A notice: the peer's frame was refused; it learns our salt.

@@ -533,11 +533,11 @@ pub fn link_sequence(data: &[u8]) {
     let mut images: [Vec<SealerRecord>; 2] = [vec![SealerRecord::FRESH], vec![SealerRecord::FRESH]];
     let mut sealed: BTreeMap<Vec<u8>, Vec<u8>> = BTreeMap::new();
     let mut b = Bytes(data);
-    let mut now_us = 0u64;
+    let mut now = Instant::ZERO;
     let mut steps = 0;
     while !b.is_empty() && steps < 4096 {
         steps += 1;
-        now_us += u64::from(b.u8()) * 1000;
+        now += Duration::from_millis(u64::from(b.u8()));
         let i = usize::from(b.u8() & 1);
         let other = 1 - i;
         match b.u8() % 8 {
@@ -598,7 +598,7 @@ pub fn link_sequence(data: &[u8]) {
                 }
             }
             5 => {
-                if let Some(peer) = ends[i].opener.take_notice(now_us) {
+                if let Some(peer) = ends[i].opener.take_notice(now) {
                     let mut out = [0u8; MAX_SEALED];
                     let to_salt = ends[i].opener.peer_salt(peer);
                     if let Ok(n) = ends[i].sealer.seal_notice(peer, to_salt, &mut out) {
