@@ -372,6 +372,18 @@ impl From<swarm_udp::StartError> for Failure {
     }
 }
 
+impl From<swarm_sim::sweep::ShardError> for Failure {
+    fn from(e: swarm_sim::sweep::ShardError) -> Self {
+        Failure::Usage(e.to_string())
+    }
+}
+
+impl From<swarm_sim::sweep::MergeError> for Failure {
+    fn from(e: swarm_sim::sweep::MergeError) -> Self {
+        Failure::Usage(e.to_string())
+    }
+}
+
 /// Messages from code that returns plain strings are usage errors unless a
 /// caller says otherwise.
 impl From<String> for Failure {
@@ -660,7 +672,7 @@ fn write_run(
             }
         }
         let mcap_path = dir.join("run.mcap");
-        swarm_viz::mcap_export::write_mcap(dir.path(), &mcap_path).map_err(Failure::Run)?;
+        swarm_viz::mcap_export::write_mcap(dir.path(), &mcap_path).map_err(run_err)?;
         dir.adopt("run.mcap")?;
         if !quiet {
             println!("  {report}");

@@ -129,13 +129,25 @@ enum Radio {
     Plaintext,
 }
 
+/// A radio name that is neither `authenticated` nor `plaintext`.
+#[derive(Debug)]
+struct UnknownRadio(String);
+
+impl std::fmt::Display for UnknownRadio {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "unknown radio {}", self.0)
+    }
+}
+
+impl std::error::Error for UnknownRadio {}
+
 impl std::str::FromStr for Radio {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownRadio;
+    fn from_str(s: &str) -> Result<Self, UnknownRadio> {
         match s {
             "authenticated" => Ok(Radio::Authenticated),
             "plaintext" => Ok(Radio::Plaintext),
-            _ => Err(format!("unknown radio {s}")),
+            _ => Err(UnknownRadio(s.to_string())),
         }
     }
 }

@@ -15,8 +15,10 @@ use firmware::replay::{self, CallRecord, Digest, Emit, Entry, Harness, OutRecord
 use firmware::{Pose, Sensors, Wheels};
 use protocol::RobotId;
 use std::collections::BTreeMap;
+use std::fmt;
+use std::num::ParseIntError;
 use std::path::PathBuf;
-use swarm_sim::World;
+use swarm_sim::{ScenarioError, World};
 
 /// Goal capacity of the MCU image's agent (`Robot<MCU_GOALS>`).
 pub const MCU_GOALS: usize = 64;
@@ -102,19 +104,55 @@ pub fn host_replay(tape: &[u8]) -> Result<(Vec<Vec<u8>>, replay::Summary), TapeE
     Ok((sink.records, summary))
 }
 
+/// Why a tape cannot be recorded ([`record_tape`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum RecordError {
+    /// The scenario does not make a world.
+    Scenario(ScenarioError),
+    /// The robot to tap has no boot record.
+    NoBootRecord,
+    /// The tape cannot be written or replayed.
+    Tape(TapeError),
+    /// Replaying the tape on the host does not give the simulated robot's
+    /// wheel speeds.
+    WheelsDiffer {
+        /// Control steps of the replay.
+        replayed: usize,
+        /// Control steps of the simulation.
+        simulated: usize,
+    },
+}
+
+impl fmt::Display for RecordError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            RecordError::Scenario(e) => write!(f, "{e}"),
+            RecordError::NoBootRecord => f.write_str("robot has no boot record"),
+            RecordError::Tape(e) => write!(f, "{e}"),
+            RecordError::WheelsDiffer { replayed, simulated } => write!(
+                f,
+                "replaying the tape does not reproduce the simulated robot's wheel speeds ({replayed} vs {simulated} steps)"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for RecordError {}
+
+impl From<TapeError> for RecordError {
+    fn from(e: TapeError) -> Self {
+        RecordError::Tape(e)
+    }
+}
+
 /// Records a tape: runs the scenario for `spec.seconds` with robot
 /// `spec.robot` tapped, encodes what it was given, replays that on the host
 /// and appends the End event with the host's output count and digest.
-pub fn record_tape(spec: &TapeSpec) -> Result<Vec<u8>, String> {
+pub fn record_tape(spec: &TapeSpec) -> Result<Vec<u8>, RecordError> {
     let s = shipped(spec.scenario);
-    let mut w = World::new(s.clone()).map_err(|e| e.to_string())?;
+    let mut w = World::new(s.clone()).map_err(RecordError::Scenario)?;
     let i = spec.robot;
-    let record = w
-        .records()
-        .get(i)
-        .copied()
-        .flatten()
-        .ok_or("robot has no boot record")?;
+    let record = w.records().get(i).copied().flatten().ok_or(RecordError::NoBootRecord)?;
     // As `World::new` boots every robot: its swap record and fresh link records.
     let records = firmware::agent::BootRecords {
         swap: record,
@@ -145,7 +183,6 @@ pub fn record_tape(spec: &TapeSpec) -> Result<Vec<u8>, String> {
     };
     let mut tape = Vec::new();
     let mut out = |b: &[u8]| tape.extend_from_slice(b);
-    let e = |e: TapeError| e.to_string();
     replay::write::header(
         &mut out,
         RobotId(i as u16),
@@ -158,15 +195,14 @@ pub fn record_tape(spec: &TapeSpec) -> Result<Vec<u8>, String> {
         &records,
         &goals,
         grid,
-    )
-    .map_err(e)?;
-    for ev in w.tapped().map_err(e)? {
-        replay::write::event(&mut out, ev).map_err(e)?;
+    )?;
+    for ev in w.tapped()? {
+        replay::write::event(&mut out, ev)?;
     }
     // Provisional End so the tape parses; replaced below.
     let body_len = tape.len();
-    replay::write::end(&mut |b: &[u8]| tape.extend_from_slice(b), 0, 0).map_err(e)?;
-    let (records, summary) = host_replay(&tape).map_err(e)?;
+    replay::write::end(&mut |b: &[u8]| tape.extend_from_slice(b), 0, 0)?;
+    let (records, summary) = host_replay(&tape)?;
     let replay_wheels: Vec<Wheels> = records
         .iter()
         .filter_map(|r| match OutRecord::decode(r) {
@@ -179,19 +215,17 @@ pub fn record_tape(spec: &TapeSpec) -> Result<Vec<u8>, String> {
             a.right_radps.to_bits() == b.right_radps.to_bits() && a.left_radps.to_bits() == b.left_radps.to_bits()
         });
     if !same {
-        return Err(format!(
-            "replaying the tape does not reproduce the simulated robot's wheel speeds ({} vs {} steps)",
-            replay_wheels.len(),
-            world_wheels.len()
-        ));
+        return Err(RecordError::WheelsDiffer {
+            replayed: replay_wheels.len(),
+            simulated: world_wheels.len(),
+        });
     }
     tape.truncate(body_len);
     replay::write::end(
         &mut |b: &[u8]| tape.extend_from_slice(b),
         summary.outputs,
         summary.digest,
-    )
-    .map_err(e)?;
+    )?;
     Ok(tape)
 }
 
@@ -247,21 +281,61 @@ pub fn tape_facts(bytes: &[u8]) -> Result<TapeFacts, TapeError> {
     Ok(f)
 }
 
+/// A QEMU log line that [`parse_target_log`] refuses.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LogError {
+    /// 1-based line number.
+    pub line: usize,
+    /// What is wrong with it.
+    pub fault: LogFault,
+}
+
+/// What is wrong with a line of a QEMU log.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LogFault {
+    /// An `R` line names no tape.
+    NoTapeName,
+    /// A tape's `R` line comes a second time.
+    ReplayedTwice(String),
+    /// An `O` line before any `R` line.
+    RecordBeforeTape,
+    /// An `O` line with an odd number of hex digits.
+    OddHexLength,
+    /// An `O` line with a pair that is not hex.
+    NotHex(ParseIntError),
+}
+
+impl fmt::Display for LogError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "line {}: ", self.line)?;
+        match &self.fault {
+            LogFault::NoTapeName => f.write_str("an R line without tape="),
+            LogFault::ReplayedTwice(name) => write!(f, "tape {name} replayed twice"),
+            LogFault::RecordBeforeTape => f.write_str("an output record before any R line"),
+            LogFault::OddHexLength => f.write_str("odd hex length"),
+            LogFault::NotHex(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for LogError {}
+
 /// The output records in a QEMU log, by tape: a line `R tape=NAME …` opens
 /// the replay of tape NAME, and every `O <hex>` line after it, up to the next
 /// `R` line, is one of its records. An `O` line before any `R` line, or a tape
 /// replayed twice, is an error.
-pub fn parse_target_log(log: &str) -> Result<BTreeMap<String, Vec<Vec<u8>>>, String> {
+pub fn parse_target_log(log: &str) -> Result<BTreeMap<String, Vec<Vec<u8>>>, LogError> {
     let mut tapes: BTreeMap<String, Vec<Vec<u8>>> = BTreeMap::new();
     let mut current: Option<String> = None;
     for (n, line) in log.lines().enumerate() {
+        let at = |fault| LogError { line: n + 1, fault };
         if let Some(rest) = line.strip_prefix("R ") {
             let name = rest
                 .split_whitespace()
                 .find_map(|f| f.strip_prefix("tape="))
-                .ok_or_else(|| format!("line {}: an R line without tape=", n + 1))?;
+                .ok_or_else(|| at(LogFault::NoTapeName))?;
             if tapes.insert(name.to_string(), Vec::new()).is_some() {
-                return Err(format!("line {}: tape {name} replayed twice", n + 1));
+                return Err(at(LogFault::ReplayedTwice(name.to_string())));
             }
             current = Some(name.to_string());
             continue;
@@ -272,16 +346,16 @@ pub fn parse_target_log(log: &str) -> Result<BTreeMap<String, Vec<Vec<u8>>>, Str
         let records = current
             .as_ref()
             .and_then(|name| tapes.get_mut(name))
-            .ok_or_else(|| format!("line {}: an output record before any R line", n + 1))?;
+            .ok_or_else(|| at(LogFault::RecordBeforeTape))?;
         let hex = hex.trim();
         if hex.len() % 2 != 0 {
-            return Err(format!("line {}: odd hex length", n + 1));
+            return Err(at(LogFault::OddHexLength));
         }
         let bytes: Result<Vec<u8>, _> = (0..hex.len())
             .step_by(2)
             .map(|k| u8::from_str_radix(&hex[k..k + 2], 16))
             .collect();
-        records.push(bytes.map_err(|e| format!("line {}: {e}", n + 1))?);
+        records.push(bytes.map_err(|e| at(LogFault::NotHex(e)))?);
     }
     Ok(tapes)
 }

@@ -82,13 +82,26 @@ impl fmt::Display for Planted {
     }
 }
 
-impl FromStr for Planted {
-    type Err = String;
+/// A `--plant` name that is not one of [`Planted::ALL`]; holds the name as given.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct UnknownPlanted(pub String);
 
-    fn from_str(s: &str) -> Result<Self, String> {
-        Planted::ALL.into_iter().find(|p| p.name() == s).ok_or_else(|| {
-            let names: Vec<&str> = Planted::ALL.iter().map(|p| p.name()).collect();
-            format!("unknown planted fault `{s}`; one of: {}", names.join(", "))
-        })
+impl fmt::Display for UnknownPlanted {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let names: Vec<&str> = Planted::ALL.iter().map(|p| p.name()).collect();
+        write!(f, "unknown planted fault `{}`; one of: {}", self.0, names.join(", "))
+    }
+}
+
+impl std::error::Error for UnknownPlanted {}
+
+impl FromStr for Planted {
+    type Err = UnknownPlanted;
+
+    fn from_str(s: &str) -> Result<Self, UnknownPlanted> {
+        Planted::ALL
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| UnknownPlanted(s.to_string()))
     }
 }

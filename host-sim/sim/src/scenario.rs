@@ -1182,7 +1182,7 @@ fn security(sec: &SecuritySection, seed: u64, dir: Option<&Path>) -> Result<Secu
             (key, KeySource::File(path))
         }
         (None, Some(hex)) => (
-            parse_key(hex.trim()).map_err(|m| err("security.key_hex", m))?,
+            parse_key(hex.trim()).map_err(|m| err("security.key_hex", m.to_string()))?,
             KeySource::Inline,
         ),
         (None, None) => (derived_key(seed), KeySource::DerivedFromSeed),
@@ -1193,28 +1193,54 @@ fn security(sec: &SecuritySection, seed: u64, dir: Option<&Path>) -> Result<Secu
     })
 }
 
-/// 64 hex digits into a 256-bit key; the message says what is wrong.
-pub fn parse_key(hex: &str) -> Result<[u8; 32], String> {
+/// Why a text is not a swarm key ([`parse_key`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum KeyError {
+    /// Not 64 characters; how many there are.
+    Length(usize),
+    /// A character that is not a hex digit, and its 1-based position.
+    NotHex {
+        /// The character.
+        c: char,
+        /// Its position, from 1.
+        position: usize,
+    },
+    /// All 256 bits zero.
+    AllZeros,
+}
+
+impl fmt::Display for KeyError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            KeyError::Length(n) => write!(f, "expected 64 hex digits (a 256-bit key), found {n} characters"),
+            KeyError::NotHex { c, position } => write!(f, "character {c:?} at position {position} is not a hex digit"),
+            KeyError::AllZeros => f.write_str("a key of all zeros is not a key"),
+        }
+    }
+}
+
+impl std::error::Error for KeyError {}
+
+/// 64 hex digits into a 256-bit key; the error says what is wrong.
+pub fn parse_key(hex: &str) -> Result<[u8; 32], KeyError> {
     let digits: Vec<char> = hex.chars().collect();
     if digits.len() != 64 {
-        return Err(format!(
-            "expected 64 hex digits (a 256-bit key), found {} characters",
-            digits.len()
-        ));
+        return Err(KeyError::Length(digits.len()));
     }
     let mut key = [0u8; 32];
     for (i, pair) in digits.chunks(2).enumerate() {
         let mut byte = 0u8;
-        for (j, c) in pair.iter().enumerate() {
-            let v = c
-                .to_digit(16)
-                .ok_or_else(|| format!("character {:?} at position {} is not a hex digit", c, 2 * i + j + 1))?;
+        for (j, &c) in pair.iter().enumerate() {
+            let v = c.to_digit(16).ok_or(KeyError::NotHex {
+                c,
+                position: 2 * i + j + 1,
+            })?;
             byte = (byte << 4) | v as u8;
         }
         key[i] = byte;
     }
     if key == [0u8; 32] {
-        return Err("a key of all zeros is not a key".into());
+        return Err(KeyError::AllZeros);
     }
     Ok(key)
 }

@@ -8,6 +8,7 @@ use crate::scenario::{Scenario, ScenarioError};
 use crate::world::World;
 use rayon::prelude::*;
 use serde::Serialize;
+use std::fmt;
 use std::time::Instant as WallClock;
 
 /// Median, minimum and maximum of one figure across seeds. A run that never
@@ -153,39 +154,172 @@ pub fn shard_seeds(count: u64, k: u64, n: u64) -> Vec<u64> {
         .collect()
 }
 
+/// A `--shard` value that is not `K/N` with 1 ≤ K ≤ N.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ShardError {
+    /// No `/`; the text as given.
+    NotKOverN(String),
+    /// K or N is not a whole number; that part as given.
+    NotWhole(String),
+    /// Not 1 ≤ K ≤ N.
+    OutOfRange {
+        /// K.
+        k: u64,
+        /// N.
+        n: u64,
+    },
+}
+
+impl fmt::Display for ShardError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ShardError::NotKOverN(text) => write!(f, "--shard must look like K/N, got `{text}`"),
+            ShardError::NotWhole(part) => write!(f, "--shard: `{part}` is not a whole number"),
+            ShardError::OutOfRange { k, n } => write!(f, "--shard needs 1 <= K <= N, got {k}/{n}"),
+        }
+    }
+}
+
+impl std::error::Error for ShardError {}
+
 /// Parses `K/N` with 1 ≤ K ≤ N.
-pub fn parse_shard(text: &str) -> Result<(u64, u64), String> {
+pub fn parse_shard(text: &str) -> Result<(u64, u64), ShardError> {
     let (k, n) = text
         .split_once('/')
-        .ok_or_else(|| format!("--shard must look like K/N, got `{text}`"))?;
-    let k: u64 = k
-        .trim()
-        .parse()
-        .map_err(|_| format!("--shard: `{k}` is not a whole number"))?;
-    let n: u64 = n
-        .trim()
-        .parse()
-        .map_err(|_| format!("--shard: `{n}` is not a whole number"))?;
+        .ok_or_else(|| ShardError::NotKOverN(text.to_string()))?;
+    let k: u64 = k.trim().parse().map_err(|_| ShardError::NotWhole(k.to_string()))?;
+    let n: u64 = n.trim().parse().map_err(|_| ShardError::NotWhole(n.to_string()))?;
     if n == 0 || k == 0 || k > n {
-        return Err(format!("--shard needs 1 <= K <= N, got {k}/{n}"));
+        return Err(ShardError::OutOfRange { k, n });
     }
     Ok((k, n))
 }
+
+/// Why shard results cannot be merged; each names the parts (by their labels).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum MergeError {
+    /// No parts.
+    Nothing,
+    /// A part has no [`Origin`].
+    NoOrigin {
+        /// The part.
+        label: String,
+    },
+    /// A part's origin differs from the first part's.
+    Differs {
+        /// The part.
+        label: String,
+        /// The first part.
+        first: String,
+        /// What differs.
+        what: &'static str,
+        /// The first part's value.
+        expected: String,
+        /// This part's value.
+        found: String,
+    },
+    /// A part's shard is not one of N.
+    NotAShard {
+        /// The part.
+        label: String,
+        /// Its K.
+        k: u64,
+        /// Its N.
+        n: u64,
+    },
+    /// Two parts are the same shard.
+    GivenTwice {
+        /// K.
+        k: u64,
+        /// N.
+        n: u64,
+        /// The part seen first.
+        first: String,
+        /// The part seen second.
+        second: String,
+    },
+    /// A part is of another scenario (by name).
+    OtherScenario {
+        /// The part's scenario.
+        found: String,
+        /// The first part's.
+        expected: String,
+    },
+    /// A part's seeds are not those of its shard.
+    WrongSeeds {
+        /// The part.
+        label: String,
+        /// Its K.
+        k: u64,
+        /// Its N.
+        n: u64,
+        /// `--seeds` of the sweep.
+        seed_count: u64,
+    },
+    /// Shards no part holds, as `K/N`.
+    Missing(Vec<String>),
+    /// A seed in two parts.
+    SeedTwice(u64),
+}
+
+impl fmt::Display for MergeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            MergeError::Nothing => f.write_str("nothing to merge"),
+            MergeError::NoOrigin { label } => write!(
+                f,
+                "{label}: has no `origin` (made by an older host-sim?), so it cannot be checked; run its sweep again"
+            ),
+            MergeError::Differs {
+                label,
+                first,
+                what,
+                expected,
+                found,
+            } => write!(
+                f,
+                "cannot merge {label} with {first}: {what} differs ({found} against {expected})"
+            ),
+            MergeError::NotAShard { label, k, n } => write!(f, "{label}: shard {k}/{n} is not a shard"),
+            MergeError::GivenTwice { k, n, first, second } => {
+                write!(f, "shard {k}/{n} is given twice: {first} and {second}")
+            }
+            MergeError::OtherScenario { found, expected } => {
+                write!(f, "cannot merge scenario `{found}` with `{expected}`")
+            }
+            MergeError::WrongSeeds {
+                label,
+                k,
+                n,
+                seed_count,
+            } => write!(
+                f,
+                "{label}: its seeds are not those of shard {k}/{n} of --seeds {seed_count}"
+            ),
+            MergeError::Missing(shards) => write!(
+                f,
+                "shard {} missing: every shard of the sweep is needed",
+                shards.join(", ")
+            ),
+            MergeError::SeedTwice(seed) => write!(f, "seed {seed} appears in two shards"),
+        }
+    }
+}
+
+impl std::error::Error for MergeError {}
 
 /// Combines shard results of one sweep into the result a single machine
 /// would have produced. Each part comes with a label (its file name) for the
 /// errors. Refused, naming the parts: a part without its origin, parts of
 /// different scenario files, robot counts, exchange settings, binaries, seed
 /// counts or shard counts, and a shard that is missing or given twice.
-pub fn merge(parts: Vec<(String, SweepResult)>) -> Result<SweepResult, String> {
+pub fn merge(parts: Vec<(String, SweepResult)>) -> Result<SweepResult, MergeError> {
     let Some((first_label, first)) = parts.first() else {
-        return Err("nothing to merge".into());
+        return Err(MergeError::Nothing);
     };
     let origin_of = |label: &str, p: &SweepResult| {
-        p.origin.clone().ok_or_else(|| {
-            format!(
-                "{label}: has no `origin` (made by an older host-sim?), so it cannot be checked; run its sweep again"
-            )
+        p.origin.clone().ok_or_else(|| MergeError::NoOrigin {
+            label: label.to_string(),
         })
     };
     let o0 = origin_of(first_label, first)?;
@@ -195,8 +329,12 @@ pub fn merge(parts: Vec<(String, SweepResult)>) -> Result<SweepResult, String> {
     let mut runs: Vec<Summary> = Vec::new();
     for (label, p) in &parts {
         let o = origin_of(label, p)?;
-        let differ = |what: &str, a: String, b: String| {
-            format!("cannot merge {label} with {first_label}: {what} differs ({b} against {a})")
+        let differ = |what: &'static str, a: String, b: String| MergeError::Differs {
+            label: label.clone(),
+            first: first_label.clone(),
+            what,
+            expected: a,
+            found: b,
         };
         if o.scenario_sha256 != o0.scenario_sha256 {
             return Err(differ(
@@ -230,21 +368,35 @@ pub fn merge(parts: Vec<(String, SweepResult)>) -> Result<SweepResult, String> {
             ));
         }
         if k == 0 || k > n {
-            return Err(format!("{label}: shard {k}/{n} is not a shard"));
+            return Err(MergeError::NotAShard {
+                label: label.clone(),
+                k,
+                n,
+            });
         }
         if let Some(other) = holder[(k - 1) as usize] {
-            return Err(format!("shard {k}/{n} is given twice: {other} and {label}"));
+            return Err(MergeError::GivenTwice {
+                k,
+                n,
+                first: other.to_string(),
+                second: label.clone(),
+            });
         }
         holder[(k - 1) as usize] = Some(label.as_str());
         if p.scenario != name {
-            return Err(format!("cannot merge scenario `{}` with `{name}`", p.scenario));
+            return Err(MergeError::OtherScenario {
+                found: p.scenario.clone(),
+                expected: name.clone(),
+            });
         }
         let expected = shard_seeds(o.seed_count, k, n);
         if p.seeds != expected || p.runs.iter().map(|r| r.seed).ne(expected.iter().copied()) {
-            return Err(format!(
-                "{label}: its seeds are not those of shard {k}/{n} of --seeds {}",
-                o.seed_count
-            ));
+            return Err(MergeError::WrongSeeds {
+                label: label.clone(),
+                k,
+                n,
+                seed_count: o.seed_count,
+            });
         }
         runs.extend(p.runs.iter().cloned());
     }
@@ -253,14 +405,11 @@ pub fn merge(parts: Vec<(String, SweepResult)>) -> Result<SweepResult, String> {
         .map(|k| format!("{k}/{n}"))
         .collect();
     if !missing.is_empty() {
-        return Err(format!(
-            "shard {} missing: every shard of the sweep is needed",
-            missing.join(", ")
-        ));
+        return Err(MergeError::Missing(missing));
     }
     runs.sort_by_key(|r| r.seed);
     if let Some(w) = runs.windows(2).find(|w| w[0].seed == w[1].seed) {
-        return Err(format!("seed {} appears in two shards", w[0].seed));
+        return Err(MergeError::SeedTwice(w[0].seed));
     }
     let seeds: Vec<u64> = runs.iter().map(|r| r.seed).collect();
     let mut merged = summarise(&name, &seeds, runs);
@@ -378,9 +527,9 @@ mod tests {
 
     #[test]
     fn test_bad_shard_and_merge_inputs_are_named() {
-        assert!(parse_shard("3/2").unwrap_err().contains("1 <= K <= N"));
-        assert!(parse_shard("x/2").unwrap_err().contains("`x`"));
-        assert!(parse_shard("2").unwrap_err().contains("K/N"));
+        assert!(parse_shard("3/2").unwrap_err().to_string().contains("1 <= K <= N"));
+        assert!(parse_shard("x/2").unwrap_err().to_string().contains("`x`"));
+        assert!(parse_shard("2").unwrap_err().to_string().contains("K/N"));
         assert_eq!(parse_shard("2/5"), Ok((2, 5)));
         assert!(merge(vec![]).is_err());
     }
@@ -417,7 +566,7 @@ mod tests {
         let refused = |edit: &dyn Fn(&mut Parts)| {
             let mut parts = shards(&s);
             edit(&mut parts);
-            merge(parts).unwrap_err()
+            merge(parts).unwrap_err().to_string()
         };
         fn o(p: &mut (String, SweepResult)) -> &mut Origin {
             p.1.origin.as_mut().unwrap()

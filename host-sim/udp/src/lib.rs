@@ -119,12 +119,24 @@ pub struct ProcessFault {
     pub at_s: f64,
 }
 
+/// A `ROBOT@SECONDS` value that does not parse; holds the text as given.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct BadProcessFault(pub String);
+
+impl fmt::Display for BadProcessFault {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "`{}`: expected ROBOT@SECONDS, e.g. 3@5.0", self.0)
+    }
+}
+
+impl std::error::Error for BadProcessFault {}
+
 impl std::str::FromStr for ProcessFault {
-    type Err = String;
+    type Err = BadProcessFault;
 
     /// `ID@T`, e.g. `3@5.0`: robot 3 at t = 5 s.
-    fn from_str(s: &str) -> Result<Self, String> {
-        let bad = || format!("`{s}`: expected ROBOT@SECONDS, e.g. 3@5.0");
+    fn from_str(s: &str) -> Result<Self, BadProcessFault> {
+        let bad = || BadProcessFault(s.to_string());
         let (r, t) = s.split_once('@').ok_or_else(bad)?;
         let robot = r.trim().parse().map_err(|_| bad())?;
         let at_s: f64 = t.trim().parse().map_err(|_| bad())?;
@@ -176,32 +188,69 @@ impl UdpConfig {
     }
 
     /// Every knob in range, and every robot named exists.
-    pub fn validate(&self, robots: usize) -> Result<(), String> {
+    pub fn validate(&self, robots: usize) -> Result<(), ConfigError> {
         if !(0.0..=1.0).contains(&self.drop_probability) {
-            return Err(format!("--udp-drop {} must be in [0, 1]", self.drop_probability));
+            return Err(ConfigError::DropProbability(self.drop_probability));
         }
         if self.robot_timeout.is_zero() {
-            return Err("--robot-timeout-ms must be at least 1".into());
+            return Err(ConfigError::ZeroTimeout);
         }
         if self.base_port != 0 && u32::from(self.base_port) + robots as u32 > 65_535 {
-            return Err(format!(
-                "--udp-base-port {} leaves no room for {robots} robots (ports {}..={} must be at most 65535)",
-                self.base_port,
-                self.base_port,
-                u32::from(self.base_port) + robots as u32
-            ));
+            return Err(ConfigError::PortRange {
+                base_port: self.base_port,
+                robots,
+            });
         }
         for f in self.kill.iter().chain(&self.hang) {
             if f.robot >= robots {
-                return Err(format!(
-                    "fault names robot {}, but the swarm has {robots} robots",
-                    f.robot
-                ));
+                return Err(ConfigError::UnknownRobot { robot: f.robot, robots });
             }
         }
         Ok(())
     }
 }
+
+/// A [`UdpConfig`] knob out of range ([`UdpConfig::validate`]).
+#[derive(Clone, Debug, PartialEq)]
+pub enum ConfigError {
+    /// `--udp-drop` outside [0, 1].
+    DropProbability(f64),
+    /// `--robot-timeout-ms 0`.
+    ZeroTimeout,
+    /// `--udp-base-port` too high for one port per robot after it.
+    PortRange {
+        /// The base port.
+        base_port: u16,
+        /// Robots in the swarm.
+        robots: usize,
+    },
+    /// A `--udp-kill` or `--udp-hang` fault names a robot the swarm does not have.
+    UnknownRobot {
+        /// The robot named.
+        robot: usize,
+        /// Robots in the swarm.
+        robots: usize,
+    },
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            ConfigError::DropProbability(p) => write!(f, "--udp-drop {p} must be in [0, 1]"),
+            ConfigError::ZeroTimeout => f.write_str("--robot-timeout-ms must be at least 1"),
+            ConfigError::PortRange { base_port, robots } => write!(
+                f,
+                "--udp-base-port {base_port} leaves no room for {robots} robots (ports {base_port}..={} must be at most 65535)",
+                u32::from(base_port) + robots as u32
+            ),
+            ConfigError::UnknownRobot { robot, robots } => {
+                write!(f, "fault names robot {robot}, but the swarm has {robots} robots")
+            }
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}
 
 /// Why the robot processes could not be started.
 #[derive(Debug)]
@@ -209,7 +258,7 @@ pub enum StartError {
     /// The scenario is unusable (before any process starts).
     Scenario(ScenarioError),
     /// A knob is out of range.
-    Config(String),
+    Config(ConfigError),
     /// No robot binary at the path.
     RobotBinary(PathBuf),
     /// The world's socket cannot bind.
@@ -265,7 +314,7 @@ impl fmt::Display for StartError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             StartError::Scenario(e) => write!(f, "{e}"),
-            StartError::Config(m) => f.write_str(m),
+            StartError::Config(e) => write!(f, "{e}"),
             StartError::RobotBinary(p) => write!(
                 f,
                 "no robot binary at {}: build it with `cargo build --release -p host-sim --bins`, or pass --robot-bin",

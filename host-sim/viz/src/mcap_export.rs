@@ -11,10 +11,11 @@
 //! runs. Chunks are compressed with zstd, the Foxglove default.
 
 use std::collections::BTreeMap;
+use std::fmt;
 use std::fs;
-use std::io::BufWriter;
-use std::path::Path;
-use swarm_sim::trace::{Trace, load_events};
+use std::io::{self, BufWriter};
+use std::path::{Path, PathBuf};
+use swarm_sim::trace::{ReadError, Trace, load_events};
 
 const POSE_SCHEMA: &str = r#"{"type":"object","properties":{"position":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}},"orientation":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}}}"#;
 const TWIST_SCHEMA: &str = r#"{"type":"object","properties":{"linear":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}},"angular":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}}}}"#;
@@ -24,13 +25,52 @@ fn ns(t_s: f64) -> u64 {
     (t_s * 1e9).round().max(0.0) as u64
 }
 
+/// Why a run cannot be exported ([`write_mcap`]).
+#[derive(Debug)]
+pub enum ExportError {
+    /// The run folder's `trace.csv` or `events.csv` cannot be used.
+    Read(ReadError),
+    /// The output file cannot be written.
+    Write {
+        /// The output file.
+        path: PathBuf,
+        /// Why.
+        source: io::Error,
+    },
+    /// The MCAP writer failed.
+    Mcap {
+        /// The output file.
+        path: PathBuf,
+        /// Why.
+        source: mcap::McapError,
+    },
+}
+
+impl fmt::Display for ExportError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ExportError::Read(e) => write!(f, "{e}"),
+            ExportError::Write { path, source } => write!(f, "cannot write {}: {source}", path.display()),
+            ExportError::Mcap { path, source } => write!(f, "{}: {source}", path.display()),
+        }
+    }
+}
+
+impl std::error::Error for ExportError {}
+
+impl From<ReadError> for ExportError {
+    fn from(e: ReadError) -> Self {
+        ExportError::Read(e)
+    }
+}
+
 /// Writes `out` (e.g. `run.mcap`) from a run folder's `trace.csv` and `events.csv`.
-pub fn write_mcap(dir: &Path, out: &Path) -> Result<(), String> {
-    let trace = Trace::load(&dir.join("trace.csv")).map_err(|e| e.to_string())?;
+pub fn write_mcap(dir: &Path, out: &Path) -> Result<(), ExportError> {
+    let trace = Trace::load(&dir.join("trace.csv"))?;
     let events_path = dir.join("events.csv");
     // A run without exchange may have no events file: no swap events then.
     let events = if events_path.exists() {
-        load_events(&events_path).map_err(|e| e.to_string())?
+        load_events(&events_path)?
     } else {
         Vec::new()
     };
@@ -41,8 +81,15 @@ pub fn write_mcap(dir: &Path, out: &Path) -> Result<(), String> {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     let tmp = out.with_file_name(format!(".{name}.partial"));
-    let file = fs::File::create(&tmp).map_err(|e| format!("cannot write {}: {e}", out.display()))?;
-    let err = |e: mcap::McapError| format!("{}: {e}", out.display());
+    let write_err = |source: io::Error| ExportError::Write {
+        path: out.to_path_buf(),
+        source,
+    };
+    let file = fs::File::create(&tmp).map_err(write_err)?;
+    let err = |source: mcap::McapError| ExportError::Mcap {
+        path: out.to_path_buf(),
+        source,
+    };
     let mut w = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .create(BufWriter::new(file))
@@ -115,13 +162,10 @@ pub fn write_mcap(dir: &Path, out: &Path) -> Result<(), String> {
         write(&mut w, events_ch, e.t_s, ev).map_err(err)?;
     }
     w.finish().map_err(err)?;
-    let file = w
-        .into_inner()
-        .into_inner()
-        .map_err(|e| format!("cannot write {}: {}", out.display(), e.error()))?;
+    let file = w.into_inner().into_inner().map_err(|e| write_err(e.into_error()))?;
     file.sync_all()
         .and_then(|()| fs::rename(&tmp, out))
-        .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+        .map_err(write_err)?;
     Ok(())
 }
 
@@ -209,7 +253,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("mcap-bad-{}", std::process::id()));
         fs::create_dir_all(&dir).unwrap();
         fs::write(dir.join("trace.csv"), "header\n1,2,3\n").unwrap();
-        let e = write_mcap(&dir, &dir.join("x.mcap")).unwrap_err();
+        let e = write_mcap(&dir, &dir.join("x.mcap")).unwrap_err().to_string();
         assert!(e.contains("trace.csv:1"), "{e}");
     }
 }
