@@ -47,18 +47,23 @@
 //!
 //! # Frames on the air are authenticated
 //!
-//! Every frame is sealed and opened by the [`crate::link`] layer
-//! (ChaCha20-Poly1305 under the swarm key of the robot's configuration), so
-//! the radio carries `protocol::auth` envelopes, never plaintext; the
-//! protocol only sees frames a swarm member sent, each at most once. The link
-//! has one durable record of its own besides the swap record (the sealer's
-//! epoch, written once per boot), and [`Robot::poll_persist`] hands out both
-//! as a [`Persist`]. Replay windows live in RAM: every boot draws a new salt
-//! from [`BootRecords::entropy`], under which no frame sealed earlier
-//! verifies, however old the flash it booted from.
+//! Section 9 assumes the robots' links are encrypted; the agent makes that
+//! assumption true. Every frame it sends is sealed by [`protocol::auth::Sealer`]
+//! (ChaCha20-Poly1305 under the swarm's key, a per-sender counter that never
+//! repeats) and every frame it receives is opened by [`protocol::auth::Opener`]
+//! (tag under this robot's current salt, swarm, receiver, known sender,
+//! per-peer replay window) before [`Swap`] sees a byte of it, so the radio
+//! carries `protocol::auth` envelopes, never plaintext. `Swap` itself is
+//! unchanged: it only ever handles plaintext a swarm member sent, at most
+//! once. The key comes from the robot's configuration ([`SwarmKey::new`]);
+//! no key is compiled into the firmware. The link has one durable record of
+//! its own besides the swap record (the sealer's epoch, written once per
+//! boot), and [`Robot::poll_persist`] hands out both as a [`Persist`].
+//! Replay windows live in RAM: every boot draws a new salt from
+//! [`BootRecords::entropy`], under which no frame sealed earlier verifies,
+//! however old the flash it booted from.
 
 use crate::controller::{Controller, Output};
-use crate::link::SwarmKey;
 use crate::params::{ControlParams, ParamError, Platform};
 use crate::types::{LeaderState, Point, Pose, Reference, Sensors};
 use heapless::Vec;
@@ -363,6 +368,45 @@ fn parse_beacon(b: &[u8; BEACON_BODY_LEN]) -> ([f32; 2], GoalId) {
         ],
         GoalId(u16::from_le_bytes([g0, g1])),
     )
+}
+
+carried! {
+    /// The swarm's identity and shared 256-bit key, from configuration: what
+    /// [`Robot::new`] hands the link's [`Sealer`] and [`Opener`]. No key is
+    /// compiled into the firmware, and `Debug` never prints it.
+    #[derive(Clone, Copy, PartialEq, Eq)]
+    pub struct SwarmKey {
+        swarm_id: u16,
+        key: [u8; 32],
+    }
+}
+
+impl SwarmKey {
+    /// The key of swarm `swarm_id`. Robots of one swarm share both; a frame
+    /// of another swarm is dropped before any cryptography.
+    pub const fn new(swarm_id: u16, key: [u8; 32]) -> Self {
+        SwarmKey { swarm_id, key }
+    }
+
+    /// The swarm id carried in every frame header.
+    pub fn swarm_id(&self) -> u16 {
+        self.swarm_id
+    }
+
+    /// The key bytes (for the sealer and opener; never logged).
+    pub fn key(&self) -> &[u8; 32] {
+        &self.key
+    }
+}
+
+impl core::fmt::Debug for SwarmKey {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        // The key is a secret: only its swarm is shown.
+        f.debug_struct("SwarmKey")
+            .field("swarm_id", &self.swarm_id)
+            .field("key", &"<redacted>")
+            .finish()
+    }
 }
 
 carried! {

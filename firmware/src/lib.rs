@@ -20,8 +20,9 @@
 //! - [`wheels`]: differential-drive conversion and the scaling of eqs. (41)–(43);
 //! - [`neighbours`]: the fixed-capacity set of sensed neighbours;
 //! - [`controller`]: one control step that ties them together;
-//! - [`agent`]: the robot: controller, goal exchange and schedule;
-//! - [`link`]: the authenticated radio link the agent sends and receives through;
+//! - [`agent`]: the robot: controller, goal exchange and schedule, and the
+//!   authenticated radio link (under its [`agent::SwarmKey`]) it sends and
+//!   receives through;
 //! - [`params`]: gains, radii and platform constants, validated once;
 //! - `replay` (feature `serde`, on by default): one robot's recorded inputs
 //!   replayed through the agent, with its outputs encoded and digested (the
@@ -82,7 +83,6 @@ pub mod apf;
 pub mod controller;
 pub mod digest;
 pub mod freeze;
-pub mod link;
 pub mod math;
 pub mod neighbours;
 pub mod params;

@@ -48,11 +48,10 @@
 //! it carries the (simulation's) swarm key; the firmware never holds one of
 //! its own. Frames on a tape are sealed, exactly as they were on the air.
 
-use crate::agent::{AgentError, BootRecords, DrainIo, Formation, Persist, PersistOutcome, Robot, Schedule};
+use crate::agent::{AgentError, BootRecords, DrainIo, Formation, Persist, PersistOutcome, Robot, Schedule, SwarmKey};
 #[cfg(test)]
 use crate::agent::{GainSchedule, Partners};
 use crate::controller::{Fault, Output};
-use crate::link::SwarmKey;
 use crate::neighbours::MAX_NEIGHBOURS;
 use crate::params::{ControlParams, Platform};
 use crate::types::{LeaderState, Point, Pose, Sensors, Wheels};

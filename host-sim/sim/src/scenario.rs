@@ -10,8 +10,7 @@
 
 use crate::sensing::SensingModel;
 use crate::time::Seconds;
-use firmware::agent::{GainSchedule, Partners};
-use firmware::link::SwarmKey;
+use firmware::agent::{GainSchedule, Partners, SwarmKey};
 use firmware::vfo::VfoGains;
 use firmware::{ControlParams, Law, Platform};
 use protocol::Duration;
@@ -370,7 +369,7 @@ pub struct Exchange {
 }
 
 /// `[security]`: the swarm's identity and key (Section 9 assumes encrypted
-/// links; `firmware::link` makes them so).
+/// links; `firmware::agent` makes them so, under `firmware::agent::SwarmKey`).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SecuritySection {

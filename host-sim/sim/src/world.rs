@@ -142,7 +142,8 @@ pub struct ExchangeStats {
     pub attempts: crate::attempts::Attempts,
 }
 
-/// Frames received, by what the link (`firmware::link`) made of them.
+/// Frames received, by what the link (`protocol::auth::Opener`, in
+/// `firmware::agent::Robot`) made of them.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct LinkStats {
     /// Authentic, new, and handed to the protocol.
