@@ -47,18 +47,23 @@
 //!
 //! # Frames on the air are authenticated
 //!
-//! Every frame is sealed and opened by the [`crate::link`] layer
-//! (ChaCha20-Poly1305 under the swarm key of the robot's configuration), so
-//! the radio carries `protocol::auth` envelopes, never plaintext; the
-//! protocol only sees frames a swarm member sent, each at most once. The link
-//! has one durable record of its own besides the swap record (the sealer's
-//! epoch, written once per boot), and [`Robot::poll_persist`] hands out both
-//! as a [`Persist`]. Replay windows live in RAM: every boot draws a new salt
-//! from [`BootRecords::entropy`], under which no frame sealed earlier
-//! verifies, however old the flash it booted from.
+//! Section 9 assumes the robots' links are encrypted; the agent makes that
+//! assumption true. Every frame it sends is sealed by [`protocol::auth::Sealer`]
+//! (ChaCha20-Poly1305 under the swarm's key, a per-sender counter that never
+//! repeats) and every frame it receives is opened by [`protocol::auth::Opener`]
+//! (tag under this robot's current salt, swarm, receiver, known sender,
+//! per-peer replay window) before [`Swap`] sees a byte of it, so the radio
+//! carries `protocol::auth` envelopes, never plaintext. `Swap` itself is
+//! unchanged: it only ever handles plaintext a swarm member sent, at most
+//! once. The key comes from the robot's configuration ([`SwarmKey::new`]);
+//! no key is compiled into the firmware. The link has one durable record of
+//! its own besides the swap record (the sealer's epoch, written once per
+//! boot), and [`Robot::poll_persist`] hands out both as a [`Persist`].
+//! Replay windows live in RAM: every boot draws a new salt from
+//! [`BootRecords::entropy`], under which no frame sealed earlier verifies,
+//! however old the flash it booted from.
 
 use crate::controller::{Controller, Output};
-use crate::link::SwarmKey;
 use crate::params::{ControlParams, ParamError, Platform};
 use crate::types::{LeaderState, Point, Pose, Reference, Sensors};
 use heapless::Vec;
@@ -363,6 +368,45 @@ fn parse_beacon(b: &[u8; BEACON_BODY_LEN]) -> ([f32; 2], GoalId) {
         ],
         GoalId(u16::from_le_bytes([g0, g1])),
     )
+}
+
+carried! {
+    /// The swarm's identity and shared 256-bit key, from configuration: what
+    /// [`Robot::new`] hands the link's [`Sealer`] and [`Opener`]. No key is
+    /// compiled into the firmware, and `Debug` never prints it.
+    #[derive(Clone, Copy, PartialEq, Eq)]
+    pub struct SwarmKey {
+        swarm_id: u16,
+        key: [u8; 32],
+    }
+}
+
+impl SwarmKey {
+    /// The key of swarm `swarm_id`. Robots of one swarm share both; a frame
+    /// of another swarm is dropped before any cryptography.
+    pub const fn new(swarm_id: u16, key: [u8; 32]) -> Self {
+        SwarmKey { swarm_id, key }
+    }
+
+    /// The swarm id carried in every frame header.
+    pub fn swarm_id(&self) -> u16 {
+        self.swarm_id
+    }
+
+    /// The key bytes (for the sealer and opener; never logged).
+    pub fn key(&self) -> &[u8; 32] {
+        &self.key
+    }
+}
+
+impl core::fmt::Debug for SwarmKey {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        // The key is a secret: only its swarm is shown.
+        f.debug_struct("SwarmKey")
+            .field("swarm_id", &self.swarm_id)
+            .field("key", &"<redacted>")
+            .finish()
+    }
 }
 
 carried! {
@@ -796,7 +840,7 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
         if !self.sealer.is_ready() {
             return None;
         }
-        if let Some(peer) = self.opener.take_notice(now.micros) {
+        if let Some(peer) = self.opener.take_notice(now) {
             return match self.sealer.seal_notice(peer, self.opener.peer_salt(peer), buf) {
                 Ok(sealed) => Some((peer, sealed)),
                 Err(_) => {
@@ -839,15 +883,19 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
         let Partners::Gain(g) = self.schedule.partners else {
             return;
         };
-        if g.backoff_max.micros == 0 {
+        if g.backoff_max.as_micros() == 0 {
             return;
         }
         match *event {
             Event::Aborted { txn, reason, .. } if txn.proposer == self.id => match reason {
                 AbortReason::PeerBusy | AbortReason::NoAnswer | AbortReason::Crossed => {
-                    let doubled = self.backoff.micros.saturating_mul(2).max(self.schedule.period.micros);
-                    self.backoff = Duration::from_micros(doubled.min(g.backoff_max.micros));
-                    let half = self.backoff.micros / 2;
+                    let doubled = self
+                        .backoff
+                        .as_micros()
+                        .saturating_mul(2)
+                        .max(self.schedule.period.as_micros());
+                    self.backoff = Duration::from_micros(doubled.min(g.backoff_max.as_micros()));
+                    let half = self.backoff.as_micros() / 2;
                     let jitter = if half > 0 {
                         xorshift(&mut self.rng) as u64 % half
                     } else {
@@ -939,11 +987,11 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
             self.beacon_due = true;
             let longer = self
                 .beacon_interval
-                .micros
+                .as_micros()
                 .saturating_mul(2)
-                .min(g.beacon_period_max.micros);
+                .min(g.beacon_period_max.as_micros());
             self.beacon_interval = if !moved_on && self.beaconed_goal.is_some() && self.settled(&g) {
-                Duration::from_micros(longer.max(g.beacon_period.micros))
+                Duration::from_micros(longer.max(g.beacon_period.as_micros()))
             } else {
                 g.beacon_period
             };
@@ -1117,8 +1165,8 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
 /// fraction of the period so that robots do not all propose in one tick.
 fn first_draw(id: RobotId, schedule: &Schedule, now: Instant) -> (u32, Instant) {
     let mut rng = (schedule.seed ^ (id.0 as u32).wrapping_mul(0x9E37_79B9)) | 1;
-    let offset_us = if schedule.period.micros > 0 {
-        xorshift(&mut rng) as u64 % schedule.period.micros
+    let offset_us = if schedule.period.as_micros() > 0 {
+        xorshift(&mut rng) as u64 % schedule.period.as_micros()
     } else {
         0
     };
@@ -1141,8 +1189,8 @@ fn first_beacon(id: RobotId, schedule: &Schedule, entropy: u64, now: Instant) ->
         return now;
     };
     let mut rng = ((entropy ^ (entropy >> 32)) as u32 ^ (id.0 as u32).wrapping_mul(0x85EB_CA6B)) | 1;
-    let offset_us = if g.beacon_period.micros > 0 {
-        xorshift(&mut rng) as u64 % g.beacon_period.micros
+    let offset_us = if g.beacon_period.as_micros() > 0 {
+        xorshift(&mut rng) as u64 % g.beacon_period.as_micros()
     } else {
         0
     };
@@ -1535,7 +1583,7 @@ mod tests {
         for _ in 0..24 {
             let before = r.next_attempt;
             r.back_off(&busy);
-            jitters_us.push((r.next_attempt - before).micros - r.backoff.micros / 2);
+            jitters_us.push((r.next_attempt - before).as_micros() - r.backoff.as_micros() / 2);
         }
         let at_max = &jitters_us[4..];
         assert_eq!(r.backoff, Duration::from_millis(800));
@@ -1584,7 +1632,7 @@ mod tests {
             let before = r.next_attempt;
             r.back_off(&abort(mine, reason));
             assert_eq!(r.backoff, Duration::from_millis(backoff_ms), "{reason:?}");
-            let pushed_us = (r.next_attempt - before).micros;
+            let pushed_us = (r.next_attempt - before).as_micros();
             assert!(
                 (backoff_ms * 500..backoff_ms * 1000).contains(&pushed_us),
                 "{pushed_us} µs"

@@ -9,8 +9,8 @@
 //! v_t and start area chosen in `scenarios/paper-sim1.toml`.
 
 use crate::sensing::SensingModel;
-use firmware::agent::{GainSchedule, Partners};
-use firmware::link::SwarmKey;
+use crate::time::Seconds;
+use firmware::agent::{GainSchedule, Partners, SwarmKey};
 use firmware::vfo::VfoGains;
 use firmware::{ControlParams, Law, Platform};
 use protocol::Duration;
@@ -321,7 +321,7 @@ impl Default for ChannelSection {
         ChannelSection {
             bit_rate_bps: i64::from(c.bit_rate_bps),
             overhead_bytes: i64::from(c.overhead_bytes),
-            ifs_s: c.ifs.micros as f64 * 1e-6,
+            ifs_s: c.ifs.as_secs_f64(),
             queue_frames: i64::from(c.queue_frames),
         }
     }
@@ -342,12 +342,12 @@ impl Default for ExchangeSection {
             duplicate: 0.0,
             range_m: None,
             partners: "gain".into(),
-            beacon_period_s: GainSchedule::DEFAULT.beacon_period.micros as f64 * 1e-6,
-            beacon_max_age_s: GainSchedule::DEFAULT.max_age.micros as f64 * 1e-6,
+            beacon_period_s: GainSchedule::DEFAULT.beacon_period.as_secs_f64(),
+            beacon_max_age_s: GainSchedule::DEFAULT.max_age.as_secs_f64(),
             min_gain: GainSchedule::DEFAULT.min_gain as f64,
             beacon_period_max_s: None,
             beacon_settled_m: GainSchedule::DEFAULT.settled_m as f64,
-            backoff_max_s: GainSchedule::DEFAULT.backoff_max.micros as f64 * 1e-6,
+            backoff_max_s: GainSchedule::DEFAULT.backoff_max.as_secs_f64(),
             channel: None,
         }
     }
@@ -369,7 +369,7 @@ pub struct Exchange {
 }
 
 /// `[security]`: the swarm's identity and key (Section 9 assumes encrypted
-/// links; `firmware::link` makes them so).
+/// links; `firmware::agent` makes them so, under `firmware::agent::SwarmKey`).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SecuritySection {
@@ -766,7 +766,7 @@ impl Scenario {
 
     /// Number of control steps in the run.
     pub fn steps(&self) -> u64 {
-        (self.duration_s * 1e6 / self.dt.micros as f64).round() as u64
+        (self.duration_s * 1e6 / self.dt.as_micros() as f64).round() as u64
     }
 }
 
@@ -1181,7 +1181,7 @@ fn security(sec: &SecuritySection, seed: u64, dir: Option<&Path>) -> Result<Secu
             (key, KeySource::File(path))
         }
         (None, Some(hex)) => (
-            parse_key(hex.trim()).map_err(|m| err("security.key_hex", m))?,
+            parse_key(hex.trim()).map_err(|m| err("security.key_hex", m.to_string()))?,
             KeySource::Inline,
         ),
         (None, None) => (derived_key(seed), KeySource::DerivedFromSeed),
@@ -1192,28 +1192,54 @@ fn security(sec: &SecuritySection, seed: u64, dir: Option<&Path>) -> Result<Secu
     })
 }
 
-/// 64 hex digits into a 256-bit key; the message says what is wrong.
-pub fn parse_key(hex: &str) -> Result<[u8; 32], String> {
+/// Why a text is not a swarm key ([`parse_key`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum KeyError {
+    /// Not 64 characters; how many there are.
+    Length(usize),
+    /// A character that is not a hex digit, and its 1-based position.
+    NotHex {
+        /// The character.
+        c: char,
+        /// Its position, from 1.
+        position: usize,
+    },
+    /// All 256 bits zero.
+    AllZeros,
+}
+
+impl fmt::Display for KeyError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            KeyError::Length(n) => write!(f, "expected 64 hex digits (a 256-bit key), found {n} characters"),
+            KeyError::NotHex { c, position } => write!(f, "character {c:?} at position {position} is not a hex digit"),
+            KeyError::AllZeros => f.write_str("a key of all zeros is not a key"),
+        }
+    }
+}
+
+impl std::error::Error for KeyError {}
+
+/// 64 hex digits into a 256-bit key; the error says what is wrong.
+pub fn parse_key(hex: &str) -> Result<[u8; 32], KeyError> {
     let digits: Vec<char> = hex.chars().collect();
     if digits.len() != 64 {
-        return Err(format!(
-            "expected 64 hex digits (a 256-bit key), found {} characters",
-            digits.len()
-        ));
+        return Err(KeyError::Length(digits.len()));
     }
     let mut key = [0u8; 32];
     for (i, pair) in digits.chunks(2).enumerate() {
         let mut byte = 0u8;
-        for (j, c) in pair.iter().enumerate() {
-            let v = c
-                .to_digit(16)
-                .ok_or_else(|| format!("character {:?} at position {} is not a hex digit", c, 2 * i + j + 1))?;
+        for (j, &c) in pair.iter().enumerate() {
+            let v = c.to_digit(16).ok_or(KeyError::NotHex {
+                c,
+                position: 2 * i + j + 1,
+            })?;
             byte = (byte << 4) | v as u8;
         }
         key[i] = byte;
     }
     if key == [0u8; 32] {
-        return Err("a key of all zeros is not a key".into());
+        return Err(KeyError::AllZeros);
     }
     Ok(key)
 }
@@ -1278,7 +1304,7 @@ fn exchange(e: &ExchangeSection) -> Result<Exchange, ScenarioError> {
                 None => beacon_period,
                 Some(s) => {
                     let max = duration_of("exchange.beacon_period_max_s", s, false)?;
-                    if max.micros < beacon_period.micros {
+                    if max.as_micros() < beacon_period.as_micros() {
                         return Err(err(
                             "exchange.beacon_period_max_s",
                             format!("must be at least beacon_period_s ({}), got {s}", e.beacon_period_s),

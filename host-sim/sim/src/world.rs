@@ -142,7 +142,8 @@ pub struct ExchangeStats {
     pub attempts: crate::attempts::Attempts,
 }
 
-/// Frames received, by what the link (`firmware::link`) made of them.
+/// Frames received, by what the link (`protocol::auth::Opener`, in
+/// `firmware::agent::Robot`) made of them.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct LinkStats {
     /// Authentic, new, and handed to the protocol.
@@ -677,7 +678,7 @@ impl World {
 
     /// Current simulated time.
     pub fn now(&self) -> Instant {
-        Instant::from_micros(self.step * self.env.scenario.dt.micros)
+        Instant::from_micros(self.step * self.env.scenario.dt.as_micros())
     }
 
     fn t_s(&self) -> f64 {
