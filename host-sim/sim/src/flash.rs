@@ -562,7 +562,7 @@ mod tests {
         }
         let wear = f.wear();
         assert_eq!((wear.swap_writes, wear.sealer_writes), (n + 1, 1));
-        // A fresh record is 10 bytes: with its key, the item header and word
+        // A fresh record is 9 bytes: with its key, the item header and word
         // padding about 20 bytes, so a 4 KiB page takes about 200 writes.
         let erases: u64 = wear.erases.iter().sum();
         assert!((n / 300..=n / 120).contains(&erases), "{erases} erases for {n} writes");
@@ -580,7 +580,9 @@ mod tests {
     #[test]
     fn test_repeated_torn_writes_never_lose_the_last_good_record() {
         let mut f = fresh(1);
-        for k in 0..10 {
+        // Every cut short of the whole record (9 bytes for a fresh one).
+        let len = F::bytes_of(&swap(9)).len();
+        for k in 0..len {
             f.write_torn(&swap(9), k);
             assert_eq!(f.read().map(|r| r.goal), Some(GoalId(1)), "after {} torn writes", k + 1);
         }

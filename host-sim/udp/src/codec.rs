@@ -25,8 +25,9 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
-/// First byte of every datagram of this transport.
-pub const VERSION: u8 = 1;
+/// First byte of every datagram of this transport. Version 2: the durable
+/// records are of record version 3 (no `applied` field).
+pub const VERSION: u8 = 2;
 
 /// Largest datagram either side sends or accepts (the IPv4 UDP payload limit
 /// is 65 507 bytes).
@@ -359,7 +360,7 @@ mod tests {
             frame: vec![0xaa, 0xbb],
         };
         // version, now_us = 10 000 as a varint, round, from, index, frame length, frame.
-        assert_eq!(round_trip(&msg), [1, 0x90, 0x4e, 1, 2, 3, 2, 0xaa, 0xbb]);
+        assert_eq!(round_trip(&msg), [2, 0x90, 0x4e, 1, 2, 3, 2, 0xaa, 0xbb]);
     }
 
     #[test]
@@ -368,7 +369,7 @@ mod tests {
             seq: 5,
             body: Body::Shutdown,
         };
-        assert_eq!(round_trip(&shutdown), [1, 5, 3]);
+        assert_eq!(round_trip(&shutdown), [2, 5, 3]);
         let round = Request {
             seq: 1,
             body: Body::Round(Round {
@@ -378,7 +379,7 @@ mod tests {
                 drain: true,
             }),
         };
-        assert_eq!(round_trip(&round), [1, 1, 2, 0, 2, 1, 1, 0, 3, 4, 1]);
+        assert_eq!(round_trip(&round), [2, 1, 2, 0, 2, 1, 1, 0, 3, 4, 1]);
         let tick = Request {
             seq: 2,
             body: Body::Tick(Tick {
@@ -393,7 +394,7 @@ mod tests {
                 drain: false,
             }),
         };
-        let mut want = vec![1, 2, 1, 0, 0x00, 0x00, 0x80, 0x3f];
+        let mut want = vec![2, 2, 1, 0, 0x00, 0x00, 0x80, 0x3f];
         want.extend([0; 8 + 20]);
         want.extend([1, 0x00, 0x00, 0x00, 0x3f, 0x00, 0x00, 0x00, 0xbf, 0]);
         assert_eq!(round_trip(&tick), want);
@@ -419,7 +420,7 @@ mod tests {
             build: 1,
             scenario: 2,
         });
-        assert_eq!(round_trip(&hello), [1, 0, 7, 1, 2]);
+        assert_eq!(round_trip(&hello), [2, 0, 7, 1, 2]);
         let bye = ToWorld::Bye {
             id: 1,
             seq: 9,
@@ -428,7 +429,7 @@ mod tests {
                 ..RobotStats::default()
             },
         };
-        assert_eq!(round_trip(&bye), [1, 3, 1, 9, 5, 0, 0, 0, 0, 0, 0]);
+        assert_eq!(round_trip(&bye), [2, 3, 1, 9, 5, 0, 0, 0, 0, 0, 0]);
         let reply = ToWorld::Reply(Reply {
             id: 1,
             seq: 2,
@@ -451,11 +452,11 @@ mod tests {
         // id, seq, owned goal, rejected 0; the link tally (15 zero varints);
         // no missing and no refused tags; the records; the frame sent with
         // its salt (a varint); no events; the output: no fault, not frozen.
-        let mut want = vec![1, 2, 1, 2, 3, 0];
+        let mut want = vec![2, 2, 1, 2, 3, 0];
         want.extend([0; 15]);
         want.extend([0, 0]);
         want.extend([
-            1, 1, 4, 0, 0, 0, 0, 1, 5, 0, 0, 1, 0, 1, 9, 1, 0x84, 0x86, 0x88, 0x08, 0, 0, 0,
+            1, 1, 4, 0, 0, 0, 1, 5, 0, 0, 1, 0, 1, 9, 1, 0x84, 0x86, 0x88, 0x08, 0, 0, 0,
         ]);
         // 27 zero f32s of the output.
         want.extend([0; 27 * 4]);
@@ -531,10 +532,10 @@ mod tests {
     #[test]
     fn test_bad_datagrams_are_errors_not_panics() {
         assert_eq!(decode::<Request>(&[]), Err(CodecError::Empty));
-        assert_eq!(decode::<Request>(&[2, 5, 3]), Err(CodecError::WrongVersion(2)));
-        assert_eq!(decode::<Request>(&[1, 5]), Err(CodecError::Malformed));
-        assert_eq!(decode::<Request>(&[1, 5, 3, 0]), Err(CodecError::TrailingBytes));
-        assert_eq!(decode::<Request>(&[1, 5, 9]), Err(CodecError::Malformed));
+        assert_eq!(decode::<Request>(&[1, 5, 3]), Err(CodecError::WrongVersion(1)));
+        assert_eq!(decode::<Request>(&[2, 5]), Err(CodecError::Malformed));
+        assert_eq!(decode::<Request>(&[2, 5, 3, 0]), Err(CodecError::TrailingBytes));
+        assert_eq!(decode::<Request>(&[2, 5, 9]), Err(CodecError::Malformed));
         let long = PeerFrame {
             tag: tag(0, 0, 0, 0),
             frame: vec![0; MAX_FRAME + 1],
