@@ -1560,25 +1560,33 @@ mod tests {
         }
     }
 
+    /// Robot 0 of 3, its contention backoff capped at `max`.
+    fn backing_off_robot(max: Duration) -> Robot<8> {
+        let g = GainSchedule {
+            backoff_max: max,
+            ..GainSchedule::DEFAULT
+        };
+        paced_robot(0, 3, 0, g)
+    }
+
+    /// Robot 0's own exchange (seq 1), or robot 2's (`mine` false), with
+    /// robot 1, aborted for `reason`.
+    fn aborted_with_robot_1(mine: bool, reason: AbortReason) -> Event {
+        let proposer = RobotId(if mine { 0 } else { 2 });
+        Event::Aborted {
+            txn: TxnId { proposer, seq: 1 },
+            peer: RobotId(1),
+            reason,
+        }
+    }
+
     #[test]
     fn test_backoff_jitter_spreads_over_the_second_half_of_the_backoff() {
         // At the 0.8 s maximum every contended attempt waits 0.4 s plus a
         // jitter drawn over [0, 0.4 s): twenty draws must not all be zero,
         // nor all crowd the bottom of the range.
-        let g = GainSchedule {
-            backoff_max: Duration::from_millis(800),
-            ..GainSchedule::DEFAULT
-        };
-        let mut r = paced_robot(0, 3, 0, g);
-        let mine = TxnId {
-            proposer: RobotId(0),
-            seq: 1,
-        };
-        let busy = Event::Aborted {
-            txn: mine,
-            peer: RobotId(1),
-            reason: AbortReason::PeerBusy,
-        };
+        let mut r = backing_off_robot(Duration::from_millis(800));
+        let busy = aborted_with_robot_1(true, AbortReason::PeerBusy);
         let mut jitters_us = std::vec::Vec::new();
         for _ in 0..24 {
             let before = r.next_attempt;
@@ -1592,11 +1600,7 @@ mod tests {
         assert!(at_max.iter().any(|&j| j < 200_000), "{at_max:?}");
         // A backoff of 1 µs has no half to draw a jitter over (and no
         // remainder by zero).
-        let tiny = GainSchedule {
-            backoff_max: Duration::from_micros(1),
-            ..GainSchedule::DEFAULT
-        };
-        let mut r = paced_robot(0, 3, 0, tiny);
+        let mut r = backing_off_robot(Duration::from_micros(1));
         r.schedule.period = Duration::from_micros(1);
         let before = r.next_attempt;
         r.back_off(&busy);
@@ -1605,20 +1609,8 @@ mod tests {
 
     #[test]
     fn test_contention_backs_the_next_proposal_off_exponentially_and_a_commit_clears_it() {
-        let g = GainSchedule {
-            backoff_max: Duration::from_millis(800),
-            ..GainSchedule::DEFAULT
-        };
-        let mut r = paced_robot(0, 3, 0, g);
-        let mine = TxnId {
-            proposer: RobotId(0),
-            seq: 1,
-        };
-        let abort = |txn, reason| Event::Aborted {
-            txn,
-            peer: RobotId(1),
-            reason,
-        };
+        let mut r = backing_off_robot(Duration::from_millis(800));
+        let abort = |mine, reason| aborted_with_robot_1(mine, reason);
         // Each contended attempt doubles the backoff from one period (0.1 s)
         // up to 0.8 s, and pushes the next attempt back by half to all of it.
         let reasons = [
@@ -1630,7 +1622,7 @@ mod tests {
         ];
         for (reason, backoff_ms) in reasons.into_iter().zip([100u64, 200, 400, 800, 800]) {
             let before = r.next_attempt;
-            r.back_off(&abort(mine, reason));
+            r.back_off(&abort(true, reason));
             assert_eq!(r.backoff, Duration::from_millis(backoff_ms), "{reason:?}");
             let pushed_us = (r.next_attempt - before).as_micros();
             assert!(
@@ -1644,7 +1636,7 @@ mod tests {
             seq: 1,
         };
         let before = r.next_attempt;
-        r.back_off(&abort(theirs, AbortReason::PeerBusy));
+        r.back_off(&abort(false, AbortReason::PeerBusy));
         assert_eq!((r.backoff, r.next_attempt), (Duration::from_millis(800), before));
         // A commit clears it; so does a NoGain (a wrong guess, not contention).
         r.back_off(&Event::Committed {
@@ -1655,13 +1647,13 @@ mod tests {
             role: protocol::swap::Role::Participant,
         });
         assert_eq!(r.backoff, Duration::ZERO);
-        r.back_off(&abort(mine, AbortReason::PeerBusy));
-        r.back_off(&abort(mine, AbortReason::NoGain));
+        r.back_off(&abort(true, AbortReason::PeerBusy));
+        r.back_off(&abort(true, AbortReason::NoGain));
         assert_eq!(r.backoff, Duration::ZERO);
         // Off by default: one attempt a period whatever happens.
         let mut plain = gain_robot(0, 3, 0);
         let before = plain.next_attempt;
-        plain.back_off(&abort(mine, AbortReason::PeerBusy));
+        plain.back_off(&abort(true, AbortReason::PeerBusy));
         assert_eq!((plain.backoff, plain.next_attempt), (Duration::ZERO, before));
     }
 

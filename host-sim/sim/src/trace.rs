@@ -51,8 +51,9 @@ impl fmt::Display for ReadError {
 
 impl std::error::Error for ReadError {}
 
-/// One robot at one trace sample: a row of `trace.csv`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// One robot at one trace sample: a row of `trace.csv`. The default is a
+/// robot at rest at the origin, heading along x, with its goal there too.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Sample {
     /// Position x.
     pub x_m: f64,

@@ -190,18 +190,7 @@ mod tests {
 
     #[test]
     fn test_swaps_of_a_trace_of_every_third_robot_name_trace_positions() {
-        let sample = swarm_sim::trace::Sample {
-            x_m: 0.0,
-            y_m: 0.0,
-            theta_rad: 0.0,
-            x_d_m: 0.0,
-            y_d_m: 0.0,
-            v_mps: 0.0,
-            omega_radps: 0.0,
-            omega_r_radps: 0.0,
-            omega_l_radps: 0.0,
-            frozen: false,
-        };
+        let sample = swarm_sim::trace::Sample::default();
         let trace = Trace {
             robots: 3,
             ids: vec![0, 3, 6],

@@ -644,14 +644,7 @@ mod tests {
                 samples.push(Sample {
                     x_m: rnd(spread),
                     y_m: rnd(spread),
-                    theta_rad: 0.0,
-                    x_d_m: 0.0,
-                    y_d_m: 0.0,
-                    v_mps: 0.0,
-                    omega_radps: 0.0,
-                    omega_r_radps: 0.0,
-                    omega_l_radps: 0.0,
-                    frozen: false,
+                    ..Sample::default()
                 });
             }
         }
