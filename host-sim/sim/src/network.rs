@@ -14,6 +14,7 @@ use crate::channel::{Admit, Channel, ChannelConfig, ChannelReport};
 use protocol::{Duration, Instant, RobotId};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use std::sync::Arc;
 
 /// Knobs of the simulated radio.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,8 +57,9 @@ pub struct Packet {
     pub from: RobotId,
     /// Receiver.
     pub to: RobotId,
-    /// The encoded frame.
-    pub bytes: Vec<u8>,
+    /// The encoded frame, shared by every copy of it in flight (a
+    /// broadcast is one allocation, not one per receiver).
+    pub bytes: Arc<[u8]>,
 }
 
 /// Counters of what the radio did.
@@ -165,7 +167,7 @@ impl Network {
         self.stats.frames_sent += 1;
         self.stats.bytes_sent += bytes.len() as u64;
         if let Some(on_air) = self.admit(now, from, bytes.len()) {
-            self.copy_to(on_air, from, to, bytes, distance_m);
+            self.copy_to(on_air, from, to, &Arc::from(bytes), distance_m);
         }
     }
 
@@ -178,8 +180,9 @@ impl Network {
         self.stats.bytes_sent += bytes.len() as u64;
         self.stats.broadcasts += 1;
         if let Some(on_air) = self.admit(now, from, bytes.len()) {
+            let bytes: Arc<[u8]> = Arc::from(bytes);
             for &(to, distance_m) in receivers {
-                self.copy_to(on_air, from, to, bytes, distance_m);
+                self.copy_to(on_air, from, to, &bytes, distance_m);
             }
         }
     }
@@ -200,7 +203,7 @@ impl Network {
 
     /// One receiver's copy of a frame on the air from `on_air`: range,
     /// partition, loss, duplication, delay.
-    fn copy_to(&mut self, on_air: Instant, from: RobotId, to: RobotId, bytes: &[u8], distance_m: f64) {
+    fn copy_to(&mut self, on_air: Instant, from: RobotId, to: RobotId, bytes: &Arc<[u8]>, distance_m: f64) {
         if self.config.range_m.is_some_and(|r| distance_m > r) {
             self.stats.frames_out_of_range += 1;
             return;
@@ -231,7 +234,7 @@ impl Network {
                 seq: self.next_seq,
                 from,
                 to,
-                bytes: bytes.to_vec(),
+                bytes: Arc::clone(bytes),
             });
             self.next_seq += 1;
         }
