@@ -227,4 +227,13 @@ mod tests {
         plat.wheel_speed_max_radps = 0.0;
         assert_eq!(plat.validate().map_err(|e| e.param), Err("wheel_speed_max_radps"));
     }
+
+    #[test]
+    fn test_param_error_names_the_parameter_and_the_reason() {
+        let mut p = ControlParams::paper();
+        p.k2 = 0.0;
+        let e = p.validate().unwrap_err();
+        assert_eq!(std::format!("{e}"), std::format!("parameter `k2` {}", e.reason));
+        assert!(!e.reason.is_empty());
+    }
 }

@@ -171,3 +171,21 @@ pub(crate) mod vec2 {
         Ok(Vector2::new(x, y))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn test_max_abs_radps_is_the_larger_magnitude_of_either_wheel() {
+        let w = |right_radps, left_radps| Wheels {
+            right_radps,
+            left_radps,
+        };
+        assert_eq!(w(3.0, 1.0).max_abs_radps(), 3.0);
+        assert_eq!(w(1.0, 3.0).max_abs_radps(), 3.0);
+        assert_eq!(w(-5.0, 2.0).max_abs_radps(), 5.0);
+        assert_eq!(w(2.0, -5.0).max_abs_radps(), 5.0);
+        assert_eq!(w(-2.0, -2.0).max_abs_radps(), 2.0);
+    }
+}

@@ -276,6 +276,17 @@ mod tests {
     }
 
     #[test]
+    fn test_polar_of_a_field_whose_square_overflows_is_its_norm_and_direction() {
+        // |h|² = 2.5·10³⁹ is +∞ in f32; |h| = 5·10¹⁹ is not.
+        let (norm, unit) = polar(Vector2::new(3e19, 4e19)).unwrap();
+        assert!((norm / 5e19 - 1.0).abs() < 1e-6, "{norm}");
+        assert!((unit.x - 0.6).abs() < 1e-6 && (unit.y - 0.8).abs() < 1e-6, "{unit:?}");
+        let (norm, unit) = polar(Vector2::new(3.0, -4.0)).unwrap();
+        assert!((norm - 5.0).abs() < 1e-6 && (unit.y + 0.8).abs() < 1e-6);
+        assert_eq!(polar(Vector2::zeros()), None);
+    }
+
+    #[test]
     fn test_speed_projection_has_the_sign_of_h_on_heading() {
         // The no-collision argument needs v·(h·u) ≥ 0 for every h.
         for i in 0..64 {
