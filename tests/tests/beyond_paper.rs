@@ -5,6 +5,7 @@
 //! number of threads, and a grid swarm far larger than the link's window
 //! table runs with the exchange on and no checker firing.
 
+use swarm_sim::fleet::{Fleet, InProcess};
 use swarm_sim::{RunResult, Scenario, World};
 use swarm_tests::shipped;
 
@@ -130,6 +131,30 @@ fn sensing_and_control_on_one_or_two_threads_give_the_same_run_byte_for_byte() {
     assert_eq!(format!("{:?}", r1.exchange), format!("{:?}", r2.exchange));
     assert_eq!(format!("{:?}", r1.figures), format!("{:?}", r2.figures));
     assert!(!r1.exchange.swaps.is_empty(), "the exchange ran");
+}
+
+/// One run of `s` with its agents in a loop on one thread (`serial`) or
+/// spread over the pool's threads: the trace's bytes and the result.
+fn run_fleet(serial: bool, s: &Scenario) -> (Vec<u8>, RunResult) {
+    let world = World::with_fleet(s.clone(), |s, boots| {
+        InProcess::boot(s, boots).map(|f| Box::new(if serial { f.serial() } else { f }) as Box<dyn Fleet>)
+    })
+    .unwrap();
+    let mut trace = Vec::new();
+    let r = world.run(Some(&mut trace)).unwrap();
+    (trace, r)
+}
+
+#[test]
+fn deliveries_drains_and_control_in_parallel_give_the_serial_run_byte_for_byte() {
+    let s = grid(400, 3.0);
+    let (serial, r1) = run_fleet(true, &s);
+    let (parallel, r2) = run_fleet(false, &s);
+    assert!(!serial.is_empty());
+    assert!(serial == parallel, "the trace differs between the serial and the parallel fleet");
+    assert_eq!(format!("{:?}", r1.exchange), format!("{:?}", r2.exchange));
+    assert_eq!(format!("{:?}", r1.figures), format!("{:?}", r2.figures));
+    assert!(r1.exchange.swaps.len() > 100, "the exchange ran: {} swaps", r1.exchange.swaps.len());
 }
 
 #[test]

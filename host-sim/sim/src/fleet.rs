@@ -23,6 +23,15 @@
 //! of the agent uses (the host, the robot process, the replay): persist (each write reported
 //! through [`Sink::wrote`]), transmit ([`Sink::transmit`]), events
 //! ([`Sink::event`]), in that order.
+//!
+//! From [`PARALLEL_CONTROL_MIN`] robots, [`InProcess`] spreads a round's
+//! deliveries over every core (a frame changes only its receiver, and each
+//! receiver takes its own in the radio's order), and its drains too when the
+//! sink says no write can fail ([`Sink::may_fail_writes`]): each robot then
+//! drains into its own flash and a list of what it did, which the sink hears
+//! afterwards in robot order. The sink sees the serial loop's calls in the
+//! serial loop's order, so a run is the same byte for byte
+//! ([`InProcess::serial`] is the reference a test compares it with).
 
 use crate::boot::{self, HOST_MAX_GOALS, HostRobot};
 
@@ -31,6 +40,12 @@ pub const PARALLEL_CONTROL_MIN: usize = 256;
 
 /// Robots a thread takes at a time (a step is a few microseconds).
 const PARALLEL_CONTROL_CHUNK: usize = 64;
+
+/// Rounds with fewer deliveries than this hand them out in a loop.
+const PARALLEL_DELIVERY_MIN: usize = 64;
+
+/// Receivers (or drained robots) a thread takes at a time.
+const PARALLEL_ROBOT_CHUNK: usize = 16;
 use crate::flash::Flash;
 use crate::planted::Planted;
 use crate::scenario::{Scenario, ScenarioError};
@@ -78,6 +93,12 @@ pub trait Sink {
     /// Before robot `i`'s write of `record`: whether power fails during
     /// (`Some(bytes kept)`) or right after (`Some(usize::MAX)`) it.
     fn write_fate(&mut self, i: usize, record: &Persist) -> Option<usize>;
+    /// Whether [`Sink::write_fate`] can answer anything but `None` in this
+    /// run. When it cannot, a fleet may drain its robots in parallel and
+    /// report what they did afterwards, in robot order.
+    fn may_fail_writes(&self) -> bool {
+        true
+    }
     /// Robot `i` wrote a record of `kind`; for the swap record, `record` is
     /// what its flash holds now, read back.
     fn wrote(&mut self, i: usize, kind: RecordKind, record: Option<DurableRecord>);
@@ -204,6 +225,9 @@ pub struct InProcess {
     boots: Vec<u64>,
     /// A deliberately broken robot, for the tests of the checkers.
     planted: Option<Planted>,
+    /// Every phase in a loop on this thread, whatever the swarm's size
+    /// ([`InProcess::serial`]).
+    serial: bool,
 }
 
 impl InProcess {
@@ -230,7 +254,14 @@ impl InProcess {
             robots,
             flash,
             planted: None,
+            serial: false,
         })
+    }
+
+    /// The same fleet, but every phase runs in a loop on the calling thread:
+    /// the reference the parallel phases are tested against.
+    pub fn serial(self) -> Self {
+        InProcess { serial: true, ..self }
     }
 
     /// Persist, then send, then events, for robot `i`. True if it did anything.
@@ -299,6 +330,130 @@ impl InProcess {
         }
     }
 
+    /// Whether this round's work may be spread over threads: a large swarm,
+    /// and no planted robot (whose faults need the serial order of calls).
+    fn parallel(&self) -> bool {
+        !self.serial && self.planted.is_none() && self.robots.len() >= PARALLEL_CONTROL_MIN
+    }
+
+    /// Hands every delivery to its receiver, reporting each to `sink` in the
+    /// radio's order.
+    fn deliver_all(&mut self, now: Instant, deliveries: &[Delivery], sink: &mut dyn Sink) {
+        if !self.parallel() || deliveries.len() < PARALLEL_DELIVERY_MIN {
+            for d in deliveries {
+                self.deliver(now, d, sink);
+            }
+            return;
+        }
+        let handled = self.handle_in_parallel(now, deliveries);
+        for (d, h) in deliveries.iter().zip(handled) {
+            if let Some((result, salt)) = h {
+                sink.received(d, Reception::Handled(result), salt);
+            }
+        }
+    }
+
+    /// What [`InProcess::deliver`] would report for each delivery (`None` for
+    /// a receiver this fleet does not have), computed on every core. A frame
+    /// changes only its receiver, and each receiver takes its own frames in
+    /// the radio's order, so every robot ends as the serial loop leaves it.
+    fn handle_in_parallel(&mut self, now: Instant, deliveries: &[Delivery]) -> Vec<Option<(Result<(), RxError>, u32)>> {
+        use rayon::prelude::*;
+        let n = self.robots.len();
+        // A stable counting sort of the deliveries by receiver.
+        let mut start = vec![0usize; n + 1];
+        for d in deliveries {
+            if let Some(c) = start.get_mut(d.to.index() + 1) {
+                *c += 1;
+            }
+        }
+        for i in 0..n {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut order = vec![0usize; start[n]];
+        for (k, d) in deliveries.iter().enumerate() {
+            if let Some(f) = fill.get_mut(d.to.index()).filter(|_| d.to.index() < n) {
+                order[*f] = k;
+                *f += 1;
+            }
+        }
+        let mut out: Vec<(Result<(), RxError>, u32)> = vec![(Ok(()), protocol::auth::NO_SALT); order.len()];
+        let mut jobs = Vec::new();
+        let mut rest = out.as_mut_slice();
+        for (i, r) in self.robots.iter_mut().enumerate() {
+            let mine = &order[start[i]..start[i + 1]];
+            let (slots, tail) = std::mem::take(&mut rest).split_at_mut(mine.len());
+            rest = tail;
+            if !mine.is_empty() {
+                jobs.push((r, mine, slots));
+            }
+        }
+        jobs.into_par_iter()
+            .with_min_len(PARALLEL_ROBOT_CHUNK)
+            .for_each(|(r, mine, slots)| {
+                for (&k, slot) in mine.iter().zip(slots) {
+                    let d = &deliveries[k];
+                    let result = r.handle_frame(now, d.from, d.bytes);
+                    *slot = (result, r.link_salt());
+                }
+            });
+        let mut handled = vec![None; deliveries.len()];
+        for (&k, h) in order.iter().zip(out) {
+            handled[k] = Some(h);
+        }
+        handled
+    }
+
+    /// Drains every live robot, reporting to `sink` in robot order. True if
+    /// any did work.
+    fn drain_all(&mut self, now: Instant, alive: &[bool], sink: &mut dyn Sink) -> bool {
+        let live = |i: usize| alive.get(i).copied().unwrap_or(false);
+        if !self.parallel() || sink.may_fail_writes() {
+            let mut busy = false;
+            for i in (0..self.robots.len()).filter(|&i| live(i)) {
+                busy |= self.drain(i, now, sink);
+            }
+            return busy;
+        }
+        use rayon::prelude::*;
+        // No write can fail, so no drain crashes or needs the sink's answer:
+        // each robot drains into its own flash and a record of what it did,
+        // which the sink then hears in the serial order.
+        let drained: Vec<(usize, Recorded)> = self
+            .robots
+            .par_iter_mut()
+            .zip(self.flash.par_iter_mut())
+            .enumerate()
+            .with_min_len(PARALLEL_ROBOT_CHUNK)
+            .filter(|(i, _)| live(*i))
+            .map(|(i, (robot, flash))| {
+                let mut rec = Recorded {
+                    salt: robot.link_salt(),
+                    flash,
+                    ops: Vec::new(),
+                    did_work: false,
+                };
+                rec.did_work = robot.drain(now, &mut rec).did_work;
+                (i, rec)
+            })
+            .filter(|(_, rec)| rec.did_work)
+            .collect();
+        let busy = !drained.is_empty();
+        for (i, rec) in drained {
+            for op in rec.ops {
+                match op {
+                    Op::Wrote(kind, record) => sink.wrote(i, kind, record),
+                    Op::Transmit(to, frame) => {
+                        sink.transmit(i, to, &frame, rec.salt);
+                    }
+                    Op::Event(event) => sink.event(i, event),
+                }
+            }
+        }
+        busy
+    }
+
     /// The pose robot `i`'s agent is told it has at `begin_tick`.
     fn told_pose(&self, pose: &Pose) -> Pose {
         match self.planted {
@@ -360,6 +515,44 @@ impl DrainIo for Io<'_> {
     }
 }
 
+/// One call a drain made of its [`DrainIo`], kept for the sink.
+enum Op {
+    Wrote(RecordKind, Option<DurableRecord>),
+    Transmit(RobotId, Vec<u8>),
+    Event(Event),
+}
+
+/// A drain's outputs when no write can fail: records written to the robot's
+/// own flash at once, everything the sink must hear kept in order.
+struct Recorded<'a> {
+    /// The robot's link salt, which seals every frame of this drain.
+    salt: u32,
+    flash: &'a mut Flash,
+    ops: Vec<Op>,
+    did_work: bool,
+}
+
+impl DrainIo for Recorded<'_> {
+    fn persist(&mut self, record: &Persist) -> PersistOutcome {
+        self.flash.write(record);
+        let kind = record.kind();
+        let read = match kind {
+            RecordKind::Swap => self.flash.read(),
+            RecordKind::Sealer => None,
+        };
+        self.ops.push(Op::Wrote(kind, read));
+        PersistOutcome::Durable
+    }
+
+    fn transmit(&mut self, to: RobotId, frame: &[u8]) {
+        self.ops.push(Op::Transmit(to, frame.to_vec()));
+    }
+
+    fn event(&mut self, event: Event) {
+        self.ops.push(Op::Event(event));
+    }
+}
+
 impl Fleet for InProcess {
     fn begin(&mut self, view: &TickView, drain: bool, sink: &mut dyn Sink) -> Result<bool, FleetError> {
         for (i, s) in view.sensors.iter().enumerate() {
@@ -370,13 +563,7 @@ impl Fleet for InProcess {
                 r.begin_tick(view.now, &pose, view.leader);
             }
         }
-        let mut busy = false;
-        if drain {
-            for i in (0..self.robots.len()).filter(|&i| view.alive.get(i).copied().unwrap_or(false)) {
-                busy |= self.drain(i, view.now, sink);
-            }
-        }
-        Ok(busy)
+        Ok(drain && self.drain_all(view.now, view.alive, sink))
     }
 
     fn round(&mut self, round: &RoundView, sink: &mut dyn Sink) -> Result<bool, FleetError> {
@@ -386,19 +573,10 @@ impl Fleet for InProcess {
             deliveries,
             drain,
         } = *round;
-        for d in deliveries {
-            self.deliver(now, d, sink);
-        }
-        if !drain {
-            return Ok(false);
-        }
+        self.deliver_all(now, deliveries, sink);
         // Every live robot is drained, as the firmware's main loop would; one
         // with nothing to do does nothing.
-        let mut busy = false;
-        for i in (0..self.robots.len()).filter(|&i| alive.get(i).copied().unwrap_or(false)) {
-            busy |= self.drain(i, now, sink);
-        }
-        Ok(busy)
+        Ok(drain && self.drain_all(now, alive, sink))
     }
 
     /// Each robot's control step touches only that robot and its own
@@ -427,7 +605,7 @@ impl Fleet for InProcess {
                 _ => r.control(view.now, s),
             };
         };
-        if self.robots.len() >= PARALLEL_CONTROL_MIN {
+        if !self.serial && self.robots.len() >= PARALLEL_CONTROL_MIN {
             use rayon::prelude::*;
             self.robots
                 .par_iter_mut()

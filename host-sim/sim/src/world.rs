@@ -1511,6 +1511,10 @@ impl Sink for Env {
         self.persist_faults.as_mut().and_then(|f| f.draw(record))
     }
 
+    fn may_fail_writes(&self) -> bool {
+        self.persist_faults.is_some()
+    }
+
     fn wrote(&mut self, i: usize, kind: RecordKind, record: Option<DurableRecord>) {
         self.writes.push(self.t_s, i, kind);
         match kind {
