@@ -454,16 +454,17 @@ impl InProcess {
         busy
     }
 
-    /// The pose robot `i`'s agent is told it has at `begin_tick`.
-    fn told_pose(&self, pose: &Pose) -> Pose {
-        match self.planted {
-            Some(Planted::MirroredPosition) => Pose {
-                x_m: -pose.x_m,
-                y_m: -pose.y_m,
-                ..*pose
-            },
-            _ => *pose,
-        }
+}
+
+/// The pose a robot's agent is told it has at `begin_tick`, under `planted`.
+fn told_pose(planted: Option<Planted>, pose: &Pose) -> Pose {
+    match planted {
+        Some(Planted::MirroredPosition) => Pose {
+            x_m: -pose.x_m,
+            y_m: -pose.y_m,
+            ..*pose
+        },
+        _ => *pose,
     }
 }
 
@@ -555,12 +556,25 @@ impl DrainIo for Recorded<'_> {
 
 impl Fleet for InProcess {
     fn begin(&mut self, view: &TickView, drain: bool, sink: &mut dyn Sink) -> Result<bool, FleetError> {
-        for (i, s) in view.sensors.iter().enumerate() {
-            let pose = self.told_pose(&s.pose);
-            if view.alive.get(i).copied().unwrap_or(false)
-                && let Some(r) = self.robots.get_mut(i)
+        // begin_tick touches only its robot, so a large swarm's run on every core.
+        let planted = self.planted;
+        let begin = |i: usize, r: &mut HostRobot| {
+            if let Some(s) = view.sensors.get(i)
+                && view.alive.get(i).copied().unwrap_or(false)
             {
-                r.begin_tick(view.now, &pose, view.leader);
+                r.begin_tick(view.now, &told_pose(planted, &s.pose), view.leader);
+            }
+        };
+        if self.parallel() {
+            use rayon::prelude::*;
+            self.robots
+                .par_iter_mut()
+                .enumerate()
+                .with_min_len(PARALLEL_CONTROL_CHUNK)
+                .for_each(|(i, r)| begin(i, r));
+        } else {
+            for (i, r) in self.robots.iter_mut().enumerate() {
+                begin(i, r);
             }
         }
         Ok(drain && self.drain_all(view.now, view.alive, sink))
