@@ -939,11 +939,24 @@ impl<const PEERS: usize> Opener<PEERS> {
             if free_only {
                 return Err(OpenError::TableFull);
             }
+            #[cfg(not(feature = "mutant-evict-floor"))]
             let victim = self
                 .windows
                 .iter()
                 .enumerate()
                 .filter(|(_, w)| w.floor == 0)
+                .min_by_key(|(_, w)| w.used)
+                .map(|(i, _)| i)
+                .ok_or(OpenError::TableFull)?;
+            // Mutant for the model checker (tests/link_model.rs), never on by
+            // default: the least recently used window is given up even when
+            // it holds a floor, and TableFull is never returned, so the
+            // peer's next replay finds no floor.
+            #[cfg(feature = "mutant-evict-floor")]
+            let victim = self
+                .windows
+                .iter()
+                .enumerate()
                 .min_by_key(|(_, w)| w.used)
                 .map(|(i, _)| i)
                 .ok_or(OpenError::TableFull)?;
