@@ -39,7 +39,7 @@ bin="${CARGO_TARGET_DIR:-$PWD/target}/release"
 step "the firmware on its MCU: Cortex-M4F image under QEMU, host/target agreement, budgets"
 MCU_HOST_TOOL="$bin/mcu" ./firmware/mcu/check.sh
 
-step "protocol: model checking, the three mutants, fuzz corpus replay"
+step "protocol: model checking, the four mutants, fuzz corpus replay"
 ./protocol/check-extra.sh
 
 step "deterministic fault simulation: 6 seeds x 120 s x 48 robots for each law, eq. (16) and VFO (release; the 40- and 200-seed sweeps are commands of their own, docs/verification.md; 6 keeps CI within 25 minutes)"

@@ -162,6 +162,7 @@ const RX: RobotId = RobotId(0);
 /// Rounds of the no-wedge probe: a frame, the receiver's notices, the
 /// sender's notices. Three are needed at worst (a refusal as `TableFull`,
 /// then `BadTag` and notices both ways, then the acceptance); one spare.
+/// With 2 the property fails in the first configuration, so it is not vacuous.
 const PROBE_ROUNDS: usize = 4;
 
 /// Bounds of one model.
