@@ -1,6 +1,6 @@
 //! Exhaustive model checking of the link layer (`protocol::auth`): one
 //! receiver's real [`Opener`] with a table of `PEERS` windows (1 and 2),
-//! two or three senders with real [`Sealer`]s, and a radio adversary that
+//! one to three senders with real [`Sealer`]s, and a radio adversary that
 //! delivers any frame ever sent, to its addressee, any number of times, in
 //! any order, or never. What is checked is the claim of the module
 //! documentation's "A bounded table of peers": a window is given up only
