@@ -151,10 +151,17 @@ fn deliveries_drains_and_control_in_parallel_give_the_serial_run_byte_for_byte()
     let (serial, r1) = run_fleet(true, &s);
     let (parallel, r2) = run_fleet(false, &s);
     assert!(!serial.is_empty());
-    assert!(serial == parallel, "the trace differs between the serial and the parallel fleet");
+    assert!(
+        serial == parallel,
+        "the trace differs between the serial and the parallel fleet"
+    );
     assert_eq!(format!("{:?}", r1.exchange), format!("{:?}", r2.exchange));
     assert_eq!(format!("{:?}", r1.figures), format!("{:?}", r2.figures));
-    assert!(r1.exchange.swaps.len() > 100, "the exchange ran: {} swaps", r1.exchange.swaps.len());
+    assert!(
+        r1.exchange.swaps.len() > 100,
+        "the exchange ran: {} swaps",
+        r1.exchange.swaps.len()
+    );
 }
 
 #[test]

@@ -453,7 +453,6 @@ impl InProcess {
         }
         busy
     }
-
 }
 
 /// The pose a robot's agent is told it has at `begin_tick`, under `planted`.
