@@ -65,7 +65,7 @@
 
 use crate::controller::{Controller, Output};
 use crate::params::{ControlParams, ParamError, Platform};
-use crate::types::{LeaderState, Point, Pose, Reference, Sensors};
+use crate::types::{LeaderState, Point, Pose, Reference, Sensors, Unicycle, Wheels};
 use heapless::Vec;
 use protocol::auth::{
     AuthCounters, BEACON_BODY_LEN, MAX_PLAINTEXT, MAX_SEALED, OpenError, Opener, SEALER_RECORD_LEN, SealCounters,
@@ -261,6 +261,15 @@ carried! {
         pub seed: u32,
         /// Whom to propose to.
         pub partners: Partners,
+        /// The start-up hold: after boot the robot stands still (wheels at
+        /// zero, the exchange running) until it has committed no exchange
+        /// for this long, so that the goals are traded before the robots
+        /// commit to paths, not while they drive ([`Robot::holding`]).
+        /// `Duration::ZERO`: no hold, the paper's concurrent exchange.
+        pub start_quiet: Duration,
+        /// The hold ends this long after boot at the latest, however busy
+        /// the exchange still is.
+        pub start_hold_max: Duration,
     }
 
     /// How a robot chooses the partner of its next proposal (module documentation).
@@ -601,6 +610,13 @@ pub struct Robot<const GOALS: usize, const PEERS: usize = LINK_PEERS> {
     /// The latest pose and leader, used to evaluate σ when frames arrive.
     position_m: [f32; 2],
     leader: LeaderState,
+    /// This boot's start, the last time the owned goal changed (a commit)
+    /// and the goal then, for the start-up hold ([`Schedule::start_quiet`]).
+    booted_at: Instant,
+    last_commit: Instant,
+    hold_goal: GoalId,
+    /// The start-up hold is over for this boot.
+    moving: bool,
 }
 
 impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
@@ -654,6 +670,10 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
             backoff: Duration::ZERO,
             position_m: [f32::NAN, f32::NAN],
             leader: LeaderState::default(),
+            booted_at: now,
+            last_commit: now,
+            hold_goal: record.goal,
+            moving: false,
         })
     }
 
@@ -679,6 +699,8 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
         self.backoff = Duration::ZERO;
         self.position_m = [f32::NAN, f32::NAN];
         self.leader = LeaderState::default();
+        (self.booted_at, self.last_commit, self.moving) = (now, now, false);
+        self.hold_goal = self.owned_goal();
         Ok(())
     }
 
@@ -1157,7 +1179,40 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
             leader: self.leader,
             displacement,
         };
-        self.controller.step(now, sensors, &reference)
+        let out = self.controller.step(now, sensors, &reference);
+        if self.holding(now) { Self::held(out) } else { out }
+    }
+
+    /// Whether the start-up hold keeps the wheels at zero now
+    /// ([`Schedule::start_quiet`]): the exchange is enabled, this boot is
+    /// younger than `start_hold_max`, and the owned goal last changed (or
+    /// the robot booted) less than `start_quiet` ago. A change is seen at
+    /// the first call after it ([`Robot::control`] calls this every step),
+    /// however the caller drains the events. Once the hold ends it stays
+    /// ended until the next boot, so a later commit never stops a moving
+    /// robot.
+    pub fn holding(&mut self, now: Instant) -> bool {
+        let goal = self.owned_goal();
+        if goal != self.hold_goal {
+            (self.hold_goal, self.last_commit) = (goal, now);
+        }
+        let s = &self.schedule;
+        let hold = !self.moving
+            && s.enabled
+            && now.saturating_since(self.booted_at) < s.start_hold_max
+            && now.saturating_since(self.last_commit) < s.start_quiet;
+        self.moving |= !hold;
+        hold
+    }
+
+    /// `out` with the motors stopped: the step's diagnostics are kept, and
+    /// the wheels and the motion they produce are zero.
+    fn held(out: Output) -> Output {
+        Output {
+            wheels: Wheels::default(),
+            applied: Unicycle::default(),
+            ..out
+        }
     }
 }
 
@@ -1243,6 +1298,8 @@ mod tests {
             roster,
             seed: 7,
             partners: Partners::Random,
+            start_quiet: Duration::ZERO,
+            start_hold_max: Duration::ZERO,
         };
         Robot::new(
             RobotId(id),
@@ -1362,6 +1419,8 @@ mod tests {
                 roster,
                 seed: 7,
                 partners: Partners::Gain(GainSchedule::DEFAULT),
+                start_quiet: Duration::ZERO,
+                start_hold_max: Duration::ZERO,
             },
             SwapConfig::DEFAULT,
             &KEY,
@@ -1760,6 +1819,83 @@ mod tests {
         assert!(out.errors.p.norm() < 1e-6, "{:?}", out.errors.p);
     }
 
+    /// Robots 0 (on goal 0) and 1 (on goal 1) with the start-up hold.
+    fn held_pair(quiet_ms: u64, max_ms: u64, enabled: bool) -> (Robot<8>, Robot<8>) {
+        let (mut a, mut b) = (robot(0, 0, enabled), robot(1, 1, enabled));
+        for r in [&mut a, &mut b] {
+            r.schedule.start_quiet = Duration::from_millis(quiet_ms);
+            r.schedule.start_hold_max = Duration::from_millis(max_ms);
+        }
+        (a, b)
+    }
+
+    /// Robot `r`'s wheels at `now` from 5 m behind every goal: the controller
+    /// drives it unless the hold stops it.
+    fn wheels_far(r: &mut Robot<8>, now: Instant) -> (bool, bool) {
+        let out = r.control(now, &Sensors::new(pose(-5.0)));
+        let driven = out.command.v_mps != 0.0;
+        (driven, out.wheels.right_radps != 0.0 || out.wheels.left_radps != 0.0)
+    }
+
+    #[test]
+    fn test_start_hold_stops_the_wheels_until_no_commit_for_start_quiet_then_never_again() {
+        // Robot 0 stands on goal 1 and robot 1 on goal 0: they swap at once,
+        // which starts the quiet second again.
+        let (mut a, mut b) = held_pair(1000, 10_000, true);
+        let mut committed_ms = None;
+        for k in 0..300u64 {
+            let now = tick(&mut a, &mut b, k, (3.0, 0.0));
+            settle(&mut a, &mut b, now);
+            if b.owned_goal() == GoalId(0) && committed_ms.is_none() {
+                committed_ms = Some(10 * k);
+            }
+            let (driven, wheels) = wheels_far(&mut b, now);
+            assert!(driven, "the step itself still runs (diagnostics kept) at {k}");
+            let quiet_from = committed_ms.unwrap_or(0);
+            assert_eq!(
+                wheels,
+                10 * k >= quiet_from + 1000,
+                "tick {k}, commit at {committed_ms:?} ms"
+            );
+        }
+        assert!(committed_ms.is_some_and(|t| t > 0 && t < 500), "{committed_ms:?}");
+        // Moving now: a later commit does not stop it again.
+        let late = Instant::from_millis(3000);
+        b.last_commit = late;
+        assert!(!b.holding(late));
+        assert!(wheels_far(&mut b, late).1);
+    }
+
+    #[test]
+    fn test_start_hold_ends_at_its_maximum_and_starts_again_at_each_boot() {
+        let (_, mut b) = held_pair(1000, 400, true);
+        for ms in [0, 100, 399] {
+            b.last_commit = Instant::from_millis(ms);
+            assert!(b.holding(Instant::from_millis(ms)), "{ms} ms");
+        }
+        // Still within the quiet time of the last commit, but past the maximum.
+        b.last_commit = Instant::from_millis(399);
+        assert!(!b.holding(Instant::from_millis(400)));
+        assert!(wheels_far(&mut b, Instant::from_millis(410)).1);
+        // A reboot is a new start: the robot holds again, from the reboot.
+        let records = rebooted_records(&b);
+        b.reboot(records, Instant::from_millis(5000)).unwrap();
+        assert!(b.holding(Instant::from_millis(5000)));
+        assert!(!wheels_far(&mut b, Instant::from_millis(5100)).1);
+        assert!(wheels_far(&mut b, Instant::from_millis(5400)).1);
+    }
+
+    #[test]
+    fn test_no_start_hold_without_the_exchange_or_with_zero_quiet() {
+        let (_, mut off) = held_pair(1000, 10_000, false);
+        assert!(wheels_far(&mut off, Instant::ZERO).1, "exchange disabled: no hold");
+        let (_, mut zero) = held_pair(0, 0, true);
+        assert!(
+            wheels_far(&mut zero, Instant::ZERO).1,
+            "start_quiet = 0: the paper's behaviour"
+        );
+    }
+
     #[test]
     fn test_no_swap_when_it_does_not_help() {
         let (mut a, mut b) = (robot(0, 0, true), robot(1, 1, true));
@@ -1978,6 +2114,8 @@ mod tests {
                     roster: 10_000,
                     seed: 7,
                     partners: Partners::Gain(GainSchedule::DEFAULT),
+                    start_quiet: Duration::ZERO,
+                    start_hold_max: Duration::ZERO,
                 },
                 SwapConfig::DEFAULT,
                 &KEY,

@@ -68,7 +68,7 @@ pub use crate::digest::{Digest, Emit};
 /// First bytes of every tape.
 pub const TAPE_MAGIC: [u8; 4] = *b"KWTP";
 /// Version byte after the magic. Bump it on any incompatible change.
-pub const TAPE_VERSION: u8 = 9;
+pub const TAPE_VERSION: u8 = 10;
 /// Largest encoded [`OutRecord`] (its postcard `MaxSize`).
 pub const OUT_RECORD_MAX: usize = OutRecord::POSTCARD_MAX_SIZE;
 /// Largest encoded tape [`Entry`] (a Control call's neighbours are records of their own).
@@ -888,6 +888,8 @@ mod tests {
             roster: 2,
             seed: 7,
             partners: Partners::Random,
+            start_quiet: Duration::ZERO,
+            start_hold_max: Duration::ZERO,
         }
     }
 
@@ -1038,6 +1040,8 @@ mod tests {
                 roster: 10_000,
                 seed: 7,
                 partners: Partners::Random,
+                start_quiet: Duration::ZERO,
+                start_hold_max: Duration::ZERO,
             },
             &ControlParams::paper(),
             &Platform::paper(true),
@@ -1359,6 +1363,8 @@ mod tests {
                     settled_m: f32::MAX,
                     backoff_max: Duration::from_micros(u64::MAX),
                 }),
+                start_quiet: Duration::from_micros(u64::MAX),
+                start_hold_max: Duration::from_micros(u64::MAX),
             },
             &params,
             &Platform::paper(true),

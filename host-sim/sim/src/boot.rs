@@ -45,6 +45,8 @@ pub fn schedule_of(s: &Scenario) -> Schedule {
         roster: s.robots as u16,
         seed: (s.seed as u32) ^ ((s.seed >> 32) as u32),
         partners: s.exchange.partners,
+        start_quiet: s.exchange.start_quiet,
+        start_hold_max: s.exchange.start_hold_max,
     }
 }
 

@@ -293,6 +293,13 @@ pub struct ExchangeSection {
     /// "gain": the longest backoff after contention (peer busy, no answer,
     /// crossed), in s; 0: none.
     pub backoff_max_s: f64,
+    /// The start-up hold (`firmware::agent::Schedule::start_quiet`): after
+    /// boot a robot stands still until it has committed no exchange for
+    /// this long, in s; 0: none (the paper's exchange while driving).
+    pub start_quiet_s: f64,
+    /// The start-up hold ends this long after boot at the latest, in s.
+    /// Absent: 10 × `start_quiet_s`.
+    pub start_hold_max_s: Option<f64>,
     /// `[exchange.channel]`: a shared channel of finite capacity
     /// (crate::channel). Absent: the paper's ideal radio.
     pub channel: Option<ChannelSection>,
@@ -348,6 +355,8 @@ impl Default for ExchangeSection {
             beacon_period_max_s: None,
             beacon_settled_m: GainSchedule::DEFAULT.settled_m as f64,
             backoff_max_s: GainSchedule::DEFAULT.backoff_max.as_secs_f64(),
+            start_quiet_s: 0.0,
+            start_hold_max_s: None,
             channel: None,
         }
     }
@@ -366,6 +375,10 @@ pub struct Exchange {
     pub net: crate::network::NetConfig,
     /// Whom robots propose to.
     pub partners: Partners,
+    /// The start-up hold (`firmware::agent::Schedule::start_quiet`); zero: none.
+    pub start_quiet: Duration,
+    /// Its longest duration.
+    pub start_hold_max: Duration,
 }
 
 /// `[security]`: the swarm's identity and key (Section 9 assumes encrypted
@@ -1335,8 +1348,24 @@ fn exchange(e: &ExchangeSection) -> Result<Exchange, ScenarioError> {
             ));
         }
     };
+    let start_quiet = duration_of("exchange.start_quiet_s", e.start_quiet_s, true)?;
+    let start_hold_max = match e.start_hold_max_s {
+        None => duration_of("exchange.start_quiet_s", e.start_quiet_s * 10.0, true)?,
+        Some(s) => {
+            let max = duration_of("exchange.start_hold_max_s", s, true)?;
+            if max.as_micros() < start_quiet.as_micros() {
+                return Err(err(
+                    "exchange.start_hold_max_s",
+                    format!("must be at least start_quiet_s ({}), got {s}", e.start_quiet_s),
+                ));
+            }
+            max
+        }
+    };
     Ok(Exchange {
         partners,
+        start_quiet,
+        start_hold_max,
         enabled: e.enabled,
         period: duration_of("exchange.period_s", e.period_s, false)?,
         swap: protocol::swap::SwapConfig {
@@ -1517,6 +1546,13 @@ mod tests {
             ),
             ("[exchange]\nbeacon_settled_m = -1.0\n", "exchange.beacon_settled_m"),
             ("[exchange]\nbackoff_max_s = -0.1\n", "exchange.backoff_max_s"),
+            ("[exchange]\nstart_quiet_s = -1.0\n", "exchange.start_quiet_s"),
+            ("[exchange]\nstart_quiet_s = nan\n", "exchange.start_quiet_s"),
+            (
+                "[exchange]\nstart_quiet_s = 2.0\nstart_hold_max_s = 1.0\n",
+                "exchange.start_hold_max_s",
+            ),
+            ("[exchange]\nstart_hold_max_s = -1.0\n", "exchange.start_hold_max_s"),
             (
                 "[exchange.channel]\nbit_rate_bps = 0\n",
                 "exchange.channel.bit_rate_bps",
