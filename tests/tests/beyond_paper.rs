@@ -98,6 +98,35 @@ fn realistic_sensing_is_reproducible_from_the_seed() {
     assert_ne!(a, c);
 }
 
+// ----- the exchange over a slow radio (issue 11) -----
+
+#[test]
+fn the_start_up_hold_trades_the_goals_before_driving_over_a_100_ms_radio() {
+    let held = shipped("paper-sim2-latency100");
+    assert!(held.exchange.start_quiet.as_micros() > 0, "the shipped scenario holds");
+    let mut driving = held.clone();
+    driving.exchange.start_quiet = protocol::Duration::ZERO;
+    let (h, d) = (run(&held), run(&driving));
+    assert_safe(&h, "held");
+    let (ch, cd) = (h.assignment_cost_ratio.unwrap(), d.assignment_cost_ratio.unwrap());
+    // Seed 1: about 1.0 and 4.5 times the optimal assignment's total distance.
+    assert!(ch < 1.25 && ch < 0.5 * cd, "cost over optimal: held {ch}, driving {cd}");
+    assert!(
+        h.exchange.swaps.len() > d.exchange.swaps.len(),
+        "{} swaps held, {} driving",
+        h.exchange.swaps.len(),
+        d.exchange.swaps.len()
+    );
+    let (th, td) = (
+        h.figures.convergence_time_s.unwrap(),
+        d.figures.convergence_time_s.unwrap(),
+    );
+    assert!(
+        th < 1.1 * td,
+        "the hold costs at most 10 % of convergence: {th} s against {td} s"
+    );
+}
+
 // ----- large swarms (issue 14) -----
 
 /// `scenarios/grid-10k.toml` at `robots` robots (same density), `duration_s`.
