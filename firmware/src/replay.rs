@@ -1013,9 +1013,9 @@ mod tests {
                 let _ = replay(&tape, &mut robot, &mut sensors, &mut Collect::default());
             }
         }
-        assert_eq!(Tape::parse(b"KWTP\x08").unwrap_err(), TapeError::NotATape);
+        assert_eq!(Tape::parse(b"KWTP\x09").unwrap_err(), TapeError::NotATape);
         assert_eq!(Tape::parse(b"KWT").unwrap_err(), TapeError::NotATape);
-        assert_eq!(Tape::parse(b"KWTP\x09").unwrap_err(), TapeError::Truncated { at: 5 });
+        assert_eq!(Tape::parse(b"KWTP\x0a").unwrap_err(), TapeError::Truncated { at: 5 });
         // An unknown entry variant.
         let mut b = header_bytes();
         let at = b.len();
@@ -1084,12 +1084,12 @@ mod tests {
     #[test]
     fn test_golden_header() {
         let b = header_bytes();
-        assert_eq!(&b[..5], b"KWTP\x09");
+        assert_eq!(&b[..5], b"KWTP\x0a");
         assert_eq!(hex(&b[5..]), GOLDEN_HEADER, "{}", hex(&b[5..]));
     }
 
     /// robot 00; schedule: enabled 01, period a08d06 (100 000 µs), roster 02,
-    /// seed 07, partners 00 (random); control k1 k2 k3 (f32 LE), t_u 80843d, r R v_t margin, law 00 (paper);
+    /// seed 07, partners 00 (random), start_quiet 00, start_hold_max 00; control k1 k2 k3 (f32 LE), t_u 80843d, r R v_t margin, law 00 (paper);
     /// platform radius base ω_max, saturate 00; swap n 02, retransmit
     /// d08603, attempts 04, query c09a0c, seq_block 808004 (65 536); key: swarm 03, 32 × 09; boot 00;
     /// records: swap goal 01, seq_reserved 00, prepared/committed None,
@@ -1097,7 +1097,7 @@ mod tests {
     /// (0x0123456789ABCDEF, a varint); goals 02, grid 00 (None); then the
     /// two Points (1, 0) and (-1, 0).
     const GOLDEN_HEADER: &str = concat!(
-        "0001a08d06020700",
+        "0001a08d060207000000",
         "0000003f0000003f0000803f",
         "c0843d",
         "9a99993e9a99993f0ad7233c0ad7233c00",
