@@ -1160,6 +1160,16 @@ fn duration_of(key: &str, secs: f64, allow_zero: bool) -> Result<Duration, Scena
     Duration::from_secs_f32(secs as f32).ok_or_else(|| err(key, "is out of range"))
 }
 
+/// `max` (key, value as written, parsed) unless it is below `min` (key,
+/// value as written, parsed): an upper bound that must not undercut its base.
+fn at_least(max: (&str, f64, Duration), min: (&str, f64, Duration)) -> Result<Duration, ScenarioError> {
+    let ((key, secs, bound), (min_key, min_secs, base)) = (max, min);
+    if bound.as_micros() < base.as_micros() {
+        return Err(err(key, format!("must be at least {min_key} ({min_secs}), got {secs}")));
+    }
+    Ok(bound)
+}
+
 fn probability(key: &str, p: f64) -> Result<f64, ScenarioError> {
     if p.is_finite() && (0.0..=1.0).contains(&p) {
         Ok(p)
@@ -1315,16 +1325,14 @@ fn exchange(e: &ExchangeSection) -> Result<Exchange, ScenarioError> {
             let beacon_period = duration_of("exchange.beacon_period_s", e.beacon_period_s, false)?;
             let beacon_period_max = match e.beacon_period_max_s {
                 None => beacon_period,
-                Some(s) => {
-                    let max = duration_of("exchange.beacon_period_max_s", s, false)?;
-                    if max.as_micros() < beacon_period.as_micros() {
-                        return Err(err(
-                            "exchange.beacon_period_max_s",
-                            format!("must be at least beacon_period_s ({}), got {s}", e.beacon_period_s),
-                        ));
-                    }
-                    max
-                }
+                Some(s) => at_least(
+                    (
+                        "exchange.beacon_period_max_s",
+                        s,
+                        duration_of("exchange.beacon_period_max_s", s, false)?,
+                    ),
+                    ("beacon_period_s", e.beacon_period_s, beacon_period),
+                )?,
             };
             if !(e.beacon_settled_m.is_finite() && (0.0..=f32::MAX as f64).contains(&e.beacon_settled_m)) {
                 return Err(err(
@@ -1351,16 +1359,14 @@ fn exchange(e: &ExchangeSection) -> Result<Exchange, ScenarioError> {
     let start_quiet = duration_of("exchange.start_quiet_s", e.start_quiet_s, true)?;
     let start_hold_max = match e.start_hold_max_s {
         None => duration_of("exchange.start_quiet_s", e.start_quiet_s * 10.0, true)?,
-        Some(s) => {
-            let max = duration_of("exchange.start_hold_max_s", s, true)?;
-            if max.as_micros() < start_quiet.as_micros() {
-                return Err(err(
-                    "exchange.start_hold_max_s",
-                    format!("must be at least start_quiet_s ({}), got {s}", e.start_quiet_s),
-                ));
-            }
-            max
-        }
+        Some(s) => at_least(
+            (
+                "exchange.start_hold_max_s",
+                s,
+                duration_of("exchange.start_hold_max_s", s, true)?,
+            ),
+            ("start_quiet_s", e.start_quiet_s, start_quiet),
+        )?,
     };
     Ok(Exchange {
         partners,
