@@ -1833,12 +1833,15 @@ mod tests {
         (a, b)
     }
 
-    /// Robot `r`'s wheels at `now` from 5 m behind every goal: the controller
-    /// drives it unless the hold stops it.
+    /// Robot `r`'s step at `now` from 5 m behind every goal: whether the
+    /// controller commands motion, and whether the motors get it (wheels or
+    /// the motion they produce); the hold stops only the second.
     fn wheels_far(r: &mut Robot<8>, now: Instant) -> (bool, bool) {
         let out = r.control(now, &Sensors::new(pose(-5.0)));
         let driven = out.command.v_mps != 0.0;
-        (driven, out.wheels.right_radps != 0.0 || out.wheels.left_radps != 0.0)
+        let wheels = out.wheels.right_radps != 0.0 || out.wheels.left_radps != 0.0;
+        let applied = out.applied.v_mps != 0.0 || out.applied.omega_radps != 0.0;
+        (driven, wheels || applied)
     }
 
     #[test]
