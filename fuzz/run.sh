@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Runs every fuzz target for SECONDS each (libFuzzer, nightly) and prints the
-# executions per target. Usage: fuzz/run.sh SECONDS
+# executions per target. Usage: fuzz/run.sh SECONDS [TARGET...] (every target
+# when none is named; two calls with different targets may run side by side,
+# one a core).
 #
 # Each target starts from its committed seed corpus (fuzz/corpus/<target>/)
 # and grows a scratch copy under fuzz/target/corpus/, so the committed corpus
@@ -9,7 +11,8 @@
 # crash as a regression, copy it to fuzz/regressions/<target>/ (replayed on
 # stable by fuzz/harness/tests/corpus.rs).
 set -euo pipefail
-seconds="${1:?usage: fuzz/run.sh SECONDS}"
+seconds="${1:?usage: fuzz/run.sh SECONDS [TARGET...]}"
+shift
 cd "$(dirname "$0")"
 
 if ! rustup toolchain list | grep -q '^nightly'; then
@@ -22,7 +25,18 @@ fi
 export CARGO_TARGET_DIR="$PWD/target"
 
 failed=()
-for target in $(cargo +nightly fuzz list); do
+known=$(cargo +nightly fuzz list)
+targets=("$@")
+if [ "${#targets[@]}" -eq 0 ]; then
+    read -r -a targets <<<"$(echo $known)"
+fi
+for target in "${targets[@]}"; do
+    if ! grep -qx "$target" <<<"$known"; then
+        echo "fuzz/run.sh: no fuzz target named '$target' (the targets: $(echo $known))" >&2
+        exit 2
+    fi
+done
+for target in "${targets[@]}"; do
     work="target/corpus/$target"
     mkdir -p "$work" "corpus/$target"
     cp -n corpus/"$target"/* "$work"/ 2>/dev/null || true

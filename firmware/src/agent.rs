@@ -1184,7 +1184,24 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
             displacement,
         };
         let out = self.controller.step(now, sensors, &reference);
+        if self.neighbour_within_avoidance(sensors) {
+            // A held robot would leave all of the avoidance to the other
+            // robot; the paper's argument (eqs. 3, 4, 15) needs both to react.
+            self.moving = true;
+        }
         if self.holding(now) { Self::held(out) } else { out }
+    }
+
+    /// Whether a sensed neighbour is inside the avoidance region, closer
+    /// than R (eq. 3), where the APF acts. Non-finite readings are not
+    /// "near": the controller already stops the wheels on them.
+    fn neighbour_within_avoidance(&self, sensors: &Sensors) -> bool {
+        let radius_m = self.controller.params().avoidance_radius_m;
+        let own = sensors.pose;
+        sensors.neighbours.iter().any(|q| {
+            let (dx_m, dy_m) = (q.x_m - own.x_m, q.y_m - own.y_m);
+            dx_m * dx_m + dy_m * dy_m < radius_m * radius_m
+        })
     }
 
     /// Whether the start-up hold keeps the wheels at zero now
@@ -1194,7 +1211,8 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
     /// the first call after it ([`Robot::control`] calls this every step),
     /// however the caller drains the events. Once the hold ends it stays
     /// ended until the next boot, so a later commit never stops a moving
-    /// robot.
+    /// robot. A neighbour inside the avoidance region R ends it too
+    /// ([`Robot::control`]), so that both robots of a close pair react.
     pub fn holding(&mut self, now: Instant) -> bool {
         let goal = self.owned_goal();
         if goal != self.hold_goal {
@@ -1890,6 +1908,41 @@ mod tests {
         assert!(b.holding(Instant::from_millis(5000)));
         assert!(!wheels_far(&mut b, Instant::from_millis(5100)).1);
         assert!(wheels_far(&mut b, Instant::from_millis(5400)).1);
+    }
+
+    /// Robot `r`'s step from 5 m behind every goal with one neighbour `d_m`
+    /// ahead of it: whether the motors get the controller's motion.
+    fn wheels_with_neighbour(r: &mut Robot<8>, now: Instant, d_m: f32) -> bool {
+        let mut sensors = Sensors::new(pose(-5.0));
+        let own = sensors.pose.position();
+        sensors.neighbours.insert(
+            own,
+            Point {
+                x_m: -5.0 + d_m,
+                y_m: 0.0,
+            },
+        );
+        let out = r.control(now, &sensors);
+        out.wheels.right_radps != 0.0 || out.wheels.left_radps != 0.0
+    }
+
+    #[test]
+    fn test_a_neighbour_inside_the_avoidance_region_ends_the_start_hold_for_good() {
+        let (_, mut b) = held_pair(1000, 10_000, true);
+        let radius_m = b.controller().params().avoidance_radius_m;
+        assert!(
+            !wheels_with_neighbour(&mut b, Instant::ZERO, radius_m * 1.05),
+            "outside R: held"
+        );
+        assert!(!wheels_far(&mut b, Instant::from_millis(10)).1, "still held");
+        assert!(
+            wheels_with_neighbour(&mut b, Instant::from_millis(20), radius_m * 0.95),
+            "inside R: both robots of the pair must react"
+        );
+        assert!(
+            wheels_far(&mut b, Instant::from_millis(30)).1,
+            "the hold stays ended once the neighbour has gone"
+        );
     }
 
     #[test]

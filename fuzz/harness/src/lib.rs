@@ -551,7 +551,10 @@ pub fn link_sequence(data: &[u8]) {
                     let env = protocol::auth::Envelope::parse(&out[..n]).expect("a sealed frame parses");
                     let nonce = (ends[i].sealer.salt(), env.counter);
                     assert!(used[i].insert(nonce), "nonce {nonce:?} used twice");
-                    assert!(env.counter < ends[i].flash.reserved, "counter beyond the durable reservation");
+                    assert!(
+                        env.counter < ends[i].flash.reserved,
+                        "counter beyond the durable reservation"
+                    );
                     sealed.insert(out[..n].to_vec(), plain.clone());
                     air.push((i, out[..n].to_vec(), plain, to_salt));
                 }
@@ -645,4 +648,484 @@ pub fn link_sequence(data: &[u8]) {
             }
         }
     }
+}
+
+// ----- target 5: three robots' agents over an arbitrary radio -----
+
+use firmware::agent::{
+    BootRecords, DrainIo, Formation, GainSchedule, Partners, Persist, PersistOutcome, Robot, RxError, Schedule,
+    SwarmKey,
+};
+
+/// Robots in [`agent_swarm`]; goals are `0..AGENTS` as well.
+const AGENTS: usize = 3;
+const AGENT_KEY: SwarmKey = SwarmKey::new(0x0A6E, [0x3D; 32]);
+
+/// What one robot's flash holds, and the writes the next drain will crash.
+struct AgentFlash {
+    swap: DurableRecord,
+    sealer: SealerRecord,
+    /// Crash on this many more durable writes from now (`None`: never).
+    crash_in: Option<u8>,
+}
+
+/// One drain's side: flash writes, the frames put on the air.
+struct AgentIo<'a> {
+    flash: &'a mut AgentFlash,
+    from: RobotId,
+    air: &'a mut Vec<(RobotId, RobotId, Vec<u8>)>,
+}
+
+impl DrainIo for AgentIo<'_> {
+    fn persist(&mut self, record: &Persist) -> PersistOutcome {
+        // A crash "during or right after the write": the write lands (the
+        // torn case is the flash store's, tested in the host); the robot
+        // never learns it did.
+        match *record {
+            Persist::Swap(r) => self.flash.swap = r,
+            Persist::Sealer(r) => self.flash.sealer = r,
+        }
+        match &mut self.flash.crash_in {
+            Some(0) => {
+                self.flash.crash_in = None;
+                PersistOutcome::Crashed
+            }
+            Some(n) => {
+                *n -= 1;
+                PersistOutcome::Durable
+            }
+            None => PersistOutcome::Durable,
+        }
+    }
+    fn transmit(&mut self, to: RobotId, frame: &[u8]) {
+        assert!(frame.len() <= MAX_SEALED, "a sealed frame of {} bytes", frame.len());
+        self.air.push((self.from, to, frame.to_vec()));
+    }
+    fn event(&mut self, _event: Event) {}
+}
+
+/// The schedule a fuzz input asks for: any values, sensible or not (the
+/// firmware must take them without panicking; the host refuses bad ones
+/// before a robot sees them).
+fn agent_schedule(input: &mut Bytes) -> Schedule {
+    let ms = |input: &mut Bytes, scale: u64| Duration::from_millis(u64::from(input.u8()) * scale);
+    let partners = if input.u8().is_multiple_of(3) {
+        Partners::Random
+    } else {
+        let beacon_period = ms(input, 10);
+        Partners::Gain(GainSchedule {
+            beacon_period,
+            max_age: ms(input, 20),
+            min_gain: input.f32(),
+            beacon_period_max: beacon_period + ms(input, 20),
+            settled_m: input.f32(),
+            backoff_max: ms(input, 20),
+        })
+    };
+    let start_quiet = ms(input, 10);
+    Schedule {
+        enabled: !input.u8().is_multiple_of(8),
+        period: ms(input, 2),
+        roster: AGENTS as u16,
+        seed: input.u32(),
+        partners,
+        start_quiet,
+        start_hold_max: start_quiet + ms(input, 20),
+    }
+}
+
+/// Drives three robots' [`Robot`] agents (controller, exchange, link and
+/// start-up hold together, with `PEERS` link windows each) through an
+/// arbitrary sequence of ticks, control steps with arbitrary sensors,
+/// drains whose writes may crash, deliveries that the input drops,
+/// duplicates, reorders and corrupts, forged frames, and reboots. Checks
+/// after every step:
+///
+/// * every agent's invariants hold;
+/// * the goals flash holds, resolved by the ownership rule of
+///   `protocol::record`, are a permutation: no goal lost or held twice;
+/// * each agent tracks the goal its own flash record holds;
+/// * the link accepts no sealed frame twice at one receiver, reboots included;
+/// * every control step gives finite wheel speeds, zero with a fault, and
+///   zero wheels and motion while the start-up hold is on; the hold never
+///   comes back before a reboot, and a neighbour inside R ends it.
+pub fn agent_swarm(data: &[u8]) {
+    let mut input = Bytes(data);
+    if input.u8().is_multiple_of(2) {
+        agent_swarm_with::<1>(input);
+    } else {
+        agent_swarm_with::<4>(input);
+    }
+}
+
+fn agent_swarm_with<const PEERS: usize>(mut input: Bytes) {
+    let schedule = agent_schedule(&mut input);
+    let config = SwapConfig {
+        exponent_n: 2 + input.u8() % 3,
+        retransmit: Duration::from_millis(u64::from(input.u8())),
+        propose_attempts: input.u8() % 6,
+        query_interval: Duration::from_millis(u64::from(input.u8()) * 2),
+        seq_block: 1 + u32::from(input.u8() % 4),
+    };
+    let mode = input.u8();
+    let params = if mode & 1 == 0 {
+        ControlParams::paper()
+    } else {
+        ControlParams::vfo()
+    };
+    let platform = Platform::paper(mode & 2 == 0);
+    let Ok(formation) = Formation::<4>::new(&[
+        Point { x_m: 0.0, y_m: 0.0 },
+        Point { x_m: 3.0, y_m: 0.0 },
+        Point { x_m: 0.0, y_m: 3.0 },
+    ]) else {
+        panic!("three goals fit a formation of four");
+    };
+    let mut now = Instant::ZERO;
+    let mut flash: Vec<AgentFlash> = (0..AGENTS)
+        .map(|i| AgentFlash {
+            // Robot i starts on goal (i + mode) mod 3: a permutation.
+            swap: DurableRecord::new(GoalId(((i + usize::from(mode >> 2)) % AGENTS) as u16)),
+            sealer: SealerRecord::FRESH,
+            crash_in: None,
+        })
+        .collect();
+    let boot = |i: usize, flash: &AgentFlash, now: Instant| {
+        let records = BootRecords {
+            swap: flash.swap,
+            sealer: flash.sealer,
+            entropy: link_entropy(),
+        };
+        Robot::<4, PEERS>::new(
+            RobotId(i as u16),
+            params,
+            platform,
+            formation.clone(),
+            schedule,
+            config,
+            &AGENT_KEY,
+            records,
+            now,
+        )
+    };
+    let mut robots: Vec<Robot<4, PEERS>> = Vec::new();
+    for (i, f) in flash.iter().enumerate() {
+        match boot(i, f, now) {
+            Ok(r) => robots.push(r),
+            Err(e) => panic!("robot {i} does not boot from a fresh flash: {e:?}"),
+        }
+    }
+    // The start-up hold is over for this boot of robot i.
+    let mut hold_ended = [false; AGENTS];
+    let mut air: Vec<(RobotId, RobotId, Vec<u8>)> = Vec::new();
+    let mut accepted: std::collections::HashSet<(RobotId, Vec<u8>)> = std::collections::HashSet::new();
+    let leader = LeaderState::default();
+    let mut steps = 0;
+    while !input.is_empty() && steps < 400 {
+        steps += 1;
+        let i = usize::from(input.u8()) % AGENTS;
+        let mut crashed = false;
+        match input.u8() % 13 {
+            0 | 1 => {
+                let pose = agent_pose(&mut input, i);
+                if let Some(r) = robots.get_mut(i) {
+                    r.begin_tick(now, &pose, &leader);
+                }
+            }
+            2 | 3 => {
+                let sensors = agent_sensors(&mut input, i);
+                agent_control(
+                    &mut robots,
+                    &mut hold_ended,
+                    i,
+                    now,
+                    &sensors,
+                    params.avoidance_radius_m,
+                );
+            }
+            4 => {
+                if let Some(f) = flash.get_mut(i) {
+                    f.crash_in = Some(input.u8() % 4);
+                }
+            }
+            5 | 6 => crashed = agent_drain(&mut robots, &mut flash, &mut air, i, now),
+            7 | 8 => {
+                let k = usize::from(input.u16());
+                let how = input.u8();
+                agent_deliver(&mut robots, &mut air, &mut accepted, k, how, now);
+            }
+            9 => {
+                let from = RobotId(u16::from(input.u8() % 4));
+                let len = usize::from(input.u8() % 72);
+                let bytes = input.take(len).to_vec();
+                if let Some(r) = robots.get_mut(i) {
+                    let result = r.handle_frame(now, from, &bytes);
+                    assert!(
+                        matches!(result, Err(RxError::Auth(_))),
+                        "arbitrary bytes accepted by robot {i}: {result:?}"
+                    );
+                }
+            }
+            10 => now += Duration::from_micros(u64::from(input.u16()) * 8),
+            11 => agent_round(&mut robots, &mut flash, &mut air, &mut accepted, &mut hold_ended, now),
+            _ => {
+                // One whole control period on a perfect radio, every robot
+                // at its start: how exchanges get to finish within the
+                // fuzzer's input length.
+                for (j, r) in robots.iter_mut().enumerate() {
+                    r.begin_tick(now, &agent_start(j), &leader);
+                }
+                agent_round(&mut robots, &mut flash, &mut air, &mut accepted, &mut hold_ended, now);
+                for j in 0..AGENTS {
+                    let sensors = Sensors::new(agent_start(j));
+                    agent_control(
+                        &mut robots,
+                        &mut hold_ended,
+                        j,
+                        now,
+                        &sensors,
+                        params.avoidance_radius_m,
+                    );
+                }
+                now += Duration::from_millis(10);
+            }
+        }
+        if crashed || input.u8() == 0xFF {
+            agent_reboot(&mut robots, &flash, &mut hold_ended, i, now);
+        }
+        agent_checks(&robots, &flash);
+    }
+}
+
+/// Power loss, or a reset, of robot `i`: everything but its flash is gone.
+fn agent_reboot<const PEERS: usize>(
+    robots: &mut [Robot<4, PEERS>],
+    flash: &[AgentFlash],
+    hold_ended: &mut [bool; AGENTS],
+    i: usize,
+    now: Instant,
+) {
+    let (Some(r), Some(f)) = (robots.get_mut(i), flash.get(i)) else {
+        return;
+    };
+    let records = BootRecords {
+        swap: f.swap,
+        sealer: f.sealer,
+        entropy: link_entropy(),
+    };
+    if let Err(e) = r.reboot(records, now) {
+        panic!("robot {i} does not boot from its own flash: {e:?}");
+    }
+    if let Some(e) = hold_ended.get_mut(i) {
+        *e = false;
+    }
+}
+
+/// Robot `i`'s start: 2 m apart on the x axis, facing +x.
+fn agent_start(i: usize) -> Pose {
+    Pose {
+        x_m: 2.0 * i as f32,
+        y_m: 0.0,
+        theta_rad: 0.0,
+    }
+}
+
+/// Robot `i`'s control step, checked ([`agent_swarm`]).
+fn agent_control<const PEERS: usize>(
+    robots: &mut [Robot<4, PEERS>],
+    hold_ended: &mut [bool; AGENTS],
+    i: usize,
+    now: Instant,
+    sensors: &Sensors,
+    radius_m: f32,
+) {
+    let own = sensors.pose.position();
+    let near = sensors.neighbours.iter().any(|q| {
+        let (dx, dy) = (q.x_m - own.x_m, q.y_m - own.y_m);
+        dx * dx + dy * dy < radius_m * radius_m
+    });
+    let (Some(r), Some(ended)) = (robots.get_mut(i), hold_ended.get_mut(i)) else {
+        return;
+    };
+    let out = r.control(now, sensors);
+    let held = r.holding(now);
+    check_output(&out, held);
+    assert!(!(held && *ended), "robot {i} held again after its hold ended");
+    assert!(!(held && near), "robot {i} held with a neighbour inside R: {sensors:?}");
+    *ended |= !held;
+}
+
+/// Every robot drains (a crashed write reboots it), then every frame on the
+/// air is delivered, in order, until none is left.
+fn agent_round<const PEERS: usize>(
+    robots: &mut [Robot<4, PEERS>],
+    flash: &mut [AgentFlash],
+    air: &mut Vec<(RobotId, RobotId, Vec<u8>)>,
+    accepted: &mut std::collections::HashSet<(RobotId, Vec<u8>)>,
+    hold_ended: &mut [bool; AGENTS],
+    now: Instant,
+) {
+    for _ in 0..8 {
+        for j in 0..AGENTS {
+            if agent_drain(robots, flash, air, j, now) {
+                agent_reboot(robots, flash, hold_ended, j, now);
+            }
+        }
+        if air.is_empty() {
+            return;
+        }
+        while !air.is_empty() {
+            agent_deliver(robots, air, accepted, 0, 0, now);
+        }
+    }
+}
+
+/// Robot `i`'s pose: plausible metres near its start, sometimes any bits.
+fn agent_pose(input: &mut Bytes, i: usize) -> Pose {
+    if input.u8().is_multiple_of(8) {
+        Pose {
+            x_m: input.f32(),
+            y_m: input.f32(),
+            theta_rad: input.f32(),
+        }
+    } else {
+        let start = agent_start(i);
+        Pose {
+            x_m: start.x_m + input.plausible_f32() / 8.0,
+            y_m: start.y_m + input.plausible_f32() / 8.0,
+            theta_rad: input.plausible_f32(),
+        }
+    }
+}
+
+/// Robot `i`'s sensors: its pose and up to three neighbours, some of them close.
+fn agent_sensors(input: &mut Bytes, i: usize) -> Sensors {
+    let mut sensors = Sensors::new(agent_pose(input, i));
+    let own = sensors.pose.position();
+    for _ in 0..input.u8() % 4 {
+        let q = Point {
+            x_m: own.x_m + input.plausible_f32() / 16.0,
+            y_m: own.y_m + input.plausible_f32() / 16.0,
+        };
+        sensors.neighbours.insert(own, q);
+    }
+    sensors
+}
+
+/// Robot `i`'s drain into its flash and onto the air; true if a write crashed.
+fn agent_drain<const PEERS: usize>(
+    robots: &mut [Robot<4, PEERS>],
+    flash: &mut [AgentFlash],
+    air: &mut Vec<(RobotId, RobotId, Vec<u8>)>,
+    i: usize,
+    now: Instant,
+) -> bool {
+    let (Some(r), Some(f)) = (robots.get_mut(i), flash.get_mut(i)) else {
+        return false;
+    };
+    let mut io = AgentIo {
+        flash: f,
+        from: RobotId(i as u16),
+        air,
+    };
+    r.drain(now, &mut io).crashed
+}
+
+/// Delivers frame `k` (modulo what is on the air) as `how` says: bit 0 keeps
+/// a copy on the air (a duplicate later), bit 1 flips a byte first (then it
+/// must be refused), bit 2 drops it instead; a broadcast goes to every
+/// other robot unless bit 3 picks one.
+fn agent_deliver<const PEERS: usize>(
+    robots: &mut [Robot<4, PEERS>],
+    air: &mut Vec<(RobotId, RobotId, Vec<u8>)>,
+    accepted: &mut std::collections::HashSet<(RobotId, Vec<u8>)>,
+    k: usize,
+    how: u8,
+    now: Instant,
+) {
+    if air.is_empty() {
+        return;
+    }
+    let k = k % air.len();
+    let (from, to, mut bytes) = if how & 1 == 1 { air[k].clone() } else { air.remove(k) };
+    if how & 4 != 0 {
+        return;
+    }
+    let tampered = how & 2 != 0 && !bytes.is_empty();
+    if tampered {
+        let at = usize::from(how >> 4) % bytes.len();
+        bytes[at] ^= 1 << (how % 8);
+    }
+    for r in robots.iter_mut() {
+        let me = r.id();
+        let addressed = to == me || (to == RobotId::BROADCAST && (how & 8 == 0 || (how >> 4) % 3 == me.0 as u8));
+        if me == from || !addressed {
+            continue;
+        }
+        let result = r.handle_frame(now, from, &bytes);
+        let link_accepted = !matches!(result, Err(RxError::Auth(_)));
+        if link_accepted {
+            assert!(!tampered, "robot {} accepted a tampered frame from {}", me.0, from.0);
+            assert!(
+                accepted.insert((me, bytes.clone())),
+                "robot {} accepted the same frame from {} twice",
+                me.0,
+                from.0
+            );
+        }
+    }
+}
+
+/// A control step's output: finite, zero on a fault, zero while held.
+fn check_output(out: &firmware::Output, held: bool) {
+    let motors = [out.wheels.right_radps, out.wheels.left_radps];
+    assert!(motors.iter().all(|x| x.is_finite()), "non-finite wheel command {out:?}");
+    assert!(
+        out.applied.v_mps.is_finite() && out.applied.omega_radps.is_finite(),
+        "{out:?}"
+    );
+    if out.fault.is_some() || held {
+        assert_eq!(
+            motors,
+            [0.0, 0.0],
+            "wheels turn with a fault or during the hold: {out:?}"
+        );
+    }
+    if held {
+        assert_eq!((out.applied.v_mps, out.applied.omega_radps), (0.0, 0.0), "{out:?}");
+    }
+}
+
+/// The checks after every step of [`agent_swarm`].
+fn agent_checks<const PEERS: usize>(robots: &[Robot<4, PEERS>], flash: &[AgentFlash]) {
+    for r in robots {
+        if let Err(e) = r.check_invariants() {
+            panic!("robot {} invariant broken: {e}", r.id().0);
+        }
+    }
+    let mut held = [0u8; AGENTS];
+    for (i, f) in flash.iter().enumerate() {
+        let owned = match f.swap.prepared {
+            Some(p) => {
+                let decider = flash.get(p.decider.index());
+                let committed = decider
+                    .and_then(|d| d.swap.committed)
+                    .is_some_and(|c| c.txn == p.txn && c.nonce == p.nonce);
+                if committed { p.take } else { f.swap.goal }
+            }
+            None => f.swap.goal,
+        };
+        match held.get_mut(owned.index()) {
+            Some(n) => *n += 1,
+            None => panic!("robot {i} durably owns goal {}, outside the formation", owned.0),
+        }
+        if let Some(r) = robots.get(i) {
+            assert_eq!(
+                r.owned_goal(),
+                f.swap.goal,
+                "robot {i} tracks a goal its flash does not hold"
+            );
+        }
+    }
+    assert_eq!(held, [1; AGENTS], "the durable goals are not a permutation: {held:?}");
 }

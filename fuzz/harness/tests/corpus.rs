@@ -8,11 +8,12 @@ use std::path::Path;
 
 type Target = fn(&[u8]);
 
-const TARGETS: [(&str, Target); 4] = [
+const TARGETS: [(&str, Target); 5] = [
     ("decode_roundtrip", fuzz_harness::decode_roundtrip),
     ("swap_sequence", fuzz_harness::swap_sequence),
     ("controller_step", fuzz_harness::controller_step),
     ("link_sequence", fuzz_harness::link_sequence),
+    ("agent_swarm", fuzz_harness::agent_swarm),
 ];
 
 fn replay(dir: &Path, target: Target) -> usize {
