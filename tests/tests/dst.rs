@@ -24,9 +24,17 @@ fn fault_rates_are_drawn_from_the_seed_within_their_ranges() {
         assert!((0.0..0.5).contains(&p.duplicate));
         assert!((0.0..0.3).contains(&p.delay_mean_s));
         assert!(p.deaths.len() <= 2 && p.deaths.iter().all(|(r, t)| *r < 48 && *t < 60.0));
+        assert!(p.start_quiet_s == 0.0 || (1.0..3.0).contains(&p.start_quiet_s));
         assert_eq!(p, plan(seed, 48, 120.0));
     }
     assert_ne!(plan(1, 48, 120.0), plan(2, 48, 120.0));
+    let held = (1..200)
+        .filter(|&seed| plan(seed, 48, 120.0).start_quiet_s > 0.0)
+        .count();
+    assert!(
+        (60..140).contains(&held),
+        "the start-up hold in {held} of 199 seeds, not about half"
+    );
 }
 
 #[test]
@@ -39,6 +47,7 @@ fn short_sweep_holds_every_invariant_and_injects_every_fault() {
         assert!(hard.is_empty(), "seed {seed}: {hard:?}");
         injected.add(&r);
     }
+    assert!(injected.held_seeds > 0, "no seed of 1–6 ran with the start-up hold");
     let f = &injected.faults;
     assert!(
         f.lost > 0 && f.duplicated > 0 && f.partitions > 0 && f.reboots > 0,

@@ -23,6 +23,10 @@
 //!   finished (so "persist" and "send" are separated);
 //! - 0–2 permanent robot failures during the safety phase. A failed robot is
 //!   taken off the floor (see `World::kill`); its flash and goal remain;
+//! - the start-up hold (`firmware::agent::Schedule::start_quiet`), on for
+//!   half the seeds with a quiet time of 1–3 s ([`hold_plan`]), so a robot
+//!   rebooted in the fault phase stands still in a moving swarm until its
+//!   goal is quiet or a neighbour comes inside R;
 //! - an attacker on the radio without the key ([`crate::adversary`]), making
 //!   0–50 attempts a second for the whole run, healed phase included: it
 //!   replays, tampers with, spoofs and forges frames, and sends plaintext and
@@ -169,6 +173,8 @@ pub struct FaultPlan {
     pub wipe_rate_hz: f64,
     /// Link-flash restores from an old image per robot per second.
     pub restore_rate_hz: f64,
+    /// The start-up hold's quiet time, s ([`hold_plan`]; 0: no hold).
+    pub start_quiet_s: f64,
 }
 
 /// Faults injected in one run, by kind.
@@ -363,6 +369,7 @@ pub fn plan(seed: u64, robots: usize, duration_s: f64) -> FaultPlan {
     let mut rewinds = ChaCha8Rng::seed_from_u64(seed ^ 0x6473_745f_7769_7065);
     let wipe_rate_hz = rewinds.random_range(0.0..0.005);
     let restore_rate_hz = rewinds.random_range(0.0..0.005);
+    let start_quiet_s = hold_plan(seed);
     FaultPlan {
         sensing,
         loss,
@@ -376,7 +383,21 @@ pub fn plan(seed: u64, robots: usize, duration_s: f64) -> FaultPlan {
         attack_rate_hz,
         wipe_rate_hz,
         restore_rate_hz,
+        start_quiet_s,
     }
+}
+
+/// The start-up hold of one seed (`firmware::agent::Schedule::start_quiet`),
+/// from its own stream: half the seeds hold, with a quiet time of 1–3 s and
+/// at most 4 × that after each boot, so that reboots in the fault phase
+/// stop robots in the middle of a moving swarm, and neighbours inside R
+/// release them. A base scenario that states its own hold keeps it.
+pub fn hold_plan(seed: u64) -> f64 {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6473_745f_686f_6c64);
+    if rng.random_bool(0.5) {
+        return 0.0;
+    }
+    rng.random_range(1.0..3.0)
 }
 
 /// The sensing of one seed, from its own stream: half the seeds sense
@@ -430,6 +451,11 @@ pub fn run_seed_planted(base: &Scenario, seed: u64, duration_s: f64, planted: Op
     s.exchange.net = net;
     if s.sensing == SensingModel::default() {
         s.sensing = plan.sensing;
+    }
+    if s.exchange.start_quiet == Duration::ZERO && plan.start_quiet_s > 0.0 {
+        let quiet = Duration::from_secs_f32(plan.start_quiet_s as f32).unwrap_or(Duration::ZERO);
+        s.exchange.start_quiet = quiet;
+        s.exchange.start_hold_max = Duration::from_micros(4 * quiet.as_micros());
     }
     let mut failures: Vec<(Failure, String)> = Vec::new();
     let mut world = match World::new(s.clone()) {
@@ -869,6 +895,8 @@ pub struct DstTotals {
     pub replays_accepted: u64,
     /// Nonces that sealed two frames, over all seeds (must be 0).
     pub nonce_reuses: u64,
+    /// Seeds that ran with the start-up hold ([`hold_plan`]).
+    pub held_seeds: usize,
     /// Progress while faults lasted, by band of mean delay ([`DELAY_BANDS_S`]).
     pub progress: [ProgressBand; 4],
 }
@@ -913,6 +941,7 @@ impl DstTotals {
         self.adversary.add(&r.adversary);
         self.replays_accepted += r.replays_accepted;
         self.nonce_reuses += r.nonce_reuses;
+        self.held_seeds += usize::from(r.plan.start_quiet_s > 0.0);
         if r.robot_minutes_during_faults > 0.0 && held_to_progress(&r.plan) {
             let b = &mut self.progress[delay_band(r.plan.delay_mean_s)];
             b.seeds += 1;
@@ -962,7 +991,7 @@ impl DstTotals {
         let f = &self.faults;
         let violations: u64 = self.failures.iter().map(|(_, c)| c).sum();
         format!(
-            "dst: {} seeds, {:.0} s simulated; faults: lost {}, duplicated {}, delayed {}, partitions {} ({} frames cut), reboots {}, link flash wiped {} and restored {}, torn writes {}, crashes after write {}, permanent failures {}; violations: {} in {} seeds; max in doubt {:.2} s ({:.2} s after heal, bound {} s), {} blocked by a dead decider, {} live robots left out of the convergence check, longest healed phase to converge {:.1} s; {} swaps, {} raised the true error sum; adversary: {} attempts, {} successes, {} late deliveries of lost frames, {} frames accepted twice, {} nonces reused",
+            "dst: {} seeds, {:.0} s simulated; faults: lost {}, duplicated {}, delayed {}, partitions {} ({} frames cut), reboots {}, link flash wiped {} and restored {}, torn writes {}, crashes after write {}, permanent failures {}; violations: {} in {} seeds; max in doubt {:.2} s ({:.2} s after heal, bound {} s), {} blocked by a dead decider, {} live robots left out of the convergence check, longest healed phase to converge {:.1} s; {} swaps, {} raised the true error sum; adversary: {} attempts, {} successes, {} late deliveries of lost frames, {} frames accepted twice, {} nonces reused; start-up hold in {} seeds",
             self.seeds,
             self.sim_time_s,
             f.lost,
@@ -990,7 +1019,8 @@ impl DstTotals {
             self.adversary.successes,
             self.adversary.late_deliveries,
             self.replays_accepted,
-            self.nonce_reuses
+            self.nonce_reuses,
+            self.held_seeds
         )
     }
 }
