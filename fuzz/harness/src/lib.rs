@@ -665,6 +665,8 @@ const AGENT_KEY: SwarmKey = SwarmKey::new(0x0A6E, [0x3D; 32]);
 struct AgentFlash {
     swap: DurableRecord,
     sealer: SealerRecord,
+    /// Every sealer record this flash ever held, for a restore from an old image.
+    sealer_history: Vec<SealerRecord>,
     /// Crash on this many more durable writes from now (`None`: never).
     crash_in: Option<u8>,
 }
@@ -674,6 +676,9 @@ struct AgentIo<'a> {
     flash: &'a mut AgentFlash,
     from: RobotId,
     air: &'a mut Vec<(RobotId, RobotId, Vec<u8>)>,
+    /// This drain's frames as (counter, bytes): the sender's salt is the
+    /// same for all of them unless it rotated during the drain.
+    sealed: Vec<(u32, Vec<u8>)>,
 }
 
 impl DrainIo for AgentIo<'_> {
@@ -683,7 +688,10 @@ impl DrainIo for AgentIo<'_> {
         // never learns it did.
         match *record {
             Persist::Swap(r) => self.flash.swap = r,
-            Persist::Sealer(r) => self.flash.sealer = r,
+            Persist::Sealer(r) => {
+                self.flash.sealer = r;
+                self.flash.sealer_history.push(r);
+            }
         }
         match &mut self.flash.crash_in {
             Some(0) => {
@@ -699,6 +707,12 @@ impl DrainIo for AgentIo<'_> {
     }
     fn transmit(&mut self, to: RobotId, frame: &[u8]) {
         assert!(frame.len() <= MAX_SEALED, "a sealed frame of {} bytes", frame.len());
+        // Every sealed kind starts [version][swarm][from][to][counter u32 LE].
+        let counter = match frame.get(7..11) {
+            Some(&[a, b, c, d]) => u32::from_le_bytes([a, b, c, d]),
+            _ => panic!("a sealed frame shorter than its header: {frame:?}"),
+        };
+        self.sealed.push((counter, frame.to_vec()));
         self.air.push((self.from, to, frame.to_vec()));
     }
     fn event(&mut self, _event: Event) {}
@@ -738,14 +752,16 @@ fn agent_schedule(input: &mut Bytes) -> Schedule {
 /// start-up hold together, with `PEERS` link windows each) through an
 /// arbitrary sequence of ticks, control steps with arbitrary sensors,
 /// drains whose writes may crash, deliveries that the input drops,
-/// duplicates, reorders and corrupts, forged frames, and reboots. Checks
-/// after every step:
+/// duplicates, reorders and corrupts, forged frames, and reboots, some with
+/// the link's record wiped or restored from an old image. Checks after
+/// every step:
 ///
 /// * every agent's invariants hold;
 /// * the goals flash holds, resolved by the ownership rule of
 ///   `protocol::record`, are a permutation: no goal lost or held twice;
 /// * each agent tracks the goal its own flash record holds;
 /// * the link accepts no sealed frame twice at one receiver, reboots included;
+/// * no (sender, counter, sender's salt), the nonce, seals two different frames;
 /// * every control step gives finite wheel speeds, zero with a fault, and
 ///   zero wheels and motion while the start-up hold is on; the hold never
 ///   comes back before a reboot, and a neighbour inside R ends it.
@@ -787,6 +803,7 @@ fn agent_swarm_with<const PEERS: usize>(mut input: Bytes) {
             // Robot i starts on goal (i + mode) mod 3: a permutation.
             swap: DurableRecord::new(GoalId(((i + usize::from(mode >> 2)) % AGENTS) as u16)),
             sealer: SealerRecord::FRESH,
+            sealer_history: vec![SealerRecord::FRESH],
             crash_in: None,
         })
         .collect();
@@ -819,6 +836,7 @@ fn agent_swarm_with<const PEERS: usize>(mut input: Bytes) {
     let mut hold_ended = [false; AGENTS];
     let mut air: Vec<(RobotId, RobotId, Vec<u8>)> = Vec::new();
     let mut accepted: std::collections::HashSet<(RobotId, Vec<u8>)> = std::collections::HashSet::new();
+    let mut nonces = Nonces::new();
     let leader = LeaderState::default();
     let mut steps = 0;
     while !input.is_empty() && steps < 400 {
@@ -848,7 +866,7 @@ fn agent_swarm_with<const PEERS: usize>(mut input: Bytes) {
                     f.crash_in = Some(input.u8() % 4);
                 }
             }
-            5 | 6 => crashed = agent_drain(&mut robots, &mut flash, &mut air, i, now),
+            5 | 6 => crashed = agent_drain(&mut robots, &mut flash, &mut air, &mut nonces, i, now),
             7 | 8 => {
                 let k = usize::from(input.u16());
                 let how = input.u8();
@@ -867,7 +885,15 @@ fn agent_swarm_with<const PEERS: usize>(mut input: Bytes) {
                 }
             }
             10 => now += Duration::from_micros(u64::from(input.u16()) * 8),
-            11 => agent_round(&mut robots, &mut flash, &mut air, &mut accepted, &mut hold_ended, now),
+            11 => agent_round(
+                &mut robots,
+                &mut flash,
+                &mut air,
+                &mut accepted,
+                &mut nonces,
+                &mut hold_ended,
+                now,
+            ),
             _ => {
                 // One whole control period on a perfect radio, every robot
                 // at its start: how exchanges get to finish within the
@@ -875,7 +901,15 @@ fn agent_swarm_with<const PEERS: usize>(mut input: Bytes) {
                 for (j, r) in robots.iter_mut().enumerate() {
                     r.begin_tick(now, &agent_start(j), &leader);
                 }
-                agent_round(&mut robots, &mut flash, &mut air, &mut accepted, &mut hold_ended, now);
+                agent_round(
+                    &mut robots,
+                    &mut flash,
+                    &mut air,
+                    &mut accepted,
+                    &mut nonces,
+                    &mut hold_ended,
+                    now,
+                );
                 for j in 0..AGENTS {
                     let sensors = Sensors::new(agent_start(j));
                     agent_control(
@@ -890,27 +924,45 @@ fn agent_swarm_with<const PEERS: usize>(mut input: Bytes) {
                 now += Duration::from_millis(10);
             }
         }
-        if crashed || input.u8() == 0xFF {
-            agent_reboot(&mut robots, &flash, &mut hold_ended, i, now);
+        match input.u8() {
+            // A reset; a re-flash that wiped the link's record; a board
+            // restored from an old image of it (the swap record is kept:
+            // a wiped one double-assigns goals, which no design recovers).
+            0xFF => agent_reboot(&mut robots, &flash, &mut hold_ended, i, 0, now),
+            0xFE => agent_reboot(&mut robots, &flash, &mut hold_ended, i, 1, now),
+            0xFD => agent_reboot(&mut robots, &flash, &mut hold_ended, i, 2 + input.u8(), now),
+            _ if crashed => agent_reboot(&mut robots, &flash, &mut hold_ended, i, 0, now),
+            _ => {}
         }
         agent_checks(&robots, &flash);
     }
 }
 
 /// Power loss, or a reset, of robot `i`: everything but its flash is gone.
+/// `rewind` 0 boots from what flash holds; 1 with the link's record wiped;
+/// 2 and above with the link's record of an older image (one it held).
 fn agent_reboot<const PEERS: usize>(
     robots: &mut [Robot<4, PEERS>],
     flash: &[AgentFlash],
     hold_ended: &mut [bool; AGENTS],
     i: usize,
+    rewind: u8,
     now: Instant,
 ) {
     let (Some(r), Some(f)) = (robots.get_mut(i), flash.get(i)) else {
         return;
     };
+    let sealer = match rewind {
+        0 => f.sealer,
+        1 => SealerRecord::FRESH,
+        k => {
+            let old = usize::from(k - 2) % f.sealer_history.len().max(1);
+            f.sealer_history.get(old).copied().unwrap_or(SealerRecord::FRESH)
+        }
+    };
     let records = BootRecords {
         swap: f.swap,
-        sealer: f.sealer,
+        sealer,
         entropy: link_entropy(),
     };
     if let Err(e) = r.reboot(records, now) {
@@ -962,13 +1014,14 @@ fn agent_round<const PEERS: usize>(
     flash: &mut [AgentFlash],
     air: &mut Vec<(RobotId, RobotId, Vec<u8>)>,
     accepted: &mut std::collections::HashSet<(RobotId, Vec<u8>)>,
+    nonces: &mut Nonces,
     hold_ended: &mut [bool; AGENTS],
     now: Instant,
 ) {
     for _ in 0..8 {
         for j in 0..AGENTS {
-            if agent_drain(robots, flash, air, j, now) {
-                agent_reboot(robots, flash, hold_ended, j, now);
+            if agent_drain(robots, flash, air, nonces, j, now) {
+                agent_reboot(robots, flash, hold_ended, j, 0, now);
             }
         }
         if air.is_empty() {
@@ -1012,23 +1065,45 @@ fn agent_sensors(input: &mut Bytes, i: usize) -> Sensors {
     sensors
 }
 
-/// Robot `i`'s drain into its flash and onto the air; true if a write crashed.
+/// Every (sender, counter, sender's salt) sealed so far, with the bytes it
+/// sealed: the nonce of `protocol::auth` (the swarm is fixed).
+type Nonces = std::collections::HashMap<(RobotId, u32, u32), Vec<u8>>;
+
+/// Robot `i`'s drain into its flash and onto the air; true if a write
+/// crashed. Fails if a nonce seals two different frames (a wiped or restored
+/// sealer record that reused one).
 fn agent_drain<const PEERS: usize>(
     robots: &mut [Robot<4, PEERS>],
     flash: &mut [AgentFlash],
     air: &mut Vec<(RobotId, RobotId, Vec<u8>)>,
+    nonces: &mut Nonces,
     i: usize,
     now: Instant,
 ) -> bool {
     let (Some(r), Some(f)) = (robots.get_mut(i), flash.get_mut(i)) else {
         return false;
     };
+    let salt = r.link_salt();
     let mut io = AgentIo {
         flash: f,
         from: RobotId(i as u16),
         air,
+        sealed: Vec::new(),
     };
-    r.drain(now, &mut io).crashed
+    let crashed = r.drain(now, &mut io).crashed;
+    // A salt that rotated during the drain leaves its frames unattributed.
+    if r.link_salt() == salt {
+        for (counter, bytes) in io.sealed {
+            let earlier = nonces
+                .entry((RobotId(i as u16), counter, salt))
+                .or_insert_with(|| bytes.clone());
+            assert_eq!(
+                *earlier, bytes,
+                "robot {i} sealed two frames under one nonce (counter {counter}, salt {salt:#x})"
+            );
+        }
+    }
+    crashed
 }
 
 /// Delivers frame `k` (modulo what is on the air) as `how` says: bit 0 keeps
