@@ -1910,18 +1910,19 @@ mod tests {
         assert!(wheels_far(&mut b, Instant::from_millis(5400)).1);
     }
 
-    /// Robot `r`'s step from 5 m behind every goal with one neighbour `d_m`
-    /// ahead of it: whether the motors get the controller's motion.
-    fn wheels_with_neighbour(r: &mut Robot<8>, now: Instant, d_m: f32) -> bool {
-        let mut sensors = Sensors::new(pose(-5.0));
-        let own = sensors.pose.position();
-        sensors.neighbours.insert(
-            own,
-            Point {
-                x_m: -5.0 + d_m,
-                y_m: 0.0,
-            },
-        );
+    /// Robot `r`'s step at `(x_m, y_m)`, away from every goal, with one
+    /// neighbour `offset_m` from it: whether the motors get the motion.
+    fn wheels_with_neighbour(r: &mut Robot<8>, now: Instant, (x_m, y_m): (f32, f32), offset_m: (f32, f32)) -> bool {
+        let mut sensors = Sensors::new(Pose {
+            x_m,
+            y_m,
+            theta_rad: 0.0,
+        });
+        let q = Point {
+            x_m: x_m + offset_m.0,
+            y_m: y_m + offset_m.1,
+        };
+        sensors.neighbours.insert(sensors.pose.position(), q);
         let out = r.control(now, &sensors);
         out.wheels.right_radps != 0.0 || out.wheels.left_radps != 0.0
     }
@@ -1930,17 +1931,26 @@ mod tests {
     fn test_a_neighbour_inside_the_avoidance_region_ends_the_start_hold_for_good() {
         let (_, mut b) = held_pair(1000, 10_000, true);
         let radius_m = b.controller().params().avoidance_radius_m;
+        let ms = Instant::from_millis;
+        // Exactly R away is outside: eq. (3)'s region is r < l < R.
         assert!(
-            !wheels_with_neighbour(&mut b, Instant::ZERO, radius_m * 1.05),
+            !wheels_with_neighbour(&mut b, ms(0), (0.0, 1.0), (radius_m, 0.0)),
+            "at R: held"
+        );
+        // 1.06 R away on a diagonal, from a robot off both axes.
+        let outside = 0.75 * radius_m;
+        assert!(
+            !wheels_with_neighbour(&mut b, ms(10), (-5.0, 1.0), (outside, outside)),
             "outside R: held"
         );
-        assert!(!wheels_far(&mut b, Instant::from_millis(10)).1, "still held");
+        assert!(!wheels_far(&mut b, ms(20)).1, "still held");
+        let inside = 0.65 * radius_m;
         assert!(
-            wheels_with_neighbour(&mut b, Instant::from_millis(20), radius_m * 0.95),
-            "inside R: both robots of the pair must react"
+            wheels_with_neighbour(&mut b, ms(30), (0.1, 1.0), (inside, inside)),
+            "0.92 R away: both robots of the pair must react"
         );
         assert!(
-            wheels_far(&mut b, Instant::from_millis(30)).1,
+            wheels_far(&mut b, ms(40)).1,
             "the hold stays ended once the neighbour has gone"
         );
     }
