@@ -127,6 +127,41 @@ fn the_start_up_hold_trades_the_goals_before_driving_over_a_100_ms_radio() {
     );
 }
 
+#[test]
+fn a_lossy_300_ms_radio_waits_longer_for_quiet_and_gets_a_far_better_assignment_within_the_flash_budget() {
+    let patient = shipped("paper-sim2-radio300");
+    assert_eq!(
+        patient.exchange.start_quiet.as_micros(),
+        10_000_000,
+        "the shipped quiet time"
+    );
+    let mut hasty = patient.clone();
+    hasty.exchange.start_quiet = protocol::Duration::from_millis(3000);
+    hasty.exchange.start_hold_max = protocol::Duration::from_millis(12_000);
+    let (p, h) = (run(&patient), run(&hasty));
+    assert_safe(&p, "10 s quiet");
+    let (cp, ch) = (p.assignment_cost_ratio.unwrap(), h.assignment_cost_ratio.unwrap());
+    // Seed 1: about 2.3 and 6.9 times the optimal assignment's total distance.
+    assert!(cp < 0.5 * ch, "cost over optimal: 10 s quiet {cp}, 3 s quiet {ch}");
+    // Every swap-record write, each boot's first reservation included, over
+    // the robots taking part in swaps: at most 3 (seed 1: 2.44).
+    let parties = 2 * p.exchange.goal_swaps;
+    let writes = p
+        .writes
+        .writes
+        .iter()
+        .filter(|w| w.2 == firmware::agent::RecordKind::Swap)
+        .count() as u64;
+    assert!(
+        writes <= 3 * parties,
+        "{writes} swap-record writes for {parties} swap parties"
+    );
+    // The ideal radio's seed 1 converges in 90.0 s; this one in 115.5 s
+    // (the median over seeds 1-20 is 1.15 times the ideal radio's).
+    let t = p.figures.convergence_time_s.expect("converges");
+    assert!(t < 125.0, "converges in {t} s");
+}
+
 // ----- large swarms (issue 14) -----
 
 /// `scenarios/grid-10k.toml` at `robots` robots (same density), `duration_s`.
