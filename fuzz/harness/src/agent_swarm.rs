@@ -36,9 +36,9 @@ type Nonces = HashMap<(RobotId, u32, u32), Vec<u8>>;
 /// * the goals flash holds, resolved by the ownership rule of
 ///   `protocol::record`, are a permutation: no goal lost or held twice;
 /// * each agent tracks the goal its own flash record holds;
-/// * the link accepts no sealed frame twice at one receiver, reboots
-///   included (beacons excepted: they are kept in no replay window, by
-///   design, `protocol::auth::Opener::open_beacon`);
+/// * the link accepts no data frame twice at one receiver, reboots included
+///   (beacons and notices are kept in no replay window, by design:
+///   `protocol::auth`, "Each data frame at most once");
 /// * no (sender, counter, sender's salt), the nonce, seals two different frames;
 /// * every control step gives finite wheel speeds, zero with a fault, and
 ///   zero wheels and motion while the start-up hold is on; the hold never
@@ -102,7 +102,7 @@ struct Swarm<const PEERS: usize> {
     robots: Vec<Robot<4, PEERS>>,
     flash: Vec<Flash>,
     air: Air,
-    /// Every (receiver, sealed bytes) a link accepted.
+    /// Every (receiver, sealed data frame) a link accepted.
     accepted: HashSet<(RobotId, Vec<u8>)>,
     nonces: Nonces,
     /// The start-up hold is over for this boot of robot i.
@@ -335,11 +335,12 @@ impl<const PEERS: usize> Swarm<PEERS> {
             let result = r.handle_frame(self.now, from, &bytes);
             if !matches!(result, Err(RxError::Auth(_))) {
                 assert!(!tampered, "robot {} accepted a tampered frame from {}", me.0, from.0);
-                // Beacons are kept in no replay window, by design: a replayed
-                // one only repeats what its sender said (`Opener::open_beacon`).
-                let beacon = bytes.first() == Some(&protocol::auth::BEACON_VERSION);
+                // Each *data* frame at most once (`protocol::auth`): beacons
+                // and notices are kept in no replay window, by design, as a
+                // replayed one only repeats what its sender once said.
+                let data = bytes.first() == Some(&protocol::auth::AUTH_VERSION);
                 assert!(
-                    beacon || self.accepted.insert((me, bytes.clone())),
+                    !data || self.accepted.insert((me, bytes.clone())),
                     "robot {} accepted the same frame from {} twice",
                     me.0,
                     from.0
