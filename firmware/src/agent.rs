@@ -30,8 +30,9 @@
 //!   answers, and that attempt aborts after the protocol's retransmissions.
 //!
 //! With [`Schedule::start_quiet`] set, a robot stands still after boot,
-//! trading, until its goal has not changed for that long ([`Robot::holding`]),
-//! so that a slow radio's exchange settles before the robots commit to paths.
+//! trading, until its goal has not changed for that long ([`Robot::holding`])
+//! or a neighbour comes inside R, so that a slow radio's exchange settles
+//! before the robots commit to paths.
 //!
 //! The first attempt and the first beacon are offset by a random fraction of
 //! their periods so that robots do not all act in the same tick. The random
