@@ -1185,9 +1185,11 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
             displacement,
         };
         let out = self.controller.step(now, sensors, &reference);
-        if self.neighbour_within_avoidance(sensors) {
-            // A held robot would leave all of the avoidance to the other
-            // robot; the paper's argument (eqs. 3, 4, 15) needs both to react.
+        // A held robot would leave all of the avoidance to the other robot;
+        // the paper's argument (eqs. 3, 4, 15) needs both to react. Once
+        // moving (after the first step when there is no hold) this costs
+        // nothing.
+        if !self.moving && self.neighbour_within_avoidance(sensors) {
             self.moving = true;
         }
         if self.holding(now) { Self::held(out) } else { out }
