@@ -228,6 +228,13 @@ pub struct InProcess {
     /// Every phase in a loop on this thread, whatever the swarm's size
     /// ([`InProcess::serial`]).
     serial: bool,
+    /// Robots whose next drain at this instant may do work: all of them at
+    /// the tick's first drain, then those that received a frame or did work
+    /// in their drain before. A drain with no new frame after one that did
+    /// nothing does nothing (the agent's outputs at `now` are a function of
+    /// its state, and only frames and drains change it), so the parallel
+    /// path skips the rest; the serial reference drains every robot.
+    awake: Vec<bool>,
 }
 
 impl InProcess {
@@ -255,6 +262,7 @@ impl InProcess {
             flash,
             planted: None,
             serial: false,
+            awake: vec![true; boots.len()],
         })
     }
 
@@ -339,6 +347,11 @@ impl InProcess {
     /// Hands every delivery to its receiver, reporting each to `sink` in the
     /// radio's order.
     fn deliver_all(&mut self, now: Instant, deliveries: &[Delivery], sink: &mut dyn Sink) {
+        for d in deliveries {
+            if let Some(a) = self.awake.get_mut(d.to.index()) {
+                *a = true;
+            }
+        }
         if !self.parallel() || deliveries.len() < PARALLEL_DELIVERY_MIN {
             for d in deliveries {
                 self.deliver(now, d, sink);
@@ -424,10 +437,11 @@ impl InProcess {
             .robots
             .par_iter_mut()
             .zip(self.flash.par_iter_mut())
+            .zip(self.awake.par_iter_mut())
             .enumerate()
             .with_min_len(PARALLEL_ROBOT_CHUNK)
-            .filter(|(i, _)| live(*i))
-            .map(|(i, (robot, flash))| {
+            .filter(|(i, (_, awake))| live(*i) && **awake)
+            .map(|(i, ((robot, flash), awake))| {
                 let mut rec = Recorded {
                     salt: robot.link_salt(),
                     flash,
@@ -435,6 +449,7 @@ impl InProcess {
                     did_work: false,
                 };
                 rec.did_work = robot.drain(now, &mut rec).did_work;
+                *awake = rec.did_work;
                 (i, rec)
             })
             .filter(|(_, rec)| rec.did_work)
@@ -576,6 +591,7 @@ impl Fleet for InProcess {
                 begin(i, r);
             }
         }
+        self.awake.fill(true);
         Ok(drain && self.drain_all(view.now, view.alive, sink))
     }
 
@@ -647,6 +663,9 @@ impl Fleet for InProcess {
             return false;
         };
         *boots += 1;
+        if let Some(a) = self.awake.get_mut(i) {
+            *a = true;
+        }
         let boot_no = match self.planted {
             // A robot whose RNG gives the same bits at every boot.
             Some(Planted::ConstantEntropy) if i == 0 => 0,
