@@ -1038,14 +1038,24 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
         })
     }
 
-    /// The estimated drop of criterion (40) if this robot and `c` exchanged
-    /// their goals, from `c`'s beacon and this robot's latest pose.
-    fn gain_with(&self, c: &Candidate) -> f32 {
-        let goals = GoalsAt {
+    /// The position of the goal this robot owns now (eq. 29).
+    fn own_goal_m(&self) -> Option<[f32; 2]> {
+        self.goals_at().goal_position_m(self.owned_goal())
+    }
+
+    fn goals_at(&self) -> GoalsAt<'_, GOALS> {
+        GoalsAt {
             formation: &self.formation,
             leader: self.leader,
-        };
-        match (goals.goal_position_m(self.owned_goal()), goals.goal_position_m(c.goal)) {
+        }
+    }
+
+    /// The estimated drop of criterion (40) if this robot and `c` exchanged
+    /// their goals, from `c`'s beacon and this robot's latest pose, with
+    /// `mine` this robot's goal position ([`Self::own_goal_m`]), worked out
+    /// once for a scan of the candidates.
+    fn gain_from(&self, mine: Option<[f32; 2]>, c: &Candidate) -> f32 {
+        match (mine, self.goals_at().goal_position_m(c.goal)) {
             (Some(mine), Some(theirs)) => {
                 protocol::criterion::gain(self.swap_config.exponent_n, self.position_m, mine, c.position_m, theirs)
             }
@@ -1057,11 +1067,12 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
     /// beacon, the largest estimated gain above `min_gain`.
     fn best_candidate(&mut self, now: Instant, g: &GainSchedule) -> Option<RobotId> {
         let mut best: Option<(usize, f32)> = None;
+        let mine = self.own_goal_m();
         for (k, c) in self.candidates.iter().enumerate() {
             if c.asked || now.saturating_since(c.heard_at) > g.max_age {
                 continue;
             }
-            let gain = self.gain_with(c);
+            let gain = self.gain_from(mine, c);
             if gain > g.min_gain && best.is_none_or(|(_, b)| gain > b) {
                 best = Some((k, gain));
             }
@@ -1125,14 +1136,15 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
             return;
         }
         // Full: the stalest if it is too old, else the lowest estimated gain.
+        let mine = self.own_goal_m();
         let score = |r: &Self, c: &Candidate| {
             if now.saturating_since(c.heard_at) > g.max_age {
                 f32::NEG_INFINITY
             } else {
-                r.gain_with(c)
+                r.gain_from(mine, c)
             }
         };
-        let new_gain = self.gain_with(&fresh);
+        let new_gain = self.gain_from(mine, &fresh);
         let worst = self
             .candidates
             .iter()
