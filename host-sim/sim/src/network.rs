@@ -243,15 +243,9 @@ impl Network {
     /// Removes and returns every frame due by `now`, in (delivery time, send
     /// order) order.
     pub fn take_due(&mut self, now: Instant) -> Vec<Packet> {
-        let mut due: Vec<Packet> = Vec::new();
-        let mut i = 0;
-        while i < self.in_flight.len() {
-            if self.in_flight[i].deliver_at <= now {
-                due.push(self.in_flight.swap_remove(i));
-            } else {
-                i += 1;
-            }
-        }
+        // Taken in send order, which is mostly delivery order already: the
+        // (stable, run-aware) sort then has little left to do.
+        let mut due: Vec<Packet> = self.in_flight.extract_if(.., |p| p.deliver_at <= now).collect();
         due.sort_by_key(|p| (p.deliver_at, p.seq));
         self.stats.frames_delivered += due.len() as u64;
         due

@@ -1295,14 +1295,16 @@ impl Env {
         };
         let range_m = self.network.config().range_m.unwrap_or(f64::INFINITY);
         let mut near = std::mem::take(&mut self.radio_near);
-        grid.near(self.positions.get(i).copied().unwrap_or([f64::INFINITY; 2]), &mut near);
-        let receivers: Vec<(RobotId, f64)> = near
+        // Sorting the few in range is cheaper than sorting every candidate.
+        grid.near_unsorted(self.positions.get(i).copied().unwrap_or([f64::INFINITY; 2]), &mut near);
+        let mut receivers: Vec<(RobotId, f64)> = near
             .iter()
             .filter(|&&j| j != i && self.alive.get(j).copied().unwrap_or(false))
             .map(|&j| (RobotId(j as u16), self.distance_m(i, j)))
             // The network's own test: only `distance > range` is out of range.
             .filter(|&(_, d)| d <= range_m || d.is_nan())
             .collect();
+        receivers.sort_unstable_by_key(|&(id, _)| id);
         self.radio_near = near;
         self.network.out_of_range((others - receivers.len()) as u64);
         receivers
