@@ -14,8 +14,9 @@
 //! ```text
 //! begin  begin_tick(now, pose, leader) for every live robot; with `drain`, its first drain
 //! round  handle_frame for each delivery, in the radio's order; with `drain`, drain
-//!        every robot that received a frame or did work in the phase before
-//!        (repeated by the world until a round moves nothing)
+//!        every live robot (repeated by the world until a round moves nothing).
+//!        A robot that received no frame since a drain that did nothing would
+//!        do nothing again, so the parallel path skips it (`InProcess::awake`)
 //! control  control(now, sensors) for every live robot
 //! ```
 //!
