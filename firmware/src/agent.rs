@@ -29,6 +29,20 @@
 //!   period, beacons off. A partner out of radio range simply never
 //!   answers, and that attempt aborts after the protocol's retransmissions.
 //!
+//! ## Beacons that change nothing
+//!
+//! In a dense swarm a robot hears a hundred beacons a second, and checking a
+//! beacon's tag is most of what one costs. Most change nothing: half come
+//! from peers this robot does not propose to, and of the rest most rank below
+//! every candidate it keeps. So a beacon is opened only if it could change
+//! something: the link's table ([`protocol::auth::Opener::peek_beacon`]: a
+//! peer's first salt, a free window) or the candidates (a kept peer's fresh
+//! word, a free slot, a better gain than the worst). Any other is dropped
+//! unverified ([`RxError::Unheeded`]). Its unverified body serves only to
+//! find that it changes nothing, so a forged beacon can at most be dropped,
+//! never heeded, and the robot ends in the state that opening it would have
+//! left (only the link's counters differ).
+//!
 //! With [`Schedule::start_quiet`] set, a robot stands still after boot,
 //! trading, until its goal has not changed for that long ([`Robot::holding`])
 //! or a neighbour comes inside R, so that a slow radio's exchange settles
@@ -352,6 +366,17 @@ pub fn proposes_to(me: RobotId, peer: RobotId) -> bool {
     me != peer && ((me.0 < peer.0) == even)
 }
 
+/// Where a word heard from a peer goes in the candidates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Slot {
+    /// The peer is kept at this index: the fresher word replaces the older.
+    Kept(usize),
+    /// A free slot.
+    Free,
+    /// The table is full and this index holds the stalest or least promising.
+    Replaces(usize),
+}
+
 /// What a beacon said about one peer, and whether it was asked since.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Candidate {
@@ -567,6 +592,10 @@ pub enum RxError {
     /// An authentic beacon with a position that is not finite or a goal
     /// outside the formation: ignored.
     Beacon,
+    /// A beacon that would have changed nothing, dropped without checking
+    /// its tag (module doc, "Beacons that change nothing"). Not the
+    /// sender's fault: whether it was authentic is not known.
+    Unheeded,
 }
 
 impl core::fmt::Display for RxError {
@@ -575,6 +604,7 @@ impl core::fmt::Display for RxError {
             RxError::Auth(e) => write!(f, "link: {e}"),
             RxError::Frame(e) => write!(f, "protocol: {e}"),
             RxError::Beacon => f.write_str("beacon: position not finite or goal outside the formation"),
+            RxError::Unheeded => f.write_str("beacon: would change nothing, left unverified"),
         }
     }
 }
@@ -816,8 +846,7 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
     /// frame sealed before is accepted (`protocol::auth`).
     pub fn handle_frame(&mut self, now: Instant, from: RobotId, frame: &[u8]) -> Result<(), RxError> {
         if protocol::auth::is_beacon(frame) {
-            let body = self.opener.open_beacon(from, frame).map_err(RxError::Auth)?;
-            return self.heard_beacon(now, from, &body);
+            return self.handle_beacon(now, from, frame);
         }
         let mut plain = [0u8; MAX_SEALED];
         let opened = self.opener.open(from, frame, self.sealer.session(), &mut plain);
@@ -1082,11 +1111,32 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
         Some(c.peer)
     }
 
+    /// A beacon `frame` from `from`: opened and heard if it could change
+    /// something, else dropped unverified (module doc, "Beacons that change
+    /// nothing"). The robot ends as opening it would have left it.
+    fn handle_beacon(&mut self, now: Instant, from: RobotId, frame: &[u8]) -> Result<(), RxError> {
+        if let Some(body) = self.opener.peek_beacon(from, frame) {
+            let (position_m, goal) = parse_beacon(&body);
+            // An invalid one is opened, so that an authentic one is reported as such.
+            let kept = proposes_to(self.id, from) && self.candidate_slot(now, from, position_m, goal).is_some();
+            if self.valid_beacon(position_m, goal) && !kept {
+                return Err(RxError::Unheeded);
+            }
+        }
+        let body = self.opener.open_beacon(from, frame).map_err(RxError::Auth)?;
+        self.heard_beacon(now, from, &body)
+    }
+
+    /// A position that is finite and a goal of the formation.
+    fn valid_beacon(&self, position_m: [f32; 2], goal: GoalId) -> bool {
+        position_m[0].is_finite() && position_m[1].is_finite() && goal.index() < self.formation.len()
+    }
+
     /// Keeps what `from`'s beacon said if this robot proposes to it
     /// ([`proposes_to`]) and it is among the [`CANDIDATES`] most worth asking.
     fn heard_beacon(&mut self, now: Instant, from: RobotId, body: &[u8; BEACON_BODY_LEN]) -> Result<(), RxError> {
         let (position_m, goal) = parse_beacon(body);
-        if !(position_m[0].is_finite() && position_m[1].is_finite()) || goal.index() >= self.formation.len() {
+        if !self.valid_beacon(position_m, goal) {
             return Err(RxError::Beacon);
         }
         if proposes_to(self.id, from) {
@@ -1118,7 +1168,7 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
     /// replaces the older, and a full table drops its stalest entry or, if
     /// none is stale, its least promising one for a better one.
     fn keep_candidate(&mut self, now: Instant, from: RobotId, position_m: [f32; 2], goal: GoalId) {
-        let Partners::Gain(g) = self.schedule.partners else {
+        let Some(slot) = self.candidate_slot(now, from, position_m, goal) else {
             return;
         };
         let fresh = Candidate {
@@ -1128,35 +1178,54 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
             heard_at: now,
             asked: false,
         };
-        if let Some(c) = self.candidates.iter_mut().find(|c| c.peer == from) {
-            *c = fresh;
-            return;
+        match slot {
+            Slot::Free => {
+                let _ = self.candidates.push(fresh);
+            }
+            Slot::Kept(k) | Slot::Replaces(k) => {
+                if let Some(c) = self.candidates.get_mut(k) {
+                    *c = fresh;
+                }
+            }
         }
-        if self.candidates.push(fresh).is_ok() {
-            return;
+    }
+
+    /// Where [`Self::keep_candidate`] would keep (`from`, at `position_m`,
+    /// holding `goal`) heard at `now`; `None`: nowhere, it changes nothing.
+    fn candidate_slot(&self, now: Instant, from: RobotId, position_m: [f32; 2], goal: GoalId) -> Option<Slot> {
+        let Partners::Gain(g) = self.schedule.partners else {
+            return None;
+        };
+        if let Some(k) = self.candidates.iter().position(|c| c.peer == from) {
+            return Some(Slot::Kept(k));
+        }
+        if !self.candidates.is_full() {
+            return Some(Slot::Free);
         }
         // Full: the stalest if it is too old, else the lowest estimated gain.
         let mine = self.own_goal_m();
-        let score = |r: &Self, c: &Candidate| {
+        let score = |c: &Candidate| {
             if now.saturating_since(c.heard_at) > g.max_age {
                 f32::NEG_INFINITY
             } else {
-                r.gain_from(mine, c)
+                self.gain_from(mine, c)
             }
         };
+        let fresh = Candidate {
+            peer: from,
+            goal,
+            position_m,
+            heard_at: now,
+            asked: false,
+        };
         let new_gain = self.gain_from(mine, &fresh);
-        let worst = self
+        let (k, worst_gain) = self
             .candidates
             .iter()
             .enumerate()
-            .map(|(k, c)| (k, score(self, c)))
-            .min_by(|a, b| a.1.total_cmp(&b.1));
-        if let Some((k, worst_gain)) = worst
-            && new_gain > worst_gain
-            && let Some(slot) = self.candidates.get_mut(k)
-        {
-            *slot = fresh;
-        }
+            .map(|(k, c)| (k, score(c)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))?;
+        (new_gain > worst_gain).then_some(Slot::Replaces(k))
     }
 
     /// The beacon due, sealed into `buf`, if the pose is known.
@@ -1439,6 +1508,11 @@ mod tests {
     /// Robot `id` of a swarm of `roster` choosing partners by gain, with
     /// goals 0..roster spread 3 m apart on the x axis.
     fn gain_robot(id: u16, roster: u16, goal: u16) -> Robot<8> {
+        gain_robot_in(id, roster, goal)
+    }
+
+    /// [`gain_robot`] with room for `GOALS` goals and `PEERS` link windows.
+    fn gain_robot_in<const GOALS: usize, const PEERS: usize>(id: u16, roster: u16, goal: u16) -> Robot<GOALS, PEERS> {
         let goals: std::vec::Vec<Point> = (0..roster)
             .map(|k| Point {
                 x_m: 3.0 * k as f32,
@@ -1784,6 +1858,79 @@ mod tests {
         // Only the peers robot 0 is the designated proposer for.
         assert!(kept.iter().all(|&p| proposes_to(RobotId(0), RobotId(p))), "{kept:?}");
         assert_eq!(kept, [2, 4, 6]);
+    }
+
+    /// What the link knows of its peers: (peer, floor, salt) for each window.
+    fn link_view<const G: usize, const P: usize>(r: &Robot<G, P>) -> std::vec::Vec<(u16, Option<u32>, u32)> {
+        r.opener
+            .peers()
+            .map(|p| (p.0, r.opener.floor(p), r.opener.peer_salt(p)))
+            .collect()
+    }
+
+    #[test]
+    fn test_an_unheeded_beacon_is_one_whose_opening_would_have_changed_nothing() {
+        // Robot 0 of 40 (goals 3 m apart on the x axis) with 4 link windows
+        // hears beacons from random peers, at random positions and goals,
+        // some invalid and some forged, while it moves. Each beacon is also
+        // opened, always, on a copy: a beacon left unverified must leave the
+        // candidates and the link exactly as opening it did; any other must
+        // give the same result and state.
+        const G: usize = 40;
+        let roster = 40;
+        let mut me: Robot<G, 4> = gain_robot_in(0, roster, 39);
+        let mut peers: std::vec::Vec<Robot<G, 4>> = (1..roster).map(|id| gain_robot_in(id, roster, id)).collect();
+        for p in peers.iter_mut() {
+            while let Some((token, _)) = p.poll_persist() {
+                p.handle_persisted(token);
+            }
+        }
+        let mut rng = 0x2545_f491_u32;
+        let mut next = |m: u32| xorshift(&mut rng) % m;
+        let (mut unheeded, mut heeded, mut opened_unheeded_kinds) = (0, 0, [false; 2]);
+        for step in 0..3000u64 {
+            let now = Instant::from_millis(10 * step);
+            me.begin_tick(now, &pose(next(120) as f32), &LeaderState::default());
+            let k = next(peers.len() as u32) as usize;
+            let position = match next(20) {
+                0 => [f32::NAN, 0.0],
+                _ => [next(130) as f32 - 5.0, next(7) as f32 - 3.0],
+            };
+            let goal = GoalId(next(42) as u16);
+            let Some(p) = peers.get_mut(k) else { continue };
+            let mut buf = [0u8; 64];
+            let len = p.sealer.seal_beacon(&beacon_body(position, goal), &mut buf).unwrap();
+            if next(5) == 0 {
+                buf[len - 1] ^= 1;
+            }
+            let from = p.id();
+            let had_window = me.opener.peers().any(|q| q == from);
+            let mut opened = me.clone();
+            let want = opened
+                .opener
+                .open_beacon(from, &buf[..len])
+                .map_err(RxError::Auth)
+                .and_then(|body| opened.heard_beacon(now, from, &body));
+            let got = me.handle_frame(now, from, &buf[..len]);
+            if got == Err(RxError::Unheeded) {
+                unheeded += 1;
+                opened_unheeded_kinds[usize::from(had_window)] = true;
+            } else {
+                assert_eq!(got, want, "step {step}");
+                heeded += 1;
+            }
+            assert_eq!(
+                format!("{:?}", me.candidates),
+                format!("{:?}", opened.candidates),
+                "step {step}"
+            );
+            assert_eq!(link_view(&me), link_view(&opened), "step {step}");
+        }
+        // Both kinds of beacon, and both reasons the link needs nothing: a
+        // window with the salt, and no window with none free.
+        assert!(unheeded > 500 && heeded > 500, "{unheeded} unheeded, {heeded} heeded");
+        assert_eq!(opened_unheeded_kinds, [true, true]);
+        assert_eq!(me.candidates().count(), CANDIDATES);
     }
 
     #[test]

@@ -638,7 +638,8 @@ pub enum OutRecord {
         /// ω_R, ω_L.
         wheels: Wheels,
     },
-    /// What `handle_frame` returned: `true` when the frame was accepted.
+    /// What `handle_frame` returned: `true` when the frame was accepted
+    /// (`Ok`; a beacon dropped unverified, `RxError::Unheeded`, is not).
     FrameResult {
         /// Accepted.
         accepted: bool,

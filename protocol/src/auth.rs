@@ -1125,6 +1125,29 @@ impl<const PEERS: usize> Opener<PEERS> {
         result
     }
 
+    /// The body of `frame`, **unverified**, if it is a well-formed beacon
+    /// from `from` whose opening would change nothing here but a counter:
+    /// this opener already holds a salt for `from`, or holds no window for
+    /// it and has none free ([`Self::open_beacon`] takes only a free window
+    /// and keeps the first salt it learns). `None`: only opening tells.
+    ///
+    /// Nothing in the body is authentic. A caller may use it only to find
+    /// that the beacon would change nothing of its own either, and then drop
+    /// it unopened (`firmware::agent`, "Beacons that change nothing"); a
+    /// forged beacon can then at most be dropped, never heeded.
+    pub fn peek_beacon(&self, from: RobotId, frame: &[u8]) -> Option<[u8; BEACON_BODY_LEN]> {
+        if frame.len() != BEACON_LEN {
+            return None;
+        }
+        self.addressed(from, frame, BEACON_VERSION).ok()?;
+        let body: [u8; BEACON_BODY_LEN] = frame.get(HEADER_LEN + 4..BEACON_LEN - TAG_LEN)?.try_into().ok()?;
+        let settled = match self.windows.binary_search_by_key(&from, |w| w.id) {
+            Ok(i) => self.windows.get(i).is_some_and(|w| w.peer_salt != NO_SALT),
+            Err(_) => self.windows.is_full(),
+        };
+        settled.then_some(body)
+    }
+
     /// Verifies the tag of a frame sent in clear (a notice or a beacon):
     /// `clear` is everything before the tag, all of it associated data.
     fn verify_clear(

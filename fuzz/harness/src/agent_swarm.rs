@@ -333,7 +333,8 @@ impl<const PEERS: usize> Swarm<PEERS> {
                 continue;
             }
             let result = r.handle_frame(self.now, from, &bytes);
-            if !matches!(result, Err(RxError::Auth(_))) {
+            // Refused by the link, or a beacon dropped unopened: not accepted.
+            if !matches!(result, Err(RxError::Auth(_) | RxError::Unheeded)) {
                 assert!(!tampered, "robot {} accepted a tampered frame from {}", me.0, from.0);
                 // Each *data* frame at most once (`protocol::auth`): beacons
                 // and notices are kept in no replay window, by design, as a
@@ -354,7 +355,7 @@ impl<const PEERS: usize> Swarm<PEERS> {
         if let Some(r) = self.robots.get_mut(i) {
             let result = r.handle_frame(self.now, from, bytes);
             assert!(
-                matches!(result, Err(RxError::Auth(_))),
+                matches!(result, Err(RxError::Auth(_) | RxError::Unheeded)),
                 "arbitrary bytes accepted by robot {i}: {result:?}"
             );
         }

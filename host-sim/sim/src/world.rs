@@ -179,6 +179,10 @@ pub struct LinkStats {
     /// receiver rotated its session to give one up (`protocol::auth`, "A
     /// bounded table of peers"; only beyond `firmware::agent::LINK_PEERS`).
     pub table_full: u64,
+    /// Beacons dropped unverified because they would have changed nothing
+    /// (`firmware::agent`, "Beacons that change nothing"); not in `beacons`.
+    #[serde(default)]
+    pub beacons_unheeded: u64,
 }
 
 impl LinkStats {
@@ -199,6 +203,7 @@ impl LinkStats {
                 OpenError::TableFull => &mut self.table_full,
             },
             Err(RxError::Beacon) => &mut self.malformed,
+            Err(RxError::Unheeded) => &mut self.beacons_unheeded,
         };
         *slot += 1;
     }
@@ -221,6 +226,7 @@ impl LinkStats {
             (&mut self.sealer_writes, o.sealer_writes),
             (&mut self.rewound, o.rewound),
             (&mut self.table_full, o.table_full),
+            (&mut self.beacons_unheeded, o.beacons_unheeded),
         ];
         for (a, b) in pairs {
             *a = a.saturating_add(b);
@@ -1568,7 +1574,8 @@ impl Sink for Env {
                 if let Err(RxError::Frame(_)) = result {
                     self.exchange.frames_rejected += 1;
                 }
-                !matches!(result, Err(RxError::Auth(_)))
+                // An unheeded beacon was not opened, so it was not accepted.
+                !matches!(result, Err(RxError::Auth(_) | RxError::Unheeded))
             }
             Reception::Accepted => true,
             Reception::Refused | Reception::Missing => false,

@@ -449,11 +449,11 @@ mod tests {
             events: vec![],
             output: zero_output(),
         });
-        // id, seq, owned goal, rejected 0; the link tally (15 zero varints);
+        // id, seq, owned goal, rejected 0; the link tally (16 zero varints);
         // no missing and no refused tags; the records; the frame sent with
         // its salt (a varint); no events; the output: no fault, not frozen.
         let mut want = vec![2, 2, 1, 2, 3, 0];
-        want.extend([0; 15]);
+        want.extend([0; 16]);
         want.extend([0, 0]);
         want.extend([
             1, 1, 4, 0, 0, 0, 1, 5, 0, 0, 1, 0, 1, 9, 1, 0x84, 0x86, 0x88, 0x08, 0, 0, 0,

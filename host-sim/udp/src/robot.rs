@@ -460,7 +460,8 @@ impl Agent {
             reply.link.count(&result);
             match result {
                 Err(firmware::agent::RxError::Frame(_) | firmware::agent::RxError::Beacon) => reply.rejected += 1,
-                Err(firmware::agent::RxError::Auth(_)) => reply.refused.push(*tag),
+                // Unheeded: not opened, so not accepted, as in-process.
+                Err(firmware::agent::RxError::Auth(_) | firmware::agent::RxError::Unheeded) => reply.refused.push(*tag),
                 Ok(()) => {}
             }
         }
