@@ -118,6 +118,9 @@ enum Shape<const GOALS: usize> {
 struct Grid {
     count: u16,
     columns: u16,
+    /// From `count` and `columns` ([`Grid::rows_of`]), kept: every goal
+    /// position needs it.
+    rows: u16,
     spacing_m: f32,
 }
 
@@ -126,11 +129,12 @@ struct Grid {
 pub const FORMATION_EXTENT_MAX_M: f32 = 10_000.0;
 
 impl Grid {
-    /// Rows, the last perhaps short (0 for no column, which `grid` refuses;
-    /// checked division keeps a panic out of the image all the same).
-    fn rows(&self) -> u16 {
-        let full = self.count.checked_div(self.columns).unwrap_or(0);
-        let short = self.count.checked_rem(self.columns).unwrap_or(0);
+    /// Rows of `count` goals in rows of `columns`, the last perhaps short (0
+    /// for no column, which `grid` refuses; checked division keeps a panic
+    /// out of the image all the same).
+    fn rows_of(count: u16, columns: u16) -> u16 {
+        let full = count.checked_div(columns).unwrap_or(0);
+        let short = count.checked_rem(columns).unwrap_or(0);
         full.saturating_add(u16::from(short != 0))
     }
 
@@ -143,7 +147,7 @@ impl Grid {
         let centre = |i: u16, n: u16| (f32::from(i) - f32::from(n.saturating_sub(1)) * 0.5) * self.spacing_m;
         Some(Point {
             x_m: centre(col, self.columns),
-            y_m: centre(row, self.rows()),
+            y_m: centre(row, self.rows),
         })
     }
 }
@@ -214,13 +218,15 @@ impl<const GOALS: usize> Formation<GOALS> {
         if !(spacing_m.is_finite() && spacing_m > 0.0) {
             return Err(AgentError::NonFiniteGoal);
         }
+        let columns = columns.min(count);
         let grid = Grid {
             count,
-            columns: columns.min(count),
+            columns,
+            rows: Grid::rows_of(count, columns),
             spacing_m,
         };
         // The corner goals are the farthest: goal 0 and the last of row 0.
-        let far = grid.rows().max(grid.columns);
+        let far = grid.rows.max(grid.columns);
         if f32::from(far) * spacing_m * 0.5 > FORMATION_EXTENT_MAX_M {
             return Err(AgentError::BadShape);
         }
@@ -382,6 +388,8 @@ enum Slot {
 struct Candidate {
     peer: RobotId,
     goal: GoalId,
+    /// The goal's displacement d (eq. 29), worked out once when heard.
+    goal_d: Point,
     position_m: [f32; 2],
     heard_at: Instant,
     asked: bool,
@@ -1084,11 +1092,13 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
     /// `mine` this robot's goal position ([`Self::own_goal_m`]), worked out
     /// once for a scan of the candidates.
     fn gain_from(&self, mine: Option<[f32; 2]>, c: &Candidate) -> f32 {
-        match (mine, self.goals_at().goal_position_m(c.goal)) {
-            (Some(mine), Some(theirs)) => {
+        // Eq. (29) from the kept displacement: the same sum goal_position_m makes.
+        let theirs = [self.leader.x_m + c.goal_d.x_m, self.leader.y_m + c.goal_d.y_m];
+        match mine {
+            Some(mine) => {
                 protocol::criterion::gain(self.swap_config.exponent_n, self.position_m, mine, c.position_m, theirs)
             }
-            _ => f32::NEG_INFINITY,
+            None => f32::NEG_INFINITY,
         }
     }
 
@@ -1171,13 +1181,7 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
         let Some(slot) = self.candidate_slot(now, from, position_m, goal) else {
             return;
         };
-        let fresh = Candidate {
-            peer: from,
-            goal,
-            position_m,
-            heard_at: now,
-            asked: false,
-        };
+        let fresh = self.candidate(now, from, position_m, goal);
         match slot {
             Slot::Free => {
                 let _ = self.candidates.push(fresh);
@@ -1187,6 +1191,24 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
                     *c = fresh;
                 }
             }
+        }
+    }
+
+    /// What (`from`, at `position_m`, holding `goal`) heard at `now` is as
+    /// a candidate. A goal outside the formation (which its callers refuse
+    /// first) would get a displacement of NaN, so a gain of −∞.
+    fn candidate(&self, now: Instant, from: RobotId, position_m: [f32; 2], goal: GoalId) -> Candidate {
+        let nowhere = Point {
+            x_m: f32::NAN,
+            y_m: f32::NAN,
+        };
+        Candidate {
+            peer: from,
+            goal,
+            goal_d: self.formation.displacement(goal).unwrap_or(nowhere),
+            position_m,
+            heard_at: now,
+            asked: false,
         }
     }
 
@@ -1211,13 +1233,7 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
                 self.gain_from(mine, c)
             }
         };
-        let fresh = Candidate {
-            peer: from,
-            goal,
-            position_m,
-            heard_at: now,
-            asked: false,
-        };
+        let fresh = self.candidate(now, from, position_m, goal);
         let new_gain = self.gain_from(mine, &fresh);
         let (k, worst_gain) = self
             .candidates
