@@ -2335,6 +2335,43 @@ mod tests {
     }
 
     #[test]
+    fn test_peek_beacon_only_where_opening_would_change_nothing_here() {
+        let mut b: Opener<2> = Opener::new(SWARM, B, &KEY, 4);
+        let (mut a, mut c) = (sealer_ready(), sealer_from(C, SealerRecord::FRESH));
+        let body = [3u8; BEACON_BODY_LEN];
+        let beacon = |s: &mut Sealer| {
+            let mut buf = [0u8; MAX_SEALED];
+            let len = s.seal_beacon(&body, &mut buf).unwrap();
+            buf[..len].to_vec()
+        };
+        let from_a = beacon(&mut a);
+        // No window for A and one free: opening would take it and learn A's salt.
+        assert_eq!(b.peek_beacon(A, &from_a), None);
+        // A window that knows no salt yet: opening would learn it.
+        b.admit(A, false).unwrap();
+        assert_eq!(b.peer_salt(A), NO_SALT);
+        assert_eq!(b.peek_beacon(A, &from_a), None);
+        assert_eq!(b.open_beacon(A, &from_a), Ok(body));
+        // A's salt known: nothing left to learn, and the body is read unverified.
+        assert_eq!(b.peek_beacon(A, &from_a), Some(body));
+        let mut forged = from_a.clone();
+        forged[BEACON_LEN - 1] ^= 1;
+        assert_eq!(b.peek_beacon(A, &forged), Some(body));
+        // C: no window, one free; then the table full, so none to take.
+        let from_c = beacon(&mut c);
+        assert_eq!(b.peek_beacon(C, &from_c), None);
+        learn(&mut b, RobotId(0), 5);
+        assert_eq!(b.peek_beacon(C, &from_c), Some(body));
+        // What the header checks refuse is left to opening, which names it.
+        assert_eq!(b.peek_beacon(C, &from_a), None, "sender mismatch");
+        assert_eq!(b.peek_beacon(A, &from_a[..BEACON_LEN - 1]), None, "short");
+        let mut other_swarm: Opener<2> = Opener::new(SWARM + 1, B, &KEY, 4);
+        learn(&mut other_swarm, A, a.salt());
+        assert_eq!(other_swarm.peek_beacon(A, &from_a), None, "wrong swarm");
+        assert_eq!(b.check_invariants(), Ok(()));
+    }
+
+    #[test]
     fn test_errors_display_distinct_messages() {
         let seal_errors = [
             SealError::NeedPersist,
