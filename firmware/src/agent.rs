@@ -1535,11 +1535,21 @@ mod tests {
                 y_m: 0.0,
             })
             .collect();
+        gain_robot_with(id, roster, goal, Formation::new(&goals).unwrap())
+    }
+
+    /// [`gain_robot`] with the formation `formation`.
+    fn gain_robot_with<const GOALS: usize, const PEERS: usize>(
+        id: u16,
+        roster: u16,
+        goal: u16,
+        formation: Formation<GOALS>,
+    ) -> Robot<GOALS, PEERS> {
         Robot::new(
             RobotId(id),
             ControlParams::paper(),
             Platform::paper(true),
-            Formation::new(&goals).unwrap(),
+            formation,
             Schedule {
                 enabled: true,
                 period: Duration::from_millis(100),
@@ -1950,6 +1960,86 @@ mod tests {
     }
 
     #[test]
+    fn test_a_full_candidate_table_keeps_the_best_gains_and_gives_up_the_stale_first() {
+        // Robot 0 of a 64-goal grid (8 columns, 1.5 m) around a leader away
+        // from the origin hears beacons from 24 peers it proposes to, at
+        // scattered positions and goals. It keeps the 8 best by eq. (40),
+        // worked out here from the goal positions of eq. (29).
+        let roster = 64;
+        let formation = || Formation::<64>::grid(roster, 8, 1.5).unwrap();
+        let mut me: Robot<64> = gain_robot_with(0, roster, 63, formation());
+        let leader = LeaderState {
+            x_m: 5.0,
+            y_m: -3.0,
+            ..LeaderState::default()
+        };
+        let start = Instant::from_millis(1000);
+        me.begin_tick(start, &pose(1.0), &leader);
+        let goal_m = |g: u16| {
+            let d = formation().displacement(GoalId(g)).unwrap();
+            [leader.x_m + d.x_m, leader.y_m + d.y_m]
+        };
+        let hear = |me: &mut Robot<64>, now: Instant, peer: u16, position_m: [f32; 2], goal: u16| {
+            me.keep_candidate(now, RobotId(peer), position_m, GoalId(goal));
+        };
+        let peers: std::vec::Vec<u16> = (1..roster)
+            .filter(|&p| proposes_to(RobotId(0), RobotId(p)))
+            .take(24)
+            .collect();
+        let mut expected: std::vec::Vec<(f32, u16)> = std::vec::Vec::new();
+        for (k, &p) in peers.iter().enumerate() {
+            let position_m = [(k as f32 * 1.7) % 9.0 - 2.0, (k as f32 * 2.3) % 7.0 - 4.0];
+            let goal = (k as u16 * 11) % roster;
+            hear(&mut me, start, p, position_m, goal);
+            let gain = protocol::criterion::gain(2, [1.0, 0.0], goal_m(63), position_m, goal_m(goal));
+            expected.push((gain, p));
+        }
+        expected.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let mut best: std::vec::Vec<u16> = expected.iter().take(CANDIDATES).map(|e| e.1).collect();
+        best.sort_unstable();
+        let mut kept: std::vec::Vec<u16> = me.candidates().map(|(peer, _, _)| peer.0).collect();
+        kept.sort_unstable();
+        assert_eq!(kept, best);
+        // A peer saying exactly what the worst kept one said does not take its place.
+        let worst = expected[CANDIDATES - 1];
+        let (k, _) = peers.iter().enumerate().find(|(_, p)| **p == worst.1).unwrap();
+        let same = (
+            [(k as f32 * 1.7) % 9.0 - 2.0, (k as f32 * 2.3) % 7.0 - 4.0],
+            (k as u16 * 11) % roster,
+        );
+        let newcomer = *peers.last().unwrap() + 2;
+        assert!(proposes_to(RobotId(0), RobotId(newcomer)) && !best.contains(&newcomer));
+        hear(&mut me, start, newcomer, same.0, same.1);
+        assert!(
+            me.candidates().all(|(peer, _, _)| peer.0 != newcomer),
+            "a tie replaced the worst"
+        );
+        // A poor one: not kept while the kept are fresh, exactly max_age old
+        // included; kept once they are older.
+        let max_age = GainSchedule::DEFAULT.max_age;
+        // Standing where robot 0 stands, holding its goal: a gain of 0.
+        let poor = ([1.0, 0.0], 63);
+        let poor_gain = protocol::criterion::gain(2, [1.0, 0.0], goal_m(63), poor.0, goal_m(poor.1));
+        assert!(poor_gain < worst.0, "{poor_gain} against {}", worst.0);
+        hear(&mut me, start + max_age, newcomer, poor.0, poor.1);
+        assert!(
+            me.candidates().all(|(peer, _, _)| peer.0 != newcomer),
+            "kept against fresh ones"
+        );
+        hear(
+            &mut me,
+            start + max_age + Duration::from_millis(1),
+            newcomer,
+            poor.0,
+            poor.1,
+        );
+        assert!(
+            me.candidates().any(|(peer, _, _)| peer.0 == newcomer),
+            "not kept against stale ones"
+        );
+    }
+
+    #[test]
     fn test_a_beacon_with_bad_data_changes_nothing() {
         let mut a = gain_robot(0, 3, 0);
         let mut b = gain_robot(2, 3, 2);
@@ -1957,7 +2047,12 @@ mod tests {
         while let Some((token, _)) = b.poll_persist() {
             b.handle_persisted(token);
         }
-        for (pos, goal) in [([f32::NAN, 0.0], 1), ([0.0, f32::INFINITY], 1), ([0.0, 0.0], 9)] {
+        for (pos, goal) in [
+            ([f32::NAN, 0.0], 1),
+            ([0.0, f32::INFINITY], 1),
+            ([0.0, 0.0], 9),
+            ([0.0, 0.0], 3),
+        ] {
             let mut buf = [0u8; 64];
             let len = b.sealer.seal_beacon(&beacon_body(pos, GoalId(goal)), &mut buf).unwrap();
             assert_eq!(a.handle_frame(now, b.id(), &buf[..len]), Err(RxError::Beacon));
