@@ -766,20 +766,37 @@ impl World {
         let mut near = std::mem::take(&mut self.near);
         let mut higher = HigherPairs::default();
         if small {
-            for i in (0..n).filter(|&i| alive[i]) {
-                higher.clear();
-                let threshold_m2 = self.metrics.pair_threshold_m2();
-                let later = plants
+            // Every pair, straight into the metrics and both neighbour sets
+            // (what `HigherPairs` collects and applies, without the lists:
+            // a small swarm's tick is mostly this loop).
+            let (metrics, sensors) = (&mut self.metrics, &mut self.sensors);
+            for (i, a) in plants.iter().enumerate().filter(|&(i, _)| alive[i]) {
+                let threshold_m2 = metrics.pair_threshold_m2();
+                let Some((me, later)) = sensors.get_mut(i..).and_then(|s| s.split_first_mut()) else {
+                    continue;
+                };
+                let pa = me.pose.position();
+                let rest = plants
                     .get(i + 1..)
                     .unwrap_or(&[])
                     .iter()
                     .zip(alive.get(i + 1..).unwrap_or(&[]));
-                for (k, (b, &live)) in later.enumerate() {
-                    if live {
-                        higher.visit(&plants[i], i + 1 + k, b, threshold_m2, range2);
+                for (k, ((b, _), other)) in rest
+                    .zip(later.iter_mut())
+                    .enumerate()
+                    .filter(|(_, ((_, live), _))| **live)
+                {
+                    let (dx, dy) = (a.x_m - b.x_m, a.y_m - b.y_m);
+                    let d2 = dx * dx + dy * dy;
+                    if d2 <= threshold_m2 {
+                        metrics.pair_squared(i, i + 1 + k, d2);
+                    }
+                    if d2 <= range2 {
+                        let pb = other.pose.position();
+                        me.neighbours.insert(pa, pb);
+                        other.neighbours.insert(pb, pa);
                     }
                 }
-                higher.apply(i, &mut self.metrics, &mut self.sensors);
             }
         } else if n < PARALLEL_SENSE_MIN {
             for i in (0..n).filter(|&i| alive[i]) {
