@@ -2313,16 +2313,19 @@ mod tests {
         assert_eq!(b.peers().collect::<std::vec::Vec<_>>(), vec![A, RobotId(4)]);
     }
 
+    /// A beacon of `body`, sealed by `s`.
+    fn beacon_of(s: &mut Sealer, body: &[u8; BEACON_BODY_LEN]) -> std::vec::Vec<u8> {
+        let mut buf = [0u8; MAX_SEALED];
+        let len = s.seal_beacon(body, &mut buf).unwrap();
+        buf[..len].to_vec()
+    }
+
     #[test]
     fn test_beacon_takes_only_a_free_window() {
         let mut b: Opener<1> = Opener::new(SWARM, B, &KEY, 4);
         let (mut a, mut c) = (sealer_ready(), sealer_from(C, SealerRecord::FRESH));
         let body = [3u8; BEACON_BODY_LEN];
-        let beacon = |s: &mut Sealer| {
-            let mut buf = [0u8; MAX_SEALED];
-            let len = s.seal_beacon(&body, &mut buf).unwrap();
-            buf[..len].to_vec()
-        };
+        let beacon = |s: &mut Sealer| beacon_of(s, &body);
         assert_eq!(b.open_beacon(A, &beacon(&mut a)), Ok(body));
         assert_eq!(b.peer_salt(A), a.salt());
         // The table is full: C's beacon is still heard, but takes no window.
@@ -2339,11 +2342,7 @@ mod tests {
         let mut b: Opener<2> = Opener::new(SWARM, B, &KEY, 4);
         let (mut a, mut c) = (sealer_ready(), sealer_from(C, SealerRecord::FRESH));
         let body = [3u8; BEACON_BODY_LEN];
-        let beacon = |s: &mut Sealer| {
-            let mut buf = [0u8; MAX_SEALED];
-            let len = s.seal_beacon(&body, &mut buf).unwrap();
-            buf[..len].to_vec()
-        };
+        let beacon = |s: &mut Sealer| beacon_of(s, &body);
         let from_a = beacon(&mut a);
         // No window for A and one free: opening would take it and learn A's salt.
         assert_eq!(b.peek_beacon(A, &from_a), None);
