@@ -1125,16 +1125,33 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
     /// something, else dropped unverified (module doc, "Beacons that change
     /// nothing"). The robot ends as opening it would have left it.
     fn handle_beacon(&mut self, now: Instant, from: RobotId, frame: &[u8]) -> Result<(), RxError> {
-        if let Some(body) = self.opener.peek_beacon(from, frame) {
-            let (position_m, goal) = parse_beacon(&body);
-            // An invalid one is opened, so that an authentic one is reported as such.
-            let kept = proposes_to(self.id, from) && self.candidate_slot(now, from, position_m, goal).is_some();
-            if self.valid_beacon(position_m, goal) && !kept {
-                return Err(RxError::Unheeded);
-            }
+        // An invalid body is opened, so that an authentic one is reported as such.
+        let peeked = self
+            .opener
+            .peek_beacon(from, frame)
+            .map(|body| parse_beacon(&body))
+            .filter(|&(position_m, goal)| self.valid_beacon(position_m, goal))
+            .map(|(position_m, goal)| (position_m, goal, self.beacon_slot(now, from, position_m, goal)));
+        if let Some((_, _, None)) = peeked {
+            return Err(RxError::Unheeded);
         }
         let body = self.opener.open_beacon(from, frame).map_err(RxError::Auth)?;
-        self.heard_beacon(now, from, &body)
+        match peeked {
+            // The opened body is the peeked bytes: the slot found stands.
+            Some((position_m, goal, Some(slot))) => {
+                self.keep_at(slot, now, from, position_m, goal);
+                Ok(())
+            }
+            _ => self.heard_beacon(now, from, &body),
+        }
+    }
+
+    /// Where `from`'s beacon goes in the candidates: only if this robot
+    /// proposes to it ([`proposes_to`]).
+    fn beacon_slot(&self, now: Instant, from: RobotId, position_m: [f32; 2], goal: GoalId) -> Option<Slot> {
+        proposes_to(self.id, from)
+            .then(|| self.candidate_slot(now, from, position_m, goal))
+            .flatten()
     }
 
     /// A position that is finite and a goal of the formation.
@@ -1149,8 +1166,8 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
         if !self.valid_beacon(position_m, goal) {
             return Err(RxError::Beacon);
         }
-        if proposes_to(self.id, from) {
-            self.keep_candidate(now, from, position_m, goal);
+        if let Some(slot) = self.beacon_slot(now, from, position_m, goal) {
+            self.keep_at(slot, now, from, position_m, goal);
         }
         Ok(())
     }
@@ -1178,9 +1195,14 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
     /// replaces the older, and a full table drops its stalest entry or, if
     /// none is stale, its least promising one for a better one.
     fn keep_candidate(&mut self, now: Instant, from: RobotId, position_m: [f32; 2], goal: GoalId) {
-        let Some(slot) = self.candidate_slot(now, from, position_m, goal) else {
-            return;
-        };
+        if let Some(slot) = self.candidate_slot(now, from, position_m, goal) {
+            self.keep_at(slot, now, from, position_m, goal);
+        }
+    }
+
+    /// Puts what [`Self::keep_candidate`] keeps into `slot`, found by
+    /// [`Self::candidate_slot`] for the same word.
+    fn keep_at(&mut self, slot: Slot, now: Instant, from: RobotId, position_m: [f32; 2], goal: GoalId) {
         let fresh = self.candidate(now, from, position_m, goal);
         match slot {
             Slot::Free => {
