@@ -228,6 +228,25 @@ fn deliveries_drains_and_control_in_parallel_give_the_serial_run_byte_for_byte()
     );
 }
 
+/// A still formation of hundreds must form, not only the paper's 48
+/// (grid-10k's VFO law; under eq. (16) such a grid never does, docs/choices.md),
+/// and its time is judged against the physical limit, which is computed at
+/// this size (a sparse bottleneck matching, `swarm_sim::limit`).
+#[test]
+fn a_still_grid_of_400_robots_forms_within_three_times_its_physical_limit() {
+    let s = grid(400, 25.0);
+    let r = World::new(s).unwrap().run(None).unwrap();
+    let lb = r.lower_bound.expect("saturated wheels give a top speed").time_s;
+    let t = r.figures.convergence_time_s.expect("the grid forms within 25 s");
+    // Seed 1 converges at 2.7x its limit here (and 1000 robots at 2.4x).
+    assert!(lb > 1.0 && t < 3.0 * lb, "converged at {t} s, limit {lb} s");
+    assert_eq!(r.figures.collisions, 0);
+    assert_eq!(
+        (r.exchange.assignment_violations, r.exchange.proposition_violations),
+        (0, 0)
+    );
+}
+
 #[test]
 fn a_grid_of_2000_robots_exchanges_goals_safely_with_64_windows_each() {
     let s = grid(2_000, 2.0);

@@ -30,7 +30,8 @@ pub struct Summary {
     pub convergence_time_s: Option<f64>,
     /// The physical limit: no controller can converge before this
     /// (crate::limit: the bottleneck assignment at the top speed, the
-    /// leader's motion counted); null without a top speed or above 256 robots.
+    /// leader's motion counted); null without a top speed, or if even the
+    /// scenario's duration is too short for it.
     pub lower_bound_s: Option<f64>,
     /// The bottleneck distance to the goals at `lower_bound_s`, metres.
     pub lower_bound_distance_m: Option<f64>,

@@ -375,10 +375,11 @@ pub struct RunResult {
     /// What the transport did, when it has something to say (robot processes).
     pub transport: Option<serde_json::Value>,
     /// The physical lower bound on convergence (crate::limit); None without a
-    /// top speed, or above `limit::MAX_ROBOTS`.
+    /// top speed, or if no robot could converge within the scenario's duration.
     pub lower_bound: Option<crate::limit::LowerBound>,
     /// The final assignment's Σd² over the optimal one's, at the initial
-    /// positions and the goals at t = 0 (crate::limit).
+    /// positions and the goals at t = 0 (crate::limit); None above
+    /// `limit::MAX_ROBOTS`.
     pub assignment_cost_ratio: Option<f64>,
     /// Every durable write of the run.
     pub writes: crate::wear::WriteLog,
