@@ -136,7 +136,7 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// Time the simulation loop (no file output): median of repeated runs.
+    /// Time the simulation loop (no file output, no physical limits): median of repeated runs.
     Bench {
         /// Scenario TOML file.
         scenario: PathBuf,
@@ -687,7 +687,7 @@ fn bench(path: &Path, seed: Option<u64>, repeat: u32) -> Result<ExitCode, AnyErr
     let s = load(path, seed)?;
     let mut times = Vec::new();
     for _ in 0..repeat.max(1) {
-        let world = World::new(s.clone())?;
+        let world = World::new(s.clone())?.without_limits();
         let start = WallClock::now();
         let r = world.run(None).map_err(|e| Failure::Robot(e.to_string()))?;
         times.push(start.elapsed().as_secs_f64());
@@ -741,7 +741,7 @@ fn scale(base: &Path, sizes: &[usize], duration_s: f64, out: Option<PathBuf>) ->
     let mut rows = Vec::new();
     for s in plan {
         let (robots, exchange) = (s.robots, s.exchange.enabled);
-        let world = World::new(s)?;
+        let world = World::new(s)?.without_limits();
         let start = WallClock::now();
         let r = world.run(None).map_err(|e| Failure::Robot(e.to_string()))?;
         let row = ScaleRow {

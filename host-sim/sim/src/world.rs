@@ -310,6 +310,8 @@ pub struct World {
     tap: Option<Tap>,
     /// Why the run stopped, if the fleet could not go on.
     stopped: Option<String>,
+    /// Whether the run's end works out the physical limits ([`World::without_limits`]).
+    limits: bool,
     step: u64,
     metrics: Metrics,
     /// Everything the fleet reports into (the [`Sink`]).
@@ -536,10 +538,20 @@ impl World {
             plants,
             tap: None,
             stopped: None,
+            limits: true,
             step: 0,
             metrics,
             env,
         })
+    }
+
+    /// This world without the physical limits at the end of its run
+    /// (`lower_bound` and `assignment_cost_ratio` are None): for the timing
+    /// commands, which time the simulation loop alone (the bound's matchings
+    /// take seconds at 10 000 robots).
+    pub fn without_limits(mut self) -> Self {
+        self.limits = false;
+        self
     }
 
     /// Reboots robot `i`: everything but its flash is lost. It boots from the
@@ -1165,7 +1177,10 @@ impl World {
         self.env.close_in_doubt(self.now());
         let adversary = self.adversary_tally().cloned();
         self.env.exchange.breaches.clone_from(&self.env.checkers.breaches);
-        let (lower_bound, assignment_cost_ratio) = (self.lower_bound(), self.assignment_cost_ratio());
+        let (lower_bound, assignment_cost_ratio) = match self.limits {
+            true => (self.lower_bound(), self.assignment_cost_ratio()),
+            false => (None, None),
+        };
         Ok(RunResult {
             steps,
             sim_time_s: t_end,
