@@ -824,18 +824,23 @@ impl World {
             // below a later one, so no pair the metrics need is left out.
             use rayon::prelude::*;
             let threshold_m2 = self.metrics.pair_threshold_m2();
-            let found: Vec<(usize, HigherPairs)> = (0..n)
+            let found: Vec<RunPairs> = (0..n.div_ceil(PARALLEL_SENSE_CHUNK))
                 .into_par_iter()
-                .with_min_len(PARALLEL_SENSE_CHUNK)
-                .filter(|&i| alive[i])
-                .map_init(Vec::new, |near, i| {
-                    let mut h = HigherPairs::default();
-                    h.find(&grid, plants, i, threshold_m2, range2, near);
-                    (i, h)
-                })
+                .map_init(
+                    || (Vec::new(), HigherPairs::default()),
+                    |(near, h), run| {
+                        let ids = run * PARALLEL_SENSE_CHUNK..((run + 1) * PARALLEL_SENSE_CHUNK).min(n);
+                        let mut pairs = RunPairs::default();
+                        for i in ids.filter(|&i| alive[i]) {
+                            h.find(&grid, plants, i, threshold_m2, range2, near);
+                            pairs.push(i, h);
+                        }
+                        pairs
+                    },
+                )
                 .collect();
-            for (i, h) in &found {
-                h.apply(*i, &mut self.metrics, &mut self.sensors);
+            for pairs in &found {
+                pairs.apply(&mut self.metrics, &mut self.sensors);
             }
         }
         (self.near, self.sense_grid) = (near, grid);
@@ -1287,22 +1292,58 @@ impl HigherPairs {
     /// Into the metrics (exactly as if every pair were offered) and both
     /// robots' neighbour sets.
     fn apply(&self, i: usize, metrics: &mut Metrics, sensors: &mut [Sensors]) {
-        for &(j, d2) in &self.measured {
-            metrics.pair_squared(i, j, d2);
+        apply_pairs(i, &self.sensed, &self.measured, metrics, sensors);
+    }
+}
+
+/// The [`HigherPairs`] of a run of consecutive robots, one robot after
+/// another, for the parallel search of [`World::sense`]: three allocations a
+/// run instead of two a robot.
+#[derive(Debug, Default)]
+struct RunPairs {
+    /// (robot, end of its pairs in `sensed`, end of its pairs in `measured`).
+    robots: Vec<(usize, usize, usize)>,
+    sensed: Vec<usize>,
+    measured: Vec<(usize, f64)>,
+}
+
+impl RunPairs {
+    fn push(&mut self, i: usize, h: &HigherPairs) {
+        self.sensed.extend_from_slice(&h.sensed);
+        self.measured.extend_from_slice(&h.measured);
+        self.robots.push((i, self.sensed.len(), self.measured.len()));
+    }
+
+    /// Robot by robot, as each robot's [`HigherPairs::apply`] would.
+    fn apply(&self, metrics: &mut Metrics, sensors: &mut [Sensors]) {
+        let (mut sensed_from, mut measured_from) = (0, 0);
+        for &(i, sensed_to, measured_to) in &self.robots {
+            let sensed = self.sensed.get(sensed_from..sensed_to).unwrap_or(&[]);
+            let measured = self.measured.get(measured_from..measured_to).unwrap_or(&[]);
+            apply_pairs(i, sensed, measured, metrics, sensors);
+            (sensed_from, measured_from) = (sensed_to, measured_to);
         }
-        let Some(pa) = sensors.get(i).map(|s| s.pose.position()) else {
-            return;
+    }
+}
+
+/// Robot i's pairs with higher robots into the metrics (exactly as if every
+/// pair were offered) and both robots' neighbour sets.
+fn apply_pairs(i: usize, sensed: &[usize], measured: &[(usize, f64)], metrics: &mut Metrics, sensors: &mut [Sensors]) {
+    for &(j, d2) in measured {
+        metrics.pair_squared(i, j, d2);
+    }
+    let Some(pa) = sensors.get(i).map(|s| s.pose.position()) else {
+        return;
+    };
+    for &j in sensed {
+        let Some(pb) = sensors.get(j).map(|s| s.pose.position()) else {
+            continue;
         };
-        for &j in &self.sensed {
-            let Some(pb) = sensors.get(j).map(|s| s.pose.position()) else {
-                continue;
-            };
-            if let Some(s) = sensors.get_mut(i) {
-                s.neighbours.insert(pa, pb);
-            }
-            if let Some(s) = sensors.get_mut(j) {
-                s.neighbours.insert(pb, pa);
-            }
+        if let Some(s) = sensors.get_mut(i) {
+            s.neighbours.insert(pa, pb);
+        }
+        if let Some(s) = sensors.get_mut(j) {
+            s.neighbours.insert(pb, pa);
         }
     }
 }
