@@ -25,8 +25,11 @@ pub struct Grid {
     start: Vec<usize>,
     /// Robot ids, bucket by bucket, each bucket in the order given.
     ids: Vec<usize>,
-    /// Scratch of [`Self::rebuild`]: (robot, bucket) in the order given.
-    keys: Vec<(usize, usize)>,
+    /// Their positions, beside them, so that a scan reads one run of memory
+    /// instead of looking each robot up ([`Self::for_each_near`]).
+    pts: Vec<[f64; 2]>,
+    /// Scratch of [`Self::rebuild`]: (robot, bucket, position) in the order given.
+    keys: Vec<(usize, usize, [f64; 2])>,
     /// Scratch of [`Self::rebuild`]: the next free slot of each bucket.
     fill: Vec<usize>,
 }
@@ -54,7 +57,7 @@ impl Grid {
         // the iterator ran: bucket by cell hash first, mask afterwards.
         let cell_m = self.cell_m;
         self.keys
-            .extend(points.map(|(i, p)| (i, Self::bucket(Self::cell(cell_m, p)))));
+            .extend(points.map(|(i, p)| (i, Self::bucket(Self::cell(cell_m, p)), p)));
         let buckets = (2 * self.keys.len()).next_power_of_two().max(16);
         self.mask = buckets - 1;
         self.start.clear();
@@ -72,8 +75,11 @@ impl Grid {
         self.fill.clone_from(&self.start);
         self.ids.clear();
         self.ids.resize(self.keys.len(), 0);
-        for &(i, b) in &self.keys {
+        self.pts.clear();
+        self.pts.resize(self.keys.len(), [0.0; 2]);
+        for &(i, b, p) in &self.keys {
             self.ids[self.fill[b]] = i;
+            self.pts[self.fill[b]] = p;
             self.fill[b] += 1;
         }
     }
@@ -106,6 +112,23 @@ impl Grid {
     /// query's cost).
     pub fn near_unsorted(&self, p: [f64; 2], out: &mut Vec<usize>) {
         out.clear();
+        self.for_each_run(p, |lo, hi| out.extend_from_slice(self.ids.get(lo..hi).unwrap_or(&[])));
+    }
+
+    /// Every candidate of [`Self::near_unsorted`], in its order, with the
+    /// position it was built with: no list, and no look-up per candidate.
+    pub fn for_each_near(&self, p: [f64; 2], mut f: impl FnMut(usize, [f64; 2])) {
+        self.for_each_run(p, |lo, hi| {
+            if let (Some(ids), Some(pts)) = (self.ids.get(lo..hi), self.pts.get(lo..hi)) {
+                for (&i, &q) in ids.iter().zip(pts) {
+                    f(i, q);
+                }
+            }
+        });
+    }
+
+    /// The runs `lo..hi` of `ids` that hold the 3 × 3 cells around `p`.
+    fn for_each_run(&self, p: [f64; 2], mut run: impl FnMut(usize, usize)) {
         let (c, r) = Self::cell(self.cell_m, p);
         let first = [c.saturating_sub(1), c, c.saturating_add(1)]
             .map(|col| Self::bucket((col, r.saturating_sub(1))) & self.mask);
@@ -118,7 +141,7 @@ impl Grid {
         };
         if apart(first[0], first[1]) && apart(first[0], first[2]) && apart(first[1], first[2]) {
             for b in first {
-                self.extend_buckets(b, 3, out);
+                self.buckets(b, 3, &mut run);
             }
             return;
         }
@@ -128,13 +151,13 @@ impl Grid {
             if !seen[..n].contains(&b) {
                 seen[n] = b;
                 n += 1;
-                self.extend_buckets(b, 1, out);
+                self.buckets(b, 1, &mut run);
             }
         }
     }
 
-    /// The robots of buckets `b .. b + count` (wrapping) into `out`.
-    fn extend_buckets(&self, b: usize, count: usize, out: &mut Vec<usize>) {
+    /// The runs of `ids` of buckets `b .. b + count` (wrapping).
+    fn buckets(&self, b: usize, count: usize, run: &mut impl FnMut(usize, usize)) {
         let end = b + count;
         let buckets = self.mask + 1;
         let runs = if end <= buckets {
@@ -143,8 +166,10 @@ impl Grid {
             [(b, buckets), (0, end - buckets)]
         };
         for (from, to) in runs {
-            if let (Some(&lo), Some(&hi)) = (self.start.get(from), self.start.get(to)) {
-                out.extend_from_slice(self.ids.get(lo..hi).unwrap_or(&[]));
+            if let (Some(&lo), Some(&hi)) = (self.start.get(from), self.start.get(to))
+                && lo < hi
+            {
+                run(lo, hi);
             }
         }
     }
@@ -178,6 +203,28 @@ mod tests {
                     assert!(out.contains(&j), "{i} and {j} at {d} m");
                 }
             }
+        }
+    }
+
+    #[test]
+    fn test_for_each_near_visits_the_unsorted_candidates_with_their_positions() {
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut rnd = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 * 30.0
+        };
+        let pts: Vec<[f64; 2]> = (0..300).map(|_| [rnd(), rnd()]).collect();
+        // Ids that are not positions' indices, as the live robots' are not.
+        let g = Grid::build(2.0, pts.iter().copied().enumerate().map(|(i, p)| (3 * i + 1, p)));
+        let (mut ids, mut seen) = (Vec::new(), Vec::new());
+        for p in &pts {
+            g.near_unsorted(*p, &mut ids);
+            seen.clear();
+            g.for_each_near(*p, |i, q| seen.push((i, q)));
+            assert_eq!(seen.iter().map(|s| s.0).collect::<Vec<_>>(), ids);
+            assert!(seen.iter().all(|&(i, q)| pts[(i - 1) / 3] == q));
         }
     }
 

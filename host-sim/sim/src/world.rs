@@ -776,7 +776,6 @@ impl World {
         // ascending id, so every robot hears of its lower neighbours in
         // ascending order before its own turn adds the higher ones, sorted:
         // the ascending order the all-pairs scan inserted neighbours in.
-        let mut near = std::mem::take(&mut self.near);
         let mut higher = HigherPairs::default();
         if small {
             // Every pair, straight into the metrics and both neighbour sets
@@ -814,7 +813,7 @@ impl World {
         } else if n < PARALLEL_SENSE_MIN {
             for i in (0..n).filter(|&i| alive[i]) {
                 let threshold_m2 = self.metrics.pair_threshold_m2();
-                higher.find(&grid, plants, i, threshold_m2, range2, &mut near);
+                higher.find(&grid, plants, i, threshold_m2, range2);
                 higher.apply(i, &mut self.metrics, &mut self.sensors);
             }
         } else {
@@ -826,24 +825,21 @@ impl World {
             let threshold_m2 = self.metrics.pair_threshold_m2();
             let found: Vec<RunPairs> = (0..n.div_ceil(PARALLEL_SENSE_CHUNK))
                 .into_par_iter()
-                .map_init(
-                    || (Vec::new(), HigherPairs::default()),
-                    |(near, h), run| {
-                        let ids = run * PARALLEL_SENSE_CHUNK..((run + 1) * PARALLEL_SENSE_CHUNK).min(n);
-                        let mut pairs = RunPairs::default();
-                        for i in ids.filter(|&i| alive[i]) {
-                            h.find(&grid, plants, i, threshold_m2, range2, near);
-                            pairs.push(i, h);
-                        }
-                        pairs
-                    },
-                )
+                .map_init(HigherPairs::default, |h, run| {
+                    let ids = run * PARALLEL_SENSE_CHUNK..((run + 1) * PARALLEL_SENSE_CHUNK).min(n);
+                    let mut pairs = RunPairs::default();
+                    for i in ids.filter(|&i| alive[i]) {
+                        h.find(&grid, plants, i, threshold_m2, range2);
+                        pairs.push(i, h);
+                    }
+                    pairs
+                })
                 .collect();
             for pairs in &found {
                 pairs.apply(&mut self.metrics, &mut self.sensors);
             }
         }
-        (self.near, self.sense_grid) = (near, grid);
+        self.sense_grid = grid;
         self.exact_min_pair_distance();
     }
 
@@ -1255,8 +1251,8 @@ impl HigherPairs {
 
     /// Robot `j` at `b` seen from robot i at `a`.
     #[inline]
-    fn visit(&mut self, a: &PlantState, j: usize, b: &PlantState, threshold_m2: f64, range2_m2: f64) {
-        let (dx, dy) = (a.x_m - b.x_m, a.y_m - b.y_m);
+    fn visit(&mut self, a: &PlantState, j: usize, b: [f64; 2], threshold_m2: f64, range2_m2: f64) {
+        let (dx, dy) = (a.x_m - b[0], a.y_m - b[1]);
         let d2 = dx * dx + dy * dy;
         if d2 <= threshold_m2 {
             self.measured.push((j, d2));
@@ -1267,25 +1263,16 @@ impl HigherPairs {
     }
 
     /// Robot i's higher pairs from the grid's candidates around it.
-    fn find(
-        &mut self,
-        grid: &Grid,
-        plants: &[PlantState],
-        i: usize,
-        threshold_m2: f64,
-        range2_m2: f64,
-        near: &mut Vec<usize>,
-    ) {
+    fn find(&mut self, grid: &Grid, plants: &[PlantState], i: usize, threshold_m2: f64, range2_m2: f64) {
         self.clear();
         let Some(a) = plants.get(i) else {
             return;
         };
-        grid.near_unsorted([a.x_m, a.y_m], near);
-        for &j in near.iter().filter(|&&j| j > i) {
-            if let Some(b) = plants.get(j) {
+        grid.for_each_near([a.x_m, a.y_m], |j, b| {
+            if j > i {
                 self.visit(a, j, b, threshold_m2, range2_m2);
             }
-        }
+        });
         self.sensed.sort_unstable();
     }
 
