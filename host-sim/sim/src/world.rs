@@ -333,8 +333,8 @@ struct Env {
     /// range, this tick, so that a broadcast visits the robots near its
     /// sender, not the swarm (the others are out of range all the same).
     radio_grid: Option<Grid>,
-    /// Scratch for the radio grid's candidates.
-    radio_near: Vec<usize>,
+    /// Scratch for a broadcast's receivers.
+    radio_receivers: Vec<(RobotId, f64)>,
     /// Each robot's own pose as it sensed it this tick.
     sensed: Vec<Pose>,
     now: Instant,
@@ -505,7 +505,7 @@ impl World {
             alive_count: n,
             positions: plants.iter().map(|p| [p.x_m, p.y_m]).collect(),
             radio_grid: None,
-            radio_near: Vec::new(),
+            radio_receivers: Vec::new(),
             sensed: vec![Pose::default(); n],
             now: Instant::ZERO,
             t_s: 0.0,
@@ -1340,10 +1340,15 @@ impl Env {
     /// The radio grid of this tick's live robots, if the radio has a range.
     fn build_radio_grid(&mut self) {
         let (alive, positions) = (&self.alive, &self.positions);
-        self.radio_grid = self.network.config().range_m.map(|range_m| {
-            let live = (0..positions.len()).filter(|&i| alive[i]);
-            Grid::build(range_m, live.map(|i| (i, positions[i])))
-        });
+        let Some(range_m) = self.network.config().range_m else {
+            self.radio_grid = None;
+            return;
+        };
+        // Into last tick's buffers.
+        let live = (0..positions.len()).filter(|&i| alive[i]);
+        self.radio_grid
+            .get_or_insert_with(Grid::default)
+            .rebuild(range_m, live.map(|i| (i, positions[i])));
     }
 
     /// Who hears robot `i`'s broadcast: every other live robot, in id order,
@@ -1361,18 +1366,23 @@ impl Env {
                 .collect();
         };
         let range_m = self.network.config().range_m.unwrap_or(f64::INFINITY);
-        let mut near = std::mem::take(&mut self.radio_near);
+        let p = self.positions.get(i).copied().unwrap_or([f64::INFINITY; 2]);
+        let alive = &self.alive;
+        let mut receivers = std::mem::take(&mut self.radio_receivers);
+        receivers.clear();
+        // The grid holds the positions it was built from, this tick's: the
+        // distance is `distance_m`'s to the bit, without a look-up per robot.
+        grid.for_each_near(p, |j, q| {
+            if j != i && alive.get(j).copied().unwrap_or(false) {
+                let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
+                // The network's own test: only `distance > range` is out of range.
+                if d <= range_m || d.is_nan() {
+                    receivers.push((RobotId(j as u16), d));
+                }
+            }
+        });
         // Sorting the few in range is cheaper than sorting every candidate.
-        grid.near_unsorted(self.positions.get(i).copied().unwrap_or([f64::INFINITY; 2]), &mut near);
-        let mut receivers: Vec<(RobotId, f64)> = near
-            .iter()
-            .filter(|&&j| j != i && self.alive.get(j).copied().unwrap_or(false))
-            .map(|&j| (RobotId(j as u16), self.distance_m(i, j)))
-            // The network's own test: only `distance > range` is out of range.
-            .filter(|&(_, d)| d <= range_m || d.is_nan())
-            .collect();
         receivers.sort_unstable_by_key(|&(id, _)| id);
-        self.radio_near = near;
         self.network.out_of_range((others - receivers.len()) as u64);
         receivers
     }
@@ -1497,7 +1507,9 @@ impl Env {
     /// way. It was sealed for `to`'s salt as its sender knew it: the latest
     /// salt `to` was seen at, else an older one, else none yet.
     fn note_propose(&mut self, to: RobotId, frame: &[u8]) {
-        if protocol::auth::is_notice(frame) {
+        // Neither is a data frame, so neither is a Propose (nor has a salt
+        // on record to open it with).
+        if protocol::auth::is_notice(frame) || protocol::auth::is_beacon(frame) {
             return;
         }
         let mut plain = [0u8; MAX_SEALED];
@@ -1618,6 +1630,7 @@ impl Sink for Env {
         if to == RobotId::BROADCAST {
             let receivers = self.broadcast_receivers(i);
             self.network.broadcast(self.now, from, frame, &receivers);
+            self.radio_receivers = receivers;
         } else {
             self.network.send(self.now, from, to, frame, d);
         }
