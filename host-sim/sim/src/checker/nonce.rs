@@ -33,8 +33,11 @@ pub struct Breach {
 pub struct Nonces {
     /// (sender, salt, counter) → a hash of the frame sealed under it.
     by_nonce: BTreeMap<(u16, u32, u32), u64>,
-    /// Every data frame sealed → the salt it was sealed under.
-    salts: BTreeMap<Vec<u8>, u32>,
+    /// Every data frame sealed, by its header's (sender, counter), with the
+    /// salt it was sealed under. A counter recurs only across boots (new
+    /// salts), so a bucket holds a frame or a few: the tree compares two
+    /// integers, not whole frames that share their header bytes.
+    salts: BTreeMap<(u16, u32), Vec<(Box<[u8]>, u32)>>,
     /// Nonces that sealed a second, different frame.
     pub reuses: u64,
 }
@@ -50,7 +53,11 @@ impl Nonces {
         // Only data frames are ever looked up (the monitor reads nothing
         // else), and beacons are most of what is sent in a large swarm.
         if !env.notice && !env.beacon {
-            self.salts.insert(bytes.to_vec(), salt);
+            let frames = self.salts.entry((env.from.0, env.counter)).or_default();
+            match frames.iter_mut().find(|(f, _)| **f == *bytes) {
+                Some((_, s)) => *s = salt,
+                None => frames.push((bytes.into(), salt)),
+            }
         }
         let digest = Digest::of(bytes);
         let nonce = (from.0, salt, env.counter);
@@ -70,7 +77,9 @@ impl Nonces {
 
     /// The salt `bytes` were sealed under, if a robot sealed them.
     pub fn salt_of(&self, bytes: &[u8]) -> Option<u32> {
-        self.salts.get(bytes).copied()
+        let env = Envelope::parse(bytes)?;
+        let frames = self.salts.get(&(env.from.0, env.counter))?;
+        frames.iter().find(|(f, _)| **f == *bytes).map(|&(_, salt)| salt)
     }
 }
 
@@ -116,5 +125,15 @@ mod tests {
         );
         assert_eq!(n.reuses, 1);
         assert_eq!(n.salt_of(b"not sealed"), None);
+        // All three share sender and counter; each keeps its own salt, and a
+        // copy with one bit flipped was never sealed.
+        assert_eq!(n.salt_of(&f), Some(first.salt()));
+        assert_eq!(n.salt_of(&g), Some(second.salt()));
+        assert_eq!(n.salt_of(&h), Some(third.salt()));
+        let mut flipped = g.clone();
+        if let Some(b) = flipped.last_mut() {
+            *b ^= 1;
+        }
+        assert_eq!(n.salt_of(&flipped), None);
     }
 }
