@@ -28,6 +28,9 @@ pub struct Breach {
     pub counter: u32,
 }
 
+/// A data frame as sealed, and the salt it was sealed under.
+type SealedFrame = (Box<[u8]>, u32);
+
 /// Every nonce used in a run, and the salt of every frame sealed.
 #[derive(Debug, Clone, Default)]
 pub struct Nonces {
@@ -37,7 +40,7 @@ pub struct Nonces {
     /// salt it was sealed under. A counter recurs only across boots (new
     /// salts), so a bucket holds a frame or a few: the tree compares two
     /// integers, not whole frames that share their header bytes.
-    salts: BTreeMap<(u16, u32), Vec<(Box<[u8]>, u32)>>,
+    salts: BTreeMap<(u16, u32), Vec<SealedFrame>>,
     /// Nonces that sealed a second, different frame.
     pub reuses: u64,
 }
