@@ -34,15 +34,22 @@ type SealedFrame = (Box<[u8]>, u32);
 /// Every nonce used in a run, and the salt of every frame sealed.
 #[derive(Debug, Clone, Default)]
 pub struct Nonces {
-    /// (sender, salt, counter) → a hash of the frame sealed under it.
-    by_nonce: BTreeMap<(u16, u32, u32), u64>,
-    /// Every data frame sealed, by its header's (sender, counter), with the
-    /// salt it was sealed under. A counter recurs only across boots (new
-    /// salts), so a bucket holds a frame or a few: the tree compares two
-    /// integers, not whole frames that share their header bytes.
-    salts: BTreeMap<(u16, u32), Vec<SealedFrame>>,
+    /// By robot id: a robot's nonces and frames (one small tree each, not
+    /// one tree of the whole swarm's frames).
+    robots: Vec<Sender>,
     /// Nonces that sealed a second, different frame.
     pub reuses: u64,
+}
+
+/// What one robot sealed.
+#[derive(Debug, Clone, Default)]
+struct Sender {
+    /// (salt, counter) → a hash of the frame sealed under that nonce.
+    by_nonce: BTreeMap<(u32, u32), u64>,
+    /// The data frames that name this robot as their sender, by counter,
+    /// with the salt each was sealed under. A counter recurs only across
+    /// boots (new salts), so an entry holds a frame or a few.
+    salts: BTreeMap<u32, Vec<SealedFrame>>,
 }
 
 impl Nonces {
@@ -56,15 +63,14 @@ impl Nonces {
         // Only data frames are ever looked up (the monitor reads nothing
         // else), and beacons are most of what is sent in a large swarm.
         if !env.notice && !env.beacon {
-            let frames = self.salts.entry((env.from.0, env.counter)).or_default();
+            let frames = self.robot(env.from).salts.entry(env.counter).or_default();
             match frames.iter_mut().find(|(f, _)| **f == *bytes) {
                 Some((_, s)) => *s = salt,
                 None => frames.push((bytes.into(), salt)),
             }
         }
         let digest = Digest::of(bytes);
-        let nonce = (from.0, salt, env.counter);
-        match self.by_nonce.insert(nonce, digest) {
+        match self.robot(from).by_nonce.insert((salt, env.counter), digest) {
             Some(before) if before != digest => {
                 self.reuses += 1;
                 Err(Breach {
@@ -81,8 +87,16 @@ impl Nonces {
     /// The salt `bytes` were sealed under, if a robot sealed them.
     pub fn salt_of(&self, bytes: &[u8]) -> Option<u32> {
         let env = Envelope::parse(bytes)?;
-        let frames = self.salts.get(&(env.from.0, env.counter))?;
+        let frames = self.robots.get(env.from.index())?.salts.get(&env.counter)?;
         frames.iter().find(|(f, _)| **f == *bytes).map(|&(_, salt)| salt)
+    }
+
+    fn robot(&mut self, id: RobotId) -> &mut Sender {
+        let i = id.index();
+        if i >= self.robots.len() {
+            self.robots.resize_with(i + 1, Sender::default);
+        }
+        &mut self.robots[i]
     }
 }
 
