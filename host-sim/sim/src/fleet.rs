@@ -108,6 +108,10 @@ pub trait Sink {
     /// Robot `i` put `frame`, sealed under its link salt `salt`, on the air
     /// for `to`; the radio's send-order numbers of the copies it made.
     fn transmit(&mut self, i: usize, to: RobotId, frame: &[u8], salt: u32) -> Range<u64>;
+    /// The robots in `senders` are about to broadcast (in this order): a
+    /// sink may get ready for them all at once, on every core. It changes
+    /// nothing that [`Sink::transmit`] would not do the same anyway.
+    fn prepare_broadcasts(&mut self, _senders: &[usize]) {}
     /// One protocol event of robot `i`.
     fn event(&mut self, i: usize, event: Event);
     /// One delivery, with what became of it; `salt` is the receiver's link
@@ -456,6 +460,16 @@ impl InProcess {
             .filter(|(_, rec)| rec.did_work)
             .collect();
         let busy = !drained.is_empty();
+        let broadcasters: Vec<usize> = drained
+            .iter()
+            .filter(|(_, rec)| {
+                rec.ops
+                    .iter()
+                    .any(|op| matches!(op, Op::Transmit(to, _) if *to == RobotId::BROADCAST))
+            })
+            .map(|&(i, _)| i)
+            .collect();
+        sink.prepare_broadcasts(&broadcasters);
         for (i, rec) in drained {
             for op in rec.ops {
                 match op {

@@ -60,6 +60,10 @@ pub const PARALLEL_SENSE_MIN: usize = crate::fleet::PARALLEL_CONTROL_MIN;
 /// Robots per rayon task of the sensing search.
 const PARALLEL_SENSE_CHUNK: usize = 64;
 
+/// Fewest broadcasters in one replay for whom [`Sink::prepare_broadcasts`]
+/// finds the receivers on every core (fewer are found as they transmit).
+const PARALLEL_BROADCASTS_MIN: usize = 8;
+
 impl PersistFaults {
     /// Decides the fate of one write: `Some(bytes kept)` for a crash (all
     /// bytes kept: crash after the write), `None` for a normal write.
@@ -333,8 +337,13 @@ struct Env {
     /// range, this tick, so that a broadcast visits the robots near its
     /// sender, not the swarm (the others are out of range all the same).
     radio_grid: Option<Grid>,
-    /// Scratch for a broadcast's receivers.
+    /// Scratch for a broadcast's receivers without a range.
     radio_receivers: Vec<(RobotId, f64)>,
+    /// With a range: each robot's receivers this tick, once worked out (the
+    /// positions hold still within a tick), by robot id.
+    radio_cache: Vec<Option<Vec<(RobotId, f64)>>>,
+    /// The robots whose receivers are in `radio_cache`.
+    radio_cached: Vec<usize>,
     /// Each robot's own pose as it sensed it this tick.
     sensed: Vec<Pose>,
     now: Instant,
@@ -506,6 +515,8 @@ impl World {
             positions: plants.iter().map(|p| [p.x_m, p.y_m]).collect(),
             radio_grid: None,
             radio_receivers: Vec::new(),
+            radio_cache: Vec::new(),
+            radio_cached: Vec::new(),
             sensed: vec![Pose::default(); n],
             now: Instant::ZERO,
             t_s: 0.0,
@@ -1339,6 +1350,7 @@ impl Env {
     /// True distance between robots `i` and `j` this tick (infinite for an unknown id).
     /// The radio grid of this tick's live robots, if the radio has a range.
     fn build_radio_grid(&mut self) {
+        self.forget_receivers();
         let (alive, positions) = (&self.alive, &self.positions);
         let Some(range_m) = self.network.config().range_m else {
             self.radio_grid = None;
@@ -1353,27 +1365,48 @@ impl Env {
 
     /// Who hears robot `i`'s broadcast: every other live robot, in id order,
     /// with its distance. With a range, only the robots within it are listed
-    /// (found among the radio grid's candidates around `i`); the rest are
-    /// counted out of range here, whether or not the frame gets on the air,
-    /// so the count does not depend on the grid (the network draws nothing
-    /// for a robot out of range, so the run is the same either way).
-    fn broadcast_receivers(&mut self, i: usize) -> Vec<(RobotId, f64)> {
+    /// (found among the radio grid's candidates around `i`, and kept for the
+    /// rest of the tick); the rest are counted out of range here, whether or
+    /// not the frame gets on the air, so the count does not depend on the grid
+    /// (the network draws nothing for a robot out of range, so the run is the
+    /// same either way).
+    fn broadcast(&mut self, i: usize, frame: &[u8]) {
+        let from = RobotId(i as u16);
+        if self.radio_grid.is_none() {
+            let mut receivers = std::mem::take(&mut self.radio_receivers);
+            receivers.clear();
+            receivers.extend(
+                (0..self.positions.len())
+                    .filter(|&j| j != i && self.alive.get(j).copied().unwrap_or(false))
+                    .map(|j| (RobotId(j as u16), self.distance_m(i, j))),
+            );
+            self.network.broadcast(self.now, from, frame, &receivers);
+            self.radio_receivers = receivers;
+            return;
+        }
+        if self.radio_cache.get(i).is_none_or(Option::is_none) {
+            let receivers = self.receivers_in_range(i);
+            self.keep_receivers(i, receivers);
+        }
         let others = self.alive_count - usize::from(self.alive.get(i).copied().unwrap_or(false));
+        let receivers = self.radio_cache.get(i).and_then(Option::as_deref).unwrap_or(&[]);
+        self.network.out_of_range((others - receivers.len()) as u64);
+        self.network.broadcast(self.now, from, frame, receivers);
+    }
+
+    /// The live robots within radio range of robot `i`, in id order, with
+    /// their distances; empty without a radio grid.
+    fn receivers_in_range(&self, i: usize) -> Vec<(RobotId, f64)> {
+        let mut receivers = Vec::new();
         let Some(grid) = &self.radio_grid else {
-            return (0..self.positions.len())
-                .filter(|&j| j != i && self.alive.get(j).copied().unwrap_or(false))
-                .map(|j| (RobotId(j as u16), self.distance_m(i, j)))
-                .collect();
+            return receivers;
         };
         let range_m = self.network.config().range_m.unwrap_or(f64::INFINITY);
         let p = self.positions.get(i).copied().unwrap_or([f64::INFINITY; 2]);
-        let alive = &self.alive;
-        let mut receivers = std::mem::take(&mut self.radio_receivers);
-        receivers.clear();
         // The grid holds the positions it was built from, this tick's: the
         // distance is `distance_m`'s to the bit, without a look-up per robot.
         grid.for_each_near(p, |j, q| {
-            if j != i && alive.get(j).copied().unwrap_or(false) {
+            if j != i && self.alive.get(j).copied().unwrap_or(false) {
                 let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
                 // The network's own test: only `distance > range` is out of range.
                 if d <= range_m || d.is_nan() {
@@ -1383,8 +1416,24 @@ impl Env {
         });
         // Sorting the few in range is cheaper than sorting every candidate.
         receivers.sort_unstable_by_key(|&(id, _)| id);
-        self.network.out_of_range((others - receivers.len()) as u64);
         receivers
+    }
+
+    fn keep_receivers(&mut self, i: usize, receivers: Vec<(RobotId, f64)>) {
+        if i >= self.radio_cache.len() {
+            self.radio_cache.resize(i + 1, None);
+        }
+        self.radio_cache[i] = Some(receivers);
+        self.radio_cached.push(i);
+    }
+
+    /// Drops the receivers kept: the positions or the live robots changed.
+    fn forget_receivers(&mut self) {
+        for i in self.radio_cached.drain(..) {
+            if let Some(c) = self.radio_cache.get_mut(i) {
+                *c = None;
+            }
+        }
     }
 
     fn distance_m(&self, i: usize, j: usize) -> f64 {
@@ -1628,9 +1677,7 @@ impl Sink for Env {
         self.note_propose(to, frame);
         let first = self.network.next_seq();
         if to == RobotId::BROADCAST {
-            let receivers = self.broadcast_receivers(i);
-            self.network.broadcast(self.now, from, frame, &receivers);
-            self.radio_receivers = receivers;
+            self.broadcast(i, frame);
         } else {
             self.network.send(self.now, from, to, frame, d);
         }
@@ -1670,6 +1717,29 @@ impl Sink for Env {
             self.alive_count -= usize::from(*a);
             *a = false;
             self.network.forget(RobotId(i as u16));
+            self.forget_receivers();
+        }
+    }
+
+    /// The receivers of the robots about to broadcast, worked out on every
+    /// core ahead of the serial replay that puts the frames on the air.
+    fn prepare_broadcasts(&mut self, senders: &[usize]) {
+        use rayon::prelude::*;
+        if self.radio_grid.is_none() || senders.len() < PARALLEL_BROADCASTS_MIN {
+            return;
+        }
+        let todo: Vec<usize> = senders
+            .iter()
+            .copied()
+            .filter(|&i| self.radio_cache.get(i).is_none_or(Option::is_none))
+            .collect();
+        let env = &*self;
+        let found: Vec<(usize, Vec<(RobotId, f64)>)> =
+            todo.par_iter().map(|&i| (i, env.receivers_in_range(i))).collect();
+        for (i, receivers) in found {
+            if self.radio_cache.get(i).is_none_or(Option::is_none) {
+                self.keep_receivers(i, receivers);
+            }
         }
     }
 }
