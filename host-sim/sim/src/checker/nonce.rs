@@ -28,9 +28,6 @@ pub struct Breach {
     pub counter: u32,
 }
 
-/// A data frame as sealed, and the salt it was sealed under.
-type SealedFrame = (Box<[u8]>, u32);
-
 /// Every nonce used in a run, and the salt of every frame sealed.
 #[derive(Debug, Clone, Default)]
 pub struct Nonces {
@@ -46,10 +43,34 @@ pub struct Nonces {
 struct Sender {
     /// (salt, counter) → a hash of the frame sealed under that nonce.
     by_nonce: BTreeMap<(u32, u32), u64>,
-    /// The data frames that name this robot as their sender, by counter,
-    /// with the salt each was sealed under. A counter recurs only across
-    /// boots (new salts), so an entry holds a frame or a few.
-    salts: BTreeMap<u32, Vec<SealedFrame>>,
+    /// The data frames that name this robot as their sender, by (counter,
+    /// salt sealed under). A counter recurs only across boots (new salts),
+    /// so a counter has a key or a few.
+    salts: BTreeMap<(u32, u32), Box<[u8]>>,
+    /// A second, different frame under a (counter, salt) already kept: only
+    /// a reused nonce makes one.
+    reused: Vec<(u32, u32, Box<[u8]>)>,
+}
+
+impl Sender {
+    /// Keeps `bytes`, sealed under `salt` with `counter`, for [`Nonces::salt_of`].
+    fn keep(&mut self, counter: u32, salt: u32, bytes: &[u8]) {
+        match self.salts.entry((counter, salt)) {
+            std::collections::btree_map::Entry::Vacant(v) => {
+                v.insert(bytes.into());
+            }
+            std::collections::btree_map::Entry::Occupied(o) => {
+                let known = **o.get() == *bytes
+                    || self
+                        .reused
+                        .iter()
+                        .any(|r| (r.0, r.1) == (counter, salt) && *r.2 == *bytes);
+                if !known {
+                    self.reused.push((counter, salt, bytes.into()));
+                }
+            }
+        }
+    }
 }
 
 impl Nonces {
@@ -63,11 +84,7 @@ impl Nonces {
         // Only data frames are ever looked up (the monitor reads nothing
         // else), and beacons are most of what is sent in a large swarm.
         if !env.notice && !env.beacon {
-            let frames = self.robot(env.from).salts.entry(env.counter).or_default();
-            match frames.iter_mut().find(|(f, _)| **f == *bytes) {
-                Some((_, s)) => *s = salt,
-                None => frames.push((bytes.into(), salt)),
-            }
+            self.robot(env.from).keep(env.counter, salt, bytes);
         }
         let digest = Digest::of(bytes);
         match self.robot(from).by_nonce.insert((salt, env.counter), digest) {
@@ -85,10 +102,16 @@ impl Nonces {
     }
 
     /// The salt `bytes` were sealed under, if a robot sealed them.
+    /// (The first salt, should one frame's bytes ever be sealed under two.)
     pub fn salt_of(&self, bytes: &[u8]) -> Option<u32> {
         let env = Envelope::parse(bytes)?;
-        let frames = self.robots.get(env.from.index())?.salts.get(&env.counter)?;
-        frames.iter().find(|(f, _)| **f == *bytes).map(|&(_, salt)| salt)
+        let robot = self.robots.get(env.from.index())?;
+        let kept = robot
+            .salts
+            .range((env.counter, 0)..=(env.counter, u32::MAX))
+            .map(|(&(_, salt), f)| (salt, f));
+        let reused = robot.reused.iter().filter(|r| r.0 == env.counter).map(|r| (r.1, &r.2));
+        kept.chain(reused).find(|(_, f)| ***f == *bytes).map(|(salt, _)| salt)
     }
 
     fn robot(&mut self, id: RobotId) -> &mut Sender {
