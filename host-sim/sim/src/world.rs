@@ -828,26 +828,52 @@ impl World {
                 higher.apply(i, &mut self.metrics, &mut self.sensors);
             }
         } else {
-            // The search, the bulk of the work, on every core; the results
-            // are applied in id order, so the run does not depend on the
-            // number of threads. The threshold of the tick's start is never
-            // below a later one, so no pair the metrics need is left out.
+            // The search, the bulk of the work, on every core. Each robot
+            // scans its own candidates and fills its own neighbour set, in
+            // ascending id: the order the serial pass above inserts in (lower
+            // neighbours on their turns, then its own higher ones, sorted),
+            // so the set is the same, and no robot writes another's. Only the
+            // pair metrics go through one thread, in id order, so the run does
+            // not depend on the number of threads. The threshold of the tick's
+            // start is never below a later one, so no pair the metrics need
+            // is left out; d² is the same bits seen from either end.
             use rayon::prelude::*;
             let threshold_m2 = self.metrics.pair_threshold_m2();
-            let found: Vec<RunPairs> = (0..n.div_ceil(PARALLEL_SENSE_CHUNK))
-                .into_par_iter()
-                .map_init(HigherPairs::default, |h, run| {
-                    let ids = run * PARALLEL_SENSE_CHUNK..((run + 1) * PARALLEL_SENSE_CHUNK).min(n);
-                    let mut pairs = RunPairs::default();
-                    for i in ids.filter(|&i| alive[i]) {
-                        h.find(&grid, plants, i, threshold_m2, range2);
-                        pairs.push(i, h);
+            let seen = &self.env.sensed;
+            let grid = &grid;
+            let measured: Vec<Vec<(usize, usize, f64)>> = self
+                .sensors
+                .par_chunks_mut(PARALLEL_SENSE_CHUNK)
+                .enumerate()
+                .map_init(Vec::new, |near, (run, chunk)| {
+                    let mut measured = Vec::new();
+                    for (k, s) in chunk.iter_mut().enumerate() {
+                        let i = run * PARALLEL_SENSE_CHUNK + k;
+                        let (Some(a), true) = (plants.get(i), alive.get(i).copied().unwrap_or(false)) else {
+                            continue;
+                        };
+                        near.clear();
+                        grid.for_each_near([a.x_m, a.y_m], |j, b| {
+                            let (dx, dy) = (a.x_m - b[0], a.y_m - b[1]);
+                            let d2 = dx * dx + dy * dy;
+                            if j > i && d2 <= threshold_m2 {
+                                measured.push((i, j, d2));
+                            }
+                            if j != i && d2 <= range2 {
+                                near.push(j);
+                            }
+                        });
+                        near.sort_unstable();
+                        let pa = s.pose.position();
+                        for pb in near.iter().filter_map(|&j| seen.get(j)).map(Pose::position) {
+                            s.neighbours.insert(pa, pb);
+                        }
                     }
-                    pairs
+                    measured
                 })
                 .collect();
-            for pairs in &found {
-                pairs.apply(&mut self.metrics, &mut self.sensors);
+            for (i, j, d2) in measured.into_iter().flatten() {
+                self.metrics.pair_squared(i, j, d2);
             }
         }
         self.sense_grid = grid;
@@ -1294,36 +1320,6 @@ impl HigherPairs {
     }
 }
 
-/// The [`HigherPairs`] of a run of consecutive robots, one robot after
-/// another, for the parallel search of [`World::sense`]: three allocations a
-/// run instead of two a robot.
-#[derive(Debug, Default)]
-struct RunPairs {
-    /// (robot, end of its pairs in `sensed`, end of its pairs in `measured`).
-    robots: Vec<(usize, usize, usize)>,
-    sensed: Vec<usize>,
-    measured: Vec<(usize, f64)>,
-}
-
-impl RunPairs {
-    fn push(&mut self, i: usize, h: &HigherPairs) {
-        self.sensed.extend_from_slice(&h.sensed);
-        self.measured.extend_from_slice(&h.measured);
-        self.robots.push((i, self.sensed.len(), self.measured.len()));
-    }
-
-    /// Robot by robot, as each robot's [`HigherPairs::apply`] would.
-    fn apply(&self, metrics: &mut Metrics, sensors: &mut [Sensors]) {
-        let (mut sensed_from, mut measured_from) = (0, 0);
-        for &(i, sensed_to, measured_to) in &self.robots {
-            let sensed = self.sensed.get(sensed_from..sensed_to).unwrap_or(&[]);
-            let measured = self.measured.get(measured_from..measured_to).unwrap_or(&[]);
-            apply_pairs(i, sensed, measured, metrics, sensors);
-            (sensed_from, measured_from) = (sensed_to, measured_to);
-        }
-    }
-}
-
 /// Robot i's pairs with higher robots into the metrics (exactly as if every
 /// pair were offered) and both robots' neighbour sets.
 fn apply_pairs(i: usize, sensed: &[usize], measured: &[(usize, f64)], metrics: &mut Metrics, sensors: &mut [Sensors]) {
@@ -1741,5 +1737,50 @@ impl Sink for Env {
                 self.keep_receivers(i, receivers);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The parallel sensing of a large swarm must fill every robot's set as
+    /// the all-pairs scan of a small one does: each robot within range,
+    /// offered in ascending id (the set keeps the nearest, so the order of
+    /// offers is part of the result), and the closest approach exact.
+    #[test]
+    fn test_parallel_sensing_fills_each_set_as_the_all_pairs_scan_does() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/grid-10k.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let s = crate::scale::scenario_at("grid-10k", &text, path.parent(), 600, false, 1.0).unwrap();
+        let mut w = World::new(s).unwrap();
+        for _ in 0..30 {
+            w.step();
+        }
+        w.sense();
+        let n = w.plants.len();
+        assert!(n >= PARALLEL_SENSE_MIN, "the parallel path runs");
+        let range2 = w.env.scenario.sensing_range_m * w.env.scenario.sensing_range_m;
+        let d2 = |a: &PlantState, b: &PlantState| (a.x_m - b.x_m) * (a.x_m - b.x_m) + (a.y_m - b.y_m) * (a.y_m - b.y_m);
+        let (mut closest, mut sensed) = (f64::INFINITY, 0);
+        for i in 0..n {
+            let mut want = Sensors::new(w.sensors[i].pose);
+            let pa = w.sensors[i].pose.position();
+            for j in (0..n).filter(|&j| j != i) {
+                let d = d2(&w.plants[i], &w.plants[j]);
+                closest = closest.min(d.sqrt());
+                if d <= range2 {
+                    want.neighbours.insert(pa, w.sensors[j].pose.position());
+                }
+            }
+            sensed += want.neighbours.len();
+            assert_eq!(
+                format!("{:?}", w.sensors[i].neighbours),
+                format!("{:?}", want.neighbours),
+                "robot {i}"
+            );
+        }
+        assert!(sensed > n, "robots see each other: {sensed} neighbours in all");
+        assert!(w.metrics.min_pair_distance_m() <= closest + 1e-12);
     }
 }
