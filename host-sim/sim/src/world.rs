@@ -361,6 +361,8 @@ struct Env {
     /// Every link salt each robot has sealed or opened under, latest last
     /// (to read the Proposes on the air, crate::attempts).
     salts: Vec<Vec<u32>>,
+    /// The last of each robot's `salts`.
+    latest_salt: Vec<Option<u32>>,
     /// The checkers, watching from outside.
     checkers: Checkers,
     exchange: ExchangeStats,
@@ -533,6 +535,7 @@ impl World {
             records,
             network: Network::with_robots(scenario.exchange.net, scenario.seed, scenario.robots),
             salts: Vec::new(),
+            latest_salt: Vec::new(),
             checkers: Checkers::new(n),
             exchange: ExchangeStats::default(),
             writes: crate::wear::WriteLog::default(),
@@ -1538,9 +1541,16 @@ impl Env {
 
     /// Robot `i` is at link salt `salt` (kept if new).
     fn learn_salt(&mut self, i: usize, salt: u32) {
+        // Nearly every call repeats the latest salt: answered from a flat
+        // array, without reaching into the robot's list.
+        if self.latest_salt.get(i) == Some(&Some(salt)) {
+            return;
+        }
         if i >= self.salts.len() {
             self.salts.resize(i + 1, Vec::new());
+            self.latest_salt.resize(i + 1, None);
         }
+        self.latest_salt[i] = Some(salt);
         let known = &mut self.salts[i];
         if known.last() != Some(&salt) {
             known.retain(|&s| s != salt);
