@@ -792,38 +792,7 @@ impl World {
         // the ascending order the all-pairs scan inserted neighbours in.
         let mut higher = HigherPairs::default();
         if small {
-            // Every pair, straight into the metrics and both neighbour sets
-            // (what `HigherPairs` collects and applies, without the lists:
-            // a small swarm's tick is mostly this loop).
-            let (metrics, sensors) = (&mut self.metrics, &mut self.sensors);
-            for (i, a) in plants.iter().enumerate().filter(|&(i, _)| alive[i]) {
-                let threshold_m2 = metrics.pair_threshold_m2();
-                let Some((me, later)) = sensors.get_mut(i..).and_then(|s| s.split_first_mut()) else {
-                    continue;
-                };
-                let pa = me.pose.position();
-                let rest = plants
-                    .get(i + 1..)
-                    .unwrap_or(&[])
-                    .iter()
-                    .zip(alive.get(i + 1..).unwrap_or(&[]));
-                for (k, ((b, _), other)) in rest
-                    .zip(later.iter_mut())
-                    .enumerate()
-                    .filter(|(_, ((_, live), _))| **live)
-                {
-                    let (dx, dy) = (a.x_m - b.x_m, a.y_m - b.y_m);
-                    let d2 = dx * dx + dy * dy;
-                    if d2 <= threshold_m2 {
-                        metrics.pair_squared(i, i + 1 + k, d2);
-                    }
-                    if d2 <= range2 {
-                        let pb = other.pose.position();
-                        me.neighbours.insert(pa, pb);
-                        other.neighbours.insert(pb, pa);
-                    }
-                }
-            }
+            sense_all_pairs(plants, alive, range2, &mut self.metrics, &mut self.sensors);
         } else if n < PARALLEL_SENSE_MIN {
             for i in (0..n).filter(|&i| alive[i]) {
                 let threshold_m2 = self.metrics.pair_threshold_m2();
@@ -1269,6 +1238,42 @@ impl World {
             .map(|g| self.env.goal_position(g, 0.0))
             .collect();
         crate::limit::assignment_cost_ratio(&self.start_positions(), &goals, &self.goal_of())
+    }
+}
+
+/// [`World::sense`] of a small swarm: every pair, straight into the metrics
+/// and both neighbour sets (what `HigherPairs` collects and applies, without
+/// the lists: a small swarm's tick is mostly this loop). A function of its
+/// own, so that its code does not change with the rest of `sense`.
+#[inline(never)]
+fn sense_all_pairs(plants: &[PlantState], alive: &[bool], range2: f64, metrics: &mut Metrics, sensors: &mut [Sensors]) {
+    for (i, a) in plants.iter().enumerate().filter(|&(i, _)| alive[i]) {
+        let threshold_m2 = metrics.pair_threshold_m2();
+        let Some((me, later)) = sensors.get_mut(i..).and_then(|s| s.split_first_mut()) else {
+            continue;
+        };
+        let pa = me.pose.position();
+        let rest = plants
+            .get(i + 1..)
+            .unwrap_or(&[])
+            .iter()
+            .zip(alive.get(i + 1..).unwrap_or(&[]));
+        for (k, ((b, _), other)) in rest
+            .zip(later.iter_mut())
+            .enumerate()
+            .filter(|(_, ((_, live), _))| **live)
+        {
+            let (dx, dy) = (a.x_m - b.x_m, a.y_m - b.y_m);
+            let d2 = dx * dx + dy * dy;
+            if d2 <= threshold_m2 {
+                metrics.pair_squared(i, i + 1 + k, d2);
+            }
+            if d2 <= range2 {
+                let pb = other.pose.position();
+                me.neighbours.insert(pa, pb);
+                other.neighbours.insert(pb, pa);
+            }
+        }
     }
 }
 
