@@ -1324,28 +1324,22 @@ impl HigherPairs {
     /// Into the metrics (exactly as if every pair were offered) and both
     /// robots' neighbour sets.
     fn apply(&self, i: usize, metrics: &mut Metrics, sensors: &mut [Sensors]) {
-        apply_pairs(i, &self.sensed, &self.measured, metrics, sensors);
-    }
-}
-
-/// Robot i's pairs with higher robots into the metrics (exactly as if every
-/// pair were offered) and both robots' neighbour sets.
-fn apply_pairs(i: usize, sensed: &[usize], measured: &[(usize, f64)], metrics: &mut Metrics, sensors: &mut [Sensors]) {
-    for &(j, d2) in measured {
-        metrics.pair_squared(i, j, d2);
-    }
-    let Some(pa) = sensors.get(i).map(|s| s.pose.position()) else {
-        return;
-    };
-    for &j in sensed {
-        let Some(pb) = sensors.get(j).map(|s| s.pose.position()) else {
-            continue;
-        };
-        if let Some(s) = sensors.get_mut(i) {
-            s.neighbours.insert(pa, pb);
+        for &(j, d2) in &self.measured {
+            metrics.pair_squared(i, j, d2);
         }
-        if let Some(s) = sensors.get_mut(j) {
-            s.neighbours.insert(pb, pa);
+        let Some(pa) = sensors.get(i).map(|s| s.pose.position()) else {
+            return;
+        };
+        for &j in &self.sensed {
+            let Some(pb) = sensors.get(j).map(|s| s.pose.position()) else {
+                continue;
+            };
+            if let Some(s) = sensors.get_mut(i) {
+                s.neighbours.insert(pa, pb);
+            }
+            if let Some(s) = sensors.get_mut(j) {
+                s.neighbours.insert(pb, pa);
+            }
         }
     }
 }
@@ -1388,7 +1382,7 @@ impl Env {
             self.radio_receivers = receivers;
             return;
         }
-        if self.radio_cache.get(i).is_none_or(Option::is_none) {
+        if !self.receivers_kept(i) {
             let receivers = self.receivers_in_range(i);
             self.keep_receivers(i, receivers);
         }
@@ -1421,6 +1415,11 @@ impl Env {
         // Sorting the few in range is cheaper than sorting every candidate.
         receivers.sort_unstable_by_key(|&(id, _)| id);
         receivers
+    }
+
+    /// Whether robot `i`'s receivers this tick are in `radio_cache`.
+    fn receivers_kept(&self, i: usize) -> bool {
+        self.radio_cache.get(i).is_some_and(Option::is_some)
     }
 
     fn keep_receivers(&mut self, i: usize, receivers: Vec<(RobotId, f64)>) {
@@ -1739,16 +1738,12 @@ impl Sink for Env {
         if self.radio_grid.is_none() || senders.len() < PARALLEL_BROADCASTS_MIN {
             return;
         }
-        let todo: Vec<usize> = senders
-            .iter()
-            .copied()
-            .filter(|&i| self.radio_cache.get(i).is_none_or(Option::is_none))
-            .collect();
+        let todo: Vec<usize> = senders.iter().copied().filter(|&i| !self.receivers_kept(i)).collect();
         let env = &*self;
         let found: Vec<(usize, Vec<(RobotId, f64)>)> =
             todo.par_iter().map(|&i| (i, env.receivers_in_range(i))).collect();
         for (i, receivers) in found {
-            if self.radio_cache.get(i).is_none_or(Option::is_none) {
+            if !self.receivers_kept(i) {
                 self.keep_receivers(i, receivers);
             }
         }
