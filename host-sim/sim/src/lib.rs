@@ -13,6 +13,7 @@
 
 pub mod adversary;
 pub mod attempts;
+pub mod auction;
 pub mod boot;
 pub mod channel;
 pub mod checker;

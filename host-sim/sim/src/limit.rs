@@ -40,21 +40,22 @@
 //! `hopcroft-karp` crate (an edge list in hash maps) does this, so the
 //! matching is written here, about fifty lines.
 //!
-//! The assignment cost ratio needs a minimum-cost assignment, still the dense
-//! O(N³) Kuhn–Munkres: above [`MAX_ROBOTS`] robots it is not computed (null
-//! in `summary.json`).
+//! The assignment cost ratio needs a minimum-cost assignment. Up to
+//! [`MAX_ROBOTS`] robots that is the dense Kuhn–Munkres; above, Bertsekas'
+//! auction on the edges within twice the bottleneck, certified optimal on
+//! every edge ([`crate::auction`]): about 1.7 s at 10 000 robots, bottleneck
+//! included. Above [`MAX_ROBOTS`] it needs as many goals as robots (null in
+//! `summary.json` otherwise).
 
+use crate::auction::{cost_units, min_cost_assignment};
 use crate::grid::Grid;
 use pathfinding::kuhn_munkres::kuhn_munkres_min;
 use pathfinding::matrix::Matrix;
 
-/// Largest swarm the assignment cost ratio is computed for (Kuhn–Munkres is
-/// O(N³)); the lower bound has no such limit.
+/// Largest swarm whose optimal assignment is Kuhn–Munkres's (dense, O(N³),
+/// and the reference the auction is tested against); larger ones use the
+/// auction.
 pub const MAX_ROBOTS: usize = 256;
-
-/// Squared distances in these units (1 mm²) become the integer weights
-/// Kuhn–Munkres needs; the rounding is far below any figure reported.
-const COST_UNIT_M2: f64 = 1e-6;
 
 /// Bisection steps on T: the bracket (at most half the horizon) over 2⁴⁰,
 /// well under a control step.
@@ -375,23 +376,22 @@ pub fn lower_bound(
 const BRACKET_DOUBLINGS_MAX: f64 = 1024.0;
 
 /// Σ_i |goals[assignment[i]] − starts[i]|² over the optimal assignment's, at
-/// the same positions; None above [`MAX_ROBOTS`] or for a malformed
-/// assignment. 1 when `assignment` is optimal.
+/// the same positions; None for a malformed assignment, or above
+/// [`MAX_ROBOTS`] robots with more goals than robots. 1 when `assignment` is
+/// optimal. Up to [`MAX_ROBOTS`] robots the optimum is Kuhn–Munkres's; above,
+/// the certified auction's ([`crate::auction`]), which needs one goal per robot.
 pub fn assignment_cost_ratio(starts: &[[f64; 2]], goals: &[[f64; 2]], assignment: &[usize]) -> Option<f64> {
     let n = starts.len();
-    if n == 0 || n > MAX_ROBOTS || goals.len() < n || assignment.len() != n {
+    if n == 0 || goals.len() < n || assignment.len() != n || assignment.iter().any(|&g| g >= goals.len()) {
         return None;
     }
-    let cost = |i: usize, j: usize| (dist2(starts[i], goals[j]) / COST_UNIT_M2).round() as i64;
-    let weights = Matrix::from_fn(n, goals.len(), |(i, j)| cost(i, j));
-    let (optimal, _) = kuhn_munkres_min(&weights);
-    let mut actual = 0i64;
-    for (i, &g) in assignment.iter().enumerate() {
-        if g >= goals.len() {
-            return None;
-        }
-        actual += cost(i, g);
-    }
+    let cost = |i: usize, j: usize| cost_units(starts[i], goals[j]);
+    let optimal = if n <= MAX_ROBOTS {
+        kuhn_munkres_min(&Matrix::from_fn(n, goals.len(), |(i, j)| cost(i, j))).0
+    } else {
+        min_cost_assignment(starts, goals)?.0
+    };
+    let actual: i64 = assignment.iter().enumerate().map(|(i, &g)| cost(i, g)).sum();
     if optimal == 0 {
         return Some(if actual == 0 { 1.0 } else { f64::INFINITY });
     }
@@ -404,7 +404,7 @@ fn dist2(a: [f64; 2], b: [f64; 2]) -> f64 {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     #[test]
@@ -473,7 +473,7 @@ mod tests {
     }
 
     /// Uniform points in a square of side `side_m` (xorshift, fixed seed).
-    fn scatter(n: usize, side_m: f64, seed: u64) -> Vec<[f64; 2]> {
+    pub(crate) fn scatter(n: usize, side_m: f64, seed: u64) -> Vec<[f64; 2]> {
         let mut x = seed | 1;
         let mut rnd = move || {
             x ^= x << 13;
@@ -558,6 +558,29 @@ mod tests {
         // Out of reach within the horizon, or goals faster than robots: none.
         assert_eq!(lower_bound(&[[0.0, 0.0]], away, 0.5, 0.1, 0.0, 20.0), None);
         assert_eq!(lower_bound(&[[0.0, 0.0]], away, 0.1, 0.1, 0.0, 1e6), None);
+    }
+
+    #[test]
+    fn test_cost_ratio_above_the_dense_limit_is_kuhn_munkres_s() {
+        // Past MAX_ROBOTS the optimum comes from the auction: the same ratio
+        // as the dense optimum gives, for the identity and for the optimum.
+        let n = MAX_ROBOTS + 44;
+        let starts = scatter(n, 30.0, 3);
+        let goals = scatter(n, 30.0, 4);
+        let w = Matrix::from_fn(n, n, |(i, j)| cost_units(starts[i], goals[j]));
+        let (dense, best) = kuhn_munkres_min(&w);
+        let identity: Vec<usize> = (0..n).collect();
+        let sum = |a: &[usize]| a.iter().enumerate().map(|(i, &g)| w[(i, g)]).sum::<i64>() as f64;
+        assert_eq!(
+            assignment_cost_ratio(&starts, &goals, &identity),
+            Some(sum(&identity) / dense as f64)
+        );
+        assert_eq!(assignment_cost_ratio(&starts, &goals, &best), Some(1.0));
+        // More goals than robots is Kuhn–Munkres's alone.
+        assert_eq!(
+            assignment_cost_ratio(&starts, &scatter(n + 1, 30.0, 5), &identity),
+            None
+        );
     }
 
     #[test]

@@ -392,7 +392,7 @@ pub struct RunResult {
     pub lower_bound: Option<crate::limit::LowerBound>,
     /// The final assignment's Σd² over the optimal one's, at the initial
     /// positions and the goals at t = 0 (crate::limit); None above
-    /// `limit::MAX_ROBOTS`.
+    /// `limit::MAX_ROBOTS` robots with more goals than robots.
     pub assignment_cost_ratio: Option<f64>,
     /// Every durable write of the run.
     pub writes: crate::wear::WriteLog,
