@@ -44,6 +44,9 @@ use firmware::agent::{BootRecords, Persist};
 use protocol::auth::{SEALER_RECORD_LEN, SealerRecord};
 use protocol::record::{DurableRecord, RECORD_MAX};
 use sequential_storage::cache::Cache;
+use sequential_storage::cache::key_pointers::ArrayKeyPointers;
+use sequential_storage::cache::page_pointers::ArrayPagePointers;
+use sequential_storage::cache::page_states::ArrayPageStates;
 use sequential_storage::map::{MapConfig, MapStorage};
 
 /// Bytes per erasable page.
@@ -303,9 +306,12 @@ impl FlashWear {
 }
 
 /// The durable storage of one robot.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Default)]
 pub struct Flash {
     nor: NorFlash,
+    /// The map's cache, as a robot keeps it in RAM between operations
+    /// ([`MapCache`]); `None` until the next operation makes a fresh one.
+    cache: Option<MapCache>,
     swap_writes: u64,
     sealer_writes: u64,
     /// Every sealer record this flash held whole, oldest first: the images a
@@ -317,22 +323,56 @@ pub struct Flash {
     provisioned_bytes: u64,
 }
 
-/// The map over the whole simulated flash. Uncached: the cache holds no
-/// state, so a map made for each operation is always in step with flash.
-fn map(
+/// sequential-storage's cache of the map: each page's state, each page's
+/// first free word and where each key's newest item is, so that a store or
+/// a fetch reads the items it needs rather than every item of every page.
+/// It changes no byte written, only how much is read.
+///
+/// A robot keeps it in RAM, so it lives exactly as long as the flash is
+/// powered: a torn write (a power cut) drops it, and a [`Flash`] cloned or
+/// rebooted from starts without one. The crate itself drops what it knew
+/// when an operation was cut before it finished (its dirty mark).
+type MapCache = Cache<ArrayPageStates<PAGES>, ArrayPagePointers<PAGES>, ArrayKeyPointers<u8, KEYS>, u8>;
+
+/// Keys the map holds ([`KEY_SWAP`], [`KEY_SEALER`]).
+const KEYS: usize = 2;
+
+/// Sized for [`PAGES`], the most any flash here has ([`Flash::with_pages`]).
+fn fresh_cache() -> MapCache {
+    Cache::new(
+        ArrayPageStates::new(),
+        ArrayPagePointers::new(),
+        ArrayKeyPointers::new(),
+    )
+}
+
+/// Runs `op` on the map over the whole of `nor` with `cache` (a fresh one
+/// if `None`), and puts the cache back.
+fn with_map<R>(
     nor: &mut NorFlash,
-) -> MapStorage<
-    u8,
-    &mut NorFlash,
-    Cache<
-        sequential_storage::cache::Uncached,
-        sequential_storage::cache::Uncached,
-        sequential_storage::cache::Uncached,
-        u8,
-    >,
-> {
+    cache: &mut Option<MapCache>,
+    op: impl FnOnce(&mut MapStorage<u8, &mut NorFlash, MapCache>) -> R,
+) -> R {
     let end = (nor.pages.len() * PAGE_BYTES) as u32;
-    MapStorage::new(nor, MapConfig::new(0..end), Cache::new_uncached())
+    let c = cache.take().unwrap_or_else(fresh_cache);
+    let mut map = MapStorage::new(nor, MapConfig::new(0..end), c);
+    let out = op(&mut map);
+    *cache = Some(map.destroy().1);
+    out
+}
+
+/// A copy of the flash as it is, with a fresh cache (as at power-on).
+impl Clone for Flash {
+    fn clone(&self) -> Self {
+        Flash {
+            nor: self.nor.clone(),
+            cache: None,
+            swap_writes: self.swap_writes,
+            sealer_writes: self.sealer_writes,
+            sealer_images: self.sealer_images.clone(),
+            provisioned_bytes: self.provisioned_bytes,
+        }
+    }
 }
 
 impl Flash {
@@ -341,11 +381,11 @@ impl Flash {
         Flash::with_pages(records, PAGES)
     }
 
-    /// [`Flash::with`] on a flash of `pages` pages (tests: a small flash
-    /// fills, migrates and erases within a few hundred writes).
+    /// [`Flash::with`] on a flash of `pages` pages, at most [`PAGES`] (tests:
+    /// a small flash fills, migrates and erases within a few hundred writes).
     pub fn with_pages(records: &BootRecords, pages: usize) -> Self {
         let mut f = Flash {
-            nor: NorFlash::with_pages(pages),
+            nor: NorFlash::with_pages(pages.min(PAGES)),
             ..Flash::default()
         };
         f.write(&Persist::Swap(records.swap));
@@ -396,21 +436,26 @@ impl Flash {
                 KEY_SEALER
             }
         };
-        if keep < bytes.len() {
+        let torn = keep < bytes.len();
+        if torn {
             let mut dry = self.nor.clone();
             dry.power_on();
-            let _ = store(&mut dry, key, &bytes);
+            let _ = store(&mut dry, &mut None, key, &bytes);
             self.nor.cut_after(dry.spent * keep / bytes.len().max(1));
         }
         // A store that fails leaves what the cut left; the next access
         // repairs it (sequential-storage's auto-repair).
-        let _ = store(&mut self.nor, key, &bytes);
+        let _ = store(&mut self.nor, &mut self.cache, key, &bytes);
+        if torn {
+            // The power cut cleared the robot's RAM, and the cache with it.
+            self.cache = None;
+        }
         self.nor.power_on();
     }
 
     /// The newest swap record that decodes.
     pub fn read(&mut self) -> Option<DurableRecord> {
-        fetch(&mut self.nor, KEY_SWAP).and_then(|b| DurableRecord::decode(&b).ok())
+        fetch(&mut self.nor, &mut self.cache, KEY_SWAP).and_then(|b| DurableRecord::decode(&b).ok())
     }
 
     /// Everything a rebooting robot reads back, with `entropy`, the boot's
@@ -420,7 +465,7 @@ impl Flash {
     pub fn boot_records(&mut self, entropy: u64) -> Option<BootRecords> {
         Some(BootRecords {
             swap: self.read()?,
-            sealer: fetch(&mut self.nor, KEY_SEALER).and_then(|b| SealerRecord::decode(&b).ok())?,
+            sealer: fetch(&mut self.nor, &mut self.cache, KEY_SEALER).and_then(|b| SealerRecord::decode(&b).ok())?,
             entropy,
         })
     }
@@ -469,17 +514,23 @@ impl Flash {
 }
 
 /// Stores `bytes` under `key` in the map over `nor`.
-fn store(nor: &mut NorFlash, key: u8, bytes: &[u8]) -> Result<(), sequential_storage::Error<NorError>> {
+fn store(
+    nor: &mut NorFlash,
+    cache: &mut Option<MapCache>,
+    key: u8,
+    bytes: &[u8],
+) -> Result<(), sequential_storage::Error<NorError>> {
     let mut buf = [0u8; BUF_BYTES];
-    block_on(map(nor).store_item(&mut buf, &key, &bytes))
+    with_map(nor, cache, |m| block_on(m.store_item(&mut buf, &key, &bytes)))
 }
 
 /// The bytes stored under `key`, if any read back.
-fn fetch(nor: &mut NorFlash, key: u8) -> Option<Vec<u8>> {
+fn fetch(nor: &mut NorFlash, cache: &mut Option<MapCache>, key: u8) -> Option<Vec<u8>> {
     let mut buf = [0u8; BUF_BYTES];
-    let mut m = map(nor);
-    let item = block_on(m.fetch_item::<&[u8]>(&mut buf, &key)).ok()??;
-    Some(item.to_vec())
+    with_map(nor, cache, |m| {
+        let item = block_on(m.fetch_item::<&[u8]>(&mut buf, &key)).ok()??;
+        Some(item.to_vec())
+    })
 }
 
 #[cfg(test)]
