@@ -356,12 +356,16 @@ impl GainSchedule {
 pub const CANDIDATES: usize = 8;
 
 /// Peers whose link state (replay window, learned salt) a robot holds at
-/// once, by default: more than a robot's radio neighbourhood at the paper's
-/// density, and more than the 47 peers of its 48-robot swarm, so the paper's
-/// runs never give one up. Beyond it the link gives up the least recently
-/// used window, rotating its session first when every window holds a floor
-/// (`protocol::auth`, "A bounded table of peers"). 24 bytes each.
-pub const LINK_PEERS: usize = 64;
+/// once, by default: more than the 47 peers of the paper's 48-robot swarm,
+/// so the paper's runs never give one up, and more than the about 140 robots
+/// a 10 m radio reaches in a grid 1.5 m apart (`scenarios/grid-10k.toml`).
+/// Beyond it the link gives up the least recently used window, rotating its
+/// session first when every window holds a floor (`protocol::auth`, "A
+/// bounded table of peers"). That costs the exchange dearly: with 64
+/// windows a still grid of 400 robots that all hear each other formed in
+/// 20.0 s, and one of 1000 robots with a 20 m range never did in 30 s;
+/// with 256, in 10.6 s and 11.2 s (docs/choices.md). 24 bytes each.
+pub const LINK_PEERS: usize = 256;
 
 /// Whether `me` is the one of the pair {me, peer} that proposes: the lower id
 /// when the ids' sum is even, the higher when it is odd, so that every robot

@@ -247,12 +247,39 @@ fn a_still_grid_of_400_robots_forms_within_three_times_its_physical_limit() {
     );
 }
 
+/// The same grid when every robot hears all the others. With 64 link
+/// windows (`firmware::agent::LINK_PEERS` before) a robot heard more peers
+/// than it had windows for, the windows churned, and the grid took 5.6
+/// times its limit (20.0 s; docs/choices.md); with 256 it takes 3.0.
 #[test]
-fn a_grid_of_2000_robots_exchanges_goals_safely_with_64_windows_each() {
-    let s = grid(2_000, 2.0);
+fn a_still_grid_of_400_robots_that_all_hear_each_other_forms_within_four_times_its_physical_limit() {
+    let mut s = grid(400, 25.0);
+    s.exchange.net.range_m = None;
     let r = World::new(s).unwrap().run(None).unwrap();
-    let x = &r.exchange;
-    assert!(x.swaps.len() > 1_000, "{} swaps", x.swaps.len());
+    let lb = r.lower_bound.expect("saturated wheels give a top speed").time_s;
+    let t = r.figures.convergence_time_s.expect("the grid forms within 25 s");
+    assert!(lb > 1.0 && t < 4.0 * lb, "converged at {t} s, limit {lb} s");
+    assert_eq!(
+        (r.exchange.assignment_violations, r.exchange.proposition_violations),
+        (0, 0)
+    );
+}
+
+/// 2000 robots that each hear about as many: far more peers than link
+/// windows, so windows are given up all the time, and no goal is lost or
+/// held twice.
+#[test]
+fn a_grid_of_2000_robots_exchanges_goals_safely_while_giving_up_link_windows() {
+    let mut s = grid(2_000, 2.0);
+    s.exchange.net.range_m = Some(40.0);
+    let mut w = World::new(s).unwrap();
+    for _ in 0..200 {
+        w.step();
+    }
+    let evicted: u64 = w.robots().iter().map(|r| u64::from(r.auth_counters().evicted)).sum();
+    assert!(evicted > 1_000, "{evicted} windows given up");
+    let x = w.exchange_stats();
+    assert!(x.goal_swaps > 500, "{} swaps", x.goal_swaps);
     assert_eq!((x.assignment_violations, x.proposition_violations), (0, 0));
-    assert_eq!(r.figures.collisions, 0);
+    assert!(w.check_ownership().is_empty(), "{:?}", w.check_ownership());
 }
