@@ -335,10 +335,18 @@ mod tests {
             let starts = scatter(60, 10.0, 31 + trial);
             let goals = scatter(60, 10.0, 500 + trial);
             let b = crate::limit::bottleneck_m(&starts, &goals);
-            let (cost, sigma, added) =
-                min_cost_from_radius(&starts, &goals, b * b * (1.0 + 1e-12)).expect("an assignment");
+            let r2 = b * b * (1.0 + 1e-12);
+            let (cost, sigma, added) = min_cost_from_radius(&starts, &goals, r2).expect("an assignment");
             assert!(is_permutation(&sigma));
             assert_eq!(cost, dense_optimum(&starts, &goals), "trial {trial}");
+            // The count is of the edges the auction ended with past the short ones.
+            let (a, _) = solve(&starts, &goals, r2).expect("solved");
+            let short = starts
+                .iter()
+                .flat_map(|&s| goals.iter().filter(move |&&g| dist2(s, g) <= r2))
+                .count();
+            let kept: usize = a.edges.iter().map(Vec::len).sum();
+            assert_eq!(added, kept - short, "trial {trial}");
             added_any += added;
         }
         assert!(added_any > 0, "no trial needed an edge past the bottleneck");
