@@ -238,7 +238,7 @@ fn a_still_grid_of_400_robots_forms_within_three_times_its_physical_limit() {
     let r = World::new(s).unwrap().run(None).unwrap();
     let lb = r.lower_bound.expect("saturated wheels give a top speed").time_s;
     let t = r.figures.convergence_time_s.expect("the grid forms within 25 s");
-    // Seed 1 converges at 2.7x its limit here (and 1000 robots at 2.4x).
+    // Seed 1 converges at 2.4x its limit here (and 1000 robots at 2.1x).
     assert!(lb > 1.0 && t < 3.0 * lb, "converged at {t} s, limit {lb} s");
     assert_eq!(r.figures.collisions, 0);
     assert_eq!(
