@@ -347,9 +347,39 @@ mod tests {
                 .count();
             let kept: usize = a.edges.iter().map(Vec::len).sum();
             assert_eq!(added, kept - short, "trial {trial}");
+            // What the certificate promises: slackness against every goal.
+            for i in 0..starts.len() {
+                let g = a.held[i] as usize;
+                let mine = a.cost(i, g) + a.price[g];
+                for j in 0..goals.len() {
+                    assert!(
+                        mine <= a.cost(i, j) + a.price[j] + 1,
+                        "trial {trial}: robot {i} would rather have {j}"
+                    );
+                }
+            }
             added_any += added;
         }
         assert!(added_any > 0, "no trial needed an edge past the bottleneck");
+    }
+
+    #[test]
+    fn test_the_certificate_finds_a_goal_cheaper_by_price_past_the_edges() {
+        // Robot 0 holds goal A, 1 m away, at a high price; goal B is 3 m away
+        // and free of charge, cheaper in all, but beyond the edges' radius
+        // and farther than A: the certificate must add it and make robot 0
+        // bid again.
+        let starts = [[0.0, 0.0], [3.5, 0.0]];
+        let goals = [[1.0, 0.0], [3.0, 0.0]];
+        let mut a = Auction::new(&starts, &goals, 1.0 + 1e-9).expect("one edge each");
+        assert_eq!(a.edges, vec![vec![0], vec![1]]);
+        (a.held, a.owner) = (vec![0, 1], vec![0, 1]);
+        a.price = vec![a.cost(0, 1), 0];
+        assert_eq!(a.certify(), 1);
+        assert_eq!((a.edges[0].as_slice(), a.broken.as_slice()), (&[0, 1][..], &[0][..]));
+        // With A at no price, B is dearer by 8 m² and nothing breaks.
+        a.price = vec![0, 0];
+        assert_eq!(a.certify(), 0);
     }
 
     #[test]
