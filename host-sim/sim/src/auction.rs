@@ -33,6 +33,7 @@
 //! phase's prices with every robot unassigned.
 
 use crate::grid::Grid;
+use crate::limit::{ShortEdges, dist2};
 use std::collections::VecDeque;
 
 /// Squared distances in these units (1 mm²) become the integer costs the
@@ -52,8 +53,7 @@ const FREE: u32 = u32::MAX;
 /// The integer cost of sending the robot at `a` to the goal at `b`: the
 /// squared distance in [`COST_UNIT_M2`].
 pub fn cost_units(a: [f64; 2], b: [f64; 2]) -> i64 {
-    let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
-    ((dx * dx + dy * dy) / COST_UNIT_M2).round() as i64
+    (dist2(a, b) / COST_UNIT_M2).round() as i64
 }
 
 /// The optimal assignment of `starts` to as many `goals`: its total cost in
@@ -137,20 +137,10 @@ impl<'a> Auction<'a> {
     /// `None` if some robot has no edge (no perfect matching).
     fn new(starts: &'a [[f64; 2]], goals: &'a [[f64; 2]], r2: f64) -> Option<Self> {
         let n = starts.len();
-        let grid = Grid::build(r2.sqrt(), goals.iter().copied().enumerate());
-        let mut near = Vec::new();
-        let mut edges = Vec::with_capacity(n);
-        for &s in starts {
-            grid.near_unsorted(s, &mut near);
-            let mine: Vec<u32> = near
-                .iter()
-                .filter(|&&j| goals.get(j).is_some_and(|&g| dist2(s, g) <= r2))
-                .map(|&j| j as u32)
-                .collect();
-            if mine.is_empty() {
-                return None;
-            }
-            edges.push(mine);
+        let short = ShortEdges::within(starts, goals, r2);
+        let edges: Vec<Vec<u32>> = (0..n).map(|i| short.of(i).to_vec()).collect();
+        if edges.iter().any(Vec::is_empty) {
+            return None;
         }
         Some(Auction {
             starts,
@@ -285,15 +275,10 @@ impl<'a> Auction<'a> {
     }
 }
 
-fn dist2(a: [f64; 2], b: [f64; 2]) -> f64 {
-    let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
-    dx * dx + dy * dy
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::limit::tests::scatter;
+    use crate::limit::tests::{grid_goals_10k, scatter};
     use pathfinding::kuhn_munkres::kuhn_munkres_min;
     use pathfinding::matrix::Matrix;
 
@@ -387,9 +372,7 @@ mod tests {
         // The scale run's shape: 10 000 robots scattered over the 150 m square
         // of a 100 × 100 grid 1.5 m apart.
         let starts = scatter(10_000, 150.0, 42);
-        let goals: Vec<[f64; 2]> = (0..10_000)
-            .map(|k| [1.5 * (k % 100) as f64, 1.5 * (k / 100) as f64])
-            .collect();
+        let goals = grid_goals_10k();
         let (cost, sigma) = min_cost_assignment(&starts, &goals).expect("an assignment");
         assert!(is_permutation(&sigma));
         // No assignment costs less: the dual bound of the prices, over every

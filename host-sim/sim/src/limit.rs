@@ -92,7 +92,7 @@ fn assignable_within_sq(starts: &[[f64; 2]], goals: &[[f64; 2]], r2: f64) -> boo
 
 /// Each start's goals within a radius, as compressed rows: the goals of
 /// start `i` are `goal[row[i]..row[i + 1]]`.
-struct ShortEdges {
+pub(crate) struct ShortEdges {
     row: Vec<usize>,
     goal: Vec<u32>,
 }
@@ -100,7 +100,7 @@ struct ShortEdges {
 impl ShortEdges {
     /// The edges no longer than √`r2`, found in the 3 × 3 grid cells of side
     /// √`r2` around each start.
-    fn within(starts: &[[f64; 2]], goals: &[[f64; 2]], r2: f64) -> Self {
+    pub(crate) fn within(starts: &[[f64; 2]], goals: &[[f64; 2]], r2: f64) -> Self {
         Self::band(starts, goals, -1.0, r2, |_| {})
     }
 
@@ -125,7 +125,7 @@ impl ShortEdges {
         ShortEdges { row, goal }
     }
 
-    fn of(&self, i: usize) -> &[u32] {
+    pub(crate) fn of(&self, i: usize) -> &[u32] {
         match (self.row.get(i), self.row.get(i + 1)) {
             (Some(&a), Some(&b)) => self.goal.get(a..b).unwrap_or(&[]),
             _ => &[],
@@ -398,7 +398,7 @@ pub fn assignment_cost_ratio(starts: &[[f64; 2]], goals: &[[f64; 2]], assignment
     Some(actual as f64 / optimal as f64)
 }
 
-fn dist2(a: [f64; 2], b: [f64; 2]) -> f64 {
+pub(crate) fn dist2(a: [f64; 2], b: [f64; 2]) -> f64 {
     let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
     dx * dx + dy * dy
 }
@@ -473,6 +473,13 @@ pub(crate) mod tests {
     }
 
     /// Uniform points in a square of side `side_m` (xorshift, fixed seed).
+    /// The goals of a 100 × 100 grid 1.5 m apart (grid-10k's).
+    pub(crate) fn grid_goals_10k() -> Vec<[f64; 2]> {
+        (0..10_000)
+            .map(|k| [1.5 * (k % 100) as f64, 1.5 * (k / 100) as f64])
+            .collect()
+    }
+
     pub(crate) fn scatter(n: usize, side_m: f64, seed: u64) -> Vec<[f64; 2]> {
         let mut x = seed | 1;
         let mut rnd = move || {
@@ -524,9 +531,7 @@ pub(crate) mod tests {
         // 10 000 robots scattered over the 150 m square of a 100 × 100 grid
         // 1.5 m apart, still goals, 0.6 m/s.
         let starts = scatter(10_000, 150.0, 42);
-        let goals: Vec<[f64; 2]> = (0..10_000)
-            .map(|k| [1.5 * (k % 100) as f64, 1.5 * (k / 100) as f64])
-            .collect();
+        let goals = grid_goals_10k();
         let lb = lower_bound(&starts, |_| goals.clone(), 0.6, 0.0, 0.05, 60.0).expect("within 60 s");
         assert!(lb.distance_m > 1.0 && lb.distance_m < 20.0, "{lb:?}");
         assert!((lb.time_s - (lb.distance_m - 0.05) / 0.6).abs() < 1e-6, "{lb:?}");
