@@ -106,7 +106,8 @@
 //! The roster is a number (the ids below it are members), not a table:
 //! [`Opener`] holds a window for at most `PEERS` peers at a time, given out
 //! as frames arrive and kept sorted by id. A swarm of 10 000 robots then
-//! costs a robot `PEERS` windows of 24 bytes, not 10 000. A new peer takes a
+//! costs a robot `PEERS` windows of 26 bytes (a 24-byte window and its
+//! peer's 2-byte id, kept apart for the lookup), not 10 000. A new peer takes a
 //! free window, or else the least recently used window whose floor is empty
 //! (no frame of the current session accepted from it): forgetting that one
 //! forgets a learned salt, which one more round of notices repairs, and no
@@ -840,7 +841,6 @@ struct Window {
     /// The opener's use clock when this window was last admitted or moved:
     /// the least recently used empty window is the one given up.
     used: u32,
-    id: RobotId,
     /// The peer may not know our salt: a notice is due.
     notice_due: bool,
     /// A notice was ever handed out for this peer.
@@ -848,14 +848,13 @@ struct Window {
 }
 
 impl Window {
-    fn empty(id: RobotId) -> Window {
+    fn empty() -> Window {
         Window {
             floor: 0,
             peer_salt: NO_SALT,
             floor_salt: NO_SALT,
             notice_at_ms: 0,
             used: 0,
-            id,
             notice_due: false,
             noticed: false,
         }
@@ -876,7 +875,11 @@ pub struct Opener<const PEERS: usize> {
     swarm: u16,
     me: RobotId,
     cipher: ChaCha20Poly1305,
-    /// Sorted by id, at most one per peer, never one for `me`.
+    /// The peers that hold a window, sorted, at most once each, never `me`:
+    /// `windows[i]` is `ids[i]`'s. Apart from the windows, so that the
+    /// binary search every received frame makes reads 2 bytes a step, not a
+    /// 24-byte window (512 B for 256 peers, not 6 KiB).
+    ids: heapless::Vec<RobotId, PEERS>,
     windows: heapless::Vec<Window, PEERS>,
     /// Members are the ids below this, but `me`.
     roster: u16,
@@ -898,6 +901,7 @@ impl<const PEERS: usize> Opener<PEERS> {
             swarm,
             me,
             cipher: ChaCha20Poly1305::new(&Key::from(*key)),
+            ids: heapless::Vec::new(),
             windows: heapless::Vec::new(),
             roster,
             clock: 0,
@@ -909,6 +913,7 @@ impl<const PEERS: usize> Opener<PEERS> {
     /// Forgets every window, as a reboot does (the roster stays): for a
     /// robot that reboots in place rather than being built anew.
     pub fn reset(&mut self) {
+        self.ids.clear();
         self.windows.clear();
         self.clock = 0;
         self.maybe_due = false;
@@ -917,7 +922,12 @@ impl<const PEERS: usize> Opener<PEERS> {
 
     /// The peers that hold a window now (ascending ids): diagnostics.
     pub fn peers(&self) -> impl Iterator<Item = RobotId> + '_ {
-        self.windows.iter().map(|w| w.id)
+        self.ids.iter().copied()
+    }
+
+    /// Where `peer`'s window is (`Ok`), or would go (`Err`).
+    fn find(&self, peer: RobotId) -> Result<usize, usize> {
+        self.ids.binary_search(&peer)
     }
 
     /// The index of `from`'s window; a member without one is given one.
@@ -931,7 +941,7 @@ impl<const PEERS: usize> Opener<PEERS> {
             return Err(OpenError::UnknownSender);
         }
         self.clock = self.clock.wrapping_add(1);
-        let mut at = match self.windows.binary_search_by_key(&from, |w| w.id) {
+        let mut at = match self.find(from) {
             Ok(i) => return Ok(i),
             Err(at) => at,
         };
@@ -960,15 +970,21 @@ impl<const PEERS: usize> Opener<PEERS> {
                 .min_by_key(|(_, w)| w.used)
                 .map(|(i, _)| i)
                 .ok_or(OpenError::TableFull)?;
+            self.ids.remove(victim);
             self.windows.remove(victim);
             bump(&mut self.counters.evicted);
             if victim < at {
                 at -= 1;
             }
         }
-        let mut w = Window::empty(from);
+        let mut w = Window::empty();
         w.used = self.clock;
+        // Both have room or neither: they are only ever changed together.
         self.windows.insert(at, w).map_err(|_| OpenError::TableFull)?;
+        if self.ids.insert(at, from).is_err() {
+            self.windows.remove(at);
+            return Err(OpenError::TableFull);
+        }
         Ok(at)
     }
 
@@ -994,7 +1010,10 @@ impl<const PEERS: usize> Opener<PEERS> {
     /// [`InvariantError`]): for tests, simulators and fuzzers to call after
     /// every step. Returns the first broken one; never panics.
     pub fn check_invariants(&self) -> Result<(), InvariantError> {
-        for (i, w) in self.windows.iter().enumerate() {
+        if self.ids.len() != self.windows.len() {
+            return Err(InvariantError::DuplicateWindow);
+        }
+        for (i, (id, w)) in self.ids.iter().zip(&self.windows).enumerate() {
             // A floor is set by an accepted frame, which verified under a
             // learned salt; `rotated` clears both.
             if (w.floor == 0) != (w.floor_salt == NO_SALT) {
@@ -1006,8 +1025,8 @@ impl<const PEERS: usize> Opener<PEERS> {
             }
             // Sorted by id (the lookup is a binary search), so no peer has two;
             // this robot's frames are never accepted; only members have one.
-            let next = self.windows.get(i.saturating_add(1));
-            if w.id == self.me || w.id.0 >= self.roster || next.is_some_and(|o| o.id <= w.id) {
+            let next = self.ids.get(i.saturating_add(1));
+            if *id == self.me || id.0 >= self.roster || next.is_some_and(|o| o <= id) {
                 return Err(InvariantError::DuplicateWindow);
             }
         }
@@ -1031,7 +1050,7 @@ impl<const PEERS: usize> Opener<PEERS> {
     }
 
     fn window(&self, peer: RobotId) -> Option<&Window> {
-        let i = self.windows.binary_search_by_key(&peer, |w| w.id).ok()?;
+        let i = self.find(peer).ok()?;
         self.windows.get(i)
     }
 
@@ -1047,10 +1066,11 @@ impl<const PEERS: usize> Opener<PEERS> {
         let now_ms = (now.as_micros() / 1000) as u32;
         let interval_ms = (NOTICE_INTERVAL.as_micros() / 1000) as u32;
         let found = self
-            .windows
-            .iter_mut()
-            .find(|w| w.notice_due && (!w.noticed || now_ms.wrapping_sub(w.notice_at_ms) >= interval_ms));
-        let Some(w) = found else {
+            .ids
+            .iter()
+            .zip(self.windows.iter_mut())
+            .find(|(_, w)| w.notice_due && (!w.noticed || now_ms.wrapping_sub(w.notice_at_ms) >= interval_ms));
+        let Some((&id, w)) = found else {
             self.maybe_due = self.windows.iter().any(|w| w.notice_due);
             return None;
         };
@@ -1058,7 +1078,7 @@ impl<const PEERS: usize> Opener<PEERS> {
         w.noticed = true;
         w.notice_at_ms = now_ms;
         bump(&mut self.counters.notices_sent);
-        Some(w.id)
+        Some(id)
     }
 
     /// Checks and decrypts one received frame; `from` is the link-layer
@@ -1141,7 +1161,7 @@ impl<const PEERS: usize> Opener<PEERS> {
         }
         self.addressed(from, frame, BEACON_VERSION).ok()?;
         let body: [u8; BEACON_BODY_LEN] = frame.get(HEADER_LEN + 4..BEACON_LEN - TAG_LEN)?.try_into().ok()?;
-        let settled = match self.windows.binary_search_by_key(&from, |w| w.id) {
+        let settled = match self.find(from) {
             Ok(i) => self.windows.get(i).is_some_and(|w| w.peer_salt != NO_SALT),
             Err(_) => self.windows.is_full(),
         };
@@ -1313,8 +1333,38 @@ impl<const PEERS: usize> fmt::Debug for Opener<PEERS> {
         f.debug_struct("Opener")
             .field("swarm", &self.swarm)
             .field("me", &self.me)
-            .field("windows", &self.windows)
+            .field("windows", &Windows(&self.ids, &self.windows))
             .field("counters", &self.counters)
+            .finish()
+    }
+}
+
+/// The opener's windows for its Debug, each with its peer's id among its
+/// fields, as one record (the link model reads this form).
+struct Windows<'a>(&'a [RobotId], &'a [Window]);
+
+impl fmt::Debug for Windows<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_list()
+            .entries(self.0.iter().zip(self.1).map(|(id, w)| WindowOf(*id, w)))
+            .finish()
+    }
+}
+
+struct WindowOf<'a>(RobotId, &'a Window);
+
+impl fmt::Debug for WindowOf<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let WindowOf(id, w) = self;
+        f.debug_struct("Window")
+            .field("floor", &w.floor)
+            .field("peer_salt", &w.peer_salt)
+            .field("floor_salt", &w.floor_salt)
+            .field("notice_at_ms", &w.notice_at_ms)
+            .field("used", &w.used)
+            .field("id", id)
+            .field("notice_due", &w.notice_due)
+            .field("noticed", &w.noticed)
             .finish()
     }
 }
@@ -1699,9 +1749,10 @@ mod tests {
 
     /// What decides acceptance: each peer's floor and salts.
     fn state<const P: usize>(o: &Opener<P>) -> std::vec::Vec<(RobotId, u32, u32, u32)> {
-        o.windows
+        o.ids
             .iter()
-            .map(|w| (w.id, w.floor, w.peer_salt, w.floor_salt))
+            .zip(&o.windows)
+            .map(|(&id, w)| (id, w.floor, w.peer_salt, w.floor_salt))
             .collect()
     }
 
@@ -2699,12 +2750,20 @@ mod tests {
         let twice = |ids: [RobotId; 2]| {
             let mut o: Opener<2> = Opener::new(SWARM, B, &KEY, 4);
             for id in ids {
-                o.windows.push(Window::empty(id)).unwrap();
+                o.ids.push(id).unwrap();
+                o.windows.push(Window::empty()).unwrap();
             }
             o.check_invariants()
         };
         assert_eq!(twice([A, C]), Ok(()));
         assert_eq!(twice([A, A]), Err(InvariantError::DuplicateWindow));
+        let mut lone: Opener<2> = Opener::new(SWARM, B, &KEY, 4);
+        lone.ids.push(A).unwrap();
+        assert_eq!(
+            lone.check_invariants(),
+            Err(InvariantError::DuplicateWindow),
+            "an id without its window"
+        );
         assert_eq!(twice([C, A]), Err(InvariantError::DuplicateWindow), "unsorted");
         assert_eq!(twice([A, B]), Err(InvariantError::DuplicateWindow), "its own");
         assert_eq!(
