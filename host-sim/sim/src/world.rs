@@ -792,7 +792,7 @@ impl World {
         // the ascending order the all-pairs scan inserted neighbours in.
         let mut higher = HigherPairs::default();
         if small {
-            sense_all_pairs(plants, alive, range2, &mut self.metrics, &mut self.sensors);
+            sense_all_pairs(&self.env.positions, alive, range2, &mut self.metrics, &mut self.sensors);
         } else if n < PARALLEL_SENSE_MIN {
             for i in (0..n).filter(|&i| alive[i]) {
                 let threshold_m2 = self.metrics.pair_threshold_m2();
@@ -1246,34 +1246,56 @@ impl World {
 /// the lists: a small swarm's tick is mostly this loop). A function of its
 /// own, so that its code does not change with the rest of `sense`.
 #[inline(never)]
-fn sense_all_pairs(plants: &[PlantState], alive: &[bool], range2: f64, metrics: &mut Metrics, sensors: &mut [Sensors]) {
-    for (i, a) in plants.iter().enumerate().filter(|&(i, _)| alive[i]) {
+fn sense_all_pairs(
+    positions: &[[f64; 2]],
+    alive: &[bool],
+    range2: f64,
+    metrics: &mut Metrics,
+    sensors: &mut [Sensors],
+) {
+    let live = |i: usize| alive.get(i).copied().unwrap_or(false);
+    for (i, a) in positions.iter().enumerate().filter(|&(i, _)| live(i)) {
         let threshold_m2 = metrics.pair_threshold_m2();
-        let Some((me, later)) = sensors.get_mut(i..).and_then(|s| s.split_first_mut()) else {
-            continue;
-        };
-        let pa = me.pose.position();
-        let rest = plants
-            .get(i + 1..)
-            .unwrap_or(&[])
-            .iter()
-            .zip(alive.get(i + 1..).unwrap_or(&[]));
-        for (k, ((b, _), other)) in rest
-            .zip(later.iter_mut())
-            .enumerate()
-            .filter(|(_, ((_, live), _))| **live)
-        {
-            let (dx, dy) = (a.x_m - b.x_m, a.y_m - b.y_m);
+        // Either test passes only at or under the larger bound, so a pair
+        // beyond it (most pairs) costs a distance and one compare, over
+        // positions alone; NaN fails both, and this one.
+        let bound_m2 = threshold_m2.max(range2);
+        for (k, b) in positions.get(i + 1..).unwrap_or(&[]).iter().enumerate() {
+            let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
             let d2 = dx * dx + dy * dy;
-            if d2 <= threshold_m2 {
-                metrics.pair_squared(i, i + 1 + k, d2);
-            }
-            if d2 <= range2 {
-                let pb = other.pose.position();
-                me.neighbours.insert(pa, pb);
-                other.neighbours.insert(pb, pa);
+            if d2 <= bound_m2 {
+                pair_in_range(i, i + 1 + k, d2, threshold_m2, range2, &live, metrics, sensors);
             }
         }
+    }
+}
+
+/// What [`sense_all_pairs`] does with a pair at `d2` within its bound.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn pair_in_range(
+    i: usize,
+    j: usize,
+    d2: f64,
+    threshold_m2: f64,
+    range2: f64,
+    live: &impl Fn(usize) -> bool,
+    metrics: &mut Metrics,
+    sensors: &mut [Sensors],
+) {
+    if !live(j) {
+        return;
+    }
+    if d2 <= threshold_m2 {
+        metrics.pair_squared(i, j, d2);
+    }
+    if d2 <= range2
+        && let Some((other, lower)) = sensors.get_mut(..=j).and_then(|s| s.split_last_mut())
+        && let Some(me) = lower.get_mut(i)
+    {
+        let (pa, pb) = (me.pose.position(), other.pose.position());
+        me.neighbours.insert(pa, pb);
+        other.neighbours.insert(pb, pa);
     }
 }
 
