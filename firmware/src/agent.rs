@@ -399,6 +399,34 @@ struct Candidate {
     asked: bool,
 }
 
+/// The least promising candidate of a full table and its score, as
+/// [`Robot::candidate_slot`] last found them, and what the scores were
+/// worked out from: good while all of that is unchanged. A large swarm
+/// hears many beacons a tick; each then costs one gain, not one per
+/// candidate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Worst {
+    of: WorstOf,
+    k: usize,
+    score: f32,
+}
+
+/// Everything a candidate's score depends on but the table itself (any
+/// change to the table drops [`Worst`]): the time (staleness), this robot's
+/// goal position and position, and the leader's position (the candidates'
+/// goal positions), as bits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct WorstOf {
+    now: Instant,
+    mine: Option<[u32; 2]>,
+    position: [u32; 2],
+    leader: [u32; 2],
+}
+
+fn bits([x, y]: [f32; 2]) -> [u32; 2] {
+    [x.to_bits(), y.to_bits()]
+}
+
 /// A beacon's body (`protocol::auth::BEACON_BODY_LEN` bytes): the sender's
 /// position (x, y as f32 LE, metres) and owned goal (u16 LE).
 fn beacon_body(position_m: [f32; 2], goal: GoalId) -> [u8; BEACON_BODY_LEN] {
@@ -643,6 +671,8 @@ pub struct Robot<const GOALS: usize, const PEERS: usize = LINK_PEERS> {
     rng: u32,
     /// Peers worth asking, from their beacons ([`Partners::Gain`]).
     candidates: Vec<Candidate, CANDIDATES>,
+    /// The full table's least promising candidate, while it holds ([`Worst`]).
+    worst: Option<Worst>,
     /// When the next periodic beacon is due.
     next_beacon: Instant,
     /// The goal the last beacon announced (`None`: none sent this boot).
@@ -710,6 +740,7 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
             swap_config,
             rng,
             candidates: Vec::new(),
+            worst: None,
             next_beacon,
             beaconed_goal: None,
             beacon_due: false,
@@ -739,6 +770,7 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
         self.seal_failures = 0;
         (self.rng, self.next_attempt) = first_draw(self.id, &self.schedule, now);
         self.candidates.clear();
+        self.worst = None;
         self.next_beacon = first_beacon(self.id, &self.schedule, records.entropy, now);
         self.beaconed_goal = None;
         self.beacon_due = false;
@@ -1152,7 +1184,7 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
 
     /// Where `from`'s beacon goes in the candidates: only if this robot
     /// proposes to it ([`proposes_to`]).
-    fn beacon_slot(&self, now: Instant, from: RobotId, position_m: [f32; 2], goal: GoalId) -> Option<Slot> {
+    fn beacon_slot(&mut self, now: Instant, from: RobotId, position_m: [f32; 2], goal: GoalId) -> Option<Slot> {
         proposes_to(self.id, from)
             .then(|| self.candidate_slot(now, from, position_m, goal))
             .flatten()
@@ -1208,6 +1240,7 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
     /// [`Self::candidate_slot`] for the same word.
     fn keep_at(&mut self, slot: Slot, now: Instant, from: RobotId, position_m: [f32; 2], goal: GoalId) {
         let fresh = self.candidate(now, from, position_m, goal);
+        self.worst = None;
         match slot {
             Slot::Free => {
                 let _ = self.candidates.push(fresh);
@@ -1240,7 +1273,7 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
 
     /// Where [`Self::keep_candidate`] would keep (`from`, at `position_m`,
     /// holding `goal`) heard at `now`; `None`: nowhere, it changes nothing.
-    fn candidate_slot(&self, now: Instant, from: RobotId, position_m: [f32; 2], goal: GoalId) -> Option<Slot> {
+    fn candidate_slot(&mut self, now: Instant, from: RobotId, position_m: [f32; 2], goal: GoalId) -> Option<Slot> {
         let Partners::Gain(g) = self.schedule.partners else {
             return None;
         };
@@ -1252,6 +1285,28 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
         }
         // Full: the stalest if it is too old, else the lowest estimated gain.
         let mine = self.own_goal_m();
+        let of = WorstOf {
+            now,
+            mine: mine.map(bits),
+            position: bits(self.position_m),
+            leader: bits([self.leader.x_m, self.leader.y_m]),
+        };
+        let (k, worst_gain) = match self.worst {
+            Some(w) if w.of == of => (w.k, w.score),
+            _ => {
+                let (k, score) = self.least_promising(now, &g, mine)?;
+                self.worst = Some(Worst { of, k, score });
+                (k, score)
+            }
+        };
+        let fresh = self.candidate(now, from, position_m, goal);
+        let new_gain = self.gain_from(mine, &fresh);
+        (new_gain > worst_gain).then_some(Slot::Replaces(k))
+    }
+
+    /// The candidate a better one would replace, and its score: the first
+    /// too old to ask, else the first with the lowest estimated gain.
+    fn least_promising(&self, now: Instant, g: &GainSchedule, mine: Option<[f32; 2]>) -> Option<(usize, f32)> {
         let score = |c: &Candidate| {
             if now.saturating_since(c.heard_at) > g.max_age {
                 f32::NEG_INFINITY
@@ -1259,15 +1314,11 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
                 self.gain_from(mine, c)
             }
         };
-        let fresh = self.candidate(now, from, position_m, goal);
-        let new_gain = self.gain_from(mine, &fresh);
-        let (k, worst_gain) = self
-            .candidates
+        self.candidates
             .iter()
             .enumerate()
             .map(|(k, c)| (k, score(c)))
-            .min_by(|a, b| a.1.total_cmp(&b.1))?;
-        (new_gain > worst_gain).then_some(Slot::Replaces(k))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
     }
 
     /// The beacon due, sealed into `buf`, if the pose is known.
@@ -1983,6 +2034,90 @@ mod tests {
         assert!(unheeded > 500 && heeded > 500, "{unheeded} unheeded, {heeded} heeded");
         assert_eq!(opened_unheeded_kinds, [true, true]);
         assert_eq!(me.candidates().count(), CANDIDATES);
+    }
+
+    #[test]
+    fn test_the_kept_least_promising_candidate_gives_the_choices_a_fresh_scan_gives() {
+        // Two copies of robot 0 of 120, near its goal (x = 180 m), hear the
+        // same beacons, eight a tick, mostly from peers on their own goals
+        // (seldom worth keeping, so the table holds for a while). Between ticks one thing changes:
+        // the robot moves, the leader moves, or time jumps past the
+        // candidates' age; or nothing but 10 ms. One copy forgets its kept
+        // least promising candidate before every beacon, so it scans the
+        // table each time: both must keep the same candidates and give the
+        // same results.
+        const G: usize = 120;
+        let roster = 120;
+        let mut me: Robot<G, 64> = gain_robot_in(0, roster, 60);
+        let mut scans = me.clone();
+        let mut peers: std::vec::Vec<Robot<G, 64>> = (1..roster).map(|id| gain_robot_in(id, roster, id)).collect();
+        for p in peers.iter_mut() {
+            while let Some((token, _)) = p.poll_persist() {
+                p.handle_persisted(token);
+            }
+        }
+        let mut rng = 0x9e37_79b9_u32;
+        let mut next = |m: u32| xorshift(&mut rng) % m;
+        let (mut now_ms, mut at, mut leader) = (0u64, pose(180.0), LeaderState::default());
+        let (mut kept_used, mut changed) = (0, 0);
+        for step in 0..8000 {
+            if step % 8 == 0 {
+                now_ms += 10;
+                match next(16) {
+                    0..=3 => at = pose(next(360) as f32),
+                    4..=7 => leader.x_m = next(5) as f32 * 0.5,
+                    8 => now_ms += 2500,
+                    _ => {}
+                }
+                me.begin_tick(Instant::from_millis(now_ms), &at, &leader);
+                scans.begin_tick(Instant::from_millis(now_ms), &at, &leader);
+            }
+            let now = Instant::from_millis(now_ms);
+            let Some(p) = peers.get_mut(next(roster as u32 - 1) as usize) else {
+                continue;
+            };
+            let goal = next(120);
+            let position = match next(10) {
+                0 => [next(370) as f32 - 5.0, next(7) as f32 - 3.0],
+                _ => [3.0 * goal as f32, 0.0],
+            };
+            let mut buf = [0u8; 64];
+            let len = p
+                .sealer
+                .seal_beacon(&beacon_body(position, GoalId(goal as u16)), &mut buf)
+                .unwrap();
+            kept_used += usize::from(me.worst.is_some_and(|w| w.of.now == now));
+            scans.worst = None;
+            let before = me.candidates.clone();
+            let got = me.handle_frame(now, p.id(), &buf[..len]);
+            assert_eq!(got, scans.handle_frame(now, p.id(), &buf[..len]), "step {step}");
+            assert_eq!(me.candidates, scans.candidates, "step {step}");
+            changed += usize::from(me.candidates != before);
+        }
+        assert!(me.candidates.is_full());
+        assert!(kept_used > 2000 && changed > 100, "{kept_used} kept, {changed} changes");
+        // The table held still, each thing the scores depend on changed on
+        // its own: the slot found must be the fresh scan's every time.
+        let (mut replaces, mut t_ms) = (0, now_ms);
+        for step in 0..4000 {
+            match next(4) {
+                0 => at = pose(next(360) as f32),
+                1 => leader.x_m = next(5) as f32 * 0.5,
+                2 => t_ms += next(2) as u64 * 2000,
+                _ => {}
+            }
+            let now = Instant::from_millis(t_ms);
+            me.position_m = [at.x_m, at.y_m];
+            me.leader = leader;
+            let goal = GoalId(next(120) as u16);
+            let (from, position) = (RobotId(1 + next(119) as u16), [next(370) as f32, 0.0]);
+            let mut fresh = me.clone();
+            fresh.worst = None;
+            let slot = me.candidate_slot(now, from, position, goal);
+            assert_eq!(slot, fresh.candidate_slot(now, from, position, goal), "step {step}");
+            replaces += usize::from(matches!(slot, Some(Slot::Replaces(_))));
+        }
+        assert!(replaces > 500, "{replaces} replacements found");
     }
 
     #[test]

@@ -87,8 +87,11 @@ fn norm_pow(p: [f32; 2], exponent_n: u8) -> f32 {
     let [x, y] = p;
     let squared = x * x + y * y;
     // ‖p‖^(2h) for h = ⌊n/2⌋ by repeated multiplication: n ≤ 255, so bounded.
-    let mut power = 1.0_f32;
-    for _ in 0..exponent_n / 2 {
+    // It starts from ‖p‖² itself (1 · x is x, to the bit), so the paper's
+    // n = 2 takes no loop.
+    let h = exponent_n / 2;
+    let mut power = if h == 0 { 1.0_f32 } else { squared };
+    for _ in 1..h {
         power *= squared;
     }
     if exponent_n % 2 == 1 {
@@ -251,5 +254,34 @@ mod tests {
         // 5 + 1 > 2 + √8 for n = 1; 25 + 1 > 4 + 8 for n = 2.
         assert!(sigma(1, a, b, c, d));
         assert!(sigma(2, a, b, c, d));
+    }
+
+    #[test]
+    fn test_norm_pow_is_repeated_multiplication_from_one_to_the_bit() {
+        let reference = |p: [f32; 2], n: u8| {
+            let squared = p[0] * p[0] + p[1] * p[1];
+            let mut power = 1.0_f32;
+            for _ in 0..n / 2 {
+                power *= squared;
+            }
+            if n % 2 == 1 {
+                power *= libm::sqrtf(squared);
+            }
+            power
+        };
+        let points = [
+            [3.0, 4.0],
+            [0.1, -0.7],
+            [1e-20, 0.0],
+            [1e19, 1e19],
+            [0.0, -0.0],
+            [-2.5, 1e-3],
+        ];
+        for p in points {
+            for n in 0..=12 {
+                assert_eq!(norm_pow(p, n).to_bits(), reference(p, n).to_bits(), "{p:?}, n = {n}");
+            }
+        }
+        assert_eq!(norm_pow([3.0, 4.0], 0), 1.0);
     }
 }
