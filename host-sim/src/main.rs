@@ -275,7 +275,26 @@ impl UdpArgs {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = match cli.command {
+    // The lockstep loop runs on a worker of the pool its parallel phases use,
+    // so that each phase splits from there instead of being handed to the
+    // pool and waited for from outside it (two thread wake-ups a phase, a
+    // dozen phases a tick).
+    let result = match rayon::ThreadPoolBuilder::new().build() {
+        Ok(pool) => pool.install(|| dispatch(cli.command)),
+        Err(_) => dispatch(cli.command),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(e.exit_code())
+        }
+    }
+}
+
+/// Runs one command.
+fn dispatch(command: Command) -> Result<ExitCode, Failure> {
+    match command {
         Command::Run(args) => run(args),
         Command::Sweep {
             scenario,
@@ -303,13 +322,6 @@ fn main() -> ExitCode {
         } => scale(&base, &sizes, duration_s, out),
         Command::Keygen { file } => keygen(&file),
         Command::Verify { dir } => Ok(verify(&dir)),
-    };
-    match result {
-        Ok(code) => code,
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(e.exit_code())
-        }
     }
 }
 
