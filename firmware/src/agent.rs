@@ -2040,12 +2040,12 @@ mod tests {
     fn test_the_kept_least_promising_candidate_gives_the_choices_a_fresh_scan_gives() {
         // Two copies of robot 0 of 120, near its goal (x = 180 m), hear the
         // same beacons, eight a tick, mostly from peers on their own goals
-        // (seldom worth keeping, so the table holds for a while). Between ticks one thing changes:
-        // the robot moves, the leader moves, or time jumps past the
-        // candidates' age; or nothing but 10 ms. One copy forgets its kept
-        // least promising candidate before every beacon, so it scans the
-        // table each time: both must keep the same candidates and give the
-        // same results.
+        // (seldom worth keeping, so the table holds for a while). Between
+        // ticks one thing changes: the robot moves, the leader moves, or
+        // time jumps past the candidates' age; or nothing but 10 ms. One
+        // copy forgets its kept least promising candidate before every
+        // beacon, so it scans the table each time: both must keep the same
+        // candidates and give the same results.
         const G: usize = 120;
         let roster = 120;
         let mut me: Robot<G, 64> = gain_robot_in(0, roster, 60);
