@@ -2513,6 +2513,12 @@ mod tests {
             opener.starts_with("Opener {") && opener.contains("windows: ["),
             "{opener}"
         );
+        // Each window with its peer's id among its fields (the link model reads them).
+        assert_eq!(opener.matches("Window { floor: 0, peer_salt: ").count(), 2, "{opener}");
+        for peer in [A, C] {
+            let window = format!("id: {peer:?}, notice_due: false, noticed: false }}");
+            assert!(opener.contains(&window), "{window} in {opener}");
+        }
         let monitor = format!("{:?}", Monitor::new(SWARM, &KEY));
         assert_eq!(monitor, "Monitor { swarm: 23063 }");
         for text in [sealer, opener, monitor] {
