@@ -1260,11 +1260,30 @@ fn sense_all_pairs(
         // beyond it (most pairs) costs a distance and one compare, over
         // positions alone; NaN fails both, and this one.
         let bound_m2 = threshold_m2.max(range2);
-        for (k, b) in positions.get(i + 1..).unwrap_or(&[]).iter().enumerate() {
+        let d2 = |b: &[f64; 2]| {
             let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
-            let d2 = dx * dx + dy * dy;
-            if d2 <= bound_m2 {
-                pair_in_range(i, i + 1 + k, d2, threshold_m2, range2, &live, metrics, sensors);
+            dx * dx + dy * dy
+        };
+        let rest = positions.get(i + 1..).unwrap_or(&[]);
+        // Two pairs a step, one branch for both (`|`, not `||`).
+        let pairs = rest.chunks_exact(2);
+        let tail = pairs.remainder();
+        for (k, two) in pairs.enumerate() {
+            let [b0, b1] = two else { continue };
+            let (d0, d1) = (d2(b0), d2(b1));
+            if (d0 <= bound_m2) | (d1 <= bound_m2) {
+                let j = i + 1 + 2 * k;
+                for (j, d) in [(j, d0), (j + 1, d1)] {
+                    if d <= bound_m2 {
+                        pair_in_range(i, j, d, threshold_m2, range2, &live, metrics, sensors);
+                    }
+                }
+            }
+        }
+        if let [b] = tail {
+            let d = d2(b);
+            if d <= bound_m2 {
+                pair_in_range(i, i + rest.len(), d, threshold_m2, range2, &live, metrics, sensors);
             }
         }
     }
