@@ -151,8 +151,16 @@ pub fn atan2(y: f32, x: f32) -> f32 {
 ///
 /// The orientation error p_θ of eq. (5) is a difference of angles; without the
 /// wrap a leader that has turned a full circle would make the robot spin back.
+///
+/// An angle already within [−π, π] (most of them: a difference of two
+/// headings a step apart) is returned as it is, which is what the IEEE
+/// remainder gives for it, to the bit: its quotient by 2π rounds to 0
+/// (half of the f32 2π is the f32 π exactly, and ±π rounds to the even 0).
 #[inline]
 pub fn wrap_angle(rad: f32) -> f32 {
+    if rad.abs() <= core::f32::consts::PI {
+        return rad;
+    }
     libm::remainderf(rad, 2.0 * core::f32::consts::PI)
 }
 
@@ -208,6 +216,34 @@ mod tests {
         for x in [0.0f32, 0.0961, 0.5, 1.44, 2.0, 9.0, 1e-30, 3e38] {
             assert_eq!(sqrt(x), (x as f64).sqrt() as f32, "{x}");
         }
+    }
+
+    #[test]
+    fn test_wrap_angle_is_the_ieee_remainder_to_the_bit() {
+        let remainder = |x: f32| libm::remainderf(x, 2.0 * PI);
+        let mut checked = 0;
+        // Every f32 within ±8 whose bits step by 4099, the values at and
+        // around ±π and ±0 one by one, and some far outside.
+        let around_pi = (-8..=8).map(|k| f32::from_bits((PI.to_bits() as i32 + k) as u32));
+        let specials = [
+            0.0,
+            -0.0,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            1e30,
+            -1e30,
+            7.0,
+            -7.0,
+        ];
+        let stepped = (0..=8.0f32.to_bits()).step_by(4099).map(f32::from_bits);
+        for x in stepped.chain(around_pi).chain(specials) {
+            for x in [x, -x] {
+                assert_eq!(wrap_angle(x).to_bits(), remainder(x).to_bits(), "{x:e}");
+                checked += 1;
+            }
+        }
+        assert!(checked > 500_000, "{checked}");
     }
 
     #[test]
