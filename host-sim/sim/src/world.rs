@@ -1442,11 +1442,21 @@ impl Env {
         };
         let range_m = self.network.config().range_m.unwrap_or(f64::INFINITY);
         let p = self.positions.get(i).copied().unwrap_or([f64::INFINITY; 2]);
+        // Beyond this squared distance the root is surely beyond the range
+        // (the margin dwarfs the rounding of the square and of the root), so
+        // most of the 3 x 3 cells' candidates, outside the circle, cost no root.
+        // (A range too small to square in full precision takes a root every time.)
+        let far_m2 = if range_m > 1e-150 {
+            range_m * range_m * (1.0 + 1e-9)
+        } else {
+            f64::INFINITY
+        };
         // The grid holds the positions it was built from, this tick's: the
         // distance is `distance_m`'s to the bit, without a look-up per robot.
         grid.for_each_near(p, |j, q| {
-            if j != i && self.alive.get(j).copied().unwrap_or(false) {
-                let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
+            let d2 = (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);
+            if (d2 <= far_m2 || d2.is_nan()) && j != i && self.alive.get(j).copied().unwrap_or(false) {
+                let d = d2.sqrt();
                 // The network's own test: only `distance > range` is out of range.
                 if d <= range_m || d.is_nan() {
                     receivers.push((RobotId(j as u16), d));
@@ -1794,6 +1804,89 @@ impl Sink for Env {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The small swarm's scan must leave the metrics and every neighbour
+    /// set as offering every live pair in turn does: (i, j) for i < j, in
+    /// ascending order, each pair to the metrics and, within range, to both
+    /// sets. Random swarms of 1 to 40 robots (odd and even counts, so the
+    /// scan's odd pair is taken too), some dead, some on a lattice so that
+    /// pairs fall exactly on the range, some on top of each other.
+    #[test]
+    fn test_the_all_pairs_scan_leaves_what_offering_every_pair_in_order_leaves() {
+        let mut x = 0x853c_49e6_748f_ea9bu64;
+        let mut rnd = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut in_range, mut on_the_range, mut collided) = (0, 0, 0);
+        for case in 0..400 {
+            let n = 1 + case % 40;
+            let side_m = 1.0 + 9.0 * rnd();
+            let lattice = case % 3 == 0;
+            let positions: Vec<[f64; 2]> = (0..n)
+                .map(|_| {
+                    let (x, y) = (side_m * rnd(), side_m * rnd());
+                    if lattice {
+                        [(2.0 * x).round() / 2.0, (2.0 * y).round() / 2.0]
+                    } else {
+                        [x, y]
+                    }
+                })
+                .collect();
+            let alive: Vec<bool> = (0..n).map(|_| rnd() < 0.85).collect();
+            let range2 = if lattice {
+                (1 + case % 5) as f64
+            } else {
+                0.25 + 8.0 * rnd()
+            };
+            let mut metrics = Metrics::new(n, 0.05 + 0.5 * rnd(), 0.05, 0.5);
+            if case % 4 == 1 {
+                // A closest approach already on record, below most pairs.
+                metrics.pair(0, 1, 0.3 * rnd());
+            }
+            let pose = |p: &[f64; 2]| Pose {
+                x_m: p[0] as f32,
+                y_m: p[1] as f32,
+                theta_rad: 0.0,
+            };
+            let mut sensors: Vec<Sensors> = positions.iter().map(|p| Sensors::new(pose(p))).collect();
+            let (mut want_metrics, mut want) = (metrics.clone(), sensors.clone());
+            for i in (0..n).filter(|&i| alive[i]) {
+                for j in (i + 1..n).filter(|&j| alive[j]) {
+                    let (a, b) = (positions[i], positions[j]);
+                    let d2 = (a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]);
+                    want_metrics.pair_squared(i, j, d2);
+                    if d2 <= range2 {
+                        in_range += 1;
+                        on_the_range += usize::from(d2 == range2);
+                        let (pa, pb) = (want[i].pose.position(), want[j].pose.position());
+                        want[i].neighbours.insert(pa, pb);
+                        want[j].neighbours.insert(pb, pa);
+                    }
+                }
+            }
+            sense_all_pairs(&positions, &alive, range2, &mut metrics, &mut sensors);
+            assert_eq!(
+                format!("{metrics:?}"),
+                format!("{want_metrics:?}"),
+                "case {case}: metrics"
+            );
+            for (i, (got, want)) in sensors.iter().zip(&want).enumerate() {
+                assert_eq!(
+                    format!("{:?}", got.neighbours),
+                    format!("{:?}", want.neighbours),
+                    "case {case}: robot {i}"
+                );
+            }
+            collided += want_metrics.figures(0.0).collisions;
+        }
+        // The cases reach what they are meant to.
+        assert!(in_range > 5_000, "{in_range} pairs in range");
+        assert!(on_the_range > 100, "{on_the_range} pairs exactly at the range");
+        assert!(collided > 20, "{collided} collisions");
+    }
 
     /// The parallel sensing of a large swarm must fill every robot's set as
     /// the all-pairs scan of a small one does: each robot within range,
