@@ -46,20 +46,64 @@ impl NetConfig {
     };
 }
 
-/// One frame in flight.
-#[derive(Debug, Clone, PartialEq, Eq)]
+/// One frame in flight: to one receiver, or (a broadcast over links that
+/// neither lose, duplicate nor delay a copy on its own) to many at once.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Packet {
     /// When it arrives.
     pub deliver_at: Instant,
-    /// Tie-break: order of sending, so delivery order is deterministic.
+    /// Tie-break: order of sending, so delivery order is deterministic. The
+    /// copies of a packet to many have the numbers from here on, one each.
     pub seq: u64,
     /// Sender.
     pub from: RobotId,
-    /// Receiver.
-    pub to: RobotId,
+    /// Receiver(s).
+    pub to: Receivers,
     /// The encoded frame, shared by every copy of it in flight (a
     /// broadcast is one allocation, not one per receiver).
     pub bytes: Arc<[u8]>,
+}
+
+/// A broadcast's receivers, (id, distance at sending), as its sender keeps
+/// them and a [`Packet`] to many shares them.
+pub type Hearers = Arc<[(RobotId, f64)]>;
+
+/// Who a [`Packet`] goes to.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Receivers {
+    /// One robot.
+    One(RobotId),
+    /// Each of these (id, distance at sending), in this order: a broadcast
+    /// whose copies would all have fared alike, kept as one entry instead of
+    /// one per receiver (a dense swarm's broadcast has a hundred).
+    Many(Hearers),
+}
+
+impl Packet {
+    /// Every copy, as (send-order number, receiver), in send order.
+    pub fn copies(&self) -> impl Iterator<Item = (u64, RobotId)> + '_ {
+        let (one, many) = match &self.to {
+            Receivers::One(to) => (Some(*to), &[][..]),
+            Receivers::Many(all) => (None, &all[..]),
+        };
+        one.into_iter()
+            .chain(many.iter().map(|&(to, _)| to))
+            .zip(self.seq..)
+            .map(|(to, seq)| (seq, to))
+    }
+
+    /// How many copies this is.
+    pub fn len(&self) -> usize {
+        match &self.to {
+            Receivers::One(_) => 1,
+            Receivers::Many(all) => all.len(),
+        }
+    }
+
+    /// True for a broadcast heard by nobody (never kept in flight).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
 }
 
 /// Counters of what the radio did.
@@ -94,6 +138,8 @@ pub struct Network {
     blocked: std::collections::BTreeSet<(u16, u16)>,
     rng: ChaCha8Rng,
     in_flight: Vec<Packet>,
+    /// Copies in `in_flight` (a packet to many counts once per receiver).
+    copies_in_flight: usize,
     next_seq: u64,
     stats: NetStats,
     /// The shared medium, if the scenario has one (made once, at `new`).
@@ -117,6 +163,7 @@ impl Network {
             blocked: Default::default(),
             rng,
             in_flight: Vec::new(),
+            copies_in_flight: 0,
             next_seq: 0,
             stats: NetStats::default(),
         }
@@ -156,9 +203,9 @@ impl Network {
         self.channel.as_ref().map(|c| c.report(end))
     }
 
-    /// Frames not yet delivered.
+    /// Frames not yet delivered (each copy of a broadcast counts).
     pub fn in_flight(&self) -> usize {
-        self.in_flight.len()
+        self.copies_in_flight
     }
 
     /// Hands a frame to the radio at `now`; `distance_m` is the distance between
@@ -185,6 +232,47 @@ impl Network {
                 self.copy_to(on_air, from, to, &bytes, distance_m);
             }
         }
+    }
+
+    /// [`Self::broadcast`] to receivers the caller keeps: when no copy can
+    /// fare otherwise than the rest (no loss, duplication, jitter or
+    /// partition, every receiver in range), the frame stays in flight as one
+    /// packet to all of them, sharing `receivers`. That draws nothing and
+    /// numbers the copies in order, so it is the per-copy broadcast exactly.
+    pub fn broadcast_to(&mut self, now: Instant, from: RobotId, bytes: &[u8], receivers: &Hearers) {
+        if !self.copies_alike(receivers) {
+            return self.broadcast(now, from, bytes, receivers);
+        }
+        self.stats.frames_sent += 1;
+        self.stats.bytes_sent += bytes.len() as u64;
+        self.stats.broadcasts += 1;
+        if receivers.is_empty() {
+            return;
+        }
+        if let Some(on_air) = self.admit(now, from, bytes.len()) {
+            self.in_flight.push(Packet {
+                deliver_at: on_air + self.config.latency,
+                seq: self.next_seq,
+                from,
+                to: Receivers::Many(Arc::clone(receivers)),
+                bytes: Arc::from(bytes),
+            });
+            self.next_seq += receivers.len() as u64;
+            self.copies_in_flight += receivers.len();
+        }
+    }
+
+    /// True if [`Self::copy_to`] would take the same path, with no draw, for
+    /// every one of `receivers`: one copy each, due at the same instant.
+    fn copies_alike(&self, receivers: &[(RobotId, f64)]) -> bool {
+        // copy_to's own test: a NaN probability draws nothing.
+        let draws = |p: f64| p > 0.0;
+        let c = &self.config;
+        !draws(c.loss)
+            && !draws(c.duplicate)
+            && c.jitter.as_micros() == 0
+            && self.blocked.is_empty()
+            && receivers.iter().all(|&(_, d)| !c.range_m.is_some_and(|r| d > r))
     }
 
     /// The medium first, once per frame: when it goes on the air (or `None`:
@@ -233,21 +321,25 @@ impl Network {
                 deliver_at,
                 seq: self.next_seq,
                 from,
-                to,
+                to: Receivers::One(to),
                 bytes: Arc::clone(bytes),
             });
             self.next_seq += 1;
+            self.copies_in_flight += 1;
         }
     }
 
     /// Removes and returns every frame due by `now`, in (delivery time, send
-    /// order) order.
+    /// order) order. A packet to many holds consecutive numbers and one
+    /// delivery time, so its copies take their places in that order together.
     pub fn take_due(&mut self, now: Instant) -> Vec<Packet> {
         // Taken in send order, which is mostly delivery order already: the
         // (stable, run-aware) sort then has little left to do.
         let mut due: Vec<Packet> = self.in_flight.extract_if(.., |p| p.deliver_at <= now).collect();
         due.sort_by_key(|p| (p.deliver_at, p.seq));
-        self.stats.frames_delivered += due.len() as u64;
+        let copies: usize = due.iter().map(Packet::len).sum();
+        self.copies_in_flight -= copies;
+        self.stats.frames_delivered += copies as u64;
         due
     }
 
@@ -274,7 +366,27 @@ impl Network {
     /// Drops every frame addressed to or sent by `robot` that is still in
     /// flight (used when a robot dies for good).
     pub fn forget(&mut self, robot: RobotId) {
-        self.in_flight.retain(|p| p.to != robot && p.from != robot);
+        let mut kept = Vec::with_capacity(self.in_flight.len());
+        for p in std::mem::take(&mut self.in_flight) {
+            if p.from == robot {
+                continue;
+            }
+            match &p.to {
+                Receivers::One(to) if *to == robot => {}
+                Receivers::One(_) => kept.push(p),
+                // Into single copies, keeping their numbers, without robot's.
+                Receivers::Many(all) if all.iter().any(|&(to, _)| to == robot) => {
+                    kept.extend(p.copies().filter(|&(_, to)| to != robot).map(|(seq, to)| Packet {
+                        seq,
+                        to: Receivers::One(to),
+                        ..p.clone()
+                    }))
+                }
+                Receivers::Many(_) => kept.push(p),
+            }
+        }
+        self.in_flight = kept;
+        self.copies_in_flight = self.in_flight.iter().map(Packet::len).sum();
     }
 }
 
@@ -329,6 +441,99 @@ mod tests {
             lossy.take_due(t).len() as u64,
             10_000 - s.frames_lost + s.frames_duplicated
         );
+    }
+
+    /// Every copy of a packet to many, as (time, number, sender, receiver, frame).
+    fn copies(due: &[Packet]) -> Vec<(Instant, u64, RobotId, RobotId, Vec<u8>)> {
+        due.iter()
+            .flat_map(|p| {
+                p.copies()
+                    .map(move |(seq, to)| (p.deliver_at, seq, p.from, to, p.bytes.to_vec()))
+            })
+            .collect()
+    }
+
+    /// A broadcast kept as one packet must reach the robots a per-copy one
+    /// reaches, with the same numbers, times and counters, among unicasts
+    /// and under latency; with loss it must still draw per copy.
+    #[test]
+    fn test_a_broadcast_kept_as_one_packet_is_the_per_copy_broadcast() {
+        let receivers: Arc<[(RobotId, f64)]> = (2..40).map(|k| (RobotId(k), f64::from(k) / 8.0)).collect();
+        let configs = [
+            NetConfig::IDEAL,
+            NetConfig {
+                latency: Duration::from_millis(30),
+                range_m: Some(5.0),
+                ..NetConfig::IDEAL
+            },
+            NetConfig {
+                loss: 0.4,
+                duplicate: 0.2,
+                ..NetConfig::IDEAL
+            },
+            NetConfig {
+                range_m: Some(3.0),
+                ..NetConfig::IDEAL
+            },
+        ];
+        for (k, cfg) in configs.into_iter().enumerate() {
+            let run = |kept: bool| {
+                let mut n = Network::new(cfg, 9);
+                let mut seen = Vec::new();
+                for step in 0..4u64 {
+                    let t = Instant::from_millis(10 * step);
+                    n.send(t, RobotId(1), RobotId(0), &[7, step as u8], 1.0);
+                    if kept {
+                        n.broadcast_to(t, RobotId(0), &[9, step as u8], &receivers);
+                    } else {
+                        n.broadcast(t, RobotId(0), &[9, step as u8], &receivers);
+                    }
+                    n.send(t, RobotId(0), RobotId(3), &[8, step as u8], 1.0);
+                    let in_flight = n.in_flight();
+                    let due = n.take_due(Instant::from_millis(10 * step + 15));
+                    seen.push((in_flight, copies(&due), n.in_flight()));
+                }
+                (seen, *n.stats(), n.next_seq())
+            };
+            let (kept, per_copy) = (run(true), run(false));
+            assert_eq!(kept, per_copy, "config {k}");
+            assert!(
+                kept.0.iter().map(|s| s.1.len()).sum::<usize>() > 40,
+                "config {k}: copies arrive"
+            );
+        }
+        // Kept whole under the ideal link; per copy under loss or a receiver out of range.
+        let mut n = Network::new(configs[0], 9);
+        n.broadcast_to(Instant::ZERO, RobotId(0), &[1], &receivers);
+        assert_eq!((n.in_flight.len(), n.in_flight()), (1, receivers.len()));
+        for cfg in [configs[2], configs[3]] {
+            let mut n = Network::new(cfg, 9);
+            n.broadcast_to(Instant::ZERO, RobotId(0), &[1], &receivers);
+            assert!(n.in_flight.iter().all(|p| p.len() == 1), "{cfg:?}");
+        }
+    }
+
+    /// A robot forgotten drops out of the packets to many it was among,
+    /// the other copies keep their numbers.
+    #[test]
+    fn test_forgetting_a_robot_takes_it_out_of_a_broadcast_in_flight() {
+        let receivers: Arc<[(RobotId, f64)]> = (1..6).map(|k| (RobotId(k), 1.0)).collect();
+        let mut n = Network::new(
+            NetConfig {
+                latency: Duration::from_millis(5),
+                ..NetConfig::IDEAL
+            },
+            1,
+        );
+        n.broadcast_to(Instant::ZERO, RobotId(0), &[1], &receivers);
+        n.broadcast_to(Instant::ZERO, RobotId(3), &[2], &[(RobotId(1), 1.0)].into());
+        n.send(Instant::ZERO, RobotId(4), RobotId(3), &[3], 1.0);
+        n.forget(RobotId(3));
+        assert_eq!(n.in_flight(), 4);
+        let due = n.take_due(Instant::from_millis(5));
+        let got: Vec<(u64, u16, u8)> = copies(&due).into_iter().map(|c| (c.1, c.3.0, c.4[0])).collect();
+        assert_eq!(got, [(0, 1, 1), (1, 2, 1), (3, 4, 1), (4, 5, 1)]);
+        assert_eq!((n.in_flight(), n.stats().frames_delivered), (0, 4));
     }
 
     #[test]

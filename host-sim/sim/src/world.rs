@@ -19,7 +19,7 @@ use crate::flash::Flash;
 use crate::fleet::{Delivery, Fleet, FleetError, InProcess, Reception, Rewind, RoundView, Sink, TickView};
 use crate::grid::Grid;
 use crate::metrics::{Figures, Metrics};
-use crate::network::{NetStats, Network};
+use crate::network::{Hearers, NetStats, Network};
 use crate::plant::{DiffDrive, PlantState};
 use crate::scenario::{Assignment, Scenario, ScenarioError};
 use crate::sensing::Sensing;
@@ -36,6 +36,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::io::{self, Write};
 use std::ops::Range;
+use std::sync::Arc;
 
 pub use crate::boot::{HOST_MAX_GOALS, HostRobot};
 use crate::time::Seconds;
@@ -341,7 +342,7 @@ struct Env {
     radio_receivers: Vec<(RobotId, f64)>,
     /// With a range: each robot's receivers this tick, once worked out (the
     /// positions hold still within a tick), by robot id.
-    radio_cache: Vec<Option<Vec<(RobotId, f64)>>>,
+    radio_cache: Vec<Option<Hearers>>,
     /// The robots whose receivers are in `radio_cache`.
     radio_cached: Vec<usize>,
     /// Each robot's own pose as it sensed it this tick.
@@ -1024,16 +1025,17 @@ impl World {
                 return Ok(());
             }
             let alive = self.env.alive.clone();
-            let mut deliveries: Vec<Delivery> = due
-                .iter()
-                .map(|p| Delivery {
-                    seq: Some(p.seq),
+            let copies = due.iter().map(crate::network::Packet::len).sum::<usize>() + attacks.len();
+            let mut deliveries: Vec<Delivery> = Vec::with_capacity(copies);
+            deliveries.extend(due.iter().flat_map(|p| {
+                p.copies().map(|(seq, to)| Delivery {
+                    seq: Some(seq),
                     from: p.from,
-                    to: p.to,
+                    to,
                     bytes: &p.bytes,
                     attack: None,
                 })
-                .collect();
+            }));
             let attacks_now = std::mem::take(&mut attacks);
             deliveries.extend(
                 attacks_now
@@ -1428,9 +1430,13 @@ impl Env {
             self.keep_receivers(i, receivers);
         }
         let others = self.alive_count - usize::from(self.alive.get(i).copied().unwrap_or(false));
-        let receivers = self.radio_cache.get(i).and_then(Option::as_deref).unwrap_or(&[]);
+        let receivers = self
+            .radio_cache
+            .get(i)
+            .and_then(Option::clone)
+            .unwrap_or_else(|| Arc::from([]));
         self.network.out_of_range((others - receivers.len()) as u64);
-        self.network.broadcast(self.now, from, frame, receivers);
+        self.network.broadcast_to(self.now, from, frame, &receivers);
     }
 
     /// The live robots within radio range of robot `i`, in id order, with
@@ -1477,7 +1483,7 @@ impl Env {
         if i >= self.radio_cache.len() {
             self.radio_cache.resize(i + 1, None);
         }
-        self.radio_cache[i] = Some(receivers);
+        self.radio_cache[i] = Some(Arc::from(receivers));
         self.radio_cached.push(i);
     }
 
