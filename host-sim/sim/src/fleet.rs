@@ -119,6 +119,19 @@ pub trait Sink {
     fn received(&mut self, d: &Delivery, reception: Reception, salt: u32);
     /// A remote robot's own count of what its link did (no writes in it).
     fn tally(&mut self, link: &crate::world::LinkStats, rejected: u64);
+    /// The salt each robot was last reported at (`None`: not yet), if this
+    /// sink takes quiet receptions in bulk. Then a fleet may leave out of
+    /// [`Sink::received`] a reception [`LinkStats::count_quiet`] takes at a
+    /// receiver whose salt is still the one here (as `received` would have
+    /// seen it), and hand their counts to [`Sink::received_quietly`].
+    ///
+    /// [`LinkStats::count_quiet`]: crate::world::LinkStats::count_quiet
+    fn salts_heard(&self) -> Option<&[Option<u32>]> {
+        None
+    }
+    /// The counts of the receptions left out of [`Sink::received`] under
+    /// [`Sink::salts_heard`].
+    fn received_quietly(&mut self, _link: &crate::world::LinkStats) {}
     /// Robot `i` failed for good (its process died): the world takes it off the floor.
     fn failed(&mut self, i: usize);
 }
@@ -363,19 +376,28 @@ impl InProcess {
             }
             return;
         }
-        let handled = self.handle_in_parallel(now, deliveries);
+        let heard = sink.salts_heard().map(<[Option<u32>]>::to_vec);
+        let (handled, quiet) = self.handle_in_parallel(now, deliveries, heard.as_deref());
         for (d, h) in deliveries.iter().zip(handled) {
-            if let Some((result, salt)) = h {
+            if let Handled::Report(result, salt) = h {
                 sink.received(d, Reception::Handled(result), salt);
             }
         }
+        sink.received_quietly(&quiet);
     }
 
-    /// What [`InProcess::deliver`] would report for each delivery (`None` for
-    /// a receiver this fleet does not have), computed on every core. A frame
-    /// changes only its receiver, and each receiver takes its own frames in
-    /// the radio's order, so every robot ends as the serial loop leaves it.
-    fn handle_in_parallel(&mut self, now: Instant, deliveries: &[Delivery]) -> Vec<Option<(Result<(), RxError>, u32)>> {
+    /// What [`InProcess::deliver`] would report for each delivery, computed
+    /// on every core. A frame changes only its receiver, and each receiver
+    /// takes its own frames in the radio's order, so every robot ends as the
+    /// serial loop leaves it. With `heard` (the sink's [`Sink::salts_heard`])
+    /// the quiet receptions are counted here instead, each receiver following
+    /// the salt the sink would hear it at through its own frames.
+    fn handle_in_parallel(
+        &mut self,
+        now: Instant,
+        deliveries: &[Delivery],
+        heard: Option<&[Option<u32>]>,
+    ) -> (Vec<Handled>, crate::world::LinkStats) {
         use rayon::prelude::*;
         let n = self.robots.len();
         // A stable counting sort of the deliveries by receiver.
@@ -396,7 +418,7 @@ impl InProcess {
                 *f += 1;
             }
         }
-        let mut out: Vec<(Result<(), RxError>, u32)> = vec![(Ok(()), protocol::auth::NO_SALT); order.len()];
+        let mut out = vec![Handled::Missing; order.len()];
         let mut jobs = Vec::new();
         let mut rest = out.as_mut_slice();
         for (i, r) in self.robots.iter_mut().enumerate() {
@@ -404,23 +426,42 @@ impl InProcess {
             let (slots, tail) = std::mem::take(&mut rest).split_at_mut(mine.len());
             rest = tail;
             if !mine.is_empty() {
-                jobs.push((r, mine, slots));
+                // Quiet receptions need the sink to keep salts; without, none is.
+                let salt = heard.map(|h| h.get(i).copied().flatten());
+                jobs.push((r, mine, slots, salt));
             }
         }
-        jobs.into_par_iter()
+        let quiet = jobs
+            .into_par_iter()
             .with_min_len(PARALLEL_ROBOT_CHUNK)
-            .for_each(|(r, mine, slots)| {
-                for (&k, slot) in mine.iter().zip(slots) {
-                    let d = &deliveries[k];
-                    let result = r.handle_frame(now, d.from, d.bytes);
-                    *slot = (result, r.link_salt());
-                }
+            .fold(
+                crate::world::LinkStats::default,
+                |mut quiet, (r, mine, slots, mut heard)| {
+                    for (&k, slot) in mine.iter().zip(slots) {
+                        let d = &deliveries[k];
+                        let result = r.handle_frame(now, d.from, d.bytes);
+                        let salt = r.link_salt();
+                        *slot = match &mut heard {
+                            Some(h) if *h == Some(salt) && quiet.count_quiet(d, &result) => Handled::Quiet,
+                            Some(h) => {
+                                *h = Some(salt);
+                                Handled::Report(result, salt)
+                            }
+                            None => Handled::Report(result, salt),
+                        };
+                    }
+                    quiet
+                },
+            )
+            .reduce(crate::world::LinkStats::default, |mut a, b| {
+                a.add(&b);
+                a
             });
-        let mut handled = vec![None; deliveries.len()];
+        let mut handled = vec![Handled::Missing; deliveries.len()];
         for (&k, h) in order.iter().zip(out) {
-            handled[k] = Some(h);
+            handled[k] = h;
         }
-        handled
+        (handled, quiet)
     }
 
     /// Drains every live robot, reporting to `sink` in robot order. True if
@@ -483,6 +524,17 @@ impl InProcess {
         }
         busy
     }
+}
+
+/// What became of one delivery in [`InProcess::handle_in_parallel`].
+#[derive(Debug, Clone, Copy)]
+enum Handled {
+    /// To a robot this fleet does not have.
+    Missing,
+    /// Counted, not reported ([`Sink::salts_heard`]).
+    Quiet,
+    /// For [`Sink::received`]: the agent's answer and its salt after it.
+    Report(Result<(), RxError>, u32),
 }
 
 /// The pose a robot's agent is told it has at `begin_tick`, under `planted`.

@@ -213,6 +213,25 @@ impl LinkStats {
         *slot += 1;
     }
 
+    /// Counts `result` of delivery `d` as [`Env`]'s `received` would if it
+    /// changes nothing else there (the receiver's salt aside, which the
+    /// caller checks: [`Sink::salts_heard`]), and says whether it did. So
+    /// are a frame the link refused or left unheeded, and an accepted beacon
+    /// or a notice not from the adversary: `accepted` only counts those.
+    pub fn count_quiet(&mut self, d: &Delivery, result: &Result<(), RxError>) -> bool {
+        let kind = match result {
+            Err(RxError::Auth(_) | RxError::Unheeded) => None,
+            Ok(()) if protocol::auth::is_beacon(d.bytes) => Some(&mut self.beacons),
+            Ok(()) if protocol::auth::is_notice(d.bytes) && d.attack.is_none() => Some(&mut self.notices),
+            _ => return false,
+        };
+        if let Some(kind) = kind {
+            *kind += 1;
+        }
+        self.count(result);
+        true
+    }
+
     /// Adds another tally (a robot process's, per request) to this one.
     pub fn add(&mut self, o: &LinkStats) {
         let pairs = [
@@ -1776,6 +1795,14 @@ impl Sink for Env {
 
     fn tally(&mut self, link: &LinkStats, rejected: u64) {
         self.exchange.frames_rejected += rejected;
+        self.exchange.link.add(link);
+    }
+
+    fn salts_heard(&self) -> Option<&[Option<u32>]> {
+        Some(&self.latest_salt)
+    }
+
+    fn received_quietly(&mut self, link: &LinkStats) {
         self.exchange.link.add(link);
     }
 
