@@ -377,9 +377,9 @@ impl InProcess {
             return;
         }
         let heard = sink.salts_heard().map(<[Option<u32>]>::to_vec);
-        let (handled, quiet) = self.handle_in_parallel(now, deliveries, heard.as_deref());
-        for (d, h) in deliveries.iter().zip(handled) {
-            if let Handled::Report(result, salt) = h {
+        let (reports, quiet) = self.handle_in_parallel(now, deliveries, heard.as_deref());
+        for (k, result, salt) in reports {
+            if let Some(d) = deliveries.get(k) {
                 sink.received(d, Reception::Handled(result), salt);
             }
         }
@@ -387,17 +387,19 @@ impl InProcess {
     }
 
     /// What [`InProcess::deliver`] would report for each delivery, computed
-    /// on every core. A frame changes only its receiver, and each receiver
-    /// takes its own frames in the radio's order, so every robot ends as the
-    /// serial loop leaves it. With `heard` (the sink's [`Sink::salts_heard`])
-    /// the quiet receptions are counted here instead, each receiver following
-    /// the salt the sink would hear it at through its own frames.
+    /// on every core: (index in `deliveries`, the agent's answer, its salt
+    /// after it), in the radio's order, leaving out receivers this fleet does
+    /// not have. A frame changes only its receiver, and each receiver takes
+    /// its own frames in the radio's order, so every robot ends as the serial
+    /// loop leaves it. With `heard` (the sink's [`Sink::salts_heard`]) the
+    /// quiet receptions are counted instead, each receiver following the
+    /// salt the sink would hear it at through its own frames.
     fn handle_in_parallel(
         &mut self,
         now: Instant,
         deliveries: &[Delivery],
         heard: Option<&[Option<u32>]>,
-    ) -> (Vec<Handled>, crate::world::LinkStats) {
+    ) -> (Vec<Report>, crate::world::LinkStats) {
         use rayon::prelude::*;
         let n = self.robots.len();
         // A stable counting sort of the deliveries by receiver.
@@ -418,50 +420,53 @@ impl InProcess {
                 *f += 1;
             }
         }
-        let mut out = vec![Handled::Missing; order.len()];
-        let mut jobs = Vec::new();
-        let mut rest = out.as_mut_slice();
-        for (i, r) in self.robots.iter_mut().enumerate() {
-            let mine = &order[start[i]..start[i + 1]];
-            let (slots, tail) = std::mem::take(&mut rest).split_at_mut(mine.len());
-            rest = tail;
-            if !mine.is_empty() {
-                // Quiet receptions need the sink to keep salts; without, none is.
-                let salt = heard.map(|h| h.get(i).copied().flatten());
-                jobs.push((r, mine, slots, salt));
-            }
-        }
-        let quiet = jobs
+        let jobs: Vec<_> = self
+            .robots
+            .iter_mut()
+            .enumerate()
+            .map(|(i, r)| {
+                (
+                    r,
+                    &order[start[i]..start[i + 1]],
+                    heard.map(|h| h.get(i).copied().flatten()),
+                )
+            })
+            .filter(|(_, mine, _)| !mine.is_empty())
+            .collect();
+        let (mut reports, quiet) = jobs
             .into_par_iter()
             .with_min_len(PARALLEL_ROBOT_CHUNK)
             .fold(
-                crate::world::LinkStats::default,
-                |mut quiet, (r, mine, slots, mut heard)| {
-                    for (&k, slot) in mine.iter().zip(slots) {
+                || (Vec::new(), crate::world::LinkStats::default()),
+                |(mut reports, mut quiet), (r, mine, mut heard)| {
+                    for &k in mine {
                         let d = &deliveries[k];
                         let result = r.handle_frame(now, d.from, d.bytes);
                         let salt = r.link_salt();
-                        *slot = match &mut heard {
-                            Some(h) if *h == Some(salt) && quiet.count_quiet(d, &result) => Handled::Quiet,
+                        // Quiet receptions need the sink to keep salts; without, none is.
+                        match &mut heard {
+                            Some(h) if *h == Some(salt) && quiet.count_quiet(d, &result) => {}
                             Some(h) => {
                                 *h = Some(salt);
-                                Handled::Report(result, salt)
+                                reports.push((k, result, salt));
                             }
-                            None => Handled::Report(result, salt),
-                        };
+                            None => reports.push((k, result, salt)),
+                        }
                     }
-                    quiet
+                    (reports, quiet)
                 },
             )
-            .reduce(crate::world::LinkStats::default, |mut a, b| {
-                a.add(&b);
-                a
-            });
-        let mut handled = vec![Handled::Missing; deliveries.len()];
-        for (&k, h) in order.iter().zip(out) {
-            handled[k] = h;
-        }
-        (handled, quiet)
+            .reduce(
+                || (Vec::new(), crate::world::LinkStats::default()),
+                |(mut ra, mut qa), (rb, qb)| {
+                    ra.extend(rb);
+                    qa.add(&qb);
+                    (ra, qa)
+                },
+            );
+        // Each delivery once: its index alone orders them.
+        reports.sort_unstable_by_key(|r| r.0);
+        (reports, quiet)
     }
 
     /// Drains every live robot, reporting to `sink` in robot order. True if
@@ -526,16 +531,9 @@ impl InProcess {
     }
 }
 
-/// What became of one delivery in [`InProcess::handle_in_parallel`].
-#[derive(Debug, Clone, Copy)]
-enum Handled {
-    /// To a robot this fleet does not have.
-    Missing,
-    /// Counted, not reported ([`Sink::salts_heard`]).
-    Quiet,
-    /// For [`Sink::received`]: the agent's answer and its salt after it.
-    Report(Result<(), RxError>, u32),
-}
+/// One delivery [`InProcess::handle_in_parallel`] reports: its index, the
+/// agent's answer and the receiver's salt after it.
+type Report = (usize, Result<(), RxError>, u32);
 
 /// The pose a robot's agent is told it has at `begin_tick`, under `planted`.
 fn told_pose(planted: Option<Planted>, pose: &Pose) -> Pose {
