@@ -25,6 +25,7 @@ pub mod grid;
 pub mod leader;
 pub mod limit;
 pub mod metrics;
+pub mod near;
 pub mod network;
 pub mod outputs;
 pub mod plant;

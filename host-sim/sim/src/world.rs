@@ -19,6 +19,7 @@ use crate::flash::Flash;
 use crate::fleet::{Delivery, Fleet, FleetError, InProcess, Reception, Rewind, RoundView, Sink, TickView};
 use crate::grid::Grid;
 use crate::metrics::{Figures, Metrics};
+use crate::near::NearLists;
 use crate::network::{Hearers, NetStats, Network};
 use crate::plant::{DiffDrive, PlantState};
 use crate::scenario::{Assignment, Scenario, ScenarioError};
@@ -60,6 +61,12 @@ pub const PARALLEL_SENSE_MIN: usize = crate::fleet::PARALLEL_CONTROL_MIN;
 
 /// Robots per rayon task of the sensing search.
 const PARALLEL_SENSE_CHUNK: usize = 64;
+
+/// The skin of the sensing's neighbour lists, as a fraction of their range
+/// (crate::near): a robot's list holds about (1.2)² = 1.44 times the robots
+/// in range (the 3 x 3 cells held 9/π = 2.9 times), and at the paper's top
+/// speed, 0.6 m/s, lasts about 50 ticks of 10 ms at a 3 m range.
+const SKIN_OF_RANGE: f64 = 0.2;
 
 /// Fewest broadcasters in one replay for whom [`Sink::prepare_broadcasts`]
 /// finds the receivers on every core (fewer are found as they transmit).
@@ -326,8 +333,11 @@ pub struct World {
     sensing: Sensing,
     /// Scratch for the grid's candidates (kept to avoid an allocation a tick).
     near: Vec<usize>,
-    /// The sensing grid, rebuilt every tick into the same buffers.
+    /// The sensing grid, rebuilt every tick into the same buffers (swarms
+    /// below [`PARALLEL_SENSE_MIN`]).
     sense_grid: Grid,
+    /// The sensing's neighbour lists (larger swarms).
+    sense_lists: NearLists,
     /// The last controller outputs, in id order.
     outputs: Vec<Output>,
     /// Robot whose inputs are being recorded, and the record.
@@ -568,6 +578,7 @@ impl World {
             sensing: Sensing::new(env.scenario.sensing, env.scenario.seed, n),
             near: Vec::new(),
             sense_grid: Grid::default(),
+            sense_lists: NearLists::default(),
             outputs: vec![Output::default(); n],
             plants,
             tap: None,
@@ -797,7 +808,7 @@ impl World {
         let plants = &self.plants;
         let small = n <= ALL_PAIRS_MAX_ROBOTS;
         let mut grid = std::mem::take(&mut self.sense_grid);
-        if !small {
+        if !small && n < PARALLEL_SENSE_MIN {
             grid.rebuild(
                 self.cell_m(),
                 (0..n)
@@ -821,18 +832,28 @@ impl World {
             }
         } else {
             // The search, the bulk of the work, on every core. Each robot
-            // scans its own candidates and fills its own neighbour set, in
+            // scans its own list and fills its own neighbour set, in
             // ascending id: the order the serial pass above inserts in (lower
             // neighbours on their turns, then its own higher ones, sorted),
             // so the set is the same, and no robot writes another's. Only the
             // pair metrics go through one thread, in id order, so the run does
             // not depend on the number of threads. The threshold of the tick's
             // start is never below a later one, so no pair the metrics need
-            // is left out; d² is the same bits seen from either end.
+            // is left out; d² is the same bits seen from either end. The
+            // lists (crate::near) hold every pair within a cell, as the grid's
+            // 3 x 3 cells did: the threshold is never above a cell's square
+            // unless `exact_min_pair_distance` measures every pair.
             use rayon::prelude::*;
+            let cell_m = self.cell_m();
+            let lists = &mut self.sense_lists;
+            if lists.range_m() != cell_m {
+                *lists = NearLists::new(cell_m, SKIN_OF_RANGE * cell_m);
+            }
+            lists.refresh(&self.env.positions, alive);
+            let lists = &*lists;
+            let positions = &self.env.positions;
             let threshold_m2 = self.metrics.pair_threshold_m2();
             let seen = &self.env.sensed;
-            let grid = &grid;
             let measured: Vec<Vec<(usize, usize, f64)>> = self
                 .sensors
                 .par_chunks_mut(PARALLEL_SENSE_CHUNK)
@@ -841,21 +862,23 @@ impl World {
                     let mut measured = Vec::new();
                     for (k, s) in chunk.iter_mut().enumerate() {
                         let i = run * PARALLEL_SENSE_CHUNK + k;
-                        let (Some(a), true) = (plants.get(i), alive.get(i).copied().unwrap_or(false)) else {
+                        let (Some(a), true) = (positions.get(i), alive.get(i).copied().unwrap_or(false)) else {
                             continue;
                         };
                         near.clear();
-                        grid.for_each_near([a.x_m, a.y_m], |j, b| {
-                            let (dx, dy) = (a.x_m - b[0], a.y_m - b[1]);
+                        for j in lists.near(i).iter().map(|&j| j as usize) {
+                            let (Some(b), true) = (positions.get(j), alive.get(j).copied().unwrap_or(false)) else {
+                                continue;
+                            };
+                            let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
                             let d2 = dx * dx + dy * dy;
                             if j > i && d2 <= threshold_m2 {
                                 measured.push((i, j, d2));
                             }
-                            if j != i && d2 <= range2 {
+                            if d2 <= range2 {
                                 near.push(j);
                             }
-                        });
-                        near.sort_unstable();
+                        }
                         let pa = s.pose.position();
                         for pb in near.iter().filter_map(|&j| seen.get(j)).map(Pose::position) {
                             s.neighbours.insert(pa, pb);
