@@ -358,7 +358,7 @@ impl Network {
     }
 
     /// Counts `copies` a broadcast's sender did not even list, because its
-    /// caller knew them to be out of range (the world's radio grid).
+    /// caller knew them to be out of range (the world's radio lists).
     pub fn out_of_range(&mut self, copies: u64) {
         self.stats.frames_out_of_range += copies;
     }

@@ -68,6 +68,10 @@ const PARALLEL_SENSE_CHUNK: usize = 64;
 /// speed, 0.6 m/s, lasts about 50 ticks of 10 ms at a 3 m range.
 const SKIN_OF_RANGE: f64 = 0.2;
 
+/// The same for the radio's lists: 2 m at a 10 m range, so a list lasts
+/// about 160 ticks at 0.6 m/s and holds 1.44 times the robots in range.
+const RADIO_SKIN_OF_RANGE: f64 = 0.2;
+
 /// Fewest broadcasters in one replay for whom [`Sink::prepare_broadcasts`]
 /// finds the receivers on every core (fewer are found as they transmit).
 const PARALLEL_BROADCASTS_MIN: usize = 8;
@@ -363,10 +367,11 @@ struct Env {
     alive_count: usize,
     /// True positions this tick (for radio range and the checkers).
     positions: Vec<[f64; 2]>,
-    /// With `exchange.range_m`: the live robots bucketed in cells of the
-    /// range, this tick, so that a broadcast visits the robots near its
-    /// sender, not the swarm (the others are out of range all the same).
-    radio_grid: Option<Grid>,
+    /// With `exchange.range_m`: each robot's list of the robots that may be
+    /// within the range (crate::near), kept up to this tick, so that a
+    /// broadcast visits the robots near its sender, not the swarm (the
+    /// others are out of range all the same).
+    radio_lists: Option<NearLists>,
     /// Scratch for a broadcast's receivers without a range.
     radio_receivers: Vec<(RobotId, f64)>,
     /// With a range: each robot's receivers this tick, once worked out (the
@@ -545,7 +550,7 @@ impl World {
             alive: vec![true; n],
             alive_count: n,
             positions: plants.iter().map(|p| [p.x_m, p.y_m]).collect(),
-            radio_grid: None,
+            radio_lists: None,
             radio_receivers: Vec::new(),
             radio_cache: Vec::new(),
             radio_cached: Vec::new(),
@@ -1010,7 +1015,7 @@ impl World {
         (self.env.now, self.env.t_s) = (now, t_s);
         self.sense();
         self.env.network.set_positions(&self.env.positions);
-        self.env.build_radio_grid();
+        self.env.refresh_radio_lists();
         let leader = self.env.scenario.leader.state_at(t_s);
         if let Some(t) = &mut self.tap
             && let Some(s) = self.sensors.get(t.robot)
@@ -1430,32 +1435,31 @@ impl HigherPairs {
 }
 
 impl Env {
-    /// True distance between robots `i` and `j` this tick (infinite for an unknown id).
-    /// The radio grid of this tick's live robots, if the radio has a range.
-    fn build_radio_grid(&mut self) {
+    /// The radio's neighbour lists, up to this tick's positions, if the
+    /// radio has a range.
+    fn refresh_radio_lists(&mut self) {
         self.forget_receivers();
-        let (alive, positions) = (&self.alive, &self.positions);
         let Some(range_m) = self.network.config().range_m else {
-            self.radio_grid = None;
+            self.radio_lists = None;
             return;
         };
-        // Into last tick's buffers.
-        let live = (0..positions.len()).filter(|&i| alive[i]);
-        self.radio_grid
-            .get_or_insert_with(Grid::default)
-            .rebuild(range_m, live.map(|i| (i, positions[i])));
+        let lists = match &mut self.radio_lists {
+            Some(l) if l.range_m() == range_m => l,
+            other => other.insert(NearLists::new(range_m, RADIO_SKIN_OF_RANGE * range_m)),
+        };
+        lists.refresh(&self.positions, &self.alive);
     }
 
     /// Who hears robot `i`'s broadcast: every other live robot, in id order,
     /// with its distance. With a range, only the robots within it are listed
-    /// (found among the radio grid's candidates around `i`, and kept for the
-    /// rest of the tick); the rest are counted out of range here, whether or
-    /// not the frame gets on the air, so the count does not depend on the grid
+    /// (found on `i`'s radio list, and kept for the rest of the tick); the
+    /// rest are counted out of range here, whether or not the frame gets on
+    /// the air, so the count does not depend on the lists
     /// (the network draws nothing for a robot out of range, so the run is the
     /// same either way).
     fn broadcast(&mut self, i: usize, frame: &[u8]) {
         let from = RobotId(i as u16);
-        if self.radio_grid.is_none() {
+        if self.radio_lists.is_none() {
             let mut receivers = std::mem::take(&mut self.radio_receivers);
             receivers.clear();
             receivers.extend(
@@ -1482,37 +1486,40 @@ impl Env {
     }
 
     /// The live robots within radio range of robot `i`, in id order, with
-    /// their distances; empty without a radio grid.
+    /// their distances; empty without a range. (Its list is in id order, and
+    /// holds every robot within range: crate::near. A robot at a NaN
+    /// position, which the plant never reaches from finite wheel speeds, is
+    /// heard by the robots whose lists hold it.)
     fn receivers_in_range(&self, i: usize) -> Vec<(RobotId, f64)> {
         let mut receivers = Vec::new();
-        let Some(grid) = &self.radio_grid else {
+        let Some(lists) = &self.radio_lists else {
             return receivers;
         };
         let range_m = self.network.config().range_m.unwrap_or(f64::INFINITY);
         let p = self.positions.get(i).copied().unwrap_or([f64::INFINITY; 2]);
         // Beyond this squared distance the root is surely beyond the range
         // (the margin dwarfs the rounding of the square and of the root), so
-        // most of the 3 x 3 cells' candidates, outside the circle, cost no root.
+        // the list's robots in the skin, outside the circle, cost no root.
         // (A range too small to square in full precision takes a root every time.)
         let far_m2 = if range_m > 1e-150 {
             range_m * range_m * (1.0 + 1e-9)
         } else {
             f64::INFINITY
         };
-        // The grid holds the positions it was built from, this tick's: the
-        // distance is `distance_m`'s to the bit, without a look-up per robot.
-        grid.for_each_near(p, |j, q| {
+        for j in lists.near(i).iter().map(|&j| j as usize) {
+            let (Some(q), true) = (self.positions.get(j), self.alive.get(j).copied().unwrap_or(false)) else {
+                continue;
+            };
+            // `distance_m`'s distance, to the bit.
             let d2 = (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);
-            if (d2 <= far_m2 || d2.is_nan()) && j != i && self.alive.get(j).copied().unwrap_or(false) {
+            if j != i && (d2 <= far_m2 || d2.is_nan()) {
                 let d = d2.sqrt();
                 // The network's own test: only `distance > range` is out of range.
                 if d <= range_m || d.is_nan() {
                     receivers.push((RobotId(j as u16), d));
                 }
             }
-        });
-        // Sorting the few in range is cheaper than sorting every candidate.
-        receivers.sort_unstable_by_key(|&(id, _)| id);
+        }
         receivers
     }
 
@@ -1842,7 +1849,7 @@ impl Sink for Env {
     /// core ahead of the serial replay that puts the frames on the air.
     fn prepare_broadcasts(&mut self, senders: &[usize]) {
         use rayon::prelude::*;
-        if self.radio_grid.is_none() || senders.len() < PARALLEL_BROADCASTS_MIN {
+        if self.radio_lists.is_none() || senders.len() < PARALLEL_BROADCASTS_MIN {
             return;
         }
         let todo: Vec<usize> = senders.iter().copied().filter(|&i| !self.receivers_kept(i)).collect();
