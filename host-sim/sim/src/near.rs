@@ -25,9 +25,10 @@ pub struct NearLists {
     /// Lists made since [`Self::new`] (a figure for tests and benchmarks).
     builds: u64,
     grid: Grid,
-    /// Scratch of one robot's list.
-    scratch: Vec<u32>,
 }
+
+/// Robots per rayon task when the lists are made.
+const LIST_CHUNK: usize = 64;
 
 impl NearLists {
     /// Lists for pairs within `range_m`, kept with a skin of `skin_m`
@@ -78,23 +79,33 @@ impl NearLists {
         let reach_m2 = reach_m * reach_m * (1.0 + 1e-9);
         self.anchors.clear();
         self.anchors.extend_from_slice(positions);
+        // Each robot's list on any core; collected in id order, so the
+        // lists do not depend on the number of threads.
+        use rayon::prelude::*;
+        let grid = &self.grid;
+        let lists: Vec<Vec<u32>> = (0..positions.len())
+            .into_par_iter()
+            .with_min_len(LIST_CHUNK)
+            .map(|i| {
+                let mut list = Vec::new();
+                if let (Some(&p), true) = (positions.get(i), live(i)) {
+                    grid.for_each_near(p, |j, q| {
+                        let d2 = (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);
+                        // NaN is kept: the caller's own test decides.
+                        if j != i && (d2 <= reach_m2 || d2.is_nan()) {
+                            list.push(j as u32);
+                        }
+                    });
+                    list.sort_unstable();
+                }
+                list
+            })
+            .collect();
         self.start.clear();
         self.ids.clear();
         self.start.push(0);
-        for (i, &p) in positions.iter().enumerate() {
-            if live(i) {
-                let scratch = &mut self.scratch;
-                scratch.clear();
-                self.grid.for_each_near(p, |j, q| {
-                    let d2 = (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);
-                    // NaN is kept: the caller's own test decides.
-                    if j != i && (d2 <= reach_m2 || d2.is_nan()) {
-                        scratch.push(j as u32);
-                    }
-                });
-                scratch.sort_unstable();
-                self.ids.extend_from_slice(scratch);
-            }
+        for list in lists {
+            self.ids.extend_from_slice(&list);
             self.start.push(self.ids.len());
         }
         self.builds += 1;

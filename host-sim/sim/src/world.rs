@@ -1472,7 +1472,7 @@ impl Env {
             return;
         }
         if !self.receivers_kept(i) {
-            let receivers = self.receivers_in_range(i);
+            let receivers = Hearers::from(self.receivers_in_range(i));
             self.keep_receivers(i, receivers);
         }
         let others = self.alive_count - usize::from(self.alive.get(i).copied().unwrap_or(false));
@@ -1528,11 +1528,11 @@ impl Env {
         self.radio_cache.get(i).is_some_and(Option::is_some)
     }
 
-    fn keep_receivers(&mut self, i: usize, receivers: Vec<(RobotId, f64)>) {
+    fn keep_receivers(&mut self, i: usize, receivers: Hearers) {
         if i >= self.radio_cache.len() {
             self.radio_cache.resize(i + 1, None);
         }
-        self.radio_cache[i] = Some(Arc::from(receivers));
+        self.radio_cache[i] = Some(receivers);
         self.radio_cached.push(i);
     }
 
@@ -1854,8 +1854,10 @@ impl Sink for Env {
         }
         let todo: Vec<usize> = senders.iter().copied().filter(|&i| !self.receivers_kept(i)).collect();
         let env = &*self;
-        let found: Vec<(usize, Vec<(RobotId, f64)>)> =
-            todo.par_iter().map(|&i| (i, env.receivers_in_range(i))).collect();
+        let found: Vec<(usize, Hearers)> = todo
+            .par_iter()
+            .map(|&i| (i, Hearers::from(env.receivers_in_range(i))))
+            .collect();
         for (i, receivers) in found {
             if !self.receivers_kept(i) {
                 self.keep_receivers(i, receivers);
