@@ -56,7 +56,8 @@ impl NearLists {
 
     /// True if every robot is within (just under) half the skin of its anchor.
     fn still_good(&self, positions: &[[f64; 2]]) -> bool {
-        if self.anchors.len() != positions.len() || self.start.len() != positions.len() + 1 {
+        // `start` has one entry more than `anchors`: both are made together.
+        if self.anchors.len() != positions.len() {
             return false;
         }
         let half = 0.49 * self.skin_m;
