@@ -20,7 +20,7 @@ use crate::fleet::{Delivery, Fleet, FleetError, InProcess, Reception, Rewind, Ro
 use crate::grid::Grid;
 use crate::metrics::{Figures, Metrics};
 use crate::near::NearLists;
-use crate::network::{Hearers, NetStats, Network};
+use crate::network::{Hearers, NetStats, Network, Receivers};
 use crate::plant::{DiffDrive, PlantState};
 use crate::scenario::{Assignment, Scenario, ScenarioError};
 use crate::sensing::Sensing;
@@ -1074,15 +1074,20 @@ impl World {
             let alive = self.env.alive.clone();
             let copies = due.iter().map(crate::network::Packet::len).sum::<usize>() + attacks.len();
             let mut deliveries: Vec<Delivery> = Vec::with_capacity(copies);
-            deliveries.extend(due.iter().flat_map(|p| {
-                p.copies().map(|(seq, to)| Delivery {
+            for p in &due {
+                let copy = |(seq, to)| Delivery {
                     seq: Some(seq),
                     from: p.from,
                     to,
                     bytes: &p.bytes,
                     attack: None,
-                })
-            }));
+                };
+                // Most packets go to one robot: no iterator chain for those.
+                match &p.to {
+                    Receivers::One(to) => deliveries.push(copy((p.seq, *to))),
+                    Receivers::Many(_) => deliveries.extend(p.copies().map(copy)),
+                }
+            }
             let attacks_now = std::mem::take(&mut attacks);
             deliveries.extend(
                 attacks_now
