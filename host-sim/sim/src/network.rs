@@ -246,10 +246,10 @@ impl Network {
         self.stats.frames_sent += 1;
         self.stats.bytes_sent += bytes.len() as u64;
         self.stats.broadcasts += 1;
-        if receivers.is_empty() {
-            return;
-        }
-        if let Some(on_air) = self.admit(now, from, bytes.len()) {
+        // The frame takes the medium whether or not anyone hears it.
+        if let Some(on_air) = self.admit(now, from, bytes.len())
+            && !receivers.is_empty()
+        {
             self.in_flight.push(Packet {
                 deliver_at: on_air + self.config.latency,
                 seq: self.next_seq,
@@ -475,7 +475,17 @@ mod tests {
                 range_m: Some(3.0),
                 ..NetConfig::IDEAL
             },
+            // A slow shared medium: the broadcasts queue, and some are lost to capacity.
+            NetConfig {
+                channel: Some(ChannelConfig {
+                    bit_rate_bps: 20_000,
+                    queue_frames: 2,
+                    ..ChannelConfig::IEEE_802_15_4
+                }),
+                ..NetConfig::IDEAL
+            },
         ];
+        let nobody: Hearers = Arc::from([]);
         for (k, cfg) in configs.into_iter().enumerate() {
             let run = |kept: bool| {
                 let mut n = Network::new(cfg, 9);
@@ -483,20 +493,31 @@ mod tests {
                 for step in 0..4u64 {
                     let t = Instant::from_millis(10 * step);
                     n.send(t, RobotId(1), RobotId(0), &[7, step as u8], 1.0);
-                    if kept {
-                        n.broadcast_to(t, RobotId(0), &[9, step as u8], &receivers);
-                    } else {
-                        n.broadcast(t, RobotId(0), &[9, step as u8], &receivers);
+                    // A broadcast nobody hears still takes the medium.
+                    for (to, frame) in [(&receivers, [9, step as u8]), (&nobody, [6, step as u8])] {
+                        if kept {
+                            n.broadcast_to(t, RobotId(0), &frame, to);
+                        } else {
+                            n.broadcast(t, RobotId(0), &frame, to);
+                        }
                     }
                     n.send(t, RobotId(0), RobotId(3), &[8, step as u8], 1.0);
                     let in_flight = n.in_flight();
                     let due = n.take_due(Instant::from_millis(10 * step + 15));
                     seen.push((in_flight, copies(&due), n.in_flight()));
                 }
-                (seen, *n.stats(), n.next_seq())
+                (
+                    seen,
+                    *n.stats(),
+                    n.next_seq(),
+                    n.channel_report(Instant::from_millis(100)),
+                )
             };
             let (kept, per_copy) = (run(true), run(false));
             assert_eq!(kept, per_copy, "config {k}");
+            if cfg.channel.is_some() {
+                assert!(kept.1.frames_lost_to_capacity > 0, "the medium fills: {:?}", kept.1);
+            }
             assert!(
                 kept.0.iter().map(|s| s.1.len()).sum::<usize>() > 40,
                 "config {k}: copies arrive"
