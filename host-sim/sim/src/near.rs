@@ -164,9 +164,21 @@ mod tests {
                 p[1] += v * (rnd() - 0.5) * 2.0;
             }
             pts[3] = [15.0, 15.0];
+            let before = lists.builds();
             lists.refresh(&pts, &alive);
+            let made = lists.builds() > before;
             for i in (0..n).filter(|&i| alive[i]) {
                 let near = lists.near(i);
+                // Just made, a list holds no robot beyond the range and the
+                // skin: what a tick then scans stays near what is in range.
+                if made {
+                    let reach_m = range_m + 0.5;
+                    for &j in near {
+                        let q = pts[j as usize];
+                        let d = ((pts[i][0] - q[0]).powi(2) + (pts[i][1] - q[1]).powi(2)).sqrt();
+                        assert!(d <= reach_m * (1.0 + 1e-6), "step {t}: {j} listed for {i} at {d} m");
+                    }
+                }
                 assert!(
                     near.windows(2).all(|w| w[0] < w[1]),
                     "step {t}: robot {i}'s list is ascending"
