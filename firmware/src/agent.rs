@@ -87,8 +87,8 @@ use crate::params::{ControlParams, ParamError, Platform};
 use crate::types::{LeaderState, Point, Pose, Reference, Sensors, Unicycle, Wheels};
 use heapless::Vec;
 use protocol::auth::{
-    AuthCounters, BEACON_BODY_LEN, MAX_PLAINTEXT, MAX_SEALED, OpenError, Opener, SEALER_RECORD_LEN, SealCounters,
-    Sealer, SealerRecord,
+    AuthCounters, BEACON_BODY_LEN, BeaconVerdict, MAX_PLAINTEXT, MAX_SEALED, OpenError, Opener, SEALER_RECORD_LEN,
+    SealCounters, Sealer, SealerRecord,
 };
 use protocol::record::{DurableRecord, RECORD_MAX};
 use protocol::swap::{AbortReason, Event, FrameError, GoalPositions, Swap, SwapConfig, View};
@@ -889,8 +889,22 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
     /// the link start a new session, so that it can be heard again and no
     /// frame sealed before is accepted (`protocol::auth`).
     pub fn handle_frame(&mut self, now: Instant, from: RobotId, frame: &[u8]) -> Result<(), RxError> {
+        self.handle_frame_judged(now, from, frame, None)
+    }
+
+    /// [`Self::handle_frame`], with a beacon's tag judged once for every
+    /// robot that hears it ([`protocol::auth::BeaconVerdict`], heeded only
+    /// for the very frame, sender and key it was found for). The robot ends
+    /// as `handle_frame` would leave it, and answers the same.
+    pub fn handle_frame_judged(
+        &mut self,
+        now: Instant,
+        from: RobotId,
+        frame: &[u8],
+        verdict: Option<&BeaconVerdict<'_>>,
+    ) -> Result<(), RxError> {
         if protocol::auth::is_beacon(frame) {
-            return self.handle_beacon(now, from, frame);
+            return self.handle_beacon(now, from, frame, verdict);
         }
         let mut plain = [0u8; MAX_SEALED];
         let opened = self.opener.open(from, frame, self.sealer.session(), &mut plain);
@@ -912,6 +926,12 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
             goals: &goals,
         };
         self.swap.handle(now, from, plaintext, &view).map_err(RxError::Frame)
+    }
+
+    /// The verdict on `frame`'s tag, if it is a beacon from `from`, for every
+    /// robot of this swarm ([`Self::handle_frame_judged`]).
+    pub fn judge_beacon<'f>(&self, from: RobotId, frame: &'f [u8]) -> Option<BeaconVerdict<'f>> {
+        self.opener.judge_beacon(from, frame)
     }
 
     /// The next record to write to flash, with its token: the swap record
@@ -1160,7 +1180,13 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
     /// A beacon `frame` from `from`: opened and heard if it could change
     /// something, else dropped unverified (module doc, "Beacons that change
     /// nothing"). The robot ends as opening it would have left it.
-    fn handle_beacon(&mut self, now: Instant, from: RobotId, frame: &[u8]) -> Result<(), RxError> {
+    fn handle_beacon(
+        &mut self,
+        now: Instant,
+        from: RobotId,
+        frame: &[u8],
+        verdict: Option<&BeaconVerdict<'_>>,
+    ) -> Result<(), RxError> {
         // An invalid body is opened, so that an authentic one is reported as such.
         let peeked = self
             .opener
@@ -1171,7 +1197,10 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
         if let Some((_, _, None)) = peeked {
             return Err(RxError::Unheeded);
         }
-        let body = self.opener.open_beacon(from, frame).map_err(RxError::Auth)?;
+        let body = self
+            .opener
+            .open_beacon_judged(from, frame, verdict)
+            .map_err(RxError::Auth)?;
         match peeked {
             // The opened body is the peeked bytes: the slot found stands.
             Some((position_m, goal, Some(slot))) => {

@@ -35,7 +35,12 @@
 //! A beacon ([`Sealer::seal_beacon`], [`Opener::open_beacon`]) tells whoever
 //! hears it something advisory (the agent: its position and goal, to rank
 //! partners): it is authentic, but no receiver's window tracks it, so a
-//! replayed one is accepted again. It never reaches `Swap`.
+//! replayed one is accepted again. It never reaches `Swap`. Since it is
+//! bound to no receiver, its tag's truth is the same for every member: a host
+//! that hands one beacon to many openers may check the tag once
+//! ([`Opener::judge_beacon`]) and pass the [`BeaconVerdict`] along
+//! ([`Opener::open_beacon_judged`]); each opener heeds it only for the very
+//! bytes, sender, key and swarm it was found for.
 //!
 //! ChaCha20-Poly1305 (RFC 8439) under a per-swarm 32-byte key from the
 //! robot's configuration (never compiled into the firmware). The header is
@@ -889,6 +894,49 @@ pub struct Opener<const PEERS: usize> {
     /// called before every transmit, need not scan the table.
     maybe_due: bool,
     counters: AuthCounters,
+    /// Names this opener's key and swarm in a [`BeaconVerdict`] ([`key_id`]).
+    key_id: [u8; TAG_LEN],
+}
+
+/// Whether a beacon's tag verifies, found once for every opener that holds
+/// the same key and swarm. A beacon is bound to no receiver: its tag's truth
+/// depends on the key, the swarm, the sender and its bytes alone, so the
+/// hundreds of robots that hear one broadcast would each find the same
+/// answer. A host that hands one frame to many openers (a simulator) judges
+/// it once ([`Opener::judge_beacon`]) and passes the verdict to each
+/// ([`Opener::open_beacon_judged`]). An opener heeds a verdict only for the
+/// very bytes, sender, key and swarm it was found for, and checks the tag
+/// itself otherwise, so a verdict can at most save the work, never change
+/// what is accepted.
+#[derive(Clone, Copy, Debug)]
+pub struct BeaconVerdict<'f> {
+    frame: &'f [u8],
+    from: RobotId,
+    key_id: [u8; TAG_LEN],
+    authentic: bool,
+}
+
+impl BeaconVerdict<'_> {
+    /// Whether the tag verified.
+    pub fn authentic(&self) -> bool {
+        self.authentic
+    }
+
+    /// Whether this verdict was found for `frame` from `from` under the key
+    /// and swarm `key_id` names.
+    fn applies(&self, from: RobotId, frame: &[u8], key_id: &[u8; TAG_LEN]) -> bool {
+        self.from == from && self.key_id == *key_id && self.frame == frame
+    }
+}
+
+/// A name for `cipher`'s key and `swarm`: the tag of an empty frame under a
+/// nonce no sealer uses (no member is [`RobotId::BROADCAST`], and no salt is
+/// [`NO_SALT`]), so it tells nothing of any real frame's keystream.
+fn key_id(cipher: &ChaCha20Poly1305, swarm: u16) -> [u8; TAG_LEN] {
+    cipher
+        .encrypt_in_place_detached(&nonce(swarm, RobotId::BROADCAST, 0, NO_SALT), &[], &mut [])
+        .map(Into::into)
+        .unwrap_or([0; TAG_LEN])
 }
 
 impl<const PEERS: usize> Opener<PEERS> {
@@ -897,10 +945,12 @@ impl<const PEERS: usize> Opener<PEERS> {
     /// It starts with no window after every boot: the receiver's new salt,
     /// not a stored floor, keeps old frames out.
     pub fn new(swarm: u16, me: RobotId, key: &[u8; 32], roster: u16) -> Self {
+        let cipher = ChaCha20Poly1305::new(&Key::from(*key));
         Opener {
             swarm,
             me,
-            cipher: ChaCha20Poly1305::new(&Key::from(*key)),
+            key_id: key_id(&cipher, swarm),
+            cipher,
             ids: heapless::Vec::new(),
             windows: heapless::Vec::new(),
             roster,
@@ -1131,7 +1181,20 @@ impl<const PEERS: usize> Opener<PEERS> {
     /// already learned is left to notices, so a replayed old beacon cannot
     /// unsettle a working link.
     pub fn open_beacon(&mut self, from: RobotId, frame: &[u8]) -> Result<[u8; BEACON_BODY_LEN], OpenError> {
-        let result = self.check_beacon(from, frame);
+        self.open_beacon_judged(from, frame, None)
+    }
+
+    /// [`Self::open_beacon`], taking the tag's verdict from `verdict` if it
+    /// was found for this very frame, sender, key and swarm, and checking
+    /// the tag itself otherwise. It leaves the opener, and answers, as
+    /// `open_beacon` would.
+    pub fn open_beacon_judged(
+        &mut self,
+        from: RobotId,
+        frame: &[u8],
+        verdict: Option<&BeaconVerdict<'_>>,
+    ) -> Result<[u8; BEACON_BODY_LEN], OpenError> {
+        let result = self.check_beacon(from, frame, verdict);
         let counter = match &result {
             Ok(_) => &mut self.counters.accepted,
             Err(OpenError::WrongSwarm) => &mut self.counters.wrong_swarm,
@@ -1189,20 +1252,40 @@ impl<const PEERS: usize> Opener<PEERS> {
             .map_err(|_| OpenError::BadTag)
     }
 
+    /// The tag's verdict on `frame`, a beacon from `from`, for every opener
+    /// that holds this one's key and swarm ([`BeaconVerdict`]). It checks
+    /// the tag only, not who the frame is for or whether `from` is a member
+    /// (each opener checks those itself). `None` if `frame` is no well-formed
+    /// beacon, which each opener finds without any cryptography.
+    pub fn judge_beacon<'f>(&self, from: RobotId, frame: &'f [u8]) -> Option<BeaconVerdict<'f>> {
+        let (header, sender_salt, clear, tag_bytes, _) = split_beacon(frame).ok()?;
+        Some(BeaconVerdict {
+            frame,
+            from,
+            key_id: self.key_id,
+            authentic: self
+                .verify_clear(from, header.counter, sender_salt, clear, tag_bytes)
+                .is_ok(),
+        })
+    }
+
     #[inline(never)]
-    fn check_beacon(&mut self, from: RobotId, frame: &[u8]) -> Result<[u8; BEACON_BODY_LEN], OpenError> {
+    fn check_beacon(
+        &mut self,
+        from: RobotId,
+        frame: &[u8],
+        verdict: Option<&BeaconVerdict<'_>>,
+    ) -> Result<[u8; BEACON_BODY_LEN], OpenError> {
         if frame.len() != BEACON_LEN {
             return Err(OpenError::Malformed);
         }
         let header = self.addressed(from, frame, BEACON_VERSION)?;
-        let (clear, tag_bytes) = frame
-            .split_at_checked(BEACON_LEN - TAG_LEN)
-            .ok_or(OpenError::Malformed)?;
-        let rest = clear.get(HEADER_LEN..).ok_or(OpenError::Malformed)?;
-        let (salt_bytes, body_bytes) = rest.split_at_checked(4).ok_or(OpenError::Malformed)?;
-        let sender_salt = u32::from_le_bytes(salt_bytes.try_into().map_err(|_| OpenError::Malformed)?);
-        let body: [u8; BEACON_BODY_LEN] = body_bytes.try_into().map_err(|_| OpenError::Malformed)?;
-        self.verify_clear(from, header.counter, sender_salt, clear, tag_bytes)?;
+        let (_, sender_salt, clear, tag_bytes, body) = split_beacon(frame)?;
+        match verdict.filter(|v| v.applies(from, frame, &self.key_id)) {
+            Some(v) if v.authentic => {}
+            Some(_) => return Err(OpenError::BadTag),
+            None => self.verify_clear(from, header.counter, sender_salt, clear, tag_bytes)?,
+        }
         // A beacon takes only a free window: every robot in range beacons,
         // and it must not push out a peer this robot is talking to.
         match self.admit(from, true) {
@@ -1570,6 +1653,27 @@ impl Header {
     }
 }
 
+/// A beacon's parts: its header, the sender's salt, everything before the
+/// tag (all of it associated data), the tag and the body.
+#[allow(clippy::type_complexity)]
+fn split_beacon(frame: &[u8]) -> Result<(Header, u32, &[u8], &[u8], [u8; BEACON_BODY_LEN]), OpenError> {
+    if frame.len() != BEACON_LEN {
+        return Err(OpenError::Malformed);
+    }
+    let header = frame
+        .get(..HEADER_LEN)
+        .and_then(Header::parse)
+        .ok_or(OpenError::Malformed)?;
+    let (clear, tag_bytes) = frame
+        .split_at_checked(BEACON_LEN - TAG_LEN)
+        .ok_or(OpenError::Malformed)?;
+    let rest = clear.get(HEADER_LEN..).ok_or(OpenError::Malformed)?;
+    let (salt_bytes, body_bytes) = rest.split_at_checked(4).ok_or(OpenError::Malformed)?;
+    let sender_salt = u32::from_le_bytes(salt_bytes.try_into().map_err(|_| OpenError::Malformed)?);
+    let body: [u8; BEACON_BODY_LEN] = body_bytes.try_into().map_err(|_| OpenError::Malformed)?;
+    Ok((header, sender_salt, clear, tag_bytes, body))
+}
+
 /// `swarm ‖ from ‖ counter ‖ sender's salt`, little-endian: unique per key
 /// while no sender repeats a counter within a salt (module documentation).
 /// The swarm id keeps nonces apart even if two swarms were (wrongly) given
@@ -1709,6 +1813,115 @@ mod tests {
         let mut to_all = seal_for(&mut a, RobotId::BROADCAST, B_SALT);
         assert_eq!(b.open(A, &to_all, Some(B_SALT), &mut out), Err(OpenError::NotForMe));
         to_all.clear();
+    }
+
+    /// A beacon opened with a verdict found once (`judge_beacon`) leaves the
+    /// opener, its counters and its answer as the opener's own check does:
+    /// for the genuine beacon and every one-byte change to it, a short one,
+    /// a data frame, a beacon of another key and one from another sender,
+    /// judged by an opener of the same key, of another key and of another
+    /// swarm, at a receiver that knows the sender's salt and one that does not.
+    #[test]
+    fn test_a_judged_beacon_opens_as_one_its_receiver_checks() {
+        let mut a = sealer_ready();
+        let mut buf = [0u8; MAX_SEALED];
+        assert_eq!(a.seal_beacon(&[7; BEACON_BODY_LEN], &mut buf), Ok(BEACON_LEN));
+        let beacon = buf[..BEACON_LEN].to_vec();
+        let mut frames = vec![beacon.clone(), beacon[..BEACON_LEN - 1].to_vec(), seal(&mut a, B)];
+        frames.extend((0..BEACON_LEN).map(|i| {
+            let mut bad = beacon.clone();
+            bad[i] ^= 0x08;
+            bad
+        }));
+        let mut other_key = KEY;
+        other_key[0] ^= 1;
+        let mut stranger = Sealer::new(SWARM, A, &other_key, SealerRecord::FRESH, 5);
+        persist_sealer(&mut stranger);
+        assert_eq!(stranger.seal_beacon(&[7; BEACON_BODY_LEN], &mut buf), Ok(BEACON_LEN));
+        frames.push(buf[..BEACON_LEN].to_vec());
+        let judges = [
+            Opener::<2>::new(SWARM, C, &KEY, 4),
+            Opener::<2>::new(SWARM, C, &other_key, 4),
+            Opener::<2>::new(SWARM ^ 1, C, &KEY, 4),
+        ];
+        let (mut heeded, mut judged) = (0, 0);
+        for frame in &frames {
+            for from in [A, C] {
+                for judge in &judges {
+                    let verdict = judge.judge_beacon(A, frame);
+                    judged += usize::from(verdict.is_some());
+                    for knows_salt in [false, true] {
+                        let mut own = Opener::<2>::new(SWARM, B, &KEY, 4);
+                        if knows_salt {
+                            learn(&mut own, A, 77);
+                        }
+                        let mut told = own.clone();
+                        let checked = own.open_beacon(from, frame);
+                        assert_eq!(told.open_beacon_judged(from, frame, verdict.as_ref()), checked);
+                        assert_eq!(told.counters(), own.counters());
+                        assert_eq!(told.peer_salt(A), own.peer_salt(A));
+                        assert_eq!(told.peers().count(), own.peers().count());
+                        heeded += usize::from(verdict.is_some_and(|v| v.applies(from, frame, &told.key_id)));
+                    }
+                }
+            }
+        }
+        // Every beacon-shaped frame (not the short one, the data frame, or
+        // the one whose version byte changed) was judged by each judge; the
+        // verdicts of the same key and swarm, for the sender, were heeded.
+        assert_eq!(judged, 2 * 3 * (frames.len() - 3));
+        assert_eq!(heeded, 2 * (frames.len() - 3));
+        let genuine = judges[0].judge_beacon(A, &beacon).unwrap();
+        assert!(genuine.authentic());
+        assert!(!judges[1].judge_beacon(A, &beacon).unwrap().authentic());
+    }
+
+    /// A verdict is heeded for the frame, sender, key and swarm it was found
+    /// for, and for nothing else: a verdict that (falsely) calls the genuine
+    /// beacon forged is believed only there.
+    #[test]
+    fn test_a_verdict_is_heeded_only_for_its_own_frame_sender_key_and_swarm() {
+        let mut a = sealer_ready();
+        let mut buf = [0u8; MAX_SEALED];
+        assert_eq!(a.seal_beacon(&[3; BEACON_BODY_LEN], &mut buf), Ok(BEACON_LEN));
+        let beacon = buf[..BEACON_LEN].to_vec();
+        assert_eq!(a.seal_beacon(&[3; BEACON_BODY_LEN], &mut buf), Ok(BEACON_LEN));
+        let later = buf[..BEACON_LEN].to_vec();
+        let judge = Opener::<2>::new(SWARM, C, &KEY, 4);
+        let mut b = Opener::<2>::new(SWARM, B, &KEY, 4);
+        let false_verdict = BeaconVerdict {
+            authentic: false,
+            ..judge.judge_beacon(A, &beacon).unwrap()
+        };
+        assert_eq!(
+            b.open_beacon_judged(A, &beacon, Some(&false_verdict)),
+            Err(OpenError::BadTag)
+        );
+        // Another frame of the same sender, with the same bytes but one.
+        assert_eq!(
+            b.open_beacon_judged(A, &later, Some(&false_verdict)).map(|_| ()),
+            Ok(())
+        );
+        // Another sender: the receiver's own check finds the mismatch.
+        let from_c = BeaconVerdict {
+            from: C,
+            ..false_verdict
+        };
+        assert_eq!(b.open_beacon_judged(A, &beacon, Some(&from_c)).map(|_| ()), Ok(()));
+        // Another key, and another swarm.
+        let mut other_key = KEY;
+        other_key[31] ^= 0x80;
+        for judge in [
+            Opener::<2>::new(SWARM, C, &other_key, 4),
+            Opener::<2>::new(SWARM ^ 2, C, &KEY, 4),
+        ] {
+            let v = BeaconVerdict {
+                authentic: false,
+                ..judge.judge_beacon(A, &beacon).unwrap()
+            };
+            assert_eq!(b.open_beacon_judged(A, &beacon, Some(&v)).map(|_| ()), Ok(()));
+        }
+        assert_eq!(b.counters().bad_tag, 1);
     }
 
     /// A frame from `s` to `to`, sealed for B's salt.

@@ -52,6 +52,7 @@ use crate::planted::Planted;
 use crate::scenario::{Scenario, ScenarioError};
 use firmware::agent::{BootRecords, DrainIo, Formation, Persist, PersistOutcome, RecordKind, RxError};
 use firmware::{LeaderState, Output, Pose, Sensors};
+use protocol::auth::BeaconVerdict;
 use protocol::record::{DurableRecord, Prepared};
 use protocol::swap::Event;
 use protocol::wire::TxnId;
@@ -420,6 +421,7 @@ impl InProcess {
                 *f += 1;
             }
         }
+        let (run_of, verdicts) = self.judge_beacons(deliveries);
         let jobs: Vec<_> = self
             .robots
             .iter_mut()
@@ -441,7 +443,8 @@ impl InProcess {
                 |(mut reports, mut quiet), (r, mine, mut heard)| {
                     for &k in mine {
                         let d = &deliveries[k];
-                        let result = r.handle_frame(now, d.from, d.bytes);
+                        let verdict = run_of.get(k).and_then(|&v| verdicts.get(v as usize)?.as_ref());
+                        let result = r.handle_frame_judged(now, d.from, d.bytes, verdict);
                         let salt = r.link_salt();
                         // Quiet receptions need the sink to keep salts; without, none is.
                         match &mut heard {
@@ -467,6 +470,38 @@ impl InProcess {
         // Each delivery once: its index alone orders them.
         reports.sort_unstable_by_key(|r| r.0);
         (reports, quiet)
+    }
+
+    /// The tag of each beacon that more than one robot hears this round,
+    /// checked once on every core ([`protocol::auth::BeaconVerdict`]): the
+    /// copies of a broadcast are adjacent in `deliveries`. Delivery `k`'s
+    /// verdict is `verdicts[run_of[k]]` (`u32::MAX`: none, its receiver
+    /// checks the tag itself). Each receiver heeds a verdict only for the
+    /// very bytes, sender and key it was found for.
+    fn judge_beacons<'d>(&self, deliveries: &[Delivery<'d>]) -> (Vec<u32>, Vec<Option<BeaconVerdict<'d>>>) {
+        use rayon::prelude::*;
+        let Some(judge) = self.robots.first() else {
+            return (Vec::new(), Vec::new());
+        };
+        let mut run_of = vec![u32::MAX; deliveries.len()];
+        let mut runs: Vec<usize> = Vec::new();
+        let mut k = 0;
+        while let Some(d) = deliveries.get(k) {
+            let same = |e: &Delivery| e.from == d.from && e.bytes == d.bytes;
+            let len = deliveries[k..].iter().take_while(|e| same(e)).count();
+            if len > 1 && protocol::auth::is_beacon(d.bytes) {
+                run_of[k..k + len].fill(runs.len() as u32);
+                runs.push(k);
+            }
+            k += len;
+        }
+        // A malformed beacon has no verdict: its receivers find it so themselves.
+        let verdicts = runs
+            .par_iter()
+            .with_min_len(PARALLEL_ROBOT_CHUNK)
+            .map(|&k| deliveries.get(k).and_then(|d| judge.judge_beacon(d.from, d.bytes)))
+            .collect();
+        (run_of, verdicts)
     }
 
     /// Drains every live robot, reporting to `sink` in robot order. True if
