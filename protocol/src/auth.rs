@@ -894,8 +894,10 @@ pub struct Opener<const PEERS: usize> {
     /// called before every transmit, need not scan the table.
     maybe_due: bool,
     counters: AuthCounters,
-    /// Names this opener's key and swarm in a [`BeaconVerdict`] ([`key_id`]).
-    key_id: [u8; TAG_LEN],
+    /// Names this opener's key and swarm in a [`BeaconVerdict`] ([`key_id`]),
+    /// once one is asked for: a robot that is never handed a verdict (on
+    /// its own radio, every robot) never works it out.
+    key_id: Option<[u8; TAG_LEN]>,
 }
 
 /// Whether a beacon's tag verifies, found once for every opener that holds
@@ -945,12 +947,11 @@ impl<const PEERS: usize> Opener<PEERS> {
     /// It starts with no window after every boot: the receiver's new salt,
     /// not a stored floor, keeps old frames out.
     pub fn new(swarm: u16, me: RobotId, key: &[u8; 32], roster: u16) -> Self {
-        let cipher = ChaCha20Poly1305::new(&Key::from(*key));
         Opener {
             swarm,
             me,
-            key_id: key_id(&cipher, swarm),
-            cipher,
+            key_id: None,
+            cipher: ChaCha20Poly1305::new(&Key::from(*key)),
             ids: heapless::Vec::new(),
             windows: heapless::Vec::new(),
             roster,
@@ -1252,6 +1253,11 @@ impl<const PEERS: usize> Opener<PEERS> {
             .map_err(|_| OpenError::BadTag)
     }
 
+    /// [`key_id`] of this opener's key and swarm, worked out once.
+    fn key_id(&mut self) -> &[u8; TAG_LEN] {
+        self.key_id.get_or_insert_with(|| key_id(&self.cipher, self.swarm))
+    }
+
     /// The tag's verdict on `frame`, a beacon from `from`, for every opener
     /// that holds this one's key and swarm ([`BeaconVerdict`]). It checks
     /// the tag only, not who the frame is for or whether `from` is a member
@@ -1262,7 +1268,7 @@ impl<const PEERS: usize> Opener<PEERS> {
         Some(BeaconVerdict {
             frame,
             from,
-            key_id: self.key_id,
+            key_id: key_id(&self.cipher, self.swarm),
             authentic: self
                 .verify_clear(from, header.counter, sender_salt, clear, tag_bytes)
                 .is_ok(),
@@ -1281,7 +1287,8 @@ impl<const PEERS: usize> Opener<PEERS> {
         }
         let header = self.addressed(from, frame, BEACON_VERSION)?;
         let (_, sender_salt, clear, tag_bytes, body) = split_beacon(frame)?;
-        match verdict.filter(|v| v.applies(from, frame, &self.key_id)) {
+        let heeded = verdict.filter(|v| v.applies(from, frame, self.key_id()));
+        match heeded {
             Some(v) if v.authentic => {}
             Some(_) => return Err(OpenError::BadTag),
             None => self.verify_clear(from, header.counter, sender_salt, clear, tag_bytes)?,
@@ -1861,7 +1868,8 @@ mod tests {
                         assert_eq!(told.counters(), own.counters());
                         assert_eq!(told.peer_salt(A), own.peer_salt(A));
                         assert_eq!(told.peers().count(), own.peers().count());
-                        heeded += usize::from(verdict.is_some_and(|v| v.applies(from, frame, &told.key_id)));
+                        let told_key = *told.key_id();
+                        heeded += usize::from(verdict.is_some_and(|v| v.applies(from, frame, &told_key)));
                     }
                 }
             }

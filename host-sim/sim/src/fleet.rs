@@ -76,6 +76,17 @@ pub struct Delivery<'a> {
     pub attack: Option<crate::adversary::Attack>,
 }
 
+/// The frames one robot's drain put on the air, in order ([`Sink::prepare_sends`]).
+#[derive(Debug)]
+pub struct Sends<'a> {
+    /// The sender.
+    pub robot: usize,
+    /// Its link salt, which sealed every one of them.
+    pub salt: u32,
+    /// (addressee, sealed frame).
+    pub frames: Vec<(RobotId, &'a [u8])>,
+}
+
 /// What became of one delivery, as far as the fleet knows it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Reception {
@@ -109,10 +120,12 @@ pub trait Sink {
     /// Robot `i` put `frame`, sealed under its link salt `salt`, on the air
     /// for `to`; the radio's send-order numbers of the copies it made.
     fn transmit(&mut self, i: usize, to: RobotId, frame: &[u8], salt: u32) -> Range<u64>;
-    /// The robots in `senders` are about to broadcast (in this order): a
-    /// sink may get ready for them all at once, on every core. It changes
-    /// nothing that [`Sink::transmit`] would not do the same anyway.
-    fn prepare_broadcasts(&mut self, _senders: &[usize]) {}
+    /// These frames are about to be put on the air, each through
+    /// [`Sink::transmit`], in this order (robot by robot, ascending, each
+    /// robot's in the order it sent them): a sink may get ready for them all
+    /// at once, on every core, as long as each `transmit` then has the
+    /// effect it would have had without.
+    fn prepare_sends(&mut self, _sends: &[Sends<'_>]) {}
     /// One protocol event of robot `i`.
     fn event(&mut self, i: usize, event: Event);
     /// One delivery, with what became of it; `salt` is the receiver's link
@@ -541,16 +554,24 @@ impl InProcess {
             .filter(|(_, rec)| rec.did_work)
             .collect();
         let busy = !drained.is_empty();
-        let broadcasters: Vec<usize> = drained
+        let sends: Vec<Sends> = drained
             .iter()
-            .filter(|(_, rec)| {
-                rec.ops
+            .map(|(i, rec)| Sends {
+                robot: *i,
+                salt: rec.salt,
+                frames: rec
+                    .ops
                     .iter()
-                    .any(|op| matches!(op, Op::Transmit(to, _) if *to == RobotId::BROADCAST))
+                    .filter_map(|op| match op {
+                        Op::Transmit(to, frame) => Some((*to, &frame[..])),
+                        _ => None,
+                    })
+                    .collect(),
             })
-            .map(|&(i, _)| i)
+            .filter(|s| !s.frames.is_empty())
             .collect();
-        sink.prepare_broadcasts(&broadcasters);
+        sink.prepare_sends(&sends);
+        drop(sends);
         for (i, rec) in drained {
             for op in rec.ops {
                 match op {

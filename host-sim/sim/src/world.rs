@@ -72,7 +72,7 @@ const SKIN_OF_RANGE: f64 = 0.2;
 /// about 160 ticks at 0.6 m/s and holds 1.44 times the robots in range.
 const RADIO_SKIN_OF_RANGE: f64 = 0.2;
 
-/// Fewest broadcasters in one replay for whom [`Sink::prepare_broadcasts`]
+/// Fewest broadcasters in one replay for whom `Env::prepare_broadcasts`
 /// finds the receivers on every core (fewer are found as they transmit).
 const PARALLEL_BROADCASTS_MIN: usize = 8;
 
@@ -398,11 +398,67 @@ struct Env {
     salts: Vec<Vec<u32>>,
     /// The last of each robot's `salts`.
     latest_salt: Vec<Option<u32>>,
+    /// What the checkers found, on every core, of the frames the fleet is
+    /// about to put on the air (`Sink::prepare_sends`), in that order;
+    /// `prepared_next` is the next to be sent.
+    prepared: Vec<PreparedSend>,
+    prepared_next: usize,
     /// The checkers, watching from outside.
     checkers: Checkers,
     exchange: ExchangeStats,
     /// Every durable write, for the flash wear report (`crate::wear`).
     writes: crate::wear::WriteLog,
+}
+
+/// What the checkers found of one frame ahead of its `Sink::transmit`.
+#[derive(Debug, Clone, Copy)]
+struct PreparedSend {
+    /// The frame it was found for: sender, addressee, counter and length.
+    from: usize,
+    to: RobotId,
+    counter: u32,
+    len: usize,
+    /// The nonce checker's answer ([`checker::nonce::Nonces::sealed`]), already recorded.
+    nonce: Result<(), checker::nonce::Breach>,
+    /// The Propose it carries ([`propose_in`]); `None`: read it at the
+    /// transmit, since the replay learns the addressee's salt anew first.
+    propose: Option<Option<(u16, u32)>>,
+}
+
+/// Fewest senders in one replay whose frames [`Sink::prepare_sends`]
+/// checks on every core (fewer are checked as they transmit).
+const PARALLEL_SENDS_MIN: usize = 8;
+
+/// The transaction of `frame` if it is a Propose (just sealed by a robot
+/// whose nonce record gives `sender_salt`, for an addressee last seen at the
+/// salts `to_salts`, latest last), read by the key-holding `monitor`. It was
+/// sealed for the addressee's salt as its sender knew it: the latest salt
+/// the addressee was seen at, else an older one, else none yet.
+fn propose_in(monitor: &Monitor, sender_salt: Option<u32>, to_salts: &[u32], frame: &[u8]) -> Option<(u16, u32)> {
+    // Neither is a data frame, so neither is a Propose (nor has a salt
+    // on record to open it with).
+    if protocol::auth::is_notice(frame) || protocol::auth::is_beacon(frame) {
+        return None;
+    }
+    let from_salt = sender_salt?;
+    let mut plain = [0u8; MAX_SEALED];
+    to_salts
+        .iter()
+        .rev()
+        .copied()
+        .chain([protocol::auth::NO_SALT])
+        .find_map(|to_salt| {
+            match monitor
+                .open(frame, from_salt, to_salt, &mut plain)
+                .ok()
+                .map(|(_, p)| wire::decode(p))
+            {
+                Some(Ok((_, Message::Propose { txn, .. }))) => Some(Some((txn.proposer.0, txn.seq))),
+                Some(_) => Some(None),
+                None => None,
+            }
+        })
+        .flatten()
 }
 
 /// The outcome of a run.
@@ -571,6 +627,8 @@ impl World {
             network: Network::with_robots(scenario.exchange.net, scenario.seed, scenario.robots),
             salts: Vec::new(),
             latest_salt: Vec::new(),
+            prepared: Vec::new(),
+            prepared_next: 0,
             checkers: Checkers::new(n),
             exchange: ExchangeStats::default(),
             writes: crate::wear::WriteLog::default(),
@@ -1677,28 +1735,108 @@ impl Env {
     /// way. It was sealed for `to`'s salt as its sender knew it: the latest
     /// salt `to` was seen at, else an older one, else none yet.
     fn note_propose(&mut self, to: RobotId, frame: &[u8]) {
-        // Neither is a data frame, so neither is a Propose (nor has a salt
-        // on record to open it with).
-        if protocol::auth::is_notice(frame) || protocol::auth::is_beacon(frame) {
+        let to_salts = self.salts.get(to.index()).map_or(&[][..], Vec::as_slice);
+        let sender_salt = || self.checkers.nonce.salt_of(frame);
+        let txn = if protocol::auth::is_notice(frame) || protocol::auth::is_beacon(frame) {
+            None
+        } else {
+            propose_in(&self.monitor, sender_salt(), to_salts, frame)
+        };
+        if let Some(txn) = txn {
+            self.exchange.attempts.propose_sent(self.now, txn);
+        }
+    }
+
+    /// Checks, on every core, what [`Sink::transmit`] will check of each of
+    /// `sends`: the nonce checker records each frame in its sender's own
+    /// record (no two senders share one), and the monitor reads each
+    /// frame's Propose. Left to the transmit: a frame to a robot whose salt
+    /// the replay learns anew before it (its Propose is read after), and
+    /// every frame of a replay in which some frame names another sender
+    /// (the nonce checker then records it in that sender's record).
+    fn prepare_checks(&mut self, sends: &[crate::fleet::Sends<'_>]) {
+        use rayon::prelude::*;
+        self.prepared.clear();
+        self.prepared_next = 0;
+        let names_its_sender = |s: &crate::fleet::Sends<'_>| {
+            s.frames
+                .iter()
+                .all(|(_, f)| protocol::auth::Envelope::parse(f).is_none_or(|e| e.from.index() == s.robot))
+        };
+        if sends.len() < PARALLEL_SENDS_MIN || !sends.iter().all(names_its_sender) {
             return;
         }
-        let mut plain = [0u8; MAX_SEALED];
-        let candidates = self.salts.get(to.index()).map_or(&[][..], Vec::as_slice);
-        let txn = candidates
-            .iter()
-            .rev()
-            .copied()
-            .chain([protocol::auth::NO_SALT])
-            .find_map(
-                |to_salt| match self.monitor_open(to_salt, frame, &mut plain).map(wire::decode) {
-                    Some(Ok((_, Message::Propose { txn, .. }))) => Some(Some(txn)),
-                    Some(_) => Some(None),
-                    None => None,
-                },
-            )
-            .flatten();
-        if let Some(txn) = txn {
-            self.exchange.attempts.propose_sent(self.now, (txn.proposer.0, txn.seq));
+        let robots = self.positions.len().max(sends.last().map_or(0, |s| s.robot + 1));
+        let mut relearned = vec![false; robots];
+        for s in sends {
+            if self.latest_salt.get(s.robot) != Some(&Some(s.salt))
+                && let Some(r) = relearned.get_mut(s.robot)
+            {
+                *r = true;
+            }
+        }
+        let now = self.now;
+        let (monitor, salts) = (&self.monitor, &self.salts);
+        let (records, reuses) = self.checkers.nonce.senders(robots);
+        // Each send with its sender's record: they ascend by robot.
+        let mut jobs = Vec::with_capacity(sends.len());
+        let mut rest = records;
+        let mut base = 0;
+        for s in sends {
+            let Some((record, tail)) = s
+                .robot
+                .checked_sub(base)
+                .and_then(|k| std::mem::take(&mut rest).get_mut(k..))
+                .and_then(<[_]>::split_first_mut)
+            else {
+                return;
+            };
+            jobs.push((record, s));
+            rest = tail;
+            base = s.robot + 1;
+        }
+        let found: Vec<Vec<PreparedSend>> = jobs
+            .into_par_iter()
+            .with_min_len(2)
+            .map(|(record, s)| {
+                let from = RobotId(s.robot as u16);
+                s.frames
+                    .iter()
+                    .map(|&(to, frame)| {
+                        let nonce = record.sealed(now, from, s.salt, frame).unwrap_or(Ok(()));
+                        let propose = (!relearned.get(to.index()).copied().unwrap_or(false)).then(|| {
+                            let to_salts = salts.get(to.index()).map_or(&[][..], Vec::as_slice);
+                            propose_in(monitor, record.salt_of_own(frame), to_salts, frame)
+                        });
+                        PreparedSend {
+                            from: s.robot,
+                            to,
+                            counter: protocol::auth::Envelope::parse(frame).map_or(0, |e| e.counter),
+                            len: frame.len(),
+                            nonce,
+                            propose,
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        self.prepared = found.into_iter().flatten().collect();
+        *reuses += self.prepared.iter().filter(|p| p.nonce.is_err()).count() as u64;
+    }
+
+    /// What [`Self::prepare_checks`] found of this frame, if it is the
+    /// next it checked. (Any other frame ends the prepared replay: the
+    /// rest is checked as it is sent.)
+    fn take_prepared(&mut self, i: usize, to: RobotId, frame: &[u8]) -> Option<PreparedSend> {
+        let p = *self.prepared.get(self.prepared_next)?;
+        let counter = protocol::auth::Envelope::parse(frame).map_or(0, |e| e.counter);
+        if (p.from, p.to, p.counter, p.len) == (i, to, counter, frame.len()) {
+            self.prepared_next += 1;
+            Some(p)
+        } else {
+            self.prepared.clear();
+            self.prepared_next = 0;
+            None
         }
     }
 
@@ -1787,7 +1925,12 @@ impl Sink for Env {
     fn transmit(&mut self, i: usize, to: RobotId, frame: &[u8], salt: u32) -> Range<u64> {
         let d = self.distance_m(i, to.index());
         let from = RobotId(i as u16);
-        if let Err(b) = self.checkers.nonce.sealed(self.now, from, salt, frame) {
+        let prepared = self.take_prepared(i, to, frame);
+        let nonce = match prepared {
+            Some(p) => p.nonce,
+            None => self.checkers.nonce.sealed(self.now, from, salt, frame),
+        };
+        if let Err(b) = nonce {
             self.exchange.nonce_reuses += 1;
             self.checkers.note(Breach::Nonce(b));
         }
@@ -1795,7 +1938,11 @@ impl Sink for Env {
             a.hear(from, to, frame);
         }
         self.learn_salt(i, salt);
-        self.note_propose(to, frame);
+        match prepared.and_then(|p| p.propose) {
+            Some(Some(txn)) => self.exchange.attempts.propose_sent(self.now, txn),
+            Some(None) => {}
+            None => self.note_propose(to, frame),
+        }
         let first = self.network.next_seq();
         if to == RobotId::BROADCAST {
             self.broadcast(i, frame);
@@ -1850,6 +1997,18 @@ impl Sink for Env {
         }
     }
 
+    fn prepare_sends(&mut self, sends: &[crate::fleet::Sends<'_>]) {
+        let broadcasters: Vec<usize> = sends
+            .iter()
+            .filter(|s| s.frames.iter().any(|(to, _)| *to == RobotId::BROADCAST))
+            .map(|s| s.robot)
+            .collect();
+        self.prepare_broadcasts(&broadcasters);
+        self.prepare_checks(sends);
+    }
+}
+
+impl Env {
     /// The receivers of the robots about to broadcast, worked out on every
     /// core ahead of the serial replay that puts the frames on the air.
     fn prepare_broadcasts(&mut self, senders: &[usize]) {

@@ -40,7 +40,7 @@ pub struct Nonces {
 
 /// What one robot sealed.
 #[derive(Debug, Clone, Default)]
-struct Sender {
+pub struct Sender {
     /// (salt, counter) → a hash of the frame sealed under that nonce.
     by_nonce: BTreeMap<(u32, u32), u64>,
     /// The data frames that name this robot as their sender, by (counter,
@@ -71,6 +71,56 @@ impl Sender {
             }
         }
     }
+
+    /// `bytes`, whose envelope is `env`, went on the air sealed by this
+    /// robot (`from`) under `salt`: [`Nonces::sealed`] for a frame that
+    /// names its sender, as every frame a robot seals does.
+    fn sealed_own(&mut self, t: Instant, from: RobotId, salt: u32, env: &Envelope, bytes: &[u8]) -> Result<(), Breach> {
+        if !env.notice && !env.beacon {
+            self.keep(env.counter, salt, bytes);
+        }
+        self.nonce_used(t, from, salt, env.counter, bytes)
+    }
+
+    /// Records that `bytes` used nonce (`salt`, `counter`) of this robot.
+    fn nonce_used(&mut self, t: Instant, from: RobotId, salt: u32, counter: u32, bytes: &[u8]) -> Result<(), Breach> {
+        let digest = Digest::of(bytes);
+        match self.by_nonce.insert((salt, counter), digest) {
+            Some(before) if before != digest => Err(Breach {
+                t,
+                robot: from,
+                salt,
+                counter,
+            }),
+            _ => Ok(()),
+        }
+    }
+
+    /// What [`Nonces::sealed`] does for a frame robot `from` put on the
+    /// air, kept in `from`'s own record alone: `None` if `bytes` name
+    /// another sender (then only `Nonces::sealed` may record it).
+    pub fn sealed(&mut self, t: Instant, from: RobotId, salt: u32, bytes: &[u8]) -> Option<Result<(), Breach>> {
+        match Envelope::parse(bytes) {
+            None => Some(Ok(())),
+            Some(env) if env.from == from => Some(self.sealed_own(t, from, salt, &env, bytes)),
+            Some(_) => None,
+        }
+    }
+
+    /// The salt this robot sealed `bytes` (counter `counter`) under, if it did.
+    fn salt_of(&self, counter: u32, bytes: &[u8]) -> Option<u32> {
+        let kept = self
+            .salts
+            .range((counter, 0)..=(counter, u32::MAX))
+            .map(|(&(_, salt), f)| (salt, f));
+        let reused = self.reused.iter().filter(|r| r.0 == counter).map(|r| (r.1, &r.2));
+        kept.chain(reused).find(|(_, f)| ***f == *bytes).map(|(salt, _)| salt)
+    }
+
+    /// [`Nonces::salt_of`] for a frame that names this robot its sender.
+    pub fn salt_of_own(&self, bytes: &[u8]) -> Option<u32> {
+        self.salt_of(Envelope::parse(bytes)?.counter, bytes)
+    }
 }
 
 impl Nonces {
@@ -86,32 +136,26 @@ impl Nonces {
         if !env.notice && !env.beacon {
             self.robot(env.from).keep(env.counter, salt, bytes);
         }
-        let digest = Digest::of(bytes);
-        match self.robot(from).by_nonce.insert((salt, env.counter), digest) {
-            Some(before) if before != digest => {
-                self.reuses += 1;
-                Err(Breach {
-                    t,
-                    robot: from,
-                    salt,
-                    counter: env.counter,
-                })
-            }
-            _ => Ok(()),
-        }
+        let found = self.robot(from).nonce_used(t, from, salt, env.counter, bytes);
+        self.reuses += u64::from(found.is_err());
+        found
     }
 
     /// The salt `bytes` were sealed under, if a robot sealed them.
     /// (The first salt, should one frame's bytes ever be sealed under two.)
     pub fn salt_of(&self, bytes: &[u8]) -> Option<u32> {
         let env = Envelope::parse(bytes)?;
-        let robot = self.robots.get(env.from.index())?;
-        let kept = robot
-            .salts
-            .range((env.counter, 0)..=(env.counter, u32::MAX))
-            .map(|(&(_, salt), f)| (salt, f));
-        let reused = robot.reused.iter().filter(|r| r.0 == env.counter).map(|r| (r.1, &r.2));
-        kept.chain(reused).find(|(_, f)| ***f == *bytes).map(|(salt, _)| salt)
+        self.robots.get(env.from.index())?.salt_of(env.counter, bytes)
+    }
+
+    /// Every robot's record, the first `robots` at least, so that each
+    /// sender's frames may be recorded on its own thread
+    /// ([`Sender::sealed`]); `reuses` counts what they find.
+    pub fn senders(&mut self, robots: usize) -> (&mut [Sender], &mut u64) {
+        if self.robots.len() < robots {
+            self.robots.resize_with(robots, Sender::default);
+        }
+        (&mut self.robots, &mut self.reuses)
     }
 
     fn robot(&mut self, id: RobotId) -> &mut Sender {
