@@ -126,6 +126,10 @@ pub trait Sink {
     /// at once, on every core, as long as each `transmit` then has the
     /// effect it would have had without.
     fn prepare_sends(&mut self, _sends: &[Sends<'_>]) {}
+    /// These receptions are about to be reported, each through
+    /// [`Sink::received`], in this order: likewise, a sink may get ready
+    /// for them all at once, on every core.
+    fn prepare_receptions(&mut self, _receptions: &[(&Delivery<'_>, Reception, u32)]) {}
     /// One protocol event of robot `i`.
     fn event(&mut self, i: usize, event: Event);
     /// One delivery, with what became of it; `salt` is the receiver's link
@@ -392,10 +396,13 @@ impl InProcess {
         }
         let heard = sink.salts_heard().map(<[Option<u32>]>::to_vec);
         let (reports, quiet) = self.handle_in_parallel(now, deliveries, heard.as_deref());
-        for (k, result, salt) in reports {
-            if let Some(d) = deliveries.get(k) {
-                sink.received(d, Reception::Handled(result), salt);
-            }
+        let receptions: Vec<_> = reports
+            .iter()
+            .filter_map(|&(k, result, salt)| Some((deliveries.get(k)?, Reception::Handled(result), salt)))
+            .collect();
+        sink.prepare_receptions(&receptions);
+        for (d, reception, salt) in receptions {
+            sink.received(d, reception, salt);
         }
         sink.received_quietly(&quiet);
     }

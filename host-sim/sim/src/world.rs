@@ -403,6 +403,10 @@ struct Env {
     /// `prepared_next` is the next to be sent.
     prepared: Vec<PreparedSend>,
     prepared_next: usize,
+    /// The same for the receptions the fleet is about to report
+    /// (`Sink::prepare_receptions`).
+    prepared_rx: Vec<PreparedRx>,
+    prepared_rx_next: usize,
     /// The checkers, watching from outside.
     checkers: Checkers,
     exchange: ExchangeStats,
@@ -423,6 +427,45 @@ struct PreparedSend {
     /// The Propose it carries ([`propose_in`]); `None`: read it at the
     /// transmit, since the replay learns the addressee's salt anew first.
     propose: Option<Option<(u16, u32)>>,
+}
+
+/// What the monitor and the nonce checker read of a data frame a robot
+/// accepted ([`Env::reading`]).
+#[derive(Debug, Clone, Copy)]
+struct Reading {
+    /// Its tag verified under the swarm key: a member sealed it.
+    genuine: bool,
+    /// The Yes vote it carries: (transaction, the voter's position).
+    yes: Option<((u16, u32), [f32; 2])>,
+    /// The transaction of the vote it carries, Yes or No.
+    vote: Option<(u16, u32)>,
+    /// The salt its sender sealed it under.
+    sealed_under: Option<u32>,
+}
+
+/// A [`Reading`] found ahead of its `Sink::received`, for the delivery it
+/// names (sender, receiver, send-order number, length).
+#[derive(Debug, Clone, Copy)]
+struct PreparedRx {
+    from: RobotId,
+    to: RobotId,
+    seq: Option<u64>,
+    len: usize,
+    reading: Reading,
+}
+
+/// Fewest receptions in one report whose readings
+/// [`Sink::prepare_receptions`] finds on every core.
+const PARALLEL_RECEPTIONS_MIN: usize = 64;
+
+/// Whether a robot's link accepted a frame it received this way.
+fn accepted_by_link(reception: Reception) -> bool {
+    match reception {
+        // An unheeded beacon was not opened, so it was not accepted.
+        Reception::Handled(result) => !matches!(result, Err(RxError::Auth(_) | RxError::Unheeded)),
+        Reception::Accepted => true,
+        Reception::Refused | Reception::Missing => false,
+    }
 }
 
 /// Fewest senders in one replay whose frames [`Sink::prepare_sends`]
@@ -629,6 +672,8 @@ impl World {
             latest_salt: Vec::new(),
             prepared: Vec::new(),
             prepared_next: 0,
+            prepared_rx: Vec::new(),
+            prepared_rx_next: 0,
             checkers: Checkers::new(n),
             exchange: ExchangeStats::default(),
             writes: crate::wear::WriteLog::default(),
@@ -1676,19 +1721,20 @@ impl Env {
             self.exchange.link.beacons += 1;
             return;
         }
+        let reading = match self.take_prepared_rx(d) {
+            Some(r) => r,
+            None => self.reading(salt, bytes),
+        };
+        let genuine = reading.genuine;
         // If it is a Yes vote, the decider has it now (whoever put it on the
         // air); it decides on the first it receives.
-        let mut plain = [0u8; MAX_SEALED];
-        let opened = self.monitor_open(salt, bytes, &mut plain);
-        // A tag that verifies under the swarm key: a member sealed it.
-        let genuine = opened.is_some();
-        if let Some((txn, position_m)) = opened.and_then(yes_vote) {
+        if let Some((txn, position_m)) = reading.yes {
             self.checkers.proposition.vote(txn, position_m);
         }
-        if let Some(Ok((_, Message::Vote { txn, .. }))) = opened.map(wire::decode) {
-            self.exchange.attempts.vote_accepted(now, to, (txn.proposer.0, txn.seq));
+        if let Some(txn) = reading.vote {
+            self.exchange.attempts.vote_accepted(now, to, txn);
         }
-        let sealed_under = self.checkers.nonce.salt_of(bytes);
+        let sealed_under = reading.sealed_under;
         let first = match self
             .checkers
             .at_most_once
@@ -1709,6 +1755,67 @@ impl Env {
             } else {
                 adv.tally.successes += 1;
             }
+        }
+    }
+
+    /// What the monitor and the nonce checker read of data frame `bytes`,
+    /// accepted by a robot now at link salt `salt`.
+    fn reading(&self, salt: u32, bytes: &[u8]) -> Reading {
+        let mut plain = [0u8; MAX_SEALED];
+        let opened = self.monitor_open(salt, bytes, &mut plain);
+        let vote = match opened.map(wire::decode) {
+            Some(Ok((_, Message::Vote { txn, .. }))) => Some((txn.proposer.0, txn.seq)),
+            _ => None,
+        };
+        Reading {
+            genuine: opened.is_some(),
+            yes: opened.and_then(yes_vote),
+            vote,
+            sealed_under: self.checkers.nonce.salt_of(bytes),
+        }
+    }
+
+    /// Finds, on every core, the [`Reading`] of each data frame in
+    /// `receptions` that its robot accepted, for `Sink::received` to take in
+    /// order. Nothing a reading reads (the nonce checker's records, the
+    /// monitor) changes while a round's receptions are reported.
+    fn prepare_readings(&mut self, receptions: &[(&Delivery<'_>, Reception, u32)]) {
+        use rayon::prelude::*;
+        self.prepared_rx.clear();
+        self.prepared_rx_next = 0;
+        if receptions.len() < PARALLEL_RECEPTIONS_MIN {
+            return;
+        }
+        let env = &*self;
+        let found: Vec<PreparedRx> = receptions
+            .par_iter()
+            .with_min_len(PARALLEL_RECEPTIONS_MIN)
+            .filter(|(d, reception, _)| {
+                accepted_by_link(*reception) && !protocol::auth::is_notice(d.bytes) && !protocol::auth::is_beacon(d.bytes)
+            })
+            .map(|(d, _, salt)| PreparedRx {
+                from: d.from,
+                to: d.to,
+                seq: d.seq,
+                len: d.bytes.len(),
+                reading: env.reading(*salt, d.bytes),
+            })
+            .collect();
+        self.prepared_rx = found;
+    }
+
+    /// The reading [`Self::prepare_readings`] found of `d`, if it is the
+    /// next it found. (Any other frame ends the prepared report: the rest
+    /// is read as it is reported.)
+    fn take_prepared_rx(&mut self, d: &Delivery) -> Option<Reading> {
+        let p = *self.prepared_rx.get(self.prepared_rx_next)?;
+        if (p.from, p.to, p.seq, p.len) == (d.from, d.to, d.seq, d.bytes.len()) {
+            self.prepared_rx_next += 1;
+            Some(p.reading)
+        } else {
+            self.prepared_rx.clear();
+            self.prepared_rx_next = 0;
+            None
         }
     }
 
@@ -1957,18 +2064,13 @@ impl Sink for Env {
     }
 
     fn received(&mut self, d: &Delivery, reception: Reception, salt: u32) {
-        let accepted = match reception {
-            Reception::Handled(result) => {
-                self.exchange.link.count(&result);
-                if let Err(RxError::Frame(_)) = result {
-                    self.exchange.frames_rejected += 1;
-                }
-                // An unheeded beacon was not opened, so it was not accepted.
-                !matches!(result, Err(RxError::Auth(_) | RxError::Unheeded))
+        if let Reception::Handled(result) = reception {
+            self.exchange.link.count(&result);
+            if let Err(RxError::Frame(_)) = result {
+                self.exchange.frames_rejected += 1;
             }
-            Reception::Accepted => true,
-            Reception::Refused | Reception::Missing => false,
-        };
+        }
+        let accepted = accepted_by_link(reception);
         self.learn_salt(d.to.index(), salt);
         if accepted {
             self.accepted(d, salt);
@@ -1995,6 +2097,10 @@ impl Sink for Env {
             self.network.forget(RobotId(i as u16));
             self.forget_receivers();
         }
+    }
+
+    fn prepare_receptions(&mut self, receptions: &[(&Delivery<'_>, Reception, u32)]) {
+        self.prepare_readings(receptions);
     }
 
     fn prepare_sends(&mut self, sends: &[crate::fleet::Sends<'_>]) {
