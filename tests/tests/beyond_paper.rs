@@ -5,7 +5,7 @@
 //! number of threads, and a grid swarm far larger than the link's window
 //! table runs with the exchange on and no checker firing.
 
-use swarm_sim::fleet::{Fleet, InProcess};
+use swarm_sim::fleet::{Fleet, InProcess, Rewind};
 use swarm_sim::{RunResult, Scenario, World};
 use swarm_tests::shipped;
 
@@ -226,6 +226,40 @@ fn deliveries_drains_and_control_in_parallel_give_the_serial_run_byte_for_byte()
         "the exchange ran: {} swaps",
         r1.exchange.swaps.len()
     );
+}
+
+/// The same comparison while robots are re-flashed mid-run: each wipe gives
+/// its robot a new salt and makes its peers start new sessions (their links
+/// rotate), so the serial replay learns salts anew, which the checks the
+/// parallel drain prepares must leave to the replay (`Env::prepare_checks`).
+#[test]
+fn robots_wiped_mid_run_leave_the_parallel_fleet_as_the_serial_one() {
+    let s = grid(300, 2.0);
+    let mut worlds: Vec<World> = [true, false]
+        .into_iter()
+        .map(|serial| {
+            World::with_fleet(s.clone(), |s, boots| {
+                InProcess::boot(s, boots).map(|f| Box::new(if serial { f.serial() } else { f }) as Box<dyn Fleet>)
+            })
+            .unwrap()
+        })
+        .collect();
+    for k in 0..200 {
+        for w in worlds.iter_mut() {
+            if k % 10 == 5 {
+                w.rewind_flash((k * 37) % 300, Rewind::Wipe);
+            }
+            w.step();
+        }
+    }
+    let [serial, parallel] = [&worlds[0], &worlds[1]];
+    assert_eq!(serial.exchange_stats().flash_wipes, 20);
+    assert_eq!(
+        format!("{:?}", serial.exchange_stats()),
+        format!("{:?}", parallel.exchange_stats())
+    );
+    assert_eq!(serial.plants(), parallel.plants());
+    assert_eq!(serial.goal_of(), parallel.goal_of());
 }
 
 /// A still formation of hundreds must form, not only the paper's 48

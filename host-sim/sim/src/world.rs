@@ -1791,7 +1791,9 @@ impl Env {
             .par_iter()
             .with_min_len(PARALLEL_RECEPTIONS_MIN)
             .filter(|(d, reception, _)| {
-                accepted_by_link(*reception) && !protocol::auth::is_notice(d.bytes) && !protocol::auth::is_beacon(d.bytes)
+                accepted_by_link(*reception)
+                    && !protocol::auth::is_notice(d.bytes)
+                    && !protocol::auth::is_beacon(d.bytes)
             })
             .map(|(d, _, salt)| PreparedRx {
                 from: d.from,
