@@ -1264,7 +1264,8 @@ impl<const PEERS: usize> Opener<PEERS> {
     /// (each opener checks those itself). `None` if `frame` is no well-formed
     /// beacon, which each opener finds without any cryptography.
     pub fn judge_beacon<'f>(&self, from: RobotId, frame: &'f [u8]) -> Option<BeaconVerdict<'f>> {
-        let (header, sender_salt, clear, tag_bytes, _) = split_beacon(frame).ok()?;
+        let header = frame.get(..HEADER_LEN).and_then(Header::parse)?;
+        let (sender_salt, clear, tag_bytes, _) = split_beacon(frame).ok()?;
         Some(BeaconVerdict {
             frame,
             from,
@@ -1286,7 +1287,7 @@ impl<const PEERS: usize> Opener<PEERS> {
             return Err(OpenError::Malformed);
         }
         let header = self.addressed(from, frame, BEACON_VERSION)?;
-        let (_, sender_salt, clear, tag_bytes, body) = split_beacon(frame)?;
+        let (sender_salt, clear, tag_bytes, body) = split_beacon(frame)?;
         let heeded = verdict.filter(|v| v.applies(from, frame, self.key_id()));
         match heeded {
             Some(v) if v.authentic => {}
@@ -1660,17 +1661,13 @@ impl Header {
     }
 }
 
-/// A beacon's parts: its header, the sender's salt, everything before the
-/// tag (all of it associated data), the tag and the body.
+/// A beacon's parts after its header: the sender's salt, everything
+/// before the tag (all of it associated data), the tag and the body.
 #[allow(clippy::type_complexity)]
-fn split_beacon(frame: &[u8]) -> Result<(Header, u32, &[u8], &[u8], [u8; BEACON_BODY_LEN]), OpenError> {
+fn split_beacon(frame: &[u8]) -> Result<(u32, &[u8], &[u8], [u8; BEACON_BODY_LEN]), OpenError> {
     if frame.len() != BEACON_LEN {
         return Err(OpenError::Malformed);
     }
-    let header = frame
-        .get(..HEADER_LEN)
-        .and_then(Header::parse)
-        .ok_or(OpenError::Malformed)?;
     let (clear, tag_bytes) = frame
         .split_at_checked(BEACON_LEN - TAG_LEN)
         .ok_or(OpenError::Malformed)?;
@@ -1678,7 +1675,7 @@ fn split_beacon(frame: &[u8]) -> Result<(Header, u32, &[u8], &[u8], [u8; BEACON_
     let (salt_bytes, body_bytes) = rest.split_at_checked(4).ok_or(OpenError::Malformed)?;
     let sender_salt = u32::from_le_bytes(salt_bytes.try_into().map_err(|_| OpenError::Malformed)?);
     let body: [u8; BEACON_BODY_LEN] = body_bytes.try_into().map_err(|_| OpenError::Malformed)?;
-    Ok((header, sender_salt, clear, tag_bytes, body))
+    Ok((sender_salt, clear, tag_bytes, body))
 }
 
 /// `swarm ‖ from ‖ counter ‖ sender's salt`, little-endian: unique per key

@@ -81,30 +81,56 @@ pub enum Receivers {
 
 impl Packet {
     /// Every copy, as (send-order number, receiver), in send order.
-    pub fn copies(&self) -> impl Iterator<Item = (u64, RobotId)> + '_ {
-        let (one, many) = match &self.to {
-            Receivers::One(to) => (Some(*to), &[][..]),
-            Receivers::Many(all) => (None, &all[..]),
-        };
-        one.into_iter()
-            .chain(many.iter().map(|&(to, _)| to))
-            .zip(self.seq..)
-            .map(|(to, seq)| (seq, to))
+    pub fn copies(&self) -> Copies<'_> {
+        Copies {
+            to: &self.to,
+            seq: self.seq,
+            k: 0,
+        }
     }
 
     /// How many copies this is.
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         match &self.to {
             Receivers::One(_) => 1,
             Receivers::Many(all) => all.len(),
         }
     }
+}
 
-    /// True for a broadcast heard by nobody (never kept in flight).
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
+/// The copies of a [`Packet`] ([`Packet::copies`]). A packet to one robot
+/// is most packets, so its one copy is a match, not an iterator chain.
+#[derive(Debug, Clone)]
+pub struct Copies<'a> {
+    to: &'a Receivers,
+    seq: u64,
+    k: usize,
+}
+
+impl Iterator for Copies<'_> {
+    type Item = (u64, RobotId);
+
+    fn next(&mut self) -> Option<(u64, RobotId)> {
+        let to = match self.to {
+            Receivers::One(to) => Some(*to).filter(|_| self.k == 0)?,
+            Receivers::Many(all) => all.get(self.k)?.0,
+        };
+        let copy = (self.seq + self.k as u64, to);
+        self.k += 1;
+        Some(copy)
+    }
+
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        let left = match self.to {
+            Receivers::One(_) => 1,
+            Receivers::Many(all) => all.len(),
+        }
+        .saturating_sub(self.k);
+        (left, Some(left))
     }
 }
+
+impl ExactSizeIterator for Copies<'_> {}
 
 /// Counters of what the radio did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]

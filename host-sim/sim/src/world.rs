@@ -20,7 +20,7 @@ use crate::fleet::{Delivery, Fleet, FleetError, InProcess, Reception, Rewind, Ro
 use crate::grid::Grid;
 use crate::metrics::{Figures, Metrics};
 use crate::near::NearLists;
-use crate::network::{Hearers, NetStats, Network, Receivers};
+use crate::network::{Hearers, NetStats, Network};
 use crate::plant::{DiffDrive, PlantState};
 use crate::scenario::{Assignment, Scenario, ScenarioError};
 use crate::sensing::Sensing;
@@ -1185,11 +1185,7 @@ impl World {
                     bytes: &p.bytes,
                     attack: None,
                 };
-                // Most packets go to one robot: no iterator chain for those.
-                match &p.to {
-                    Receivers::One(to) => deliveries.push(copy((p.seq, *to))),
-                    Receivers::Many(_) => deliveries.extend(p.copies().map(copy)),
-                }
+                deliveries.extend(p.copies().map(copy));
             }
             let attacks_now = std::mem::take(&mut attacks);
             deliveries.extend(
