@@ -325,6 +325,8 @@ impl<const PEERS: usize> Swarm<PEERS> {
             let at = usize::from(how >> 4) % bytes.len();
             bytes[at] ^= 1 << (how % 8);
         }
+        // A beacon's tag judged once, by any member, for all who hear it.
+        let verdict = self.robots.first().and_then(|j| j.judge_beacon(from, &bytes));
         for r in self.robots.iter_mut() {
             let me = r.id();
             let picked = how & 8 == 0 || (how >> 4) % 3 == me.0 as u8;
@@ -332,7 +334,13 @@ impl<const PEERS: usize> Swarm<PEERS> {
             if me == from || !addressed {
                 continue;
             }
+            // With the verdict, the robot ends and answers as without it.
+            let mut judged = verdict.is_some().then(|| r.clone());
             let result = r.handle_frame(self.now, from, &bytes);
+            if let Some(twin) = judged.as_mut() {
+                assert_eq!(twin.handle_frame_judged(self.now, from, &bytes, verdict.as_ref()), result);
+                assert_eq!(format!("{twin:?}"), format!("{r:?}"), "a judged beacon left robot {} otherwise", me.0);
+            }
             // Refused by the link, or a beacon dropped unopened: not accepted.
             if !matches!(result, Err(RxError::Auth(_) | RxError::Unheeded)) {
                 assert!(!tampered, "robot {} accepted a tampered frame from {}", me.0, from.0);
