@@ -7,7 +7,8 @@
 
 use crate::adversary::{Attack, frame_id};
 use protocol::{Instant, RobotId};
-use std::collections::BTreeSet;
+use std::collections::HashSet;
+use std::hash::{BuildHasherDefault, DefaultHasher};
 
 /// A robot's link accepted a frame it had accepted before, or no authenticated frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -26,7 +27,10 @@ pub struct Breach {
 #[derive(Debug, Clone, Default)]
 pub struct AtMostOnce {
     /// (receiver, sender, sender's salt, counter) of every accepted frame.
-    accepted: BTreeSet<(u16, u16, u32, u32)>,
+    /// Only ever asked whether it holds a frame, never walked, so its order
+    /// cannot reach a run's outputs; a hash set asks one cache line where a
+    /// B-tree of millions asks a few. Its hasher has fixed keys.
+    accepted: HashSet<(u16, u16, u32, u32), BuildHasherDefault<DefaultHasher>>,
     /// Frames accepted twice or unsealed.
     pub breaches: u64,
 }
