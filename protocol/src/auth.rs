@@ -1264,7 +1264,10 @@ impl<const PEERS: usize> Opener<PEERS> {
     /// (each opener checks those itself). `None` if `frame` is no well-formed
     /// beacon, which each opener finds without any cryptography.
     pub fn judge_beacon<'f>(&self, from: RobotId, frame: &'f [u8]) -> Option<BeaconVerdict<'f>> {
-        let header = frame.get(..HEADER_LEN).and_then(Header::parse)?;
+        let header = frame
+            .get(..HEADER_LEN)
+            .and_then(Header::parse)
+            .filter(|h| h.version == BEACON_VERSION)?;
         let (sender_salt, clear, tag_bytes, _) = split_beacon(frame).ok()?;
         Some(BeaconVerdict {
             frame,

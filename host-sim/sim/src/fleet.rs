@@ -434,14 +434,15 @@ impl InProcess {
             start[i + 1] += start[i];
         }
         let mut fill = start.clone();
-        let mut order = vec![0usize; start[n]];
-        for (k, d) in deliveries.iter().enumerate() {
+        let judged = self.judge_beacons(deliveries);
+        // (delivery, its verdict's index in `judged`), by receiver.
+        let mut order = vec![(0u32, NO_VERDICT); start[n]];
+        for ((k, d), verdict) in deliveries.iter().enumerate().zip(judged.indices()) {
             if let Some(f) = fill.get_mut(d.to.index()).filter(|_| d.to.index() < n) {
-                order[*f] = k;
+                order[*f] = (k as u32, verdict);
                 *f += 1;
             }
         }
-        let (run_of, verdicts) = self.judge_beacons(deliveries);
         let jobs: Vec<_> = self
             .robots
             .iter_mut()
@@ -461,9 +462,10 @@ impl InProcess {
             .fold(
                 || (Vec::new(), crate::world::LinkStats::default()),
                 |(mut reports, mut quiet), (r, mine, mut heard)| {
-                    for &k in mine {
+                    for &(k, verdict) in mine {
+                        let k = k as usize;
                         let d = &deliveries[k];
-                        let verdict = run_of.get(k).and_then(|&v| verdicts.get(v as usize)?.as_ref());
+                        let verdict = judged.verdicts.get(verdict as usize).and_then(Option::as_ref);
                         let result = r.handle_frame_judged(now, d.from, d.bytes, verdict);
                         let salt = r.link_salt();
                         // Quiet receptions need the sink to keep salts; without, none is.
@@ -494,24 +496,25 @@ impl InProcess {
 
     /// The tag of each beacon that more than one robot hears this round,
     /// checked once on every core ([`protocol::auth::BeaconVerdict`]): the
-    /// copies of a broadcast are adjacent in `deliveries`. Delivery `k`'s
-    /// verdict is `verdicts[run_of[k]]` (`u32::MAX`: none, its receiver
-    /// checks the tag itself). Each receiver heeds a verdict only for the
-    /// very bytes, sender and key it was found for.
-    fn judge_beacons<'d>(&self, deliveries: &[Delivery<'d>]) -> (Vec<u32>, Vec<Option<BeaconVerdict<'d>>>) {
+    /// copies of a broadcast are adjacent in `deliveries`. Each receiver
+    /// heeds a verdict only for the very bytes, sender and key it was found for.
+    fn judge_beacons<'d>(&self, deliveries: &[Delivery<'d>]) -> Judged<'d> {
         use rayon::prelude::*;
         let Some(judge) = self.robots.first() else {
-            return (Vec::new(), Vec::new());
+            return Judged::default();
         };
-        let mut run_of = vec![u32::MAX; deliveries.len()];
-        let mut runs: Vec<usize> = Vec::new();
+        let mut runs: Vec<Range<usize>> = Vec::new();
         let mut k = 0;
         while let Some(d) = deliveries.get(k) {
-            let same = |e: &Delivery| e.from == d.from && e.bytes == d.bytes;
-            let len = deliveries[k..].iter().take_while(|e| same(e)).count();
-            if len > 1 && protocol::auth::is_beacon(d.bytes) {
-                run_of[k..k + len].fill(runs.len() as u32);
-                runs.push(k);
+            // The copies of one packet share its bytes: most compare by address.
+            let same = |e: &Delivery| e.from == d.from && (std::ptr::eq(e.bytes, d.bytes) || e.bytes == d.bytes);
+            let len = if protocol::auth::is_beacon(d.bytes) {
+                deliveries[k..].iter().take_while(|e| same(e)).count()
+            } else {
+                1
+            };
+            if len > 1 {
+                runs.push(k..k + len);
             }
             k += len;
         }
@@ -519,9 +522,13 @@ impl InProcess {
         let verdicts = runs
             .par_iter()
             .with_min_len(PARALLEL_ROBOT_CHUNK)
-            .map(|&k| deliveries.get(k).and_then(|d| judge.judge_beacon(d.from, d.bytes)))
+            .map(|run| {
+                deliveries
+                    .get(run.start)
+                    .and_then(|d| judge.judge_beacon(d.from, d.bytes))
+            })
             .collect();
-        (run_of, verdicts)
+        Judged { runs, verdicts }
     }
 
     /// Drains every live robot, reporting to `sink` in robot order. True if
@@ -591,6 +598,34 @@ impl InProcess {
             }
         }
         busy
+    }
+}
+
+/// The verdicts of a round's broadcast beacons ([`InProcess::judge_beacons`]):
+/// `verdicts[r]` is that of the deliveries `runs[r]` (ascending, apart).
+#[derive(Default)]
+struct Judged<'d> {
+    runs: Vec<Range<usize>>,
+    verdicts: Vec<Option<BeaconVerdict<'d>>>,
+}
+
+/// The index of no verdict ([`Judged::indices`]).
+const NO_VERDICT: u32 = u32::MAX;
+
+impl Judged<'_> {
+    /// For each delivery in turn, the index of its verdict in `verdicts`,
+    /// or [`NO_VERDICT`]; endless, so that it zips with the deliveries.
+    fn indices(&self) -> impl Iterator<Item = u32> + '_ {
+        let mut run = 0;
+        (0usize..).map(move |k| {
+            while self.runs.get(run).is_some_and(|r| r.end <= k) {
+                run += 1;
+            }
+            match self.runs.get(run) {
+                Some(r) if r.contains(&k) => run as u32,
+                _ => NO_VERDICT,
+            }
+        })
     }
 }
 
@@ -869,5 +904,38 @@ impl Fleet for InProcess {
             Err(_) => return false,
         }
         true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::auth::{BEACON_LEN, BEACON_VERSION, Opener};
+
+    /// Each delivery finds its own run's verdict, and a delivery outside
+    /// every run finds none: the runs' ends are exclusive.
+    #[test]
+    fn test_a_delivery_finds_the_verdict_of_its_own_run() {
+        let judged = Judged {
+            runs: vec![2..5, 7..9, 9..10],
+            verdicts: vec![None, None, None],
+        };
+        let found: Vec<u32> = judged.indices().take(12).collect();
+        let x = NO_VERDICT;
+        assert_eq!(found, [x, x, 0, 0, 0, x, x, 1, 1, 2, x, x]);
+        assert!(Judged::default().indices().take(3).all(|v| v == x));
+    }
+
+    /// The verdicts are real ones: a beacon-shaped frame is judged (here
+    /// not authentic, its tag made up), anything else is not.
+    #[test]
+    fn test_a_beacon_shaped_frame_is_judged_and_nothing_else() {
+        let mut frame = [0u8; BEACON_LEN];
+        frame[0] = BEACON_VERSION;
+        let judge = Opener::<2>::new(0, RobotId(9), &[7; 32], 16);
+        assert!(judge.judge_beacon(RobotId(0), &frame).is_some_and(|v| !v.authentic()));
+        assert!(judge.judge_beacon(RobotId(0), &frame[..BEACON_LEN - 1]).is_none());
+        frame[0] = protocol::auth::AUTH_VERSION;
+        assert!(judge.judge_beacon(RobotId(0), &frame).is_none());
     }
 }
