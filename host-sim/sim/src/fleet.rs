@@ -383,12 +383,12 @@ impl InProcess {
     /// Hands every delivery to its receiver, reporting each to `sink` in the
     /// radio's order.
     fn deliver_all(&mut self, now: Instant, deliveries: &[Delivery], sink: &mut dyn Sink) {
-        for d in deliveries {
-            if let Some(a) = self.awake.get_mut(d.to.index()) {
-                *a = true;
-            }
-        }
         if !self.parallel() || deliveries.len() < PARALLEL_DELIVERY_MIN {
+            for d in deliveries {
+                if let Some(a) = self.awake.get_mut(d.to.index()) {
+                    *a = true;
+                }
+            }
             for d in deliveries {
                 self.deliver(now, d, sink);
             }
@@ -423,10 +423,17 @@ impl InProcess {
     ) -> (Vec<Report>, crate::world::LinkStats) {
         use rayon::prelude::*;
         let n = self.robots.len();
-        // A stable counting sort of the deliveries by receiver.
+        // A stable counting sort of the deliveries by receiver, which are
+        // read once (each delivery is 48 bytes; its receiver, 4).
         let mut start = vec![0usize; n + 1];
+        let mut to = Vec::with_capacity(deliveries.len());
         for d in deliveries {
-            if let Some(c) = start.get_mut(d.to.index() + 1) {
+            let i = d.to.index();
+            to.push(i as u32);
+            if let Some(a) = self.awake.get_mut(i) {
+                *a = true;
+            }
+            if let Some(c) = start.get_mut(i + 1) {
                 *c += 1;
             }
         }
@@ -437,8 +444,8 @@ impl InProcess {
         let judged = self.judge_beacons(deliveries);
         // (delivery, its verdict's index in `judged`), by receiver.
         let mut order = vec![(0u32, NO_VERDICT); start[n]];
-        for ((k, d), verdict) in deliveries.iter().enumerate().zip(judged.indices()) {
-            if let Some(f) = fill.get_mut(d.to.index()).filter(|_| d.to.index() < n) {
+        for ((k, &i), verdict) in to.iter().enumerate().zip(judged.indices()) {
+            if let Some(f) = fill.get_mut(i as usize).filter(|_| (i as usize) < n) {
                 order[*f] = (k as u32, verdict);
                 *f += 1;
             }
