@@ -105,9 +105,13 @@ impl Index {
     /// waiting on it, resolve to.
     fn after_write(&mut self, records: &[Option<DurableRecord>], i: usize) {
         self.refresh(records, i);
-        let waiting = self.dependents.get(i).cloned().unwrap_or_default();
-        for j in waiting {
+        // Lent out, not copied: resolving does not change who waits on whom.
+        let waiting = self.dependents.get_mut(i).map(std::mem::take).unwrap_or_default();
+        for &j in &waiting {
             self.resolve_again(records, j);
+        }
+        if let Some(list) = self.dependents.get_mut(i) {
+            *list = waiting;
         }
     }
 
