@@ -399,19 +399,54 @@ struct Env {
     /// The last of each robot's `salts`.
     latest_salt: Vec<Option<u32>>,
     /// What the checkers found, on every core, of the frames the fleet is
-    /// about to put on the air (`Sink::prepare_sends`), in that order;
-    /// `prepared_next` is the next to be sent.
-    prepared: Vec<PreparedSend>,
-    prepared_next: usize,
+    /// about to put on the air (`Sink::prepare_sends`), in that order.
+    prepared: Ahead<PreparedSend>,
     /// The same for the receptions the fleet is about to report
     /// (`Sink::prepare_receptions`).
-    prepared_rx: Vec<PreparedRx>,
-    prepared_rx_next: usize,
+    prepared_rx: Ahead<PreparedRx>,
     /// The checkers, watching from outside.
     checkers: Checkers,
     exchange: ExchangeStats,
     /// Every durable write, for the flash wear report (`crate::wear`).
     writes: crate::wear::WriteLog,
+}
+
+/// Answers found ahead, on every core, for the calls that follow in order:
+/// each is taken by the call it was found for, and any other call ends them
+/// (the rest is then worked out as it comes).
+#[derive(Debug)]
+struct Ahead<T> {
+    found: Vec<T>,
+    next: usize,
+}
+
+impl<T> Default for Ahead<T> {
+    fn default() -> Self {
+        Ahead {
+            found: Vec::new(),
+            next: 0,
+        }
+    }
+}
+
+impl<T: Copy> Ahead<T> {
+    /// From now on, `found`, in order.
+    fn set(&mut self, found: Vec<T>) {
+        self.found = found;
+        self.next = 0;
+    }
+
+    /// The next answer, if `is_for` says it was found for this call.
+    fn take(&mut self, is_for: impl FnOnce(&T) -> bool) -> Option<T> {
+        let p = *self.found.get(self.next)?;
+        if is_for(&p) {
+            self.next += 1;
+            Some(p)
+        } else {
+            self.set(Vec::new());
+            None
+        }
+    }
 }
 
 /// What the checkers found of one frame ahead of its `Sink::transmit`.
@@ -477,13 +512,18 @@ const PARALLEL_SENDS_MIN: usize = 8;
 /// salts `to_salts`, latest last), read by the key-holding `monitor`. It was
 /// sealed for the addressee's salt as its sender knew it: the latest salt
 /// the addressee was seen at, else an older one, else none yet.
-fn propose_in(monitor: &Monitor, sender_salt: Option<u32>, to_salts: &[u32], frame: &[u8]) -> Option<(u16, u32)> {
+fn propose_in(
+    monitor: &Monitor,
+    sender_salt: impl FnOnce() -> Option<u32>,
+    to_salts: &[u32],
+    frame: &[u8],
+) -> Option<(u16, u32)> {
     // Neither is a data frame, so neither is a Propose (nor has a salt
     // on record to open it with).
     if protocol::auth::is_notice(frame) || protocol::auth::is_beacon(frame) {
         return None;
     }
-    let from_salt = sender_salt?;
+    let from_salt = sender_salt()?;
     let mut plain = [0u8; MAX_SEALED];
     to_salts
         .iter()
@@ -670,10 +710,8 @@ impl World {
             network: Network::with_robots(scenario.exchange.net, scenario.seed, scenario.robots),
             salts: Vec::new(),
             latest_salt: Vec::new(),
-            prepared: Vec::new(),
-            prepared_next: 0,
-            prepared_rx: Vec::new(),
-            prepared_rx_next: 0,
+            prepared: Ahead::default(),
+            prepared_rx: Ahead::default(),
             checkers: Checkers::new(n),
             exchange: ExchangeStats::default(),
             writes: crate::wear::WriteLog::default(),
@@ -1717,8 +1755,9 @@ impl Env {
             self.exchange.link.beacons += 1;
             return;
         }
-        let reading = match self.take_prepared_rx(d) {
-            Some(r) => r,
+        let key = (d.from, d.to, d.seq, d.bytes.len());
+        let reading = match self.prepared_rx.take(|p| (p.from, p.to, p.seq, p.len) == key) {
+            Some(p) => p.reading,
             None => self.reading(salt, bytes),
         };
         let genuine = reading.genuine;
@@ -1777,8 +1816,7 @@ impl Env {
     /// monitor) changes while a round's receptions are reported.
     fn prepare_readings(&mut self, receptions: &[(&Delivery<'_>, Reception, u32)]) {
         use rayon::prelude::*;
-        self.prepared_rx.clear();
-        self.prepared_rx_next = 0;
+        self.prepared_rx.set(Vec::new());
         if receptions.len() < PARALLEL_RECEPTIONS_MIN {
             return;
         }
@@ -1799,22 +1837,7 @@ impl Env {
                 reading: env.reading(*salt, d.bytes),
             })
             .collect();
-        self.prepared_rx = found;
-    }
-
-    /// The reading [`Self::prepare_readings`] found of `d`, if it is the
-    /// next it found. (Any other frame ends the prepared report: the rest
-    /// is read as it is reported.)
-    fn take_prepared_rx(&mut self, d: &Delivery) -> Option<Reading> {
-        let p = *self.prepared_rx.get(self.prepared_rx_next)?;
-        if (p.from, p.to, p.seq, p.len) == (d.from, d.to, d.seq, d.bytes.len()) {
-            self.prepared_rx_next += 1;
-            Some(p.reading)
-        } else {
-            self.prepared_rx.clear();
-            self.prepared_rx_next = 0;
-            None
-        }
+        self.prepared_rx.set(found);
     }
 
     /// Robot `i` is at link salt `salt` (kept if new).
@@ -1842,12 +1865,7 @@ impl Env {
     fn note_propose(&mut self, to: RobotId, frame: &[u8]) {
         let to_salts = self.salts.get(to.index()).map_or(&[][..], Vec::as_slice);
         let sender_salt = || self.checkers.nonce.salt_of(frame);
-        let txn = if protocol::auth::is_notice(frame) || protocol::auth::is_beacon(frame) {
-            None
-        } else {
-            propose_in(&self.monitor, sender_salt(), to_salts, frame)
-        };
-        if let Some(txn) = txn {
+        if let Some(txn) = propose_in(&self.monitor, sender_salt, to_salts, frame) {
             self.exchange.attempts.propose_sent(self.now, txn);
         }
     }
@@ -1861,8 +1879,7 @@ impl Env {
     /// (the nonce checker then records it in that sender's record).
     fn prepare_checks(&mut self, sends: &[crate::fleet::Sends<'_>]) {
         use rayon::prelude::*;
-        self.prepared.clear();
-        self.prepared_next = 0;
+        self.prepared.set(Vec::new());
         let names_its_sender = |s: &crate::fleet::Sends<'_>| {
             s.frames
                 .iter()
@@ -1911,7 +1928,7 @@ impl Env {
                         let nonce = record.sealed(now, from, s.salt, frame).unwrap_or(Ok(()));
                         let propose = (!relearned.get(to.index()).copied().unwrap_or(false)).then(|| {
                             let to_salts = salts.get(to.index()).map_or(&[][..], Vec::as_slice);
-                            propose_in(monitor, record.salt_of_own(frame), to_salts, frame)
+                            propose_in(monitor, || record.salt_of_own(frame), to_salts, frame)
                         });
                         PreparedSend {
                             from: s.robot,
@@ -1925,24 +1942,9 @@ impl Env {
                     .collect()
             })
             .collect();
-        self.prepared = found.into_iter().flatten().collect();
-        *reuses += self.prepared.iter().filter(|p| p.nonce.is_err()).count() as u64;
-    }
-
-    /// What [`Self::prepare_checks`] found of this frame, if it is the
-    /// next it checked. (Any other frame ends the prepared replay: the
-    /// rest is checked as it is sent.)
-    fn take_prepared(&mut self, i: usize, to: RobotId, frame: &[u8]) -> Option<PreparedSend> {
-        let p = *self.prepared.get(self.prepared_next)?;
-        let counter = protocol::auth::Envelope::parse(frame).map_or(0, |e| e.counter);
-        if (p.from, p.to, p.counter, p.len) == (i, to, counter, frame.len()) {
-            self.prepared_next += 1;
-            Some(p)
-        } else {
-            self.prepared.clear();
-            self.prepared_next = 0;
-            None
-        }
+        let found: Vec<PreparedSend> = found.into_iter().flatten().collect();
+        *reuses += found.iter().filter(|p| p.nonce.is_err()).count() as u64;
+        self.prepared.set(found);
     }
 
     /// The checkers' view of a protocol event of robot `i`.
@@ -2030,7 +2032,10 @@ impl Sink for Env {
     fn transmit(&mut self, i: usize, to: RobotId, frame: &[u8], salt: u32) -> Range<u64> {
         let d = self.distance_m(i, to.index());
         let from = RobotId(i as u16);
-        let prepared = self.take_prepared(i, to, frame);
+        let prepared = self.prepared.take(|p| {
+            (p.from, p.to, p.len) == (i, to, frame.len())
+                && p.counter == protocol::auth::Envelope::parse(frame).map_or(0, |e| e.counter)
+        });
         let nonce = match prepared {
             Some(p) => p.nonce,
             None => self.checkers.nonce.sealed(self.now, from, salt, frame),
