@@ -2032,7 +2032,8 @@ mod tests {
             let Some(p) = peers.get_mut(k) else { continue };
             let mut buf = [0u8; 64];
             let len = p.sealer.seal_beacon(&beacon_body(position, goal), &mut buf).unwrap();
-            if next(5) == 0 {
+            let forged = next(5) == 0;
+            if forged {
                 buf[len - 1] ^= 1;
             }
             let from = p.id();
@@ -2043,7 +2044,15 @@ mod tests {
                 .open_beacon(from, &buf[..len])
                 .map_err(RxError::Auth)
                 .and_then(|body| opened.heard_beacon(now, from, &body));
+            // The tag judged once, by the sender itself (any member would do):
+            // a twin that takes the verdict answers and ends as `me`.
+            let verdict = p.judge_beacon(from, &buf[..len]);
+            assert_eq!(verdict.map(|v| v.authentic()), Some(!forged), "step {step}");
+            let mut judged = me.clone();
+            let got_judged = judged.handle_frame_judged(now, from, &buf[..len], verdict.as_ref());
             let got = me.handle_frame(now, from, &buf[..len]);
+            assert_eq!(got_judged, got, "step {step}");
+            assert_eq!(format!("{judged:?}"), format!("{me:?}"), "step {step}");
             if got == Err(RxError::Unheeded) {
                 unheeded += 1;
                 opened_unheeded_kinds[usize::from(had_window)] = true;
