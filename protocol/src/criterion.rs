@@ -24,8 +24,9 @@
 /// Any non-finite coordinate gives `false`: a goal exchange is never made on
 /// bad data. If a power overflows to infinity on both sides the comparison is
 /// also `false`, which is the safe answer (no exchange).
+#[inline]
 pub fn sigma(exponent_n: u8, p_mk: [f32; 2], p_nl: [f32; 2], p_nk: [f32; 2], p_ml: [f32; 2]) -> bool {
-    if ![p_mk, p_nl, p_nk, p_ml].iter().all(|p| is_finite(*p)) {
+    if !all_finite([p_mk, p_nl, p_nk, p_ml]) {
         return false;
     }
     // Eq. (40), left-hand side: the criterion for the current assignment (31).
@@ -54,12 +55,17 @@ pub fn swap_helps(exponent_n: u8, pos_k: [f32; 2], goal_m: [f32; 2], pos_l: [f32
 /// non-finite data gives negative infinity, never a candidate. Used to rank
 /// partners before proposing (`firmware::agent`); the decision itself is
 /// always [`swap_helps`] at its instant.
+///
+/// A robot of a dense swarm works this out for every beacon it weighs, tens
+/// of millions of times a simulated second at 10 000 robots, hence inline
+/// and branch-light.
+#[inline]
 pub fn gain(exponent_n: u8, pos_k: [f32; 2], goal_m: [f32; 2], pos_l: [f32; 2], goal_n: [f32; 2]) -> f32 {
     let p_mk = difference(goal_m, pos_k);
     let p_nl = difference(goal_n, pos_l);
     let p_nk = difference(goal_n, pos_k);
     let p_ml = difference(goal_m, pos_l);
-    if ![p_mk, p_nl, p_nk, p_ml].iter().all(|p| is_finite(*p)) {
+    if !all_finite([p_mk, p_nl, p_nk, p_ml]) {
         return f32::NEG_INFINITY;
     }
     // Eq. (40): the current assignment's criterion (31) minus the exchanged one's (35).
@@ -75,17 +81,32 @@ fn difference(a: [f32; 2], b: [f32; 2]) -> [f32; 2] {
     [ax - bx, ay - by]
 }
 
-fn is_finite(p: [f32; 2]) -> bool {
-    let [x, y] = p;
-    x.is_finite() && y.is_finite()
+/// Every coordinate finite: one test of all eight, with no early exit
+/// (`&`, not `&&`), which the common all-finite case does not need.
+#[inline]
+fn all_finite(ps: [[f32; 2]; 4]) -> bool {
+    let [[a, b], [c, d], [e, f], [g, h]] = ps;
+    a.is_finite()
+        & b.is_finite()
+        & c.is_finite()
+        & d.is_finite()
+        & e.is_finite()
+        & f.is_finite()
+        & g.is_finite()
+        & h.is_finite()
 }
 
 /// ‖p‖ⁿ, the term of eq. (40). Computed from ‖p‖² so that the paper's n = 2
 /// (eq. 32) needs no square root and is exact up to one rounding per
 /// operation; odd n multiply in one square root.
+#[inline]
 fn norm_pow(p: [f32; 2], exponent_n: u8) -> f32 {
     let [x, y] = p;
     let squared = x * x + y * y;
+    if exponent_n == 2 {
+        // The paper's n: what the loop below gives, without it.
+        return squared;
+    }
     // ‖p‖^(2h) for h = ⌊n/2⌋ by repeated multiplication: n ≤ 255, so bounded.
     // It starts from ‖p‖² itself (1 · x is x, to the bit), so the paper's
     // n = 2 takes no loop.
@@ -236,6 +257,31 @@ mod tests {
             assert!(!sigma(2, [bad, 0.0], big, small, small));
             assert!(!sigma(2, big, big, [0.0, bad], small));
             assert!(!swap_helps(2, [bad, 0.0], big, small, small));
+        }
+    }
+
+    #[test]
+    fn test_any_one_non_finite_coordinate_is_never_a_swap_nor_a_gain() {
+        // A swap that helps by far, so that only the bad coordinate can stop it.
+        let ps = [[10.0f32, 0.0], [10.0, 0.0], [0.0, 0.0], [0.0, 0.0]];
+        assert!(sigma(2, ps[0], ps[1], ps[2], ps[3]));
+        let (k, m, l, g) = ([0.0f32, 0.0], [10.0, 0.0], [10.0, 0.0], [0.0, 0.0]);
+        assert!(gain(2, k, m, l, g) > 0.0);
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            for n in [1, 2, 3] {
+                for slot in 0..8 {
+                    let mut q = ps;
+                    q[slot / 2][slot % 2] = bad;
+                    assert!(!sigma(n, q[0], q[1], q[2], q[3]), "sigma, {bad} at {slot}, n = {n}");
+                    let mut r = [k, m, l, g];
+                    r[slot / 2][slot % 2] = bad;
+                    assert_eq!(
+                        gain(n, r[0], r[1], r[2], r[3]),
+                        f32::NEG_INFINITY,
+                        "gain, {bad} at {slot}, n = {n}"
+                    );
+                }
+            }
         }
     }
 
