@@ -886,6 +886,12 @@ pub struct Opener<const PEERS: usize> {
     /// 24-byte window (512 B for 256 peers, not 6 KiB).
     ids: heapless::Vec<RobotId, PEERS>,
     windows: heapless::Vec<Window, PEERS>,
+    /// `salted[i]`: `windows[i]` holds its peer's salt (`peer_salt` is not
+    /// [`NO_SALT`]). What [`Self::peek_beacon`] asks of most beacons a robot
+    /// of a dense swarm hears, kept apart so that the answer is in 1 byte of
+    /// 256, not in a 24-byte window of 6 KiB: on a host running thousands
+    /// of robots these 256 bytes each stay in its cache, the windows do not.
+    salted: heapless::Vec<bool, PEERS>,
     /// Members are the ids below this, but `me`.
     roster: u16,
     /// Ticks once per admission or accepted frame (wrapping): the windows' `used`.
@@ -954,6 +960,7 @@ impl<const PEERS: usize> Opener<PEERS> {
             cipher: ChaCha20Poly1305::new(&Key::from(*key)),
             ids: heapless::Vec::new(),
             windows: heapless::Vec::new(),
+            salted: heapless::Vec::new(),
             roster,
             clock: 0,
             maybe_due: false,
@@ -966,6 +973,7 @@ impl<const PEERS: usize> Opener<PEERS> {
     pub fn reset(&mut self) {
         self.ids.clear();
         self.windows.clear();
+        self.salted.clear();
         self.clock = 0;
         self.maybe_due = false;
         self.counters = AuthCounters::default();
@@ -1023,6 +1031,7 @@ impl<const PEERS: usize> Opener<PEERS> {
                 .ok_or(OpenError::TableFull)?;
             self.ids.remove(victim);
             self.windows.remove(victim);
+            self.salted.remove(victim);
             bump(&mut self.counters.evicted);
             if victim < at {
                 at -= 1;
@@ -1030,13 +1039,27 @@ impl<const PEERS: usize> Opener<PEERS> {
         }
         let mut w = Window::empty();
         w.used = self.clock;
-        // Both have room or neither: they are only ever changed together.
+        // All have room or none: they are only ever changed together.
         self.windows.insert(at, w).map_err(|_| OpenError::TableFull)?;
         if self.ids.insert(at, from).is_err() {
             self.windows.remove(at);
             return Err(OpenError::TableFull);
         }
+        if self.salted.insert(at, false).is_err() {
+            self.windows.remove(at);
+            self.ids.remove(at);
+            return Err(OpenError::TableFull);
+        }
         Ok(at)
+    }
+
+    /// Window `index` holds `salt` as its peer's: `peer_salt` and `salted`
+    /// are only ever set together.
+    fn learn_salt(&mut self, index: usize, salt: u32) {
+        if let (Some(w), Some(known)) = (self.windows.get_mut(index), self.salted.get_mut(index)) {
+            w.peer_salt = salt;
+            *known = salt != NO_SALT;
+        }
     }
 
     /// Marks window `index` as just used.
@@ -1063,6 +1086,16 @@ impl<const PEERS: usize> Opener<PEERS> {
     pub fn check_invariants(&self) -> Result<(), InvariantError> {
         if self.ids.len() != self.windows.len() {
             return Err(InvariantError::DuplicateWindow);
+        }
+        // The flags the beacon peek reads say what the windows hold.
+        if self.salted.len() != self.windows.len()
+            || self
+                .salted
+                .iter()
+                .zip(&self.windows)
+                .any(|(&known, w)| known != (w.peer_salt != NO_SALT))
+        {
+            return Err(InvariantError::SaltFlag);
         }
         for (i, (id, w)) in self.ids.iter().zip(&self.windows).enumerate() {
             // A floor is set by an accepted frame, which verified under a
@@ -1226,7 +1259,7 @@ impl<const PEERS: usize> Opener<PEERS> {
         self.addressed(from, frame, BEACON_VERSION).ok()?;
         let body: [u8; BEACON_BODY_LEN] = frame.get(HEADER_LEN + 4..BEACON_LEN - TAG_LEN)?.try_into().ok()?;
         let settled = match self.find(from) {
-            Ok(i) => self.windows.get(i).is_some_and(|w| w.peer_salt != NO_SALT),
+            Ok(i) => self.salted.get(i).copied().unwrap_or(false),
             Err(_) => self.windows.is_full(),
         };
         settled.then_some(body)
@@ -1301,10 +1334,8 @@ impl<const PEERS: usize> Opener<PEERS> {
         // and it must not push out a peer this robot is talking to.
         match self.admit(from, true) {
             Ok(index) => {
-                if let Some(window) = self.windows.get_mut(index)
-                    && window.peer_salt == NO_SALT
-                {
-                    window.peer_salt = sender_salt;
+                if self.salted.get(index) == Some(&false) {
+                    self.learn_salt(index, sender_salt);
                 }
             }
             Err(OpenError::TableFull) => {}
@@ -1409,10 +1440,10 @@ impl<const PEERS: usize> Opener<PEERS> {
         self.verify_clear(from, header.counter, sender_salt, clear, tag_bytes)?;
         let index = self.admit(from, false)?;
         self.touch(index);
-        let window = self.windows.get_mut(index).ok_or(OpenError::UnknownSender)?;
         // Always learn: a stale salt (a replayed notice) costs one failed
         // frame and one more round of notices, never an acceptance.
-        window.peer_salt = sender_salt;
+        self.learn_salt(index, sender_salt);
+        let window = self.windows.get_mut(index).ok_or(OpenError::UnknownSender)?;
         // The peer does not know our session: tell it. If it does, a notice
         // due from an earlier refused frame is not needed any more.
         window.notice_due = my_salt != Some(believed);
@@ -1768,7 +1799,7 @@ mod tests {
     /// `o` learns `peer`'s salt, as from a notice (giving it a window).
     fn learn<const P: usize>(o: &mut Opener<P>, peer: RobotId, salt: u32) {
         let i = o.admit(peer, false).unwrap();
-        o.windows[i].peer_salt = salt;
+        o.learn_salt(i, salt);
     }
 
     #[test]
@@ -2973,12 +3004,33 @@ mod tests {
     }
 
     #[test]
+    fn test_a_salt_flag_that_disagrees_with_its_window_is_an_invariant_breach() {
+        let mut o = opener_ready();
+        assert_eq!(o.check_invariants(), Ok(()));
+        assert_eq!(o.salted.as_slice(), [true, true]);
+        o.salted[1] = false;
+        assert_eq!(o.check_invariants(), Err(InvariantError::SaltFlag));
+        let mut fresh: Opener<2> = Opener::new(SWARM, B, &KEY, 4);
+        fresh.admit(A, false).unwrap();
+        assert_eq!(fresh.check_invariants(), Ok(()), "a window without a salt");
+        fresh.salted[0] = true;
+        assert_eq!(fresh.check_invariants(), Err(InvariantError::SaltFlag));
+        fresh.salted.pop();
+        assert_eq!(
+            fresh.check_invariants(),
+            Err(InvariantError::SaltFlag),
+            "a window without a flag"
+        );
+    }
+
+    #[test]
     fn test_opener_duplicate_unsorted_foreign_or_own_window_is_refused() {
         let twice = |ids: [RobotId; 2]| {
             let mut o: Opener<2> = Opener::new(SWARM, B, &KEY, 4);
             for id in ids {
                 o.ids.push(id).unwrap();
                 o.windows.push(Window::empty()).unwrap();
+                o.salted.push(false).unwrap();
             }
             o.check_invariants()
         };

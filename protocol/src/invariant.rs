@@ -68,6 +68,9 @@ pub enum InvariantError {
     NoticeClock,
     /// Two windows for one peer, or a window for this robot itself.
     DuplicateWindow,
+    /// The flag kept beside a window for the beacon peek does not say
+    /// whether the window holds its peer's salt.
+    SaltFlag,
 }
 
 impl fmt::Display for InvariantError {
@@ -94,6 +97,7 @@ impl fmt::Display for InvariantError {
             InvariantError::WindowSalt => "opener: window floor and its salt disagree",
             InvariantError::NoticeClock => "opener: notice time without a notice, or a notice due but hidden",
             InvariantError::DuplicateWindow => "opener: two windows for one peer, or one for itself",
+            InvariantError::SaltFlag => "opener: a window's salt flag disagrees with its salt",
         })
     }
 }
@@ -128,6 +132,7 @@ mod tests {
             E::WindowSalt,
             E::NoticeClock,
             E::DuplicateWindow,
+            E::SaltFlag,
         ];
         let texts: std::collections::BTreeSet<std::string::String> = all.iter().map(|e| e.to_string()).collect();
         assert_eq!(texts.len(), all.len());
