@@ -104,12 +104,12 @@ fn norm_pow(p: [f32; 2], exponent_n: u8) -> f32 {
     let [x, y] = p;
     let squared = x * x + y * y;
     if exponent_n == 2 {
-        // The paper's n: what the loop below gives, without it.
+        // The paper's n, the hot case: what the general path below gives,
+        // without its tests.
         return squared;
     }
     // ‖p‖^(2h) for h = ⌊n/2⌋ by repeated multiplication: n ≤ 255, so bounded.
-    // It starts from ‖p‖² itself (1 · x is x, to the bit), so the paper's
-    // n = 2 takes no loop.
+    // It starts from ‖p‖² itself (1 · x is x, to the bit).
     let h = exponent_n / 2;
     let mut power = if h == 0 { 1.0_f32 } else { squared };
     for _ in 1..h {
