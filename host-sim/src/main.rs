@@ -11,6 +11,12 @@ use swarm_sim::report::Summary;
 use swarm_sim::{Scenario, World};
 use swarm_udp::{OnFailure, ProcessFault, UdpConfig};
 
+/// mimalloc rather than the system allocator: a swarm of thousands
+/// allocates and frees small vectors from both rayon threads in every round,
+/// where glibc's allocator cost about 7 % of the time (docs/choices.md).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(
     name = "host-sim",
