@@ -134,19 +134,41 @@ impl Sensing {
     /// The wheel speeds robot `i`'s plant reaches this control period when
     /// `commanded`: at most `wheel_accel_max_radps2`·dt away from the last.
     pub fn wheels(&mut self, i: usize, commanded: &Wheels, dt_s: f64) -> Wheels {
-        let Some(a) = self.model.wheel_accel_max_radps2 else {
+        let (limit, wheels) = self.wheel_limit(dt_s);
+        match wheels.get_mut(i) {
+            Some(w) => limit.reach(w, commanded),
+            None => *commanded,
+        }
+    }
+
+    /// The acceleration limit over one period of `dt_s`, and every robot's
+    /// plant wheel speeds: [`Sensing::wheels`] for all robots at once, each
+    /// independent of the others (a large swarm's run on every core).
+    pub fn wheel_limit(&mut self, dt_s: f64) -> (WheelLimit, &mut [Wheels]) {
+        let step_radps = self.model.wheel_accel_max_radps2.map(|a| (a * dt_s) as f32);
+        (WheelLimit { step_radps }, &mut self.wheels)
+    }
+}
+
+/// How far a plant's wheel speeds may move towards their command in one
+/// control period ([`Sensing::wheel_limit`]); `None`: all the way.
+#[derive(Debug, Clone, Copy)]
+pub struct WheelLimit {
+    step_radps: Option<f32>,
+}
+
+impl WheelLimit {
+    /// The speeds plant wheels at `last` reach when `commanded`, kept in `last`.
+    pub fn reach(&self, last: &mut Wheels, commanded: &Wheels) -> Wheels {
+        let Some(step) = self.step_radps else {
             return *commanded;
         };
-        let Some(w) = self.wheels.get_mut(i) else {
-            return *commanded;
-        };
-        let step = (a * dt_s) as f32;
         let slew = |from: f32, to: f32| from + (to - from).clamp(-step, step);
-        *w = Wheels {
-            right_radps: slew(w.right_radps, commanded.right_radps),
-            left_radps: slew(w.left_radps, commanded.left_radps),
+        *last = Wheels {
+            right_radps: slew(last.right_radps, commanded.right_radps),
+            left_radps: slew(last.left_radps, commanded.left_radps),
         };
-        *w
+        *last
     }
 }
 

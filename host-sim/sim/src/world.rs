@@ -26,7 +26,7 @@ use crate::scenario::{Assignment, Scenario, ScenarioError};
 use crate::sensing::Sensing;
 use firmware::agent::{BootRecords, Persist, RecordKind, RxError};
 use firmware::replay::{TapeError, TapeEvent};
-use firmware::{Output, Pose, Sensors};
+use firmware::{Output, Pose, Sensors, Wheels};
 use protocol::auth::{MAX_SEALED, Monitor, OpenError};
 use protocol::record::DurableRecord;
 use protocol::swap::{Event, Role};
@@ -1193,13 +1193,36 @@ impl World {
         self.control(now, t_s, &leader)?;
         // The plant integrates the wheel speeds sent to the motors through its
         // own f64 drive (`plant::DiffDrive`), not the firmware's `applied`.
-        let dt_s = self.env.scenario.dt.as_secs_f64();
-        for (i, (p, o)) in self.plants.iter_mut().zip(&self.outputs).enumerate() {
-            let wheels = self.sensing.wheels(i, &o.wheels, dt_s);
-            p.advance_wheels(&self.drive, &wheels, dt_s);
-        }
+        self.advance_plants();
         self.step += 1;
         Ok(())
+    }
+
+    /// Each plant integrates its wheel speeds over one control period: on
+    /// every core for a large swarm, as each plant and its wheels depend on
+    /// that robot's output alone (the same bits for any number of threads).
+    fn advance_plants(&mut self) {
+        use rayon::prelude::*;
+        let dt_s = self.env.scenario.dt.as_secs_f64();
+        let drive = &self.drive;
+        let (limit, wheels) = self.sensing.wheel_limit(dt_s);
+        let advance = |p: &mut PlantState, o: &Output, last: Option<&mut Wheels>| {
+            let reached = last.map_or(o.wheels, |w| limit.reach(w, &o.wheels));
+            p.advance_wheels(drive, &reached, dt_s);
+        };
+        let n = self.plants.len();
+        if n >= crate::fleet::PARALLEL_CONTROL_MIN && wheels.len() == n && self.outputs.len() == n {
+            self.plants
+                .par_iter_mut()
+                .zip(&self.outputs)
+                .zip(wheels)
+                .with_min_len(PARALLEL_SENSE_CHUNK)
+                .for_each(|((p, o), w)| advance(p, o, Some(w)));
+        } else {
+            for (i, (p, o)) in self.plants.iter_mut().zip(&self.outputs).enumerate() {
+                advance(p, o, wheels.get_mut(i));
+            }
+        }
     }
 
     /// Delivers due frames and drains the robots, round after round, until
