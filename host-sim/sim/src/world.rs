@@ -2288,4 +2288,52 @@ mod tests {
         assert!(sensed > n, "robots see each other: {sensed} neighbours in all");
         assert!(w.metrics.min_pair_distance_m() <= closest + 1e-12);
     }
+
+    /// Each plant integrates its own robot's wheel command through its own
+    /// wheel limit, on the parallel path of a large swarm as on the loop of
+    /// a small one: robot by robot, the plant moves as `advance_wheels` of
+    /// the command slewed from that robot's last wheel speeds.
+    #[test]
+    fn test_each_plant_advances_by_its_own_robots_wheels_in_a_large_and_a_small_swarm() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/grid-10k.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        for robots in [40, 300] {
+            let mut s = crate::scale::scenario_at("grid-10k", &text, path.parent(), robots, false, 1.0).unwrap();
+            s.sensing.wheel_accel_max_radps2 = Some(200.0);
+            let mut w = World::new(s).unwrap();
+            let n = w.plants.len();
+            assert_eq!(n >= crate::fleet::PARALLEL_CONTROL_MIN, robots == 300, "both paths run");
+            for step in 0..3 {
+                for (i, o) in w.outputs.iter_mut().enumerate() {
+                    let k = (i * 7 + step * 3) % 11;
+                    // Forward, and each robot's own: every plant moves.
+                    o.wheels = firmware::Wheels {
+                        right_radps: 5.0 + k as f32,
+                        left_radps: 3.0 + 2.0 * k as f32,
+                    };
+                }
+                let dt_s = w.env.scenario.dt.as_secs_f64();
+                let mut sensing = w.sensing.clone();
+                let want: Vec<PlantState> = (0..n)
+                    .map(|i| {
+                        let mut p = w.plants[i];
+                        let reached = sensing.wheels(i, &w.outputs[i].wheels, dt_s);
+                        p.advance_wheels(&w.drive, &reached, dt_s);
+                        p
+                    })
+                    .collect();
+                let before = w.plants.clone();
+                w.advance_plants();
+                for i in 0..n {
+                    assert_eq!(w.plants[i], want[i], "robot {i} of {n}, step {step}");
+                }
+                let moved = before.iter().zip(&w.plants).filter(|(a, b)| a != b).count();
+                assert_eq!(moved, n, "every plant moved");
+                // The limit keeps each robot's wheel speeds for its next period.
+                let (_, kept) = w.sensing.wheel_limit(dt_s);
+                let (_, reference) = sensing.wheel_limit(dt_s);
+                assert_eq!(kept, reference);
+            }
+        }
+    }
 }
