@@ -2324,8 +2324,8 @@ mod tests {
                     .collect();
                 let before = w.plants.clone();
                 w.advance_plants();
-                for i in 0..n {
-                    assert_eq!(w.plants[i], want[i], "robot {i} of {n}, step {step}");
+                for (i, (got, want)) in w.plants.iter().zip(&want).enumerate() {
+                    assert_eq!(got, want, "robot {i} of {n}, step {step}");
                 }
                 let moved = before.iter().zip(&w.plants).filter(|(a, b)| a != b).count();
                 assert_eq!(moved, n, "every plant moved");
