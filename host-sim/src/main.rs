@@ -754,27 +754,44 @@ fn scale(base: &Path, sizes: &[usize], duration_s: f64, out: Option<PathBuf>) ->
     }
     let dir = out.unwrap_or_else(|| PathBuf::from("out").join("scale"));
     let mut dir = RunDir::open_with_marker(&dir, "scale.json")?;
-    println!("| robots | exchange | wall s per simulated s | real-time factor | swaps |");
-    println!("|---|---|---|---|---|");
+    println!(
+        "| robots | exchange | wall s per simulated s | real-time factor | second half: wall s per simulated s | swaps |"
+    );
+    println!("|---|---|---|---|---|---|");
     let mut rows = Vec::new();
     for s in plan {
         let (robots, exchange) = (s.robots, s.exchange.enabled);
         let world = World::new(s)?.without_limits();
         let start = WallClock::now();
-        let r = world.run(None).map_err(|e| Failure::Robot(e.to_string()))?;
+        // The clock at the first progress report (every 100 steps) at or past half the run.
+        let mut half: Option<(f64, WallClock)> = None;
+        let mut at_half = |step: u64, steps: u64| {
+            if half.is_none() && 2 * step >= steps && step < steps {
+                // The simulated seconds left, and when.
+                half = Some((duration_s * (steps - step) as f64 / steps as f64, WallClock::now()));
+            }
+        };
+        let r = world
+            .run_with_progress(None, &mut at_half)
+            .map_err(|e| Failure::Robot(e.to_string()))?;
+        let end = WallClock::now();
         let row = ScaleRow {
             robots,
             exchange,
             simulated_s: duration_s,
-            wall_s: start.elapsed().as_secs_f64(),
+            wall_s: (end - start).as_secs_f64(),
             swaps: r.exchange.swaps.len() as u64,
+            late_wall_s: half.map(|(_, t)| (end - t).as_secs_f64()),
+            late_simulated_s: half.map(|(left_s, _)| left_s),
         };
         println!(
-            "| {} | {} | {:.4} | {:.2}x | {} |",
+            "| {} | {} | {:.4} | {:.2}x | {} | {} |",
             row.robots,
             if exchange { "on" } else { "off" },
             row.wall_per_simulated_s(),
             row.real_time_factor(),
+            row.late_wall_per_simulated_s()
+                .map_or("-".into(), |w| format!("{w:.4}")),
             row.swaps
         );
         rows.push(row);

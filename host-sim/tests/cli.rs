@@ -549,8 +549,26 @@ fn scale_times_each_size_both_ways_and_fits_the_slope() {
         "{json}"
     );
     assert!(json["rows"][0]["wall_s"].as_f64().is_some_and(|w| w > 0.0));
+    // Five steps have no second half to time (it is timed from a hundredth step).
+    assert!(json["rows"][0]["late_wall_s"].is_null(), "{json}");
     let v = bin().arg("verify").arg(&out).output().unwrap();
     assert!(v.status.success(), "{}", String::from_utf8_lossy(&v.stderr));
+    // 200 steps: the second half is the last 100, timed within the whole.
+    let long = dir.join("long");
+    let r = bin()
+        .arg("scale")
+        .arg("--base")
+        .arg(&base)
+        .args(["--sizes", "16", "--duration-s", "2", "--out", long.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(long.join("scale.json")).unwrap()).unwrap();
+    for row in json["rows"].as_array().unwrap() {
+        assert_eq!(row["late_simulated_s"].as_f64(), Some(1.0), "{row}");
+        let (late, whole) = (row["late_wall_s"].as_f64().unwrap(), row["wall_s"].as_f64().unwrap());
+        assert!(late > 0.0 && late <= whole, "{row}");
+    }
     // Bad requests name the flag.
     for (flags, says) in [
         (vec!["--sizes", "0"], "--sizes must list"),

@@ -26,6 +26,17 @@ pub struct ScaleRow {
     pub wall_s: f64,
     /// Goal swaps committed.
     pub swaps: u64,
+    /// Wall seconds of the run's second half: from the first hundredth
+    /// step at or past half of the steps to the end (`None` for a run too
+    /// short to have one). Most of a large swarm's swaps happen in its
+    /// first seconds (10 000 robots: 98 % in the first 3 of 10 s), each
+    /// sending two beacons to its neighbourhood; the second half is the
+    /// swarm holding and trading little.
+    #[serde(default)]
+    pub late_wall_s: Option<f64>,
+    /// Simulated seconds of that second half.
+    #[serde(default)]
+    pub late_simulated_s: Option<f64>,
 }
 
 impl ScaleRow {
@@ -37,6 +48,14 @@ impl ScaleRow {
     /// Simulated seconds per wall second: above 1 is faster than real time.
     pub fn real_time_factor(&self) -> f64 {
         self.simulated_s / self.wall_s
+    }
+
+    /// [`ScaleRow::wall_per_simulated_s`] over the run's second half.
+    pub fn late_wall_per_simulated_s(&self) -> Option<f64> {
+        match (self.late_wall_s, self.late_simulated_s) {
+            (Some(w), Some(s)) if s > 0.0 => Some(w / s),
+            _ => None,
+        }
     }
 }
 
@@ -107,6 +126,8 @@ mod tests {
                 simulated_s: 2.0,
                 wall_s: 2.0 * 1e-4 * (n as f64).powf(1.3),
                 swaps: 0,
+                late_wall_s: None,
+                late_simulated_s: None,
             })
             .collect();
         let slope = fitted_slope(&rows.iter().collect::<Vec<_>>()).unwrap();

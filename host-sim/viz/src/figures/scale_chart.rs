@@ -99,6 +99,8 @@ mod tests {
             simulated_s: 2.0,
             wall_s,
             swaps: 0,
+            late_wall_s: None,
+            late_simulated_s: None,
         }
     }
 
