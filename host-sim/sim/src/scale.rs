@@ -116,6 +116,26 @@ mod tests {
         assert!(scenario_at("base", "[swarm\n", None, 4, true, 1.0).is_err());
     }
 
+    /// The second half's rate is its own wall time over its own simulated
+    /// time, and there is none without both, or over no simulated time.
+    #[test]
+    fn test_the_second_half_rate_is_its_wall_over_its_simulated_seconds() {
+        let row = |late_wall_s, late_simulated_s| ScaleRow {
+            robots: 10,
+            exchange: true,
+            simulated_s: 10.0,
+            wall_s: 12.0,
+            swaps: 0,
+            late_wall_s,
+            late_simulated_s,
+        };
+        assert_eq!(row(Some(3.0), Some(5.0)).late_wall_per_simulated_s(), Some(0.6));
+        assert_eq!(row(Some(3.0), Some(5.0)).wall_per_simulated_s(), 1.2);
+        assert_eq!(row(None, Some(5.0)).late_wall_per_simulated_s(), None);
+        assert_eq!(row(Some(3.0), None).late_wall_per_simulated_s(), None);
+        assert_eq!(row(Some(3.0), Some(0.0)).late_wall_per_simulated_s(), None);
+    }
+
     #[test]
     fn test_fitted_slope_recovers_a_power_law() {
         let rows: Vec<ScaleRow> = [100usize, 1_000, 10_000]
