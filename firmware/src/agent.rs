@@ -928,6 +928,29 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
         self.swap.handle(now, from, plaintext, &view).map_err(RxError::Frame)
     }
 
+    /// Where the memory lies that handling a received frame reads first, as
+    /// (address, bytes): the link's lookup tables
+    /// ([`protocol::auth::Opener::lookup_tables`]), the candidates a beacon
+    /// is ranked against and the fields its gain reads. Nothing is read
+    /// through the addresses here. A host that hands frames to thousands of
+    /// robots in turn, whose states no cache holds (16 KiB each in the
+    /// simulator), fetches the next robot's ahead of its turn, so that the
+    /// misses overlap instead of following one another; a robot on its own
+    /// radio has no use for it.
+    pub fn frame_working_set(&self) -> [(*const u8, usize); 8] {
+        let [ids, salted, link] = self.opener.lookup_tables();
+        [
+            ids,
+            salted,
+            link,
+            region(&self.candidates),
+            region(&self.worst),
+            region(&self.position_m),
+            region(&self.leader),
+            region(&self.schedule),
+        ]
+    }
+
     /// The verdict on `frame`'s tag, if it is a beacon from `from`, for every
     /// robot of this swarm ([`Self::handle_frame_judged`]).
     pub fn judge_beacon<'f>(&self, from: RobotId, frame: &'f [u8]) -> Option<BeaconVerdict<'f>> {
@@ -1494,6 +1517,11 @@ fn xorshift(state: &mut u32) -> u32 {
     x
 }
 
+/// The address and size of `field` ([`Robot::frame_working_set`]).
+fn region<T>(field: &T) -> (*const u8, usize) {
+    ((field as *const T).cast(), core::mem::size_of::<T>())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1716,6 +1744,61 @@ mod tests {
             if quiet {
                 break;
             }
+        }
+    }
+
+    /// The working set a host prefetches lies inside the robot, region by
+    /// region, none empty and no two overlapping, and holds what a beacon
+    /// reads: the candidates' entries, the pose and the link's tables.
+    #[test]
+    fn test_the_frame_working_set_is_the_robots_own_disjoint_memory() {
+        // Robot 0 proposes to robot 2, and hears its beacon: a crossed pair.
+        let (mut r, mut peer) = (gain_robot(0, 3, 2), gain_robot(2, 3, 0));
+        let leader = LeaderState::default();
+        let mut buf = [0u8; MAX_FRAME];
+        for k in 0..300u64 {
+            let now = Instant::from_millis(10 * k);
+            r.begin_tick(now, &pose(0.0), &leader);
+            peer.begin_tick(now, &pose(6.0), &leader);
+            while let Some((token, _)) = peer.poll_persist() {
+                peer.handle_persisted(token);
+            }
+            while let Some((to, len)) = peer.poll_transmit(now, &mut buf) {
+                if to == RobotId::BROADCAST {
+                    let _ = r.handle_frame(now, RobotId(2), &buf[..len]);
+                }
+            }
+            if !r.candidates.is_empty() {
+                break;
+            }
+        }
+        let base = &r as *const Robot<8> as usize;
+        let end = base + core::mem::size_of::<Robot<8>>();
+        let set = r.frame_working_set();
+        for (k, &(p, bytes)) in set.iter().enumerate() {
+            let p = p as usize;
+            assert!(
+                bytes > 0 && p >= base && p + bytes <= end,
+                "region {k} outside the robot"
+            );
+            for &(q, other) in set.iter().skip(k + 1) {
+                let q = q as usize;
+                assert!(p + bytes <= q || q + other <= p, "region {k} overlaps another");
+            }
+        }
+        let held = |field: usize| {
+            set.iter()
+                .any(|&(p, bytes)| (p as usize..p as usize + bytes).contains(&field))
+        };
+        assert!(!r.candidates.is_empty(), "the peer's beacon was kept");
+        assert!(held(r.candidates.as_ptr() as usize), "the candidates");
+        assert!(held(&r.position_m as *const _ as usize), "the pose");
+        let opener = &r.opener as *const _ as usize..&r.opener as *const _ as usize + core::mem::size_of_val(&r.opener);
+        for &(p, bytes) in set.iter().take(3) {
+            assert!(
+                opener.contains(&(p as usize)) && opener.contains(&(p as usize + bytes - 1)),
+                "the link's tables"
+            );
         }
     }
 

@@ -989,6 +989,16 @@ impl<const PEERS: usize> Opener<PEERS> {
         self.ids.binary_search(&peer)
     }
 
+    /// Where the memory lies that every received frame reads first, as
+    /// (address, bytes): the peer table searched for its sender, the salt
+    /// flags a beacon reads, and the small fields beside them. Nothing is
+    /// read through the addresses here. A host that hands frames to
+    /// thousands of openers in turn, more than its caches hold, can fetch
+    /// the next one's ahead of its turn (`firmware::agent::Robot::frame_working_set`).
+    pub fn lookup_tables(&self) -> [(*const u8, usize); 3] {
+        [region(&self.ids), region(&self.salted), region(&self.roster)]
+    }
+
     /// The index of `from`'s window; a member without one is given one.
     /// A free slot is taken first, else (unless `free_only`) the least
     /// recently used window whose floor is empty: forgetting it forgets no
@@ -1728,6 +1738,11 @@ fn bump(counter: &mut u32) {
     *counter = counter.saturating_add(1);
 }
 
+/// The address and size of `field` ([`Opener::lookup_tables`]).
+fn region<T>(field: &T) -> (*const u8, usize) {
+    ((field as *const T).cast(), core::mem::size_of::<T>())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1800,6 +1815,23 @@ mod tests {
     fn learn<const P: usize>(o: &mut Opener<P>, peer: RobotId, salt: u32) {
         let i = o.admit(peer, false).unwrap();
         o.learn_salt(i, salt);
+    }
+
+    /// The lookup tables a host prefetches are the opener's own peer table
+    /// and salt flags (the arrays, not copies), each whole, apart.
+    #[test]
+    fn test_the_lookup_tables_are_the_openers_ids_and_salt_flags() {
+        let o = Opener::<16>::new(SWARM, B, &KEY, 4);
+        let base = &o as *const Opener<16> as usize;
+        let end = base + core::mem::size_of::<Opener<16>>();
+        let [ids, salted, small] = o.lookup_tables();
+        let inside = |(p, bytes): (*const u8, usize)| bytes > 0 && p as usize >= base && p as usize + bytes <= end;
+        assert!(inside(ids) && inside(salted) && inside(small));
+        let holds = |(p, bytes): (*const u8, usize), at: usize| (p as usize..p as usize + bytes).contains(&at);
+        assert!(holds(ids, o.ids.as_ptr() as usize) && holds(ids, o.ids.as_ptr() as usize + 2 * 16 - 1));
+        assert!(holds(salted, o.salted.as_ptr() as usize) && holds(salted, o.salted.as_ptr() as usize + 15));
+        assert!(holds(small, &o.roster as *const u16 as usize));
+        assert!(ids.0 as usize + ids.1 <= salted.0 as usize || salted.0 as usize + salted.1 <= ids.0 as usize);
     }
 
     #[test]

@@ -35,6 +35,7 @@
 //! ([`InProcess::serial`] is the reference a test compares it with).
 
 use crate::boot::{self, HOST_MAX_GOALS, HostRobot};
+use crate::prefetch;
 
 /// Swarms of at least this many robots run their control steps in parallel.
 pub const PARALLEL_CONTROL_MIN: usize = 256;
@@ -450,7 +451,7 @@ impl InProcess {
                 *f += 1;
             }
         }
-        let jobs: Vec<_> = self
+        let mut jobs: Vec<Job> = self
             .robots
             .iter_mut()
             .enumerate()
@@ -464,25 +465,35 @@ impl InProcess {
             .filter(|(_, mine, _)| !mine.is_empty())
             .collect();
         let (mut reports, quiet) = jobs
-            .into_par_iter()
-            .with_min_len(PARALLEL_ROBOT_CHUNK)
+            .par_chunks_mut(PARALLEL_ROBOT_CHUNK)
             .fold(
                 || (Vec::new(), crate::world::LinkStats::default()),
-                |(mut reports, mut quiet), (r, mine, mut heard)| {
-                    for &(k, verdict) in mine {
-                        let k = k as usize;
-                        let d = &deliveries[k];
-                        let verdict = judged.verdicts.get(verdict as usize).and_then(Option::as_ref);
-                        let result = r.handle_frame_judged(now, d.from, d.bytes, verdict);
-                        let salt = r.link_salt();
-                        // Quiet receptions need the sink to keep salts; without, none is.
-                        match &mut heard {
-                            Some(h) if *h == Some(salt) && quiet.count_quiet(d, &result) => {}
-                            Some(h) => {
-                                *h = Some(salt);
-                                reports.push((k, result, salt));
+                |(mut reports, mut quiet), chunk| {
+                    prefetch_chunk(chunk, deliveries);
+                    for at in 0..chunk.len() {
+                        let (this, ahead) = chunk.split_at_mut(at + 1);
+                        // The next robot's state is on its way while this one works.
+                        if let Some((next, _, _)) = ahead.first() {
+                            prefetch::regions(&next.frame_working_set());
+                        }
+                        let Some((r, mine, heard)) = this.last_mut() else {
+                            continue;
+                        };
+                        for &(k, verdict) in mine.iter() {
+                            let k = k as usize;
+                            let d = &deliveries[k];
+                            let verdict = judged.verdicts.get(verdict as usize).and_then(Option::as_ref);
+                            let result = r.handle_frame_judged(now, d.from, d.bytes, verdict);
+                            let salt = r.link_salt();
+                            // Quiet receptions need the sink to keep salts; without, none is.
+                            match heard {
+                                Some(h) if *h == Some(salt) && quiet.count_quiet(d, &result) => {}
+                                Some(h) => {
+                                    *h = Some(salt);
+                                    reports.push((k, result, salt));
+                                }
+                                None => reports.push((k, result, salt)),
                             }
-                            None => reports.push((k, result, salt)),
                         }
                     }
                     (reports, quiet)
@@ -633,6 +644,25 @@ impl Judged<'_> {
                 _ => NO_VERDICT,
             }
         })
+    }
+}
+
+/// One receiver's share of a round ([`InProcess::handle_in_parallel`]): the
+/// robot, its deliveries (index, verdict) in the radio's order, and the
+/// salt the sink last heard it at (`None`: the sink keeps none).
+type Job<'r, 'o> = (&'r mut HostRobot, &'o [(u32, u32)], Option<Option<u32>>);
+
+/// Asks for what a chunk of [`Job`]s reads first ([`crate::prefetch`]):
+/// every delivery it will read, which lie all over the round's list, and
+/// its first robot's state (each later robot's is asked for one robot ahead).
+fn prefetch_chunk(chunk: &[Job], deliveries: &[Delivery]) {
+    for &(k, _) in chunk.iter().flat_map(|(_, mine, _)| mine.iter()) {
+        if let Some(d) = deliveries.get(k as usize) {
+            prefetch::region((d as *const Delivery).cast(), std::mem::size_of::<Delivery>());
+        }
+    }
+    if let Some((first, _, _)) = chunk.first() {
+        prefetch::regions(&first.frame_working_set());
     }
 }
 

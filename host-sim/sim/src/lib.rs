@@ -30,6 +30,7 @@ pub mod network;
 pub mod outputs;
 pub mod plant;
 pub mod planted;
+pub mod prefetch;
 pub mod report;
 pub mod scale;
 pub mod scenario;
