@@ -634,7 +634,9 @@ pub enum RxError {
     Beacon,
     /// A beacon that would have changed nothing, dropped without checking
     /// its tag (module doc, "Beacons that change nothing"). Not the
-    /// sender's fault: whether it was authentic is not known.
+    /// sender's fault: whether it was authentic is not known. It leaves a
+    /// [`Robot::drain`] nothing new: a host may skip draining a robot that
+    /// heard only these since its last drain found nothing.
     Unheeded,
 }
 
@@ -2839,6 +2841,57 @@ mod tests {
         fn event(&mut self, event: Event) {
             self.items.push(Io::Event(event));
         }
+    }
+
+    /// A beacon left unheeded leaves a drain nothing new: a drain right
+    /// after it hands out what a drain right before it would have, whether
+    /// the robot had something to drain or not (a host that runs thousands
+    /// of robots drains only the receivers of a frame it heeded). Robot 0
+    /// of 40 with 4 windows hears beacons from random peers while it moves,
+    /// proposes and beacons on its own schedule, and is drained now and then.
+    #[test]
+    fn test_an_unheeded_beacon_leaves_a_drain_nothing_new() {
+        const G: usize = 40;
+        let roster = 40;
+        let mut me: Robot<G, 4> = gain_robot_in(0, roster, 39);
+        let mut peers: std::vec::Vec<Robot<G, 4>> = (1..roster).map(|id| gain_robot_in(id, roster, id)).collect();
+        for p in peers.iter_mut() {
+            while let Some((token, _)) = p.poll_persist() {
+                p.handle_persisted(token);
+            }
+        }
+        let mut rng = 0x1b87_3593_u32;
+        let mut next = |m: u32| xorshift(&mut rng) % m;
+        let (mut idle, mut busy) = (0, 0);
+        for step in 0..3000u64 {
+            let now = Instant::from_millis(10 * step);
+            me.begin_tick(now, &pose(next(120) as f32), &LeaderState::default());
+            let Some(p) = peers.get_mut(next(roster as u32 - 1) as usize) else {
+                continue;
+            };
+            let position = [next(130) as f32 - 5.0, next(7) as f32 - 3.0];
+            let mut buf = [0u8; 64];
+            let len = p
+                .sealer
+                .seal_beacon(&beacon_body(position, GoalId(next(40) as u16)), &mut buf)
+                .unwrap();
+            let before = me.clone();
+            if me.handle_frame(now, p.id(), &buf[..len]) == Err(RxError::Unheeded) {
+                let (mut after_log, mut before_log) = (Log::default(), Log::default());
+                me.clone().drain(now, &mut after_log);
+                before.clone().drain(now, &mut before_log);
+                assert_eq!(after_log.items, before_log.items, "step {step}");
+                if before_log.items.is_empty() {
+                    idle += 1;
+                } else {
+                    busy += 1;
+                }
+            }
+            if next(8) == 0 {
+                me.drain(now, &mut Log::default());
+            }
+        }
+        assert!(idle > 200 && busy > 200, "{idle} idle, {busy} with something to drain");
     }
 
     /// 0 persist, 1 transmit, 2 event.

@@ -15,7 +15,7 @@
 //! begin  begin_tick(now, pose, leader) for every live robot; with `drain`, its first drain
 //! round  handle_frame for each delivery, in the radio's order; with `drain`, drain
 //!        every live robot (repeated by the world until a round moves nothing).
-//!        A robot that received no frame since a drain that did nothing would
+//!        A robot that heeded no frame since a drain that did nothing would
 //!        do nothing again, so the parallel path skips it (`InProcess::awake`)
 //! control  control(now, sensors) for every live robot
 //! ```
@@ -266,11 +266,13 @@ pub struct InProcess {
     /// ([`InProcess::serial`]).
     serial: bool,
     /// Robots whose next drain at this instant may do work: all of them at
-    /// the tick's first drain, then those that received a frame or did work
+    /// the tick's first drain, then those that heeded a frame or did work
     /// in their drain before. A drain with no new frame after one that did
     /// nothing does nothing (the agent's outputs at `now` are a function of
-    /// its state, and only frames and drains change it), so the parallel
-    /// path skips the rest; the serial reference drains every robot.
+    /// its state, and only frames and drains change it), and a beacon left
+    /// unheeded ([`RxError::Unheeded`], most of what a dense swarm hears)
+    /// leaves a drain nothing new, so the parallel path skips the rest; the
+    /// serial reference drains every robot.
     awake: Vec<bool>,
 }
 
@@ -425,15 +427,13 @@ impl InProcess {
         use rayon::prelude::*;
         let n = self.robots.len();
         // A stable counting sort of the deliveries by receiver, which are
-        // read once (each delivery is 48 bytes; its receiver, 4).
+        // read once (each delivery is 48 bytes; its receiver, 4). Receivers
+        // are woken in the fold, by what they make of their frames.
         let mut start = vec![0usize; n + 1];
         let mut to = Vec::with_capacity(deliveries.len());
         for d in deliveries {
             let i = d.to.index();
             to.push(i as u32);
-            if let Some(a) = self.awake.get_mut(i) {
-                *a = true;
-            }
             if let Some(c) = start.get_mut(i + 1) {
                 *c += 1;
             }
@@ -454,15 +454,15 @@ impl InProcess {
         let mut jobs: Vec<Job> = self
             .robots
             .iter_mut()
+            .zip(self.awake.iter_mut())
             .enumerate()
-            .map(|(i, r)| {
-                (
-                    r,
-                    &order[start[i]..start[i + 1]],
-                    heard.map(|h| h.get(i).copied().flatten()),
-                )
+            .map(|(i, (robot, awake))| Job {
+                robot,
+                mine: &order[start[i]..start[i + 1]],
+                heard: heard.map(|h| h.get(i).copied().flatten()),
+                awake,
             })
-            .filter(|(_, mine, _)| !mine.is_empty())
+            .filter(|job| !job.mine.is_empty())
             .collect();
         let (mut reports, quiet) = jobs
             .par_chunks_mut(PARALLEL_ROBOT_CHUNK)
@@ -473,10 +473,16 @@ impl InProcess {
                     for at in 0..chunk.len() {
                         let (this, ahead) = chunk.split_at_mut(at + 1);
                         // The next robot's state is on its way while this one works.
-                        if let Some((next, _, _)) = ahead.first() {
-                            prefetch::regions(&next.frame_working_set());
+                        if let Some(next) = ahead.first() {
+                            prefetch::regions(&next.robot.frame_working_set());
                         }
-                        let Some((r, mine, heard)) = this.last_mut() else {
+                        let Some(Job {
+                            robot: r,
+                            mine,
+                            heard,
+                            awake,
+                        }) = this.last_mut()
+                        else {
                             continue;
                         };
                         for &(k, verdict) in mine.iter() {
@@ -485,6 +491,10 @@ impl InProcess {
                             let verdict = judged.verdicts.get(verdict as usize).and_then(Option::as_ref);
                             let result = r.handle_frame_judged(now, d.from, d.bytes, verdict);
                             let salt = r.link_salt();
+                            // A beacon left unheeded changes nothing a drain would find.
+                            if result != Err(RxError::Unheeded) {
+                                **awake = true;
+                            }
                             // Quiet receptions need the sink to keep salts; without, none is.
                             match heard {
                                 Some(h) if *h == Some(salt) && quiet.count_quiet(d, &result) => {}
@@ -650,19 +660,24 @@ impl Judged<'_> {
 /// One receiver's share of a round ([`InProcess::handle_in_parallel`]): the
 /// robot, its deliveries (index, verdict) in the radio's order, and the
 /// salt the sink last heard it at (`None`: the sink keeps none).
-type Job<'r, 'o> = (&'r mut HostRobot, &'o [(u32, u32)], Option<Option<u32>>);
+struct Job<'r, 'o> {
+    robot: &'r mut HostRobot,
+    mine: &'o [(u32, u32)],
+    heard: Option<Option<u32>>,
+    awake: &'r mut bool,
+}
 
 /// Asks for what a chunk of [`Job`]s reads first ([`crate::prefetch`]):
 /// every delivery it will read, which lie all over the round's list, and
 /// its first robot's state (each later robot's is asked for one robot ahead).
 fn prefetch_chunk(chunk: &[Job], deliveries: &[Delivery]) {
-    for &(k, _) in chunk.iter().flat_map(|(_, mine, _)| mine.iter()) {
+    for &(k, _) in chunk.iter().flat_map(|job| job.mine.iter()) {
         if let Some(d) = deliveries.get(k as usize) {
             prefetch::region((d as *const Delivery).cast(), std::mem::size_of::<Delivery>());
         }
     }
-    if let Some((first, _, _)) = chunk.first() {
-        prefetch::regions(&first.frame_working_set());
+    if let Some(first) = chunk.first() {
+        prefetch::regions(&first.robot.frame_working_set());
     }
 }
 
