@@ -562,8 +562,25 @@ impl InProcess {
     /// Drains every live robot, reporting to `sink` in robot order. True if
     /// any did work.
     fn drain_all(&mut self, now: Instant, alive: &[bool], sink: &mut dyn Sink) -> bool {
+        self.drain_all_after(now, alive, sink, None)
+    }
+
+    /// Whether [`Self::drain_all`] drains on every core.
+    fn drains_in_parallel(&self, sink: &dyn Sink) -> bool {
+        self.parallel() && !sink.may_fail_writes()
+    }
+
+    /// [`Self::drain_all`], on every core, with `first(i, robot)` done to
+    /// each robot just before its drain ([`Self::drains_in_parallel`]).
+    fn drain_all_after(
+        &mut self,
+        now: Instant,
+        alive: &[bool],
+        sink: &mut dyn Sink,
+        first: Option<&BeforeDrain<'_>>,
+    ) -> bool {
         let live = |i: usize| alive.get(i).copied().unwrap_or(false);
-        if !self.parallel() || sink.may_fail_writes() {
+        if !self.drains_in_parallel(sink) {
             let mut busy = false;
             for i in (0..self.robots.len()).filter(|&i| live(i)) {
                 busy |= self.drain(i, now, sink);
@@ -583,6 +600,9 @@ impl InProcess {
             .with_min_len(PARALLEL_ROBOT_CHUNK)
             .filter(|(i, (_, awake))| live(*i) && **awake)
             .map(|(i, ((robot, flash), awake))| {
+                if let Some(first) = first {
+                    first(i, robot);
+                }
                 let mut rec = Recorded {
                     salt: robot.link_salt(),
                     flash,
@@ -656,6 +676,9 @@ impl Judged<'_> {
         })
     }
 }
+
+/// What [`InProcess::drain_all_after`] does to robot `i` before its drain.
+type BeforeDrain<'a> = dyn Fn(usize, &mut HostRobot) + Sync + 'a;
 
 /// One receiver's share of a round ([`InProcess::handle_in_parallel`]): the
 /// robot, its deliveries (index, verdict) in the radio's order, and the
@@ -794,6 +817,13 @@ impl Fleet for InProcess {
                 r.begin_tick(view.now, &told_pose(planted, &s.pose), view.leader);
             }
         };
+        if drain && self.drains_in_parallel(sink) {
+            // Each robot is drained right after its begin_tick, while its
+            // state is in the cache (a drain reads only its own robot, so
+            // the order across robots changes nothing).
+            self.awake.fill(true);
+            return Ok(self.drain_all_after(view.now, view.alive, sink, Some(&begin)));
+        }
         if self.parallel() {
             use rayon::prelude::*;
             self.robots
