@@ -125,9 +125,10 @@ enum Command {
         dir: PathBuf,
     },
     /// The scale benchmark: the base scenario at each size (same density),
-    /// with the exchange on and off, one timed run each (no file output but
-    /// the table); prints wall time per simulated second and the fitted
-    /// slope over N ≥ 1000, and writes scale.json and scale.png/svg.
+    /// with the exchange on and off, timed (no file output but the table);
+    /// prints wall time per simulated second (the median over `--repeat`
+    /// passes) and the fitted slope over N ≥ 1000, and writes scale.json
+    /// and scale.png/svg.
     Scale {
         /// Base scenario: a grid formation, so that any size is allowed.
         #[arg(long, default_value = "scenarios/grid-10k.toml")]
@@ -138,6 +139,10 @@ enum Command {
         /// Simulated seconds per run.
         #[arg(long, default_value_t = 2.0)]
         duration_s: f64,
+        /// Passes over every size and setting; each row is the median of its
+        /// runs, which must all make the same swaps.
+        #[arg(long, default_value_t = 1)]
+        repeat: u32,
         /// Output folder (default: out/scale).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -324,8 +329,9 @@ fn dispatch(command: Command) -> Result<ExitCode, Failure> {
             base,
             sizes,
             duration_s,
+            repeat,
             out,
-        } => scale(&base, &sizes, duration_s, out),
+        } => scale(&base, &sizes, duration_s, repeat, out),
         Command::Keygen { file } => keygen(&file),
         Command::Verify { dir } => Ok(verify(&dir)),
     }
@@ -731,8 +737,42 @@ fn bench(path: &Path, seed: Option<u64>, repeat: u32) -> Result<ExitCode, AnyErr
 /// Longest `scale --duration-s`, so a typo cannot start a day-long benchmark.
 const SCALE_DURATION_MAX_S: f64 = 3_600.0;
 
-fn scale(base: &Path, sizes: &[usize], duration_s: f64, out: Option<PathBuf>) -> Result<ExitCode, AnyError> {
-    use swarm_sim::scale::{ScaleRow, fitted_slope, scenario_at};
+/// Most `scale --repeat` passes.
+const SCALE_REPEAT_MAX: u32 = 100;
+
+/// One timed run of the scale benchmark: the world's loop alone, and the
+/// wall clock at the first progress report (every 100 steps) at or past
+/// half of its steps, for its second half.
+fn time_scale_run(s: &Scenario) -> Result<swarm_sim::scale::ScaleRun, AnyError> {
+    let duration_s = s.duration_s;
+    let world = World::new(s.clone())?.without_limits();
+    let start = WallClock::now();
+    let mut half: Option<(f64, WallClock)> = None;
+    let mut at_half = |step: u64, steps: u64| {
+        if half.is_none() && 2 * step >= steps && step < steps {
+            // The simulated seconds left, and when.
+            half = Some((duration_s * (steps - step) as f64 / steps as f64, WallClock::now()));
+        }
+    };
+    let r = world
+        .run_with_progress(None, &mut at_half)
+        .map_err(|e| Failure::Robot(e.to_string()))?;
+    let end = WallClock::now();
+    Ok(swarm_sim::scale::ScaleRun {
+        wall_s: (end - start).as_secs_f64(),
+        swaps: r.exchange.swaps.len() as u64,
+        late: half.map(|(left_s, t)| ((end - t).as_secs_f64(), left_s)),
+    })
+}
+
+fn scale(
+    base: &Path,
+    sizes: &[usize],
+    duration_s: f64,
+    repeat: u32,
+    out: Option<PathBuf>,
+) -> Result<ExitCode, AnyError> {
+    use swarm_sim::scale::{ScaleRow, ScaleRun, fitted_slope, scenario_at};
     if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= SCALE_DURATION_MAX_S) {
         return Err(
             format!("--duration-s must be above 0 and at most {SCALE_DURATION_MAX_S}, got {duration_s}").into(),
@@ -740,6 +780,9 @@ fn scale(base: &Path, sizes: &[usize], duration_s: f64, out: Option<PathBuf>) ->
     }
     if sizes.is_empty() || sizes.contains(&0) {
         return Err("--sizes must list swarm sizes of at least 1".into());
+    }
+    if !(1..=SCALE_REPEAT_MAX).contains(&repeat) {
+        return Err(format!("--repeat must be from 1 to {SCALE_REPEAT_MAX}, got {repeat}").into());
     }
     let text = std::fs::read_to_string(base).map_err(|e| format!("cannot read {}: {e}", base.display()))?;
     let name = base
@@ -754,44 +797,46 @@ fn scale(base: &Path, sizes: &[usize], duration_s: f64, out: Option<PathBuf>) ->
     }
     let dir = out.unwrap_or_else(|| PathBuf::from("out").join("scale"));
     let mut dir = RunDir::open_with_marker(&dir, "scale.json")?;
-    println!(
-        "| robots | exchange | wall s per simulated s | real-time factor | second half: wall s per simulated s | swaps |"
-    );
-    println!("|---|---|---|---|---|---|");
-    let mut rows = Vec::new();
-    for s in plan {
-        let (robots, exchange) = (s.robots, s.exchange.enabled);
-        let world = World::new(s)?.without_limits();
-        let start = WallClock::now();
-        // The clock at the first progress report (every 100 steps) at or past half the run.
-        let mut half: Option<(f64, WallClock)> = None;
-        let mut at_half = |step: u64, steps: u64| {
-            if half.is_none() && 2 * step >= steps && step < steps {
-                // The simulated seconds left, and when.
-                half = Some((duration_s * (steps - step) as f64 / steps as f64, WallClock::now()));
+    // One pass over every size, then the next: a slow minute on a shared
+    // machine then slows one run of each size, which the median leaves out.
+    let mut runs: Vec<Vec<ScaleRun>> = vec![Vec::new(); plan.len()];
+    for pass in 1..=repeat {
+        for (s, cell) in plan.iter().zip(runs.iter_mut()) {
+            let run = time_scale_run(s)?;
+            if repeat > 1 {
+                eprintln!(
+                    "pass {pass}/{repeat}: {} robots, exchange {}: {:.4} wall s per simulated s",
+                    s.robots,
+                    if s.exchange.enabled { "on" } else { "off" },
+                    run.wall_s / duration_s
+                );
             }
-        };
-        let r = world
-            .run_with_progress(None, &mut at_half)
-            .map_err(|e| Failure::Robot(e.to_string()))?;
-        let end = WallClock::now();
-        let row = ScaleRow {
-            robots,
-            exchange,
-            simulated_s: duration_s,
-            wall_s: (end - start).as_secs_f64(),
-            swaps: r.exchange.swaps.len() as u64,
-            late_wall_s: half.map(|(_, t)| (end - t).as_secs_f64()),
-            late_simulated_s: half.map(|(left_s, _)| left_s),
-        };
+            cell.push(run);
+        }
+    }
+    println!(
+        "| robots | exchange | wall s per simulated s | real-time factor | second half: wall s per simulated s | runs: fastest-slowest wall s per simulated s | swaps |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    let mut rows = Vec::new();
+    for (s, cell) in plan.iter().zip(&runs) {
+        let row = ScaleRow::of_runs(s.robots, s.exchange.enabled, duration_s, cell).map_err(|e| {
+            Failure::Robot(format!(
+                "{} robots, exchange {}: {e}",
+                s.robots,
+                if s.exchange.enabled { "on" } else { "off" }
+            ))
+        })?;
+        let (fastest, slowest) = row.spread_per_simulated_s();
         println!(
-            "| {} | {} | {:.4} | {:.2}x | {} | {} |",
+            "| {} | {} | {:.4} | {:.2}x | {} | {}: {fastest:.4}-{slowest:.4} | {} |",
             row.robots,
-            if exchange { "on" } else { "off" },
+            if row.exchange { "on" } else { "off" },
             row.wall_per_simulated_s(),
             row.real_time_factor(),
             row.late_wall_per_simulated_s()
                 .map_or("-".into(), |w| format!("{w:.4}")),
+            row.runs_wall_s.len(),
             row.swaps
         );
         rows.push(row);
@@ -824,6 +869,7 @@ fn scale(base: &Path, sizes: &[usize], duration_s: f64, out: Option<PathBuf>) ->
     let body = serde_json::json!({
         "base": base.display().to_string(),
         "duration_s": duration_s,
+        "repeat": repeat,
         "rows": rows,
         "slope_exchange_on": on,
         "slope_exchange_off": off,

@@ -559,20 +559,38 @@ fn scale_times_each_size_both_ways_and_fits_the_slope() {
         .arg("scale")
         .arg("--base")
         .arg(&base)
-        .args(["--sizes", "16", "--duration-s", "2", "--out", long.to_str().unwrap()])
+        .args(["--sizes", "16", "--duration-s", "2", "--repeat", "3"])
+        .args(["--out", long.to_str().unwrap()])
         .output()
         .unwrap();
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    // Three passes, each run's time on stderr, and each row the median of three.
+    let err = String::from_utf8_lossy(&r.stderr);
+    for pass in 1..=3 {
+        assert!(err.contains(&format!("pass {pass}/3: 16 robots, exchange on")), "{err}");
+    }
+    assert!(String::from_utf8_lossy(&r.stdout).contains("| 16 | on |"));
     let json: serde_json::Value = serde_json::from_slice(&std::fs::read(long.join("scale.json")).unwrap()).unwrap();
+    assert_eq!(json["repeat"].as_u64(), Some(3));
     for row in json["rows"].as_array().unwrap() {
         assert_eq!(row["late_simulated_s"].as_f64(), Some(1.0), "{row}");
         let (late, whole) = (row["late_wall_s"].as_f64().unwrap(), row["wall_s"].as_f64().unwrap());
         assert!(late > 0.0 && late <= whole, "{row}");
+        let mut runs: Vec<f64> = row["runs_wall_s"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(|w| w.as_f64())
+            .collect();
+        runs.sort_by(f64::total_cmp);
+        assert_eq!(runs.len(), 3, "{row}");
+        assert_eq!(runs[1], whole, "{row}");
     }
     // Bad requests name the flag.
     for (flags, says) in [
         (vec!["--sizes", "0"], "--sizes must list"),
         (vec!["--duration-s", "1e9"], "--duration-s must be above 0"),
+        (vec!["--repeat", "0"], "--repeat must be from 1 to 100"),
     ] {
         let r = bin()
             .arg("scale")

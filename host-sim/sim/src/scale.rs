@@ -9,6 +9,12 @@
 //! per robot should stay flat. The timing itself is the caller's (the
 //! `host-sim scale` command): nothing here reads a clock, so every run is
 //! the same run at every repetition.
+//!
+//! A shared machine's speed changes from one minute to the next, so the
+//! benchmark can time each size several times, one pass over every size
+//! after another, and report the median ([`ScaleRow::of_runs`]): a slow
+//! minute then costs one run of each size, not all runs of one. The
+//! repetitions double as a determinism check: each must make the same swaps.
 
 use crate::scenario::{Scenario, ScenarioError, ScenarioFile};
 use std::path::Path;
@@ -37,9 +43,108 @@ pub struct ScaleRow {
     /// Simulated seconds of that second half.
     #[serde(default)]
     pub late_simulated_s: Option<f64>,
+    /// Every run's wall seconds, in the order they ran; `wall_s` and
+    /// `late_wall_s` are the medians over them (empty in a file from before
+    /// repetitions: one run, `wall_s`).
+    #[serde(default)]
+    pub runs_wall_s: Vec<f64>,
+}
+
+/// One timed run of one size ([`ScaleRow::of_runs`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScaleRun {
+    /// Wall seconds of the whole run.
+    pub wall_s: f64,
+    /// Goal swaps committed.
+    pub swaps: u64,
+    /// Wall and simulated seconds of its second half, if it has one.
+    pub late: Option<(f64, f64)>,
+}
+
+/// Why repeated runs of one size make no row.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ScaleError {
+    /// No run at all.
+    NoRuns,
+    /// Two runs of the same scenario disagree: the simulation is not
+    /// reproducible, and its timings are not of one run.
+    NotReproducible {
+        /// Which run (from 1) first disagrees with the first.
+        run: usize,
+        /// What differs.
+        what: String,
+    },
+}
+
+impl std::fmt::Display for ScaleError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ScaleError::NoRuns => write!(f, "no timed run"),
+            ScaleError::NotReproducible { run, what } => {
+                write!(f, "run {run} is not the same run as run 1: {what}")
+            }
+        }
+    }
+}
+
+/// The median of `xs` (the mean of the middle two for an even count);
+/// `None` if empty.
+pub fn median(xs: &[f64]) -> Option<f64> {
+    let mut xs = xs.to_vec();
+    xs.sort_by(f64::total_cmp);
+    let mid = xs.len() / 2;
+    match xs.len() {
+        0 => None,
+        n if n % 2 == 1 => xs.get(mid).copied(),
+        _ => Some((xs.get(mid - 1)? + xs.get(mid)?) / 2.0),
+    }
 }
 
 impl ScaleRow {
+    /// The row of `robots` robots (exchange `exchange`, `simulated_s`
+    /// simulated seconds) from its timed runs: the median wall seconds of
+    /// the whole and of the second half. Every run must have made the same
+    /// swaps and have had the same second half, as one seed's runs do.
+    pub fn of_runs(robots: usize, exchange: bool, simulated_s: f64, runs: &[ScaleRun]) -> Result<Self, ScaleError> {
+        let first = runs.first().ok_or(ScaleError::NoRuns)?;
+        for (k, run) in runs.iter().enumerate().skip(1) {
+            let what = if run.swaps != first.swaps {
+                format!("{} swaps against {}", run.swaps, first.swaps)
+            } else if run.late.map(|l| l.1) != first.late.map(|l| l.1) {
+                format!(
+                    "a second half of {:?} simulated s against {:?}",
+                    run.late.map(|l| l.1),
+                    first.late.map(|l| l.1)
+                )
+            } else {
+                continue;
+            };
+            return Err(ScaleError::NotReproducible { run: k + 1, what });
+        }
+        let walls: Vec<f64> = runs.iter().map(|r| r.wall_s).collect();
+        let lates: Vec<f64> = runs.iter().filter_map(|r| r.late.map(|l| l.0)).collect();
+        Ok(ScaleRow {
+            robots,
+            exchange,
+            simulated_s,
+            wall_s: median(&walls).unwrap_or(first.wall_s),
+            swaps: first.swaps,
+            late_wall_s: first.late.and(median(&lates)),
+            late_simulated_s: first.late.map(|l| l.1),
+            runs_wall_s: walls,
+        })
+    }
+
+    /// The fastest and slowest runs' wall seconds per simulated second
+    /// (both `wall_s`'s for a row of one run).
+    pub fn spread_per_simulated_s(&self) -> (f64, f64) {
+        let (lo, hi) = self
+            .runs_wall_s
+            .iter()
+            .fold((self.wall_s, self.wall_s), |(lo, hi), &w| (lo.min(w), hi.max(w)));
+        (lo / self.simulated_s, hi / self.simulated_s)
+    }
+
     /// Wall seconds per simulated second (the real-time factor's inverse).
     pub fn wall_per_simulated_s(&self) -> f64 {
         self.wall_s / self.simulated_s
@@ -128,12 +233,67 @@ mod tests {
             swaps: 0,
             late_wall_s,
             late_simulated_s,
+            runs_wall_s: Vec::new(),
         };
         assert_eq!(row(Some(3.0), Some(5.0)).late_wall_per_simulated_s(), Some(0.6));
         assert_eq!(row(Some(3.0), Some(5.0)).wall_per_simulated_s(), 1.2);
         assert_eq!(row(None, Some(5.0)).late_wall_per_simulated_s(), None);
         assert_eq!(row(Some(3.0), None).late_wall_per_simulated_s(), None);
         assert_eq!(row(Some(3.0), Some(0.0)).late_wall_per_simulated_s(), None);
+    }
+
+    #[test]
+    fn test_the_median_is_the_middle_run_or_the_mean_of_the_middle_two() {
+        assert_eq!(median(&[]), None);
+        assert_eq!(median(&[4.0]), Some(4.0));
+        assert_eq!(median(&[9.0, 1.0, 5.0]), Some(5.0));
+        assert_eq!(median(&[9.0, 1.0, 5.0, 2.0]), Some(3.5));
+    }
+
+    /// Repeated runs give the median of the whole and of the second half,
+    /// keep every run's time, and refuse runs that are not the same run.
+    #[test]
+    fn test_repeated_runs_report_their_medians_and_must_agree() {
+        let run = |wall_s, late_wall_s| ScaleRun {
+            wall_s,
+            swaps: 7,
+            late: Some((late_wall_s, 1.0)),
+        };
+        let runs = [run(3.0, 1.0), run(9.0, 4.0), run(4.0, 2.0)];
+        let row = ScaleRow::of_runs(100, true, 2.0, &runs).unwrap();
+        assert_eq!((row.robots, row.exchange, row.simulated_s), (100, true, 2.0));
+        assert_eq!(
+            (row.wall_s, row.late_wall_s, row.late_simulated_s),
+            (4.0, Some(2.0), Some(1.0))
+        );
+        assert_eq!((row.swaps, row.runs_wall_s.as_slice()), (7, &[3.0, 9.0, 4.0][..]));
+        assert_eq!(row.spread_per_simulated_s(), (1.5, 4.5));
+        // One run is that run.
+        let one = ScaleRow::of_runs(100, false, 2.0, &runs[1..2]).unwrap();
+        assert_eq!(
+            (one.wall_s, one.late_wall_s, one.spread_per_simulated_s()),
+            (9.0, Some(4.0), (4.5, 4.5))
+        );
+        assert_eq!(ScaleRow::of_runs(1, true, 2.0, &[]), Err(ScaleError::NoRuns));
+        let mut other = runs;
+        other[2].swaps = 8;
+        let err = ScaleRow::of_runs(100, true, 2.0, &other).unwrap_err();
+        assert_eq!(
+            err,
+            ScaleError::NotReproducible {
+                run: 3,
+                what: "8 swaps against 7".into()
+            }
+        );
+        other[2].swaps = 7;
+        other[1].late = None;
+        assert!(matches!(
+            ScaleRow::of_runs(100, true, 2.0, &other),
+            Err(ScaleError::NotReproducible { run: 2, .. })
+        ));
+        // No second half in any run: none in the row.
+        let short = [ScaleRun { late: None, ..runs[0] }; 2];
+        assert_eq!(ScaleRow::of_runs(100, true, 2.0, &short).unwrap().late_wall_s, None);
     }
 
     #[test]
@@ -148,6 +308,7 @@ mod tests {
                 swaps: 0,
                 late_wall_s: None,
                 late_simulated_s: None,
+                runs_wall_s: Vec::new(),
             })
             .collect();
         let slope = fitted_slope(&rows.iter().collect::<Vec<_>>()).unwrap();

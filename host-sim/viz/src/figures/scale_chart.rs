@@ -101,6 +101,7 @@ mod tests {
             swaps: 0,
             late_wall_s: None,
             late_simulated_s: None,
+            runs_wall_s: Vec::new(),
         }
     }
 
