@@ -13,7 +13,6 @@
 use firmware::digest::Digest;
 use protocol::auth::Envelope;
 use protocol::{Instant, RobotId};
-use std::collections::BTreeMap;
 
 /// A robot sealed two different frames under one nonce.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -41,34 +40,109 @@ pub struct Nonces {
 /// What one robot sealed.
 #[derive(Debug, Clone, Default)]
 pub struct Sender {
-    /// (salt, counter) → a hash of the frame sealed under that nonce.
-    by_nonce: BTreeMap<(u32, u32), u64>,
-    /// The data frames that name this robot as their sender, by (counter,
-    /// salt sealed under). A counter recurs only across boots (new salts),
-    /// so a counter has a key or a few.
-    salts: BTreeMap<(u32, u32), Box<[u8]>>,
+    /// One log per salt this robot sealed under, ascending by salt: a salt
+    /// lasts a boot, so a robot has one or a few.
+    logs: Vec<SaltLog>,
     /// A second, different frame under a (counter, salt) already kept: only
     /// a reused nonce makes one.
     reused: Vec<(u32, u32, Box<[u8]>)>,
 }
 
+/// What one robot sealed under one salt. A sealer's counter only grows
+/// within a boot, so nearly every nonce and kept frame comes after the last
+/// one and is appended; only a rolled-back counter under an old salt lands
+/// in the middle. Flat arrays, not trees: a swarm of 10 000 robots seals
+/// millions of beacons, and each is kept for the whole run in 12 bytes.
+#[derive(Debug, Clone, Default)]
+struct SaltLog {
+    salt: u32,
+    /// Every counter used under this salt, ascending, and beside it a hash of
+    /// the frame it last sealed.
+    counters: Vec<u32>,
+    digests: Vec<u64>,
+    /// The data frames kept for [`Nonces::salt_of`]: counters ascending, and
+    /// each frame's (start, length) in `bytes`.
+    data: Vec<(u32, u32, u32)>,
+    bytes: Vec<u8>,
+}
+
+impl SaltLog {
+    /// Records `digest` under `counter`, returning the digest it replaces.
+    fn insert_digest(&mut self, counter: u32, digest: u64) -> Option<u64> {
+        if self.counters.last().is_none_or(|&last| last < counter) {
+            self.counters.push(counter);
+            self.digests.push(digest);
+            return None;
+        }
+        match self.counters.binary_search(&counter) {
+            Ok(k) => self.digests.get_mut(k).map(|d| std::mem::replace(d, digest)),
+            Err(k) => {
+                self.counters.insert(k, counter);
+                self.digests.insert(k, digest);
+                None
+            }
+        }
+    }
+
+    /// The data frame kept under `counter`, if any.
+    fn frame(&self, counter: u32) -> Option<&[u8]> {
+        let k = match self.data.last() {
+            // The newest frame is the one most often asked for.
+            Some(&(last, ..)) if last == counter => self.data.len() - 1,
+            _ => self.data.binary_search_by_key(&counter, |d| d.0).ok()?,
+        };
+        let &(_, start, len) = self.data.get(k)?;
+        self.bytes.get(start as usize..start as usize + len as usize)
+    }
+
+    /// Keeps `bytes` under `counter`; false if one is kept there already.
+    fn keep(&mut self, counter: u32, bytes: &[u8]) -> bool {
+        let at = match self.data.last() {
+            Some(&(last, ..)) if last >= counter => match self.data.binary_search_by_key(&counter, |d| d.0) {
+                Ok(_) => return false,
+                Err(k) => k,
+            },
+            _ => self.data.len(),
+        };
+        let (start, len) = (self.bytes.len() as u32, bytes.len() as u32);
+        self.bytes.extend_from_slice(bytes);
+        self.data.insert(at, (counter, start, len));
+        true
+    }
+}
+
 impl Sender {
+    /// The log of `salt`, made if new (kept ascending by salt).
+    fn log(&mut self, salt: u32) -> &mut SaltLog {
+        let k = match self.logs.binary_search_by_key(&salt, |l| l.salt) {
+            Ok(k) => k,
+            Err(k) => {
+                self.logs.insert(
+                    k,
+                    SaltLog {
+                        salt,
+                        ..SaltLog::default()
+                    },
+                );
+                k
+            }
+        };
+        &mut self.logs[k]
+    }
+
     /// Keeps `bytes`, sealed under `salt` with `counter`, for [`Nonces::salt_of`].
     fn keep(&mut self, counter: u32, salt: u32, bytes: &[u8]) {
-        match self.salts.entry((counter, salt)) {
-            std::collections::btree_map::Entry::Vacant(v) => {
-                v.insert(bytes.into());
-            }
-            std::collections::btree_map::Entry::Occupied(o) => {
-                let known = **o.get() == *bytes
-                    || self
-                        .reused
-                        .iter()
-                        .any(|r| (r.0, r.1) == (counter, salt) && *r.2 == *bytes);
-                if !known {
-                    self.reused.push((counter, salt, bytes.into()));
-                }
-            }
+        let log = self.log(salt);
+        if log.keep(counter, bytes) {
+            return;
+        }
+        let known = log.frame(counter) == Some(bytes)
+            || self
+                .reused
+                .iter()
+                .any(|r| (r.0, r.1) == (counter, salt) && *r.2 == *bytes);
+        if !known {
+            self.reused.push((counter, salt, bytes.into()));
         }
     }
 
@@ -85,7 +159,7 @@ impl Sender {
     /// Records that `bytes` used nonce (`salt`, `counter`) of this robot.
     fn nonce_used(&mut self, t: Instant, from: RobotId, salt: u32, counter: u32, bytes: &[u8]) -> Result<(), Breach> {
         let digest = Digest::of(bytes);
-        match self.by_nonce.insert((salt, counter), digest) {
+        match self.log(salt).insert_digest(counter, digest) {
             Some(before) if before != digest => Err(Breach {
                 t,
                 robot: from,
@@ -109,12 +183,9 @@ impl Sender {
 
     /// The salt this robot sealed `bytes` (counter `counter`) under, if it did.
     fn salt_of(&self, counter: u32, bytes: &[u8]) -> Option<u32> {
-        let kept = self
-            .salts
-            .range((counter, 0)..=(counter, u32::MAX))
-            .map(|(&(_, salt), f)| (salt, f));
-        let reused = self.reused.iter().filter(|r| r.0 == counter).map(|r| (r.1, &r.2));
-        kept.chain(reused).find(|(_, f)| ***f == *bytes).map(|(salt, _)| salt)
+        let kept = self.logs.iter().filter_map(|l| Some((l.salt, l.frame(counter)?)));
+        let reused = self.reused.iter().filter(|r| r.0 == counter).map(|r| (r.1, &*r.2));
+        kept.chain(reused).find(|(_, f)| *f == bytes).map(|(salt, _)| salt)
     }
 
     /// [`Nonces::salt_of`] for a frame that names this robot its sender.
@@ -219,5 +290,41 @@ mod tests {
             *b ^= 1;
         }
         assert_eq!(n.salt_of(&flipped), None);
+    }
+
+    /// A frame sealed with a counter below the newest (a restored, older
+    /// counter under the same salt) is checked against what that counter
+    /// sealed before, and a counter never used before is not a reuse,
+    /// wherever it falls; every frame still finds its salt.
+    #[test]
+    fn test_a_rolled_back_counter_is_checked_against_what_it_sealed_before() {
+        let mut n = Nonces::default();
+        let t = Instant::ZERO;
+        let mut s = sealer(5);
+        let salt = s.salt();
+        let frames: Vec<Vec<u8>> = (0..6).map(|k| frame(&mut s, &[k; 3])).collect();
+        // Counters 0, 1, 3, 5 on the air, 2 and 4 never.
+        for k in [0, 1, 3, 5] {
+            assert_eq!(n.sealed(t, RobotId(3), salt, &frames[k]), Ok(()));
+        }
+        // Late, below the newest: a counter never used, not a reuse.
+        assert_eq!(n.sealed(t, RobotId(3), salt, &frames[2]), Ok(()));
+        assert_eq!(n.sealed(t, RobotId(3), salt, &frames[4]), Ok(()));
+        for f in &frames {
+            assert_eq!(n.salt_of(f), Some(salt));
+        }
+        // A retransmission of counter 3 is the same message.
+        assert_eq!(n.sealed(t, RobotId(3), salt, &frames[3]), Ok(()));
+        // Rolled back to counter 3 with the same salt: another message under it.
+        let mut restored = sealer(5);
+        let older: Vec<Vec<u8>> = (0..4).map(|_| frame(&mut restored, b"other")).collect();
+        let breach = n.sealed(t, RobotId(3), salt, &older[3]).unwrap_err();
+        assert_eq!((breach.salt, breach.counter, n.reuses), (salt, 3, 1));
+        // Both messages under counter 3 are known to have been sealed under it.
+        assert_eq!(n.salt_of(&older[3]), Some(salt));
+        assert_eq!(n.salt_of(&frames[3]), Some(salt));
+        // The nonce now holds the second message: the first again is a reuse.
+        assert!(n.sealed(t, RobotId(3), salt, &frames[3]).is_err());
+        assert_eq!(n.reuses, 2);
     }
 }
