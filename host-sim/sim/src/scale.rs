@@ -285,6 +285,8 @@ mod tests {
                 what: "8 swaps against 7".into()
             }
         );
+        assert_eq!(err.to_string(), "run 3 is not the same run as run 1: 8 swaps against 7");
+        assert_eq!(ScaleError::NoRuns.to_string(), "no timed run");
         other[2].swaps = 7;
         other[1].late = None;
         assert!(matches!(

@@ -292,6 +292,26 @@ mod tests {
         assert_eq!(n.salt_of(&flipped), None);
     }
 
+    /// Whatever order counters come in, a salt's log keeps them ascending,
+    /// each beside its own hash and frame, and finds each again.
+    #[test]
+    fn test_a_salt_log_keeps_its_counters_ascending_in_any_order() {
+        let mut log = SaltLog::default();
+        for c in [5u32, 1, 9, 3, 7] {
+            assert_eq!(log.insert_digest(c, u64::from(c) * 10), None);
+            assert!(log.keep(c, &[c as u8; 2]));
+        }
+        assert_eq!(log.counters, [1, 3, 5, 7, 9]);
+        assert_eq!(log.digests, [10, 30, 50, 70, 90]);
+        for c in [1u32, 3, 5, 7, 9] {
+            assert_eq!(log.frame(c), Some(&[c as u8; 2][..]));
+            assert!(!log.keep(c, b"again"));
+        }
+        assert_eq!(log.frame(4), None);
+        assert_eq!(log.insert_digest(3, 31), Some(30));
+        assert_eq!(log.digests, [10, 31, 50, 70, 90]);
+    }
+
     /// A frame sealed with a counter below the newest (a restored, older
     /// counter under the same salt) is checked against what that counter
     /// sealed before, and a counter never used before is not a reuse,
