@@ -292,6 +292,51 @@ mod tests {
         assert_eq!(n.salt_of(&flipped), None);
     }
 
+    /// A sender's own record (the parallel path, [`Sender::sealed`]) finds
+    /// a reused nonce, keeps data frames but not beacons or notices, keeps
+    /// each second message under a nonce once, and leaves frames naming
+    /// another sender to [`Nonces::sealed`].
+    #[test]
+    fn test_a_senders_own_record_checks_and_keeps_its_own_frames() {
+        use protocol::auth::BEACON_BODY_LEN;
+        let (t, me) = (Instant::ZERO, RobotId(3));
+        let mut rec = Sender::default();
+        let mut s = sealer(5);
+        let salt = s.salt();
+        let f0 = frame(&mut s, b"zero");
+        assert_eq!(rec.sealed(t, me, salt, &f0), Some(Ok(())));
+        assert_eq!(rec.salt_of_own(&f0), Some(salt));
+        // A beacon and a notice use nonces but are never looked up.
+        let mut buf = [0u8; MAX_SEALED];
+        let n = s.seal_beacon(&[1; BEACON_BODY_LEN], &mut buf).unwrap();
+        let beacon = buf[..n].to_vec();
+        let n = s.seal_notice(RobotId(4), 9, &mut buf).unwrap();
+        let notice = buf[..n].to_vec();
+        for f in [&beacon, &notice] {
+            assert_eq!(rec.sealed(t, me, salt, f), Some(Ok(())));
+            assert_eq!(rec.salt_of_own(f), None);
+        }
+        assert_eq!(rec.sealed(t, me, salt, b"no envelope"), Some(Ok(())));
+        let mut theirs = Sealer::new(1, RobotId(4), &[7; 32], SealerRecord::FRESH, 8);
+        let (token, _) = theirs.poll_persist().unwrap();
+        theirs.handle_persisted(token);
+        let g = frame(&mut theirs, b"theirs");
+        assert_eq!(rec.sealed(t, me, salt, &g), None);
+        // Restored with the same salt: another message under counter 0.
+        let again = |plain: &[u8]| frame(&mut sealer(5), plain);
+        let (h0, k0) = (again(b"other"), again(b"third"));
+        let breach = rec.sealed(t, me, salt, &h0).unwrap().unwrap_err();
+        assert_eq!((breach.robot, breach.salt, breach.counter), (me, salt, 0));
+        assert_eq!((rec.reused.len(), rec.salt_of_own(&h0)), (1, Some(salt)));
+        // Reported again, neither message is kept twice.
+        assert!(rec.sealed(t, me, salt, &f0).unwrap().is_err());
+        assert!(rec.sealed(t, me, salt, &h0).unwrap().is_err());
+        assert_eq!(rec.reused.len(), 1);
+        // A third message under the same nonce is kept as well.
+        assert!(rec.sealed(t, me, salt, &k0).unwrap().is_err());
+        assert_eq!((rec.reused.len(), rec.salt_of_own(&k0)), (2, Some(salt)));
+    }
+
     /// Whatever order counters come in, a salt's log keeps them ascending,
     /// each beside its own hash and frame, and finds each again.
     #[test]
