@@ -940,6 +940,7 @@ impl<const GOALS: usize, const PEERS: usize> Robot<GOALS, PEERS> {
     /// misses overlap instead of following one another; a robot on its own
     /// radio has no use for it.
     pub fn frame_working_set(&self) -> [(*const u8, usize); 8] {
+        use protocol::auth::region;
         let [ids, salted, link] = self.opener.lookup_tables();
         [
             ids,
@@ -1519,11 +1520,6 @@ fn xorshift(state: &mut u32) -> u32 {
     x
 }
 
-/// The address and size of `field` ([`Robot::frame_working_set`]).
-fn region<T>(field: &T) -> (*const u8, usize) {
-    ((field as *const T).cast(), core::mem::size_of::<T>())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -2085,6 +2081,19 @@ mod tests {
             .collect()
     }
 
+    /// Robot 0 of `roster` (goals 3 m apart on the x axis, 4 link windows)
+    /// and its peers, each with its sealer persisted so it can beacon.
+    fn beacon_swarm(roster: u16) -> (Robot<40, 4>, std::vec::Vec<Robot<40, 4>>) {
+        let me = gain_robot_in(0, roster, roster - 1);
+        let mut peers: std::vec::Vec<Robot<40, 4>> = (1..roster).map(|id| gain_robot_in(id, roster, id)).collect();
+        for p in peers.iter_mut() {
+            while let Some((token, _)) = p.poll_persist() {
+                p.handle_persisted(token);
+            }
+        }
+        (me, peers)
+    }
+
     #[test]
     fn test_an_unheeded_beacon_is_one_whose_opening_would_have_changed_nothing() {
         // Robot 0 of 40 (goals 3 m apart on the x axis) with 4 link windows
@@ -2093,15 +2102,8 @@ mod tests {
         // opened, always, on a copy: a beacon left unverified must leave the
         // candidates and the link exactly as opening it did; any other must
         // give the same result and state.
-        const G: usize = 40;
         let roster = 40;
-        let mut me: Robot<G, 4> = gain_robot_in(0, roster, 39);
-        let mut peers: std::vec::Vec<Robot<G, 4>> = (1..roster).map(|id| gain_robot_in(id, roster, id)).collect();
-        for p in peers.iter_mut() {
-            while let Some((token, _)) = p.poll_persist() {
-                p.handle_persisted(token);
-            }
-        }
+        let (mut me, mut peers) = beacon_swarm(roster);
         let mut rng = 0x2545_f491_u32;
         let mut next = |m: u32| xorshift(&mut rng) % m;
         let (mut unheeded, mut heeded, mut opened_unheeded_kinds) = (0, 0, [false; 2]);
@@ -2851,15 +2853,8 @@ mod tests {
     /// proposes and beacons on its own schedule, and is drained now and then.
     #[test]
     fn test_an_unheeded_beacon_leaves_a_drain_nothing_new() {
-        const G: usize = 40;
         let roster = 40;
-        let mut me: Robot<G, 4> = gain_robot_in(0, roster, 39);
-        let mut peers: std::vec::Vec<Robot<G, 4>> = (1..roster).map(|id| gain_robot_in(id, roster, id)).collect();
-        for p in peers.iter_mut() {
-            while let Some((token, _)) = p.poll_persist() {
-                p.handle_persisted(token);
-            }
-        }
+        let (mut me, mut peers) = beacon_swarm(roster);
         let mut rng = 0x1b87_3593_u32;
         let mut next = |m: u32| xorshift(&mut rng) % m;
         let (mut idle, mut busy) = (0, 0);

@@ -1738,8 +1738,9 @@ fn bump(counter: &mut u32) {
     *counter = counter.saturating_add(1);
 }
 
-/// The address and size of `field` ([`Opener::lookup_tables`]).
-fn region<T>(field: &T) -> (*const u8, usize) {
+/// The address and size of `field`, for a host's prefetch
+/// ([`Opener::lookup_tables`], `firmware::agent::Robot::frame_working_set`).
+pub fn region<T>(field: &T) -> (*const u8, usize) {
     ((field as *const T).cast(), core::mem::size_of::<T>())
 }
 
