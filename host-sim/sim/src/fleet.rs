@@ -49,6 +49,7 @@ const PARALLEL_DELIVERY_MIN: usize = 64;
 /// Receivers (or drained robots) a thread takes at a time.
 const PARALLEL_ROBOT_CHUNK: usize = 16;
 use crate::flash::Flash;
+use crate::inbox::Inbox;
 use crate::planted::Planted;
 use crate::scenario::{Scenario, ScenarioError};
 use firmware::agent::{BootRecords, DrainIo, Formation, Persist, PersistOutcome, RecordKind, RxError};
@@ -425,78 +426,47 @@ impl InProcess {
         heard: Option<&[Option<u32>]>,
     ) -> (Vec<Report>, crate::world::LinkStats) {
         use rayon::prelude::*;
-        let n = self.robots.len();
-        // A stable counting sort of the deliveries by receiver, which are
-        // read once (each delivery is 48 bytes; its receiver, 4). Receivers
-        // are woken in the fold, by what they make of their frames.
-        let mut start = vec![0usize; n + 1];
-        let mut to = Vec::with_capacity(deliveries.len());
-        for d in deliveries {
-            let i = d.to.index();
-            to.push(i as u32);
-            if let Some(c) = start.get_mut(i + 1) {
-                *c += 1;
-            }
-        }
-        for i in 0..n {
-            start[i + 1] += start[i];
-        }
-        let mut fill = start.clone();
         let judged = self.judge_beacons(deliveries);
         // (delivery, its verdict's index in `judged`), by receiver.
-        let mut order = vec![(0u32, NO_VERDICT); start[n]];
-        for ((k, &i), verdict) in to.iter().enumerate().zip(judged.indices()) {
-            if let Some(f) = fill.get_mut(i as usize).filter(|_| (i as usize) < n) {
-                order[*f] = (k as u32, verdict);
-                *f += 1;
-            }
-        }
-        let mut jobs: Vec<Job> = self
+        let inbox = Inbox::sort(self.robots.len(), deliveries, |first| judged.indices_from(first));
+        let (mut reports, quiet) = self
             .robots
-            .iter_mut()
-            .zip(self.awake.iter_mut())
-            .enumerate()
-            .map(|(i, (robot, awake))| Job {
-                robot,
-                mine: &order[start[i]..start[i + 1]],
-                heard: heard.map(|h| h.get(i).copied().flatten()),
-                awake,
-            })
-            .filter(|job| !job.mine.is_empty())
-            .collect();
-        let (mut reports, quiet) = jobs
             .par_chunks_mut(PARALLEL_ROBOT_CHUNK)
+            .zip(self.awake.par_chunks_mut(PARALLEL_ROBOT_CHUNK))
+            .enumerate()
             .fold(
                 || (Vec::new(), crate::world::LinkStats::default()),
-                |(mut reports, mut quiet), chunk| {
-                    prefetch_chunk(chunk, deliveries);
-                    for at in 0..chunk.len() {
-                        let (this, ahead) = chunk.split_at_mut(at + 1);
-                        // The next robot's state is on its way while this one works.
-                        if let Some(next) = ahead.first() {
-                            prefetch::regions(&next.robot.frame_working_set());
+                |(mut reports, mut quiet), (c, (robots, awake))| {
+                    let first = c * PARALLEL_ROBOT_CHUNK;
+                    prefetch_chunk(&inbox, first, robots, deliveries);
+                    for at in 0..robots.len() {
+                        let i = first + at;
+                        if !inbox.has(i) {
+                            continue;
                         }
-                        let Some(Job {
-                            robot: r,
-                            mine,
-                            heard,
-                            awake,
-                        }) = this.last_mut()
-                        else {
+                        let (this, ahead) = robots.split_at_mut(at + 1);
+                        // The next receiver's state is on its way while this one works.
+                        if let Some(next) = (i + 1..).zip(ahead.iter()).find(|(j, _)| inbox.has(*j)) {
+                            prefetch::regions(&next.1.frame_working_set());
+                        }
+                        let (Some(r), Some(awake)) = (this.last_mut(), awake.get_mut(at)) else {
                             continue;
                         };
-                        for &(k, verdict) in mine.iter() {
+                        let mut heard = heard.map(|h| h.get(i).copied().flatten());
+                        for &(k, verdict) in inbox.of(i) {
                             let k = k as usize;
-                            let d = &deliveries[k];
+                            let Some(d) = deliveries.get(k) else {
+                                continue;
+                            };
                             let verdict = judged.verdicts.get(verdict as usize).and_then(Option::as_ref);
                             let result = r.handle_frame_judged(now, d.from, d.bytes, verdict);
                             let salt = r.link_salt();
                             // A beacon left unheeded changes nothing a drain would find.
                             if result != Err(RxError::Unheeded) {
-                                **awake = true;
+                                *awake = true;
                             }
                             // Quiet receptions need the sink to keep salts; without, none is.
-                            match heard {
+                            match &mut heard {
                                 Some(h) if *h == Some(salt) && quiet.count_quiet(d, &result) => {}
                                 Some(h) => {
                                     *h = Some(salt);
@@ -531,21 +501,7 @@ impl InProcess {
         let Some(judge) = self.robots.first() else {
             return Judged::default();
         };
-        let mut runs: Vec<Range<usize>> = Vec::new();
-        let mut k = 0;
-        while let Some(d) = deliveries.get(k) {
-            // The copies of one packet share its bytes: most compare by address.
-            let same = |e: &Delivery| e.from == d.from && (std::ptr::eq(e.bytes, d.bytes) || e.bytes == d.bytes);
-            let len = if protocol::auth::is_beacon(d.bytes) {
-                deliveries[k..].iter().take_while(|e| same(e)).count()
-            } else {
-                1
-            };
-            if len > 1 {
-                runs.push(k..k + len);
-            }
-            k += len;
-        }
+        let runs = beacon_runs(deliveries);
         // A malformed beacon has no verdict: its receivers find it so themselves.
         let verdicts = runs
             .par_iter()
@@ -649,6 +605,46 @@ impl InProcess {
     }
 }
 
+/// Deliveries a core scans for beacon runs at a time ([`beacon_runs`]).
+const RUN_SCAN_CHUNK: usize = 16_384;
+
+/// The runs of more than one copy of a beacon in `deliveries`: adjacent
+/// copies from one sender with the same bytes (a broadcast's copies are
+/// adjacent). Scanned in pieces on every core: a piece leaves a run that
+/// began in the piece before to that piece, which follows it to its end,
+/// so the runs are those one scan from the start finds.
+fn beacon_runs(deliveries: &[Delivery]) -> Vec<Range<usize>> {
+    use rayon::prelude::*;
+    // The copies of one packet share its bytes: most compare by address.
+    let same = |e: &Delivery, d: &Delivery| e.from == d.from && (std::ptr::eq(e.bytes, d.bytes) || e.bytes == d.bytes);
+    let pieces: Vec<Vec<Range<usize>>> = (0..deliveries.len().div_ceil(RUN_SCAN_CHUNK))
+        .into_par_iter()
+        .map(|p| {
+            let (first, end) = (p * RUN_SCAN_CHUNK, ((p + 1) * RUN_SCAN_CHUNK).min(deliveries.len()));
+            let mut k = first;
+            if let Some(before) = first.checked_sub(1).and_then(|b| deliveries.get(b))
+                && protocol::auth::is_beacon(before.bytes)
+            {
+                k += deliveries[first..end].iter().take_while(|e| same(e, before)).count();
+            }
+            let mut runs = Vec::new();
+            while let Some(d) = deliveries.get(k).filter(|_| k < end) {
+                let len = if protocol::auth::is_beacon(d.bytes) {
+                    deliveries[k..].iter().take_while(|e| same(e, d)).count()
+                } else {
+                    1
+                };
+                if len > 1 {
+                    runs.push(k..k + len);
+                }
+                k += len;
+            }
+            runs
+        })
+        .collect();
+    pieces.concat()
+}
+
 /// The verdicts of a round's broadcast beacons ([`InProcess::judge_beacons`]):
 /// `verdicts[r]` is that of the deliveries `runs[r]` (ascending, apart).
 #[derive(Default)]
@@ -661,11 +657,12 @@ struct Judged<'d> {
 const NO_VERDICT: u32 = u32::MAX;
 
 impl Judged<'_> {
-    /// For each delivery in turn, the index of its verdict in `verdicts`,
-    /// or [`NO_VERDICT`]; endless, so that it zips with the deliveries.
-    fn indices(&self) -> impl Iterator<Item = u32> + '_ {
-        let mut run = 0;
-        (0usize..).map(move |k| {
+    /// For each delivery from index `first` on in turn, the index of its
+    /// verdict in `verdicts`, or [`NO_VERDICT`]; endless, so that it zips
+    /// with the deliveries.
+    fn indices_from(&self, first: usize) -> impl Iterator<Item = u32> + '_ {
+        let mut run = self.runs.partition_point(|r| r.end <= first);
+        (first..).map(move |k| {
             while self.runs.get(run).is_some_and(|r| r.end <= k) {
                 run += 1;
             }
@@ -680,27 +677,19 @@ impl Judged<'_> {
 /// What [`InProcess::drain_all_after`] does to robot `i` before its drain.
 type BeforeDrain<'a> = dyn Fn(usize, &mut HostRobot) + Sync + 'a;
 
-/// One receiver's share of a round ([`InProcess::handle_in_parallel`]): the
-/// robot, its deliveries (index, verdict) in the radio's order, and the
-/// salt the sink last heard it at (`None`: the sink keeps none).
-struct Job<'r, 'o> {
-    robot: &'r mut HostRobot,
-    mine: &'o [(u32, u32)],
-    heard: Option<Option<u32>>,
-    awake: &'r mut bool,
-}
-
-/// Asks for what a chunk of [`Job`]s reads first ([`crate::prefetch`]):
-/// every delivery it will read, which lie all over the round's list, and
-/// its first robot's state (each later robot's is asked for one robot ahead).
-fn prefetch_chunk(chunk: &[Job], deliveries: &[Delivery]) {
-    for &(k, _) in chunk.iter().flat_map(|job| job.mine.iter()) {
+/// Asks for what a chunk of receivers (`robots`, from robot `first` on) reads first
+/// ([`crate::prefetch`]): every delivery they will read, which lie all
+/// over the round's list, and its first receiver's state (each later
+/// receiver's is asked for one receiver ahead).
+fn prefetch_chunk(inbox: &Inbox, first: usize, robots: &[HostRobot], deliveries: &[Delivery]) {
+    let range = first..first + robots.len();
+    for &(k, _) in range.clone().flat_map(|i| inbox.of(i)) {
         if let Some(d) = deliveries.get(k as usize) {
             prefetch::region((d as *const Delivery).cast(), std::mem::size_of::<Delivery>());
         }
     }
-    if let Some(first) = chunk.first() {
-        prefetch::regions(&first.robot.frame_working_set());
+    if let Some((_, r)) = range.zip(robots).find(|(i, _)| inbox.has(*i)) {
+        prefetch::regions(&r.frame_working_set());
     }
 }
 
@@ -1002,10 +991,18 @@ mod tests {
             runs: vec![2..5, 7..9, 9..10],
             verdicts: vec![None, None, None],
         };
-        let found: Vec<u32> = judged.indices().take(12).collect();
+        let found: Vec<u32> = judged.indices_from(0).take(12).collect();
         let x = NO_VERDICT;
         assert_eq!(found, [x, x, 0, 0, 0, x, x, 1, 1, 2, x, x]);
-        assert!(Judged::default().indices().take(3).all(|v| v == x));
+        assert!(Judged::default().indices_from(0).take(3).all(|v| v == x));
+        for first in 0..12 {
+            assert!(
+                judged
+                    .indices_from(first)
+                    .take(12 - first)
+                    .eq(found[first..].iter().copied())
+            );
+        }
     }
 
     /// The verdicts are real ones: a beacon-shaped frame is judged (here

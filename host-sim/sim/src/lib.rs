@@ -22,6 +22,7 @@ pub mod dst;
 pub mod flash;
 pub mod fleet;
 pub mod grid;
+pub mod inbox;
 pub mod leader;
 pub mod limit;
 pub mod metrics;
