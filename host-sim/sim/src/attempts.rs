@@ -12,7 +12,7 @@
 
 use protocol::swap::AbortReason;
 use protocol::{Instant, RobotId};
-use std::collections::BTreeMap;
+use rustc_hash::FxHashMap;
 
 /// Aborts, one counter per `protocol::swap::AbortReason`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -119,8 +119,10 @@ pub struct Attempts {
     pub participant_aborts: AbortCounts,
     /// Propose → Vote round trips, µs, in the order taken.
     pub rtt_us: Vec<u64>,
-    /// Transactions by (proposer, seq).
-    proposals: BTreeMap<(u16, u32), Proposal>,
+    /// Transactions by (proposer, seq): hundreds of thousands in a large
+    /// swarm's run, only ever asked for one (never walked, so no order
+    /// reaches an output), which a hash map answers in a cache line or two.
+    proposals: FxHashMap<(u16, u32), Proposal>,
 }
 
 impl Attempts {

@@ -1239,14 +1239,7 @@ impl World {
             let copies = due.iter().map(crate::network::Packet::len).sum::<usize>() + attacks.len();
             let mut deliveries: Vec<Delivery> = Vec::with_capacity(copies);
             for p in &due {
-                let copy = |(seq, to)| Delivery {
-                    seq: Some(seq),
-                    from: p.from,
-                    to,
-                    bytes: &p.bytes,
-                    attack: None,
-                };
-                deliveries.extend(p.copies().map(copy));
+                push_copies(p, &mut deliveries);
             }
             let attacks_now = std::mem::take(&mut attacks);
             deliveries.extend(
@@ -2162,9 +2155,70 @@ impl Env {
     }
 }
 
+/// Each copy of packet `p` as a delivery, in send order: a broadcast's
+/// from its list of receivers in one pass (the most a large swarm's round
+/// writes: a hundred copies of each beacon).
+fn push_copies<'p>(p: &'p crate::network::Packet, deliveries: &mut Vec<Delivery<'p>>) {
+    let copy = |seq: u64, to: RobotId| Delivery {
+        seq: Some(seq),
+        from: p.from,
+        to,
+        bytes: &p.bytes,
+        attack: None,
+    };
+    match &p.to {
+        crate::network::Receivers::Many(all) => {
+            deliveries.extend(all.iter().enumerate().map(|(k, &(to, _))| copy(p.seq + k as u64, to)))
+        }
+        crate::network::Receivers::One(to) => deliveries.push(copy(p.seq, *to)),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A packet's deliveries are its copies, in order, each naming the
+    /// packet's sender and bytes: a broadcast's one per listed receiver.
+    #[test]
+    fn test_a_packets_deliveries_are_its_copies_in_order() {
+        use crate::network::{Packet, Receivers};
+        let hearers: crate::network::Hearers = [(RobotId(4), 1.0), (RobotId(2), 2.0), (RobotId(9), 0.5)].into();
+        let packets = [
+            Packet {
+                deliver_at: Instant::from_millis(3),
+                seq: 10,
+                from: RobotId(7),
+                to: Receivers::Many(hearers),
+                bytes: [1u8, 2, 3].into(),
+            },
+            Packet {
+                deliver_at: Instant::from_millis(3),
+                seq: 13,
+                from: RobotId(5),
+                to: Receivers::One(RobotId(1)),
+                bytes: [4u8].into(),
+            },
+        ];
+        let mut deliveries = Vec::new();
+        for p in &packets {
+            push_copies(p, &mut deliveries);
+        }
+        let got: Vec<_> = deliveries
+            .iter()
+            .map(|d| (d.seq, d.from, d.to, d.bytes, d.attack))
+            .collect();
+        let want: Vec<_> = packets
+            .iter()
+            .flat_map(|p| {
+                p.copies()
+                    .map(move |(seq, to)| (Some(seq), p.from, to, &p.bytes[..], None))
+            })
+            .collect();
+        assert_eq!(got, want);
+        assert_eq!(got.len(), 4);
+        assert_eq!(got[2].0, Some(12));
+    }
 
     /// The small swarm's scan must leave the metrics and every neighbour
     /// set as offering every live pair in turn does: (i, j) for i < j, in

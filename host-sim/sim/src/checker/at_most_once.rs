@@ -7,8 +7,7 @@
 
 use crate::adversary::{Attack, frame_id};
 use protocol::{Instant, RobotId};
-use std::collections::HashSet;
-use std::hash::{BuildHasherDefault, DefaultHasher};
+use rustc_hash::FxHashSet;
 
 /// A robot's link accepted a frame it had accepted before, or no authenticated frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -29,8 +28,8 @@ pub struct AtMostOnce {
     /// (receiver, sender, sender's salt, counter) of every accepted frame.
     /// Only ever asked whether it holds a frame, never walked, so its order
     /// cannot reach a run's outputs; a hash set asks one cache line where a
-    /// B-tree of millions asks a few. Its hasher has fixed keys.
-    accepted: HashSet<(u16, u16, u32, u32), BuildHasherDefault<DefaultHasher>>,
+    /// B-tree of millions asks a few. Its hasher (rustc's Fx) has no keys.
+    accepted: FxHashSet<(u16, u16, u32, u32)>,
     /// Frames accepted twice or unsealed.
     pub breaches: u64,
 }
