@@ -48,6 +48,7 @@ const PARALLEL_DELIVERY_MIN: usize = 64;
 
 /// Receivers (or drained robots) a thread takes at a time.
 const PARALLEL_ROBOT_CHUNK: usize = 16;
+use crate::deliveries::Deliveries;
 use crate::flash::Flash;
 use crate::inbox::Inbox;
 use crate::planted::Planted;
@@ -179,7 +180,7 @@ pub struct RoundView<'a> {
     /// Which robots are alive.
     pub alive: &'a [bool],
     /// The frames due, in the radio's delivery order.
-    pub deliveries: &'a [Delivery<'a>],
+    pub deliveries: &'a Deliveries<'a>,
     /// Drain the robots after the deliveries (false in the last round of a tick).
     pub drain: bool,
 }
@@ -386,15 +387,15 @@ impl InProcess {
 
     /// Hands every delivery to its receiver, reporting each to `sink` in the
     /// radio's order.
-    fn deliver_all(&mut self, now: Instant, deliveries: &[Delivery], sink: &mut dyn Sink) {
+    fn deliver_all(&mut self, now: Instant, deliveries: &Deliveries, sink: &mut dyn Sink) {
         if !self.parallel() || deliveries.len() < PARALLEL_DELIVERY_MIN {
-            for d in deliveries {
+            for d in deliveries.iter() {
                 if let Some(a) = self.awake.get_mut(d.to.index()) {
                     *a = true;
                 }
             }
-            for d in deliveries {
-                self.deliver(now, d, sink);
+            for d in deliveries.iter() {
+                self.deliver(now, &d, sink);
             }
             return;
         }
@@ -402,8 +403,11 @@ impl InProcess {
         let (reports, quiet) = self.handle_in_parallel(now, deliveries, heard.as_deref());
         let receptions: Vec<_> = reports
             .iter()
-            .filter_map(|&(k, result, salt)| Some((deliveries.get(k)?, Reception::Handled(result), salt)))
+            .filter_map(|&(k, src, result, salt)| {
+                Some((deliveries.at(src as usize, k)?, Reception::Handled(result), salt))
+            })
             .collect();
+        let receptions: Vec<_> = receptions.iter().map(|(d, r, salt)| (d, *r, *salt)).collect();
         sink.prepare_receptions(&receptions);
         for (d, reception, salt) in receptions {
             sink.received(d, reception, salt);
@@ -412,7 +416,7 @@ impl InProcess {
     }
 
     /// What [`InProcess::deliver`] would report for each delivery, computed
-    /// on every core: (index in `deliveries`, the agent's answer, its salt
+    /// on every core: (index in `deliveries`, its source, the agent's answer, its salt
     /// after it), in the radio's order, leaving out receivers this fleet does
     /// not have. A frame changes only its receiver, and each receiver takes
     /// its own frames in the radio's order, so every robot ends as the serial
@@ -422,13 +426,13 @@ impl InProcess {
     fn handle_in_parallel(
         &mut self,
         now: Instant,
-        deliveries: &[Delivery],
+        deliveries: &Deliveries,
         heard: Option<&[Option<u32>]>,
     ) -> (Vec<Report>, crate::world::LinkStats) {
         use rayon::prelude::*;
         let judged = self.judge_beacons(deliveries);
-        // (delivery, its verdict's index in `judged`), by receiver.
-        let inbox = Inbox::sort(self.robots.len(), deliveries, |first| judged.indices_from(first));
+        // (delivery, its source), by receiver.
+        let inbox = Inbox::sort(self.robots.len(), deliveries);
         let (mut reports, quiet) = self
             .robots
             .par_chunks_mut(PARALLEL_ROBOT_CHUNK)
@@ -438,7 +442,7 @@ impl InProcess {
                 || (Vec::new(), crate::world::LinkStats::default()),
                 |(mut reports, mut quiet), (c, (robots, awake))| {
                     let first = c * PARALLEL_ROBOT_CHUNK;
-                    prefetch_chunk(&inbox, first, robots, deliveries);
+                    prefetch_first(&inbox, first, robots);
                     for at in 0..robots.len() {
                         let i = first + at;
                         if !inbox.has(i) {
@@ -453,12 +457,12 @@ impl InProcess {
                             continue;
                         };
                         let mut heard = heard.map(|h| h.get(i).copied().flatten());
-                        for &(k, verdict) in inbox.of(i) {
+                        for &(k, src) in inbox.of(i) {
                             let k = k as usize;
-                            let Some(d) = deliveries.get(k) else {
+                            let Some(d) = deliveries.at(src as usize, k) else {
                                 continue;
                             };
-                            let verdict = judged.verdicts.get(verdict as usize).and_then(Option::as_ref);
+                            let verdict = judged.get(src as usize).and_then(Option::as_ref);
                             let result = r.handle_frame_judged(now, d.from, d.bytes, verdict);
                             let salt = r.link_salt();
                             // A beacon left unheeded changes nothing a drain would find.
@@ -467,12 +471,12 @@ impl InProcess {
                             }
                             // Quiet receptions need the sink to keep salts; without, none is.
                             match &mut heard {
-                                Some(h) if *h == Some(salt) && quiet.count_quiet(d, &result) => {}
+                                Some(h) if *h == Some(salt) && quiet.count_quiet(&d, &result) => {}
                                 Some(h) => {
                                     *h = Some(salt);
-                                    reports.push((k, result, salt));
+                                    reports.push((k, src, result, salt));
                                 }
-                                None => reports.push((k, result, salt)),
+                                None => reports.push((k, src, result, salt)),
                             }
                         }
                     }
@@ -493,26 +497,32 @@ impl InProcess {
     }
 
     /// The tag of each beacon that more than one robot hears this round,
-    /// checked once on every core ([`protocol::auth::BeaconVerdict`]): the
-    /// copies of a broadcast are adjacent in `deliveries`. Each receiver
-    /// heeds a verdict only for the very bytes, sender and key it was found for.
-    fn judge_beacons<'d>(&self, deliveries: &[Delivery<'d>]) -> Judged<'d> {
+    /// checked once on every core ([`protocol::auth::BeaconVerdict`]): a
+    /// broadcast's copies are one packet, its verdict at the packet's
+    /// source index. Each receiver heeds a verdict only for the very bytes,
+    /// sender and key it was found for.
+    fn judge_beacons<'d>(&self, deliveries: &'d Deliveries<'d>) -> Vec<Option<BeaconVerdict<'d>>> {
         use rayon::prelude::*;
+        let mut verdicts = vec![None; deliveries.source_count()];
         let Some(judge) = self.robots.first() else {
-            return Judged::default();
+            return verdicts;
         };
-        let runs = beacon_runs(deliveries);
+        let broadcasts: Vec<_> = deliveries
+            .broadcasts()
+            .filter(|(_, p)| protocol::auth::is_beacon(&p.bytes))
+            .collect();
         // A malformed beacon has no verdict: its receivers find it so themselves.
-        let verdicts = runs
+        let found: Vec<_> = broadcasts
             .par_iter()
             .with_min_len(PARALLEL_ROBOT_CHUNK)
-            .map(|run| {
-                deliveries
-                    .get(run.start)
-                    .and_then(|d| judge.judge_beacon(d.from, d.bytes))
-            })
+            .map(|&(src, p)| (src, judge.judge_beacon(p.from, &p.bytes)))
             .collect();
-        Judged { runs, verdicts }
+        for (src, verdict) in found {
+            if let Some(v) = verdicts.get_mut(src) {
+                *v = verdict;
+            }
+        }
+        verdicts
     }
 
     /// Drains every live robot, reporting to `sink` in robot order. True if
@@ -605,97 +615,21 @@ impl InProcess {
     }
 }
 
-/// Deliveries a core scans for beacon runs at a time ([`beacon_runs`]).
-const RUN_SCAN_CHUNK: usize = 16_384;
-
-/// The runs of more than one copy of a beacon in `deliveries`: adjacent
-/// copies from one sender with the same bytes (a broadcast's copies are
-/// adjacent). Scanned in pieces on every core: a piece leaves a run that
-/// began in the piece before to that piece, which follows it to its end,
-/// so the runs are those one scan from the start finds.
-fn beacon_runs(deliveries: &[Delivery]) -> Vec<Range<usize>> {
-    use rayon::prelude::*;
-    // The copies of one packet share its bytes: most compare by address.
-    let same = |e: &Delivery, d: &Delivery| e.from == d.from && (std::ptr::eq(e.bytes, d.bytes) || e.bytes == d.bytes);
-    let pieces: Vec<Vec<Range<usize>>> = (0..deliveries.len().div_ceil(RUN_SCAN_CHUNK))
-        .into_par_iter()
-        .map(|p| {
-            let (first, end) = (p * RUN_SCAN_CHUNK, ((p + 1) * RUN_SCAN_CHUNK).min(deliveries.len()));
-            let mut k = first;
-            if let Some(before) = first.checked_sub(1).and_then(|b| deliveries.get(b))
-                && protocol::auth::is_beacon(before.bytes)
-            {
-                k += deliveries[first..end].iter().take_while(|e| same(e, before)).count();
-            }
-            let mut runs = Vec::new();
-            while let Some(d) = deliveries.get(k).filter(|_| k < end) {
-                let len = if protocol::auth::is_beacon(d.bytes) {
-                    deliveries[k..].iter().take_while(|e| same(e, d)).count()
-                } else {
-                    1
-                };
-                if len > 1 {
-                    runs.push(k..k + len);
-                }
-                k += len;
-            }
-            runs
-        })
-        .collect();
-    pieces.concat()
-}
-
-/// The verdicts of a round's broadcast beacons ([`InProcess::judge_beacons`]):
-/// `verdicts[r]` is that of the deliveries `runs[r]` (ascending, apart).
-#[derive(Default)]
-struct Judged<'d> {
-    runs: Vec<Range<usize>>,
-    verdicts: Vec<Option<BeaconVerdict<'d>>>,
-}
-
-/// The index of no verdict ([`Judged::indices`]).
-const NO_VERDICT: u32 = u32::MAX;
-
-impl Judged<'_> {
-    /// For each delivery from index `first` on in turn, the index of its
-    /// verdict in `verdicts`, or [`NO_VERDICT`]; endless, so that it zips
-    /// with the deliveries.
-    fn indices_from(&self, first: usize) -> impl Iterator<Item = u32> + '_ {
-        let mut run = self.runs.partition_point(|r| r.end <= first);
-        (first..).map(move |k| {
-            while self.runs.get(run).is_some_and(|r| r.end <= k) {
-                run += 1;
-            }
-            match self.runs.get(run) {
-                Some(r) if r.contains(&k) => run as u32,
-                _ => NO_VERDICT,
-            }
-        })
-    }
-}
-
 /// What [`InProcess::drain_all_after`] does to robot `i` before its drain.
 type BeforeDrain<'a> = dyn Fn(usize, &mut HostRobot) + Sync + 'a;
 
-/// Asks for what a chunk of receivers (`robots`, from robot `first` on) reads first
-/// ([`crate::prefetch`]): every delivery they will read, which lie all
-/// over the round's list, and its first receiver's state (each later
-/// receiver's is asked for one receiver ahead).
-fn prefetch_chunk(inbox: &Inbox, first: usize, robots: &[HostRobot], deliveries: &[Delivery]) {
-    let range = first..first + robots.len();
-    for &(k, _) in range.clone().flat_map(|i| inbox.of(i)) {
-        if let Some(d) = deliveries.get(k as usize) {
-            prefetch::region((d as *const Delivery).cast(), std::mem::size_of::<Delivery>());
-        }
-    }
-    if let Some((_, r)) = range.zip(robots).find(|(i, _)| inbox.has(*i)) {
+/// Asks for the state of the first receiver of a chunk (`robots`, from
+/// robot `first` on) that has deliveries ([`crate::prefetch`]); each later
+/// receiver's is asked for one receiver ahead.
+fn prefetch_first(inbox: &Inbox, first: usize, robots: &[HostRobot]) {
+    if let Some((_, r)) = (first..).zip(robots).find(|(i, _)| inbox.has(*i)) {
         prefetch::regions(&r.frame_working_set());
     }
 }
 
-/// One delivery [`InProcess::handle_in_parallel`] reports: its index, the
-/// agent's answer and the receiver's salt after it.
-type Report = (usize, Result<(), RxError>, u32);
+/// One delivery [`InProcess::handle_in_parallel`] reports: its index and
+/// source ([`Deliveries::at`]), the agent's answer and the receiver's salt after it.
+type Report = (usize, u32, Result<(), RxError>, u32);
 
 /// The pose a robot's agent is told it has at `begin_tick`, under `planted`.
 fn told_pose(planted: Option<Planted>, pose: &Pose) -> Pose {
@@ -982,28 +916,6 @@ impl Fleet for InProcess {
 mod tests {
     use super::*;
     use protocol::auth::{BEACON_LEN, BEACON_VERSION, Opener};
-
-    /// Each delivery finds its own run's verdict, and a delivery outside
-    /// every run finds none: the runs' ends are exclusive.
-    #[test]
-    fn test_a_delivery_finds_the_verdict_of_its_own_run() {
-        let judged = Judged {
-            runs: vec![2..5, 7..9, 9..10],
-            verdicts: vec![None, None, None],
-        };
-        let found: Vec<u32> = judged.indices_from(0).take(12).collect();
-        let x = NO_VERDICT;
-        assert_eq!(found, [x, x, 0, 0, 0, x, x, 1, 1, 2, x, x]);
-        assert!(Judged::default().indices_from(0).take(3).all(|v| v == x));
-        for first in 0..12 {
-            assert!(
-                judged
-                    .indices_from(first)
-                    .take(12 - first)
-                    .eq(found[first..].iter().copied())
-            );
-        }
-    }
 
     /// The verdicts are real ones: a beacon-shaped frame is judged (here
     /// not authentic, its tag made up), anything else is not.

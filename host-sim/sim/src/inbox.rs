@@ -9,7 +9,7 @@
 //! again, as the parts follow one another. The order does not depend on how
 //! many parts there are, so the run does not depend on the thread count.
 
-use crate::fleet::Delivery;
+use crate::deliveries::Deliveries;
 
 /// Deliveries a part holds at least (a smaller round is one part: sorting
 /// it is quicker than handing it to another core).
@@ -24,7 +24,7 @@ pub const MAX_PARTS: usize = 4;
 struct Part {
     /// Receiver `i`'s entries are `entries[start[i]..start[i + 1]]`.
     start: Vec<u32>,
-    /// (index in the round's deliveries, its tag).
+    /// (index in the round's deliveries, its source: [`Deliveries::at`]).
     entries: Vec<(u32, u32)>,
 }
 
@@ -36,21 +36,16 @@ pub struct Inbox {
 
 impl Inbox {
     /// Sorts `deliveries` by receiver, for receivers `0..n` (a delivery to
-    /// another is left out), each entry the delivery's index and its tag:
-    /// `tags(first)` yields the tags of the deliveries from index `first`
-    /// on, one for each in turn.
-    pub fn sort<I, F>(n: usize, deliveries: &[Delivery], tags: F) -> Self
-    where
-        F: Fn(usize) -> I + Sync,
-        I: Iterator<Item = u32>,
-    {
+    /// another is left out), each entry the delivery's index and source.
+    /// A part takes whole sources (a broadcast's copies stay together).
+    pub fn sort(n: usize, deliveries: &Deliveries) -> Self {
         use rayon::prelude::*;
         let count = deliveries.len().div_ceil(PART_MIN).clamp(1, MAX_PARTS);
         let per = deliveries.len().div_ceil(count).max(1);
-        let parts = deliveries
-            .par_chunks(per)
-            .enumerate()
-            .map(|(p, part)| Part::sort(n, p * per, part, tags(p * per)))
+        let bounds: Vec<usize> = (0..=count).map(|p| first_source_from(deliveries, p * per)).collect();
+        let parts = bounds
+            .par_windows(2)
+            .map(|w| Part::sort(n, deliveries, w[0], w[1]))
             .collect();
         Self { parts }
     }
@@ -66,18 +61,32 @@ impl Inbox {
     }
 }
 
+/// The first source whose first delivery is at index `k` or later (the
+/// number of sources if none is).
+fn first_source_from(deliveries: &Deliveries, k: usize) -> usize {
+    let (mut lo, mut hi) = (0, deliveries.source_count());
+    while lo < hi {
+        let mid = lo + (hi - lo) / 2;
+        if deliveries.first_of(mid) < k {
+            lo = mid + 1;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
 impl Part {
-    /// The stable counting sort of `part`, which starts at index `first` of
-    /// the round's deliveries, with their `tags`. Each delivery is read
-    /// once (48 bytes; its receiver, 4).
-    fn sort(n: usize, first: usize, part: &[Delivery], tags: impl Iterator<Item = u32>) -> Self {
+    /// The stable counting sort of the deliveries of sources `from..to`,
+    /// reading each source's receivers twice (16 bytes a copy).
+    fn sort(n: usize, deliveries: &Deliveries, from: usize, to: usize) -> Self {
+        let sources = || deliveries.sources(from).take(to.saturating_sub(from));
         let mut start = vec![0u32; n + 1];
-        let mut to = Vec::with_capacity(part.len());
-        for d in part {
-            let i = d.to.index();
-            to.push(i as u32);
-            if let Some(c) = start.get_mut(i + 1) {
-                *c += 1;
+        for (_, _, source) in sources() {
+            for r in source.receivers() {
+                if let Some(c) = start.get_mut(r.index() + 1) {
+                    *c += 1;
+                }
             }
         }
         for i in 0..n {
@@ -85,12 +94,15 @@ impl Part {
         }
         let mut fill = start.clone();
         let mut entries = vec![(0u32, 0u32); start[n] as usize];
-        for ((k, &i), tag) in to.iter().enumerate().zip(tags) {
-            if let Some(f) = fill.get_mut(i as usize).filter(|_| (i as usize) < n) {
-                if let Some(e) = entries.get_mut(*f as usize) {
-                    *e = ((first + k) as u32, tag);
+        for (src, first, source) in sources() {
+            for (j, r) in source.receivers().enumerate() {
+                let i = r.index();
+                if let Some(f) = fill.get_mut(i).filter(|_| i < n) {
+                    if let Some(e) = entries.get_mut(*f as usize) {
+                        *e = ((first + j) as u32, src as u32);
+                    }
+                    *f += 1;
                 }
-                *f += 1;
             }
         }
         Self { start, entries }
@@ -107,25 +119,23 @@ impl Part {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use protocol::RobotId;
-
-    fn delivery(to: u16) -> Delivery<'static> {
-        Delivery {
-            seq: None,
-            from: RobotId(0),
-            to: RobotId(to),
-            bytes: &[],
-            attack: None,
-        }
-    }
+    use crate::fleet::Delivery;
+    use crate::network::{Packet, Receivers};
+    use protocol::{Instant, RobotId};
 
     /// Whatever the number of parts, each receiver finds its own deliveries,
-    /// and only those, in the order of the round, each with its own tag;
+    /// and only those, in the order of the round, each with its own source;
     /// deliveries to receivers beyond `n` are left out.
     #[test]
-    fn test_each_receiver_finds_its_deliveries_in_order_with_their_tags() {
+    fn test_each_receiver_finds_its_deliveries_in_order_with_their_sources() {
         let mut x = 0x2545_f491_4f6c_dd1du64;
-        for len in [
+        let mut rnd = move |m: u64| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x % m
+        };
+        for copies in [
             0usize,
             1,
             5,
@@ -135,32 +145,54 @@ mod tests {
             3 * PART_MIN + 7,
             9 * PART_MIN,
         ] {
-            let n = 1 + len % 97;
-            let to: Vec<u16> = (0..len)
-                .map(|_| {
-                    x ^= x << 13;
-                    x ^= x >> 7;
-                    x ^= x << 17;
-                    (x % (n as u64 + 3)) as u16
+            let n = 1 + copies % 97;
+            let (mut packets, mut made) = (Vec::new(), 0);
+            while made < copies {
+                let len = (1 + rnd(300) as usize).min(copies - made);
+                let to: Vec<(RobotId, f64)> = (0..len).map(|_| (RobotId(rnd(n as u64 + 3) as u16), 1.0)).collect();
+                packets.push(Packet {
+                    deliver_at: Instant::from_millis(0),
+                    seq: made as u64,
+                    from: RobotId(0),
+                    to: if len == 1 {
+                        Receivers::One(to[0].0)
+                    } else {
+                        Receivers::Many(to.into())
+                    },
+                    bytes: [1u8].into(),
+                });
+                made += len;
+            }
+            let injected: Vec<Delivery> = (0..copies % 5)
+                .map(|_| Delivery {
+                    seq: None,
+                    from: RobotId(1),
+                    to: RobotId(rnd(n as u64) as u16),
+                    bytes: &[],
+                    attack: None,
                 })
                 .collect();
-            let deliveries: Vec<Delivery> = to.iter().map(|&t| delivery(t)).collect();
-            let tag = |k: usize| (k as u32).wrapping_mul(2_654_435_761);
-            let inbox = Inbox::sort(n, &deliveries, |first| (first..).map(tag));
+            let deliveries = Deliveries::new(&packets, injected);
+            let inbox = Inbox::sort(n, &deliveries);
             // One part below two parts' worth, more above, never more than MAX_PARTS.
             let parts = inbox.parts.len();
             assert!(
-                parts <= MAX_PARTS && (parts > 1) == (len > PART_MIN),
-                "{len} in {parts}"
+                parts <= MAX_PARTS && (parts > 1) == (deliveries.len() > PART_MIN),
+                "{copies} in {parts}"
             );
+            let all: Vec<Delivery> = deliveries.iter().collect();
             for i in 0..n + 3 {
-                let want: Vec<(u32, u32)> = (0..len)
-                    .filter(|&k| i < n && usize::from(to[k]) == i)
-                    .map(|k| (k as u32, tag(k)))
+                let want: Vec<u32> = (0..all.len())
+                    .filter(|&k| i < n && all[k].to.index() == i)
+                    .map(|k| k as u32)
                     .collect();
-                let got: Vec<(u32, u32)> = inbox.of(i).copied().collect();
-                assert_eq!(got, want, "receiver {i} of {n}, {len} deliveries");
+                let got: Vec<u32> = inbox.of(i).map(|e| e.0).collect();
+                assert_eq!(got, want, "receiver {i} of {n}, {copies} copies");
                 assert_eq!(inbox.has(i), !want.is_empty());
+                for &(k, src) in inbox.of(i) {
+                    let d = deliveries.at(src as usize, k as usize).expect("its source has it");
+                    assert_eq!((d.seq, d.to), (all[k as usize].seq, all[k as usize].to));
+                }
             }
         }
     }

@@ -18,6 +18,7 @@ pub mod boot;
 pub mod channel;
 pub mod checker;
 pub mod compare;
+pub mod deliveries;
 pub mod dst;
 pub mod flash;
 pub mod fleet;

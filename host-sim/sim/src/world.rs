@@ -15,6 +15,7 @@
 use crate::adversary::{Adversary, AdversaryTally, Injection};
 use crate::checker::proposition::Commit;
 use crate::checker::{self, Breach, Checkers, Violation};
+use crate::deliveries::Deliveries;
 use crate::flash::Flash;
 use crate::fleet::{Delivery, Fleet, FleetError, InProcess, Reception, Rewind, RoundView, Sink, TickView};
 use crate::grid::Grid;
@@ -1236,27 +1237,24 @@ impl World {
                 return Ok(());
             }
             let alive = self.env.alive.clone();
-            let copies = due.iter().map(crate::network::Packet::len).sum::<usize>() + attacks.len();
-            let mut deliveries: Vec<Delivery> = Vec::with_capacity(copies);
-            for p in &due {
-                push_copies(p, &mut deliveries);
-            }
             let attacks_now = std::mem::take(&mut attacks);
-            deliveries.extend(
-                attacks_now
-                    .iter()
-                    .filter(|a| alive.get(a.to.index()).copied().unwrap_or(false))
-                    .map(|a| Delivery {
-                        seq: None,
-                        from: a.from,
-                        to: a.to,
-                        bytes: &a.bytes,
-                        attack: Some(a.attack),
-                    }),
-            );
-            for d in &deliveries {
-                let (to, from, bytes) = (d.to.index(), d.from, d.bytes);
-                self.tape(to, || TapeEvent::frame(now, from, bytes));
+            let injected: Vec<Delivery> = attacks_now
+                .iter()
+                .filter(|a| alive.get(a.to.index()).copied().unwrap_or(false))
+                .map(|a| Delivery {
+                    seq: None,
+                    from: a.from,
+                    to: a.to,
+                    bytes: &a.bytes,
+                    attack: Some(a.attack),
+                })
+                .collect();
+            let deliveries = Deliveries::new(&due, injected);
+            if self.tap.is_some() {
+                for d in deliveries.iter() {
+                    let (to, from, bytes) = (d.to.index(), d.from, d.bytes);
+                    self.tape(to, || TapeEvent::frame(now, from, bytes));
+                }
             }
             // As in-process before: the last round's deliveries are handled, not drained.
             let last = round + 1 == MAX_ROUNDS_PER_TICK;
@@ -2155,70 +2153,9 @@ impl Env {
     }
 }
 
-/// Each copy of packet `p` as a delivery, in send order: a broadcast's
-/// from its list of receivers in one pass (the most a large swarm's round
-/// writes: a hundred copies of each beacon).
-fn push_copies<'p>(p: &'p crate::network::Packet, deliveries: &mut Vec<Delivery<'p>>) {
-    let copy = |seq: u64, to: RobotId| Delivery {
-        seq: Some(seq),
-        from: p.from,
-        to,
-        bytes: &p.bytes,
-        attack: None,
-    };
-    match &p.to {
-        crate::network::Receivers::Many(all) => {
-            deliveries.extend(all.iter().enumerate().map(|(k, &(to, _))| copy(p.seq + k as u64, to)))
-        }
-        crate::network::Receivers::One(to) => deliveries.push(copy(p.seq, *to)),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A packet's deliveries are its copies, in order, each naming the
-    /// packet's sender and bytes: a broadcast's one per listed receiver.
-    #[test]
-    fn test_a_packets_deliveries_are_its_copies_in_order() {
-        use crate::network::{Packet, Receivers};
-        let hearers: crate::network::Hearers = [(RobotId(4), 1.0), (RobotId(2), 2.0), (RobotId(9), 0.5)].into();
-        let packets = [
-            Packet {
-                deliver_at: Instant::from_millis(3),
-                seq: 10,
-                from: RobotId(7),
-                to: Receivers::Many(hearers),
-                bytes: [1u8, 2, 3].into(),
-            },
-            Packet {
-                deliver_at: Instant::from_millis(3),
-                seq: 13,
-                from: RobotId(5),
-                to: Receivers::One(RobotId(1)),
-                bytes: [4u8].into(),
-            },
-        ];
-        let mut deliveries = Vec::new();
-        for p in &packets {
-            push_copies(p, &mut deliveries);
-        }
-        let got: Vec<_> = deliveries
-            .iter()
-            .map(|d| (d.seq, d.from, d.to, d.bytes, d.attack))
-            .collect();
-        let want: Vec<_> = packets
-            .iter()
-            .flat_map(|p| {
-                p.copies()
-                    .map(move |(seq, to)| (Some(seq), p.from, to, &p.bytes[..], None))
-            })
-            .collect();
-        assert_eq!(got, want);
-        assert_eq!(got.len(), 4);
-        assert_eq!(got[2].0, Some(12));
-    }
 
     /// The small swarm's scan must leave the metrics and every neighbour
     /// set as offering every live pair in turn does: (i, j) for i < j, in

@@ -319,6 +319,7 @@ impl Fleet for UdpFleet {
             .collect();
         for (k, tag) in carried {
             let Some(d) = deliveries.get(k) else { continue };
+            let d = &d;
             let to = d.to.index();
             let reception = if missing.contains(&(to, tag)) {
                 Reception::Missing
