@@ -1647,10 +1647,11 @@ impl Env {
     /// position, which the plant never reaches from finite wheel speeds, is
     /// heard by the robots whose lists hold it.)
     fn receivers_in_range(&self, i: usize) -> Vec<(RobotId, f64)> {
-        let mut receivers = Vec::new();
         let Some(lists) = &self.radio_lists else {
-            return receivers;
+            return Vec::new();
         };
+        // Room for every robot on the list: most of a dense swarm's are in range.
+        let mut receivers = Vec::with_capacity(lists.near(i).len());
         let range_m = self.network.config().range_m.unwrap_or(f64::INFINITY);
         let p = self.positions.get(i).copied().unwrap_or([f64::INFINITY; 2]);
         // Beyond this squared distance the root is surely beyond the range
