@@ -1315,7 +1315,8 @@ impl<const PEERS: usize> Opener<PEERS> {
         Some(BeaconVerdict {
             frame,
             from,
-            key_id: key_id(&self.cipher, self.swarm),
+            // A judge that took a verdict itself has worked its key's name out once.
+            key_id: self.key_id.unwrap_or_else(|| key_id(&self.cipher, self.swarm)),
             authentic: self
                 .verify_clear(from, header.counter, sender_salt, clear, tag_bytes)
                 .is_ok(),
@@ -1994,6 +1995,30 @@ mod tests {
             assert_eq!(b.open_beacon_judged(A, &beacon, Some(&v)).map(|_| ()), Ok(()));
         }
         assert_eq!(b.counters().bad_tag, 1);
+    }
+
+    /// A judge that has heeded a verdict itself (so keeps its key's name)
+    /// judges as a fresh one does: its verdicts name the same key and swarm,
+    /// and are heeded by another robot of the swarm.
+    #[test]
+    fn test_a_judge_that_keeps_its_keys_name_judges_as_a_fresh_one() {
+        let mut a = sealer_ready();
+        let mut buf = [0u8; MAX_SEALED];
+        assert_eq!(a.seal_beacon(&[3; BEACON_BODY_LEN], &mut buf), Ok(BEACON_LEN));
+        let beacon = buf[..BEACON_LEN].to_vec();
+        let fresh = Opener::<2>::new(SWARM, C, &KEY, 4);
+        let mut judge = Opener::<2>::new(SWARM, C, &KEY, 4);
+        let v = fresh.judge_beacon(A, &beacon).unwrap();
+        assert!(judge.open_beacon_judged(A, &beacon, Some(&v)).is_ok());
+        assert!(judge.key_id.is_some(), "the judge kept its key's name");
+        let kept = judge.judge_beacon(A, &beacon).unwrap();
+        assert_eq!(kept.key_id, v.key_id);
+        let mut b = Opener::<2>::new(SWARM, B, &KEY, 4);
+        let forged = BeaconVerdict {
+            authentic: false,
+            ..kept
+        };
+        assert_eq!(b.open_beacon_judged(A, &beacon, Some(&forged)), Err(OpenError::BadTag));
     }
 
     /// A frame from `s` to `to`, sealed for B's salt.
