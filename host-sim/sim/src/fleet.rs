@@ -385,9 +385,16 @@ impl InProcess {
         !self.serial && self.planted.is_none() && self.robots.len() >= PARALLEL_CONTROL_MIN
     }
 
-    /// Hands every delivery to its receiver, reporting each to `sink` in the
-    /// radio's order.
-    fn deliver_all(&mut self, now: Instant, deliveries: &Deliveries, sink: &mut dyn Sink) {
+    /// Hands every delivery to its receiver. A small round is reported to
+    /// `sink` as it goes (`None`); a large one is handled on every core and
+    /// its [`Report`] returned for the caller to tell `sink`, in the radio's
+    /// order, once the checkers' reading of it is prepared.
+    fn deliver_all<'d>(
+        &mut self,
+        now: Instant,
+        deliveries: &'d Deliveries<'d>,
+        sink: &mut dyn Sink,
+    ) -> Option<Report<'d>> {
         if !self.parallel() || deliveries.len() < PARALLEL_DELIVERY_MIN {
             for d in deliveries.iter() {
                 if let Some(a) = self.awake.get_mut(d.to.index()) {
@@ -397,22 +404,19 @@ impl InProcess {
             for d in deliveries.iter() {
                 self.deliver(now, &d, sink);
             }
-            return;
+            return None;
         }
         let heard = sink.salts_heard().map(<[Option<u32>]>::to_vec);
-        let (reports, quiet) = self.handle_in_parallel(now, deliveries, heard.as_deref());
-        let receptions: Vec<_> = reports
+        let (handled, quiet) = self.handle_in_parallel(now, deliveries, heard.as_deref());
+        let receptions: Vec<_> = handled
             .iter()
             .filter_map(|&(k, src, result, salt)| {
                 Some((deliveries.at(src as usize, k)?, Reception::Handled(result), salt))
             })
             .collect();
-        let receptions: Vec<_> = receptions.iter().map(|(d, r, salt)| (d, *r, *salt)).collect();
-        sink.prepare_receptions(&receptions);
-        for (d, reception, salt) in receptions {
-            sink.received(d, reception, salt);
-        }
-        sink.received_quietly(&quiet);
+        let report = Report { receptions, quiet };
+        sink.prepare_receptions(&report.as_refs());
+        Some(report)
     }
 
     /// What [`InProcess::deliver`] would report for each delivery, computed
@@ -428,7 +432,7 @@ impl InProcess {
         now: Instant,
         deliveries: &Deliveries,
         heard: Option<&[Option<u32>]>,
-    ) -> (Vec<Report>, crate::world::LinkStats) {
+    ) -> (Vec<Handled>, crate::world::LinkStats) {
         use rayon::prelude::*;
         let judged = self.judge_beacons(deliveries);
         // (delivery, its source), by receiver.
@@ -553,12 +557,25 @@ impl InProcess {
             }
             return busy;
         }
+        let drained = self.drain_on_every_core(now, alive, first);
+        replay(drained, sink)
+    }
+
+    /// Drains every live robot that is awake, on every core
+    /// ([`Self::drains_in_parallel`]): each robot into its own flash and a
+    /// record of what it did, in robot order, leaving out those that did nothing.
+    fn drain_on_every_core(
+        &mut self,
+        now: Instant,
+        alive: &[bool],
+        first: Option<&BeforeDrain<'_>>,
+    ) -> Vec<(usize, Recorded<'_>)> {
+        let live = |i: usize| alive.get(i).copied().unwrap_or(false);
         use rayon::prelude::*;
         // No write can fail, so no drain crashes or needs the sink's answer:
         // each robot drains into its own flash and a record of what it did,
         // which the sink then hears in the serial order.
-        let drained: Vec<(usize, Recorded)> = self
-            .robots
+        self.robots
             .par_iter_mut()
             .zip(self.flash.par_iter_mut())
             .zip(self.awake.par_iter_mut())
@@ -580,39 +597,45 @@ impl InProcess {
                 (i, rec)
             })
             .filter(|(_, rec)| rec.did_work)
-            .collect();
-        let busy = !drained.is_empty();
-        let sends: Vec<Sends> = drained
-            .iter()
-            .map(|(i, rec)| Sends {
-                robot: *i,
-                salt: rec.salt,
-                frames: rec
-                    .ops
-                    .iter()
-                    .filter_map(|op| match op {
-                        Op::Transmit(to, frame) => Some((*to, &frame[..])),
-                        _ => None,
-                    })
-                    .collect(),
-            })
-            .filter(|s| !s.frames.is_empty())
-            .collect();
-        sink.prepare_sends(&sends);
-        drop(sends);
-        for (i, rec) in drained {
-            for op in rec.ops {
-                match op {
-                    Op::Wrote(kind, record) => sink.wrote(i, kind, record),
-                    Op::Transmit(to, frame) => {
-                        sink.transmit(i, to, &frame, rec.salt);
-                    }
-                    Op::Event(event) => sink.event(i, event),
+            .collect()
+    }
+}
+
+/// Tells `sink` what each robot's drain did (`drained`, in robot order),
+/// as the serial loop would have: its checks prepared on every core first
+/// ([`Sink::prepare_sends`]). True if any did work.
+fn replay(drained: Vec<(usize, Recorded)>, sink: &mut dyn Sink) -> bool {
+    let busy = !drained.is_empty();
+    let sends: Vec<Sends> = drained
+        .iter()
+        .map(|(i, rec)| Sends {
+            robot: *i,
+            salt: rec.salt,
+            frames: rec
+                .ops
+                .iter()
+                .filter_map(|op| match op {
+                    Op::Transmit(to, frame) => Some((*to, &frame[..])),
+                    _ => None,
+                })
+                .collect(),
+        })
+        .filter(|s| !s.frames.is_empty())
+        .collect();
+    sink.prepare_sends(&sends);
+    drop(sends);
+    for (i, rec) in drained {
+        for op in rec.ops {
+            match op {
+                Op::Wrote(kind, record) => sink.wrote(i, kind, record),
+                Op::Transmit(to, frame) => {
+                    sink.transmit(i, to, &frame, rec.salt);
                 }
+                Op::Event(event) => sink.event(i, event),
             }
         }
-        busy
     }
+    busy
 }
 
 /// What [`InProcess::drain_all_after`] does to robot `i` before its drain.
@@ -629,7 +652,28 @@ fn prefetch_first(inbox: &Inbox, first: usize, robots: &[HostRobot]) {
 
 /// One delivery [`InProcess::handle_in_parallel`] reports: its index and
 /// source ([`Deliveries::at`]), the agent's answer and the receiver's salt after it.
-type Report = (usize, u32, Result<(), RxError>, u32);
+type Handled = (usize, u32, Result<(), RxError>, u32);
+
+/// What a round handled on every core tells the sink ([`InProcess::deliver_all`]):
+/// each reception it must hear, in the radio's order, and the tally of the quiet ones.
+struct Report<'d> {
+    receptions: Vec<(Delivery<'d>, Reception, u32)>,
+    quiet: crate::world::LinkStats,
+}
+
+impl Report<'_> {
+    fn as_refs(&self) -> Vec<(&Delivery<'_>, Reception, u32)> {
+        self.receptions.iter().map(|(d, r, salt)| (d, *r, *salt)).collect()
+    }
+
+    /// Tells `sink` every reception, in order, then the quiet tally.
+    fn tell(self, sink: &mut dyn Sink) {
+        for (d, reception, salt) in &self.receptions {
+            sink.received(d, *reception, *salt);
+        }
+        sink.received_quietly(&self.quiet);
+    }
+}
 
 /// The pose a robot's agent is told it has at `begin_tick`, under `planted`.
 fn told_pose(planted: Option<Planted>, pose: &Pose) -> Pose {
@@ -770,10 +814,30 @@ impl Fleet for InProcess {
             deliveries,
             drain,
         } = *round;
-        self.deliver_all(now, deliveries, sink);
+        let report = self.deliver_all(now, deliveries, sink);
         // Every live robot is drained, as the firmware's main loop would; one
         // with nothing to do does nothing.
-        Ok(drain && self.drain_all(now, alive, sink))
+        match report {
+            Some(report) if drain && self.drains_in_parallel(sink) => {
+                // The report reaches only the sink and the drains only the
+                // robots: this thread tells the one while the pool's other
+                // threads run the other, and the sink hears the drains
+                // afterwards, as ever.
+                let mut drained = None;
+                let (this, out) = (&mut *self, &mut drained);
+                rayon::in_place_scope(|scope| {
+                    scope.spawn(move |_| *out = Some(this.drain_on_every_core(now, alive, None)));
+                    report.tell(sink);
+                });
+                Ok(replay(drained.unwrap_or_default(), sink))
+            }
+            report => {
+                if let Some(report) = report {
+                    report.tell(sink);
+                }
+                Ok(drain && self.drain_all(now, alive, sink))
+            }
+        }
     }
 
     /// Each robot's control step touches only that robot and its own
