@@ -53,12 +53,6 @@ impl<'a> Deliveries<'a> {
         }
     }
 
-    /// A round of these deliveries alone (no packet): tests, and fleets
-    /// that make their own.
-    pub fn of_list(list: Vec<Delivery<'a>>) -> Self {
-        Self::new(&[], list)
-    }
-
     /// How many deliveries there are.
     pub fn len(&self) -> usize {
         self.copies() + self.injected.len()
@@ -250,6 +244,7 @@ mod tests {
         assert_eq!(all.first_of(5), all.len());
         assert_eq!(all.sources(3).map(|s| s.0).collect::<Vec<_>>(), [3, 4]);
         assert_eq!(all.broadcasts().map(|b| b.0).collect::<Vec<_>>(), [0, 3]);
-        assert!(Deliveries::of_list(Vec::new()).is_empty());
+        assert!(Deliveries::new(&[], Vec::new()).is_empty());
+        assert!(!Deliveries::new(&[], injected).is_empty());
     }
 }
