@@ -129,9 +129,10 @@ impl<'a> Deliveries<'a> {
     /// The index of the first delivery of source `src` (the number of
     /// deliveries for `src` past the last).
     pub fn first_of(&self, src: usize) -> usize {
+        // `first` ends with the number of copies: the first injection's index.
         match self.first.get(src) {
-            Some(&k) if src < self.packets.len() => k,
-            _ => self.copies() + src.saturating_sub(self.packets.len()).min(self.injected.len()),
+            Some(&k) => k,
+            None => self.copies() + src.saturating_sub(self.packets.len()).min(self.injected.len()),
         }
     }
 
