@@ -92,12 +92,12 @@ impl Part {
         for i in 0..n {
             start[i + 1] += start[i];
         }
-        let mut fill = start.clone();
+        // One cursor per receiver: none for a robot beyond the fleet.
+        let mut fill = start[..n].to_vec();
         let mut entries = vec![(0u32, 0u32); start[n] as usize];
         for (src, first, source) in sources() {
             for (j, r) in source.receivers().enumerate() {
-                let i = r.index();
-                if let Some(f) = fill.get_mut(i).filter(|_| i < n) {
+                if let Some(f) = fill.get_mut(r.index()) {
                     if let Some(e) = entries.get_mut(*f as usize) {
                         *e = ((first + j) as u32, src as u32);
                     }
