@@ -1896,9 +1896,7 @@ mod tests {
     #[test]
     fn test_a_judged_beacon_opens_as_one_its_receiver_checks() {
         let mut a = sealer_ready();
-        let mut buf = [0u8; MAX_SEALED];
-        assert_eq!(a.seal_beacon(&[7; BEACON_BODY_LEN], &mut buf), Ok(BEACON_LEN));
-        let beacon = buf[..BEACON_LEN].to_vec();
+        let beacon = beacon_of(&mut a, &[7; BEACON_BODY_LEN]);
         let mut frames = vec![beacon.clone(), beacon[..BEACON_LEN - 1].to_vec(), seal(&mut a, B)];
         frames.extend((0..BEACON_LEN).map(|i| {
             let mut bad = beacon.clone();
@@ -1909,8 +1907,7 @@ mod tests {
         other_key[0] ^= 1;
         let mut stranger = Sealer::new(SWARM, A, &other_key, SealerRecord::FRESH, 5);
         persist_sealer(&mut stranger);
-        assert_eq!(stranger.seal_beacon(&[7; BEACON_BODY_LEN], &mut buf), Ok(BEACON_LEN));
-        frames.push(buf[..BEACON_LEN].to_vec());
+        frames.push(beacon_of(&mut stranger, &[7; BEACON_BODY_LEN]));
         let judges = [
             Opener::<2>::new(SWARM, C, &KEY, 4),
             Opener::<2>::new(SWARM, C, &other_key, 4),
@@ -1955,11 +1952,8 @@ mod tests {
     #[test]
     fn test_a_verdict_is_heeded_only_for_its_own_frame_sender_key_and_swarm() {
         let mut a = sealer_ready();
-        let mut buf = [0u8; MAX_SEALED];
-        assert_eq!(a.seal_beacon(&[3; BEACON_BODY_LEN], &mut buf), Ok(BEACON_LEN));
-        let beacon = buf[..BEACON_LEN].to_vec();
-        assert_eq!(a.seal_beacon(&[3; BEACON_BODY_LEN], &mut buf), Ok(BEACON_LEN));
-        let later = buf[..BEACON_LEN].to_vec();
+        let beacon = beacon_of(&mut a, &[3; BEACON_BODY_LEN]);
+        let later = beacon_of(&mut a, &[3; BEACON_BODY_LEN]);
         let judge = Opener::<2>::new(SWARM, C, &KEY, 4);
         let mut b = Opener::<2>::new(SWARM, B, &KEY, 4);
         let false_verdict = BeaconVerdict {
@@ -2003,9 +1997,7 @@ mod tests {
     #[test]
     fn test_a_judge_that_keeps_its_keys_name_judges_as_a_fresh_one() {
         let mut a = sealer_ready();
-        let mut buf = [0u8; MAX_SEALED];
-        assert_eq!(a.seal_beacon(&[3; BEACON_BODY_LEN], &mut buf), Ok(BEACON_LEN));
-        let beacon = buf[..BEACON_LEN].to_vec();
+        let beacon = beacon_of(&mut a, &[3; BEACON_BODY_LEN]);
         let fresh = Opener::<2>::new(SWARM, C, &KEY, 4);
         let mut judge = Opener::<2>::new(SWARM, C, &KEY, 4);
         let v = fresh.judge_beacon(A, &beacon).unwrap();
@@ -2677,8 +2669,8 @@ mod tests {
     /// A beacon of `body`, sealed by `s`.
     fn beacon_of(s: &mut Sealer, body: &[u8; BEACON_BODY_LEN]) -> std::vec::Vec<u8> {
         let mut buf = [0u8; MAX_SEALED];
-        let len = s.seal_beacon(body, &mut buf).unwrap();
-        buf[..len].to_vec()
+        assert_eq!(s.seal_beacon(body, &mut buf), Ok(BEACON_LEN));
+        buf[..BEACON_LEN].to_vec()
     }
 
     #[test]

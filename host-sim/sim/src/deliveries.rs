@@ -30,8 +30,8 @@ pub struct Deliveries<'a> {
 /// Where a run of deliveries comes from ([`Deliveries::sources`]).
 #[derive(Debug, Clone, Copy)]
 pub enum Source<'s, 'a> {
-    /// The copies of a packet, to these receivers in turn.
-    Packet(&'s Packet, &'s [(RobotId, f64)]),
+    /// The copies of a packet, to its receivers in turn.
+    Packet(&'s Packet),
     /// An injection.
     Injected(&'s Delivery<'a>),
 }
@@ -110,20 +110,18 @@ impl<'a> Deliveries<'a> {
     /// The sources of the deliveries from source `src` on, each with its
     /// index (in [`Self::at`]'s numbering) and that of its first delivery.
     pub fn sources(&self, src: usize) -> impl Iterator<Item = (usize, usize, Source<'_, 'a>)> + '_ {
-        let packets = self.packets.iter().enumerate().map(|(s, p)| {
-            let to: &[(RobotId, f64)] = match &p.to {
-                Receivers::One(_) => &[],
-                Receivers::Many(all) => all,
-            };
-            (s, self.first.get(s).copied().unwrap_or(0), Source::Packet(p, to))
-        });
-        let copies = self.copies();
-        let injected = self
-            .injected
-            .iter()
-            .enumerate()
-            .map(move |(j, d)| (self.packets.len() + j, copies + j, Source::Injected(d)));
-        packets.chain(injected).skip(src)
+        let from = src.min(self.packets.len());
+        let packets = (from..)
+            .zip(self.packets.get(from..).unwrap_or(&[]))
+            .zip(self.first.get(from..).unwrap_or(&[]))
+            .map(|((s, p), &first)| (s, first, Source::Packet(p)));
+        let (copies, skipped) = (self.copies(), src.saturating_sub(self.packets.len()));
+        let injected = (self.packets.len()..)
+            .zip(copies..)
+            .zip(&self.injected)
+            .skip(skipped)
+            .map(|((s, first), d)| (s, first, Source::Injected(d)));
+        packets.chain(injected)
     }
 
     /// The index of the first delivery of source `src` (the number of
@@ -157,15 +155,12 @@ fn copy_of(p: &Packet, j: usize, to: RobotId) -> Delivery<'_> {
 impl Source<'_, '_> {
     /// The receivers of this source's deliveries, in turn.
     pub fn receivers(&self) -> impl Iterator<Item = RobotId> + '_ {
-        let (one, many) = match self {
-            Source::Packet(p, many) => (
-                match &p.to {
-                    Receivers::One(to) => Some(*to),
-                    Receivers::Many(_) => None,
-                },
-                *many,
-            ),
-            Source::Injected(d) => (Some(d.to), &[][..]),
+        let (one, many): (Option<RobotId>, &[(RobotId, f64)]) = match *self {
+            Source::Packet(p) => match &p.to {
+                Receivers::One(to) => (Some(*to), &[]),
+                Receivers::Many(all) => (None, all),
+            },
+            Source::Injected(d) => (Some(d.to), &[]),
         };
         one.into_iter().chain(many.iter().map(|&(to, _)| to))
     }
