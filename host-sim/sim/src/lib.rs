@@ -37,6 +37,7 @@ pub mod report;
 pub mod scale;
 pub mod scenario;
 pub mod sensing;
+pub mod starts;
 pub mod sweep;
 pub mod time;
 pub mod trace;

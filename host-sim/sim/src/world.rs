@@ -602,7 +602,7 @@ pub fn initial_state(s: &Scenario) -> Result<(Vec<PlantState>, Vec<usize>), Scen
                 theta_rad: p[2],
             })
             .collect(),
-        None => random_starts(s, &mut rng)?,
+        None => crate::starts::random_starts(s, &mut rng)?,
     };
     let mut goal_of: Vec<usize> = (0..s.robots).collect();
     match &s.assignment {
@@ -611,43 +611,6 @@ pub fn initial_state(s: &Scenario) -> Result<(Vec<PlantState>, Vec<usize>), Scen
         Assignment::Explicit(p) => goal_of.clone_from(p),
     }
     Ok((plants, goal_of))
-}
-
-fn random_starts(s: &Scenario, rng: &mut ChaCha8Rng) -> Result<Vec<PlantState>, ScenarioError> {
-    let w = s.start_half_width_m;
-    let sep2 = s.start_min_separation_m * s.start_min_separation_m;
-    let mut pos: Vec<[f64; 2]> = Vec::with_capacity(s.robots);
-    let mut attempts = 0u64;
-    while pos.len() < s.robots {
-        attempts += 1;
-        if attempts > 1_000_000 {
-            return Err(ScenarioError {
-                key: "swarm.start_half_width_m".into(),
-                message: format!(
-                    "cannot place {} robots at least {} m apart in a square of half width {w} m (placed {} after 10⁶ draws)",
-                    s.robots,
-                    s.start_min_separation_m,
-                    pos.len()
-                ),
-            });
-        }
-        let p = [rng.random_range(-w..w), rng.random_range(-w..w)];
-        if pos
-            .iter()
-            .all(|q| (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) >= sep2)
-        {
-            pos.push(p);
-        }
-    }
-    let pi = std::f64::consts::PI;
-    Ok(pos
-        .into_iter()
-        .map(|p| PlantState {
-            x_m: p[0],
-            y_m: p[1],
-            theta_rad: rng.random_range(-pi..pi),
-        })
-        .collect())
 }
 
 /// The boot records every robot starts with, from the scenario's assignment.

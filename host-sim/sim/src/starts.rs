@@ -1,0 +1,161 @@
+//! Random start positions at least a minimum distance apart, by rejection
+//! sampling.
+//!
+//! A draw is kept if no robot placed so far is closer than the separation.
+//! Placed robots are bucketed in square cells twice the separation wide, so
+//! a draw is checked against the robots of its own and the eight adjacent
+//! cells, not against every robot placed: O(N) for a swarm instead of O(N²)
+//! (at 10 000 robots the scan of every pair was 0.7 G instructions). Cells
+//! twice as wide as the separation leave half a cell of margin, so rounding
+//! in the cell index cannot hide a robot that is too close: the kept draws
+//! are exactly those of the scan, for the same draws of the generator.
+
+use crate::plant::PlantState;
+use crate::scenario::{Scenario, ScenarioError};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rustc_hash::FxHashMap;
+
+/// Draws before the placement gives up.
+const MAX_DRAWS: u64 = 1_000_000;
+
+/// Placed positions, bucketed by cell for the separation test. The map is
+/// only looked up by key, never walked, so its order reaches nothing.
+struct Placed {
+    sep2_m2: f64,
+    cell_m: f64,
+    cells: FxHashMap<(i64, i64), Vec<[f64; 2]>>,
+}
+
+impl Placed {
+    fn new(separation_m: f64) -> Self {
+        Placed {
+            sep2_m2: separation_m * separation_m,
+            cell_m: 2.0 * separation_m,
+            cells: FxHashMap::default(),
+        }
+    }
+
+    /// The cell of `p` (saturating far outside any start square).
+    fn cell(&self, p: [f64; 2]) -> (i64, i64) {
+        ((p[0] / self.cell_m).floor() as i64, (p[1] / self.cell_m).floor() as i64)
+    }
+
+    /// Whether `p` is at least the separation from every position placed.
+    fn clear(&self, p: [f64; 2]) -> bool {
+        if self.sep2_m2 == 0.0 {
+            return true;
+        }
+        let (cx, cy) = self.cell(p);
+        (-1..=1).all(|dx| {
+            (-1..=1).all(|dy| {
+                self.cells
+                    .get(&(cx.saturating_add(dx), cy.saturating_add(dy)))
+                    .is_none_or(|qs| {
+                        qs.iter()
+                            .all(|q| (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) >= self.sep2_m2)
+                    })
+            })
+        })
+    }
+
+    fn place(&mut self, p: [f64; 2]) {
+        if self.sep2_m2 > 0.0 {
+            self.cells.entry(self.cell(p)).or_default().push(p);
+        }
+    }
+}
+
+/// `s.robots` positions uniform in the start square, each at least
+/// `s.start_min_separation_m` from those drawn before it, then a heading
+/// for each, all from `rng` in this order.
+pub fn random_starts(s: &Scenario, rng: &mut ChaCha8Rng) -> Result<Vec<PlantState>, ScenarioError> {
+    let w = s.start_half_width_m;
+    let mut placed = Placed::new(s.start_min_separation_m);
+    let mut pos: Vec<[f64; 2]> = Vec::with_capacity(s.robots);
+    let mut draws = 0u64;
+    while pos.len() < s.robots {
+        draws += 1;
+        if draws > MAX_DRAWS {
+            return Err(ScenarioError {
+                key: "swarm.start_half_width_m".into(),
+                message: format!(
+                    "cannot place {} robots at least {} m apart in a square of half width {w} m (placed {} after 10⁶ draws)",
+                    s.robots,
+                    s.start_min_separation_m,
+                    pos.len()
+                ),
+            });
+        }
+        let p = [rng.random_range(-w..w), rng.random_range(-w..w)];
+        if placed.clear(p) {
+            placed.place(p);
+            pos.push(p);
+        }
+    }
+    let pi = std::f64::consts::PI;
+    Ok(pos
+        .into_iter()
+        .map(|p| PlantState {
+            x_m: p[0],
+            y_m: p[1],
+            theta_rad: rng.random_range(-pi..pi),
+        })
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// The scan of every pair that the cells replace.
+    fn clear_by_scan(pos: &[[f64; 2]], p: [f64; 2], sep_m: f64) -> bool {
+        pos.iter()
+            .all(|q| (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) >= sep_m * sep_m)
+    }
+
+    #[test]
+    fn test_the_cells_keep_exactly_the_draws_a_scan_of_every_pair_keeps() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for sep_m in [0.0, 0.3, 1.0, 2.5] {
+            let mut placed = Placed::new(sep_m);
+            let mut pos = Vec::new();
+            let (mut kept, mut refused) = (0, 0);
+            for _ in 0..4000 {
+                // Near misses on cell edges too: coordinates on a lattice of
+                // the cell width, nudged by a few ulps.
+                let p = if rng.random_bool(0.5) {
+                    [rng.random_range(-20.0..20.0), rng.random_range(-20.0..20.0)]
+                } else {
+                    let k = f64::from(rng.random_range(-10i32..10));
+                    [
+                        k * 2.0 * sep_m + rng.random_range(-1e-12..1e-12),
+                        rng.random_range(-5.0..5.0),
+                    ]
+                };
+                let want = clear_by_scan(&pos, p, sep_m);
+                assert_eq!(placed.clear(p), want, "{p:?} at separation {sep_m}");
+                if want {
+                    placed.place(p);
+                    pos.push(p);
+                    kept += 1;
+                } else {
+                    refused += 1;
+                }
+            }
+            assert!(kept > 10, "{kept} kept at {sep_m}");
+            assert!(sep_m == 0.0 || refused > 10, "{refused} refused at {sep_m}");
+        }
+    }
+
+    #[test]
+    fn test_a_draw_closer_than_the_separation_in_the_next_cell_is_refused() {
+        let mut placed = Placed::new(1.0);
+        placed.place([1.5, 0.0]);
+        assert!(!placed.clear([2.25, 0.0]), "0.75 m apart across a cell edge (at 2 m)");
+        assert!(!placed.clear([1.5, -0.5]), "in the cell below");
+        assert!(placed.clear([2.5, 0.0]), "exactly the separation apart is allowed");
+        assert!(placed.clear([-1.5, 0.0]));
+    }
+}
