@@ -127,8 +127,8 @@ enum Command {
     /// The scale benchmark: the base scenario at each size (same density),
     /// with the exchange on and off, timed (no file output but the table);
     /// prints wall time per simulated second (the median over `--repeat`
-    /// passes) and the fitted slope over N ≥ 1000, and writes scale.json
-    /// and scale.png/svg.
+    /// passes), the frames the robots heard, and the fitted slopes of both
+    /// over N ≥ 1000, and writes scale.json and scale.png/svg.
     Scale {
         /// Base scenario: a grid formation, so that any size is allowed.
         #[arg(long, default_value = "scenarios/grid-10k.toml")]
@@ -761,6 +761,7 @@ fn time_scale_run(s: &Scenario) -> Result<swarm_sim::scale::ScaleRun, AnyError> 
     Ok(swarm_sim::scale::ScaleRun {
         wall_s: (end - start).as_secs_f64(),
         swaps: r.exchange.swaps.len() as u64,
+        heard: r.net.frames_delivered,
         late: half.map(|(left_s, t)| ((end - t).as_secs_f64(), left_s)),
     })
 }
@@ -772,7 +773,7 @@ fn scale(
     repeat: u32,
     out: Option<PathBuf>,
 ) -> Result<ExitCode, AnyError> {
-    use swarm_sim::scale::{ScaleRow, ScaleRun, fitted_slope, scenario_at};
+    use swarm_sim::scale::{ScaleRow, ScaleRun, fitted_slope, fitted_slope_of, scenario_at};
     if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= SCALE_DURATION_MAX_S) {
         return Err(
             format!("--duration-s must be above 0 and at most {SCALE_DURATION_MAX_S}, got {duration_s}").into(),
@@ -815,9 +816,9 @@ fn scale(
         }
     }
     println!(
-        "| robots | exchange | wall s per simulated s | real-time factor | second half: wall s per simulated s | runs: fastest-slowest wall s per simulated s | swaps |"
+        "| robots | exchange | wall s per simulated s | real-time factor | second half: wall s per simulated s | runs: fastest-slowest wall s per simulated s | swaps | frames heard per robot per simulated s |"
     );
-    println!("|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     let mut rows = Vec::new();
     for (s, cell) in plan.iter().zip(&runs) {
         let row = ScaleRow::of_runs(s.robots, s.exchange.enabled, duration_s, cell).map_err(|e| {
@@ -829,7 +830,7 @@ fn scale(
         })?;
         let (fastest, slowest) = row.spread_per_simulated_s();
         println!(
-            "| {} | {} | {:.4} | {:.2}x | {} | {}: {fastest:.4}-{slowest:.4} | {} |",
+            "| {} | {} | {:.4} | {:.2}x | {} | {}: {fastest:.4}-{slowest:.4} | {} | {:.1} |",
             row.robots,
             if row.exchange { "on" } else { "off" },
             row.wall_per_simulated_s(),
@@ -837,18 +838,18 @@ fn scale(
             row.late_wall_per_simulated_s()
                 .map_or("-".into(), |w| format!("{w:.4}")),
             row.runs_wall_s.len(),
-            row.swaps
+            row.swaps,
+            row.heard_per_robot_s()
         );
         rows.push(row);
     }
-    let slope = |exchange: bool| {
-        let big: Vec<&ScaleRow> = rows
-            .iter()
+    let big = |exchange: bool| -> Vec<&ScaleRow> {
+        rows.iter()
             .filter(|r| r.exchange == exchange && r.robots >= 1000)
-            .collect();
-        fitted_slope(&big)
+            .collect()
     };
-    let (on, off) = (slope(true), slope(false));
+    let (on, off) = (fitted_slope(&big(true)), fitted_slope(&big(false)));
+    let heard_on = fitted_slope_of(&big(true), ScaleRow::heard_per_simulated_s);
     let show = |s: Option<f64>| {
         s.map_or("- (fewer than two sizes of at least 1000)".into(), |s| {
             format!("{s:.2}")
@@ -858,6 +859,10 @@ fn scale(
         "\nfitted slope of wall time against N over N >= 1000: exchange on {}, off {}",
         show(on),
         show(off)
+    );
+    println!(
+        "fitted slope of frames heard per simulated s against N over N >= 1000, exchange on: {} (the robots' reception work, docs/outputs.md)",
+        show(heard_on)
     );
     let chart = swarm_viz::figures::scale_chart::write(dir.path(), &rows).map_err(run_err)?;
     for f in &chart {
@@ -873,6 +878,7 @@ fn scale(
         "rows": rows,
         "slope_exchange_on": on,
         "slope_exchange_off": off,
+        "slope_heard_exchange_on": heard_on,
     });
     dir.commit(&body)?;
     println!(

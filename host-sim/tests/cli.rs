@@ -548,6 +548,17 @@ fn scale_times_each_size_both_ways_and_fits_the_slope() {
         json["slope_exchange_on"].is_f64() && json["slope_exchange_off"].is_f64(),
         "{json}"
     );
+    // The radio's work: none without the exchange, frames heard with it,
+    // and its slope beside the wall time's.
+    for row in json["rows"].as_array().unwrap() {
+        let heard = row["heard"].as_u64().unwrap();
+        assert_eq!(heard > 0, row["exchange"].as_bool().unwrap(), "{row}");
+    }
+    assert!(json["slope_heard_exchange_on"].is_f64(), "{json}");
+    assert!(
+        stdout.contains("fitted slope of frames heard per simulated s"),
+        "{stdout}"
+    );
     assert!(json["rows"][0]["wall_s"].as_f64().is_some_and(|w| w > 0.0));
     // Five steps have no second half to time (it is timed from a hundredth step).
     assert!(json["rows"][0]["late_wall_s"].is_null(), "{json}");

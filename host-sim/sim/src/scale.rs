@@ -15,6 +15,16 @@
 //! after another, and report the median ([`ScaleRow::of_runs`]): a slow
 //! minute then costs one run of each size, not all runs of one. The
 //! repetitions double as a determinism check: each must make the same swaps.
+//!
+//! The robots' radio work is counted beside the time: the frames the radio
+//! handed to a receiver ([`ScaleRow::heard`]), each a frame some robot's
+//! firmware had to look at. With the exchange on, that work per robot does
+//! not stay flat even at a constant density: a wider start square puts each
+//! robot's first goal further away, so it trades more often before the
+//! assignment settles, and each trade sends two beacons to its
+//! neighbourhood. Its slope against N ([`fitted_slope_of`]) is the growth
+//! that no simulator can take out of the wall time's, only the firmware or
+//! the exchange itself.
 
 use crate::scenario::{Scenario, ScenarioError, ScenarioFile};
 use std::path::Path;
@@ -48,6 +58,11 @@ pub struct ScaleRow {
     /// repetitions: one run, `wall_s`).
     #[serde(default)]
     pub runs_wall_s: Vec<f64>,
+    /// Frames the radio handed to a receiver (a broadcast counts once per
+    /// robot that heard it): the firmware's reception work (0 in a file
+    /// from before it was counted).
+    #[serde(default)]
+    pub heard: u64,
 }
 
 /// One timed run of one size ([`ScaleRow::of_runs`]).
@@ -59,6 +74,8 @@ pub struct ScaleRun {
     pub swaps: u64,
     /// Wall and simulated seconds of its second half, if it has one.
     pub late: Option<(f64, f64)>,
+    /// Frames the radio handed to a receiver ([`ScaleRow::heard`]).
+    pub heard: u64,
 }
 
 /// Why repeated runs of one size make no row.
@@ -110,6 +127,8 @@ impl ScaleRow {
         for (k, run) in runs.iter().enumerate().skip(1) {
             let what = if run.swaps != first.swaps {
                 format!("{} swaps against {}", run.swaps, first.swaps)
+            } else if run.heard != first.heard {
+                format!("{} frames heard against {}", run.heard, first.heard)
             } else if run.late.map(|l| l.1) != first.late.map(|l| l.1) {
                 format!(
                     "a second half of {:?} simulated s against {:?}",
@@ -132,7 +151,19 @@ impl ScaleRow {
             late_wall_s: first.late.and(median(&lates)),
             late_simulated_s: first.late.map(|l| l.1),
             runs_wall_s: walls,
+            heard: first.heard,
         })
+    }
+
+    /// Frames heard per simulated second, by the whole swarm
+    /// ([`ScaleRow::heard`]).
+    pub fn heard_per_simulated_s(&self) -> f64 {
+        self.heard as f64 / self.simulated_s
+    }
+
+    /// Frames heard per robot per simulated second.
+    pub fn heard_per_robot_s(&self) -> f64 {
+        self.heard_per_simulated_s() / self.robots.max(1) as f64
     }
 
     /// The fastest and slowest runs' wall seconds per simulated second
@@ -190,10 +221,19 @@ pub fn scenario_at(
 /// The least-squares slope of ln(wall per simulated second) against ln(N)
 /// over `rows` (at least two distinct N); `None` otherwise.
 pub fn fitted_slope(rows: &[&ScaleRow]) -> Option<f64> {
+    fitted_slope_of(rows, ScaleRow::wall_per_simulated_s)
+}
+
+/// The least-squares slope of ln(`of(row)`) against ln(N) over the `rows`
+/// where it is positive and finite (at least two distinct N); `None`
+/// otherwise.
+pub fn fitted_slope_of(rows: &[&ScaleRow], of: impl Fn(&ScaleRow) -> f64) -> Option<f64> {
     let points: Vec<(f64, f64)> = rows
         .iter()
-        .filter(|r| r.robots > 0 && r.wall_s > 0.0 && r.simulated_s > 0.0)
-        .map(|r| ((r.robots as f64).ln(), r.wall_per_simulated_s().ln()))
+        .filter(|r| r.robots > 0 && r.simulated_s > 0.0)
+        .map(|r| ((r.robots as f64).ln(), of(r)))
+        .filter(|&(_, y)| y.is_finite() && y > 0.0)
+        .map(|(x, y)| (x, y.ln()))
         .collect();
     let n = points.len() as f64;
     let (mx, my) = (
@@ -234,6 +274,7 @@ mod tests {
             late_wall_s,
             late_simulated_s,
             runs_wall_s: Vec::new(),
+            heard: 0,
         };
         assert_eq!(row(Some(3.0), Some(5.0)).late_wall_per_simulated_s(), Some(0.6));
         assert_eq!(row(Some(3.0), Some(5.0)).wall_per_simulated_s(), 1.2);
@@ -258,6 +299,7 @@ mod tests {
             wall_s,
             swaps: 7,
             late: Some((late_wall_s, 1.0)),
+            heard: 40,
         };
         let runs = [run(3.0, 1.0), run(9.0, 4.0), run(4.0, 2.0)];
         let row = ScaleRow::of_runs(100, true, 2.0, &runs).unwrap();
@@ -267,6 +309,7 @@ mod tests {
             (4.0, Some(2.0), Some(1.0))
         );
         assert_eq!((row.swaps, row.runs_wall_s.as_slice()), (7, &[3.0, 9.0, 4.0][..]));
+        assert_eq!((row.heard, row.heard_per_robot_s()), (40, 0.2));
         assert_eq!(row.spread_per_simulated_s(), (1.5, 4.5));
         // One run is that run.
         let one = ScaleRow::of_runs(100, false, 2.0, &runs[1..2]).unwrap();
@@ -288,6 +331,12 @@ mod tests {
         assert_eq!(err.to_string(), "run 3 is not the same run as run 1: 8 swaps against 7");
         assert_eq!(ScaleError::NoRuns.to_string(), "no timed run");
         other[2].swaps = 7;
+        other[1].heard = 41;
+        assert_eq!(
+            ScaleRow::of_runs(100, true, 2.0, &other).unwrap_err().to_string(),
+            "run 2 is not the same run as run 1: 41 frames heard against 40"
+        );
+        other[1].heard = 40;
         other[1].late = None;
         assert!(matches!(
             ScaleRow::of_runs(100, true, 2.0, &other),
@@ -311,10 +360,26 @@ mod tests {
                 late_wall_s: None,
                 late_simulated_s: None,
                 runs_wall_s: Vec::new(),
+                heard: (3.0 * (n as f64).powf(1.25)) as u64,
             })
             .collect();
-        let slope = fitted_slope(&rows.iter().collect::<Vec<_>>()).unwrap();
+        let all: Vec<&ScaleRow> = rows.iter().collect();
+        let slope = fitted_slope(&all).unwrap();
         assert!((slope - 1.3).abs() < 1e-9, "{slope}");
         assert_eq!(fitted_slope(&rows.iter().take(1).collect::<Vec<_>>()), None);
+        let heard = fitted_slope_of(&all, ScaleRow::heard_per_simulated_s).unwrap();
+        assert!((heard - 1.25).abs() < 1e-3, "{heard}");
+        let per_robot = fitted_slope_of(&all, ScaleRow::heard_per_robot_s).unwrap();
+        assert!((per_robot - 0.25).abs() < 1e-3, "{per_robot}");
+        // A size that heard nothing has no logarithm: it is left out.
+        let mut none = rows.clone();
+        none[0].heard = 0;
+        let two = fitted_slope_of(&none.iter().collect::<Vec<_>>(), ScaleRow::heard_per_simulated_s).unwrap();
+        assert!((two - 1.25).abs() < 1e-3, "{two}");
+        none[1].heard = 0;
+        assert_eq!(
+            fitted_slope_of(&none.iter().collect::<Vec<_>>(), ScaleRow::heard_per_simulated_s),
+            None
+        );
     }
 }

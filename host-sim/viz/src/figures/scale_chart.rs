@@ -102,6 +102,7 @@ mod tests {
             late_wall_s: None,
             late_simulated_s: None,
             runs_wall_s: Vec::new(),
+            heard: 0,
         }
     }
 
