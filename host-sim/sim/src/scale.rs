@@ -230,19 +230,16 @@ pub fn fitted_slope(rows: &[&ScaleRow]) -> Option<f64> {
 pub fn fitted_slope_of(rows: &[&ScaleRow], of: impl Fn(&ScaleRow) -> f64) -> Option<f64> {
     let points: Vec<(f64, f64)> = rows
         .iter()
-        .filter(|r| r.robots > 0 && r.simulated_s > 0.0)
-        .map(|r| ((r.robots as f64).ln(), of(r)))
-        .filter(|&(_, y)| y.is_finite() && y > 0.0)
-        .map(|(x, y)| (x, y.ln()))
+        .map(|r| ((r.robots as f64).ln(), of(r).ln()))
+        // No robots, or nothing (or no time) to measure: no logarithm.
+        .filter(|&(x, y)| x.is_finite() && y.is_finite())
         .collect();
-    let n = points.len() as f64;
-    let (mx, my) = (
-        points.iter().map(|p| p.0).sum::<f64>() / n,
-        points.iter().map(|p| p.1).sum::<f64>() / n,
-    );
+    let mx = points.iter().map(|p| p.0).sum::<f64>() / points.len() as f64;
     let sxx: f64 = points.iter().map(|p| (p.0 - mx).powi(2)).sum();
-    let sxy: f64 = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
-    (points.len() >= 2 && sxx > 0.0).then(|| sxy / sxx)
+    // Σ(x − x̄)(y − ȳ) = Σ(x − x̄)·y, as the deviations from x̄ sum to 0.
+    let sxy: f64 = points.iter().map(|p| (p.0 - mx) * p.1).sum();
+    // Fewer than two distinct N (no points: x̄ and sxx are NaN) fit no slope.
+    (sxx > 0.0).then(|| sxy / sxx)
 }
 
 #[cfg(test)]
@@ -367,6 +364,18 @@ mod tests {
         let slope = fitted_slope(&all).unwrap();
         assert!((slope - 1.3).abs() < 1e-9, "{slope}");
         assert_eq!(fitted_slope(&rows.iter().take(1).collect::<Vec<_>>()), None);
+        assert_eq!(fitted_slope(&[]), None);
+        // Two runs of one size have no slope either.
+        assert_eq!(fitted_slope(&[&rows[1], &rows[1]]), None);
+        // A line through the origin of the logarithms and one far from it.
+        let at = |n: usize, wall_s: f64| ScaleRow {
+            robots: n,
+            wall_s,
+            ..rows[0].clone()
+        };
+        let (a, b) = (at(1, 2.0), at(1_000_000, 2.0 * 1e-6));
+        let s = fitted_slope(&[&a, &b]).unwrap();
+        assert!((s + 1.0).abs() < 1e-9, "{s}");
         let heard = fitted_slope_of(&all, ScaleRow::heard_per_simulated_s).unwrap();
         assert!((heard - 1.25).abs() < 1e-3, "{heard}");
         let per_robot = fitted_slope_of(&all, ScaleRow::heard_per_robot_s).unwrap();
@@ -376,6 +385,15 @@ mod tests {
         none[0].heard = 0;
         let two = fitted_slope_of(&none.iter().collect::<Vec<_>>(), ScaleRow::heard_per_simulated_s).unwrap();
         assert!((two - 1.25).abs() < 1e-3, "{two}");
+        // A row of no robots, or of no simulated time, is left out too.
+        let mut odd = rows.clone();
+        odd[0].robots = 0;
+        let two = fitted_slope_of(&odd.iter().collect::<Vec<_>>(), ScaleRow::heard_per_simulated_s).unwrap();
+        assert!((two - 1.25).abs() < 1e-3, "{two}");
+        odd[0].robots = 100;
+        odd[0].simulated_s = 0.0;
+        let two = fitted_slope(&odd.iter().collect::<Vec<_>>()).unwrap();
+        assert!((two - 1.3).abs() < 1e-9, "{two}");
         none[1].heard = 0;
         assert_eq!(
             fitted_slope_of(&none.iter().collect::<Vec<_>>(), ScaleRow::heard_per_simulated_s),

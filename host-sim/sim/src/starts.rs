@@ -73,25 +73,26 @@ pub fn random_starts(s: &Scenario, rng: &mut ChaCha8Rng) -> Result<Vec<PlantStat
     let w = s.start_half_width_m;
     let mut placed = Placed::new(s.start_min_separation_m);
     let mut pos: Vec<[f64; 2]> = Vec::with_capacity(s.robots);
-    let mut draws = 0u64;
-    while pos.len() < s.robots {
-        draws += 1;
-        if draws > MAX_DRAWS {
-            return Err(ScenarioError {
-                key: "swarm.start_half_width_m".into(),
-                message: format!(
-                    "cannot place {} robots at least {} m apart in a square of half width {w} m (placed {} after 10⁶ draws)",
-                    s.robots,
-                    s.start_min_separation_m,
-                    pos.len()
-                ),
-            });
+    for _ in 0..MAX_DRAWS {
+        if pos.len() == s.robots {
+            break;
         }
         let p = [rng.random_range(-w..w), rng.random_range(-w..w)];
         if placed.clear(p) {
             placed.place(p);
             pos.push(p);
         }
+    }
+    if pos.len() < s.robots {
+        return Err(ScenarioError {
+            key: "swarm.start_half_width_m".into(),
+            message: format!(
+                "cannot place {} robots at least {} m apart in a square of half width {w} m (placed {} after 10⁶ draws)",
+                s.robots,
+                s.start_min_separation_m,
+                pos.len()
+            ),
+        });
     }
     let pi = std::f64::consts::PI;
     Ok(pos
@@ -147,6 +148,54 @@ mod tests {
             assert!(kept > 10, "{kept} kept at {sep_m}");
             assert!(sep_m == 0.0 || refused > 10, "{refused} refused at {sep_m}");
         }
+    }
+
+    /// A square too small for the robots at their separation is refused,
+    /// naming the key and how many were placed; one that holds them all
+    /// places every robot, each at least the separation from the others.
+    #[test]
+    fn test_a_start_square_too_small_is_refused_and_a_large_one_holds_every_robot() {
+        let text = |robots: usize, w_m: f64| {
+            format!(
+                "[swarm]\nrobots = {robots}\nformation = \"grid\"\nstart_half_width_m = {w_m}\nstart_min_separation_m = 1.0\n"
+            )
+        };
+        let tight = Scenario::parse("tight", &text(8, 0.6)).unwrap();
+        let err = random_starts(&tight, &mut ChaCha8Rng::seed_from_u64(1)).unwrap_err();
+        assert_eq!(err.key, "swarm.start_half_width_m");
+        assert!(
+            err.message.contains("cannot place 8 robots at least 1 m apart"),
+            "{}",
+            err.message
+        );
+        assert!(err.message.ends_with(" after 10⁶ draws)"), "{}", err.message);
+        let roomy = Scenario::parse("roomy", &text(200, 20.0)).unwrap();
+        let plants = random_starts(&roomy, &mut ChaCha8Rng::seed_from_u64(1)).unwrap();
+        assert_eq!(plants.len(), 200);
+        for (i, a) in plants.iter().enumerate() {
+            assert!(a.x_m.abs() < 20.0 && a.y_m.abs() < 20.0);
+            for b in &plants[..i] {
+                assert!((a.x_m - b.x_m).hypot(a.y_m - b.y_m) >= 1.0);
+            }
+        }
+    }
+
+    /// A position's cell is its coordinates over twice the separation,
+    /// rounded down, so robots far apart land in cells of their own.
+    #[test]
+    fn test_placed_robots_are_bucketed_in_cells_twice_the_separation_wide() {
+        let mut placed = Placed::new(1.0);
+        assert_eq!(placed.cell([2.5, -0.1]), (1, -1));
+        assert_eq!(placed.cell([-4.0, 3.99]), (-2, 1));
+        for k in 0..10 {
+            placed.place([5.0 * f64::from(k), -5.0 * f64::from(k)]);
+        }
+        assert_eq!(placed.cells.len(), 10);
+        assert!(placed.cells.values().all(|qs| qs.len() == 1));
+        // No separation: nothing to check against, nothing kept.
+        let mut free = Placed::new(0.0);
+        free.place([1.0, 1.0]);
+        assert!(free.cells.is_empty() && free.clear([1.0, 1.0]));
     }
 
     #[test]
