@@ -131,7 +131,7 @@ enum Command {
     /// over N ≥ 1000, and writes scale.json and scale.png/svg.
     Scale {
         /// Base scenario: a grid formation, so that any size is allowed.
-        #[arg(long, default_value = "scenarios/grid-10k.toml")]
+        #[arg(long, default_value = "scenarios/grid-10k-local.toml")]
         base: PathBuf,
         /// Swarm sizes, comma-separated.
         #[arg(long, value_delimiter = ',', default_value = "48,100,1000,3000,10000")]
@@ -773,7 +773,7 @@ fn scale(
     repeat: u32,
     out: Option<PathBuf>,
 ) -> Result<ExitCode, AnyError> {
-    use swarm_sim::scale::{ScaleRow, ScaleRun, fitted_slope, fitted_slope_of, scenario_at};
+    use swarm_sim::scale::{ScaleRow, ScaleRun, fitted_slope, fitted_slope_of, mean_first_goal_m, scenario_at};
     if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= SCALE_DURATION_MAX_S) {
         return Err(
             format!("--duration-s must be above 0 and at most {SCALE_DURATION_MAX_S}, got {duration_s}").into(),
@@ -816,21 +816,23 @@ fn scale(
         }
     }
     println!(
-        "| robots | exchange | wall s per simulated s | real-time factor | second half: wall s per simulated s | runs: fastest-slowest wall s per simulated s | swaps | frames heard per robot per simulated s |"
+        "| robots | exchange | wall s per simulated s | real-time factor | second half: wall s per simulated s | runs: fastest-slowest wall s per simulated s | swaps | frames heard per robot per simulated s | mean distance to first goal, m |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|");
     let mut rows = Vec::new();
     for (s, cell) in plan.iter().zip(&runs) {
-        let row = ScaleRow::of_runs(s.robots, s.exchange.enabled, duration_s, cell).map_err(|e| {
+        let mut row = ScaleRow::of_runs(s.robots, s.exchange.enabled, duration_s, cell).map_err(|e| {
             Failure::Robot(format!(
                 "{} robots, exchange {}: {e}",
                 s.robots,
                 if s.exchange.enabled { "on" } else { "off" }
             ))
         })?;
+        let first_goal_m = mean_first_goal_m(s)?;
+        row.first_goal_m = Some(first_goal_m);
         let (fastest, slowest) = row.spread_per_simulated_s();
         println!(
-            "| {} | {} | {:.4} | {:.2}x | {} | {}: {fastest:.4}-{slowest:.4} | {} | {:.1} |",
+            "| {} | {} | {:.4} | {:.2}x | {} | {}: {fastest:.4}-{slowest:.4} | {} | {:.1} | {first_goal_m:.1} |",
             row.robots,
             if row.exchange { "on" } else { "off" },
             row.wall_per_simulated_s(),

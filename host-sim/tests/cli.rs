@@ -555,6 +555,11 @@ fn scale_times_each_size_both_ways_and_fits_the_slope() {
         assert_eq!(heard > 0, row["exchange"].as_bool().unwrap(), "{row}");
     }
     assert!(json["slope_heard_exchange_on"].is_f64(), "{json}");
+    // How far the goals start from their robots: in metres, in every row.
+    assert!(stdout.contains("mean distance to first goal, m"), "{stdout}");
+    for row in json["rows"].as_array().unwrap() {
+        assert!(row["first_goal_m"].as_f64().is_some_and(|d| d > 1.0), "{row}");
+    }
     assert!(
         stdout.contains("fitted slope of frames heard per simulated s"),
         "{stdout}"

@@ -171,6 +171,14 @@ fn grid(robots: usize, duration_s: f64) -> Scenario {
     swarm_sim::scale::scenario_at("grid-10k", &text, path.parent(), robots, true, duration_s).unwrap()
 }
 
+/// `scenarios/grid-10k-local.toml` (the scale benchmark's base) at `robots`
+/// robots, `duration_s`.
+fn local_grid(robots: usize, duration_s: f64) -> Scenario {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/grid-10k-local.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    swarm_sim::scale::scenario_at("grid-10k-local", &text, path.parent(), robots, true, duration_s).unwrap()
+}
+
 /// One run on a pool of `threads` threads: the trace's bytes and the result.
 fn run_on(threads: usize, s: &Scenario) -> (Vec<u8>, RunResult) {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
@@ -279,6 +287,31 @@ fn a_still_grid_of_400_robots_forms_within_three_times_its_physical_limit() {
         (r.exchange.assignment_violations, r.exchange.proposition_violations),
         (0, 0)
     );
+}
+
+/// The scale benchmark's swarm, whose disorder stays local: its physical
+/// limit is the same at 400 and 900 robots (a swarm of 25-robot tiles),
+/// each size forms within twice that limit, and its final assignment is
+/// within 1.6 times the optimum's cost, as grid-10k's is at 1000 robots.
+#[test]
+fn a_grid_whose_disorder_is_local_forms_within_twice_a_limit_that_does_not_grow_with_it() {
+    let mut limits = Vec::new();
+    for robots in [400, 900] {
+        let r = World::new(local_grid(robots, 20.0)).unwrap().run(None).unwrap();
+        let lb = r.lower_bound.expect("saturated wheels give a top speed").time_s;
+        let t = r.figures.convergence_time_s.expect("the grid forms within 20 s");
+        // Seed 1: 1.32 times its limit at 400 robots, 1.41 at 1000.
+        assert!(lb > 1.0 && t < 2.0 * lb, "{robots}: converged at {t} s, limit {lb} s");
+        let cost = r.assignment_cost_ratio.expect("the optimum is computed");
+        assert!(cost < 1.6, "{robots}: final cost {cost} times the optimum");
+        assert_eq!(r.figures.collisions, 0);
+        assert_eq!(
+            (r.exchange.assignment_violations, r.exchange.proposition_violations),
+            (0, 0)
+        );
+        limits.push(lb);
+    }
+    assert!((limits[1] / limits[0] - 1.0).abs() < 0.1, "limits {limits:?}");
 }
 
 /// The same grid when every robot hears all the others. With 64 link

@@ -12,6 +12,7 @@
 //! processes); the world never asks which.
 
 pub mod adversary;
+pub mod assign;
 pub mod attempts;
 pub mod auction;
 pub mod boot;

@@ -1,14 +1,13 @@
 //! The scale benchmark's swarms (issue 14): one base scenario (by default
-//! `scenarios/grid-10k.toml`, a grid formation with a 10 m radio) taken to
-//! N robots at the same density, with the exchange on or off, and the slope
-//! of wall time against N on log-log axes.
+//! `scenarios/grid-10k-local.toml`, a grid formation with a 10 m radio)
+//! taken to N robots at the same density, with the exchange on or off, and
+//! the slope of wall time against N on log-log axes.
 //!
-//! Only the swarm's size changes: the start square grows with the grid
+//! Only the swarm's size changes: a random start square grows with the grid
 //! (its half width is the base's times √(N / N_base)), so every robot has
-//! as many neighbours in sensing and radio range at every N, and the cost
-//! per robot should stay flat. The timing itself is the caller's (the
-//! `host-sim scale` command): nothing here reads a clock, so every run is
-//! the same run at every repetition.
+//! as many neighbours in sensing and radio range at every N. The timing
+//! itself is the caller's (the `host-sim scale` command): nothing here
+//! reads a clock, so every run is the same run at every repetition.
 //!
 //! A shared machine's speed changes from one minute to the next, so the
 //! benchmark can time each size several times, one pass over every size
@@ -18,13 +17,14 @@
 //!
 //! The robots' radio work is counted beside the time: the frames the radio
 //! handed to a receiver ([`ScaleRow::heard`]), each a frame some robot's
-//! firmware had to look at. With the exchange on, that work per robot does
-//! not stay flat even at a constant density: a wider start square puts each
-//! robot's first goal further away, so it trades more often before the
-//! assignment settles, and each trade sends two beacons to its
-//! neighbourhood. Its slope against N ([`fitted_slope_of`]) is the growth
-//! that no simulator can take out of the wall time's, only the firmware or
-//! the exchange itself.
+//! firmware had to look at. Whether it stays flat per robot is the base's
+//! to say, not the simulator's: in `grid-10k` a robot starts anywhere in a
+//! square as wide as the grid, so its first goal is half the grid away
+//! ([`mean_first_goal_m`]) and it trades more often the larger the swarm,
+//! each trade sending two beacons to its neighbourhood; in `grid-10k-local`
+//! the first goal is as far at every N. The slope of the work against N
+//! ([`fitted_slope_of`]) is the growth no simulator can take out of the
+//! wall time's, only the firmware or the exchange itself.
 
 use crate::scenario::{Scenario, ScenarioError, ScenarioFile};
 use std::path::Path;
@@ -63,6 +63,10 @@ pub struct ScaleRow {
     /// from before it was counted).
     #[serde(default)]
     pub heard: u64,
+    /// The mean distance from a robot's start to its first goal, m
+    /// ([`mean_first_goal_m`]; `None` in a file from before it was kept).
+    #[serde(default)]
+    pub first_goal_m: Option<f64>,
 }
 
 /// One timed run of one size ([`ScaleRow::of_runs`]).
@@ -152,6 +156,7 @@ impl ScaleRow {
             late_simulated_s: first.late.map(|l| l.1),
             runs_wall_s: walls,
             heard: first.heard,
+            first_goal_m: None,
         })
     }
 
@@ -218,6 +223,22 @@ pub fn scenario_at(
     Scenario::from_file_in(&format!("{name}-n{robots}"), file, dir)
 }
 
+/// The mean distance from a robot's start to its first goal at t = 0, m:
+/// how far the exchange has to carry the goals. In `grid-10k` it grows
+/// with the grid's width (√N); in `grid-10k-local` it is the same at every N.
+pub fn mean_first_goal_m(s: &Scenario) -> Result<f64, ScenarioError> {
+    let (plants, goal_of) = crate::world::initial_state(s)?;
+    let total_m: f64 = plants
+        .iter()
+        .zip(&goal_of)
+        .map(|(p, &g)| {
+            let q = s.goal_at_start(g);
+            (p.x_m - q[0]).hypot(p.y_m - q[1])
+        })
+        .sum();
+    Ok(total_m / plants.len().max(1) as f64)
+}
+
 /// The least-squares slope of ln(wall per simulated second) against ln(N)
 /// over `rows` (at least two distinct N); `None` otherwise.
 pub fn fitted_slope(rows: &[&ScaleRow]) -> Option<f64> {
@@ -258,6 +279,33 @@ mod tests {
         assert!(scenario_at("base", "[swarm\n", None, 4, true, 1.0).is_err());
     }
 
+    /// A robot's first goal is as far as its start and the assignment put
+    /// it: half the square away on average when both are random, and so
+    /// twice as far at four times the robots; the same at every size when
+    /// robots start by their goals and the assignment is local.
+    #[test]
+    fn test_the_first_goal_is_further_away_only_in_a_random_assignment() {
+        let exact = Scenario::parse(
+            "two",
+            "[swarm]\nrobots = 2\ngoals = [[1.0, 0.0], [0.0, 2.0]]\nstart = [[4.0, 0.0, 0.0], [0.0, -1.0, 0.0]]\nassignment = \"identity\"\n[leader]\nx_m = 0.0\ny_m = 0.0\n",
+        )
+        .unwrap();
+        assert_eq!(mean_first_goal_m(&exact).unwrap(), 3.0);
+        let random = |n| mean_first_goal_m(&scenario_at("base", BASE, None, n, false, 1.0).unwrap()).unwrap();
+        let (small, large) = (random(400), random(1600));
+        // A start in a square 40 m wide, a goal on a grid 28.5 m wide.
+        assert!(small > 15.0 && small < 25.0, "{small}");
+        assert!((large / small - 2.0).abs() < 0.15, "{small} then {large}");
+        let local_base = BASE.replace(
+            "start_half_width_m = 10.0\n",
+            "start_near_goals_m = 3.75\nassignment = \"local\"\nassignment_block_m = 7.5\n",
+        );
+        let local = |n| mean_first_goal_m(&scenario_at("base", &local_base, None, n, false, 1.0).unwrap()).unwrap();
+        let (small, large) = (local(400), local(1600));
+        assert!(small > 2.0 && small < 10.0, "{small}");
+        assert!((large / small - 1.0).abs() < 0.1, "{small} then {large}");
+    }
+
     /// The second half's rate is its own wall time over its own simulated
     /// time, and there is none without both, or over no simulated time.
     #[test]
@@ -272,6 +320,7 @@ mod tests {
             late_simulated_s,
             runs_wall_s: Vec::new(),
             heard: 0,
+            first_goal_m: None,
         };
         assert_eq!(row(Some(3.0), Some(5.0)).late_wall_per_simulated_s(), Some(0.6));
         assert_eq!(row(Some(3.0), Some(5.0)).wall_per_simulated_s(), 1.2);
@@ -358,6 +407,7 @@ mod tests {
                 late_simulated_s: None,
                 runs_wall_s: Vec::new(),
                 heard: (3.0 * (n as f64).powf(1.25)) as u64,
+                first_goal_m: None,
             })
             .collect();
         let all: Vec<&ScaleRow> = rows.iter().collect();

@@ -64,7 +64,7 @@ pub enum AssignmentSpec {
 impl<'de> Deserialize<'de> for AssignmentSpec {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         struct V;
-        const EXPECTED: &str = "\"random\", \"identity\" or a list of goal indices (whole numbers)";
+        const EXPECTED: &str = "\"random\", \"identity\", \"local\" or a list of goal indices (whole numbers)";
         impl<'de> serde::de::Visitor<'de> for V {
             type Value = AssignmentSpec;
             fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -122,8 +122,17 @@ pub struct SwarmSection {
     pub start_min_separation_m: Option<f64>,
     /// Explicit start poses [[x, y, θ], ...], one per robot.
     pub start: Option<Vec<[f64; 3]>>,
-    /// Initial goal assignment P(0).
+    /// Robots start near the formation rather than in the start square:
+    /// robot i uniformly within this distance of goal i's position at
+    /// t = 0, `start_min_separation_m` from the others
+    /// (`start_half_width_m` is then unused).
+    pub start_near_goals_m: Option<f64>,
+    /// Initial goal assignment P(0): `"random"` (a permutation of all the
+    /// goals), `"identity"`, `"local"` (goals permuted within square blocks
+    /// of side `assignment_block_m`) or a list of goal indices.
     pub assignment: AssignmentSpec,
+    /// The block side of `assignment = "local"`, m.
+    pub assignment_block_m: Option<f64>,
     /// Robots farther than this are not sensed (must be ≥ R).
     pub sensing_range_m: f64,
 }
@@ -489,7 +498,9 @@ impl Default for SwarmSection {
             start_half_width_m: 10.0,
             start_min_separation_m: None,
             start: None,
+            start_near_goals_m: None,
             assignment: AssignmentSpec::Named("random".into()),
+            assignment_block_m: None,
             sensing_range_m: 3.0,
         }
     }
@@ -561,6 +572,17 @@ pub enum Assignment {
     Identity,
     /// Robot i gets goal `p[i]`.
     Explicit(Vec<usize>),
+    /// Robot i gets a goal drawn from the seed among those in goal i's
+    /// block: the goals are bucketed by the square of side `block_m` their
+    /// position at t = 0 lies in, and permuted within each. With robots
+    /// started near their own index's goal (`start_near_goals_m`), every
+    /// robot's first goal is within a block's diagonal of where it starts,
+    /// at any swarm size: a disorder that stays local, where `Random`'s
+    /// grows with the formation's width.
+    Local {
+        /// The side of a block, m.
+        block_m: f64,
+    },
 }
 
 /// A validated scenario, ready to run.
@@ -580,6 +602,9 @@ pub struct Scenario {
     pub grid: Option<GridShape>,
     /// Explicit start poses, or random.
     pub start: Option<Vec<[f64; 3]>>,
+    /// Random starts near the goals instead of in the square: robot i
+    /// within this distance of goal i at t = 0.
+    pub start_near_goals_m: Option<f64>,
     /// Half width of the random start square.
     pub start_half_width_m: f64,
     /// Minimum start separation for random starts.
@@ -622,6 +647,14 @@ pub struct Scenario {
 }
 
 impl Scenario {
+    /// Where goal `g` is at t = 0 (eq. 29: the leader's start position plus
+    /// the goal's displacement); NaN for a goal outside the formation.
+    pub fn goal_at_start(&self, g: usize) -> [f64; 2] {
+        let (lx, ly, _) = self.leader.pose_at(0.0);
+        let d = self.goals.get(g).copied().unwrap_or([f64::NAN; 2]);
+        [lx + d[0], ly + d[1]]
+    }
+
     /// Reads and validates a scenario file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
         let text =
@@ -728,9 +761,10 @@ impl Scenario {
             name: name.to_string(),
             robots,
             seed: s.seed,
-            assignment: assignment(&s.assignment, robots)?,
+            assignment: assignment(&s.assignment, s.assignment_block_m, robots)?,
             goals,
             grid,
+            start_near_goals_m: near_goals(s, start.is_some())?,
             start,
             start_half_width_m: s.start_half_width_m,
             start_min_separation_m: sep,
@@ -1113,13 +1147,39 @@ fn start(s: &SwarmSection, n: usize) -> Result<Option<Vec<[f64; 3]>>, ScenarioEr
     }
 }
 
-fn assignment(a: &AssignmentSpec, n: usize) -> Result<Assignment, ScenarioError> {
+/// `swarm.start_near_goals_m`, checked: a finite distance ≥ 0, and not
+/// beside explicit start poses.
+fn near_goals(s: &SwarmSection, explicit_start: bool) -> Result<Option<f64>, ScenarioError> {
+    const KEY: &str = "swarm.start_near_goals_m";
+    match s.start_near_goals_m {
+        None => Ok(None),
+        Some(_) if explicit_start => Err(err(KEY, "cannot be given with swarm.start (explicit start poses)")),
+        Some(r) if !(r.is_finite() && r >= 0.0) => Err(err(KEY, format!("must be a finite number ≥ 0, got {r}"))),
+        Some(r) => Ok(Some(r)),
+    }
+}
+
+fn assignment(a: &AssignmentSpec, block_m: Option<f64>, n: usize) -> Result<Assignment, ScenarioError> {
+    const BLOCK: &str = "swarm.assignment_block_m";
+    match (a, block_m) {
+        (AssignmentSpec::Named(s), None) if s == "local" => {
+            return Err(err(BLOCK, "must be given with swarm.assignment = \"local\""));
+        }
+        (AssignmentSpec::Named(s), Some(b)) if s == "local" => {
+            return match b.is_finite() && b > 0.0 {
+                true => Ok(Assignment::Local { block_m: b }),
+                false => Err(err(BLOCK, format!("must be a finite number > 0, got {b}"))),
+            };
+        }
+        (_, Some(_)) => return Err(err(BLOCK, "applies only to swarm.assignment = \"local\"")),
+        (_, None) => {}
+    }
     match a {
         AssignmentSpec::Named(s) if s == "random" => Ok(Assignment::Random),
         AssignmentSpec::Named(s) if s == "identity" => Ok(Assignment::Identity),
         AssignmentSpec::Named(s) => Err(err(
             "swarm.assignment",
-            format!("must be \"random\", \"identity\" or a list of goal indices, got \"{s}\""),
+            format!("must be \"random\", \"identity\", \"local\" or a list of goal indices, got \"{s}\""),
         )),
         AssignmentSpec::Explicit(p) => {
             if p.len() != n {
@@ -1524,6 +1584,22 @@ mod tests {
             ("[swarm]\nrobots = 3\nassignment = [0, 1, 3]\n", "swarm.assignment"),
             ("[swarm]\nrobots = 3\nassignment = [0, 1]\n", "swarm.assignment"),
             ("[swarm]\nassignment = \"best\"\n", "swarm.assignment"),
+            ("[swarm]\nassignment = \"local\"\n", "swarm.assignment_block_m"),
+            (
+                "[swarm]\nassignment = \"local\"\nassignment_block_m = 0.0\n",
+                "swarm.assignment_block_m",
+            ),
+            (
+                "[swarm]\nassignment = \"local\"\nassignment_block_m = nan\n",
+                "swarm.assignment_block_m",
+            ),
+            ("[swarm]\nassignment_block_m = 6.0\n", "swarm.assignment_block_m"),
+            ("[swarm]\nstart_near_goals_m = -0.5\n", "swarm.start_near_goals_m"),
+            ("[swarm]\nstart_near_goals_m = inf\n", "swarm.start_near_goals_m"),
+            (
+                "[swarm]\nrobots = 1\nstart = [[0.0, 0.0, 0.0]]\nstart_near_goals_m = 0.5\n",
+                "swarm.start_near_goals_m",
+            ),
             ("[swarm]\nsensing_range_m = 1.0\n", "swarm.sensing_range_m"),
             ("[swarm]\nrobots = 2\ngoals = [[0.0, 0.0]]\n", "swarm.goals"),
             ("[sim]\ndt_s = 0.0\n", "sim.dt_s"),
@@ -1796,5 +1872,15 @@ mod tests {
     fn test_explicit_assignment_accepted() {
         let s = parse("[swarm]\nrobots = 3\nassignment = [2, 0, 1]\n").unwrap();
         assert_eq!(s.assignment, Assignment::Explicit(vec![2, 0, 1]));
+    }
+
+    #[test]
+    fn test_local_assignment_and_near_goal_starts_accepted() {
+        let s = parse("[swarm]\nassignment = \"local\"\nassignment_block_m = 7.5\nstart_near_goals_m = 0.0\n").unwrap();
+        assert_eq!(s.assignment, Assignment::Local { block_m: 7.5 });
+        assert_eq!(s.start_near_goals_m, Some(0.0));
+        assert_eq!(parse("[swarm]\n").unwrap().start_near_goals_m, None);
+        let e = parse("[swarm]\nassignment = \"nearby\"\n").unwrap_err().to_string();
+        assert!(e.contains("\"local\""), "{e}");
     }
 }

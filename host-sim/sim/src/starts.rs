@@ -1,5 +1,6 @@
 //! Random start positions at least a minimum distance apart, by rejection
-//! sampling.
+//! sampling: uniform in the start square ([`random_starts`]), or each robot
+//! near its own index's goal ([`near_goal_starts`], `swarm.start_near_goals_m`).
 //!
 //! A draw is kept if no robot placed so far is closer than the separation.
 //! Placed robots are bucketed in square cells twice the separation wide, so
@@ -94,15 +95,58 @@ pub fn random_starts(s: &Scenario, rng: &mut ChaCha8Rng) -> Result<Vec<PlantStat
             ),
         });
     }
+    Ok(with_headings(pos, rng))
+}
+
+/// Robot i's position uniform in the disk of radius `radius_m` around goal
+/// i at t = 0, at least `s.start_min_separation_m` from the robots placed
+/// before it, robot by robot; then a heading for each, all from `rng` in
+/// this order.
+pub fn near_goal_starts(s: &Scenario, radius_m: f64, rng: &mut ChaCha8Rng) -> Result<Vec<PlantState>, ScenarioError> {
+    let mut placed = Placed::new(s.start_min_separation_m);
+    let mut pos: Vec<[f64; 2]> = Vec::with_capacity(s.robots);
+    let mut draws = 0u64;
+    for i in 0..s.robots {
+        let centre = s.goal_at_start(i);
+        let p = loop {
+            if draws == MAX_DRAWS {
+                return Err(ScenarioError {
+                    key: "swarm.start_near_goals_m".into(),
+                    message: format!(
+                        "cannot place robot {i} within {radius_m} m of its goal at least {} m from the {i} placed before it (after 10⁶ draws)",
+                        s.start_min_separation_m
+                    ),
+                });
+            }
+            draws += 1;
+            // Uniform in the disk: a point of its bounding square, kept if
+            // inside. `random::<f64>()` is in [0, 1), so a radius of 0 draws
+            // the centre itself.
+            let (u, v) = (2.0 * rng.random::<f64>() - 1.0, 2.0 * rng.random::<f64>() - 1.0);
+            if u * u + v * v > 1.0 {
+                continue;
+            }
+            let p = [centre[0] + radius_m * u, centre[1] + radius_m * v];
+            if placed.clear(p) {
+                break p;
+            }
+        };
+        placed.place(p);
+        pos.push(p);
+    }
+    Ok(with_headings(pos, rng))
+}
+
+/// The positions with a heading uniform in [−π, π) each, drawn in turn.
+fn with_headings(pos: Vec<[f64; 2]>, rng: &mut ChaCha8Rng) -> Vec<PlantState> {
     let pi = std::f64::consts::PI;
-    Ok(pos
-        .into_iter()
+    pos.into_iter()
         .map(|p| PlantState {
             x_m: p[0],
             y_m: p[1],
             theta_rad: rng.random_range(-pi..pi),
         })
-        .collect())
+        .collect()
 }
 
 #[cfg(test)]
@@ -178,6 +222,48 @@ mod tests {
                 assert!((a.x_m - b.x_m).hypot(a.y_m - b.y_m) >= 1.0);
             }
         }
+    }
+
+    /// Near-goal starts put robot i within the radius of goal i at t = 0
+    /// (the leader's start plus the displacement), the separation from every
+    /// other; a radius of 0 puts it on its goal; a radius too small for the
+    /// separation is refused, naming the key and the robot that did not fit.
+    #[test]
+    fn test_near_goal_starts_keep_each_robot_by_its_own_goal_and_apart() {
+        let text = |radius_m: f64, sep_m: f64| {
+            format!(
+                "[swarm]\nrobots = 300\nformation = \"grid\"\nformation_spacing_m = 1.5\nstart_near_goals_m = {radius_m}\nstart_min_separation_m = {sep_m}\n[leader]\nx_m = 40.0\ny_m = -7.0\n"
+            )
+        };
+        let s = Scenario::parse("near", &text(0.45, 0.6)).unwrap();
+        let plants = near_goal_starts(&s, 0.45, &mut ChaCha8Rng::seed_from_u64(2)).unwrap();
+        assert_eq!(plants.len(), 300);
+        let mut farthest: f64 = 0.0;
+        for (i, a) in plants.iter().enumerate() {
+            let g = s.goal_at_start(i);
+            let d = (a.x_m - g[0]).hypot(a.y_m - g[1]);
+            assert!(d <= 0.45, "robot {i} starts {d} m from its goal");
+            farthest = farthest.max(d);
+            assert!(a.theta_rad.abs() <= std::f64::consts::PI);
+            for b in &plants[..i] {
+                assert!((a.x_m - b.x_m).hypot(a.y_m - b.y_m) >= 0.6);
+            }
+        }
+        assert!(farthest > 0.4, "the disk is filled out to its edge: {farthest}");
+        let on_goals = near_goal_starts(&s, 0.0, &mut ChaCha8Rng::seed_from_u64(2)).unwrap();
+        for (i, a) in on_goals.iter().enumerate() {
+            assert_eq!([a.x_m, a.y_m], s.goal_at_start(i));
+        }
+        // Goals 1.5 m apart cannot hold robots 2 m apart within 0.1 m.
+        let tight = Scenario::parse("tight", &text(0.1, 2.0)).unwrap();
+        let err = near_goal_starts(&tight, 0.1, &mut ChaCha8Rng::seed_from_u64(2)).unwrap_err();
+        assert_eq!(err.key, "swarm.start_near_goals_m");
+        assert!(
+            err.message.starts_with("cannot place robot 1 within 0.1 m"),
+            "{}",
+            err.message
+        );
+        assert!(err.message.ends_with("(after 10⁶ draws)"), "{}", err.message);
     }
 
     /// A position's cell is its coordinates over twice the separation,

@@ -23,7 +23,7 @@ use crate::metrics::{Figures, Metrics};
 use crate::near::NearLists;
 use crate::network::{Hearers, NetStats, Network};
 use crate::plant::{DiffDrive, PlantState};
-use crate::scenario::{Assignment, Scenario, ScenarioError};
+use crate::scenario::{Scenario, ScenarioError};
 use crate::sensing::Sensing;
 use firmware::agent::{BootRecords, Persist, RecordKind, RxError};
 use firmware::replay::{TapeError, TapeEvent};
@@ -33,7 +33,6 @@ use protocol::record::DurableRecord;
 use protocol::swap::{Event, Role};
 use protocol::wire::{self, Message, Vote};
 use protocol::{GoalId, Instant, RobotId};
-use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::io::{self, Write};
@@ -602,15 +601,12 @@ pub fn initial_state(s: &Scenario) -> Result<(Vec<PlantState>, Vec<usize>), Scen
                 theta_rad: p[2],
             })
             .collect(),
-        None => crate::starts::random_starts(s, &mut rng)?,
+        None => match s.start_near_goals_m {
+            Some(r) => crate::starts::near_goal_starts(s, r, &mut rng)?,
+            None => crate::starts::random_starts(s, &mut rng)?,
+        },
     };
-    let mut goal_of: Vec<usize> = (0..s.robots).collect();
-    match &s.assignment {
-        Assignment::Random => goal_of.shuffle(&mut rng),
-        Assignment::Identity => {}
-        Assignment::Explicit(p) => goal_of.clone_from(p),
-    }
-    Ok((plants, goal_of))
+    Ok((plants, crate::assign::initial_goals(s, &mut rng)))
 }
 
 /// The boot records every robot starts with, from the scenario's assignment.

@@ -103,6 +103,7 @@ mod tests {
             late_simulated_s: None,
             runs_wall_s: Vec::new(),
             heard: 0,
+            first_goal_m: None,
         }
     }
 
