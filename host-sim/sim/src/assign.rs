@@ -55,6 +55,19 @@ mod tests {
         Scenario::parse("grid", &text).unwrap()
     }
 
+    /// How far the goal given to a robot furthest lies from its own
+    /// index's goal, m.
+    fn farthest_m(s: &Scenario, goal_of: &[usize]) -> f64 {
+        goal_of
+            .iter()
+            .enumerate()
+            .map(|(i, &g)| {
+                let (a, b) = (s.goal_at_start(i), s.goal_at_start(g));
+                (a[0] - b[0]).hypot(a[1] - b[1])
+            })
+            .fold(0.0, f64::max)
+    }
+
     fn is_permutation(goal_of: &[usize]) -> bool {
         let mut seen = vec![false; goal_of.len()];
         goal_of
@@ -76,12 +89,7 @@ mod tests {
         let moved = goal_of.iter().enumerate().filter(|&(i, &g)| i != g).count();
         assert!(moved > 300, "{moved} of 400 moved");
         // 16 goals to a 6 m block of a 1.5 m grid: at most its diagonal away.
-        let far = (0..400)
-            .map(|i| {
-                let (a, b) = (s.goal_at_start(i), s.goal_at_start(goal_of[i]));
-                (a[0] - b[0]).hypot(a[1] - b[1])
-            })
-            .fold(0.0, f64::max);
+        let far = farthest_m(&s, &goal_of);
         assert!(far > 3.0 && far < 6.0 * 2f64.sqrt(), "{far}");
         assert_eq!(goal_of, initial_goals(&s, &mut ChaCha8Rng::seed_from_u64(3)));
         assert_ne!(goal_of, initial_goals(&s, &mut ChaCha8Rng::seed_from_u64(4)));
@@ -98,12 +106,7 @@ mod tests {
         let all = grid("assignment = \"local\"\nassignment_block_m = 1000.0");
         let goal_of = initial_goals(&all, &mut ChaCha8Rng::seed_from_u64(1));
         assert!(is_permutation(&goal_of));
-        let far = (0..400)
-            .map(|i| {
-                let (a, b) = (all.goal_at_start(i), all.goal_at_start(goal_of[i]));
-                (a[0] - b[0]).hypot(a[1] - b[1])
-            })
-            .fold(0.0, f64::max);
+        let far = farthest_m(&all, &goal_of);
         assert!(far > 15.0, "{far}: one block is the whole 30 m grid");
     }
 

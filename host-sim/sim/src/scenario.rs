@@ -1161,18 +1161,13 @@ fn near_goals(s: &SwarmSection, explicit_start: bool) -> Result<Option<f64>, Sce
 
 fn assignment(a: &AssignmentSpec, block_m: Option<f64>, n: usize) -> Result<Assignment, ScenarioError> {
     const BLOCK: &str = "swarm.assignment_block_m";
-    match (a, block_m) {
-        (AssignmentSpec::Named(s), None) if s == "local" => {
-            return Err(err(BLOCK, "must be given with swarm.assignment = \"local\""));
-        }
-        (AssignmentSpec::Named(s), Some(b)) if s == "local" => {
-            return match b.is_finite() && b > 0.0 {
-                true => Ok(Assignment::Local { block_m: b }),
-                false => Err(err(BLOCK, format!("must be a finite number > 0, got {b}"))),
-            };
-        }
-        (_, Some(_)) => return Err(err(BLOCK, "applies only to swarm.assignment = \"local\"")),
-        (_, None) => {}
+    let local = matches!(a, AssignmentSpec::Named(s) if s == "local");
+    match (local, block_m) {
+        (true, Some(b)) if b.is_finite() && b > 0.0 => return Ok(Assignment::Local { block_m: b }),
+        (true, Some(b)) => return Err(err(BLOCK, format!("must be a finite number > 0, got {b}"))),
+        (true, None) => return Err(err(BLOCK, "must be given with swarm.assignment = \"local\"")),
+        (false, Some(_)) => return Err(err(BLOCK, "applies only to swarm.assignment = \"local\"")),
+        (false, None) => {}
     }
     match a {
         AssignmentSpec::Named(s) if s == "random" => Ok(Assignment::Random),
