@@ -250,6 +250,14 @@ mod tests {
             }
         }
         assert!(farthest > 0.4, "the disk is filled out to its edge: {farthest}");
+        // And all around its centre: about a quarter of the robots in each
+        // quadrant of their offsets.
+        let mut quadrants = [0usize; 4];
+        for (i, a) in plants.iter().enumerate() {
+            let g = s.goal_at_start(i);
+            quadrants[usize::from(a.x_m < g[0]) + 2 * usize::from(a.y_m < g[1])] += 1;
+        }
+        assert!(quadrants.iter().all(|&q| q > 50), "{quadrants:?}");
         let on_goals = near_goal_starts(&s, 0.0, &mut ChaCha8Rng::seed_from_u64(2)).unwrap();
         for (i, a) in on_goals.iter().enumerate() {
             assert_eq!([a.x_m, a.y_m], s.goal_at_start(i));
