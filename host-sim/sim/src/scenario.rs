@@ -647,12 +647,17 @@ pub struct Scenario {
 }
 
 impl Scenario {
-    /// Where goal `g` is at t = 0 (eq. 29: the leader's start position plus
-    /// the goal's displacement); NaN for a goal outside the formation.
-    pub fn goal_at_start(&self, g: usize) -> [f64; 2] {
-        let (lx, ly, _) = self.leader.pose_at(0.0);
+    /// Where goal `g` is at `t_s` (eq. 29: the leader's position plus the
+    /// goal's displacement), f64; NaN for a goal outside the formation.
+    pub fn goal_position(&self, g: usize, t_s: f64) -> [f64; 2] {
+        let (lx, ly, _) = self.leader.pose_at(t_s);
         let d = self.goals.get(g).copied().unwrap_or([f64::NAN; 2]);
         [lx + d[0], ly + d[1]]
+    }
+
+    /// Where goal `g` is at t = 0 ([`Self::goal_position`]).
+    pub fn goal_at_start(&self, g: usize) -> [f64; 2] {
+        self.goal_position(g, 0.0)
     }
 
     /// Reads and validates a scenario file.

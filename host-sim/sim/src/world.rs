@@ -1670,9 +1670,7 @@ impl Env {
 
     /// Live position of goal `g` at `t_s` (eq. 29), f64.
     fn goal_position(&self, g: usize, t_s: f64) -> [f64; 2] {
-        let (lx, ly, _) = self.scenario.leader.pose_at(t_s);
-        let d = self.scenario.goals.get(g).copied().unwrap_or([f64::NAN; 2]);
-        [lx + d[0], ly + d[1]]
+        self.scenario.goal_position(g, t_s)
     }
 
     /// The plaintext of frame `bytes` as its receiver (at link salt
